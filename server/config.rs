@@ -1,0 +1,49 @@
+//! Service configuration: defaults, then `GAZELAB_*` environment variables, then flags
+//! (clap resolves the last two in that order).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct Config {
+    /// Folder for the database and uploaded files [default: data, or demo-data for `demo`].
+    #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "", hide_default_value = true)]
+    pub data_dir: PathBuf,
+    /// Address to listen on.
+    #[arg(long, env = "GAZELAB_BIND", default_value = "127.0.0.1:8080")]
+    pub bind: SocketAddr,
+    /// Largest accepted upload, in bytes (default 4 GiB).
+    #[arg(long, env = "GAZELAB_MAX_UPLOAD_BYTES", default_value_t = 4 << 30)]
+    pub max_upload_bytes: u64,
+    /// Mark cookies `Secure`; set when gazelab is served over https (behind a proxy).
+    #[arg(long, env = "GAZELAB_SECURE_COOKIES", default_value_t = false)]
+    pub secure_cookies: bool,
+    /// How long a login lasts, in hours.
+    #[arg(long, env = "GAZELAB_SESSION_HOURS", default_value_t = 24 * 14)]
+    pub session_hours: i64,
+    /// Failed logins allowed per account (and five times that per address) in 15 minutes.
+    #[arg(long, env = "GAZELAB_LOGIN_ATTEMPTS", default_value_t = 5)]
+    pub login_attempts: u32,
+}
+
+impl Config {
+    /// Fills in the data folder when none was given.
+    pub fn with_default_data_dir(mut self, default: &str) -> Config {
+        if self.data_dir.as_os_str().is_empty() {
+            self.data_dir = PathBuf::from(default);
+        }
+        self
+    }
+
+    /// Defaults for a data folder, as the flags would give them.
+    pub fn for_data_dir(data_dir: PathBuf) -> Config {
+        Config {
+            data_dir,
+            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            max_upload_bytes: 4 << 30,
+            secure_cookies: false,
+            session_hours: 24 * 14,
+            login_attempts: 5,
+        }
+    }
+}

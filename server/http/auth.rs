@@ -1,0 +1,342 @@
+//! Who is asking, and may they. A middleware resolves the caller once per request (API
+//! token or session cookie) and enforces CSRF on cookie-authenticated writes; extractors
+//! then demand what a handler needs, before any body is read.
+
+use std::collections::{HashMap, VecDeque};
+use std::marker::PhantomData;
+use std::net::{IpAddr, SocketAddr};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use axum::body::{Body, Bytes};
+use axum::extract::{ConnectInfo, FromRequestParts, RawPathParams, Request, State};
+use axum::http::header::{AUTHORIZATION, CONTENT_TYPE, COOKIE};
+use axum::http::request::Parts;
+use axum::http::Method;
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use axum_extra::extract::cookie::Cookie;
+
+use super::error::HttpError;
+use super::AppState;
+use crate::account::Role;
+use crate::ids::{ParticipantId, StudyId, VideoId};
+use crate::store::studies::Study;
+use crate::store::users::User;
+use crate::store::{members, sessions, studies, tokens, StoreError};
+
+pub const SESSION_COOKIE: &str = "gazelab_session";
+pub const CSRF_HEADER: &str = "x-csrf-token";
+pub const CSRF_FIELD: &str = "_csrf";
+
+/// The caller, as resolved by [`identify`].
+#[derive(Debug, Clone)]
+pub struct Identity {
+    pub user: User,
+    /// The session's CSRF token; `None` for API-token callers, who are not browsers.
+    pub csrf: Option<String>,
+}
+
+/// Resolves the caller and guards cookie-authenticated writes against CSRF.
+pub async fn identify(State(state): State<AppState>, request: Request, next: Next) -> Response {
+    match resolve(&state, request).await {
+        Ok(request) => next.run(request).await,
+        Err(err) => err.into_response(),
+    }
+}
+
+async fn resolve(state: &AppState, mut request: Request) -> Result<Request, HttpError> {
+    let headers = request.headers();
+    if let Some(value) = headers.get(AUTHORIZATION) {
+        let secret = value
+            .to_str()
+            .ok()
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .ok_or_else(|| HttpError::BadRequest("the Authorization header must be 'Bearer <token>'".into()))?;
+        let user = tokens::resolve(&state.store.db, secret.trim()).await?.ok_or(HttpError::BadToken)?;
+        request.extensions_mut().insert(Identity { user, csrf: None });
+        return Ok(request);
+    }
+    let Some(cookie) = session_cookie(headers) else {
+        return Ok(request);
+    };
+    let Some((user, csrf)) = sessions::resolve(&state.store.db, &cookie).await? else {
+        return Ok(request);
+    };
+    let safe = matches!(*request.method(), Method::GET | Method::HEAD | Method::OPTIONS);
+    let request = if safe { request } else { check_csrf(request, &csrf).await? };
+    let mut request = request;
+    request.extensions_mut().insert(Identity { user, csrf: Some(csrf) });
+    Ok(request)
+}
+
+pub fn session_cookie(headers: &axum::http::HeaderMap) -> Option<String> {
+    headers
+        .get_all(COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| Cookie::split_parse(v.to_owned()))
+        .filter_map(Result::ok)
+        .find(|c| c.name() == SESSION_COOKIE)
+        .map(|c| c.value().to_owned())
+}
+
+/// The token may come as a header (JavaScript), a query parameter (multipart forms) or a
+/// form field (plain forms, whose small body is read here and handed on unchanged).
+async fn check_csrf(request: Request, expected: &str) -> Result<Request, HttpError> {
+    let matches = |given: &str| constant_time_eq(given.as_bytes(), expected.as_bytes());
+    if let Some(given) = request.headers().get(CSRF_HEADER).and_then(|v| v.to_str().ok()) {
+        return if matches(given) { Ok(request) } else { Err(csrf_refused()) };
+    }
+    if let Some(query) = request.uri().query() {
+        if let Some((_, given)) = form_urlencoded::parse(query.as_bytes()).find(|(k, _)| k == CSRF_FIELD) {
+            return if matches(&given) { Ok(request) } else { Err(csrf_refused()) };
+        }
+    }
+    let is_form = request
+        .headers()
+        .get(CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with("application/x-www-form-urlencoded"));
+    if !is_form {
+        return Err(csrf_refused());
+    }
+    let (parts, body) = request.into_parts();
+    let bytes: Bytes = axum::body::to_bytes(body, 1 << 20)
+        .await
+        .map_err(|_| HttpError::TooLarge("a form may be at most 1 MiB".into()))?;
+    let given = form_urlencoded::parse(&bytes).find(|(k, _)| k == CSRF_FIELD).map(|(_, v)| v.into_owned());
+    match given {
+        Some(given) if matches(&given) => Ok(Request::from_parts(parts, Body::from(bytes))),
+        _ => Err(csrf_refused()),
+    }
+}
+
+fn csrf_refused() -> HttpError {
+    HttpError::Forbidden("the form's security token is missing or out of date; reload the page and try again")
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+/// Any logged-in user.
+#[derive(Debug, Clone)]
+pub struct CurrentUser(pub User);
+
+impl<S: Send + Sync> FromRequestParts<S> for CurrentUser {
+    type Rejection = HttpError;
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, HttpError> {
+        parts
+            .extensions
+            .get::<Identity>()
+            .map(|id| CurrentUser(id.user.clone()))
+            .ok_or(HttpError::Unauthenticated)
+    }
+}
+
+/// An experimenter or admin: may create studies.
+pub struct Staff(pub User);
+
+impl<S: Send + Sync> FromRequestParts<S> for Staff {
+    type Rejection = HttpError;
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, HttpError> {
+        let CurrentUser(user) = CurrentUser::from_request_parts(parts, state).await?;
+        if user.role.runs_studies() {
+            Ok(Staff(user))
+        } else {
+            Err(HttpError::Forbidden("only experimenters and admins may do this"))
+        }
+    }
+}
+
+/// An admin: manages accounts.
+pub struct Admin(pub User);
+
+impl<S: Send + Sync> FromRequestParts<S> for Admin {
+    type Rejection = HttpError;
+    async fn from_request_parts(parts: &mut Parts, state: &S) -> Result<Self, HttpError> {
+        let CurrentUser(user) = CurrentUser::from_request_parts(parts, state).await?;
+        if user.role == Role::Admin {
+            Ok(Admin(user))
+        } else {
+            Err(HttpError::Forbidden("only admins may do this"))
+        }
+    }
+}
+
+/// What a study member must be allowed to do for a route.
+pub trait Permission: Send + Sync {
+    fn allows(role: Role) -> bool;
+}
+
+/// See the study and its videos (and, later, annotate them): every member.
+pub struct View;
+/// Change the study, its participants, videos and members, and see participants.
+pub struct Manage;
+
+impl Permission for View {
+    fn allows(_: Role) -> bool {
+        true
+    }
+}
+
+impl Permission for Manage {
+    fn allows(role: Role) -> bool {
+        role.runs_studies()
+    }
+}
+
+/// The study a route is about — named by `{study_id}`, `{participant_id}` or `{video_id}`
+/// in its path — checked against the caller. Non-members get "not found": they should not
+/// learn that a study exists.
+pub struct StudyAccess<P> {
+    pub user: User,
+    pub study: Study,
+    /// The id in the path that named the study (the study's, participant's or video's).
+    pub target: i64,
+    _permission: PhantomData<P>,
+}
+
+impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
+    type Rejection = HttpError;
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, HttpError> {
+        let CurrentUser(user) = CurrentUser::from_request_parts(parts, state).await?;
+        let params = RawPathParams::from_request_parts(parts, state)
+            .await
+            .map_err(|_| HttpError::internal("a study route without path parameters"))?;
+        let db = &state.store.db;
+        let (name, value) = params
+            .iter()
+            .find(|(name, _)| matches!(*name, "study_id" | "participant_id" | "video_id"))
+            .ok_or_else(|| HttpError::internal("a study route without a study in its path"))?;
+        let what = noun(name);
+        let target: i64 = value.parse().map_err(|_| HttpError::NotFound(what))?;
+        let study_id = match name {
+            "participant_id" => members::study_of_participant(db, ParticipantId(target)).await,
+            "video_id" => members::study_of_video(db, VideoId(target)).await,
+            _ => Ok(StudyId(target)),
+        }
+        .map_err(|e| not_found_as(e, what))?;
+        let study = studies::get(db, study_id).await.map_err(|e| not_found_as(e, what))?;
+        if user.role != Role::Admin && !members::is_member(db, study_id, user.id).await? {
+            return Err(HttpError::NotFound(what));
+        }
+        if !P::allows(user.role) {
+            return Err(HttpError::Forbidden("annotators may only view videos and annotations"));
+        }
+        Ok(StudyAccess { user, study, target, _permission: PhantomData })
+    }
+}
+
+fn noun(param: &str) -> &'static str {
+    match param {
+        "participant_id" => "participant",
+        "video_id" => "video",
+        _ => "study",
+    }
+}
+
+fn not_found_as(err: StoreError, what: &'static str) -> HttpError {
+    match err {
+        StoreError::NotFound => HttpError::NotFound(what),
+        other => other.into(),
+    }
+}
+
+/// The client's address, when the server was started with connection info (it is not in
+/// router tests that call the app without a socket).
+pub struct ClientIp(pub Option<IpAddr>);
+
+impl<S: Send + Sync> FromRequestParts<S> for ClientIp {
+    type Rejection = std::convert::Infallible;
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, Self::Rejection> {
+        Ok(ClientIp(parts.extensions.get::<ConnectInfo<SocketAddr>>().map(|ci| ci.0.ip())))
+    }
+}
+
+/// Failed logins per account and per address in a sliding window. Keyed by account as well
+/// as address so that neither guessing one password from many addresses nor many accounts
+/// from one address goes unchecked.
+pub struct LoginLimiter {
+    per_account: u32,
+    window: Duration,
+    failures: Mutex<HashMap<String, VecDeque<Instant>>>,
+}
+
+impl LoginLimiter {
+    pub fn new(per_account: u32) -> Self {
+        LoginLimiter { per_account, window: Duration::from_secs(15 * 60), failures: Mutex::new(HashMap::new()) }
+    }
+
+    fn keys(email: &str, ip: Option<IpAddr>) -> [(String, u32); 2] {
+        [(format!("account:{email}"), 1), (format!("ip:{}", ip.map_or_else(String::new, |ip| ip.to_string())), 5)]
+    }
+
+    /// `Err(wait)` when a limit is reached.
+    pub fn check(&self, email: &str, ip: Option<IpAddr>) -> Result<(), Duration> {
+        let now = Instant::now();
+        let mut failures = self.failures.lock().unwrap_or_else(|p| p.into_inner());
+        for (key, factor) in Self::keys(email, ip) {
+            let Some(times) = failures.get_mut(&key) else { continue };
+            while times.front().is_some_and(|t| now.duration_since(*t) > self.window) {
+                times.pop_front();
+            }
+            if times.len() as u32 >= self.per_account * factor {
+                let oldest = *times.front().expect("a full window has entries");
+                return Err(self.window.saturating_sub(now.duration_since(oldest)));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn failed(&self, email: &str, ip: Option<IpAddr>) {
+        let mut failures = self.failures.lock().unwrap_or_else(|p| p.into_inner());
+        for (key, _) in Self::keys(email, ip) {
+            failures.entry(key).or_default().push_back(Instant::now());
+        }
+    }
+
+    pub fn succeeded(&self, email: &str) {
+        let mut failures = self.failures.lock().unwrap_or_else(|p| p.into_inner());
+        failures.remove(&format!("account:{email}"));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_account_is_locked_after_the_allowed_failures_and_unlocked_by_success() {
+        let limiter = LoginLimiter::new(3);
+        let ip = Some(IpAddr::from([127, 0, 0, 1]));
+        for _ in 0..3 {
+            assert!(limiter.check("a@x.org", ip).is_ok());
+            limiter.failed("a@x.org", ip);
+        }
+        let wait = limiter.check("a@x.org", ip).unwrap_err();
+        assert!(wait > Duration::from_secs(14 * 60));
+        assert!(limiter.check("b@x.org", ip).is_ok(), "another account from the same address");
+        limiter.succeeded("a@x.org");
+        assert!(limiter.check("a@x.org", ip).is_ok());
+    }
+
+    #[test]
+    fn one_address_cannot_try_many_accounts_without_limit() {
+        let limiter = LoginLimiter::new(2);
+        let ip = Some(IpAddr::from([10, 0, 0, 9]));
+        for i in 0..10 {
+            limiter.failed(&format!("u{i}@x.org"), ip);
+        }
+        assert!(limiter.check("fresh@x.org", ip).is_err());
+        assert!(limiter.check("fresh@x.org", Some(IpAddr::from([10, 0, 0, 10]))).is_ok());
+    }
+
+    #[test]
+    fn csrf_tokens_compare_exactly() {
+        assert!(constant_time_eq(b"abc", b"abc"));
+        assert!(!constant_time_eq(b"abc", b"abd"));
+        assert!(!constant_time_eq(b"abc", b"abcd"));
+    }
+}

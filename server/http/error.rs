@@ -1,0 +1,145 @@
+//! The HTTP layer's one error type. It renders as `{"error":{"code","message"}}`; for pages
+//! the [`super::render`] layer turns the same error into an HTML page.
+
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::Serialize;
+
+use crate::media::MediaError;
+use crate::store::StoreError;
+use crate::study::Invalid;
+
+#[derive(Debug, thiserror::Error)]
+pub enum HttpError {
+    #[error("log in first")]
+    Unauthenticated,
+    #[error("the API token is not valid (revoked or mistyped)")]
+    BadToken,
+    #[error("{0}")]
+    Forbidden(&'static str),
+    #[error("{0} not found")]
+    NotFound(&'static str),
+    #[error("{0}")]
+    Invalid(#[from] Invalid),
+    #[error("{0}")]
+    BadRequest(String),
+    #[error("{0}")]
+    Conflict(String),
+    #[error("{0}")]
+    TooLarge(String),
+    #[error("{0}")]
+    TooManyRequests(String),
+    #[error("internal error")]
+    Internal(String),
+}
+
+/// The error as rendered, kept on the response so the page layer can re-render it.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct ErrorDetail {
+    /// A stable, machine-readable name (`not_found`, `invalid`, …).
+    pub code: &'static str,
+    /// What went wrong, for a person.
+    pub message: String,
+    /// The form field at fault, when there is one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub field: Option<&'static str>,
+}
+
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct ErrorBody {
+    pub error: ErrorDetail,
+}
+
+impl HttpError {
+    pub fn status(&self) -> StatusCode {
+        match self {
+            HttpError::Unauthenticated | HttpError::BadToken => StatusCode::UNAUTHORIZED,
+            HttpError::Forbidden(_) => StatusCode::FORBIDDEN,
+            HttpError::NotFound(_) => StatusCode::NOT_FOUND,
+            HttpError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
+            HttpError::BadRequest(_) => StatusCode::BAD_REQUEST,
+            HttpError::Conflict(_) => StatusCode::CONFLICT,
+            HttpError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            HttpError::TooManyRequests(_) => StatusCode::TOO_MANY_REQUESTS,
+            HttpError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    fn code(&self) -> &'static str {
+        match self {
+            HttpError::Unauthenticated => "unauthenticated",
+            HttpError::BadToken => "bad_token",
+            HttpError::Forbidden(_) => "forbidden",
+            HttpError::NotFound(_) => "not_found",
+            HttpError::Invalid(_) => "invalid",
+            HttpError::BadRequest(_) => "bad_request",
+            HttpError::Conflict(_) => "conflict",
+            HttpError::TooLarge(_) => "too_large",
+            HttpError::TooManyRequests(_) => "too_many_requests",
+            HttpError::Internal(_) => "internal",
+        }
+    }
+
+    pub fn detail(&self) -> ErrorDetail {
+        ErrorDetail {
+            code: self.code(),
+            message: self.to_string(),
+            field: match self {
+                HttpError::Invalid(inv) => Some(inv.field),
+                _ => None,
+            },
+        }
+    }
+
+    pub fn internal(err: impl std::fmt::Display) -> HttpError {
+        HttpError::Internal(err.to_string())
+    }
+}
+
+impl IntoResponse for HttpError {
+    fn into_response(self) -> Response {
+        if let HttpError::Internal(detail) = &self {
+            // The detail goes to the log (inside the request's span), never to the client.
+            tracing::error!(%detail, "request failed");
+        }
+        let detail = self.detail();
+        let mut response = (self.status(), Json(ErrorBody { error: detail.clone() })).into_response();
+        response.extensions_mut().insert(detail);
+        response
+    }
+}
+
+impl From<StoreError> for HttpError {
+    fn from(err: StoreError) -> Self {
+        match err {
+            StoreError::NotFound => HttpError::NotFound("record"),
+            StoreError::Conflict(constraint) => HttpError::Conflict(conflict_message(&constraint)),
+            other => HttpError::internal(other),
+        }
+    }
+}
+
+/// Names the field behind a schema constraint in words a user understands.
+fn conflict_message(constraint: &str) -> String {
+    let known = [
+        // SQLite names the columns, not the constraint, in its message.
+        ("participants.code", "a participant with this code already exists in the study"),
+        ("users.email", "an account with this e-mail address already exists"),
+    ];
+    known
+        .iter()
+        .find(|(name, _)| constraint.contains(name))
+        .map_or_else(|| format!("conflicts with existing data ({constraint})"), |(_, msg)| (*msg).to_owned())
+}
+
+impl From<MediaError> for HttpError {
+    fn from(err: MediaError) -> Self {
+        match err {
+            MediaError::Io(io) => HttpError::internal(io),
+            other => HttpError::Invalid(Invalid::new("file", other.to_string())),
+        }
+    }
+}
+
+pub type HttpResult<T> = Result<T, HttpError>;

@@ -1,0 +1,151 @@
+//! The web service: JSON API under `/api/v1` and server-rendered pages, one file per
+//! resource. Handlers are thin: extract, call the domain and the store, render.
+
+pub mod auth;
+pub mod error;
+pub mod extract;
+mod health;
+mod members;
+mod participants;
+pub mod render;
+mod session;
+mod studies;
+mod tokens;
+mod users;
+mod videos;
+
+use std::ops::Deref;
+use std::sync::Arc;
+
+use axum::extract::{MatchedPath, Request};
+use axum::http::header::{CONTENT_SECURITY_POLICY, X_CONTENT_TYPE_OPTIONS, X_FRAME_OPTIONS};
+use axum::http::{HeaderValue, Method};
+use axum::routing::get;
+use axum::{middleware, Router};
+use tower_http::set_header::SetResponseHeaderLayer;
+use tower_http::trace::TraceLayer;
+use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
+use utoipa::openapi::OpenApi as OpenApiDoc;
+use utoipa::{Modify, OpenApi};
+use utoipa_axum::router::OpenApiRouter;
+
+use crate::config::Config;
+use crate::store::Store;
+use auth::LoginLimiter;
+use error::HttpError;
+
+/// Everything a handler may need, cheap to clone.
+#[derive(Clone)]
+pub struct AppState(Arc<Inner>);
+
+pub struct Inner {
+    pub store: Store,
+    pub config: Config,
+    pub logins: LoginLimiter,
+}
+
+impl AppState {
+    pub fn new(store: Store, config: Config) -> AppState {
+        let logins = LoginLimiter::new(config.login_attempts);
+        AppState(Arc::new(Inner { store, config, logins }))
+    }
+}
+
+impl Deref for AppState {
+    type Target = Inner;
+    fn deref(&self) -> &Inner {
+        &self.0
+    }
+}
+
+#[derive(OpenApi)]
+#[openapi(
+    info(title = "gazelab API", description = "Eye-tracking studies of social gaze. Authenticate with `Authorization: Bearer <token>` (create tokens on the Tokens page)."),
+    modifiers(&BearerAuth),
+    security(("bearer" = [])),
+    components(schemas(error::ErrorBody))
+)]
+struct ApiDoc;
+
+struct BearerAuth;
+
+impl Modify for BearerAuth {
+    fn modify(&self, doc: &mut OpenApiDoc) {
+        doc.components
+            .get_or_insert_with(Default::default)
+            .add_security_scheme("bearer", SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)));
+    }
+}
+
+/// Every documented route, pages included, with the OpenAPI description of each.
+fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::with_openapi(ApiDoc::openapi())
+        .merge(health::routes())
+        .merge(session::routes())
+        .merge(studies::routes())
+        .merge(members::routes())
+        .merge(participants::routes())
+        .merge(videos::routes())
+        .merge(tokens::routes())
+        .merge(users::routes())
+}
+
+/// The published OpenAPI document: the JSON API only, not the HTML pages.
+pub fn openapi() -> OpenApiDoc {
+    let mut doc = routes().into_openapi();
+    doc.paths.paths.retain(|path, _| !is_page(path));
+    doc.tags = doc.tags.map(|tags| tags.into_iter().filter(|t| t.name != "pages").collect());
+    doc
+}
+
+/// Every (method, path template) the service routes, API and pages: the authorisation
+/// tests walk this list, so a new route cannot escape them.
+pub fn route_table() -> Vec<(Method, String)> {
+    let doc = routes().into_openapi();
+    let mut table = Vec::new();
+    for (path, item) in &doc.paths.paths {
+        let methods = [
+            (Method::GET, item.get.is_some()),
+            (Method::POST, item.post.is_some()),
+            (Method::PUT, item.put.is_some()),
+            (Method::PATCH, item.patch.is_some()),
+            (Method::DELETE, item.delete.is_some()),
+        ];
+        for (method, present) in methods {
+            if present {
+                table.push((method, path.clone()));
+            }
+        }
+    }
+    table
+}
+
+fn is_page(path: &str) -> bool {
+    !(path.starts_with("/api/") || path == "/healthz")
+}
+
+/// The whole application, ready to serve.
+pub fn app(state: AppState) -> Router {
+    let (router, _) = routes().split_for_parts();
+    router
+        .route("/api/openapi.json", get(|| async { axum::Json(openapi()) }))
+        .route("/static/{name}", get(render::asset))
+        .fallback(|| async { HttpError::NotFound("page") })
+        .layer(middleware::from_fn(render::pages))
+        .layer(middleware::from_fn_with_state(state.clone(), auth::identify))
+        .layer(
+            TraceLayer::new_for_http().make_span_with(|req: &Request| {
+                let route = req.extensions().get::<MatchedPath>().map_or("-", MatchedPath::as_str);
+                tracing::info_span!("request", method = %req.method(), route)
+            }),
+        )
+        .layer(SetResponseHeaderLayer::if_not_present(
+            CONTENT_SECURITY_POLICY,
+            HeaderValue::from_static(
+                "default-src 'self'; img-src 'self' data:; media-src 'self' blob:; frame-ancestors 'none'; form-action 'self'",
+            ),
+        ))
+        .layer(SetResponseHeaderLayer::if_not_present(X_CONTENT_TYPE_OPTIONS, HeaderValue::from_static("nosniff")))
+        .layer(SetResponseHeaderLayer::if_not_present(X_FRAME_OPTIONS, HeaderValue::from_static("DENY")))
+        .with_state(state)
+}

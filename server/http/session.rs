@@ -1,0 +1,132 @@
+//! Logging in and out of the browser pages.
+
+use std::sync::OnceLock;
+
+use askama::Template;
+use axum::extract::{Query, State};
+use axum::http::header::SET_COOKIE;
+use axum::http::{HeaderValue, StatusCode};
+use axum::response::Response;
+use axum_extra::extract::cookie::{Cookie, SameSite};
+use serde::Deserialize;
+use utoipa_axum::{router::OpenApiRouter, routes};
+
+use super::auth::{session_cookie, ClientIp, SESSION_COOKIE};
+use super::error::{HttpError, HttpResult};
+use super::extract::Form;
+use super::render::{redirect, PageCtx};
+use super::AppState;
+use crate::account::{normalise_email, Password};
+use crate::store::{sessions, users};
+
+pub fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new().routes(routes!(login_page, login)).routes(routes!(logout))
+}
+
+#[derive(Template)]
+#[template(path = "login.html")]
+struct LoginPage {
+    ctx: PageCtx,
+    email: String,
+    next: String,
+    error: Option<String>,
+}
+
+#[derive(Deserialize)]
+struct NextQuery {
+    next: Option<String>,
+}
+
+/// Only a path on this site: never an open redirect to another host.
+fn safe_next(next: Option<&str>) -> String {
+    match next {
+        Some(n) if n.starts_with('/') && !n.starts_with("//") && !n.contains('\\') => n.to_owned(),
+        _ => "/".to_owned(),
+    }
+}
+
+#[utoipa::path(get, path = "/login", tag = "pages", security(()), responses((status = 200, description = "login form")))]
+async fn login_page(ctx: PageCtx, Query(q): Query<NextQuery>) -> Response {
+    let next = safe_next(q.next.as_deref());
+    if ctx.user.is_some() {
+        return redirect(&next, None);
+    }
+    ctx.ok(&LoginPage { ctx: ctx.clone(), email: String::new(), next, error: None })
+}
+
+#[derive(Deserialize)]
+struct LoginForm {
+    #[serde(default)]
+    email: String,
+    #[serde(default)]
+    password: String,
+    next: Option<String>,
+}
+
+#[utoipa::path(post, path = "/login", tag = "pages", security(()),
+    responses((status = 303, description = "logged in"), (status = 401, description = "wrong e-mail or password"), (status = 429, description = "too many failed attempts")))]
+async fn login(
+    State(state): State<AppState>,
+    ClientIp(ip): ClientIp,
+    ctx: PageCtx,
+    Form(form): Form<LoginForm>,
+) -> HttpResult<Response> {
+    let next = safe_next(form.next.as_deref());
+    let email = normalise_email(&form.email).unwrap_or_else(|_| form.email.trim().to_lowercase());
+    let again = |status: StatusCode, error: String| {
+        ctx.render(status, &LoginPage { ctx: ctx.clone(), email: email.clone(), next: next.clone(), error: Some(error) })
+    };
+    if let Err(wait) = state.logins.check(&email, ip) {
+        let minutes = wait.as_secs().div_ceil(60).max(1);
+        return Ok(again(
+            StatusCode::TOO_MANY_REQUESTS,
+            format!("Too many failed logins. Try again in {minutes} minute(s)."),
+        ));
+    }
+    let found = users::credentials(&state.store.db, &email).await?;
+    let password = Password::new(form.password);
+    let (user, hash) = match found {
+        Some((user, hash)) => (Some(user), hash),
+        // Verify against a dummy hash so an unknown address takes as long as a known one.
+        None => (None, dummy_hash().to_owned()),
+    };
+    let verified = tokio::task::spawn_blocking(move || password.verify(&hash))
+        .await
+        .map_err(HttpError::internal)?;
+    let Some(user) = user.filter(|_| verified) else {
+        state.logins.failed(&email, ip);
+        return Ok(again(StatusCode::UNAUTHORIZED, "Wrong e-mail address or password.".into()));
+    };
+    state.logins.succeeded(&email);
+    let ttl_s = state.config.session_hours * 3600;
+    let session = sessions::create(&state.store.db, user.id, ttl_s).await?;
+    let cookie = Cookie::build((SESSION_COOKIE, session.cookie_value))
+        .path("/")
+        .http_only(true)
+        .same_site(SameSite::Lax)
+        .secure(state.config.secure_cookies)
+        .max_age(time::Duration::seconds(ttl_s));
+    let mut response = redirect(&next, None);
+    response
+        .headers_mut()
+        .append(SET_COOKIE, HeaderValue::from_str(&cookie.to_string()).map_err(HttpError::internal)?);
+    Ok(response)
+}
+
+fn dummy_hash() -> &'static str {
+    static HASH: OnceLock<String> = OnceLock::new();
+    HASH.get_or_init(|| Password::new("no such account, no such password").hash())
+}
+
+#[utoipa::path(post, path = "/logout", tag = "pages", responses((status = 303, description = "logged out")))]
+async fn logout(State(state): State<AppState>, headers: axum::http::HeaderMap) -> HttpResult<Response> {
+    if let Some(value) = session_cookie(&headers) {
+        sessions::delete(&state.store.db, &value).await?;
+    }
+    let gone = Cookie::build((SESSION_COOKIE, "")).path("/").max_age(time::Duration::ZERO);
+    let mut response = redirect("/login", Some("You are logged out."));
+    response
+        .headers_mut()
+        .append(SET_COOKIE, HeaderValue::from_str(&gone.to_string()).map_err(HttpError::internal)?);
+    Ok(response)
+}

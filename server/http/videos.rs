@@ -1,0 +1,341 @@
+//! Stimulus videos: streamed upload, metadata read from the container and confirmed by the
+//! user, playback with HTTP Range so the browser can seek.
+
+use askama::Template;
+use axum::body::Body;
+use axum::extract::multipart::MultipartError;
+use axum::extract::{DefaultBodyLimit, FromRequest, Multipart, Request, State};
+use axum::http::header::CONTENT_LENGTH;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use tower::ServiceExt;
+use tower_http::services::ServeFile;
+use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
+use utoipa_axum::routes;
+
+use super::auth::{Manage, StudyAccess, View};
+use super::error::{HttpError, HttpResult};
+use super::extract::{Form, Json};
+use super::render::{redirect, PageCtx};
+use super::AppState;
+use crate::ids::{StudyId, VideoId};
+use crate::media;
+use crate::store::studies::Study;
+use crate::store::videos::{self, Video};
+use crate::study::{Invalid, VideoDraft, VideoKind};
+
+pub fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        // Uploads stream to disk under our own size limit, not axum's 2 MB default.
+        .routes(routes!(list_api, upload_api).layer(DefaultBodyLimit::disable()))
+        .routes(routes!(get_api, update_api, delete_api))
+        .routes(routes!(file))
+        .routes(routes!(new_page))
+        .routes(routes!(upload_page).layer(DefaultBodyLimit::disable()))
+        .routes(routes!(show_page))
+        .routes(routes!(update_page))
+        .routes(routes!(delete_page))
+}
+
+#[utoipa::path(get, path = "/api/v1/studies/{study_id}/videos", tag = "videos",
+    params(("study_id" = i64, Path)), responses((status = 200, body = [Video])))]
+async fn list_api(State(state): State<AppState>, access: StudyAccess<View>) -> HttpResult<Json<Vec<Video>>> {
+    Ok(Json(videos::list(&state.store.db, access.study.id).await?))
+}
+
+/// The multipart form of an upload, for the OpenAPI document.
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+struct UploadForm {
+    /// The video (H.264 MP4).
+    #[schema(format = Binary, content_media_type = "application/octet-stream")]
+    file: String,
+    /// Defaults to the file's name.
+    title: Option<String>,
+    kind: Option<VideoKind>,
+}
+
+/// Uploads a video as `multipart/form-data`; width, height, fps and frame count are read
+/// from the file and can be corrected afterwards with PUT.
+#[utoipa::path(post, path = "/api/v1/studies/{study_id}/videos", tag = "videos",
+    request_body(content = UploadForm, content_type = "multipart/form-data"),
+    params(("study_id" = i64, Path)),
+    responses((status = 201, body = Video), (status = 400, description = "the upload was cut off"),
+              (status = 413, description = "over the size limit"), (status = 422, description = "not a readable video")))]
+async fn upload_api(State(state): State<AppState>, access: StudyAccess<Manage>, request: Request) -> HttpResult<(StatusCode, Json<Video>)> {
+    let video = receive(&state, access.study.id, request).await?;
+    Ok((StatusCode::CREATED, Json(video)))
+}
+
+fn multipart_error(err: MultipartError) -> HttpError {
+    if err.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        HttpError::TooLarge(err.body_text())
+    } else {
+        HttpError::BadRequest(format!("the upload was cut off or is not a valid form: {}", err.body_text()))
+    }
+}
+
+fn too_large(limit: u64) -> HttpError {
+    HttpError::TooLarge(format!("the file is larger than the upload limit of {}", human_bytes(limit)))
+}
+
+/// Streams the upload to a temporary file (hashing as it goes), reads the container, then
+/// stores the file under its hash and the row in one step; any failure leaves neither.
+async fn receive(state: &AppState, study: StudyId, request: Request) -> HttpResult<Video> {
+    let limit = state.config.max_upload_bytes;
+    let declared = request
+        .headers()
+        .get(CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    // A little room for the form's other fields and boundaries.
+    if declared.is_some_and(|len| len > limit.saturating_add(64 * 1024)) {
+        return Err(too_large(limit));
+    }
+    let mut multipart = Multipart::from_request(request, state)
+        .await
+        .map_err(|e| HttpError::BadRequest(format!("expected a multipart/form-data upload: {}", e.body_text())))?;
+    let (mut title, mut kind, mut upload) = (String::new(), VideoKind::Other, None);
+    while let Some(mut field) = multipart.next_field().await.map_err(multipart_error)? {
+        match field.name() {
+            Some("file") => {
+                let original = field.file_name().unwrap_or_default().to_owned();
+                let mut writer = state.store.blobs.writer().await.map_err(HttpError::internal)?;
+                while let Some(chunk) = field.chunk().await.map_err(multipart_error)? {
+                    if writer.size() + chunk.len() as u64 > limit {
+                        return Err(too_large(limit));
+                    }
+                    writer.write(&chunk).await.map_err(HttpError::internal)?;
+                }
+                upload = Some((writer.finish().await.map_err(HttpError::internal)?, original));
+            }
+            Some("title") => title = field.text().await.map_err(multipart_error)?,
+            Some("kind") => {
+                let text = field.text().await.map_err(multipart_error)?;
+                if !text.trim().is_empty() {
+                    kind = VideoKind::parse(&text)?;
+                }
+            }
+            _ => {}
+        }
+    }
+    let (pending, original) = upload.ok_or_else(|| Invalid::new("file", "is required: choose a video file"))?;
+    if pending.size == 0 {
+        return Err(Invalid::new("file", "is empty").into());
+    }
+    let (path, size) = (pending.path().to_owned(), pending.size);
+    let probe = tokio::task::spawn_blocking(move || {
+        let file = std::fs::File::open(path)?;
+        media::probe(std::io::BufReader::new(file), size)
+    })
+    .await
+    .map_err(|_| Invalid::new("file", "the video's container could not be read"))??;
+    if title.trim().is_empty() {
+        title = title_from_file_name(&original);
+    }
+    let draft = VideoDraft {
+        title,
+        kind,
+        width: probe.width,
+        height: probe.height,
+        fps: probe.fps,
+        frame_count: probe.frame_count,
+    }
+    .validate()?;
+    let stored = state.store.blobs.persist(pending).await.map_err(HttpError::internal)?;
+    match videos::create(&state.store.db, study, &draft, &stored, probe.content_type, &original).await {
+        Ok(video) => Ok(video),
+        Err(err) => {
+            state.store.blobs.discard(&stored).await;
+            Err(err.into())
+        }
+    }
+}
+
+fn title_from_file_name(name: &str) -> String {
+    let base = name.rsplit(['/', '\\']).next().unwrap_or(name);
+    let stem = base.rsplit_once('.').map_or(base, |(stem, _)| stem);
+    if stem.trim().is_empty() { "Untitled video".to_owned() } else { stem.to_owned() }
+}
+
+pub fn human_bytes(n: u64) -> String {
+    const UNITS: [&str; 5] = ["bytes", "KiB", "MiB", "GiB", "TiB"];
+    let mut value = n as f64;
+    let mut unit = 0;
+    while value >= 1024.0 && unit < UNITS.len() - 1 {
+        value /= 1024.0;
+        unit += 1;
+    }
+    if unit == 0 { format!("{n} bytes") } else { format!("{value:.1} {}", UNITS[unit]) }
+}
+
+#[utoipa::path(get, path = "/api/v1/videos/{video_id}", tag = "videos",
+    params(("video_id" = i64, Path)), responses((status = 200, body = Video), (status = 404)))]
+async fn get_api(State(state): State<AppState>, access: StudyAccess<View>) -> HttpResult<Json<Video>> {
+    Ok(Json(videos::get(&state.store.db, VideoId(access.target)).await?))
+}
+
+/// Corrects the title, kind or the geometry and timing read from the container.
+#[utoipa::path(put, path = "/api/v1/videos/{video_id}", tag = "videos", request_body = VideoDraft,
+    params(("video_id" = i64, Path)), responses((status = 200, body = Video), (status = 422)))]
+async fn update_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Json(draft): Json<VideoDraft>,
+) -> HttpResult<Json<Video>> {
+    Ok(Json(videos::update(&state.store.db, VideoId(access.target), &draft.validate()?).await?))
+}
+
+#[utoipa::path(delete, path = "/api/v1/videos/{video_id}", tag = "videos",
+    params(("video_id" = i64, Path)), responses((status = 204), (status = 404)))]
+async fn delete_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<StatusCode> {
+    videos::delete(&state.store, VideoId(access.target)).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+/// The video file itself, with `Range` support so players can seek.
+#[utoipa::path(get, path = "/api/v1/videos/{video_id}/file", tag = "videos",
+    params(("video_id" = i64, Path)),
+    responses((status = 200, description = "the whole file", content_type = "video/mp4"), (status = 206, description = "the requested range")))]
+async fn file(State(state): State<AppState>, access: StudyAccess<View>, request: Request) -> HttpResult<Response> {
+    let video = videos::get(&state.store.db, VideoId(access.target)).await?;
+    let mime: mime::Mime = video.content_type.parse().unwrap_or(mime::APPLICATION_OCTET_STREAM);
+    let served = ServeFile::new_with_mime(state.store.blobs.path_of(&video.sha256), &mime)
+        .oneshot(request)
+        .await
+        .map_err(HttpError::internal)?;
+    Ok(served.map(Body::new).into_response())
+}
+
+#[derive(Template)]
+#[template(path = "videos/new.html")]
+struct NewPage {
+    ctx: PageCtx,
+    study: Study,
+    kinds: &'static [VideoKind],
+    limit: String,
+    error: Option<String>,
+}
+
+#[utoipa::path(get, path = "/studies/{study_id}/videos/new", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
+async fn new_page(State(state): State<AppState>, access: StudyAccess<Manage>, ctx: PageCtx) -> Response {
+    let limit = human_bytes(state.config.max_upload_bytes);
+    ctx.ok(&NewPage { ctx: ctx.clone(), study: access.study, kinds: VideoKind::ALL, limit, error: None })
+}
+
+/// The upload form without JavaScript: the same upload, answered with the video's page.
+#[utoipa::path(post, path = "/studies/{study_id}/videos", tag = "pages", params(("study_id" = i64, Path)), responses((status = 303)))]
+async fn upload_page(State(state): State<AppState>, access: StudyAccess<Manage>, ctx: PageCtx, request: Request) -> HttpResult<Response> {
+    match receive(&state, access.study.id, request).await {
+        Ok(video) => Ok(redirect(&format!("/videos/{}", video.id), Some("Video uploaded. Check the values read from the file."))),
+        Err(err) => {
+            let status = err.status();
+            let limit = human_bytes(state.config.max_upload_bytes);
+            let page = NewPage { ctx: ctx.clone(), study: access.study, kinds: VideoKind::ALL, limit, error: Some(err.to_string()) };
+            Ok(ctx.render(status, &page))
+        }
+    }
+}
+
+#[derive(Template)]
+#[template(path = "videos/show.html")]
+struct ShowPage {
+    ctx: PageCtx,
+    study: Study,
+    video: Video,
+    manage: bool,
+    kinds: &'static [VideoKind],
+    error: Option<Invalid>,
+}
+
+impl ShowPage {
+    fn size(&self) -> String {
+        human_bytes(self.video.size_bytes as u64)
+    }
+}
+
+#[utoipa::path(get, path = "/videos/{video_id}", tag = "pages", params(("video_id" = i64, Path)), responses((status = 200)))]
+async fn show_page(State(state): State<AppState>, access: StudyAccess<View>, ctx: PageCtx) -> HttpResult<Response> {
+    let video = videos::get(&state.store.db, VideoId(access.target)).await?;
+    let manage = access.user.role.runs_studies();
+    Ok(ctx.ok(&ShowPage { ctx: ctx.clone(), study: access.study, video, manage, kinds: VideoKind::ALL, error: None }))
+}
+
+#[derive(Deserialize)]
+struct VideoForm {
+    #[serde(default)]
+    title: String,
+    #[serde(default)]
+    kind: String,
+    #[serde(default)]
+    width: String,
+    #[serde(default)]
+    height: String,
+    #[serde(default)]
+    fps: String,
+    #[serde(default)]
+    frame_count: String,
+}
+
+impl VideoForm {
+    fn parse(&self) -> Result<VideoDraft, Invalid> {
+        fn number<T: std::str::FromStr>(field: &'static str, raw: &str) -> Result<T, Invalid> {
+            raw.trim().parse().map_err(|_| Invalid::new(field, "must be a number"))
+        }
+        VideoDraft {
+            title: self.title.clone(),
+            kind: VideoKind::parse(&self.kind)?,
+            width: number("width", &self.width)?,
+            height: number("height", &self.height)?,
+            fps: number("fps", &self.fps)?,
+            frame_count: number("frame_count", &self.frame_count)?,
+        }
+        .validate()
+    }
+}
+
+#[utoipa::path(post, path = "/videos/{video_id}/edit", tag = "pages", params(("video_id" = i64, Path)), responses((status = 303), (status = 422)))]
+async fn update_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+    Form(form): Form<VideoForm>,
+) -> HttpResult<Response> {
+    let id = VideoId(access.target);
+    match form.parse() {
+        Ok(draft) => {
+            videos::update(&state.store.db, id, &draft).await?;
+            Ok(redirect(&format!("/videos/{id}"), Some("Video saved.")))
+        }
+        Err(invalid) => {
+            let video = videos::get(&state.store.db, id).await?;
+            let page = ShowPage { ctx: ctx.clone(), study: access.study, video, manage: true, kinds: VideoKind::ALL, error: Some(invalid) };
+            Ok(ctx.render(StatusCode::UNPROCESSABLE_ENTITY, &page))
+        }
+    }
+}
+
+#[utoipa::path(post, path = "/videos/{video_id}/delete", tag = "pages", params(("video_id" = i64, Path)), responses((status = 303)))]
+async fn delete_page(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Response> {
+    videos::delete(&state.store, VideoId(access.target)).await?;
+    Ok(redirect(&format!("/studies/{}#videos", access.study.id), Some("Video deleted.")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn titles_default_to_the_file_name_without_extension() {
+        assert_eq!(title_from_file_name("C:\\clips\\animation.mp4"), "animation");
+        assert_eq!(title_from_file_name("live.action.mp4"), "live.action");
+        assert_eq!(title_from_file_name(""), "Untitled video");
+    }
+
+    #[test]
+    fn sizes_read_like_a_file_manager() {
+        assert_eq!(human_bytes(512), "512 bytes");
+        assert_eq!(human_bytes(4 << 30), "4.0 GiB");
+    }
+}

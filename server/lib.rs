@@ -1,0 +1,21 @@
+//! gazelab: a web service for eye-tracking studies of social gaze, from EyeLink files and
+//! stimulus videos to gaze statistics, gaze-control models and questionnaires.
+//! See `DESIGN.md` for the architecture.
+
+pub mod account;
+pub mod admin;
+pub mod config;
+pub mod demo;
+pub mod http;
+pub mod ids;
+pub mod media;
+pub mod startup;
+pub mod store;
+pub mod study;
+
+/// Logs to stderr, filtered by `RUST_LOG` (default: info for gazelab, warn for the rest).
+pub fn init_tracing() {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("gazelab=info,tower_http=warn,warn"));
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+}

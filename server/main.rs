@@ -1,0 +1,100 @@
+//! The `gazelab` command line. It only parses arguments; the work is in the library.
+
+use std::io::{BufRead, IsTerminal};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use gazelab::account::{Password, Role};
+use gazelab::config::Config;
+use gazelab::startup::Application;
+use gazelab::store::Store;
+
+#[derive(Parser)]
+#[command(name = "gazelab", version, about = "Eye-tracking studies of social gaze")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Serve the web app and API.
+    Serve(Config),
+    /// Create (or reuse) a demo data folder with a demo study and an admin, and serve it.
+    Demo(Config),
+    /// Manage accounts from the shell.
+    User {
+        #[command(subcommand)]
+        command: UserCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum UserCommand {
+    /// Create an account. The password is read from standard input when it is piped in,
+    /// otherwise generated and printed.
+    Add {
+        #[arg(long)]
+        email: String,
+        /// admin, experimenter or annotator
+        #[arg(long)]
+        role: String,
+        #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
+        data_dir: PathBuf,
+    },
+}
+
+#[tokio::main]
+async fn main() -> ExitCode {
+    gazelab::init_tracing();
+    match run(Cli::parse().command).await {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(message) => {
+            eprintln!("error: {message}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+async fn run(command: Command) -> Result<(), String> {
+    match command {
+        Command::Serve(config) => serve(config.with_default_data_dir("data"), None).await,
+        Command::Demo(config) => {
+            let config = config.with_default_data_dir("demo-data");
+            let store = Store::open(&config.data_dir).await.map_err(|e| e.to_string())?;
+            gazelab::demo::seed(&store).await.map_err(|e| e.to_string())?;
+            let login = format!("log in as {} with password {}", gazelab::demo::DEMO_EMAIL, gazelab::demo::DEMO_PASSWORD);
+            serve(config, Some(login)).await
+        }
+        Command::User { command: UserCommand::Add { email, role, data_dir } } => {
+            let role: Role = role.parse().map_err(|e: gazelab::study::Invalid| e.to_string())?;
+            let stdin = std::io::stdin();
+            let password = if stdin.is_terminal() {
+                None
+            } else {
+                let mut line = String::new();
+                stdin.lock().read_line(&mut line).map_err(|e| e.to_string())?;
+                let line = line.trim_end_matches(['\r', '\n']);
+                (!line.is_empty()).then(|| Password::new(line))
+            };
+            let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+            let (user, generated) = gazelab::admin::add_user(&store, &email, role, password).await.map_err(|e| e.to_string())?;
+            println!("created {} account {} (id {})", user.role, user.email, user.id);
+            if let Some(password) = generated {
+                println!("password: {}", password.expose());
+            }
+            Ok(())
+        }
+    }
+}
+
+async fn serve(config: Config, login: Option<String>) -> Result<(), String> {
+    let data_dir = config.data_dir.clone();
+    let app = Application::build(config).await.map_err(|e| e.to_string())?;
+    println!("gazelab is serving {} at http://{}/", data_dir.display(), app.addr());
+    if let Some(login) = login {
+        println!("{login}");
+    }
+    app.run().await.map_err(|e| e.to_string())
+}

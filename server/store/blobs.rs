@@ -1,0 +1,198 @@
+//! Content-addressed file storage: a file is stored once, at `blobs/<aa>/<sha256>`, never
+//! under a name a user chose. Uploads are written to `tmp/` first and only moved into place
+//! once complete, so an interrupted upload leaves nothing behind.
+
+use std::io;
+use std::path::{Path, PathBuf};
+
+use sha2::{Digest, Sha256};
+use sqlx::SqliteConnection;
+use tokio::fs::{self, File};
+use tokio::io::AsyncWriteExt;
+
+use super::{now, StoreResult};
+
+#[derive(Clone, Debug)]
+pub struct Blobs {
+    root: PathBuf,
+    tmp: PathBuf,
+}
+
+impl Blobs {
+    pub fn open(root: PathBuf) -> io::Result<Blobs> {
+        let tmp = root.parent().unwrap_or(&root).join("tmp");
+        std::fs::create_dir_all(&root)?;
+        std::fs::create_dir_all(&tmp)?;
+        Ok(Blobs { root, tmp })
+    }
+
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    pub fn path_of(&self, sha256: &str) -> PathBuf {
+        self.root.join(&sha256[..2]).join(sha256)
+    }
+
+    /// Starts writing a new file; drop the writer (or the [`Pending`] it finishes into) to
+    /// discard it.
+    pub async fn writer(&self) -> io::Result<BlobWriter> {
+        let mut name = [0u8; 16];
+        getrandom::fill(&mut name).map_err(|e| io::Error::other(e.to_string()))?;
+        let name: String = name.iter().map(|b| format!("{b:02x}")).collect();
+        let path = self.tmp.join(format!("upload-{name}"));
+        let file = File::create_new(&path).await?;
+        Ok(BlobWriter {
+            file,
+            hasher: Sha256::new(),
+            size: 0,
+            guard: TempGuard(Some(path)),
+        })
+    }
+
+    /// Moves a finished upload to its content address. `true` when the content is new.
+    pub async fn persist(&self, mut pending: Pending) -> io::Result<Stored> {
+        let target = self.path_of(&pending.sha256);
+        let tmp = pending.guard.0.take().expect("a pending blob has its file");
+        if fs::try_exists(&target).await? {
+            fs::remove_file(&tmp).await?;
+            return Ok(Stored { sha256: pending.sha256, size: pending.size, is_new: false });
+        }
+        fs::create_dir_all(target.parent().expect("blob paths have a parent")).await?;
+        if let Err(err) = fs::rename(&tmp, &target).await {
+            let _ = fs::remove_file(&tmp).await;
+            return Err(err);
+        }
+        Ok(Stored { sha256: pending.sha256, size: pending.size, is_new: true })
+    }
+
+    /// Undoes [`Blobs::persist`] of new content whose database row could not be written.
+    pub async fn discard(&self, stored: &Stored) {
+        if stored.is_new {
+            let _ = fs::remove_file(self.path_of(&stored.sha256)).await;
+        }
+    }
+
+    /// Deletes the rows and files of blobs nothing refers to any more.
+    pub async fn collect_garbage(&self, conn: &mut SqliteConnection) -> StoreResult<usize> {
+        let gone: Vec<String> = sqlx::query_scalar(
+            "DELETE FROM blobs WHERE sha256 NOT IN (SELECT blob_sha256 FROM videos) RETURNING sha256",
+        )
+        .fetch_all(&mut *conn)
+        .await?;
+        for sha in &gone {
+            match fs::remove_file(self.path_of(sha)).await {
+                Ok(()) => {}
+                Err(err) if err.kind() == io::ErrorKind::NotFound => {}
+                Err(err) => tracing::warn!(%sha, %err, "could not remove an unreferenced blob"),
+            }
+        }
+        Ok(gone.len())
+    }
+}
+
+/// Records a stored file so rows can refer to it.
+pub async fn register(conn: &mut SqliteConnection, stored: &Stored) -> StoreResult<()> {
+    sqlx::query("INSERT OR IGNORE INTO blobs (sha256, size_bytes, created_at) VALUES (?, ?, ?)")
+        .bind(&stored.sha256)
+        .bind(stored.size as i64)
+        .bind(now())
+        .execute(conn)
+        .await?;
+    Ok(())
+}
+
+/// Removes its file unless it was handed on.
+#[derive(Debug)]
+struct TempGuard(Option<PathBuf>);
+
+impl Drop for TempGuard {
+    fn drop(&mut self) {
+        if let Some(path) = self.0.take() {
+            let _ = std::fs::remove_file(path);
+        }
+    }
+}
+
+#[derive(Debug)]
+pub struct BlobWriter {
+    file: File,
+    hasher: Sha256,
+    size: u64,
+    guard: TempGuard,
+}
+
+impl BlobWriter {
+    pub async fn write(&mut self, chunk: &[u8]) -> io::Result<()> {
+        self.hasher.update(chunk);
+        self.size += chunk.len() as u64;
+        self.file.write_all(chunk).await
+    }
+
+    pub fn size(&self) -> u64 {
+        self.size
+    }
+
+    pub async fn finish(mut self) -> io::Result<Pending> {
+        self.file.flush().await?;
+        self.file.sync_all().await?;
+        Ok(Pending {
+            sha256: format!("{:x}", self.hasher.finalize()),
+            size: self.size,
+            guard: self.guard,
+        })
+    }
+}
+
+/// A complete upload, still in `tmp/`.
+#[derive(Debug)]
+pub struct Pending {
+    pub sha256: String,
+    pub size: u64,
+    guard: TempGuard,
+}
+
+impl Pending {
+    pub fn path(&self) -> &Path {
+        self.guard.0.as_deref().expect("a pending blob has its file")
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Stored {
+    pub sha256: String,
+    pub size: u64,
+    pub is_new: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn a_dropped_upload_leaves_no_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let blobs = Blobs::open(dir.path().join("blobs")).unwrap();
+        let mut w = blobs.writer().await.unwrap();
+        w.write(b"half a video").await.unwrap();
+        drop(w);
+        assert_eq!(std::fs::read_dir(dir.path().join("tmp")).unwrap().count(), 0);
+    }
+
+    #[tokio::test]
+    async fn identical_content_is_stored_once_under_its_hash() {
+        let dir = tempfile::tempdir().unwrap();
+        let blobs = Blobs::open(dir.path().join("blobs")).unwrap();
+        let mut stored = Vec::new();
+        for _ in 0..2 {
+            let mut w = blobs.writer().await.unwrap();
+            w.write(b"abc").await.unwrap();
+            stored.push(blobs.persist(w.finish().await.unwrap()).await.unwrap());
+        }
+        let sha = "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
+        assert_eq!(stored[0].sha256, sha);
+        assert!(stored[0].is_new && !stored[1].is_new);
+        assert_eq!(std::fs::read(blobs.path_of(sha)).unwrap(), b"abc");
+        assert_eq!(std::fs::read_dir(dir.path().join("tmp")).unwrap().count(), 0);
+    }
+}

@@ -1,0 +1,92 @@
+//! Database access (SQLite through sqlx) and content-addressed file storage. Queries live
+//! beside the aggregate they serve, one file each.
+
+pub mod blobs;
+pub mod members;
+pub mod participants;
+pub mod sessions;
+pub mod studies;
+pub mod tokens;
+pub mod users;
+pub mod videos;
+
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::time::Duration;
+
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::SqlitePool;
+
+pub use blobs::Blobs;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("not found")]
+    NotFound,
+    /// A uniqueness or reference rule of the schema refused the write; the name is the
+    /// constraint's, so the HTTP layer can say which field clashed.
+    #[error("conflict with existing data ({0})")]
+    Conflict(String),
+    #[error("database error: {0}")]
+    Db(sqlx::Error),
+    #[error("migration failed: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    #[error("file storage: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+impl From<sqlx::Error> for StoreError {
+    fn from(err: sqlx::Error) -> Self {
+        match &err {
+            sqlx::Error::RowNotFound => StoreError::NotFound,
+            sqlx::Error::Database(db) if db.is_unique_violation() || db.is_foreign_key_violation() => {
+                StoreError::Conflict(db.constraint().map_or_else(|| db.message().to_owned(), str::to_owned))
+            }
+            _ => StoreError::Db(err),
+        }
+    }
+}
+
+pub type StoreResult<T> = Result<T, StoreError>;
+
+/// The database and the file store of one data folder.
+#[derive(Clone, Debug)]
+pub struct Store {
+    pub db: SqlitePool,
+    pub blobs: Blobs,
+}
+
+impl Store {
+    /// Opens (creating if needed) the data folder: `gazelab.db` and `blobs/`, then brings
+    /// the schema up to date.
+    pub async fn open(data_dir: &Path) -> StoreResult<Store> {
+        std::fs::create_dir_all(data_dir)?;
+        let db = connect(&data_dir.join("gazelab.db")).await?;
+        sqlx::migrate!("./migrations").run(&db).await?;
+        let blobs = Blobs::open(data_dir.join("blobs"))?;
+        Ok(Store { db, blobs })
+    }
+
+    pub fn data_dir(&self) -> PathBuf {
+        self.blobs.root().parent().map(Path::to_path_buf).unwrap_or_default()
+    }
+}
+
+async fn connect(path: &Path) -> StoreResult<SqlitePool> {
+    let options = SqliteConnectOptions::from_str("sqlite://")?
+        .filename(path)
+        .create_if_missing(true)
+        .journal_mode(SqliteJournalMode::Wal)
+        .synchronous(SqliteSynchronous::Normal)
+        .foreign_keys(true)
+        // Workers and the server share the file; a writer waits rather than failing.
+        .busy_timeout(Duration::from_secs(10));
+    Ok(SqlitePoolOptions::new().max_connections(8).connect_with(options).await?)
+}
+
+/// Seconds since the Unix epoch, the schema's time unit.
+pub fn now() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs() as i64)
+}

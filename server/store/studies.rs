@@ -1,0 +1,87 @@
+//! Studies.
+
+use serde::Serialize;
+use sqlx::SqlitePool;
+
+use super::users::User;
+use super::{now, Store, StoreError, StoreResult};
+use crate::account::Role;
+use crate::ids::StudyId;
+use crate::study::StudyDraft;
+
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct Study {
+    pub id: StudyId,
+    pub name: String,
+    pub description: String,
+    pub created_at: i64,
+    pub participant_count: i64,
+    pub video_count: i64,
+}
+
+const COLUMNS: &str = "s.id, s.name, s.description, s.created_at,
+    (SELECT COUNT(*) FROM participants p WHERE p.study_id = s.id) AS participant_count,
+    (SELECT COUNT(*) FROM videos v WHERE v.study_id = s.id) AS video_count";
+
+/// The studies a user may see: all for an admin, else those they are a member of.
+pub async fn list_for(db: &SqlitePool, user: &User) -> StoreResult<Vec<Study>> {
+    let sql = if user.role == Role::Admin {
+        format!("SELECT {COLUMNS} FROM studies s WHERE ? IS NOT NULL ORDER BY s.name, s.id")
+    } else {
+        format!(
+            "SELECT {COLUMNS} FROM studies s JOIN study_members m ON m.study_id = s.id
+             WHERE m.user_id = ? ORDER BY s.name, s.id"
+        )
+    };
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(sql)).bind(user.id).fetch_all(db).await?)
+}
+
+pub async fn get(db: &SqlitePool, id: StudyId) -> StoreResult<Study> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM studies s WHERE s.id = ?")))
+        .bind(id)
+        .fetch_one(db)
+        .await?)
+}
+
+/// Creates a study with its creator as the first member, in one transaction.
+pub async fn create(db: &SqlitePool, draft: &StudyDraft, creator: &User) -> StoreResult<Study> {
+    let mut tx = db.begin().await?;
+    let id: StudyId = sqlx::query_scalar(
+        "INSERT INTO studies (name, description, created_by, created_at) VALUES (?, ?, ?, ?) RETURNING id",
+    )
+    .bind(&draft.name)
+    .bind(&draft.description)
+    .bind(creator.id)
+    .bind(now())
+    .fetch_one(&mut *tx)
+    .await?;
+    super::members::add_in(&mut tx, id, creator.id).await?;
+    tx.commit().await?;
+    get(db, id).await
+}
+
+pub async fn update(db: &SqlitePool, id: StudyId, draft: &StudyDraft) -> StoreResult<Study> {
+    let done = sqlx::query("UPDATE studies SET name = ?, description = ? WHERE id = ?")
+        .bind(&draft.name)
+        .bind(&draft.description)
+        .bind(id)
+        .execute(db)
+        .await?;
+    if done.rows_affected() == 0 {
+        return Err(StoreError::NotFound);
+    }
+    get(db, id).await
+}
+
+/// Deletes the study with everything in it, and the files only it used.
+pub async fn delete(store: &Store, id: StudyId) -> StoreResult<()> {
+    let mut tx = store.db.begin().await?;
+    let done = sqlx::query("DELETE FROM studies WHERE id = ?").bind(id).execute(&mut *tx).await?;
+    if done.rows_affected() == 0 {
+        return Err(StoreError::NotFound);
+    }
+    tx.commit().await?;
+    let mut conn = store.db.acquire().await?;
+    store.blobs.collect_garbage(&mut conn).await?;
+    Ok(())
+}

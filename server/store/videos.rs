@@ -1,0 +1,134 @@
+//! Stimulus videos and the file each one plays from.
+
+use serde::Serialize;
+use sqlx::sqlite::SqliteRow;
+use sqlx::{FromRow, Row, SqlitePool};
+
+use super::blobs::{self, Stored};
+use super::users::decode;
+use super::{now, Store, StoreError, StoreResult};
+use crate::ids::{StudyId, VideoId};
+use crate::study::{VideoDraft, VideoKind};
+
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct Video {
+    pub id: VideoId,
+    pub study_id: StudyId,
+    pub title: String,
+    pub kind: VideoKind,
+    /// SHA-256 of the file: its name in the data folder.
+    pub sha256: String,
+    pub content_type: String,
+    /// The name the file had on the uploader's machine, for display only.
+    pub original_name: String,
+    pub size_bytes: i64,
+    pub width: i64,
+    pub height: i64,
+    pub fps: f64,
+    pub frame_count: i64,
+    pub duration_s: f64,
+    pub created_at: i64,
+}
+
+impl FromRow<'_, SqliteRow> for Video {
+    fn from_row(row: &SqliteRow) -> Result<Self, sqlx::Error> {
+        let fps: f64 = row.try_get("fps")?;
+        let frame_count: i64 = row.try_get("frame_count")?;
+        Ok(Video {
+            id: row.try_get("id")?,
+            study_id: row.try_get("study_id")?,
+            title: row.try_get("title")?,
+            kind: decode(VideoKind::parse(row.try_get("kind")?))?,
+            sha256: row.try_get("blob_sha256")?,
+            content_type: row.try_get("content_type")?,
+            original_name: row.try_get("original_name")?,
+            size_bytes: row.try_get("size_bytes")?,
+            width: row.try_get("width")?,
+            height: row.try_get("height")?,
+            fps,
+            frame_count,
+            duration_s: frame_count as f64 / fps,
+            created_at: row.try_get("created_at")?,
+        })
+    }
+}
+
+const COLUMNS: &str = "id, study_id, title, kind, blob_sha256, content_type, original_name, size_bytes,
+    width, height, fps, frame_count, created_at";
+
+pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Video>> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM videos WHERE study_id = ? ORDER BY title, id"
+    )))
+    .bind(study)
+    .fetch_all(db)
+    .await?)
+}
+
+pub async fn get(db: &SqlitePool, id: VideoId) -> StoreResult<Video> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM videos WHERE id = ?")))
+        .bind(id)
+        .fetch_one(db)
+        .await?)
+}
+
+/// Records a video whose file is already stored. On failure the caller discards the file.
+pub async fn create(
+    db: &SqlitePool,
+    study: StudyId,
+    draft: &VideoDraft,
+    file: &Stored,
+    content_type: &str,
+    original_name: &str,
+) -> StoreResult<Video> {
+    let mut tx = db.begin().await?;
+    blobs::register(&mut tx, file).await?;
+    let video = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "INSERT INTO videos (study_id, title, kind, blob_sha256, content_type, original_name, size_bytes,
+                             width, height, fps, frame_count, created_at)
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING {COLUMNS}"
+    )))
+    .bind(study)
+    .bind(&draft.title)
+    .bind(draft.kind.as_str())
+    .bind(&file.sha256)
+    .bind(content_type)
+    .bind(original_name)
+    .bind(file.size as i64)
+    .bind(draft.width)
+    .bind(draft.height)
+    .bind(draft.fps)
+    .bind(draft.frame_count)
+    .bind(now())
+    .fetch_one(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    Ok(video)
+}
+
+pub async fn update(db: &SqlitePool, id: VideoId, draft: &VideoDraft) -> StoreResult<Video> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "UPDATE videos SET title = ?, kind = ?, width = ?, height = ?, fps = ?, frame_count = ?
+         WHERE id = ? RETURNING {COLUMNS}"
+    )))
+    .bind(&draft.title)
+    .bind(draft.kind.as_str())
+    .bind(draft.width)
+    .bind(draft.height)
+    .bind(draft.fps)
+    .bind(draft.frame_count)
+    .bind(id)
+    .fetch_one(db)
+    .await?)
+}
+
+/// Deletes the video, and its file when no other video uses the same content.
+pub async fn delete(store: &Store, id: VideoId) -> StoreResult<()> {
+    let mut conn = store.db.acquire().await?;
+    let done = sqlx::query("DELETE FROM videos WHERE id = ?").bind(id).execute(&mut *conn).await?;
+    if done.rows_affected() == 0 {
+        return Err(StoreError::NotFound);
+    }
+    store.blobs.collect_garbage(&mut conn).await?;
+    Ok(())
+}

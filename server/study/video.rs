@@ -1,0 +1,82 @@
+//! Stimulus videos: title, kind and the geometry and timing every frame-based analysis
+//! depends on (width, height, fps, frame count). These come from the container and can be
+//! corrected by the user, since a wrong fps would shift every gaze frame.
+
+use serde::{Deserialize, Serialize};
+
+use super::participant::text_enum;
+use super::{required_text, Invalid};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum VideoKind {
+    Animation,
+    LiveAction,
+    Other,
+}
+
+text_enum!(VideoKind, "kind", Animation = "animation", LiveAction = "live_action", Other = "other");
+
+/// The editable description of a video.
+#[derive(Debug, Clone, PartialEq, Deserialize, utoipa::ToSchema)]
+pub struct VideoDraft {
+    pub title: String,
+    pub kind: VideoKind,
+    pub width: i64,
+    pub height: i64,
+    pub fps: f64,
+    pub frame_count: i64,
+}
+
+impl VideoDraft {
+    pub fn validate(self) -> Result<VideoDraft, Invalid> {
+        let title = required_text("title", &self.title, 200)?;
+        if !(1..=16_384).contains(&self.width) {
+            return Err(Invalid::new("width", "must be between 1 and 16384 pixels"));
+        }
+        if !(1..=16_384).contains(&self.height) {
+            return Err(Invalid::new("height", "must be between 1 and 16384 pixels"));
+        }
+        if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1_000.0) {
+            return Err(Invalid::new("fps", "must be a frame rate above 0 and at most 1000"));
+        }
+        if self.frame_count < 1 {
+            return Err(Invalid::new("frame_count", "must be at least 1"));
+        }
+        Ok(VideoDraft { title, ..self })
+    }
+
+    pub fn duration_s(&self) -> f64 {
+        self.frame_count as f64 / self.fps
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper_video() -> VideoDraft {
+        VideoDraft { title: "Animation".into(), kind: VideoKind::Animation, width: 1920, height: 1080, fps: 30.0, frame_count: 3600 }
+    }
+
+    #[test]
+    fn the_papers_stimulus_is_two_minutes() {
+        let v = paper_video().validate().unwrap();
+        assert_eq!(v.duration_s(), 120.0);
+    }
+
+    #[test]
+    fn impossible_geometry_is_refused() {
+        assert_eq!(VideoDraft { fps: 0.0, ..paper_video() }.validate().unwrap_err().field, "fps");
+        assert_eq!(VideoDraft { fps: f64::NAN, ..paper_video() }.validate().unwrap_err().field, "fps");
+        assert_eq!(VideoDraft { width: 0, ..paper_video() }.validate().unwrap_err().field, "width");
+        assert_eq!(VideoDraft { frame_count: 0, ..paper_video() }.validate().unwrap_err().field, "frame_count");
+        assert_eq!(VideoDraft { title: " ".into(), ..paper_video() }.validate().unwrap_err().field, "title");
+    }
+
+    #[test]
+    fn kinds_use_the_papers_names() {
+        assert_eq!(VideoKind::parse("live_action").unwrap(), VideoKind::LiveAction);
+        assert!(VideoKind::parse("cartoon").is_err());
+    }
+}
