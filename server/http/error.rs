@@ -114,23 +114,10 @@ impl From<StoreError> for HttpError {
     fn from(err: StoreError) -> Self {
         match err {
             StoreError::NotFound => HttpError::NotFound("record"),
-            StoreError::Conflict(constraint) => HttpError::Conflict(conflict_message(&constraint)),
+            StoreError::Conflict(message) => HttpError::Conflict(message),
             other => HttpError::internal(other),
         }
     }
-}
-
-/// Names the field behind a schema constraint in words a user understands.
-fn conflict_message(constraint: &str) -> String {
-    let known = [
-        // SQLite names the columns, not the constraint, in its message.
-        ("participants.code", "a participant with this code already exists in the study"),
-        ("users.email", "an account with this e-mail address already exists"),
-    ];
-    known
-        .iter()
-        .find(|(name, _)| constraint.contains(name))
-        .map_or_else(|| format!("conflicts with existing data ({constraint})"), |(_, msg)| (*msg).to_owned())
 }
 
 impl From<MediaError> for HttpError {

@@ -23,9 +23,9 @@ pub use blobs::Blobs;
 pub enum StoreError {
     #[error("not found")]
     NotFound,
-    /// A uniqueness or reference rule of the schema refused the write; the name is the
-    /// constraint's, so the HTTP layer can say which field clashed.
-    #[error("conflict with existing data ({0})")]
+    /// A uniqueness or reference rule of the schema refused the write; the message names
+    /// the clash in a user's words.
+    #[error("{0}")]
     Conflict(String),
     #[error("database error: {0}")]
     Db(sqlx::Error),
@@ -40,11 +40,24 @@ impl From<sqlx::Error> for StoreError {
         match &err {
             sqlx::Error::RowNotFound => StoreError::NotFound,
             sqlx::Error::Database(db) if db.is_unique_violation() || db.is_foreign_key_violation() => {
-                StoreError::Conflict(db.constraint().map_or_else(|| db.message().to_owned(), str::to_owned))
+                StoreError::Conflict(conflict_message(db.message()))
             }
             _ => StoreError::Db(err),
         }
     }
+}
+
+/// Says which rule a write broke. SQLite names the columns, not the constraint, in its
+/// message ("UNIQUE constraint failed: users.email").
+fn conflict_message(sqlite_message: &str) -> String {
+    let known = [
+        ("participants.code", "a participant with this code already exists in the study"),
+        ("users.email", "an account with this e-mail address already exists"),
+    ];
+    known
+        .iter()
+        .find(|(columns, _)| sqlite_message.contains(columns))
+        .map_or_else(|| format!("conflicts with existing data ({sqlite_message})"), |(_, msg)| (*msg).to_owned())
 }
 
 pub type StoreResult<T> = Result<T, StoreError>;

@@ -1,0 +1,200 @@
+//! The authorisation matrix: every routed path (taken from the router's own route table, so
+//! a new route joins automatically) with every kind of caller, against the rules users are
+//! promised. A route the rules below do not classify fails the test.
+
+use gazelab::account::Role;
+use gazelab::http::route_table;
+use reqwest::{Method, StatusCode};
+use serde_json::json;
+
+use crate::helpers::{fixture_video, spawn_app, Api, Browser, TestApp};
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Who {
+    Anonymous,
+    Admin,
+    Experimenter,
+    Annotator,
+    ForeignExperimenter,
+    ForeignAnnotator,
+}
+
+/// The promise, written from the roles' description, not from the code.
+fn allowed(method: &Method, path: &str, who: Who) -> bool {
+    let logged_in = who != Who::Anonymous;
+    let staff = matches!(who, Who::Admin | Who::Experimenter | Who::ForeignExperimenter);
+    let study_scoped = ["{study_id}", "{participant_id}", "{video_id}"].iter().any(|p| path.contains(p));
+    if path.starts_with("/api/v1/users") || path.starts_with("/users") {
+        return who == Who::Admin;
+    }
+    if path == "/" || path == "/api/v1/me" || path.starts_with("/api/v1/tokens") || path.starts_with("/tokens") {
+        return logged_in;
+    }
+    if path == "/api/v1/studies" {
+        return if method == Method::GET { logged_in } else { staff };
+    }
+    if path == "/studies/new" || path == "/studies" {
+        return staff;
+    }
+    if study_scoped {
+        return match who {
+            Who::Admin | Who::Experimenter => true,
+            Who::Annotator => {
+                method == Method::GET
+                    && ((path.contains("video") && !path.ends_with("/new")) || path == "/api/v1/studies/{study_id}" || path == "/studies/{study_id}")
+            }
+            _ => false,
+        };
+    }
+    panic!("{method} {path} is not classified in the authorisation matrix: add its rule");
+}
+
+/// Routes anyone may call, whose answers mean something else (a wrong password is a 401).
+fn public(path: &str) -> bool {
+    matches!(path, "/healthz" | "/login" | "/logout")
+}
+
+struct World {
+    app: TestApp,
+    callers: Vec<(Who, Option<(Api, Browser)>)>,
+    owner: Api,
+}
+
+struct Ids {
+    study: i64,
+    participant: i64,
+    video: i64,
+    member: i64,
+}
+
+impl World {
+    async fn new() -> World {
+        let app = spawn_app().await;
+        let mut callers = Vec::new();
+        let emails = [
+            (Who::Admin, "admin@lab.example", Role::Admin),
+            (Who::Experimenter, "exp@lab.example", Role::Experimenter),
+            (Who::Annotator, "ann@lab.example", Role::Annotator),
+            (Who::ForeignExperimenter, "exp-b@lab.example", Role::Experimenter),
+            (Who::ForeignAnnotator, "ann-b@lab.example", Role::Annotator),
+        ];
+        let mut apis = Vec::new();
+        for (who, email, role) in emails {
+            let user = app.add_user(email, role).await;
+            apis.push((who, user));
+        }
+        for (who, user) in &apis {
+            let api = app.api_as(user).await;
+            let browser = app.login(&user.email).await;
+            callers.push((*who, Some((api, browser))));
+        }
+        callers.insert(0, (Who::Anonymous, None));
+        let owner = app.api_as(&apis[1].1).await;
+        // The foreign pair belong to a study of their own.
+        let b = owner.post("/api/v1/studies", json!({"name": "B"})).await.1["id"].as_i64().unwrap();
+        for email in ["exp-b@lab.example", "ann-b@lab.example"] {
+            owner.post(&format!("/api/v1/studies/{b}/members"), json!({"email": email})).await;
+        }
+        owner.delete(&format!("/api/v1/studies/{b}/members/{}", apis[1].1.id)).await;
+        World { app, callers, owner }
+    }
+
+    /// A study the experimenter and annotator belong to, with one of everything.
+    async fn study(&self, n: usize) -> Ids {
+        let study = self.owner.post("/api/v1/studies", json!({"name": format!("A{n}")})).await.1["id"].as_i64().unwrap();
+        self.owner.post(&format!("/api/v1/studies/{study}/members"), json!({"email": "ann@lab.example"})).await;
+        let code = format!("P{n}");
+        let participant = self.owner.post(&format!("/api/v1/studies/{study}/participants"), json!({"code": code, "group": "child"})).await.1["id"]
+            .as_i64()
+            .unwrap();
+        let video = self.owner.upload(study, fixture_video(), &[]).await.1["id"].as_i64().unwrap();
+        let member = self.app.add_user(&format!("member{n}@lab.example"), Role::Annotator).await;
+        self.owner.post(&format!("/api/v1/studies/{study}/members"), json!({"email": member.email})).await;
+        Ids { study, participant, video, member: member.id.0 }
+    }
+}
+
+#[tokio::test]
+async fn every_route_admits_exactly_the_callers_it_promises() {
+    let world = World::new().await;
+    let shared = world.study(0).await;
+    let table = route_table();
+    assert!(table.len() > 30, "the route table lists the app's routes ({})", table.len());
+    let mut failures = Vec::new();
+    let mut n = 1;
+    for (method, template) in &table {
+        if public(template) {
+            continue;
+        }
+        let destructive = *method == Method::DELETE || template.ends_with("/delete");
+        for (who, caller) in &world.callers {
+            // Deleting uses fresh rows, so every caller finds something to delete.
+            let fresh;
+            let ids = if destructive {
+                n += 1;
+                fresh = world.study(n).await;
+                &fresh
+            } else {
+                &shared
+            };
+            let token_id = match caller {
+                Some(_) if template.contains("{token_id}") => {
+                    let who_id: i64 = sqlx::query_scalar("SELECT id FROM users WHERE email = ?")
+                        .bind(email_of(*who))
+                        .fetch_one(&world.app.store.db)
+                        .await
+                        .unwrap();
+                    gazelab::store::tokens::create(&world.app.store.db, gazelab::ids::UserId(who_id), "x").await.unwrap().0.id.0
+                }
+                _ => 1,
+            };
+            let path = template
+                .replace("{study_id}", &ids.study.to_string())
+                .replace("{participant_id}", &ids.participant.to_string())
+                .replace("{video_id}", &ids.video.to_string())
+                .replace("{user_id}", &ids.member.to_string())
+                .replace("{token_id}", &token_id.to_string());
+            let is_api = path.starts_with("/api/");
+            let response = match (caller, is_api) {
+                (None, _) => {
+                    let client = reqwest::Client::builder().redirect(reqwest::redirect::Policy::none()).build().unwrap();
+                    let request = client.request(method.clone(), world.app.url(&path));
+                    if *method == Method::GET { request } else { request.form(&[("x", "y")]) }.send().await.unwrap()
+                }
+                (Some((api, _)), true) => {
+                    let request = api.request(method.clone(), &path);
+                    if *method == Method::GET { request } else { request.json(&json!({})) }.send().await.unwrap()
+                }
+                (Some((_, browser)), false) => {
+                    if *method == Method::GET { browser.get(&path).await } else { browser.submit(&path, &[]).await }
+                }
+            };
+            let status = response.status();
+            let to_login = response
+                .headers()
+                .get("location")
+                .and_then(|l| l.to_str().ok())
+                .is_some_and(|l| l.starts_with("/login?next="));
+            let denied = matches!(status, StatusCode::UNAUTHORIZED | StatusCode::FORBIDDEN | StatusCode::NOT_FOUND) || to_login;
+            let expected = allowed(method, template, *who);
+            if denied == expected {
+                failures.push(format!("{method} {template} as {who:?}: {status} (expected {})", if expected { "allowed" } else { "denied" }));
+            }
+            if status.is_server_error() {
+                failures.push(format!("{method} {template} as {who:?}: server error {status}"));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{} mismatches:\n{}", failures.len(), failures.join("\n"));
+}
+
+fn email_of(who: Who) -> &'static str {
+    match who {
+        Who::Admin => "admin@lab.example",
+        Who::Experimenter => "exp@lab.example",
+        Who::Annotator => "ann@lab.example",
+        Who::ForeignExperimenter => "exp-b@lab.example",
+        Who::ForeignAnnotator => "ann-b@lab.example",
+        Who::Anonymous => unreachable!("anonymous callers have no tokens"),
+    }
+}

@@ -1,0 +1,223 @@
+//! One place for starting the real server and acting as its users.
+
+use std::path::Path;
+use std::sync::Once;
+
+use gazelab::account::{Password, Role};
+use gazelab::config::Config;
+use gazelab::startup::Application;
+use gazelab::store::users::User;
+use gazelab::store::Store;
+use reqwest::header::HeaderMap;
+use reqwest::{Client, Response, StatusCode};
+use serde_json::Value;
+use tempfile::TempDir;
+
+pub const PASSWORD: &str = "a long test password";
+pub const FIXTURE_VIDEO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/tiny.mp4");
+
+/// A running server on a random port over a fresh data folder.
+pub struct TestApp {
+    pub base: String,
+    pub store: Store,
+    pub dir: TempDir,
+}
+
+fn init_logging() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        if std::env::var_os("TEST_LOG").is_some() {
+            gazelab::init_tracing();
+        }
+    });
+}
+
+pub async fn spawn_app() -> TestApp {
+    spawn_app_with(|_| {}).await
+}
+
+pub async fn spawn_app_with(adjust: impl FnOnce(&mut Config)) -> TestApp {
+    init_logging();
+    let dir = tempfile::tempdir().expect("a temporary data folder");
+    let mut config = Config::for_data_dir(dir.path().join("data"));
+    config.bind = "127.0.0.1:0".parse().unwrap();
+    adjust(&mut config);
+    let app = Application::build(config).await.expect("the app starts");
+    let base = format!("http://{}", app.addr());
+    let store = app.store().clone();
+    // The listener is bound before this returns, so requests queue until it serves.
+    tokio::spawn(app.run());
+    TestApp { base, store, dir }
+}
+
+impl TestApp {
+    pub fn url(&self, path: &str) -> String {
+        format!("{}{}", self.base, path)
+    }
+
+    pub async fn add_user(&self, email: &str, role: Role) -> User {
+        gazelab::admin::add_user(&self.store, email, role, Some(Password::new(PASSWORD)))
+            .await
+            .expect("the user is created")
+            .0
+    }
+
+    /// Logs in through the login form, as a browser would.
+    pub async fn login(&self, email: &str) -> Browser {
+        self.try_login(email, PASSWORD).await.expect("the login succeeds")
+    }
+
+    pub async fn try_login(&self, email: &str, password: &str) -> Result<Browser, Response> {
+        let client = Client::builder()
+            .cookie_store(true)
+            .redirect(reqwest::redirect::Policy::none())
+            .build()
+            .unwrap();
+        let response = client
+            .post(self.url("/login"))
+            .form(&[("email", email), ("password", password)])
+            .send()
+            .await
+            .unwrap();
+        if response.status() != StatusCode::SEE_OTHER {
+            return Err(response);
+        }
+        let home = client.get(self.url("/")).send().await.unwrap().text().await.unwrap();
+        let csrf = between(&home, r#"<meta name="csrf-token" content=""#, "\"").to_owned();
+        assert_eq!(csrf.len(), 64, "the page carries the session's CSRF token");
+        Ok(Browser { client, csrf, base: self.base.clone() })
+    }
+
+    /// A client that authenticates with a fresh API token of `user`.
+    pub async fn api_as(&self, user: &User) -> Api {
+        let (_, secret) = gazelab::store::tokens::create(&self.store.db, user.id, "test").await.unwrap();
+        Api::with_token(&self.base, &secret)
+    }
+
+    pub async fn count(&self, table: &str) -> i64 {
+        sqlx::query_scalar(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM {table}")))
+            .fetch_one(&self.store.db)
+            .await
+            .unwrap()
+    }
+
+    /// Every file under the data folder's `blobs/` and `tmp/`.
+    pub fn stored_files(&self) -> Vec<String> {
+        let root = self.store.blobs.root().parent().unwrap().to_owned();
+        let mut found = Vec::new();
+        for sub in ["blobs", "tmp"] {
+            walk(&root.join(sub), &mut found);
+        }
+        found
+    }
+}
+
+fn walk(dir: &Path, found: &mut Vec<String>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            walk(&path, found);
+        } else {
+            found.push(path.display().to_string());
+        }
+    }
+}
+
+/// The text between `start` and the next `end`.
+pub fn between<'a>(text: &'a str, start: &str, end: &str) -> &'a str {
+    let from = text.find(start).unwrap_or_else(|| panic!("{start:?} not in page")) + start.len();
+    let len = text[from..].find(end).expect("the end marker follows");
+    &text[from..from + len]
+}
+
+/// A logged-in browser session: cookies, and the CSRF token forms carry.
+pub struct Browser {
+    pub client: Client,
+    pub csrf: String,
+    base: String,
+}
+
+impl Browser {
+    pub async fn get(&self, path: &str) -> Response {
+        self.client.get(format!("{}{}", self.base, path)).send().await.unwrap()
+    }
+
+    /// Submits a form the way the page does, with the CSRF field.
+    pub async fn submit(&self, path: &str, fields: &[(&str, &str)]) -> Response {
+        let mut fields = fields.to_vec();
+        fields.push(("_csrf", &self.csrf));
+        self.client.post(format!("{}{}", self.base, path)).form(&fields).send().await.unwrap()
+    }
+}
+
+/// A script calling the JSON API with a bearer token.
+pub struct Api {
+    client: Client,
+    base: String,
+}
+
+impl Api {
+    pub fn with_token(base: &str, token: &str) -> Api {
+        let mut headers = HeaderMap::new();
+        headers.insert("authorization", format!("Bearer {token}").parse().unwrap());
+        let client = Client::builder()
+            .default_headers(headers)
+            .redirect(reqwest::redirect::Policy::none())
+            .build()
+            .unwrap();
+        Api { client, base: base.to_owned() }
+    }
+
+    pub fn request(&self, method: reqwest::Method, path: &str) -> reqwest::RequestBuilder {
+        self.client.request(method, format!("{}{}", self.base, path))
+    }
+
+    pub async fn get(&self, path: &str) -> (StatusCode, Value) {
+        json(self.request(reqwest::Method::GET, path).send().await.unwrap()).await
+    }
+
+    pub async fn post(&self, path: &str, body: Value) -> (StatusCode, Value) {
+        json(self.request(reqwest::Method::POST, path).json(&body).send().await.unwrap()).await
+    }
+
+    pub async fn put(&self, path: &str, body: Value) -> (StatusCode, Value) {
+        json(self.request(reqwest::Method::PUT, path).json(&body).send().await.unwrap()).await
+    }
+
+    pub async fn delete(&self, path: &str) -> StatusCode {
+        self.request(reqwest::Method::DELETE, path).send().await.unwrap().status()
+    }
+
+    /// Uploads `bytes` as a video file with the given form fields.
+    pub async fn upload(&self, study: i64, bytes: Vec<u8>, fields: &[(&str, &str)]) -> (StatusCode, Value) {
+        let mut form = reqwest::multipart::Form::new();
+        for (k, v) in fields {
+            form = form.text(k.to_string(), v.to_string());
+        }
+        let part = reqwest::multipart::Part::bytes(bytes).file_name("clip.mp4").mime_str("video/mp4").unwrap();
+        form = form.part("file", part);
+        let response = self
+            .request(reqwest::Method::POST, &format!("/api/v1/studies/{study}/videos"))
+            .multipart(form)
+            .send()
+            .await
+            .unwrap();
+        json(response).await
+    }
+}
+
+pub async fn json(response: Response) -> (StatusCode, Value) {
+    let status = response.status();
+    let text = response.text().await.unwrap();
+    (status, serde_json::from_str(&text).unwrap_or(Value::String(text)))
+}
+
+/// The `message` of an API error body.
+pub fn message(body: &Value) -> &str {
+    body["error"]["message"].as_str().unwrap_or_else(|| panic!("not an error body: {body}"))
+}
+
+pub fn fixture_video() -> Vec<u8> {
+    std::fs::read(FIXTURE_VIDEO).unwrap()
+}

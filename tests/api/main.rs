@@ -1,0 +1,12 @@
+//! Integration tests: the real server on a random port, a real SQLite file, real HTTP.
+
+mod authz;
+mod browser;
+mod cli;
+mod health;
+mod helpers;
+mod openapi;
+mod participants;
+mod sessions;
+mod studies;
+mod videos;
