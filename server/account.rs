@@ -4,8 +4,8 @@
 use std::fmt;
 use std::str::FromStr;
 
-use argon2::password_hash::{PasswordHash, PasswordHasher, PasswordVerifier, SaltString};
 use argon2::Argon2;
+use argon2::password_hash::{PasswordHash, PasswordHasher, PasswordVerifier, SaltString};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
@@ -98,7 +98,11 @@ impl Password {
 
     pub fn verify(&self, phc: &str) -> bool {
         PasswordHash::new(phc)
-            .map(|h| Argon2::default().verify_password(self.0.as_bytes(), &h).is_ok())
+            .map(|h| {
+                Argon2::default()
+                    .verify_password(self.0.as_bytes(), &h)
+                    .is_ok()
+            })
             .unwrap_or(false)
     }
 }
@@ -114,9 +118,12 @@ impl fmt::Debug for Password {
 pub fn normalise_email(raw: &str) -> Result<String, Invalid> {
     let email = raw.trim().to_lowercase();
     let ok = email.len() <= 254
-        && email
-            .split_once('@')
-            .is_some_and(|(local, domain)| !local.is_empty() && domain.contains('.') && !domain.starts_with('.') && !domain.ends_with('.'))
+        && email.split_once('@').is_some_and(|(local, domain)| {
+            !local.is_empty()
+                && domain.contains('.')
+                && !domain.starts_with('.')
+                && !domain.ends_with('.')
+        })
         && !email.chars().any(char::is_whitespace);
     if ok {
         Ok(email)
@@ -172,14 +179,27 @@ mod tests {
 
     #[test]
     fn short_passwords_are_refused() {
-        assert_eq!(Password::new("short").validate().unwrap_err().field, "password");
+        assert_eq!(
+            Password::new("short").validate().unwrap_err().field,
+            "password"
+        );
         assert!(Password::generate().validate().is_ok());
     }
 
     #[test]
     fn emails_are_normalised_and_checked() {
-        assert_eq!(normalise_email("  Ada@Example.org ").unwrap(), "ada@example.org");
-        for bad in ["", "ada", "ada@", "@example.org", "ada@example", "a da@example.org"] {
+        assert_eq!(
+            normalise_email("  Ada@Example.org ").unwrap(),
+            "ada@example.org"
+        );
+        for bad in [
+            "",
+            "ada",
+            "ada@",
+            "@example.org",
+            "ada@example",
+            "a da@example.org",
+        ] {
             assert!(normalise_email(bad).is_err(), "{bad:?} accepted");
         }
     }

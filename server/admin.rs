@@ -1,6 +1,6 @@
 //! Account administration shared by the shell (`gazelab user add`), the demo and the pages.
 
-use crate::account::{normalise_email, Password, Role};
+use crate::account::{Password, Role, normalise_email};
 use crate::store::users::{self, User};
 use crate::store::{Store, StoreError};
 use crate::study::Invalid;

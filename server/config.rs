@@ -7,7 +7,12 @@ use std::path::PathBuf;
 #[derive(Debug, Clone, clap::Args)]
 pub struct Config {
     /// Folder for the database and uploaded files [default: data, or demo-data for `demo`].
-    #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "", hide_default_value = true)]
+    #[arg(
+        long,
+        env = "GAZELAB_DATA_DIR",
+        default_value = "",
+        hide_default_value = true
+    )]
     pub data_dir: PathBuf,
     /// Address to listen on.
     #[arg(long, env = "GAZELAB_BIND", default_value = "127.0.0.1:8080")]

@@ -11,7 +11,11 @@ use gazelab::startup::Application;
 use gazelab::store::Store;
 
 #[derive(Parser)]
-#[command(name = "gazelab", version, about = "Eye-tracking studies of social gaze")]
+#[command(
+    name = "gazelab",
+    version,
+    about = "Eye-tracking studies of social gaze"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -62,25 +66,50 @@ async fn run(command: Command) -> Result<(), String> {
         Command::Serve(config) => serve(config.with_default_data_dir("data"), None).await,
         Command::Demo(config) => {
             let config = config.with_default_data_dir("demo-data");
-            let store = Store::open(&config.data_dir).await.map_err(|e| e.to_string())?;
-            gazelab::demo::seed(&store).await.map_err(|e| e.to_string())?;
-            let login = format!("log in as {} with password {}", gazelab::demo::DEMO_EMAIL, gazelab::demo::DEMO_PASSWORD);
+            let store = Store::open(&config.data_dir)
+                .await
+                .map_err(|e| e.to_string())?;
+            gazelab::demo::seed(&store)
+                .await
+                .map_err(|e| e.to_string())?;
+            let login = format!(
+                "log in as {} with password {}",
+                gazelab::demo::DEMO_EMAIL,
+                gazelab::demo::DEMO_PASSWORD
+            );
             serve(config, Some(login)).await
         }
-        Command::User { command: UserCommand::Add { email, role, data_dir } } => {
-            let role: Role = role.parse().map_err(|e: gazelab::study::Invalid| e.to_string())?;
+        Command::User {
+            command:
+                UserCommand::Add {
+                    email,
+                    role,
+                    data_dir,
+                },
+        } => {
+            let role: Role = role
+                .parse()
+                .map_err(|e: gazelab::study::Invalid| e.to_string())?;
             let stdin = std::io::stdin();
             let password = if stdin.is_terminal() {
                 None
             } else {
                 let mut line = String::new();
-                stdin.lock().read_line(&mut line).map_err(|e| e.to_string())?;
+                stdin
+                    .lock()
+                    .read_line(&mut line)
+                    .map_err(|e| e.to_string())?;
                 let line = line.trim_end_matches(['\r', '\n']);
                 (!line.is_empty()).then(|| Password::new(line))
             };
             let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
-            let (user, generated) = gazelab::admin::add_user(&store, &email, role, password).await.map_err(|e| e.to_string())?;
-            println!("created {} account {} (id {})", user.role, user.email, user.id);
+            let (user, generated) = gazelab::admin::add_user(&store, &email, role, password)
+                .await
+                .map_err(|e| e.to_string())?;
+            println!(
+                "created {} account {} (id {})",
+                user.role, user.email, user.id
+            );
             if let Some(password) = generated {
                 println!("password: {}", password.expose());
             }
@@ -91,8 +120,14 @@ async fn run(command: Command) -> Result<(), String> {
 
 async fn serve(config: Config, login: Option<String>) -> Result<(), String> {
     let data_dir = config.data_dir.clone();
-    let app = Application::build(config).await.map_err(|e| e.to_string())?;
-    println!("gazelab is serving {} at http://{}/", data_dir.display(), app.addr());
+    let app = Application::build(config)
+        .await
+        .map_err(|e| e.to_string())?;
+    println!(
+        "gazelab is serving {} at http://{}/",
+        data_dir.display(),
+        app.addr()
+    );
     if let Some(login) = login {
         println!("{login}");
     }

@@ -15,7 +15,9 @@ pub struct Probe {
 
 #[derive(Debug, thiserror::Error)]
 pub enum MediaError {
-    #[error("this is not an MP4 video (an MP4 file starts with an 'ftyp' box); convert it to H.264 MP4 first")]
+    #[error(
+        "this is not an MP4 video (an MP4 file starts with an 'ftyp' box); convert it to H.264 MP4 first"
+    )]
     NotMp4,
     #[error("the MP4 file could not be read: {0}")]
     Corrupt(String),
@@ -28,12 +30,15 @@ pub enum MediaError {
 /// Reads the header of an MP4 file of `size` bytes.
 pub fn probe<R: Read + Seek>(mut reader: R, size: u64) -> Result<Probe, MediaError> {
     let mut head = [0u8; 12];
-    reader.read_exact(&mut head).map_err(|_| MediaError::NotMp4)?;
+    reader
+        .read_exact(&mut head)
+        .map_err(|_| MediaError::NotMp4)?;
     if &head[4..8] != b"ftyp" {
         return Err(MediaError::NotMp4);
     }
     reader.seek(SeekFrom::Start(0))?;
-    let mp4 = mp4::Mp4Reader::read_header(reader, size).map_err(|e| MediaError::Corrupt(e.to_string()))?;
+    let mp4 = mp4::Mp4Reader::read_header(reader, size)
+        .map_err(|e| MediaError::Corrupt(e.to_string()))?;
     let mut tracks: Vec<_> = mp4.tracks().values().collect();
     tracks.sort_by_key(|t| t.track_id());
     let track = tracks
@@ -68,9 +73,13 @@ mod tests {
 
     #[test]
     fn the_fixture_video_reports_its_geometry() {
-        let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/tiny.mp4")).unwrap();
+        let bytes =
+            std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/tiny.mp4")).unwrap();
         let p = probe(Cursor::new(&bytes), bytes.len() as u64).unwrap();
-        assert_eq!((p.width, p.height, p.fps, p.frame_count), (320, 180, 30.0, 60));
+        assert_eq!(
+            (p.width, p.height, p.fps, p.frame_count),
+            (320, 180, 30.0, 60)
+        );
         assert_eq!(p.content_type, "video/mp4");
     }
 
@@ -78,7 +87,8 @@ mod tests {
     fn garbage_and_truncated_files_are_refused_with_a_reason() {
         let err = probe(Cursor::new(b"hello, this is text".to_vec()), 19).unwrap_err();
         assert!(matches!(err, MediaError::NotMp4));
-        let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/tiny.mp4")).unwrap();
+        let bytes =
+            std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/tiny.mp4")).unwrap();
         let cut = &bytes[..40];
         assert!(probe(Cursor::new(cut), cut.len() as u64).is_err());
     }

@@ -10,20 +10,20 @@ use std::time::{Duration, Instant};
 
 use axum::body::{Body, Bytes};
 use axum::extract::{ConnectInfo, FromRequestParts, RawPathParams, Request, State};
+use axum::http::Method;
 use axum::http::header::{AUTHORIZATION, CONTENT_TYPE, COOKIE};
 use axum::http::request::Parts;
-use axum::http::Method;
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use axum_extra::extract::cookie::Cookie;
 
-use super::error::HttpError;
 use super::AppState;
+use super::error::HttpError;
 use crate::account::Role;
 use crate::ids::{ParticipantId, StudyId, VideoId};
 use crate::store::studies::Study;
 use crate::store::users::User;
-use crate::store::{members, sessions, studies, tokens, StoreError};
+use crate::store::{StoreError, members, sessions, studies, tokens};
 
 pub const SESSION_COOKIE: &str = "gazelab_session";
 pub const CSRF_HEADER: &str = "x-csrf-token";
@@ -52,9 +52,15 @@ async fn resolve(state: &AppState, mut request: Request) -> Result<Request, Http
             .to_str()
             .ok()
             .and_then(|v| v.strip_prefix("Bearer "))
-            .ok_or_else(|| HttpError::BadRequest("the Authorization header must be 'Bearer <token>'".into()))?;
-        let user = tokens::resolve(&state.store.db, secret.trim()).await?.ok_or(HttpError::BadToken)?;
-        request.extensions_mut().insert(Identity { user, csrf: None });
+            .ok_or_else(|| {
+                HttpError::BadRequest("the Authorization header must be 'Bearer <token>'".into())
+            })?;
+        let user = tokens::resolve(&state.store.db, secret.trim())
+            .await?
+            .ok_or(HttpError::BadToken)?;
+        request
+            .extensions_mut()
+            .insert(Identity { user, csrf: None });
         return Ok(request);
     }
     let Some(cookie) = session_cookie(headers) else {
@@ -63,10 +69,20 @@ async fn resolve(state: &AppState, mut request: Request) -> Result<Request, Http
     let Some((user, csrf)) = sessions::resolve(&state.store.db, &cookie).await? else {
         return Ok(request);
     };
-    let safe = matches!(*request.method(), Method::GET | Method::HEAD | Method::OPTIONS);
-    let request = if safe { request } else { check_csrf(request, &csrf).await? };
+    let safe = matches!(
+        *request.method(),
+        Method::GET | Method::HEAD | Method::OPTIONS
+    );
+    let request = if safe {
+        request
+    } else {
+        check_csrf(request, &csrf).await?
+    };
     let mut request = request;
-    request.extensions_mut().insert(Identity { user, csrf: Some(csrf) });
+    request.extensions_mut().insert(Identity {
+        user,
+        csrf: Some(csrf),
+    });
     Ok(request)
 }
 
@@ -85,12 +101,26 @@ pub fn session_cookie(headers: &axum::http::HeaderMap) -> Option<String> {
 /// form field (plain forms, whose small body is read here and handed on unchanged).
 async fn check_csrf(request: Request, expected: &str) -> Result<Request, HttpError> {
     let matches = |given: &str| constant_time_eq(given.as_bytes(), expected.as_bytes());
-    if let Some(given) = request.headers().get(CSRF_HEADER).and_then(|v| v.to_str().ok()) {
-        return if matches(given) { Ok(request) } else { Err(csrf_refused()) };
+    if let Some(given) = request
+        .headers()
+        .get(CSRF_HEADER)
+        .and_then(|v| v.to_str().ok())
+    {
+        return if matches(given) {
+            Ok(request)
+        } else {
+            Err(csrf_refused())
+        };
     }
     if let Some(query) = request.uri().query() {
-        if let Some((_, given)) = form_urlencoded::parse(query.as_bytes()).find(|(k, _)| k == CSRF_FIELD) {
-            return if matches(&given) { Ok(request) } else { Err(csrf_refused()) };
+        if let Some((_, given)) =
+            form_urlencoded::parse(query.as_bytes()).find(|(k, _)| k == CSRF_FIELD)
+        {
+            return if matches(&given) {
+                Ok(request)
+            } else {
+                Err(csrf_refused())
+            };
         }
     }
     let is_form = request
@@ -105,7 +135,9 @@ async fn check_csrf(request: Request, expected: &str) -> Result<Request, HttpErr
     let bytes: Bytes = axum::body::to_bytes(body, 1 << 20)
         .await
         .map_err(|_| HttpError::TooLarge("a form may be at most 1 MiB".into()))?;
-    let given = form_urlencoded::parse(&bytes).find(|(k, _)| k == CSRF_FIELD).map(|(_, v)| v.into_owned());
+    let given = form_urlencoded::parse(&bytes)
+        .find(|(k, _)| k == CSRF_FIELD)
+        .map(|(_, v)| v.into_owned());
     match given {
         Some(given) if matches(&given) => Ok(Request::from_parts(parts, Body::from(bytes))),
         _ => Err(csrf_refused()),
@@ -113,7 +145,9 @@ async fn check_csrf(request: Request, expected: &str) -> Result<Request, HttpErr
 }
 
 fn csrf_refused() -> HttpError {
-    HttpError::Forbidden("the form's security token is missing or out of date; reload the page and try again")
+    HttpError::Forbidden(
+        "the form's security token is missing or out of date; reload the page and try again",
+    )
 }
 
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
@@ -145,7 +179,9 @@ impl<S: Send + Sync> FromRequestParts<S> for Staff {
         if user.role.runs_studies() {
             Ok(Staff(user))
         } else {
-            Err(HttpError::Forbidden("only experimenters and admins may do this"))
+            Err(HttpError::Forbidden(
+                "only experimenters and admins may do this",
+            ))
         }
     }
 }
@@ -218,14 +254,23 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
             _ => Ok(StudyId(target)),
         }
         .map_err(|e| not_found_as(e, what))?;
-        let study = studies::get(db, study_id).await.map_err(|e| not_found_as(e, what))?;
+        let study = studies::get(db, study_id)
+            .await
+            .map_err(|e| not_found_as(e, what))?;
         if user.role != Role::Admin && !members::is_member(db, study_id, user.id).await? {
             return Err(HttpError::NotFound(what));
         }
         if !P::allows(user.role) {
-            return Err(HttpError::Forbidden("annotators may only view videos and annotations"));
+            return Err(HttpError::Forbidden(
+                "annotators may only view videos and annotations",
+            ));
         }
-        Ok(StudyAccess { user, study, target, _permission: PhantomData })
+        Ok(StudyAccess {
+            user,
+            study,
+            target,
+            _permission: PhantomData,
+        })
     }
 }
 
@@ -251,7 +296,12 @@ pub struct ClientIp(pub Option<IpAddr>);
 impl<S: Send + Sync> FromRequestParts<S> for ClientIp {
     type Rejection = std::convert::Infallible;
     async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, Self::Rejection> {
-        Ok(ClientIp(parts.extensions.get::<ConnectInfo<SocketAddr>>().map(|ci| ci.0.ip())))
+        Ok(ClientIp(
+            parts
+                .extensions
+                .get::<ConnectInfo<SocketAddr>>()
+                .map(|ci| ci.0.ip()),
+        ))
     }
 }
 
@@ -266,11 +316,21 @@ pub struct LoginLimiter {
 
 impl LoginLimiter {
     pub fn new(per_account: u32) -> Self {
-        LoginLimiter { per_account, window: Duration::from_secs(15 * 60), failures: Mutex::new(HashMap::new()) }
+        LoginLimiter {
+            per_account,
+            window: Duration::from_secs(15 * 60),
+            failures: Mutex::new(HashMap::new()),
+        }
     }
 
     fn keys(email: &str, ip: Option<IpAddr>) -> [(String, u32); 2] {
-        [(format!("account:{email}"), 1), (format!("ip:{}", ip.map_or_else(String::new, |ip| ip.to_string())), 5)]
+        [
+            (format!("account:{email}"), 1),
+            (
+                format!("ip:{}", ip.map_or_else(String::new, |ip| ip.to_string())),
+                5,
+            ),
+        ]
     }
 
     /// `Err(wait)` when a limit is reached.
@@ -278,8 +338,13 @@ impl LoginLimiter {
         let now = Instant::now();
         let mut failures = self.failures.lock().unwrap_or_else(|p| p.into_inner());
         for (key, factor) in Self::keys(email, ip) {
-            let Some(times) = failures.get_mut(&key) else { continue };
-            while times.front().is_some_and(|t| now.duration_since(*t) > self.window) {
+            let Some(times) = failures.get_mut(&key) else {
+                continue;
+            };
+            while times
+                .front()
+                .is_some_and(|t| now.duration_since(*t) > self.window)
+            {
                 times.pop_front();
             }
             if times.len() as u32 >= self.per_account * factor {
@@ -317,7 +382,10 @@ mod tests {
         }
         let wait = limiter.check("a@x.org", ip).unwrap_err();
         assert!(wait > Duration::from_secs(14 * 60));
-        assert!(limiter.check("b@x.org", ip).is_ok(), "another account from the same address");
+        assert!(
+            limiter.check("b@x.org", ip).is_ok(),
+            "another account from the same address"
+        );
         limiter.succeeded("a@x.org");
         assert!(limiter.check("a@x.org", ip).is_ok());
     }
@@ -330,7 +398,11 @@ mod tests {
             limiter.failed(&format!("u{i}@x.org"), ip);
         }
         assert!(limiter.check("fresh@x.org", ip).is_err());
-        assert!(limiter.check("fresh@x.org", Some(IpAddr::from([10, 0, 0, 10]))).is_ok());
+        assert!(
+            limiter
+                .check("fresh@x.org", Some(IpAddr::from([10, 0, 0, 10])))
+                .is_ok()
+        );
     }
 
     #[test]

@@ -1,9 +1,9 @@
 //! The HTTP layer's one error type. It renders as `{"error":{"code","message"}}`; for pages
 //! the [`super::render`] layer turns the same error into an HTML page.
 
+use axum::Json;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use axum::Json;
 use serde::Serialize;
 
 use crate::media::MediaError;
@@ -104,7 +104,13 @@ impl IntoResponse for HttpError {
             tracing::error!(%detail, "request failed");
         }
         let detail = self.detail();
-        let mut response = (self.status(), Json(ErrorBody { error: detail.clone() })).into_response();
+        let mut response = (
+            self.status(),
+            Json(ErrorBody {
+                error: detail.clone(),
+            }),
+        )
+            .into_response();
         response.extensions_mut().insert(detail);
         response
     }

@@ -1,8 +1,8 @@
 //! Our wrappers around axum's body extractors, so a malformed body is answered in our error
 //! format with serde's explanation of what is wrong.
 
-use axum::extract::rejection::{FormRejection, JsonRejection};
 use axum::extract::FromRequest;
+use axum::extract::rejection::{FormRejection, JsonRejection};
 
 use super::error::HttpError;
 
@@ -17,7 +17,9 @@ pub struct Form<T>(pub T);
 impl From<JsonRejection> for HttpError {
     fn from(rejection: JsonRejection) -> Self {
         match rejection {
-            JsonRejection::JsonDataError(e) => HttpError::Invalid(crate::study::Invalid::new("body", e.body_text())),
+            JsonRejection::JsonDataError(e) => {
+                HttpError::Invalid(crate::study::Invalid::new("body", e.body_text()))
+            }
             other => HttpError::BadRequest(other.body_text()),
         }
     }

@@ -4,8 +4,8 @@ use axum::extract::State;
 use axum::http::StatusCode;
 use utoipa_axum::{router::OpenApiRouter, routes};
 
-use super::error::{HttpError, HttpResult};
 use super::AppState;
+use super::error::{HttpError, HttpResult};
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new().routes(routes!(healthz))
@@ -15,6 +15,9 @@ pub fn routes() -> OpenApiRouter<AppState> {
 #[utoipa::path(get, path = "/healthz", tag = "health", security(()),
     responses((status = 200, description = "the service and its database are up"), (status = 500, description = "the database does not answer")))]
 async fn healthz(State(state): State<AppState>) -> HttpResult<(StatusCode, &'static str)> {
-    sqlx::query("SELECT 1").execute(&state.store.db).await.map_err(HttpError::internal)?;
+    sqlx::query("SELECT 1")
+        .execute(&state.store.db)
+        .await
+        .map_err(HttpError::internal)?;
     Ok((StatusCode::OK, "ok"))
 }

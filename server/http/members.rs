@@ -7,11 +7,11 @@ use axum::response::Response;
 use serde::Deserialize;
 use utoipa_axum::{router::OpenApiRouter, routes};
 
+use super::AppState;
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::redirect;
-use super::AppState;
 use crate::account::normalise_email;
 use crate::ids::UserId;
 use crate::store::members;
@@ -33,7 +33,10 @@ struct NewMember {
 
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/members", tag = "members",
     params(("study_id" = i64, Path)), responses((status = 200, body = [User])))]
-async fn list_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Json<Vec<User>>> {
+async fn list_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Json<Vec<User>>> {
     Ok(Json(members::list(&state.store.db, access.study.id).await?))
 }
 
@@ -47,7 +50,12 @@ async fn add_api(
     let email = normalise_email(&new.email)?;
     let user = users::find_by_email(&state.store.db, &email)
         .await?
-        .ok_or_else(|| HttpError::Invalid(crate::study::Invalid::new("email", "has no account; an admin creates accounts first")))?;
+        .ok_or_else(|| {
+            HttpError::Invalid(crate::study::Invalid::new(
+                "email",
+                "has no account; an admin creates accounts first",
+            ))
+        })?;
     members::add(&state.store.db, access.study.id, user.id).await?;
     Ok((StatusCode::CREATED, Json(user)))
 }
@@ -76,7 +84,10 @@ async fn add_page(
 ) -> HttpResult<Response> {
     let user = users::get(&state.store.db, UserId(form.user_id)).await?;
     members::add(&state.store.db, access.study.id, user.id).await?;
-    Ok(redirect(&format!("/studies/{}#members", access.study.id), Some(&format!("{} added to the study.", user.email))))
+    Ok(redirect(
+        &format!("/studies/{}#members", access.study.id),
+        Some(&format!("{} added to the study.", user.email)),
+    ))
 }
 
 #[utoipa::path(post, path = "/studies/{study_id}/members/{user_id}/delete", tag = "pages",
@@ -87,5 +98,8 @@ async fn remove_page(
     Path((_, user_id)): Path<(i64, i64)>,
 ) -> HttpResult<Response> {
     members::remove(&state.store.db, access.study.id, UserId(user_id)).await?;
-    Ok(redirect(&format!("/studies/{}#members", access.study.id), Some("Member removed.")))
+    Ok(redirect(
+        &format!("/studies/{}#members", access.study.id),
+        Some("Member removed."),
+    ))
 }

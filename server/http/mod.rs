@@ -21,11 +21,11 @@ use axum::extract::{MatchedPath, Request};
 use axum::http::header::{CONTENT_SECURITY_POLICY, X_CONTENT_TYPE_OPTIONS, X_FRAME_OPTIONS};
 use axum::http::{HeaderValue, Method};
 use axum::routing::get;
-use axum::{middleware, Router};
+use axum::{Router, middleware};
 use tower_http::set_header::SetResponseHeaderLayer;
 use tower_http::trace::TraceLayer;
-use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::openapi::OpenApi as OpenApiDoc;
+use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 use utoipa_axum::router::OpenApiRouter;
 
@@ -47,7 +47,11 @@ pub struct Inner {
 impl AppState {
     pub fn new(store: Store, config: Config) -> AppState {
         let logins = LoginLimiter::new(config.login_attempts);
-        AppState(Arc::new(Inner { store, config, logins }))
+        AppState(Arc::new(Inner {
+            store,
+            config,
+            logins,
+        }))
     }
 }
 
@@ -73,7 +77,10 @@ impl Modify for BearerAuth {
     fn modify(&self, doc: &mut OpenApiDoc) {
         doc.components
             .get_or_insert_with(Default::default)
-            .add_security_scheme("bearer", SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)));
+            .add_security_scheme(
+                "bearer",
+                SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)),
+            );
     }
 }
 
@@ -94,7 +101,9 @@ fn routes() -> OpenApiRouter<AppState> {
 pub fn openapi() -> OpenApiDoc {
     let mut doc = routes().into_openapi();
     doc.paths.paths.retain(|path, _| !is_page(path));
-    doc.tags = doc.tags.map(|tags| tags.into_iter().filter(|t| t.name != "pages").collect());
+    doc.tags = doc
+        .tags
+        .map(|tags| tags.into_iter().filter(|t| t.name != "pages").collect());
     doc
 }
 

@@ -7,11 +7,11 @@ use axum::response::Response;
 use serde::Deserialize;
 use utoipa_axum::{router::OpenApiRouter, routes};
 
+use super::AppState;
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
-use super::render::{redirect, PageCtx};
-use super::AppState;
+use super::render::{PageCtx, redirect};
 use crate::ids::ParticipantId;
 use crate::store::participants::{self, Participant};
 use crate::store::studies::Study;
@@ -29,8 +29,13 @@ pub fn routes() -> OpenApiRouter<AppState> {
 
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/participants", tag = "participants",
     params(("study_id" = i64, Path)), responses((status = 200, body = [Participant])))]
-async fn list_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Json<Vec<Participant>>> {
-    Ok(Json(participants::list(&state.store.db, access.study.id).await?))
+async fn list_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Json<Vec<Participant>>> {
+    Ok(Json(
+        participants::list(&state.store.db, access.study.id).await?,
+    ))
 }
 
 #[utoipa::path(post, path = "/api/v1/studies/{study_id}/participants", tag = "participants", request_body = ParticipantDraft,
@@ -51,7 +56,9 @@ async fn get_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
 ) -> HttpResult<Json<Participant>> {
-    Ok(Json(participants::get(&state.store.db, ParticipantId(access.target)).await?))
+    Ok(Json(
+        participants::get(&state.store.db, ParticipantId(access.target)).await?,
+    ))
 }
 
 /// Replaces the participant's fields.
@@ -63,7 +70,9 @@ async fn update_api(
     Json(draft): Json<ParticipantDraft>,
 ) -> HttpResult<Json<Participant>> {
     let id = ParticipantId(access.target);
-    Ok(Json(participants::update(&state.store.db, id, &draft.validate()?).await?))
+    Ok(Json(
+        participants::update(&state.store.db, id, &draft.validate()?).await?,
+    ))
 }
 
 #[utoipa::path(delete, path = "/api/v1/participants/{participant_id}", tag = "participants",
@@ -97,13 +106,20 @@ impl ParticipantForm {
         let age_years = if age.is_empty() {
             None
         } else {
-            Some(age.parse().map_err(|_| Invalid::new("age_years", "must be a whole number of years"))?)
+            Some(
+                age.parse()
+                    .map_err(|_| Invalid::new("age_years", "must be a whole number of years"))?,
+            )
         };
         ParticipantDraft {
             code: self.code.clone(),
             group: Group::parse(&self.group)?,
             age_years,
-            sex: if self.sex.trim().is_empty() { Sex::Unknown } else { Sex::parse(&self.sex)? },
+            sex: if self.sex.trim().is_empty() {
+                Sex::Unknown
+            } else {
+                Sex::parse(&self.sex)?
+            },
             notes: self.notes.clone(),
         }
         .validate()
@@ -133,16 +149,38 @@ struct FormPage {
 }
 
 impl FormPage {
-    fn render(ctx: &PageCtx, study: Study, participant: Option<ParticipantId>, form: ParticipantForm, error: Option<Invalid>) -> Response {
-        let status = if error.is_some() { StatusCode::UNPROCESSABLE_ENTITY } else { StatusCode::OK };
-        let page = FormPage { ctx: ctx.clone(), study, participant, form, error, groups: Group::ALL, sexes: Sex::ALL };
+    fn render(
+        ctx: &PageCtx,
+        study: Study,
+        participant: Option<ParticipantId>,
+        form: ParticipantForm,
+        error: Option<Invalid>,
+    ) -> Response {
+        let status = if error.is_some() {
+            StatusCode::UNPROCESSABLE_ENTITY
+        } else {
+            StatusCode::OK
+        };
+        let page = FormPage {
+            ctx: ctx.clone(),
+            study,
+            participant,
+            form,
+            error,
+            groups: Group::ALL,
+            sexes: Sex::ALL,
+        };
         ctx.render(status, &page)
     }
 }
 
 #[utoipa::path(get, path = "/studies/{study_id}/participants/new", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
 async fn new_page(access: StudyAccess<Manage>, ctx: PageCtx) -> Response {
-    let form = ParticipantForm { group: "child".into(), sex: "unknown".into(), ..Default::default() };
+    let form = ParticipantForm {
+        group: "child".into(),
+        sex: "unknown".into(),
+        ..Default::default()
+    };
     FormPage::render(&ctx, access.study, None, form, None)
 }
 
@@ -156,7 +194,15 @@ async fn save(
 ) -> HttpResult<Response> {
     let draft = match form.parse() {
         Ok(d) => d,
-        Err(invalid) => return Ok(FormPage::render(ctx, study, participant, form, Some(invalid))),
+        Err(invalid) => {
+            return Ok(FormPage::render(
+                ctx,
+                study,
+                participant,
+                form,
+                Some(invalid),
+            ));
+        }
     };
     let db = &state.store.db;
     let saved = match participant {
@@ -165,11 +211,24 @@ async fn save(
     };
     match saved.map_err(HttpError::from) {
         Ok(p) => {
-            let verb = if participant.is_some() { "saved" } else { "added" };
-            Ok(redirect(&format!("/studies/{}#participants", study.id), Some(&format!("Participant {} {verb}.", p.code))))
+            let verb = if participant.is_some() {
+                "saved"
+            } else {
+                "added"
+            };
+            Ok(redirect(
+                &format!("/studies/{}#participants", study.id),
+                Some(&format!("Participant {} {verb}.", p.code)),
+            ))
         }
         Err(HttpError::Conflict(message)) => {
-            let mut page = FormPage::render(ctx, study, participant, form, Some(Invalid::new("code", message)));
+            let mut page = FormPage::render(
+                ctx,
+                study,
+                participant,
+                form,
+                Some(Invalid::new("code", message)),
+            );
             *page.status_mut() = StatusCode::CONFLICT;
             Ok(page)
         }
@@ -194,7 +253,13 @@ async fn edit_page(
     ctx: PageCtx,
 ) -> HttpResult<Response> {
     let p = participants::get(&state.store.db, ParticipantId(access.target)).await?;
-    Ok(FormPage::render(&ctx, access.study, Some(p.id), ParticipantForm::of(&p), None))
+    Ok(FormPage::render(
+        &ctx,
+        access.study,
+        Some(p.id),
+        ParticipantForm::of(&p),
+        None,
+    ))
 }
 
 #[utoipa::path(post, path = "/participants/{participant_id}/edit", tag = "pages", params(("participant_id" = i64, Path)), responses((status = 303), (status = 409), (status = 422)))]
@@ -214,5 +279,8 @@ async fn delete_page(
     access: StudyAccess<Manage>,
 ) -> HttpResult<Response> {
     participants::delete(&state.store.db, ParticipantId(access.target)).await?;
-    Ok(redirect(&format!("/studies/{}#participants", access.study.id), Some("Participant deleted.")))
+    Ok(redirect(
+        &format!("/studies/{}#participants", access.study.id),
+        Some("Participant deleted."),
+    ))
 }

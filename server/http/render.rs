@@ -68,7 +68,9 @@ impl PageCtx {
             Ok(html) => {
                 let mut response = (status, Html(html)).into_response();
                 if self.flash.is_some() {
-                    let gone = Cookie::build((FLASH_COOKIE, "")).path("/").max_age(time::Duration::ZERO);
+                    let gone = Cookie::build((FLASH_COOKIE, ""))
+                        .path("/")
+                        .max_age(time::Duration::ZERO);
                     if let Ok(v) = HeaderValue::from_str(&gone.to_string()) {
                         response.headers_mut().append(SET_COOKIE, v);
                     }
@@ -122,7 +124,10 @@ pub async fn pages(request: Request, next: Next) -> Response {
     if path.starts_with("/api/") || path == "/healthz" {
         return next.run(request).await;
     }
-    let back_to = request.uri().path_and_query().map_or_else(|| path.clone(), |pq| pq.as_str().to_owned());
+    let back_to = request
+        .uri()
+        .path_and_query()
+        .map_or_else(|| path.clone(), |pq| pq.as_str().to_owned());
     let (parts, body) = request.into_parts();
     let ctx = PageCtx::from_parts(&parts);
     let response = next.run(Request::from_parts(parts, body)).await;
@@ -134,15 +139,38 @@ pub async fn pages(request: Request, next: Next) -> Response {
         return redirect(&format!("/login?next={next}"), None);
     }
     let status = response.status();
-    ctx.render(status, &ErrorPage { ctx: ctx.clone(), status: status.as_u16(), detail })
+    ctx.render(
+        status,
+        &ErrorPage {
+            ctx: ctx.clone(),
+            status: status.as_u16(),
+            detail,
+        },
+    )
 }
 
 /// Static files are compiled into the binary, so a copied executable is the whole server.
 const ASSETS: &[(&str, &str, &[u8])] = &[
-    ("app.css", "text/css; charset=utf-8", include_bytes!("../../web/static/css/app.css")),
-    ("upload.js", "text/javascript; charset=utf-8", include_bytes!("../../web/static/js/upload.js")),
-    ("confirm.js", "text/javascript; charset=utf-8", include_bytes!("../../web/static/js/confirm.js")),
-    ("favicon.svg", "image/svg+xml", include_bytes!("../../web/static/favicon.svg")),
+    (
+        "app.css",
+        "text/css; charset=utf-8",
+        include_bytes!("../../web/static/css/app.css"),
+    ),
+    (
+        "upload.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("../../web/static/js/upload.js"),
+    ),
+    (
+        "confirm.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("../../web/static/js/confirm.js"),
+    ),
+    (
+        "favicon.svg",
+        "image/svg+xml",
+        include_bytes!("../../web/static/favicon.svg"),
+    ),
 ];
 
 fn asset_version() -> &'static str {
@@ -166,6 +194,14 @@ pub async fn asset(Path(name): Path<String>, Query(q): Query<AssetQuery>) -> Res
     let Some((_, content_type, bytes)) = ASSETS.iter().find(|(n, _, _)| *n == name) else {
         return HttpError::NotFound("file").into_response();
     };
-    let cache = if q.v.as_deref() == Some(asset_version()) { "public, max-age=31536000, immutable" } else { "no-cache" };
-    ([(CONTENT_TYPE, *content_type), (CACHE_CONTROL, cache)], *bytes).into_response()
+    let cache = if q.v.as_deref() == Some(asset_version()) {
+        "public, max-age=31536000, immutable"
+    } else {
+        "no-cache"
+    };
+    (
+        [(CONTENT_TYPE, *content_type), (CACHE_CONTROL, cache)],
+        *bytes,
+    )
+        .into_response()
 }

@@ -11,16 +11,18 @@ use axum_extra::extract::cookie::{Cookie, SameSite};
 use serde::Deserialize;
 use utoipa_axum::{router::OpenApiRouter, routes};
 
-use super::auth::{session_cookie, ClientIp, SESSION_COOKIE};
+use super::AppState;
+use super::auth::{ClientIp, SESSION_COOKIE, session_cookie};
 use super::error::{HttpError, HttpResult};
 use super::extract::Form;
-use super::render::{redirect, PageCtx};
-use super::AppState;
-use crate::account::{normalise_email, Password};
+use super::render::{PageCtx, redirect};
+use crate::account::{Password, normalise_email};
 use crate::store::{sessions, users};
 
 pub fn routes() -> OpenApiRouter<AppState> {
-    OpenApiRouter::new().routes(routes!(login_page, login)).routes(routes!(logout))
+    OpenApiRouter::new()
+        .routes(routes!(login_page, login))
+        .routes(routes!(logout))
 }
 
 #[derive(Template)]
@@ -51,7 +53,12 @@ async fn login_page(ctx: PageCtx, Query(q): Query<NextQuery>) -> Response {
     if ctx.user.is_some() {
         return redirect(&next, None);
     }
-    ctx.ok(&LoginPage { ctx: ctx.clone(), email: String::new(), next, error: None })
+    ctx.ok(&LoginPage {
+        ctx: ctx.clone(),
+        email: String::new(),
+        next,
+        error: None,
+    })
 }
 
 #[derive(Deserialize)]
@@ -74,7 +81,15 @@ async fn login(
     let next = safe_next(form.next.as_deref());
     let email = normalise_email(&form.email).unwrap_or_else(|_| form.email.trim().to_lowercase());
     let again = |status: StatusCode, error: String| {
-        ctx.render(status, &LoginPage { ctx: ctx.clone(), email: email.clone(), next: next.clone(), error: Some(error) })
+        ctx.render(
+            status,
+            &LoginPage {
+                ctx: ctx.clone(),
+                email: email.clone(),
+                next: next.clone(),
+                error: Some(error),
+            },
+        )
     };
     if let Err(wait) = state.logins.check(&email, ip) {
         let minutes = wait.as_secs().div_ceil(60).max(1);
@@ -95,7 +110,10 @@ async fn login(
         .map_err(HttpError::internal)?;
     let Some(user) = user.filter(|_| verified) else {
         state.logins.failed(&email, ip);
-        return Ok(again(StatusCode::UNAUTHORIZED, "Wrong e-mail address or password.".into()));
+        return Ok(again(
+            StatusCode::UNAUTHORIZED,
+            "Wrong e-mail address or password.".into(),
+        ));
     };
     state.logins.succeeded(&email);
     let ttl_s = state.config.session_hours * 3600;
@@ -107,9 +125,10 @@ async fn login(
         .secure(state.config.secure_cookies)
         .max_age(time::Duration::seconds(ttl_s));
     let mut response = redirect(&next, None);
-    response
-        .headers_mut()
-        .append(SET_COOKIE, HeaderValue::from_str(&cookie.to_string()).map_err(HttpError::internal)?);
+    response.headers_mut().append(
+        SET_COOKIE,
+        HeaderValue::from_str(&cookie.to_string()).map_err(HttpError::internal)?,
+    );
     Ok(response)
 }
 
@@ -119,14 +138,20 @@ fn dummy_hash() -> &'static str {
 }
 
 #[utoipa::path(post, path = "/logout", tag = "pages", responses((status = 303, description = "logged out")))]
-async fn logout(State(state): State<AppState>, headers: axum::http::HeaderMap) -> HttpResult<Response> {
+async fn logout(
+    State(state): State<AppState>,
+    headers: axum::http::HeaderMap,
+) -> HttpResult<Response> {
     if let Some(value) = session_cookie(&headers) {
         sessions::delete(&state.store.db, &value).await?;
     }
-    let gone = Cookie::build((SESSION_COOKIE, "")).path("/").max_age(time::Duration::ZERO);
+    let gone = Cookie::build((SESSION_COOKIE, ""))
+        .path("/")
+        .max_age(time::Duration::ZERO);
     let mut response = redirect("/login", Some("You are logged out."));
-    response
-        .headers_mut()
-        .append(SET_COOKIE, HeaderValue::from_str(&gone.to_string()).map_err(HttpError::internal)?);
+    response.headers_mut().append(
+        SET_COOKIE,
+        HeaderValue::from_str(&gone.to_string()).map_err(HttpError::internal)?,
+    );
     Ok(response)
 }

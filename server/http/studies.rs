@@ -6,11 +6,11 @@ use axum::http::StatusCode;
 use axum::response::Response;
 use utoipa_axum::{router::OpenApiRouter, routes};
 
+use super::AppState;
 use super::auth::{CurrentUser, Manage, Staff, StudyAccess, View};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
-use super::render::{redirect, PageCtx};
-use super::AppState;
+use super::render::{PageCtx, redirect};
 use crate::ids::StudyId;
 use crate::store::members;
 use crate::store::participants::{self, Participant};
@@ -33,7 +33,10 @@ pub fn routes() -> OpenApiRouter<AppState> {
 
 /// Lists the studies the caller may see.
 #[utoipa::path(get, path = "/api/v1/studies", tag = "studies", responses((status = 200, body = [Study])))]
-async fn list_api(State(state): State<AppState>, CurrentUser(user): CurrentUser) -> HttpResult<Json<Vec<Study>>> {
+async fn list_api(
+    State(state): State<AppState>,
+    CurrentUser(user): CurrentUser,
+) -> HttpResult<Json<Vec<Study>>> {
     Ok(Json(studies::list_for(&state.store.db, &user).await?))
 }
 
@@ -62,13 +65,18 @@ async fn update_api(
     access: StudyAccess<Manage>,
     Json(draft): Json<StudyDraft>,
 ) -> HttpResult<Json<Study>> {
-    Ok(Json(studies::update(&state.store.db, access.study.id, &draft.validate()?).await?))
+    Ok(Json(
+        studies::update(&state.store.db, access.study.id, &draft.validate()?).await?,
+    ))
 }
 
 /// Deletes the study with its participants, videos and their files.
 #[utoipa::path(delete, path = "/api/v1/studies/{study_id}", tag = "studies",
     params(("study_id" = i64, Path)), responses((status = 204), (status = 404)))]
-async fn delete_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<StatusCode> {
+async fn delete_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<StatusCode> {
     studies::delete(&state.store, access.study.id).await?;
     Ok(StatusCode::NO_CONTENT)
 }
@@ -81,9 +89,16 @@ struct HomePage {
 }
 
 #[utoipa::path(get, path = "/", tag = "pages", responses((status = 200, description = "the studies you work on")))]
-async fn home_page(State(state): State<AppState>, CurrentUser(user): CurrentUser, ctx: PageCtx) -> HttpResult<Response> {
+async fn home_page(
+    State(state): State<AppState>,
+    CurrentUser(user): CurrentUser,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
     let studies = studies::list_for(&state.store.db, &user).await?;
-    Ok(ctx.ok(&HomePage { ctx: ctx.clone(), studies }))
+    Ok(ctx.ok(&HomePage {
+        ctx: ctx.clone(),
+        studies,
+    }))
 }
 
 #[derive(Template)]
@@ -97,9 +112,24 @@ struct FormPage {
 }
 
 impl FormPage {
-    fn render(ctx: &PageCtx, study: Option<Study>, draft: StudyDraft, error: Option<Invalid>) -> Response {
-        let status = if error.is_some() { StatusCode::UNPROCESSABLE_ENTITY } else { StatusCode::OK };
-        let page = FormPage { ctx: ctx.clone(), study, name: draft.name, description: draft.description, error };
+    fn render(
+        ctx: &PageCtx,
+        study: Option<Study>,
+        draft: StudyDraft,
+        error: Option<Invalid>,
+    ) -> Response {
+        let status = if error.is_some() {
+            StatusCode::UNPROCESSABLE_ENTITY
+        } else {
+            StatusCode::OK
+        };
+        let page = FormPage {
+            ctx: ctx.clone(),
+            study,
+            name: draft.name,
+            description: draft.description,
+            error,
+        };
         ctx.render(status, &page)
     }
 }
@@ -119,7 +149,10 @@ async fn create_page(
     match draft.clone().validate() {
         Ok(valid) => {
             let study = studies::create(&state.store.db, &valid, &user).await?;
-            Ok(redirect(&format!("/studies/{}", study.id), Some("Study created.")))
+            Ok(redirect(
+                &format!("/studies/{}", study.id),
+                Some("Study created."),
+            ))
         }
         Err(invalid) => Ok(FormPage::render(&ctx, None, draft, Some(invalid))),
     }
@@ -139,31 +172,53 @@ struct ShowPage {
 
 impl ShowPage {
     fn children(&self) -> usize {
-        self.participants.iter().filter(|p| p.group == crate::study::Group::Child).count()
+        self.participants
+            .iter()
+            .filter(|p| p.group == crate::study::Group::Child)
+            .count()
     }
 }
 
 /// A study's dashboard: participants, videos and members at a glance.
 #[utoipa::path(get, path = "/studies/{study_id}", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
-async fn show_page(State(state): State<AppState>, access: StudyAccess<View>, ctx: PageCtx) -> HttpResult<Response> {
+async fn show_page(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
     let db = &state.store.db;
     let manage = access.user.role.runs_studies();
     let id: StudyId = access.study.id;
     let (participants, members, non_members) = if manage {
         let members = members::list(db, id).await?;
-        let non_members = users::list(db).await?.into_iter().filter(|u| !members.iter().any(|m| m.id == u.id)).collect();
+        let non_members = users::list(db)
+            .await?
+            .into_iter()
+            .filter(|u| !members.iter().any(|m| m.id == u.id))
+            .collect();
         (participants::list(db, id).await?, members, non_members)
     } else {
         (Vec::new(), Vec::new(), Vec::new())
     };
     let videos = videos::list(db, id).await?;
-    let page = ShowPage { ctx: ctx.clone(), study: access.study, manage, participants, videos, members, non_members };
+    let page = ShowPage {
+        ctx: ctx.clone(),
+        study: access.study,
+        manage,
+        participants,
+        videos,
+        members,
+        non_members,
+    };
     Ok(ctx.ok(&page))
 }
 
 #[utoipa::path(get, path = "/studies/{study_id}/edit", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
 async fn edit_page(access: StudyAccess<Manage>, ctx: PageCtx) -> Response {
-    let draft = StudyDraft { name: access.study.name.clone(), description: access.study.description.clone() };
+    let draft = StudyDraft {
+        name: access.study.name.clone(),
+        description: access.study.description.clone(),
+    };
     FormPage::render(&ctx, Some(access.study), draft, None)
 }
 
@@ -177,14 +232,30 @@ async fn update_page(
     match draft.clone().validate() {
         Ok(valid) => {
             studies::update(&state.store.db, access.study.id, &valid).await?;
-            Ok(redirect(&format!("/studies/{}", access.study.id), Some("Study saved.")))
+            Ok(redirect(
+                &format!("/studies/{}", access.study.id),
+                Some("Study saved."),
+            ))
         }
-        Err(invalid) => Ok(FormPage::render(&ctx, Some(access.study), draft, Some(invalid))),
+        Err(invalid) => Ok(FormPage::render(
+            &ctx,
+            Some(access.study),
+            draft,
+            Some(invalid),
+        )),
     }
 }
 
 #[utoipa::path(post, path = "/studies/{study_id}/delete", tag = "pages", params(("study_id" = i64, Path)), responses((status = 303)))]
-async fn delete_page(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Response> {
-    studies::delete(&state.store, access.study.id).await.map_err(HttpError::from)?;
-    Ok(redirect("/", Some(&format!("Study “{}” deleted.", access.study.name))))
+async fn delete_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Response> {
+    studies::delete(&state.store, access.study.id)
+        .await
+        .map_err(HttpError::from)?;
+    Ok(redirect(
+        "/",
+        Some(&format!("Study “{}” deleted.", access.study.name)),
+    ))
 }

@@ -8,14 +8,14 @@ use axum::response::Response;
 use serde::{Deserialize, Serialize};
 use utoipa_axum::{router::OpenApiRouter, routes};
 
+use super::AppState;
 use super::auth::CurrentUser;
 use super::error::HttpResult;
 use super::extract::{Form, Json};
-use super::render::{redirect, PageCtx};
-use super::AppState;
+use super::render::{PageCtx, redirect};
 use crate::ids::TokenId;
 use crate::store::tokens::{self, ApiToken};
-use crate::study::{required_text, Invalid};
+use crate::study::{Invalid, required_text};
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -39,7 +39,10 @@ struct CreatedToken {
 }
 
 #[utoipa::path(get, path = "/api/v1/tokens", tag = "tokens", responses((status = 200, body = [ApiToken])))]
-async fn list_api(State(state): State<AppState>, CurrentUser(user): CurrentUser) -> HttpResult<Json<Vec<ApiToken>>> {
+async fn list_api(
+    State(state): State<AppState>,
+    CurrentUser(user): CurrentUser,
+) -> HttpResult<Json<Vec<ApiToken>>> {
     Ok(Json(tokens::list(&state.store.db, user.id).await?))
 }
 
@@ -76,9 +79,18 @@ struct TokensPage {
 }
 
 #[utoipa::path(get, path = "/tokens", tag = "pages", responses((status = 200)))]
-async fn list_page(State(state): State<AppState>, CurrentUser(user): CurrentUser, ctx: PageCtx) -> HttpResult<Response> {
+async fn list_page(
+    State(state): State<AppState>,
+    CurrentUser(user): CurrentUser,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
     let tokens = tokens::list(&state.store.db, user.id).await?;
-    Ok(ctx.ok(&TokensPage { ctx: ctx.clone(), tokens, created: None, error: None }))
+    Ok(ctx.ok(&TokensPage {
+        ctx: ctx.clone(),
+        tokens,
+        created: None,
+        error: None,
+    }))
 }
 
 #[derive(Deserialize)]
@@ -96,11 +108,23 @@ async fn create_page(
     Form(form): Form<TokenForm>,
 ) -> HttpResult<Response> {
     let (status, created, error) = match required_text("name", &form.name, 100) {
-        Ok(name) => (StatusCode::CREATED, Some(tokens::create(&state.store.db, user.id, &name).await?.1), None),
+        Ok(name) => (
+            StatusCode::CREATED,
+            Some(tokens::create(&state.store.db, user.id, &name).await?.1),
+            None,
+        ),
         Err(invalid) => (StatusCode::UNPROCESSABLE_ENTITY, None, Some(invalid)),
     };
     let tokens = tokens::list(&state.store.db, user.id).await?;
-    Ok(ctx.render(status, &TokensPage { ctx: ctx.clone(), tokens, created, error }))
+    Ok(ctx.render(
+        status,
+        &TokensPage {
+            ctx: ctx.clone(),
+            tokens,
+            created,
+            error,
+        },
+    ))
 }
 
 #[utoipa::path(post, path = "/tokens/{token_id}/delete", tag = "pages", params(("token_id" = i64, Path)), responses((status = 303)))]
@@ -110,5 +134,8 @@ async fn delete_page(
     Path(id): Path<i64>,
 ) -> HttpResult<Response> {
     tokens::delete(&state.store.db, user.id, TokenId(id)).await?;
-    Ok(redirect("/tokens", Some("Token revoked. Scripts using it can no longer sign in.")))
+    Ok(redirect(
+        "/tokens",
+        Some("Token revoked. Scripts using it can no longer sign in."),
+    ))
 }

@@ -7,13 +7,13 @@ use axum::response::Response;
 use serde::{Deserialize, Serialize};
 use utoipa_axum::{router::OpenApiRouter, routes};
 
+use super::AppState;
 use super::auth::{Admin, CurrentUser};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::PageCtx;
-use super::AppState;
 use crate::account::{Password, Role};
-use crate::admin::{add_user, AdminError};
+use crate::admin::{AdminError, add_user};
 use crate::store::users::{self, User};
 use crate::study::Invalid;
 
@@ -69,7 +69,13 @@ async fn create_api(
 ) -> HttpResult<(StatusCode, Json<CreatedUser>)> {
     let (user, generated) = add_user(&state.store, &new.email, new.role, new.password).await?;
     let generated_password = generated.map(|p| p.expose().to_owned());
-    Ok((StatusCode::CREATED, Json(CreatedUser { user, generated_password })))
+    Ok((
+        StatusCode::CREATED,
+        Json(CreatedUser {
+            user,
+            generated_password,
+        }),
+    ))
 }
 
 #[derive(Template)]
@@ -85,9 +91,21 @@ struct UsersPage {
 }
 
 #[utoipa::path(get, path = "/users", tag = "pages", responses((status = 200)))]
-async fn list_page(State(state): State<AppState>, Admin(_): Admin, ctx: PageCtx) -> HttpResult<Response> {
+async fn list_page(
+    State(state): State<AppState>,
+    Admin(_): Admin,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
     let users = users::list(&state.store.db).await?;
-    let page = UsersPage { ctx: ctx.clone(), users, roles: Role::ALL, email: String::new(), role: "experimenter".into(), error: None, created: None };
+    let page = UsersPage {
+        ctx: ctx.clone(),
+        users,
+        roles: Role::ALL,
+        email: String::new(),
+        role: "experimenter".into(),
+        error: None,
+        created: None,
+    };
     Ok(ctx.ok(&page))
 }
 
@@ -108,16 +126,44 @@ async fn create_page(
     Form(form): Form<UserForm>,
 ) -> HttpResult<Response> {
     let result = match form.role.parse::<Role>() {
-        Ok(role) => add_user(&state.store, &form.email, role, None).await.map_err(HttpError::from),
+        Ok(role) => add_user(&state.store, &form.email, role, None)
+            .await
+            .map_err(HttpError::from),
         Err(invalid) => Err(invalid.into()),
     };
     let (status, error, created) = match result {
-        Ok((user, password)) => (StatusCode::OK, None, Some((user.email, password.map(|p| p.expose().to_owned()).unwrap_or_default()))),
+        Ok((user, password)) => (
+            StatusCode::OK,
+            None,
+            Some((
+                user.email,
+                password.map(|p| p.expose().to_owned()).unwrap_or_default(),
+            )),
+        ),
         Err(HttpError::Invalid(invalid)) => (StatusCode::UNPROCESSABLE_ENTITY, Some(invalid), None),
-        Err(HttpError::Conflict(message)) => (StatusCode::CONFLICT, Some(Invalid::new("email", message)), None),
+        Err(HttpError::Conflict(message)) => (
+            StatusCode::CONFLICT,
+            Some(Invalid::new("email", message)),
+            None,
+        ),
         Err(other) => return Err(other),
     };
     let users = users::list(&state.store.db).await?;
-    let (email, role) = if created.is_some() { (String::new(), "experimenter".into()) } else { (form.email, form.role) };
-    Ok(ctx.render(status, &UsersPage { ctx: ctx.clone(), users, roles: Role::ALL, email, role, error, created }))
+    let (email, role) = if created.is_some() {
+        (String::new(), "experimenter".into())
+    } else {
+        (form.email, form.role)
+    };
+    Ok(ctx.render(
+        status,
+        &UsersPage {
+            ctx: ctx.clone(),
+            users,
+            roles: Role::ALL,
+            email,
+            role,
+            error,
+            created,
+        },
+    ))
 }

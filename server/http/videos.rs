@@ -5,8 +5,8 @@ use askama::Template;
 use axum::body::Body;
 use axum::extract::multipart::MultipartError;
 use axum::extract::{DefaultBodyLimit, FromRequest, Multipart, Request, State};
-use axum::http::header::CONTENT_LENGTH;
 use axum::http::StatusCode;
+use axum::http::header::CONTENT_LENGTH;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use tower::ServiceExt;
@@ -14,11 +14,11 @@ use tower_http::services::ServeFile;
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
+use super::AppState;
 use super::auth::{Manage, StudyAccess, View};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
-use super::render::{redirect, PageCtx};
-use super::AppState;
+use super::render::{PageCtx, redirect};
 use crate::ids::{StudyId, VideoId};
 use crate::media;
 use crate::store::studies::Study;
@@ -40,7 +40,10 @@ pub fn routes() -> OpenApiRouter<AppState> {
 
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/videos", tag = "videos",
     params(("study_id" = i64, Path)), responses((status = 200, body = [Video])))]
-async fn list_api(State(state): State<AppState>, access: StudyAccess<View>) -> HttpResult<Json<Vec<Video>>> {
+async fn list_api(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+) -> HttpResult<Json<Vec<Video>>> {
     Ok(Json(videos::list(&state.store.db, access.study.id).await?))
 }
 
@@ -63,7 +66,11 @@ struct UploadForm {
     params(("study_id" = i64, Path)),
     responses((status = 201, body = Video), (status = 400, description = "the upload was cut off"),
               (status = 413, description = "over the size limit"), (status = 422, description = "not a readable video")))]
-async fn upload_api(State(state): State<AppState>, access: StudyAccess<Manage>, request: Request) -> HttpResult<(StatusCode, Json<Video>)> {
+async fn upload_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    request: Request,
+) -> HttpResult<(StatusCode, Json<Video>)> {
     let video = receive(&state, access.study.id, request).await?;
     Ok((StatusCode::CREATED, Json(video)))
 }
@@ -72,12 +79,18 @@ fn multipart_error(err: MultipartError) -> HttpError {
     if err.status() == StatusCode::PAYLOAD_TOO_LARGE {
         HttpError::TooLarge(err.body_text())
     } else {
-        HttpError::BadRequest(format!("the upload was cut off or is not a valid form: {}", err.body_text()))
+        HttpError::BadRequest(format!(
+            "the upload was cut off or is not a valid form: {}",
+            err.body_text()
+        ))
     }
 }
 
 fn too_large(limit: u64) -> HttpError {
-    HttpError::TooLarge(format!("the file is larger than the upload limit of {}", human_bytes(limit)))
+    HttpError::TooLarge(format!(
+        "the file is larger than the upload limit of {}",
+        human_bytes(limit)
+    ))
 }
 
 /// Streams the upload to a temporary file (hashing as it goes), reads the container, then
@@ -93,22 +106,33 @@ async fn receive(state: &AppState, study: StudyId, request: Request) -> HttpResu
     if declared.is_some_and(|len| len > limit.saturating_add(64 * 1024)) {
         return Err(too_large(limit));
     }
-    let mut multipart = Multipart::from_request(request, state)
-        .await
-        .map_err(|e| HttpError::BadRequest(format!("expected a multipart/form-data upload: {}", e.body_text())))?;
+    let mut multipart = Multipart::from_request(request, state).await.map_err(|e| {
+        HttpError::BadRequest(format!(
+            "expected a multipart/form-data upload: {}",
+            e.body_text()
+        ))
+    })?;
     let (mut title, mut kind, mut upload) = (String::new(), VideoKind::Other, None);
     while let Some(mut field) = multipart.next_field().await.map_err(multipart_error)? {
         match field.name() {
             Some("file") => {
                 let original = field.file_name().unwrap_or_default().to_owned();
-                let mut writer = state.store.blobs.writer().await.map_err(HttpError::internal)?;
+                let mut writer = state
+                    .store
+                    .blobs
+                    .writer()
+                    .await
+                    .map_err(HttpError::internal)?;
                 while let Some(chunk) = field.chunk().await.map_err(multipart_error)? {
                     if writer.size() + chunk.len() as u64 > limit {
                         return Err(too_large(limit));
                     }
                     writer.write(&chunk).await.map_err(HttpError::internal)?;
                 }
-                upload = Some((writer.finish().await.map_err(HttpError::internal)?, original));
+                upload = Some((
+                    writer.finish().await.map_err(HttpError::internal)?,
+                    original,
+                ));
             }
             Some("title") => title = field.text().await.map_err(multipart_error)?,
             Some("kind") => {
@@ -120,7 +144,8 @@ async fn receive(state: &AppState, study: StudyId, request: Request) -> HttpResu
             _ => {}
         }
     }
-    let (pending, original) = upload.ok_or_else(|| Invalid::new("file", "is required: choose a video file"))?;
+    let (pending, original) =
+        upload.ok_or_else(|| Invalid::new("file", "is required: choose a video file"))?;
     if pending.size == 0 {
         return Err(Invalid::new("file", "is empty").into());
     }
@@ -143,8 +168,22 @@ async fn receive(state: &AppState, study: StudyId, request: Request) -> HttpResu
         frame_count: probe.frame_count,
     }
     .validate()?;
-    let stored = state.store.blobs.persist(pending).await.map_err(HttpError::internal)?;
-    match videos::create(&state.store.db, study, &draft, &stored, probe.content_type, &original).await {
+    let stored = state
+        .store
+        .blobs
+        .persist(pending)
+        .await
+        .map_err(HttpError::internal)?;
+    match videos::create(
+        &state.store.db,
+        study,
+        &draft,
+        &stored,
+        probe.content_type,
+        &original,
+    )
+    .await
+    {
         Ok(video) => Ok(video),
         Err(err) => {
             state.store.blobs.discard(&stored).await;
@@ -156,7 +195,11 @@ async fn receive(state: &AppState, study: StudyId, request: Request) -> HttpResu
 fn title_from_file_name(name: &str) -> String {
     let base = name.rsplit(['/', '\\']).next().unwrap_or(name);
     let stem = base.rsplit_once('.').map_or(base, |(stem, _)| stem);
-    if stem.trim().is_empty() { "Untitled video".to_owned() } else { stem.to_owned() }
+    if stem.trim().is_empty() {
+        "Untitled video".to_owned()
+    } else {
+        stem.to_owned()
+    }
 }
 
 pub fn human_bytes(n: u64) -> String {
@@ -167,13 +210,22 @@ pub fn human_bytes(n: u64) -> String {
         value /= 1024.0;
         unit += 1;
     }
-    if unit == 0 { format!("{n} bytes") } else { format!("{value:.1} {}", UNITS[unit]) }
+    if unit == 0 {
+        format!("{n} bytes")
+    } else {
+        format!("{value:.1} {}", UNITS[unit])
+    }
 }
 
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}", tag = "videos",
     params(("video_id" = i64, Path)), responses((status = 200, body = Video), (status = 404)))]
-async fn get_api(State(state): State<AppState>, access: StudyAccess<View>) -> HttpResult<Json<Video>> {
-    Ok(Json(videos::get(&state.store.db, VideoId(access.target)).await?))
+async fn get_api(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+) -> HttpResult<Json<Video>> {
+    Ok(Json(
+        videos::get(&state.store.db, VideoId(access.target)).await?,
+    ))
 }
 
 /// Corrects the title, kind or the geometry and timing read from the container.
@@ -184,12 +236,17 @@ async fn update_api(
     access: StudyAccess<Manage>,
     Json(draft): Json<VideoDraft>,
 ) -> HttpResult<Json<Video>> {
-    Ok(Json(videos::update(&state.store.db, VideoId(access.target), &draft.validate()?).await?))
+    Ok(Json(
+        videos::update(&state.store.db, VideoId(access.target), &draft.validate()?).await?,
+    ))
 }
 
 #[utoipa::path(delete, path = "/api/v1/videos/{video_id}", tag = "videos",
     params(("video_id" = i64, Path)), responses((status = 204), (status = 404)))]
-async fn delete_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<StatusCode> {
+async fn delete_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<StatusCode> {
     videos::delete(&state.store, VideoId(access.target)).await?;
     Ok(StatusCode::NO_CONTENT)
 }
@@ -198,9 +255,16 @@ async fn delete_api(State(state): State<AppState>, access: StudyAccess<Manage>) 
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/file", tag = "videos",
     params(("video_id" = i64, Path)),
     responses((status = 200, description = "the whole file", content_type = "video/mp4"), (status = 206, description = "the requested range")))]
-async fn file(State(state): State<AppState>, access: StudyAccess<View>, request: Request) -> HttpResult<Response> {
+async fn file(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+    request: Request,
+) -> HttpResult<Response> {
     let video = videos::get(&state.store.db, VideoId(access.target)).await?;
-    let mime: mime::Mime = video.content_type.parse().unwrap_or(mime::APPLICATION_OCTET_STREAM);
+    let mime: mime::Mime = video
+        .content_type
+        .parse()
+        .unwrap_or(mime::APPLICATION_OCTET_STREAM);
     let served = ServeFile::new_with_mime(state.store.blobs.path_of(&video.sha256), &mime)
         .oneshot(request)
         .await
@@ -219,20 +283,44 @@ struct NewPage {
 }
 
 #[utoipa::path(get, path = "/studies/{study_id}/videos/new", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
-async fn new_page(State(state): State<AppState>, access: StudyAccess<Manage>, ctx: PageCtx) -> Response {
+async fn new_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+) -> Response {
     let limit = human_bytes(state.config.max_upload_bytes);
-    ctx.ok(&NewPage { ctx: ctx.clone(), study: access.study, kinds: VideoKind::ALL, limit, error: None })
+    ctx.ok(&NewPage {
+        ctx: ctx.clone(),
+        study: access.study,
+        kinds: VideoKind::ALL,
+        limit,
+        error: None,
+    })
 }
 
 /// The upload form without JavaScript: the same upload, answered with the video's page.
 #[utoipa::path(post, path = "/studies/{study_id}/videos", tag = "pages", params(("study_id" = i64, Path)), responses((status = 303)))]
-async fn upload_page(State(state): State<AppState>, access: StudyAccess<Manage>, ctx: PageCtx, request: Request) -> HttpResult<Response> {
+async fn upload_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+    request: Request,
+) -> HttpResult<Response> {
     match receive(&state, access.study.id, request).await {
-        Ok(video) => Ok(redirect(&format!("/videos/{}", video.id), Some("Video uploaded. Check the values read from the file."))),
+        Ok(video) => Ok(redirect(
+            &format!("/videos/{}", video.id),
+            Some("Video uploaded. Check the values read from the file."),
+        )),
         Err(err) => {
             let status = err.status();
             let limit = human_bytes(state.config.max_upload_bytes);
-            let page = NewPage { ctx: ctx.clone(), study: access.study, kinds: VideoKind::ALL, limit, error: Some(err.to_string()) };
+            let page = NewPage {
+                ctx: ctx.clone(),
+                study: access.study,
+                kinds: VideoKind::ALL,
+                limit,
+                error: Some(err.to_string()),
+            };
             Ok(ctx.render(status, &page))
         }
     }
@@ -256,10 +344,21 @@ impl ShowPage {
 }
 
 #[utoipa::path(get, path = "/videos/{video_id}", tag = "pages", params(("video_id" = i64, Path)), responses((status = 200)))]
-async fn show_page(State(state): State<AppState>, access: StudyAccess<View>, ctx: PageCtx) -> HttpResult<Response> {
+async fn show_page(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
     let video = videos::get(&state.store.db, VideoId(access.target)).await?;
     let manage = access.user.role.runs_studies();
-    Ok(ctx.ok(&ShowPage { ctx: ctx.clone(), study: access.study, video, manage, kinds: VideoKind::ALL, error: None }))
+    Ok(ctx.ok(&ShowPage {
+        ctx: ctx.clone(),
+        study: access.study,
+        video,
+        manage,
+        kinds: VideoKind::ALL,
+        error: None,
+    }))
 }
 
 #[derive(Deserialize)]
@@ -281,7 +380,9 @@ struct VideoForm {
 impl VideoForm {
     fn parse(&self) -> Result<VideoDraft, Invalid> {
         fn number<T: std::str::FromStr>(field: &'static str, raw: &str) -> Result<T, Invalid> {
-            raw.trim().parse().map_err(|_| Invalid::new(field, "must be a number"))
+            raw.trim()
+                .parse()
+                .map_err(|_| Invalid::new(field, "must be a number"))
         }
         VideoDraft {
             title: self.title.clone(),
@@ -310,16 +411,29 @@ async fn update_page(
         }
         Err(invalid) => {
             let video = videos::get(&state.store.db, id).await?;
-            let page = ShowPage { ctx: ctx.clone(), study: access.study, video, manage: true, kinds: VideoKind::ALL, error: Some(invalid) };
+            let page = ShowPage {
+                ctx: ctx.clone(),
+                study: access.study,
+                video,
+                manage: true,
+                kinds: VideoKind::ALL,
+                error: Some(invalid),
+            };
             Ok(ctx.render(StatusCode::UNPROCESSABLE_ENTITY, &page))
         }
     }
 }
 
 #[utoipa::path(post, path = "/videos/{video_id}/delete", tag = "pages", params(("video_id" = i64, Path)), responses((status = 303)))]
-async fn delete_page(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Response> {
+async fn delete_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Response> {
     videos::delete(&state.store, VideoId(access.target)).await?;
-    Ok(redirect(&format!("/studies/{}#videos", access.study.id), Some("Video deleted.")))
+    Ok(redirect(
+        &format!("/studies/{}#videos", access.study.id),
+        Some("Video deleted."),
+    ))
 }
 
 #[cfg(test)]
@@ -328,7 +442,10 @@ mod tests {
 
     #[test]
     fn titles_default_to_the_file_name_without_extension() {
-        assert_eq!(title_from_file_name("C:\\clips\\animation.mp4"), "animation");
+        assert_eq!(
+            title_from_file_name("C:\\clips\\animation.mp4"),
+            "animation"
+        );
         assert_eq!(title_from_file_name("live.action.mp4"), "live.action");
         assert_eq!(title_from_file_name(""), "Untitled video");
     }

@@ -10,7 +10,7 @@ use sqlx::SqliteConnection;
 use tokio::fs::{self, File};
 use tokio::io::AsyncWriteExt;
 
-use super::{now, StoreResult};
+use super::{StoreResult, now};
 
 #[derive(Clone, Debug)]
 pub struct Blobs {
@@ -56,14 +56,22 @@ impl Blobs {
         let tmp = pending.guard.0.take().expect("a pending blob has its file");
         if fs::try_exists(&target).await? {
             fs::remove_file(&tmp).await?;
-            return Ok(Stored { sha256: pending.sha256, size: pending.size, is_new: false });
+            return Ok(Stored {
+                sha256: pending.sha256,
+                size: pending.size,
+                is_new: false,
+            });
         }
         fs::create_dir_all(target.parent().expect("blob paths have a parent")).await?;
         if let Err(err) = fs::rename(&tmp, &target).await {
             let _ = fs::remove_file(&tmp).await;
             return Err(err);
         }
-        Ok(Stored { sha256: pending.sha256, size: pending.size, is_new: true })
+        Ok(Stored {
+            sha256: pending.sha256,
+            size: pending.size,
+            is_new: true,
+        })
     }
 
     /// Undoes [`Blobs::persist`] of new content whose database row could not be written.
@@ -154,7 +162,10 @@ pub struct Pending {
 
 impl Pending {
     pub fn path(&self) -> &Path {
-        self.guard.0.as_deref().expect("a pending blob has its file")
+        self.guard
+            .0
+            .as_deref()
+            .expect("a pending blob has its file")
     }
 }
 
@@ -176,7 +187,10 @@ mod tests {
         let mut w = blobs.writer().await.unwrap();
         w.write(b"half a video").await.unwrap();
         drop(w);
-        assert_eq!(std::fs::read_dir(dir.path().join("tmp")).unwrap().count(), 0);
+        assert_eq!(
+            std::fs::read_dir(dir.path().join("tmp")).unwrap().count(),
+            0
+        );
     }
 
     #[tokio::test]
@@ -193,6 +207,9 @@ mod tests {
         assert_eq!(stored[0].sha256, sha);
         assert!(stored[0].is_new && !stored[1].is_new);
         assert_eq!(std::fs::read(blobs.path_of(sha)).unwrap(), b"abc");
-        assert_eq!(std::fs::read_dir(dir.path().join("tmp")).unwrap().count(), 0);
+        assert_eq!(
+            std::fs::read_dir(dir.path().join("tmp")).unwrap().count(),
+            0
+        );
     }
 }

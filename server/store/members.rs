@@ -3,15 +3,16 @@
 use sqlx::{SqliteConnection, SqlitePool};
 
 use super::users::User;
-use super::{now, StoreError, StoreResult};
+use super::{StoreError, StoreResult, now};
 use crate::ids::{ParticipantId, StudyId, UserId, VideoId};
 
 pub async fn is_member(db: &SqlitePool, study: StudyId, user: UserId) -> StoreResult<bool> {
-    let found: Option<i64> = sqlx::query_scalar("SELECT 1 FROM study_members WHERE study_id = ? AND user_id = ?")
-        .bind(study)
-        .bind(user)
-        .fetch_optional(db)
-        .await?;
+    let found: Option<i64> =
+        sqlx::query_scalar("SELECT 1 FROM study_members WHERE study_id = ? AND user_id = ?")
+            .bind(study)
+            .bind(user)
+            .fetch_optional(db)
+            .await?;
     Ok(found.is_some())
 }
 
@@ -30,13 +31,19 @@ pub async fn add(db: &SqlitePool, study: StudyId, user: UserId) -> StoreResult<(
     add_in(&mut conn, study, user).await
 }
 
-pub(crate) async fn add_in(conn: &mut SqliteConnection, study: StudyId, user: UserId) -> StoreResult<()> {
-    sqlx::query("INSERT OR IGNORE INTO study_members (study_id, user_id, added_at) VALUES (?, ?, ?)")
-        .bind(study)
-        .bind(user)
-        .bind(now())
-        .execute(conn)
-        .await?;
+pub(crate) async fn add_in(
+    conn: &mut SqliteConnection,
+    study: StudyId,
+    user: UserId,
+) -> StoreResult<()> {
+    sqlx::query(
+        "INSERT OR IGNORE INTO study_members (study_id, user_id, added_at) VALUES (?, ?, ?)",
+    )
+    .bind(study)
+    .bind(user)
+    .bind(now())
+    .execute(conn)
+    .await?;
     Ok(())
 }
 
@@ -53,15 +60,19 @@ pub async fn remove(db: &SqlitePool, study: StudyId, user: UserId) -> StoreResul
 }
 
 pub async fn study_of_participant(db: &SqlitePool, id: ParticipantId) -> StoreResult<StudyId> {
-    Ok(sqlx::query_scalar("SELECT study_id FROM participants WHERE id = ?")
-        .bind(id)
-        .fetch_one(db)
-        .await?)
+    Ok(
+        sqlx::query_scalar("SELECT study_id FROM participants WHERE id = ?")
+            .bind(id)
+            .fetch_one(db)
+            .await?,
+    )
 }
 
 pub async fn study_of_video(db: &SqlitePool, id: VideoId) -> StoreResult<StudyId> {
-    Ok(sqlx::query_scalar("SELECT study_id FROM videos WHERE id = ?")
-        .bind(id)
-        .fetch_one(db)
-        .await?)
+    Ok(
+        sqlx::query_scalar("SELECT study_id FROM videos WHERE id = ?")
+            .bind(id)
+            .fetch_one(db)
+            .await?,
+    )
 }

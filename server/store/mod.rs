@@ -14,8 +14,8 @@ use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use std::time::Duration;
 
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::SqlitePool;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
 pub use blobs::Blobs;
 
@@ -39,7 +39,9 @@ impl From<sqlx::Error> for StoreError {
     fn from(err: sqlx::Error) -> Self {
         match &err {
             sqlx::Error::RowNotFound => StoreError::NotFound,
-            sqlx::Error::Database(db) if db.is_unique_violation() || db.is_foreign_key_violation() => {
+            sqlx::Error::Database(db)
+                if db.is_unique_violation() || db.is_foreign_key_violation() =>
+            {
                 StoreError::Conflict(conflict_message(db.message()))
             }
             _ => StoreError::Db(err),
@@ -51,13 +53,22 @@ impl From<sqlx::Error> for StoreError {
 /// message ("UNIQUE constraint failed: users.email").
 fn conflict_message(sqlite_message: &str) -> String {
     let known = [
-        ("participants.code", "a participant with this code already exists in the study"),
-        ("users.email", "an account with this e-mail address already exists"),
+        (
+            "participants.code",
+            "a participant with this code already exists in the study",
+        ),
+        (
+            "users.email",
+            "an account with this e-mail address already exists",
+        ),
     ];
     known
         .iter()
         .find(|(columns, _)| sqlite_message.contains(columns))
-        .map_or_else(|| format!("conflicts with existing data ({sqlite_message})"), |(_, msg)| (*msg).to_owned())
+        .map_or_else(
+            || format!("conflicts with existing data ({sqlite_message})"),
+            |(_, msg)| (*msg).to_owned(),
+        )
 }
 
 pub type StoreResult<T> = Result<T, StoreError>;
@@ -81,7 +92,11 @@ impl Store {
     }
 
     pub fn data_dir(&self) -> PathBuf {
-        self.blobs.root().parent().map(Path::to_path_buf).unwrap_or_default()
+        self.blobs
+            .root()
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_default()
     }
 }
 
@@ -94,7 +109,10 @@ async fn connect(path: &Path) -> StoreResult<SqlitePool> {
         .foreign_keys(true)
         // Workers and the server share the file; a writer waits rather than failing.
         .busy_timeout(Duration::from_secs(10));
-    Ok(SqlitePoolOptions::new().max_connections(8).connect_with(options).await?)
+    Ok(SqlitePoolOptions::new()
+        .max_connections(8)
+        .connect_with(options)
+        .await?)
 }
 
 /// Seconds since the Unix epoch, the schema's time unit.

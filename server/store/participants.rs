@@ -5,7 +5,7 @@ use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, Row, SqlitePool};
 
 use super::users::decode;
-use super::{now, StoreError, StoreResult};
+use super::{StoreError, StoreResult, now};
 use crate::ids::{ParticipantId, StudyId};
 use crate::study::{Group, ParticipantDraft, Sex};
 
@@ -48,13 +48,19 @@ pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Participan
 }
 
 pub async fn get(db: &SqlitePool, id: ParticipantId) -> StoreResult<Participant> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM participants WHERE id = ?")))
-        .bind(id)
-        .fetch_one(db)
-        .await?)
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM participants WHERE id = ?"
+    )))
+    .bind(id)
+    .fetch_one(db)
+    .await?)
 }
 
-pub async fn create(db: &SqlitePool, study: StudyId, p: &ParticipantDraft) -> StoreResult<Participant> {
+pub async fn create(
+    db: &SqlitePool,
+    study: StudyId,
+    p: &ParticipantDraft,
+) -> StoreResult<Participant> {
     Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
         "INSERT INTO participants (study_id, code, grp, age_years, sex, notes, created_at)
          VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING {COLUMNS}"
@@ -70,7 +76,11 @@ pub async fn create(db: &SqlitePool, study: StudyId, p: &ParticipantDraft) -> St
     .await?)
 }
 
-pub async fn update(db: &SqlitePool, id: ParticipantId, p: &ParticipantDraft) -> StoreResult<Participant> {
+pub async fn update(
+    db: &SqlitePool,
+    id: ParticipantId,
+    p: &ParticipantDraft,
+) -> StoreResult<Participant> {
     Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
         "UPDATE participants SET code = ?, grp = ?, age_years = ?, sex = ?, notes = ?
          WHERE id = ? RETURNING {COLUMNS}"
@@ -86,7 +96,10 @@ pub async fn update(db: &SqlitePool, id: ParticipantId, p: &ParticipantDraft) ->
 }
 
 pub async fn delete(db: &SqlitePool, id: ParticipantId) -> StoreResult<()> {
-    let done = sqlx::query("DELETE FROM participants WHERE id = ?").bind(id).execute(db).await?;
+    let done = sqlx::query("DELETE FROM participants WHERE id = ?")
+        .bind(id)
+        .execute(db)
+        .await?;
     if done.rows_affected() == 0 {
         return Err(StoreError::NotFound);
     }

@@ -4,7 +4,7 @@
 use sqlx::SqlitePool;
 
 use super::users::User;
-use super::{now, StoreResult};
+use super::{StoreResult, now};
 use crate::account::{new_secret, secret_hash};
 use crate::ids::UserId;
 
@@ -19,7 +19,10 @@ pub async fn create(db: &SqlitePool, user: UserId, ttl_s: i64) -> StoreResult<Ne
     let csrf_token = new_secret();
     let t = now();
     // Expired sessions are swept here rather than by a timer: logins are rare and cheap.
-    sqlx::query("DELETE FROM sessions WHERE expires_at < ?").bind(t).execute(db).await?;
+    sqlx::query("DELETE FROM sessions WHERE expires_at < ?")
+        .bind(t)
+        .execute(db)
+        .await?;
     sqlx::query("INSERT INTO sessions (id_hash, user_id, csrf_token, created_at, expires_at) VALUES (?, ?, ?, ?, ?)")
         .bind(secret_hash(&cookie_value))
         .bind(user)
@@ -28,7 +31,10 @@ pub async fn create(db: &SqlitePool, user: UserId, ttl_s: i64) -> StoreResult<Ne
         .bind(t + ttl_s)
         .execute(db)
         .await?;
-    Ok(NewSession { cookie_value, csrf_token })
+    Ok(NewSession {
+        cookie_value,
+        csrf_token,
+    })
 }
 
 /// The live session's user and CSRF token, if the cookie value names one.

@@ -4,7 +4,7 @@ use serde::Serialize;
 use sqlx::SqlitePool;
 
 use super::users::User;
-use super::{now, Store, StoreError, StoreResult};
+use super::{Store, StoreError, StoreResult, now};
 use crate::account::Role;
 use crate::ids::StudyId;
 use crate::study::StudyDraft;
@@ -33,14 +33,19 @@ pub async fn list_for(db: &SqlitePool, user: &User) -> StoreResult<Vec<Study>> {
              WHERE m.user_id = ? ORDER BY s.name, s.id"
         )
     };
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(sql)).bind(user.id).fetch_all(db).await?)
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(sql))
+        .bind(user.id)
+        .fetch_all(db)
+        .await?)
 }
 
 pub async fn get(db: &SqlitePool, id: StudyId) -> StoreResult<Study> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM studies s WHERE s.id = ?")))
-        .bind(id)
-        .fetch_one(db)
-        .await?)
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM studies s WHERE s.id = ?"
+    )))
+    .bind(id)
+    .fetch_one(db)
+    .await?)
 }
 
 /// Creates a study with its creator as the first member, in one transaction.
@@ -76,7 +81,10 @@ pub async fn update(db: &SqlitePool, id: StudyId, draft: &StudyDraft) -> StoreRe
 /// Deletes the study with everything in it, and the files only it used.
 pub async fn delete(store: &Store, id: StudyId) -> StoreResult<()> {
     let mut tx = store.db.begin().await?;
-    let done = sqlx::query("DELETE FROM studies WHERE id = ?").bind(id).execute(&mut *tx).await?;
+    let done = sqlx::query("DELETE FROM studies WHERE id = ?")
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
     if done.rows_affected() == 0 {
         return Err(StoreError::NotFound);
     }

@@ -4,7 +4,7 @@ use serde::Serialize;
 use sqlx::SqlitePool;
 
 use super::users::User;
-use super::{now, StoreError, StoreResult};
+use super::{StoreError, StoreResult, now};
 use crate::account::{new_api_token, secret_hash};
 use crate::ids::{TokenId, UserId};
 

@@ -4,7 +4,7 @@ use serde::Serialize;
 use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, Row, SqlitePool};
 
-use super::{now, StoreResult};
+use super::{StoreResult, now};
 use crate::account::Role;
 use crate::ids::UserId;
 
@@ -28,11 +28,18 @@ impl FromRow<'_, SqliteRow> for User {
 }
 
 /// Maps a domain parse error of a stored value to sqlx's decode error.
-pub(crate) fn decode<T, E: std::error::Error + Send + Sync + 'static>(parsed: Result<T, E>) -> Result<T, sqlx::Error> {
+pub(crate) fn decode<T, E: std::error::Error + Send + Sync + 'static>(
+    parsed: Result<T, E>,
+) -> Result<T, sqlx::Error> {
     parsed.map_err(|e| sqlx::Error::Decode(Box::new(e)))
 }
 
-pub async fn create(db: &SqlitePool, email: &str, role: Role, password_hash: &str) -> StoreResult<User> {
+pub async fn create(
+    db: &SqlitePool,
+    email: &str,
+    role: Role,
+    password_hash: &str,
+) -> StoreResult<User> {
     Ok(sqlx::query_as(
         "INSERT INTO users (email, role, password_hash, created_at) VALUES (?, ?, ?, ?)
          RETURNING id, email, role, created_at",
@@ -46,33 +53,40 @@ pub async fn create(db: &SqlitePool, email: &str, role: Role, password_hash: &st
 }
 
 pub async fn get(db: &SqlitePool, id: UserId) -> StoreResult<User> {
-    Ok(sqlx::query_as("SELECT id, email, role, created_at FROM users WHERE id = ?")
-        .bind(id)
-        .fetch_one(db)
-        .await?)
+    Ok(
+        sqlx::query_as("SELECT id, email, role, created_at FROM users WHERE id = ?")
+            .bind(id)
+            .fetch_one(db)
+            .await?,
+    )
 }
 
 pub async fn find_by_email(db: &SqlitePool, email: &str) -> StoreResult<Option<User>> {
-    Ok(sqlx::query_as("SELECT id, email, role, created_at FROM users WHERE email = ?")
-        .bind(email)
-        .fetch_optional(db)
-        .await?)
+    Ok(
+        sqlx::query_as("SELECT id, email, role, created_at FROM users WHERE email = ?")
+            .bind(email)
+            .fetch_optional(db)
+            .await?,
+    )
 }
 
 /// The user and their password hash, for a login attempt.
 pub async fn credentials(db: &SqlitePool, email: &str) -> StoreResult<Option<(User, String)>> {
-    let row = sqlx::query("SELECT id, email, role, created_at, password_hash FROM users WHERE email = ?")
-        .bind(email)
-        .fetch_optional(db)
-        .await?;
+    let row =
+        sqlx::query("SELECT id, email, role, created_at, password_hash FROM users WHERE email = ?")
+            .bind(email)
+            .fetch_optional(db)
+            .await?;
     row.map(|row| Ok((User::from_row(&row)?, row.try_get("password_hash")?)))
         .transpose()
 }
 
 pub async fn list(db: &SqlitePool) -> StoreResult<Vec<User>> {
-    Ok(sqlx::query_as("SELECT id, email, role, created_at FROM users ORDER BY email")
-        .fetch_all(db)
-        .await?)
+    Ok(
+        sqlx::query_as("SELECT id, email, role, created_at FROM users ORDER BY email")
+            .fetch_all(db)
+            .await?,
+    )
 }
 
 pub async fn set_password(db: &SqlitePool, id: UserId, password_hash: &str) -> StoreResult<()> {

@@ -6,7 +6,7 @@ use sqlx::{FromRow, Row, SqlitePool};
 
 use super::blobs::{self, Stored};
 use super::users::decode;
-use super::{now, Store, StoreError, StoreResult};
+use super::{Store, StoreError, StoreResult, now};
 use crate::ids::{StudyId, VideoId};
 use crate::study::{VideoDraft, VideoKind};
 
@@ -53,7 +53,8 @@ impl FromRow<'_, SqliteRow> for Video {
     }
 }
 
-const COLUMNS: &str = "id, study_id, title, kind, blob_sha256, content_type, original_name, size_bytes,
+const COLUMNS: &str =
+    "id, study_id, title, kind, blob_sha256, content_type, original_name, size_bytes,
     width, height, fps, frame_count, created_at";
 
 pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Video>> {
@@ -66,10 +67,12 @@ pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Video>> {
 }
 
 pub async fn get(db: &SqlitePool, id: VideoId) -> StoreResult<Video> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM videos WHERE id = ?")))
-        .bind(id)
-        .fetch_one(db)
-        .await?)
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM videos WHERE id = ?"
+    )))
+    .bind(id)
+    .fetch_one(db)
+    .await?)
 }
 
 /// Records a video whose file is already stored. On failure the caller discards the file.
@@ -125,7 +128,10 @@ pub async fn update(db: &SqlitePool, id: VideoId, draft: &VideoDraft) -> StoreRe
 /// Deletes the video, and its file when no other video uses the same content.
 pub async fn delete(store: &Store, id: VideoId) -> StoreResult<()> {
     let mut conn = store.db.acquire().await?;
-    let done = sqlx::query("DELETE FROM videos WHERE id = ?").bind(id).execute(&mut *conn).await?;
+    let done = sqlx::query("DELETE FROM videos WHERE id = ?")
+        .bind(id)
+        .execute(&mut *conn)
+        .await?;
     if done.rows_affected() == 0 {
         return Err(StoreError::NotFound);
     }

@@ -39,7 +39,10 @@ pub(crate) fn required_text(field: &'static str, raw: &str, max: usize) -> Resul
 pub(crate) fn optional_text(field: &'static str, raw: &str, max: usize) -> Result<String, Invalid> {
     let text = raw.trim();
     if text.chars().count() > max {
-        return Err(Invalid::new(field, format!("must be at most {max} characters")));
+        return Err(Invalid::new(
+            field,
+            format!("must be at most {max} characters"),
+        ));
     }
     Ok(text.to_owned())
 }
@@ -67,13 +70,19 @@ mod tests {
 
     #[test]
     fn a_study_needs_a_name() {
-        let err = StudyDraft { name: "  ".into(), description: String::new() }
-            .validate()
-            .unwrap_err();
+        let err = StudyDraft {
+            name: "  ".into(),
+            description: String::new(),
+        }
+        .validate()
+        .unwrap_err();
         assert_eq!(err.field, "name");
-        let ok = StudyDraft { name: " Social gaze ".into(), description: "x".into() }
-            .validate()
-            .unwrap();
+        let ok = StudyDraft {
+            name: " Social gaze ".into(),
+            description: "x".into(),
+        }
+        .validate()
+        .unwrap();
         assert_eq!(ok.name, "Social gaze");
     }
 

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{optional_text, Invalid};
+use super::{Invalid, optional_text};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -40,7 +40,14 @@ macro_rules! text_enum {
 pub(crate) use text_enum;
 
 text_enum!(Group, "group", Child = "child", Adult = "adult");
-text_enum!(Sex, "sex", Female = "female", Male = "male", Other = "other", Unknown = "unknown");
+text_enum!(
+    Sex,
+    "sex",
+    Female = "female",
+    Male = "male",
+    Other = "other",
+    Unknown = "unknown"
+);
 
 /// A participant as entered; [`ParticipantDraft::validate`] trims and checks it.
 #[derive(Debug, Clone, Deserialize, utoipa::ToSchema)]
@@ -65,7 +72,11 @@ impl ParticipantDraft {
         if code.is_empty() {
             return Err(Invalid::new("code", "is required"));
         }
-        if code.len() > 32 || !code.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
+        if code.len() > 32
+            || !code
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        {
             return Err(Invalid::new(
                 "code",
                 "must be 1–32 letters, digits, '-', '_' or '.' (a pseudonym, not a name)",
@@ -89,27 +100,45 @@ mod tests {
     use super::*;
 
     fn draft(code: &str, age: Option<i64>) -> ParticipantDraft {
-        ParticipantDraft { code: code.into(), group: Group::Child, age_years: age, sex: Sex::Female, notes: String::new() }
+        ParticipantDraft {
+            code: code.into(),
+            group: Group::Child,
+            age_years: age,
+            sex: Sex::Female,
+            notes: String::new(),
+        }
     }
 
     #[test]
     fn codes_are_pseudonyms() {
         assert_eq!(draft(" C07 ", Some(9)).validate().unwrap().code, "C07");
         assert_eq!(draft("", None).validate().unwrap_err().field, "code");
-        assert_eq!(draft("Anna Schmidt", None).validate().unwrap_err().field, "code");
+        assert_eq!(
+            draft("Anna Schmidt", None).validate().unwrap_err().field,
+            "code"
+        );
     }
 
     #[test]
     fn ages_are_plausible() {
-        assert_eq!(draft("A1", Some(121)).validate().unwrap_err().field, "age_years");
-        assert_eq!(draft("A1", Some(-1)).validate().unwrap_err().field, "age_years");
+        assert_eq!(
+            draft("A1", Some(121)).validate().unwrap_err().field,
+            "age_years"
+        );
+        assert_eq!(
+            draft("A1", Some(-1)).validate().unwrap_err().field,
+            "age_years"
+        );
         assert!(draft("A1", None).validate().is_ok());
     }
 
     #[test]
     fn enums_parse_their_names_and_explain_the_choice() {
         assert_eq!(Group::parse("adult").unwrap(), Group::Adult);
-        assert_eq!(Group::parse("teen").unwrap_err().message, "must be one of: child adult");
+        assert_eq!(
+            Group::parse("teen").unwrap_err().message,
+            "must be one of: child adult"
+        );
         assert_eq!(Sex::parse("other").unwrap(), Sex::Other);
     }
 }

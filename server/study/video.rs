@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::participant::text_enum;
-use super::{required_text, Invalid};
+use super::{Invalid, required_text};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -15,7 +15,13 @@ pub enum VideoKind {
     Other,
 }
 
-text_enum!(VideoKind, "kind", Animation = "animation", LiveAction = "live_action", Other = "other");
+text_enum!(
+    VideoKind,
+    "kind",
+    Animation = "animation",
+    LiveAction = "live_action",
+    Other = "other"
+);
 
 /// The editable description of a video.
 #[derive(Debug, Clone, PartialEq, Deserialize, utoipa::ToSchema)]
@@ -38,7 +44,10 @@ impl VideoDraft {
             return Err(Invalid::new("height", "must be between 1 and 16384 pixels"));
         }
         if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1_000.0) {
-            return Err(Invalid::new("fps", "must be a frame rate above 0 and at most 1000"));
+            return Err(Invalid::new(
+                "fps",
+                "must be a frame rate above 0 and at most 1000",
+            ));
         }
         if self.frame_count < 1 {
             return Err(Invalid::new("frame_count", "must be at least 1"));
@@ -56,7 +65,14 @@ mod tests {
     use super::*;
 
     fn paper_video() -> VideoDraft {
-        VideoDraft { title: "Animation".into(), kind: VideoKind::Animation, width: 1920, height: 1080, fps: 30.0, frame_count: 3600 }
+        VideoDraft {
+            title: "Animation".into(),
+            kind: VideoKind::Animation,
+            width: 1920,
+            height: 1080,
+            fps: 30.0,
+            frame_count: 3600,
+        }
     }
 
     #[test]
@@ -67,16 +83,64 @@ mod tests {
 
     #[test]
     fn impossible_geometry_is_refused() {
-        assert_eq!(VideoDraft { fps: 0.0, ..paper_video() }.validate().unwrap_err().field, "fps");
-        assert_eq!(VideoDraft { fps: f64::NAN, ..paper_video() }.validate().unwrap_err().field, "fps");
-        assert_eq!(VideoDraft { width: 0, ..paper_video() }.validate().unwrap_err().field, "width");
-        assert_eq!(VideoDraft { frame_count: 0, ..paper_video() }.validate().unwrap_err().field, "frame_count");
-        assert_eq!(VideoDraft { title: " ".into(), ..paper_video() }.validate().unwrap_err().field, "title");
+        assert_eq!(
+            VideoDraft {
+                fps: 0.0,
+                ..paper_video()
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "fps"
+        );
+        assert_eq!(
+            VideoDraft {
+                fps: f64::NAN,
+                ..paper_video()
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "fps"
+        );
+        assert_eq!(
+            VideoDraft {
+                width: 0,
+                ..paper_video()
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "width"
+        );
+        assert_eq!(
+            VideoDraft {
+                frame_count: 0,
+                ..paper_video()
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "frame_count"
+        );
+        assert_eq!(
+            VideoDraft {
+                title: " ".into(),
+                ..paper_video()
+            }
+            .validate()
+            .unwrap_err()
+            .field,
+            "title"
+        );
     }
 
     #[test]
     fn kinds_use_the_papers_names() {
-        assert_eq!(VideoKind::parse("live_action").unwrap(), VideoKind::LiveAction);
+        assert_eq!(
+            VideoKind::parse("live_action").unwrap(),
+            VideoKind::LiveAction
+        );
         assert!(VideoKind::parse("cartoon").is_err());
     }
 }

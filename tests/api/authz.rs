@@ -7,7 +7,7 @@ use gazelab::http::route_table;
 use reqwest::{Method, StatusCode};
 use serde_json::json;
 
-use crate::helpers::{fixture_video, spawn_app, Api, Browser, TestApp};
+use crate::helpers::{Api, Browser, TestApp, fixture_video, spawn_app};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Who {
@@ -22,16 +22,29 @@ enum Who {
 /// The promise, written from the roles' description, not from the code.
 fn allowed(method: &Method, path: &str, who: Who) -> bool {
     let logged_in = who != Who::Anonymous;
-    let staff = matches!(who, Who::Admin | Who::Experimenter | Who::ForeignExperimenter);
-    let study_scoped = ["{study_id}", "{participant_id}", "{video_id}"].iter().any(|p| path.contains(p));
+    let staff = matches!(
+        who,
+        Who::Admin | Who::Experimenter | Who::ForeignExperimenter
+    );
+    let study_scoped = ["{study_id}", "{participant_id}", "{video_id}"]
+        .iter()
+        .any(|p| path.contains(p));
     if path.starts_with("/api/v1/users") || path.starts_with("/users") {
         return who == Who::Admin;
     }
-    if path == "/" || path == "/api/v1/me" || path.starts_with("/api/v1/tokens") || path.starts_with("/tokens") {
+    if path == "/"
+        || path == "/api/v1/me"
+        || path.starts_with("/api/v1/tokens")
+        || path.starts_with("/tokens")
+    {
         return logged_in;
     }
     if path == "/api/v1/studies" {
-        return if method == Method::GET { logged_in } else { staff };
+        return if method == Method::GET {
+            logged_in
+        } else {
+            staff
+        };
     }
     if path == "/studies/new" || path == "/studies" {
         return staff;
@@ -41,7 +54,9 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
             Who::Admin | Who::Experimenter => true,
             Who::Annotator => {
                 method == Method::GET
-                    && ((path.contains("video") && !path.ends_with("/new")) || path == "/api/v1/studies/{study_id}" || path == "/studies/{study_id}")
+                    && ((path.contains("video") && !path.ends_with("/new"))
+                        || path == "/api/v1/studies/{study_id}"
+                        || path == "/studies/{study_id}")
             }
             _ => false,
         };
@@ -75,7 +90,11 @@ impl World {
             (Who::Admin, "admin@lab.example", Role::Admin),
             (Who::Experimenter, "exp@lab.example", Role::Experimenter),
             (Who::Annotator, "ann@lab.example", Role::Annotator),
-            (Who::ForeignExperimenter, "exp-b@lab.example", Role::Experimenter),
+            (
+                Who::ForeignExperimenter,
+                "exp-b@lab.example",
+                Role::Experimenter,
+            ),
             (Who::ForeignAnnotator, "ann-b@lab.example", Role::Annotator),
         ];
         let mut apis = Vec::new();
@@ -91,26 +110,72 @@ impl World {
         callers.insert(0, (Who::Anonymous, None));
         let owner = app.api_as(&apis[1].1).await;
         // The foreign pair belong to a study of their own.
-        let b = owner.post("/api/v1/studies", json!({"name": "B"})).await.1["id"].as_i64().unwrap();
+        let b = owner.post("/api/v1/studies", json!({"name": "B"})).await.1["id"]
+            .as_i64()
+            .unwrap();
         for email in ["exp-b@lab.example", "ann-b@lab.example"] {
-            owner.post(&format!("/api/v1/studies/{b}/members"), json!({"email": email})).await;
+            owner
+                .post(
+                    &format!("/api/v1/studies/{b}/members"),
+                    json!({"email": email}),
+                )
+                .await;
         }
-        owner.delete(&format!("/api/v1/studies/{b}/members/{}", apis[1].1.id)).await;
-        World { app, callers, owner }
+        owner
+            .delete(&format!("/api/v1/studies/{b}/members/{}", apis[1].1.id))
+            .await;
+        World {
+            app,
+            callers,
+            owner,
+        }
     }
 
     /// A study the experimenter and annotator belong to, with one of everything.
     async fn study(&self, n: usize) -> Ids {
-        let study = self.owner.post("/api/v1/studies", json!({"name": format!("A{n}")})).await.1["id"].as_i64().unwrap();
-        self.owner.post(&format!("/api/v1/studies/{study}/members"), json!({"email": "ann@lab.example"})).await;
-        let code = format!("P{n}");
-        let participant = self.owner.post(&format!("/api/v1/studies/{study}/participants"), json!({"code": code, "group": "child"})).await.1["id"]
+        let study = self
+            .owner
+            .post("/api/v1/studies", json!({"name": format!("A{n}")}))
+            .await
+            .1["id"]
             .as_i64()
             .unwrap();
-        let video = self.owner.upload(study, fixture_video(), &[]).await.1["id"].as_i64().unwrap();
-        let member = self.app.add_user(&format!("member{n}@lab.example"), Role::Annotator).await;
-        self.owner.post(&format!("/api/v1/studies/{study}/members"), json!({"email": member.email})).await;
-        Ids { study, participant, video, member: member.id.0 }
+        self.owner
+            .post(
+                &format!("/api/v1/studies/{study}/members"),
+                json!({"email": "ann@lab.example"}),
+            )
+            .await;
+        let code = format!("P{n}");
+        let participant = self
+            .owner
+            .post(
+                &format!("/api/v1/studies/{study}/participants"),
+                json!({"code": code, "group": "child"}),
+            )
+            .await
+            .1["id"]
+            .as_i64()
+            .unwrap();
+        let video = self.owner.upload(study, fixture_video(), &[]).await.1["id"]
+            .as_i64()
+            .unwrap();
+        let member = self
+            .app
+            .add_user(&format!("member{n}@lab.example"), Role::Annotator)
+            .await;
+        self.owner
+            .post(
+                &format!("/api/v1/studies/{study}/members"),
+                json!({"email": member.email}),
+            )
+            .await;
+        Ids {
+            study,
+            participant,
+            video,
+            member: member.id.0,
+        }
     }
 }
 
@@ -119,7 +184,11 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
     let world = World::new().await;
     let shared = world.study(0).await;
     let table = route_table();
-    assert!(table.len() > 30, "the route table lists the app's routes ({})", table.len());
+    assert!(
+        table.len() > 30,
+        "the route table lists the app's routes ({})",
+        table.len()
+    );
     let mut failures = Vec::new();
     let mut n = 1;
     for (method, template) in &table {
@@ -144,7 +213,16 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
                         .fetch_one(&world.app.store.db)
                         .await
                         .unwrap();
-                    gazelab::store::tokens::create(&world.app.store.db, gazelab::ids::UserId(who_id), "x").await.unwrap().0.id.0
+                    gazelab::store::tokens::create(
+                        &world.app.store.db,
+                        gazelab::ids::UserId(who_id),
+                        "x",
+                    )
+                    .await
+                    .unwrap()
+                    .0
+                    .id
+                    .0
                 }
                 _ => 1,
             };
@@ -157,16 +235,37 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
             let is_api = path.starts_with("/api/");
             let response = match (caller, is_api) {
                 (None, _) => {
-                    let client = reqwest::Client::builder().redirect(reqwest::redirect::Policy::none()).build().unwrap();
+                    let client = reqwest::Client::builder()
+                        .redirect(reqwest::redirect::Policy::none())
+                        .build()
+                        .unwrap();
                     let request = client.request(method.clone(), world.app.url(&path));
-                    if *method == Method::GET { request } else { request.form(&[("x", "y")]) }.send().await.unwrap()
+                    if *method == Method::GET {
+                        request
+                    } else {
+                        request.form(&[("x", "y")])
+                    }
+                    .send()
+                    .await
+                    .unwrap()
                 }
                 (Some((api, _)), true) => {
                     let request = api.request(method.clone(), &path);
-                    if *method == Method::GET { request } else { request.json(&json!({})) }.send().await.unwrap()
+                    if *method == Method::GET {
+                        request
+                    } else {
+                        request.json(&json!({}))
+                    }
+                    .send()
+                    .await
+                    .unwrap()
                 }
                 (Some((_, browser)), false) => {
-                    if *method == Method::GET { browser.get(&path).await } else { browser.submit(&path, &[]).await }
+                    if *method == Method::GET {
+                        browser.get(&path).await
+                    } else {
+                        browser.submit(&path, &[]).await
+                    }
                 }
             };
             let status = response.status();
@@ -175,17 +274,30 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
                 .get("location")
                 .and_then(|l| l.to_str().ok())
                 .is_some_and(|l| l.starts_with("/login?next="));
-            let denied = matches!(status, StatusCode::UNAUTHORIZED | StatusCode::FORBIDDEN | StatusCode::NOT_FOUND) || to_login;
+            let denied = matches!(
+                status,
+                StatusCode::UNAUTHORIZED | StatusCode::FORBIDDEN | StatusCode::NOT_FOUND
+            ) || to_login;
             let expected = allowed(method, template, *who);
             if denied == expected {
-                failures.push(format!("{method} {template} as {who:?}: {status} (expected {})", if expected { "allowed" } else { "denied" }));
+                failures.push(format!(
+                    "{method} {template} as {who:?}: {status} (expected {})",
+                    if expected { "allowed" } else { "denied" }
+                ));
             }
             if status.is_server_error() {
-                failures.push(format!("{method} {template} as {who:?}: server error {status}"));
+                failures.push(format!(
+                    "{method} {template} as {who:?}: server error {status}"
+                ));
             }
         }
     }
-    assert!(failures.is_empty(), "{} mismatches:\n{}", failures.len(), failures.join("\n"));
+    assert!(
+        failures.is_empty(),
+        "{} mismatches:\n{}",
+        failures.len(),
+        failures.join("\n")
+    );
 }
 
 fn email_of(who: Who) -> &'static str {

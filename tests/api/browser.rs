@@ -5,11 +5,11 @@ use std::time::Duration;
 
 use fantoccini::{Client, ClientBuilder, Locator};
 use gazelab::account::Role;
-use serde_json::{json, Value};
+use serde_json::{Value, json};
 use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::process::{Child, Command};
 
-use crate::helpers::{spawn_app, FIXTURE_VIDEO, PASSWORD};
+use crate::helpers::{FIXTURE_VIDEO, PASSWORD, spawn_app};
 
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
 const CHROMIUM: &str = "/usr/bin/chromium";
@@ -20,7 +20,11 @@ async fn chromedriver() -> (Child, u16) {
         std::path::Path::new(CHROMEDRIVER).exists() && std::path::Path::new(CHROMIUM).exists(),
         "browser tests need Debian's chromium and chromium-driver: run scripts/test.sh, which installs them"
     );
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     let mut child = Command::new(CHROMEDRIVER)
         .arg(format!("--port={port}"))
         .stdout(Stdio::piped())
@@ -53,7 +57,10 @@ async fn browser(port: u16, profile: &std::path::Path) -> Client {
     let mut args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
     args.push(format!("--user-data-dir={}", profile.display()));
     let mut caps = serde_json::Map::new();
-    caps.insert("goog:chromeOptions".into(), json!({ "binary": CHROMIUM, "args": args }));
+    caps.insert(
+        "goog:chromeOptions".into(),
+        json!({ "binary": CHROMIUM, "args": args }),
+    );
     ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
         .capabilities(caps)
         .connect(&format!("http://127.0.0.1:{port}"))
@@ -62,15 +69,32 @@ async fn browser(port: u16, profile: &std::path::Path) -> Client {
 }
 
 async fn fill(c: &Client, css: &str, text: &str) {
-    c.find(Locator::Css(css)).await.unwrap().send_keys(text).await.unwrap();
+    c.find(Locator::Css(css))
+        .await
+        .unwrap()
+        .send_keys(text)
+        .await
+        .unwrap();
 }
 
 async fn click(c: &Client, css: &str) {
-    c.find(Locator::Css(css)).await.unwrap().click().await.unwrap();
+    c.find(Locator::Css(css))
+        .await
+        .unwrap()
+        .click()
+        .await
+        .unwrap();
 }
 
 async fn text_of(c: &Client, css: &str) -> String {
-    c.wait().at_most(Duration::from_secs(10)).for_element(Locator::Css(css)).await.unwrap().text().await.unwrap()
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::Css(css))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap()
 }
 
 #[tokio::test]
@@ -82,7 +106,10 @@ async fn an_experimenter_logs_in_adds_a_participant_and_uploads_a_video_that_pla
     let c = browser(port, profile.path()).await;
 
     c.goto(&app.url("/")).await.unwrap();
-    assert!(c.current_url().await.unwrap().path().starts_with("/login"), "a visitor is sent to the login form");
+    assert!(
+        c.current_url().await.unwrap().path().starts_with("/login"),
+        "a visitor is sent to the login form"
+    );
     fill(&c, "#email", "ada@lab.example").await;
     fill(&c, "#password", PASSWORD).await;
     click(&c, "form[action='/login'] button").await;
@@ -98,14 +125,27 @@ async fn an_experimenter_logs_in_adds_a_participant_and_uploads_a_video_that_pla
     fill(&c, "#age_years", "8").await;
     click(&c, "input[name=group][value=child]").await;
     click(&c, "main form button[type=submit]").await;
-    assert!(text_of(&c, ".flash").await.contains("Participant C01 added."));
+    assert!(
+        text_of(&c, ".flash")
+            .await
+            .contains("Participant C01 added.")
+    );
     assert!(text_of(&c, "#participants table").await.contains("C01"));
 
     click(&c, "#videos a.button").await;
-    c.find(Locator::Css("#file")).await.unwrap().send_keys(FIXTURE_VIDEO).await.unwrap();
+    c.find(Locator::Css("#file"))
+        .await
+        .unwrap()
+        .send_keys(FIXTURE_VIDEO)
+        .await
+        .unwrap();
     click(&c, "#submit").await;
     // The upload page's script sends the file and then opens the video's page.
-    c.wait().at_most(Duration::from_secs(20)).for_element(Locator::Css("video#player")).await.unwrap();
+    c.wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(Locator::Css("video#player"))
+        .await
+        .unwrap();
     assert!(text_of(&c, "dl.facts").await.contains("320 × 180 px"));
 
     let played: Value = c
@@ -126,7 +166,10 @@ async fn an_experimenter_logs_in_adds_a_participant_and_uploads_a_video_that_pla
         )
         .await
         .unwrap();
-    assert_eq!(played["ok"], true, "the video plays in the browser: {played}");
+    assert_eq!(
+        played["ok"], true,
+        "the video plays in the browser: {played}"
+    );
     assert_eq!(played["width"], 320);
     c.close().await.unwrap();
 }

@@ -12,20 +12,40 @@ async fn user_add_takes_the_password_from_stdin_and_the_account_can_log_in() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
     let mut child = Command::new(BIN)
-        .args(["user", "add", "--email", "Eve@Lab.example", "--role", "experimenter", "--data-dir"])
+        .args([
+            "user",
+            "add",
+            "--email",
+            "Eve@Lab.example",
+            "--role",
+            "experimenter",
+            "--data-dir",
+        ])
         .arg(&data)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .spawn()
         .unwrap();
-    child.stdin.take().unwrap().write_all(b"a piped password\n").unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(b"a piped password\n")
+        .unwrap();
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success());
     let stdout = String::from_utf8(out.stdout).unwrap();
-    assert!(stdout.contains("created experimenter account eve@lab.example") && !stdout.contains("password:"), "{stdout}");
+    assert!(
+        stdout.contains("created experimenter account eve@lab.example")
+            && !stdout.contains("password:"),
+        "{stdout}"
+    );
 
     let store = gazelab::store::Store::open(&data).await.unwrap();
-    let (user, hash) = gazelab::store::users::credentials(&store.db, "eve@lab.example").await.unwrap().unwrap();
+    let (user, hash) = gazelab::store::users::credentials(&store.db, "eve@lab.example")
+        .await
+        .unwrap()
+        .unwrap();
     assert_eq!(user.role, gazelab::account::Role::Experimenter);
     assert!(gazelab::account::Password::new("a piped password").verify(&hash));
 }
@@ -34,14 +54,25 @@ async fn user_add_takes_the_password_from_stdin_and_the_account_can_log_in() {
 fn user_add_without_stdin_generates_and_prints_a_password() {
     let dir = tempfile::tempdir().unwrap();
     let out = Command::new(BIN)
-        .args(["user", "add", "--email", "ann@lab.example", "--role", "annotator", "--data-dir"])
+        .args([
+            "user",
+            "add",
+            "--email",
+            "ann@lab.example",
+            "--role",
+            "annotator",
+            "--data-dir",
+        ])
         .arg(dir.path())
         .stdin(Stdio::null())
         .output()
         .unwrap();
     assert!(out.status.success());
     let stdout = String::from_utf8(out.stdout).unwrap();
-    let password = stdout.lines().find_map(|l| l.strip_prefix("password: ")).expect("a generated password is printed");
+    let password = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("password: "))
+        .expect("a generated password is printed");
     assert!(password.len() >= 10);
 }
 
@@ -50,7 +81,15 @@ fn user_add_refuses_a_wrong_role_or_a_taken_email() {
     let dir = tempfile::tempdir().unwrap();
     let add = |email: &str, role: &str| {
         Command::new(BIN)
-            .args(["user", "add", "--email", email, "--role", role, "--data-dir"])
+            .args([
+                "user",
+                "add",
+                "--email",
+                email,
+                "--role",
+                role,
+                "--data-dir",
+            ])
             .arg(dir.path())
             .stdin(Stdio::null())
             .output()
@@ -58,7 +97,10 @@ fn user_add_refuses_a_wrong_role_or_a_taken_email() {
     };
     let wrong = add("x@lab.example", "superuser");
     assert!(!wrong.status.success());
-    assert!(String::from_utf8_lossy(&wrong.stderr).contains("role must be admin, experimenter or annotator"));
+    assert!(
+        String::from_utf8_lossy(&wrong.stderr)
+            .contains("role must be admin, experimenter or annotator")
+    );
     assert!(add("x@lab.example", "admin").status.success());
     let again = add("X@lab.example", "admin");
     assert!(!again.status.success());
@@ -77,10 +119,25 @@ async fn demo_serves_a_fresh_folder_and_prints_the_login() {
         .spawn()
         .unwrap();
     let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
-    let serving = lines.next_line().await.unwrap().expect("the address is printed");
-    let login = lines.next_line().await.unwrap().expect("the login is printed");
-    let url = serving.split("at ").nth(1).unwrap().trim_end_matches('/').to_owned();
-    assert!(login.contains(gazelab::demo::DEMO_EMAIL) && login.contains(gazelab::demo::DEMO_PASSWORD));
+    let serving = lines
+        .next_line()
+        .await
+        .unwrap()
+        .expect("the address is printed");
+    let login = lines
+        .next_line()
+        .await
+        .unwrap()
+        .expect("the login is printed");
+    let url = serving
+        .split("at ")
+        .nth(1)
+        .unwrap()
+        .trim_end_matches('/')
+        .to_owned();
+    assert!(
+        login.contains(gazelab::demo::DEMO_EMAIL) && login.contains(gazelab::demo::DEMO_PASSWORD)
+    );
     let health = reqwest::get(format!("{url}/healthz")).await.unwrap();
     assert_eq!(health.status(), 200);
     child.kill().await.unwrap();

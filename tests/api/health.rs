@@ -11,11 +11,23 @@ async fn healthz_answers_when_the_database_does() {
 #[tokio::test]
 async fn the_database_runs_in_wal_mode_with_foreign_keys_enforced() {
     let app = spawn_app().await;
-    let mode: String = sqlx::query_scalar("PRAGMA journal_mode").fetch_one(&app.store.db).await.unwrap();
-    let fks: i64 = sqlx::query_scalar("PRAGMA foreign_keys").fetch_one(&app.store.db).await.unwrap();
-    let busy: i64 = sqlx::query_scalar("PRAGMA busy_timeout").fetch_one(&app.store.db).await.unwrap();
+    let mode: String = sqlx::query_scalar("PRAGMA journal_mode")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    let fks: i64 = sqlx::query_scalar("PRAGMA foreign_keys")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    let busy: i64 = sqlx::query_scalar("PRAGMA busy_timeout")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
     assert_eq!((mode.as_str(), fks), ("wal", 1));
-    assert!(busy >= 1000, "a writer waits for a lock instead of failing at once ({busy} ms)");
+    assert!(
+        busy >= 1000,
+        "a writer waits for a lock instead of failing at once ({busy} ms)"
+    );
     assert!(app.dir.path().join("data/gazelab.db").exists());
 }
 

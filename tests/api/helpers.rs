@@ -6,8 +6,8 @@ use std::sync::Once;
 use gazelab::account::{Password, Role};
 use gazelab::config::Config;
 use gazelab::startup::Application;
-use gazelab::store::users::User;
 use gazelab::store::Store;
+use gazelab::store::users::User;
 use reqwest::header::HeaderMap;
 use reqwest::{Client, Response, StatusCode};
 use serde_json::Value;
@@ -64,7 +64,9 @@ impl TestApp {
 
     /// Logs in through the login form, as a browser would.
     pub async fn login(&self, email: &str) -> Browser {
-        self.try_login(email, PASSWORD).await.expect("the login succeeds")
+        self.try_login(email, PASSWORD)
+            .await
+            .expect("the login succeeds")
     }
 
     pub async fn try_login(&self, email: &str, password: &str) -> Result<Browser, Response> {
@@ -82,15 +84,28 @@ impl TestApp {
         if response.status() != StatusCode::SEE_OTHER {
             return Err(response);
         }
-        let home = client.get(self.url("/")).send().await.unwrap().text().await.unwrap();
+        let home = client
+            .get(self.url("/"))
+            .send()
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap();
         let csrf = between(&home, r#"<meta name="csrf-token" content=""#, "\"").to_owned();
         assert_eq!(csrf.len(), 64, "the page carries the session's CSRF token");
-        Ok(Browser { client, csrf, base: self.base.clone() })
+        Ok(Browser {
+            client,
+            csrf,
+            base: self.base.clone(),
+        })
     }
 
     /// A client that authenticates with a fresh API token of `user`.
     pub async fn api_as(&self, user: &User) -> Api {
-        let (_, secret) = gazelab::store::tokens::create(&self.store.db, user.id, "test").await.unwrap();
+        let (_, secret) = gazelab::store::tokens::create(&self.store.db, user.id, "test")
+            .await
+            .unwrap();
         Api::with_token(&self.base, &secret)
     }
 
@@ -113,7 +128,9 @@ impl TestApp {
 }
 
 fn walk(dir: &Path, found: &mut Vec<String>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for entry in entries.flatten() {
         let path = entry.path();
         if path.is_dir() {
@@ -126,7 +143,10 @@ fn walk(dir: &Path, found: &mut Vec<String>) {
 
 /// The text between `start` and the next `end`.
 pub fn between<'a>(text: &'a str, start: &str, end: &str) -> &'a str {
-    let from = text.find(start).unwrap_or_else(|| panic!("{start:?} not in page")) + start.len();
+    let from = text
+        .find(start)
+        .unwrap_or_else(|| panic!("{start:?} not in page"))
+        + start.len();
     let len = text[from..].find(end).expect("the end marker follows");
     &text[from..from + len]
 }
@@ -140,14 +160,23 @@ pub struct Browser {
 
 impl Browser {
     pub async fn get(&self, path: &str) -> Response {
-        self.client.get(format!("{}{}", self.base, path)).send().await.unwrap()
+        self.client
+            .get(format!("{}{}", self.base, path))
+            .send()
+            .await
+            .unwrap()
     }
 
     /// Submits a form the way the page does, with the CSRF field.
     pub async fn submit(&self, path: &str, fields: &[(&str, &str)]) -> Response {
         let mut fields = fields.to_vec();
         fields.push(("_csrf", &self.csrf));
-        self.client.post(format!("{}{}", self.base, path)).form(&fields).send().await.unwrap()
+        self.client
+            .post(format!("{}{}", self.base, path))
+            .form(&fields)
+            .send()
+            .await
+            .unwrap()
     }
 }
 
@@ -166,39 +195,78 @@ impl Api {
             .redirect(reqwest::redirect::Policy::none())
             .build()
             .unwrap();
-        Api { client, base: base.to_owned() }
+        Api {
+            client,
+            base: base.to_owned(),
+        }
     }
 
     pub fn request(&self, method: reqwest::Method, path: &str) -> reqwest::RequestBuilder {
-        self.client.request(method, format!("{}{}", self.base, path))
+        self.client
+            .request(method, format!("{}{}", self.base, path))
     }
 
     pub async fn get(&self, path: &str) -> (StatusCode, Value) {
-        json(self.request(reqwest::Method::GET, path).send().await.unwrap()).await
+        json(
+            self.request(reqwest::Method::GET, path)
+                .send()
+                .await
+                .unwrap(),
+        )
+        .await
     }
 
     pub async fn post(&self, path: &str, body: Value) -> (StatusCode, Value) {
-        json(self.request(reqwest::Method::POST, path).json(&body).send().await.unwrap()).await
+        json(
+            self.request(reqwest::Method::POST, path)
+                .json(&body)
+                .send()
+                .await
+                .unwrap(),
+        )
+        .await
     }
 
     pub async fn put(&self, path: &str, body: Value) -> (StatusCode, Value) {
-        json(self.request(reqwest::Method::PUT, path).json(&body).send().await.unwrap()).await
+        json(
+            self.request(reqwest::Method::PUT, path)
+                .json(&body)
+                .send()
+                .await
+                .unwrap(),
+        )
+        .await
     }
 
     pub async fn delete(&self, path: &str) -> StatusCode {
-        self.request(reqwest::Method::DELETE, path).send().await.unwrap().status()
+        self.request(reqwest::Method::DELETE, path)
+            .send()
+            .await
+            .unwrap()
+            .status()
     }
 
     /// Uploads `bytes` as a video file with the given form fields.
-    pub async fn upload(&self, study: i64, bytes: Vec<u8>, fields: &[(&str, &str)]) -> (StatusCode, Value) {
+    pub async fn upload(
+        &self,
+        study: i64,
+        bytes: Vec<u8>,
+        fields: &[(&str, &str)],
+    ) -> (StatusCode, Value) {
         let mut form = reqwest::multipart::Form::new();
         for (k, v) in fields {
             form = form.text(k.to_string(), v.to_string());
         }
-        let part = reqwest::multipart::Part::bytes(bytes).file_name("clip.mp4").mime_str("video/mp4").unwrap();
+        let part = reqwest::multipart::Part::bytes(bytes)
+            .file_name("clip.mp4")
+            .mime_str("video/mp4")
+            .unwrap();
         form = form.part("file", part);
         let response = self
-            .request(reqwest::Method::POST, &format!("/api/v1/studies/{study}/videos"))
+            .request(
+                reqwest::Method::POST,
+                &format!("/api/v1/studies/{study}/videos"),
+            )
             .multipart(form)
             .send()
             .await
@@ -210,12 +278,17 @@ impl Api {
 pub async fn json(response: Response) -> (StatusCode, Value) {
     let status = response.status();
     let text = response.text().await.unwrap();
-    (status, serde_json::from_str(&text).unwrap_or(Value::String(text)))
+    (
+        status,
+        serde_json::from_str(&text).unwrap_or(Value::String(text)),
+    )
 }
 
 /// The `message` of an API error body.
 pub fn message(body: &Value) -> &str {
-    body["error"]["message"].as_str().unwrap_or_else(|| panic!("not an error body: {body}"))
+    body["error"]["message"]
+        .as_str()
+        .unwrap_or_else(|| panic!("not an error body: {body}"))
 }
 
 pub fn fixture_video() -> Vec<u8> {

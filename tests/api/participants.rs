@@ -4,12 +4,14 @@ use gazelab::account::Role;
 use reqwest::StatusCode;
 use serde_json::json;
 
-use crate::helpers::{message, spawn_app, Api, TestApp};
+use crate::helpers::{Api, TestApp, message, spawn_app};
 
 async fn study(app: &TestApp) -> (Api, i64) {
     let ada = app.add_user("ada@lab.example", Role::Experimenter).await;
     let api = app.api_as(&ada).await;
-    let id = api.post("/api/v1/studies", json!({"name": "Gaze"})).await.1["id"].as_i64().unwrap();
+    let id = api.post("/api/v1/studies", json!({"name": "Gaze"})).await.1["id"]
+        .as_i64()
+        .unwrap();
     (api, id)
 }
 
@@ -20,17 +22,42 @@ async fn participants_are_added_listed_edited_and_deleted() {
     let list = format!("/api/v1/studies/{id}/participants");
     let (status, p) = api.post(&list, json!({"code": "C01", "group": "child", "age_years": 9, "sex": "female", "notes": "glasses"})).await;
     assert_eq!(status, StatusCode::CREATED);
-    assert_eq!((p["code"].as_str(), p["group"].as_str(), p["age_years"].as_i64()), (Some("C01"), Some("child"), Some(9)));
-    api.post(&list, json!({"code": "A01", "group": "adult"})).await;
+    assert_eq!(
+        (
+            p["code"].as_str(),
+            p["group"].as_str(),
+            p["age_years"].as_i64()
+        ),
+        (Some("C01"), Some("child"), Some(9))
+    );
+    api.post(&list, json!({"code": "A01", "group": "adult"}))
+        .await;
     let all = api.get(&list).await.1;
     assert_eq!(all.as_array().unwrap().len(), 2);
-    assert_eq!(all[0]["sex"], "unknown", "adults sort first and sex defaults to unknown");
+    assert_eq!(
+        all[0]["sex"], "unknown",
+        "adults sort first and sex defaults to unknown"
+    );
 
     let pid = p["id"].as_i64().unwrap();
-    let (status, edited) = api.put(&format!("/api/v1/participants/{pid}"), json!({"code": "C02", "group": "child", "age_years": 10})).await;
-    assert_eq!((status, edited["code"].as_str()), (StatusCode::OK, Some("C02")));
-    assert_eq!(api.delete(&format!("/api/v1/participants/{pid}")).await, StatusCode::NO_CONTENT);
-    assert_eq!(api.get(&format!("/api/v1/participants/{pid}")).await.0, StatusCode::NOT_FOUND);
+    let (status, edited) = api
+        .put(
+            &format!("/api/v1/participants/{pid}"),
+            json!({"code": "C02", "group": "child", "age_years": 10}),
+        )
+        .await;
+    assert_eq!(
+        (status, edited["code"].as_str()),
+        (StatusCode::OK, Some("C02"))
+    );
+    assert_eq!(
+        api.delete(&format!("/api/v1/participants/{pid}")).await,
+        StatusCode::NO_CONTENT
+    );
+    assert_eq!(
+        api.get(&format!("/api/v1/participants/{pid}")).await.0,
+        StatusCode::NOT_FOUND
+    );
 }
 
 #[tokio::test]
@@ -38,16 +65,30 @@ async fn a_duplicate_code_is_a_conflict_that_says_so() {
     let app = spawn_app().await;
     let (api, id) = study(&app).await;
     let list = format!("/api/v1/studies/{id}/participants");
-    api.post(&list, json!({"code": "C01", "group": "child"})).await;
-    let (status, body) = api.post(&list, json!({"code": "C01", "group": "adult"})).await;
+    api.post(&list, json!({"code": "C01", "group": "child"}))
+        .await;
+    let (status, body) = api
+        .post(&list, json!({"code": "C01", "group": "adult"}))
+        .await;
     assert_eq!(status, StatusCode::CONFLICT);
-    assert_eq!(message(&body), "a participant with this code already exists in the study");
+    assert_eq!(
+        message(&body),
+        "a participant with this code already exists in the study"
+    );
 
     let browser = app.login("ada@lab.example").await;
-    let page = browser.submit(&format!("/studies/{id}/participants"), &[("code", "C01"), ("group", "adult"), ("age_years", "30")]).await;
+    let page = browser
+        .submit(
+            &format!("/studies/{id}/participants"),
+            &[("code", "C01"), ("group", "adult"), ("age_years", "30")],
+        )
+        .await;
     assert_eq!(page.status(), StatusCode::CONFLICT);
     let html = page.text().await.unwrap();
-    assert!(html.contains("already exists") && html.contains(r#"value="30""#), "the form is shown again as typed");
+    assert!(
+        html.contains("already exists") && html.contains(r#"value="30""#),
+        "the form is shown again as typed"
+    );
     assert_eq!(app.count("participants").await, 1);
 }
 
@@ -57,9 +98,18 @@ async fn wrong_fields_are_refused_with_what_is_wrong() {
     let (api, id) = study(&app).await;
     let list = format!("/api/v1/studies/{id}/participants");
     let cases = [
-        (json!({"code": "C01", "group": "teen"}), "unknown variant `teen`"),
-        (json!({"code": "Anna Smith", "group": "child"}), "not a name"),
-        (json!({"code": "C01", "group": "child", "age_years": 200}), "between 0 and 120"),
+        (
+            json!({"code": "C01", "group": "teen"}),
+            "unknown variant `teen`",
+        ),
+        (
+            json!({"code": "Anna Smith", "group": "child"}),
+            "not a name",
+        ),
+        (
+            json!({"code": "C01", "group": "child", "age_years": 200}),
+            "between 0 and 120",
+        ),
         (json!({"group": "child"}), "missing field `code`"),
     ];
     for (body, expected) in cases {
@@ -68,9 +118,19 @@ async fn wrong_fields_are_refused_with_what_is_wrong() {
         assert!(message(&answer).contains(expected), "{body} → {answer}");
     }
     let browser = app.login("ada@lab.example").await;
-    let page = browser.submit(&format!("/studies/{id}/participants"), &[("code", "C01"), ("group", "child"), ("age_years", "nine")]).await;
+    let page = browser
+        .submit(
+            &format!("/studies/{id}/participants"),
+            &[("code", "C01"), ("group", "child"), ("age_years", "nine")],
+        )
+        .await;
     assert_eq!(page.status(), StatusCode::UNPROCESSABLE_ENTITY);
-    assert!(page.text().await.unwrap().contains("age years must be a whole number of years"));
+    assert!(
+        page.text()
+            .await
+            .unwrap()
+            .contains("age years must be a whole number of years")
+    );
     assert_eq!(app.count("participants").await, 0);
 }
 
@@ -79,17 +139,56 @@ async fn the_participant_form_adds_and_edits_through_the_pages() {
     let app = spawn_app().await;
     let (_, id) = study(&app).await;
     let browser = app.login("ada@lab.example").await;
-    let new = browser.get(&format!("/studies/{id}/participants/new")).await;
+    let new = browser
+        .get(&format!("/studies/{id}/participants/new"))
+        .await;
     assert_eq!(new.status(), StatusCode::OK);
-    let added = browser.submit(&format!("/studies/{id}/participants"), &[("code", "C07"), ("group", "child"), ("age_years", "8"), ("sex", "male"), ("notes", "")]).await;
+    let added = browser
+        .submit(
+            &format!("/studies/{id}/participants"),
+            &[
+                ("code", "C07"),
+                ("group", "child"),
+                ("age_years", "8"),
+                ("sex", "male"),
+                ("notes", ""),
+            ],
+        )
+        .await;
     assert_eq!(added.status(), StatusCode::SEE_OTHER);
-    let page = browser.get(&format!("/studies/{id}")).await.text().await.unwrap();
+    let page = browser
+        .get(&format!("/studies/{id}"))
+        .await
+        .text()
+        .await
+        .unwrap();
     assert!(page.contains("Participant C07 added.") && page.contains("<td>C07</td>"));
-    let pid: i64 = sqlx::query_scalar("SELECT id FROM participants").fetch_one(&app.store.db).await.unwrap();
-    let form = browser.get(&format!("/participants/{pid}/edit")).await.text().await.unwrap();
+    let pid: i64 = sqlx::query_scalar("SELECT id FROM participants")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    let form = browser
+        .get(&format!("/participants/{pid}/edit"))
+        .await
+        .text()
+        .await
+        .unwrap();
     assert!(form.contains(r#"value="C07""#) && form.contains(r#"value="male" selected"#));
-    let saved = browser.submit(&format!("/participants/{pid}/edit"), &[("code", "C08"), ("group", "child"), ("age_years", ""), ("sex", "male")]).await;
+    let saved = browser
+        .submit(
+            &format!("/participants/{pid}/edit"),
+            &[
+                ("code", "C08"),
+                ("group", "child"),
+                ("age_years", ""),
+                ("sex", "male"),
+            ],
+        )
+        .await;
     assert_eq!(saved.status(), StatusCode::SEE_OTHER);
-    let age: Option<i64> = sqlx::query_scalar("SELECT age_years FROM participants").fetch_one(&app.store.db).await.unwrap();
+    let age: Option<i64> = sqlx::query_scalar("SELECT age_years FROM participants")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
     assert_eq!(age, None, "an emptied age is stored as unknown");
 }

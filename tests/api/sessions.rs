@@ -4,7 +4,7 @@ use gazelab::account::Role;
 use gazelab::demo;
 use reqwest::StatusCode;
 
-use crate::helpers::{between, spawn_app, spawn_app_with, Api, PASSWORD};
+use crate::helpers::{Api, PASSWORD, between, spawn_app, spawn_app_with};
 
 #[tokio::test]
 async fn a_user_logs_in_sees_their_name_and_logs_out() {
@@ -12,14 +12,21 @@ async fn a_user_logs_in_sees_their_name_and_logs_out() {
     app.add_user("ada@lab.example", Role::Experimenter).await;
     let browser = app.login("Ada@Lab.example").await;
     let home = browser.get("/").await.text().await.unwrap();
-    assert!(home.contains("ada@lab.example"), "the header names the user");
+    assert!(
+        home.contains("ada@lab.example"),
+        "the header names the user"
+    );
 
     let out = browser.submit("/logout", &[]).await;
     assert_eq!(out.status(), StatusCode::SEE_OTHER);
     let after = browser.get("/").await;
     assert_eq!(after.status(), StatusCode::SEE_OTHER);
     assert_eq!(after.headers()["location"], "/login?next=%2F");
-    assert_eq!(app.count("sessions").await, 0, "logging out ends the session on the server");
+    assert_eq!(
+        app.count("sessions").await,
+        0,
+        "logging out ends the session on the server"
+    );
 }
 
 #[tokio::test]
@@ -36,11 +43,20 @@ async fn the_session_cookie_is_http_only_lax_and_secure_when_configured() {
             .send()
             .await
             .unwrap();
-        let cookie = response.headers()["set-cookie"].to_str().unwrap().to_owned();
+        let cookie = response.headers()["set-cookie"]
+            .to_str()
+            .unwrap()
+            .to_owned();
         assert!(cookie.starts_with("gazelab_session="));
-        assert!(cookie.contains("HttpOnly") && cookie.contains("SameSite=Lax"), "{cookie}");
+        assert!(
+            cookie.contains("HttpOnly") && cookie.contains("SameSite=Lax"),
+            "{cookie}"
+        );
         assert_eq!(cookie.contains("Secure"), secure, "{cookie}");
-        let stored: String = sqlx::query_scalar("SELECT id_hash FROM sessions").fetch_one(&app.store.db).await.unwrap();
+        let stored: String = sqlx::query_scalar("SELECT id_hash FROM sessions")
+            .fetch_one(&app.store.db)
+            .await
+            .unwrap();
         let value = between(&cookie, "gazelab_session=", ";");
         assert_ne!(stored, value, "only a hash of the cookie is stored");
     }
@@ -51,13 +67,33 @@ async fn a_wrong_password_is_refused_and_repeated_failures_lock_the_account_for_
     let app = spawn_app_with(|c| c.login_attempts = 3).await;
     app.add_user("ada@lab.example", Role::Experimenter).await;
     for _ in 0..3 {
-        let refused = app.try_login("ada@lab.example", "not the password").await.err().expect("refused");
+        let refused = app
+            .try_login("ada@lab.example", "not the password")
+            .await
+            .err()
+            .expect("refused");
         assert_eq!(refused.status(), StatusCode::UNAUTHORIZED);
-        assert!(refused.text().await.unwrap().contains("Wrong e-mail address or password."));
+        assert!(
+            refused
+                .text()
+                .await
+                .unwrap()
+                .contains("Wrong e-mail address or password.")
+        );
     }
-    let locked = app.try_login("ada@lab.example", PASSWORD).await.err().expect("locked");
+    let locked = app
+        .try_login("ada@lab.example", PASSWORD)
+        .await
+        .err()
+        .expect("locked");
     assert_eq!(locked.status(), StatusCode::TOO_MANY_REQUESTS);
-    assert!(locked.text().await.unwrap().contains("Try again in 15 minute(s)"));
+    assert!(
+        locked
+            .text()
+            .await
+            .unwrap()
+            .contains("Try again in 15 minute(s)")
+    );
     assert_eq!(app.count("sessions").await, 0);
 }
 
@@ -65,11 +101,22 @@ async fn a_wrong_password_is_refused_and_repeated_failures_lock_the_account_for_
 async fn after_login_the_user_returns_to_the_page_they_asked_for_but_never_to_another_site() {
     let app = spawn_app().await;
     app.add_user("ada@lab.example", Role::Admin).await;
-    let client = reqwest::Client::builder().redirect(reqwest::redirect::Policy::none()).build().unwrap();
-    for (next, expected) in [("/tokens", "/tokens"), ("//evil.example/", "/"), ("https://evil.example/", "/")] {
+    let client = reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap();
+    for (next, expected) in [
+        ("/tokens", "/tokens"),
+        ("//evil.example/", "/"),
+        ("https://evil.example/", "/"),
+    ] {
         let response = client
             .post(app.url("/login"))
-            .form(&[("email", "ada@lab.example"), ("password", PASSWORD), ("next", next)])
+            .form(&[
+                ("email", "ada@lab.example"),
+                ("password", PASSWORD),
+                ("next", next),
+            ])
             .send()
             .await
             .unwrap();
@@ -82,13 +129,35 @@ async fn a_form_post_without_the_csrf_token_is_refused_and_changes_nothing() {
     let app = spawn_app().await;
     app.add_user("ada@lab.example", Role::Experimenter).await;
     let browser = app.login("ada@lab.example").await;
-    let forged = browser.client.post(app.url("/studies")).form(&[("name", "Forged")]).send().await.unwrap();
+    let forged = browser
+        .client
+        .post(app.url("/studies"))
+        .form(&[("name", "Forged")])
+        .send()
+        .await
+        .unwrap();
     assert_eq!(forged.status(), StatusCode::FORBIDDEN);
     assert!(forged.text().await.unwrap().contains("security token"));
-    let wrong = browser.client.post(app.url("/studies")).form(&[("name", "Forged"), ("_csrf", "0")]).send().await.unwrap();
+    let wrong = browser
+        .client
+        .post(app.url("/studies"))
+        .form(&[("name", "Forged"), ("_csrf", "0")])
+        .send()
+        .await
+        .unwrap();
     assert_eq!(wrong.status(), StatusCode::FORBIDDEN);
-    let json = browser.client.post(app.url("/api/v1/studies")).json(&serde_json::json!({"name": "Forged"})).send().await.unwrap();
-    assert_eq!(json.status(), StatusCode::FORBIDDEN, "cookie-authenticated API calls need the header too");
+    let json = browser
+        .client
+        .post(app.url("/api/v1/studies"))
+        .json(&serde_json::json!({"name": "Forged"}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(
+        json.status(),
+        StatusCode::FORBIDDEN,
+        "cookie-authenticated API calls need the header too"
+    );
     assert_eq!(app.count("studies").await, 0);
 
     let real = browser.submit("/studies", &[("name", "Real")]).await;
@@ -99,7 +168,8 @@ async fn a_form_post_without_the_csrf_token_is_refused_and_changes_nothing() {
 #[tokio::test]
 async fn an_api_token_is_shown_once_stored_hashed_and_stops_working_when_revoked() {
     let app = spawn_app().await;
-    app.add_user("robot-owner@lab.example", Role::Experimenter).await;
+    app.add_user("robot-owner@lab.example", Role::Experimenter)
+        .await;
     let browser = app.login("robot-owner@lab.example").await;
     let page = browser.submit("/tokens", &[("name", "Nao robot")]).await;
     assert_eq!(page.status(), StatusCode::CREATED);
@@ -108,16 +178,34 @@ async fn an_api_token_is_shown_once_stored_hashed_and_stops_working_when_revoked
     assert!(secret.starts_with("glb_"));
 
     let listing = browser.get("/tokens").await.text().await.unwrap();
-    assert!(listing.contains("Nao robot") && !listing.contains(&secret), "the list never shows the token again");
-    let hashes: Vec<String> = sqlx::query_scalar("SELECT token_hash FROM api_tokens").fetch_all(&app.store.db).await.unwrap();
+    assert!(
+        listing.contains("Nao robot") && !listing.contains(&secret),
+        "the list never shows the token again"
+    );
+    let hashes: Vec<String> = sqlx::query_scalar("SELECT token_hash FROM api_tokens")
+        .fetch_all(&app.store.db)
+        .await
+        .unwrap();
     assert!(!hashes.contains(&secret));
 
     let robot = Api::with_token(&app.base, &secret);
     let (status, me) = robot.get("/api/v1/me").await;
-    assert_eq!((status, me["email"].as_str()), (StatusCode::OK, Some("robot-owner@lab.example")));
+    assert_eq!(
+        (status, me["email"].as_str()),
+        (StatusCode::OK, Some("robot-owner@lab.example"))
+    );
 
-    let id: i64 = sqlx::query_scalar("SELECT id FROM api_tokens").fetch_one(&app.store.db).await.unwrap();
-    assert_eq!(browser.submit(&format!("/tokens/{id}/delete"), &[]).await.status(), StatusCode::SEE_OTHER);
+    let id: i64 = sqlx::query_scalar("SELECT id FROM api_tokens")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(
+        browser
+            .submit(&format!("/tokens/{id}/delete"), &[])
+            .await
+            .status(),
+        StatusCode::SEE_OTHER
+    );
     let (status, body) = robot.get("/api/v1/me").await;
     assert_eq!(status, StatusCode::UNAUTHORIZED);
     assert_eq!(body["error"]["code"], "bad_token");
@@ -138,8 +226,26 @@ async fn the_demo_seed_makes_a_login_and_a_study_and_is_idempotent() {
     let first = demo::seed(&app.store).await.unwrap();
     let second = demo::seed(&app.store).await.unwrap();
     assert_eq!(first, second);
-    assert_eq!((app.count("studies").await, app.count("participants").await, app.count("videos").await), (1, 24, 1));
-    let browser = app.try_login(demo::DEMO_EMAIL, demo::DEMO_PASSWORD).await.ok().expect("the printed login works");
-    let study = browser.get(&format!("/studies/{first}")).await.text().await.unwrap();
-    assert!(study.contains("(12 children, 12 adults)"), "the participant table counts both groups");
+    assert_eq!(
+        (
+            app.count("studies").await,
+            app.count("participants").await,
+            app.count("videos").await
+        ),
+        (1, 24, 1)
+    );
+    let browser = app
+        .try_login(demo::DEMO_EMAIL, demo::DEMO_PASSWORD)
+        .await
+        .expect("the printed login works");
+    let study = browser
+        .get(&format!("/studies/{first}"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        study.contains("(12 children, 12 adults)"),
+        "the participant table counts both groups"
+    );
 }

@@ -6,12 +6,14 @@ use reqwest::StatusCode;
 use serde_json::json;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
-use crate::helpers::{fixture_video, message, spawn_app, spawn_app_with, Api, TestApp};
+use crate::helpers::{Api, TestApp, fixture_video, message, spawn_app, spawn_app_with};
 
 async fn study(app: &TestApp) -> (Api, i64) {
     let ada = app.add_user("ada@lab.example", Role::Experimenter).await;
     let api = app.api_as(&ada).await;
-    let id = api.post("/api/v1/studies", json!({"name": "Gaze"})).await.1["id"].as_i64().unwrap();
+    let id = api.post("/api/v1/studies", json!({"name": "Gaze"})).await.1["id"]
+        .as_i64()
+        .unwrap();
     (api, id)
 }
 
@@ -19,18 +21,32 @@ async fn study(app: &TestApp) -> (Api, i64) {
 async fn an_upload_reads_geometry_and_timing_from_the_container() {
     let app = spawn_app().await;
     let (api, id) = study(&app).await;
-    let (status, video) = api.upload(id, fixture_video(), &[("kind", "animation")]).await;
+    let (status, video) = api
+        .upload(id, fixture_video(), &[("kind", "animation")])
+        .await;
     assert_eq!(status, StatusCode::CREATED, "{video}");
-    assert_eq!(video["title"], "clip", "the title defaults to the file name");
+    assert_eq!(
+        video["title"], "clip",
+        "the title defaults to the file name"
+    );
     assert_eq!(video["kind"], "animation");
-    assert_eq!((video["width"].as_i64(), video["height"].as_i64()), (Some(320), Some(180)));
-    assert_eq!((video["fps"].as_f64(), video["frame_count"].as_i64()), (Some(30.0), Some(60)));
+    assert_eq!(
+        (video["width"].as_i64(), video["height"].as_i64()),
+        (Some(320), Some(180))
+    );
+    assert_eq!(
+        (video["fps"].as_f64(), video["frame_count"].as_i64()),
+        (Some(30.0), Some(60))
+    );
     assert_eq!(video["duration_s"].as_f64(), Some(2.0));
 
     let sha = video["sha256"].as_str().unwrap();
     let files = app.stored_files();
     assert_eq!(files.len(), 1);
-    assert!(files[0].ends_with(&format!("blobs/{}/{sha}", &sha[..2])), "stored under its hash: {files:?}");
+    assert!(
+        files[0].ends_with(&format!("blobs/{}/{sha}", &sha[..2])),
+        "stored under its hash: {files:?}"
+    );
 }
 
 #[tokio::test]
@@ -38,15 +54,29 @@ async fn the_video_file_is_served_with_range_support_for_seeking() {
     let app = spawn_app().await;
     let (api, id) = study(&app).await;
     let bytes = fixture_video();
-    let vid = api.upload(id, bytes.clone(), &[]).await.1["id"].as_i64().unwrap();
+    let vid = api.upload(id, bytes.clone(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
     let path = format!("/api/v1/videos/{vid}/file");
-    let whole = api.request(reqwest::Method::GET, &path).send().await.unwrap();
+    let whole = api
+        .request(reqwest::Method::GET, &path)
+        .send()
+        .await
+        .unwrap();
     assert_eq!(whole.headers()["content-type"], "video/mp4");
     assert_eq!(whole.headers()["accept-ranges"], "bytes");
     assert_eq!(whole.bytes().await.unwrap().as_ref(), bytes.as_slice());
-    let part = api.request(reqwest::Method::GET, &path).header("range", "bytes=100-199").send().await.unwrap();
+    let part = api
+        .request(reqwest::Method::GET, &path)
+        .header("range", "bytes=100-199")
+        .send()
+        .await
+        .unwrap();
     assert_eq!(part.status(), StatusCode::PARTIAL_CONTENT);
-    assert_eq!(part.headers()["content-range"], format!("bytes 100-199/{}", bytes.len()).as_str());
+    assert_eq!(
+        part.headers()["content-range"],
+        format!("bytes 100-199/{}", bytes.len()).as_str()
+    );
     assert_eq!(part.bytes().await.unwrap().as_ref(), &bytes[100..200]);
 }
 
@@ -57,7 +87,10 @@ async fn an_upload_over_the_limit_is_refused_and_leaves_nothing() {
     let (status, body) = api.upload(id, fixture_video(), &[]).await;
     assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE);
     assert!(message(&body).contains("upload limit of 3.9 KiB"), "{body}");
-    assert_eq!((app.count("videos").await, app.count("blobs").await), (0, 0));
+    assert_eq!(
+        (app.count("videos").await, app.count("blobs").await),
+        (0, 0)
+    );
     assert!(app.stored_files().is_empty(), "{:?}", app.stored_files());
 }
 
@@ -65,10 +98,15 @@ async fn an_upload_over_the_limit_is_refused_and_leaves_nothing() {
 async fn an_upload_cut_off_midway_leaves_no_row_and_no_file() {
     let app = spawn_app().await;
     let (_, id) = study(&app).await;
-    let token = gazelab::store::tokens::create(&app.store.db, gazelab::ids::UserId(1), "t").await.unwrap().1;
+    let token = gazelab::store::tokens::create(&app.store.db, gazelab::ids::UserId(1), "t")
+        .await
+        .unwrap()
+        .1;
     let video = fixture_video();
     let boundary = "XyZ";
-    let head = format!("--{boundary}\r\nContent-Disposition: form-data; name=\"file\"; filename=\"a.mp4\"\r\nContent-Type: video/mp4\r\n\r\n");
+    let head = format!(
+        "--{boundary}\r\nContent-Disposition: form-data; name=\"file\"; filename=\"a.mp4\"\r\nContent-Type: video/mp4\r\n\r\n"
+    );
     let full_len = head.len() + video.len() + format!("\r\n--{boundary}--\r\n").len();
     let addr = app.base.trim_start_matches("http://");
     let mut stream = tokio::net::TcpStream::connect(addr).await.unwrap();
@@ -82,9 +120,15 @@ async fn an_upload_cut_off_midway_leaves_no_row_and_no_file() {
     let mut answer = Vec::new();
     let _ = stream.read_to_end(&mut answer).await;
     let answer = String::from_utf8_lossy(&answer);
-    assert!(answer.is_empty() || answer.starts_with("HTTP/1.1 400"), "{answer}");
+    assert!(
+        answer.is_empty() || answer.starts_with("HTTP/1.1 400"),
+        "{answer}"
+    );
     // The server has finished with the request once it answered or closed the connection.
-    assert_eq!((app.count("videos").await, app.count("blobs").await), (0, 0));
+    assert_eq!(
+        (app.count("videos").await, app.count("blobs").await),
+        (0, 0)
+    );
     assert!(app.stored_files().is_empty(), "{:?}", app.stored_files());
 }
 
@@ -92,10 +136,14 @@ async fn an_upload_cut_off_midway_leaves_no_row_and_no_file() {
 async fn a_file_that_is_not_a_video_is_refused_with_a_reason() {
     let app = spawn_app().await;
     let (api, id) = study(&app).await;
-    let (status, body) = api.upload(id, b"just some text pretending".to_vec(), &[]).await;
+    let (status, body) = api
+        .upload(id, b"just some text pretending".to_vec(), &[])
+        .await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(message(&body).contains("not an MP4 video"), "{body}");
-    let (status, body) = api.upload(id, fixture_video(), &[("kind", "cartoon")]).await;
+    let (status, body) = api
+        .upload(id, fixture_video(), &[("kind", "cartoon")])
+        .await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(message(&body).contains("kind must be one of"), "{body}");
     assert!(app.stored_files().is_empty());
@@ -106,28 +154,57 @@ async fn a_file_that_is_not_a_video_is_refused_with_a_reason() {
 async fn metadata_read_from_the_file_can_be_corrected() {
     let app = spawn_app().await;
     let (api, id) = study(&app).await;
-    let vid = api.upload(id, fixture_video(), &[]).await.1["id"].as_i64().unwrap();
+    let vid = api.upload(id, fixture_video(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
     let path = format!("/api/v1/videos/{vid}");
     let fixed = json!({"title": "Animation", "kind": "animation", "width": 320, "height": 180, "fps": 29.97, "frame_count": 60});
     let (status, video) = api.put(&path, fixed).await;
-    assert_eq!((status, video["fps"].as_f64()), (StatusCode::OK, Some(29.97)));
+    assert_eq!(
+        (status, video["fps"].as_f64()),
+        (StatusCode::OK, Some(29.97))
+    );
     let bad = json!({"title": "Animation", "kind": "animation", "width": 320, "height": 180, "fps": 0, "frame_count": 60});
     let (status, body) = api.put(&path, bad).await;
-    assert_eq!((status, body["error"]["field"].as_str()), (StatusCode::UNPROCESSABLE_ENTITY, Some("fps")));
-    assert_eq!(api.get(&path).await.1["fps"].as_f64(), Some(29.97), "a refused edit changes nothing");
+    assert_eq!(
+        (status, body["error"]["field"].as_str()),
+        (StatusCode::UNPROCESSABLE_ENTITY, Some("fps"))
+    );
+    assert_eq!(
+        api.get(&path).await.1["fps"].as_f64(),
+        Some(29.97),
+        "a refused edit changes nothing"
+    );
 }
 
 #[tokio::test]
 async fn identical_uploads_share_one_file_until_the_last_is_deleted() {
     let app = spawn_app().await;
     let (api, id) = study(&app).await;
-    let a = api.upload(id, fixture_video(), &[("title", "A")]).await.1["id"].as_i64().unwrap();
-    let b = api.upload(id, fixture_video(), &[("title", "B")]).await.1["id"].as_i64().unwrap();
+    let a = api.upload(id, fixture_video(), &[("title", "A")]).await.1["id"]
+        .as_i64()
+        .unwrap();
+    let b = api.upload(id, fixture_video(), &[("title", "B")]).await.1["id"]
+        .as_i64()
+        .unwrap();
     assert_eq!(app.stored_files().len(), 1);
-    assert_eq!(api.delete(&format!("/api/v1/videos/{a}")).await, StatusCode::NO_CONTENT);
+    assert_eq!(
+        api.delete(&format!("/api/v1/videos/{a}")).await,
+        StatusCode::NO_CONTENT
+    );
     assert_eq!(app.stored_files().len(), 1, "B still plays");
-    assert_eq!(api.request(reqwest::Method::GET, &format!("/api/v1/videos/{b}/file")).send().await.unwrap().status(), StatusCode::OK);
-    assert_eq!(api.delete(&format!("/api/v1/videos/{b}")).await, StatusCode::NO_CONTENT);
+    assert_eq!(
+        api.request(reqwest::Method::GET, &format!("/api/v1/videos/{b}/file"))
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::OK
+    );
+    assert_eq!(
+        api.delete(&format!("/api/v1/videos/{b}")).await,
+        StatusCode::NO_CONTENT
+    );
     assert!(app.stored_files().is_empty());
 }
 
@@ -135,16 +212,40 @@ async fn identical_uploads_share_one_file_until_the_last_is_deleted() {
 async fn an_annotator_member_watches_videos_but_cannot_change_them_or_see_participants() {
     let app = spawn_app().await;
     let (api, id) = study(&app).await;
-    let vid = api.upload(id, fixture_video(), &[]).await.1["id"].as_i64().unwrap();
+    let vid = api.upload(id, fixture_video(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
     let ann = app.add_user("ann@lab.example", Role::Annotator).await;
-    api.post(&format!("/api/v1/studies/{id}/members"), json!({"email": "ann@lab.example"})).await;
+    api.post(
+        &format!("/api/v1/studies/{id}/members"),
+        json!({"email": "ann@lab.example"}),
+    )
+    .await;
     let ann = app.api_as(&ann).await;
-    assert_eq!(ann.get(&format!("/api/v1/studies/{id}/videos")).await.0, StatusCode::OK);
-    let file = ann.request(reqwest::Method::GET, &format!("/api/v1/videos/{vid}/file")).send().await.unwrap();
+    assert_eq!(
+        ann.get(&format!("/api/v1/studies/{id}/videos")).await.0,
+        StatusCode::OK
+    );
+    let file = ann
+        .request(reqwest::Method::GET, &format!("/api/v1/videos/{vid}/file"))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(file.status(), StatusCode::OK);
-    assert_eq!(ann.upload(id, fixture_video(), &[]).await.0, StatusCode::FORBIDDEN);
-    assert_eq!(ann.delete(&format!("/api/v1/videos/{vid}")).await, StatusCode::FORBIDDEN);
-    assert_eq!(ann.get(&format!("/api/v1/studies/{id}/participants")).await.0, StatusCode::FORBIDDEN);
+    assert_eq!(
+        ann.upload(id, fixture_video(), &[]).await.0,
+        StatusCode::FORBIDDEN
+    );
+    assert_eq!(
+        ann.delete(&format!("/api/v1/videos/{vid}")).await,
+        StatusCode::FORBIDDEN
+    );
+    assert_eq!(
+        ann.get(&format!("/api/v1/studies/{id}/participants"))
+            .await
+            .0,
+        StatusCode::FORBIDDEN
+    );
 }
 
 #[tokio::test]
@@ -152,8 +253,13 @@ async fn the_upload_form_without_javascript_lands_on_the_video_page() {
     let app = spawn_app().await;
     let (_, id) = study(&app).await;
     let browser = app.login("ada@lab.example").await;
-    let part = reqwest::multipart::Part::bytes(fixture_video()).file_name("animation.mp4").mime_str("video/mp4").unwrap();
-    let form = reqwest::multipart::Form::new().text("kind", "animation").part("file", part);
+    let part = reqwest::multipart::Part::bytes(fixture_video())
+        .file_name("animation.mp4")
+        .mime_str("video/mp4")
+        .unwrap();
+    let form = reqwest::multipart::Form::new()
+        .text("kind", "animation")
+        .part("file", part);
     let response = browser
         .client
         .post(app.url(&format!("/studies/{id}/videos?_csrf={}", browser.csrf)))
@@ -164,5 +270,9 @@ async fn the_upload_form_without_javascript_lands_on_the_video_page() {
     assert_eq!(response.status(), StatusCode::SEE_OTHER);
     let location = response.headers()["location"].to_str().unwrap().to_owned();
     let page = browser.get(&location).await.text().await.unwrap();
-    assert!(page.contains("<h1>animation</h1>") && page.contains("320 × 180 px") && page.contains("60 (2.00 s)"));
+    assert!(
+        page.contains("<h1>animation</h1>")
+            && page.contains("320 × 180 px")
+            && page.contains("60 (2.00 s)")
+    );
 }

@@ -1,0 +1,14 @@
+# gazelab: one static-ish binary with its templates and static files compiled in.
+FROM rust:1.95-bookworm AS build
+WORKDIR /src
+COPY . .
+RUN cargo build --release --locked --bin gazelab
+
+FROM debian:bookworm-slim
+RUN apt-get update && apt-get install -y --no-install-recommends ca-certificates && rm -rf /var/lib/apt/lists/*
+COPY --from=build /src/target/release/gazelab /usr/local/bin/gazelab
+ENV GAZELAB_DATA_DIR=/data GAZELAB_BIND=0.0.0.0:8080
+VOLUME /data
+EXPOSE 8080
+HEALTHCHECK CMD ["sh", "-c", "exec 3<>/dev/tcp/127.0.0.1/8080 && printf 'GET /healthz HTTP/1.0\\r\\n\\r\\n' >&3 && grep -q ok <&3"]
+CMD ["gazelab", "serve"]
