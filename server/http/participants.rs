@@ -156,11 +156,6 @@ impl FormPage {
         form: ParticipantForm,
         error: Option<Invalid>,
     ) -> Response {
-        let status = if error.is_some() {
-            StatusCode::UNPROCESSABLE_ENTITY
-        } else {
-            StatusCode::OK
-        };
         let page = FormPage {
             ctx: ctx.clone(),
             study,
@@ -170,7 +165,7 @@ impl FormPage {
             groups: Group::ALL,
             sexes: Sex::ALL,
         };
-        ctx.render(status, &page)
+        ctx.form(&page.error, &page)
     }
 }
 

@@ -84,6 +84,16 @@ impl PageCtx {
     pub fn ok(&self, page: &impl Template) -> Response {
         self.render(StatusCode::OK, page)
     }
+
+    /// A form page: 422 when it is shown again because of `error`.
+    pub fn form<E>(&self, error: &Option<E>, page: &impl Template) -> Response {
+        let status = if error.is_some() {
+            StatusCode::UNPROCESSABLE_ENTITY
+        } else {
+            StatusCode::OK
+        };
+        self.render(status, page)
+    }
 }
 
 impl<S: Send + Sync> FromRequestParts<S> for PageCtx {

@@ -118,11 +118,6 @@ impl FormPage {
         draft: StudyDraft,
         error: Option<Invalid>,
     ) -> Response {
-        let status = if error.is_some() {
-            StatusCode::UNPROCESSABLE_ENTITY
-        } else {
-            StatusCode::OK
-        };
         let page = FormPage {
             ctx: ctx.clone(),
             study,
@@ -130,7 +125,7 @@ impl FormPage {
             description: draft.description,
             error,
         };
-        ctx.render(status, &page)
+        ctx.form(&page.error, &page)
     }
 }
 

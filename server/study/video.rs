@@ -83,56 +83,35 @@ mod tests {
 
     #[test]
     fn impossible_geometry_is_refused() {
-        assert_eq!(
-            VideoDraft {
-                fps: 0.0,
-                ..paper_video()
-            }
-            .validate()
-            .unwrap_err()
-            .field,
-            "fps"
-        );
-        assert_eq!(
-            VideoDraft {
-                fps: f64::NAN,
-                ..paper_video()
-            }
-            .validate()
-            .unwrap_err()
-            .field,
-            "fps"
-        );
-        assert_eq!(
-            VideoDraft {
-                width: 0,
-                ..paper_video()
-            }
-            .validate()
-            .unwrap_err()
-            .field,
-            "width"
-        );
-        assert_eq!(
-            VideoDraft {
-                frame_count: 0,
-                ..paper_video()
-            }
-            .validate()
-            .unwrap_err()
-            .field,
-            "frame_count"
-        );
-        assert_eq!(
-            VideoDraft {
-                title: " ".into(),
-                ..paper_video()
-            }
-            .validate()
-            .unwrap_err()
-            .field,
-            "title"
-        );
+        let p = paper_video;
+        let cases = [
+            (VideoDraft { fps: 0.0, ..p() }, "fps"),
+            (
+                VideoDraft {
+                    fps: f64::NAN,
+                    ..p()
+                },
+                "fps",
+            ),
+            (VideoDraft { width: 0, ..p() }, "width"),
+            (
+                VideoDraft {
+                    frame_count: 0,
+                    ..p()
+                },
+                "frame_count",
+            ),
+            (
+                VideoDraft {
+                    title: " ".into(),
+                    ..p()
+                },
+                "title",
+            ),
+        ];
+        for (draft, field) in cases {
+            assert_eq!(draft.validate().unwrap_err().field, field);
+        }
     }
 
     #[test]

@@ -68,33 +68,26 @@ async fn browser(port: u16, profile: &std::path::Path) -> Client {
         .expect("a Chromium session")
 }
 
+/// Waits for an element, as a user waits for the next page. Pick selectors that exist only
+/// on the page being waited for, so an element of the page being left is never taken.
+async fn element(c: &Client, css: &str) -> fantoccini::elements::Element {
+    c.wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(Locator::Css(css))
+        .await
+        .unwrap_or_else(|e| panic!("{css} did not appear: {e}"))
+}
+
 async fn fill(c: &Client, css: &str, text: &str) {
-    c.find(Locator::Css(css))
-        .await
-        .unwrap()
-        .send_keys(text)
-        .await
-        .unwrap();
+    element(c, css).await.send_keys(text).await.unwrap();
 }
 
 async fn click(c: &Client, css: &str) {
-    c.find(Locator::Css(css))
-        .await
-        .unwrap()
-        .click()
-        .await
-        .unwrap();
+    element(c, css).await.click().await.unwrap();
 }
 
 async fn text_of(c: &Client, css: &str) -> String {
-    c.wait()
-        .at_most(Duration::from_secs(10))
-        .for_element(Locator::Css(css))
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap()
+    element(c, css).await.text().await.unwrap()
 }
 
 #[tokio::test]
@@ -118,6 +111,7 @@ async fn an_experimenter_logs_in_adds_a_participant_and_uploads_a_video_that_pla
     click(&c, "a[href='/studies/new']").await;
     fill(&c, "#name", "Nao gaze study").await;
     click(&c, "main form button[type=submit]").await;
+    element(&c, "#videos").await;
     assert_eq!(text_of(&c, "main h1").await, "Nao gaze study");
 
     click(&c, "#participants a.button").await;

@@ -62,6 +62,17 @@ impl TestApp {
             .0
     }
 
+    /// The experimenter ada@lab.example with an API client and a study of hers.
+    pub async fn experimenter_study(&self) -> (Api, i64) {
+        let ada = self.add_user("ada@lab.example", Role::Experimenter).await;
+        let api = self.api_as(&ada).await;
+        let (status, study) = api
+            .post("/api/v1/studies", serde_json::json!({"name": "Gaze"}))
+            .await;
+        assert_eq!(status, StatusCode::CREATED);
+        (api, study["id"].as_i64().unwrap())
+    }
+
     /// Logs in through the login form, as a browser would.
     pub async fn login(&self, email: &str) -> Browser {
         self.try_login(email, PASSWORD)

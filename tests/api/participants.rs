@@ -1,24 +1,14 @@
 //! Participants: pseudonymous codes, unique per study.
 
-use gazelab::account::Role;
 use reqwest::StatusCode;
 use serde_json::json;
 
-use crate::helpers::{Api, TestApp, message, spawn_app};
-
-async fn study(app: &TestApp) -> (Api, i64) {
-    let ada = app.add_user("ada@lab.example", Role::Experimenter).await;
-    let api = app.api_as(&ada).await;
-    let id = api.post("/api/v1/studies", json!({"name": "Gaze"})).await.1["id"]
-        .as_i64()
-        .unwrap();
-    (api, id)
-}
+use crate::helpers::{message, spawn_app};
 
 #[tokio::test]
 async fn participants_are_added_listed_edited_and_deleted() {
     let app = spawn_app().await;
-    let (api, id) = study(&app).await;
+    let (api, id) = app.experimenter_study().await;
     let list = format!("/api/v1/studies/{id}/participants");
     let (status, p) = api.post(&list, json!({"code": "C01", "group": "child", "age_years": 9, "sex": "female", "notes": "glasses"})).await;
     assert_eq!(status, StatusCode::CREATED);
@@ -63,7 +53,7 @@ async fn participants_are_added_listed_edited_and_deleted() {
 #[tokio::test]
 async fn a_duplicate_code_is_a_conflict_that_says_so() {
     let app = spawn_app().await;
-    let (api, id) = study(&app).await;
+    let (api, id) = app.experimenter_study().await;
     let list = format!("/api/v1/studies/{id}/participants");
     api.post(&list, json!({"code": "C01", "group": "child"}))
         .await;
@@ -95,7 +85,7 @@ async fn a_duplicate_code_is_a_conflict_that_says_so() {
 #[tokio::test]
 async fn wrong_fields_are_refused_with_what_is_wrong() {
     let app = spawn_app().await;
-    let (api, id) = study(&app).await;
+    let (api, id) = app.experimenter_study().await;
     let list = format!("/api/v1/studies/{id}/participants");
     let cases = [
         (
@@ -137,7 +127,7 @@ async fn wrong_fields_are_refused_with_what_is_wrong() {
 #[tokio::test]
 async fn the_participant_form_adds_and_edits_through_the_pages() {
     let app = spawn_app().await;
-    let (_, id) = study(&app).await;
+    let (_, id) = app.experimenter_study().await;
     let browser = app.login("ada@lab.example").await;
     let new = browser
         .get(&format!("/studies/{id}/participants/new"))

@@ -6,21 +6,12 @@ use reqwest::StatusCode;
 use serde_json::json;
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 
-use crate::helpers::{Api, TestApp, fixture_video, message, spawn_app, spawn_app_with};
-
-async fn study(app: &TestApp) -> (Api, i64) {
-    let ada = app.add_user("ada@lab.example", Role::Experimenter).await;
-    let api = app.api_as(&ada).await;
-    let id = api.post("/api/v1/studies", json!({"name": "Gaze"})).await.1["id"]
-        .as_i64()
-        .unwrap();
-    (api, id)
-}
+use crate::helpers::{fixture_video, message, spawn_app, spawn_app_with};
 
 #[tokio::test]
 async fn an_upload_reads_geometry_and_timing_from_the_container() {
     let app = spawn_app().await;
-    let (api, id) = study(&app).await;
+    let (api, id) = app.experimenter_study().await;
     let (status, video) = api
         .upload(id, fixture_video(), &[("kind", "animation")])
         .await;
@@ -52,7 +43,7 @@ async fn an_upload_reads_geometry_and_timing_from_the_container() {
 #[tokio::test]
 async fn the_video_file_is_served_with_range_support_for_seeking() {
     let app = spawn_app().await;
-    let (api, id) = study(&app).await;
+    let (api, id) = app.experimenter_study().await;
     let bytes = fixture_video();
     let vid = api.upload(id, bytes.clone(), &[]).await.1["id"]
         .as_i64()
@@ -83,7 +74,7 @@ async fn the_video_file_is_served_with_range_support_for_seeking() {
 #[tokio::test]
 async fn an_upload_over_the_limit_is_refused_and_leaves_nothing() {
     let app = spawn_app_with(|c| c.max_upload_bytes = 4_000).await;
-    let (api, id) = study(&app).await;
+    let (api, id) = app.experimenter_study().await;
     let (status, body) = api.upload(id, fixture_video(), &[]).await;
     assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE);
     assert!(message(&body).contains("upload limit of 3.9 KiB"), "{body}");
@@ -97,7 +88,7 @@ async fn an_upload_over_the_limit_is_refused_and_leaves_nothing() {
 #[tokio::test]
 async fn an_upload_cut_off_midway_leaves_no_row_and_no_file() {
     let app = spawn_app().await;
-    let (_, id) = study(&app).await;
+    let (_, id) = app.experimenter_study().await;
     let token = gazelab::store::tokens::create(&app.store.db, gazelab::ids::UserId(1), "t")
         .await
         .unwrap()
@@ -135,12 +126,15 @@ async fn an_upload_cut_off_midway_leaves_no_row_and_no_file() {
 #[tokio::test]
 async fn a_file_that_is_not_a_video_is_refused_with_a_reason() {
     let app = spawn_app().await;
-    let (api, id) = study(&app).await;
+    let (api, id) = app.experimenter_study().await;
     let (status, body) = api
         .upload(id, b"just some text pretending".to_vec(), &[])
         .await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
-    assert!(message(&body).contains("not an MP4 video"), "{body}");
+    assert!(
+        message(&body).contains("not an MP4 or WebM video"),
+        "{body}"
+    );
     let (status, body) = api
         .upload(id, fixture_video(), &[("kind", "cartoon")])
         .await;
@@ -153,7 +147,7 @@ async fn a_file_that_is_not_a_video_is_refused_with_a_reason() {
 #[tokio::test]
 async fn metadata_read_from_the_file_can_be_corrected() {
     let app = spawn_app().await;
-    let (api, id) = study(&app).await;
+    let (api, id) = app.experimenter_study().await;
     let vid = api.upload(id, fixture_video(), &[]).await.1["id"]
         .as_i64()
         .unwrap();
@@ -180,7 +174,7 @@ async fn metadata_read_from_the_file_can_be_corrected() {
 #[tokio::test]
 async fn identical_uploads_share_one_file_until_the_last_is_deleted() {
     let app = spawn_app().await;
-    let (api, id) = study(&app).await;
+    let (api, id) = app.experimenter_study().await;
     let a = api.upload(id, fixture_video(), &[("title", "A")]).await.1["id"]
         .as_i64()
         .unwrap();
@@ -211,7 +205,7 @@ async fn identical_uploads_share_one_file_until_the_last_is_deleted() {
 #[tokio::test]
 async fn an_annotator_member_watches_videos_but_cannot_change_them_or_see_participants() {
     let app = spawn_app().await;
-    let (api, id) = study(&app).await;
+    let (api, id) = app.experimenter_study().await;
     let vid = api.upload(id, fixture_video(), &[]).await.1["id"]
         .as_i64()
         .unwrap();
@@ -251,7 +245,7 @@ async fn an_annotator_member_watches_videos_but_cannot_change_them_or_see_partic
 #[tokio::test]
 async fn the_upload_form_without_javascript_lands_on_the_video_page() {
     let app = spawn_app().await;
-    let (_, id) = study(&app).await;
+    let (_, id) = app.experimenter_study().await;
     let browser = app.login("ada@lab.example").await;
     let part = reqwest::multipart::Part::bytes(fixture_video())
         .file_name("animation.mp4")
@@ -275,4 +269,27 @@ async fn the_upload_form_without_javascript_lands_on_the_video_page() {
             && page.contains("320 × 180 px")
             && page.contains("60 (2.00 s)")
     );
+}
+
+#[tokio::test]
+async fn a_webm_upload_is_recognised_by_its_content_and_served_as_webm() {
+    let app = spawn_app().await;
+    let (api, id) = app.experimenter_study().await;
+    let webm = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/tiny.webm")).unwrap();
+    let (status, video) = api.upload(id, webm, &[("title", "VP9 clip")]).await;
+    assert_eq!(status, StatusCode::CREATED, "{video}");
+    assert_eq!(
+        (
+            video["content_type"].as_str(),
+            video["frame_count"].as_i64()
+        ),
+        (Some("video/webm"), Some(60))
+    );
+    let vid = video["id"].as_i64().unwrap();
+    let file = api
+        .request(reqwest::Method::GET, &format!("/api/v1/videos/{vid}/file"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(file.headers()["content-type"], "video/webm");
 }
