@@ -40,7 +40,7 @@ const COLUMNS: &str = "id, study_id, code, grp, age_years, sex, notes, created_a
 
 pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Participant>> {
     Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM participants WHERE study_id = ? ORDER BY grp, code"
+        "SELECT {COLUMNS} FROM participants WHERE study_id = ? ORDER BY CASE grp WHEN 'child' THEN 0 ELSE 1 END, code"
     )))
     .bind(study)
     .fetch_all(db)

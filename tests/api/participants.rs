@@ -25,9 +25,10 @@ async fn participants_are_added_listed_edited_and_deleted() {
     let all = api.get(&list).await.1;
     assert_eq!(all.as_array().unwrap().len(), 2);
     assert_eq!(
-        all[0]["sex"], "unknown",
-        "adults sort first and sex defaults to unknown"
+        all[0]["code"], "C01",
+        "children are listed first, as in the paper"
     );
+    assert_eq!(all[1]["sex"], "unknown", "sex defaults to unknown");
 
     let pid = p["id"].as_i64().unwrap();
     let (status, edited) = api
