@@ -6,6 +6,7 @@ pub mod account;
 pub mod admin;
 pub mod config;
 pub mod demo;
+pub mod eyelink;
 pub mod http;
 pub mod ids;
 pub mod media;

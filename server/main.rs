@@ -27,6 +27,13 @@ enum Command {
     Serve(Config),
     /// Create (or reuse) a demo data folder with a demo study and an admin, and serve it.
     Demo(Config),
+    /// Summarise an EyeLink ASC file (or .asc.gz, or Data Viewer sample report).
+    Inspect {
+        file: PathBuf,
+        /// Print the summary as JSON (a stable interface for scripts).
+        #[arg(long)]
+        json: bool,
+    },
     /// Manage accounts from the shell.
     User {
         #[command(subcommand)]
@@ -78,6 +85,21 @@ async fn run(command: Command) -> Result<(), String> {
                 gazelab::demo::DEMO_PASSWORD
             );
             serve(config, Some(login)).await
+        }
+        Command::Inspect { file, json } => {
+            let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
+            let recording =
+                gazelab::eyelink::parse(&bytes).map_err(|e| format!("{}: {e}", file.display()))?;
+            let summary = recording.summary();
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&summary).map_err(|e| e.to_string())?
+                );
+            } else {
+                print!("{}", summary.to_text());
+            }
+            Ok(())
         }
         Command::User {
             command:

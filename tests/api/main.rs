@@ -3,6 +3,7 @@
 mod authz;
 mod browser;
 mod cli;
+mod eyelink;
 mod health;
 mod helpers;
 mod openapi;

@@ -1,0 +1,213 @@
+//! EyeLink exports: ASC files (edf2asc output, optionally gzipped) and Data Viewer sample
+//! reports, parsed from bytes into blocks of samples, events and messages. Pure: no I/O.
+//! The format notes behind every rule here are `../shared/eyelink-samples/ASC_FORMAT.md`.
+
+mod asc;
+mod num;
+mod report;
+mod summary;
+
+use std::borrow::Cow;
+use std::io::Read;
+
+pub use summary::{BlockSummary, Summary, ValidationSummary};
+
+/// Which eye a value or event belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum Eye {
+    #[serde(rename = "L")]
+    Left,
+    #[serde(rename = "R")]
+    Right,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Format {
+    Asc,
+    SampleReport,
+}
+
+/// One eye's samples in a block; `NaN` marks a missing value.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EyeTrack {
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub pupil: Vec<f32>,
+}
+
+impl EyeTrack {
+    /// Whether sample `i` has a position (a lost eye has `.` positions, or pupil 0).
+    pub fn valid(&self, i: usize) -> bool {
+        !self.x[i].is_nan() && !self.y[i].is_nan() && self.pupil[i] != 0.0
+    }
+}
+
+/// A start/end event, or a fixation with its mean position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Event {
+    pub eye: Eye,
+    pub start: f64,
+    pub end: f64,
+    /// Mean position (fixations) or end position (saccades), when known.
+    pub x: f32,
+    pub y: f32,
+}
+
+/// One `START` … `END` recording block.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Block {
+    pub start: f64,
+    /// `None` when the file stops before the block's `END`.
+    pub end: Option<f64>,
+    pub rate_hz: f64,
+    /// `true` for HREF samples (head-referenced, not screen pixels).
+    pub href: bool,
+    /// Sample times in ms; at 2 kHz in old files each time appears twice, in order.
+    pub time: Vec<f64>,
+    pub left: Option<EyeTrack>,
+    pub right: Option<EyeTrack>,
+    pub fixations: Vec<Event>,
+    pub saccades: Vec<Event>,
+    pub blinks: Vec<Event>,
+}
+
+impl Block {
+    pub fn samples(&self) -> usize {
+        self.time.len()
+    }
+
+    /// Samples with no position for any recorded eye.
+    pub fn missing(&self) -> usize {
+        (0..self.samples())
+            .filter(|&i| {
+                !self.left.as_ref().is_some_and(|e| e.valid(i))
+                    && !self.right.as_ref().is_some_and(|e| e.valid(i))
+            })
+            .count()
+    }
+
+    pub fn eyes(&self) -> &'static str {
+        match (self.left.is_some(), self.right.is_some()) {
+            (true, true) => "LR",
+            (true, false) => "L",
+            (false, true) => "R",
+            (false, false) => "",
+        }
+    }
+
+    pub fn eye(&self, eye: Eye) -> Option<&EyeTrack> {
+        match eye {
+            Eye::Left => self.left.as_ref(),
+            Eye::Right => self.right.as_ref(),
+        }
+    }
+
+    /// The last sample time, standing in for `END` when it is missing.
+    pub fn end_or_last(&self) -> f64 {
+        self.end
+            .or_else(|| self.time.last().copied())
+            .unwrap_or(self.start)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Message {
+    /// The event time: the line's time minus its optional offset (Data Viewer convention).
+    pub time: f64,
+    pub text: String,
+}
+
+/// A `!CAL VALIDATION` result.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Validation {
+    pub time: f64,
+    pub eye: Eye,
+    pub avg_deg: f64,
+    pub max_deg: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Recording {
+    pub format: Format,
+    pub tracker: Option<String>,
+    pub recorded: Option<String>,
+    pub converter: Option<String>,
+    pub blocks: Vec<Block>,
+    pub messages: Vec<Message>,
+    /// `INPUT`/`BUTTON` port changes: (time, value).
+    pub inputs: Vec<(f64, f64)>,
+    /// `DISPLAY_COORDS left top right bottom`, the screen in pixels.
+    pub display_coords: Option<[f64; 4]>,
+    pub validations: Vec<Validation>,
+}
+
+impl Recording {
+    pub fn summary(&self) -> Summary {
+        Summary::of(self)
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ParseError {
+    #[error("this is an EyeLink EDF (binary) file; convert it with edf2asc first")]
+    Edf,
+    #[error("this is not an EyeLink ASC file or sample report (it looks binary)")]
+    Binary,
+    #[error("the .gz file could not be decompressed: {0}")]
+    Gzip(String),
+    #[error("the file is empty")]
+    Empty,
+    #[error("line {line}: {message}")]
+    Line { line: usize, message: String },
+    #[error("the file has no recording block (no START line and no samples)")]
+    NoData,
+}
+
+impl ParseError {
+    pub(crate) fn at(line: usize, message: impl Into<String>) -> ParseError {
+        ParseError::Line {
+            line,
+            message: message.into(),
+        }
+    }
+}
+
+/// Parses an ASC file, a gzipped ASC file or a sample report; the kind is told by content.
+pub fn parse(bytes: &[u8]) -> Result<Recording, ParseError> {
+    let text = decompress(bytes)?;
+    let text: &[u8] = &text;
+    if text.iter().all(|b| b.is_ascii_whitespace()) {
+        return Err(ParseError::Empty);
+    }
+    if text.starts_with(b"SR_RESEARCH") {
+        return Err(ParseError::Edf);
+    }
+    if text[..text.len().min(4096)].contains(&0) {
+        return Err(ParseError::Binary);
+    }
+    if report::looks_like(text) {
+        report::parse(text)
+    } else {
+        asc::parse(text)
+    }
+}
+
+fn decompress(bytes: &[u8]) -> Result<Cow<'_, [u8]>, ParseError> {
+    if !bytes.starts_with(&[0x1f, 0x8b]) {
+        return Ok(Cow::Borrowed(bytes));
+    }
+    let mut out = Vec::with_capacity(bytes.len() * 6);
+    flate2::read::MultiGzDecoder::new(bytes)
+        .read_to_end(&mut out)
+        .map_err(|e| ParseError::Gzip(e.to_string()))?;
+    Ok(Cow::Owned(out))
+}
+
+/// Message text as UTF-8 where it is, Latin-1 where it is not (old Windows experiments).
+pub(crate) fn text_of(bytes: &[u8]) -> String {
+    match std::str::from_utf8(bytes) {
+        Ok(s) => s.to_owned(),
+        Err(_) => bytes.iter().map(|&b| b as char).collect(),
+    }
+}
