@@ -16,7 +16,17 @@ struct Columns {
     time: usize,
     trial: Option<usize>,
     message: Option<usize>,
-    eyes: Vec<(Eye, usize, usize, Option<usize>, Option<usize>)>,
+    eyes: Vec<EyeColumns>,
+}
+
+/// Column indices of one eye's values.
+#[derive(Clone, Copy)]
+struct EyeColumns {
+    eye: Eye,
+    x: usize,
+    y: usize,
+    pupil: Option<usize>,
+    blink: Option<usize>,
 }
 
 fn columns(header: &[u8]) -> Result<Columns, ParseError> {
@@ -30,13 +40,13 @@ fn columns(header: &[u8]) -> Result<Columns, ParseError> {
             find(&format!("{side}_GAZE_X")),
             find(&format!("{side}_GAZE_Y")),
         ) {
-            eyes.push((
+            eyes.push(EyeColumns {
                 eye,
                 x,
                 y,
-                find(&format!("{side}_PUPIL_SIZE")),
-                find(&format!("{side}_IN_BLINK")),
-            ));
+                pupil: find(&format!("{side}_PUPIL_SIZE")),
+                blink: find(&format!("{side}_IN_BLINK")),
+            });
         }
     }
     if eyes.is_empty() {
@@ -103,8 +113,8 @@ pub fn parse(text: &[u8]) -> Result<Recording, ParseError> {
                 start: time,
                 ..Block::default()
             };
-            for (eye, ..) in &cols.eyes {
-                match eye {
+            for c in &cols.eyes {
+                match c.eye {
                     Eye::Left => block.left = Some(EyeTrack::default()),
                     Eye::Right => block.right = Some(EyeTrack::default()),
                 }
@@ -114,7 +124,14 @@ pub fn parse(text: &[u8]) -> Result<Recording, ParseError> {
         }
         let (_, block) = current.as_mut().expect("a block was just opened");
         block.time.push(time);
-        for &(eye, x, y, pupil, blink) in &cols.eyes {
+        for &EyeColumns {
+            eye,
+            x,
+            y,
+            pupil,
+            blink,
+        } in &cols.eyes
+        {
             let track = match eye {
                 Eye::Left => block.left.as_mut(),
                 Eye::Right => block.right.as_mut(),

@@ -209,7 +209,7 @@ fn crlf_missing_newline_and_missing_end_are_accepted() {
     assert!(text.contains("\r\n"));
     let lf = text.replace("\r\n", "\n");
     let cut_at_end = lf.rfind("\nEND").unwrap();
-    let no_end = parse(lf[..cut_at_end].as_bytes()).unwrap();
+    let no_end = parse(&lf.as_bytes()[..cut_at_end]).unwrap();
     assert_eq!(no_end.blocks.len(), 2);
     assert_eq!(
         no_end.blocks[1].end, None,
