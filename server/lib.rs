@@ -7,6 +7,7 @@ pub mod admin;
 pub mod config;
 pub mod demo;
 pub mod eyelink;
+pub mod gaze;
 pub mod http;
 pub mod ids;
 pub mod media;

@@ -1,0 +1,8 @@
+//! From eye-tracker samples to what the study is about: per-video-frame gaze, and (later)
+//! labels and metrics. Pure: plain types in, plain types out.
+
+pub mod frames;
+pub mod sync;
+
+pub use frames::{EyeChoice, FrameOptions, GazeFrame, Screen, gaze_frames};
+pub use sync::{Onset, OnsetRule, find_onset};
