@@ -16,4 +16,11 @@ macro_rules! id_type {
     )+};
 }
 
-id_type!(UserId, StudyId, ParticipantId, VideoId, TokenId);
+id_type!(
+    UserId,
+    StudyId,
+    ParticipantId,
+    VideoId,
+    TokenId,
+    RecordingId
+);

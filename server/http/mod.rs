@@ -11,6 +11,7 @@ pub mod render;
 mod session;
 mod studies;
 mod tokens;
+mod upload;
 mod users;
 mod videos;
 

@@ -81,7 +81,7 @@ async fn delete_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
 ) -> HttpResult<StatusCode> {
-    participants::delete(&state.store.db, ParticipantId(access.target)).await?;
+    participants::delete(&state.store, ParticipantId(access.target)).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -273,7 +273,7 @@ async fn delete_page(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
 ) -> HttpResult<Response> {
-    participants::delete(&state.store.db, ParticipantId(access.target)).await?;
+    participants::delete(&state.store, ParticipantId(access.target)).await?;
     Ok(redirect(
         &format!("/studies/{}#participants", access.study.id),
         Some("Participant deleted."),

@@ -3,10 +3,8 @@
 
 use askama::Template;
 use axum::body::Body;
-use axum::extract::multipart::MultipartError;
-use axum::extract::{DefaultBodyLimit, FromRequest, Multipart, Request, State};
+use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::StatusCode;
-use axum::http::header::CONTENT_LENGTH;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use tower::ServiceExt;
@@ -19,6 +17,7 @@ use super::auth::{Manage, StudyAccess, View};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
+use super::upload;
 use crate::ids::{StudyId, VideoId};
 use crate::media;
 use crate::store::studies::Study;
@@ -75,80 +74,14 @@ async fn upload_api(
     Ok((StatusCode::CREATED, Json(video)))
 }
 
-fn multipart_error(err: MultipartError) -> HttpError {
-    if err.status() == StatusCode::PAYLOAD_TOO_LARGE {
-        HttpError::TooLarge(err.body_text())
-    } else {
-        HttpError::BadRequest(format!(
-            "the upload was cut off or is not a valid form: {}",
-            err.body_text()
-        ))
-    }
-}
-
-fn too_large(limit: u64) -> HttpError {
-    HttpError::TooLarge(format!(
-        "the file is larger than the upload limit of {}",
-        human_bytes(limit)
-    ))
-}
-
-/// Streams the upload to a temporary file (hashing as it goes), reads the container, then
-/// stores the file under its hash and the row in one step; any failure leaves neither.
 async fn receive(state: &AppState, study: StudyId, request: Request) -> HttpResult<Video> {
-    let limit = state.config.max_upload_bytes;
-    let declared = request
-        .headers()
-        .get(CONTENT_LENGTH)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.parse::<u64>().ok());
-    // A little room for the form's other fields and boundaries.
-    if declared.is_some_and(|len| len > limit.saturating_add(64 * 1024)) {
-        return Err(too_large(limit));
-    }
-    let mut multipart = Multipart::from_request(request, state).await.map_err(|e| {
-        HttpError::BadRequest(format!(
-            "expected a multipart/form-data upload: {}",
-            e.body_text()
-        ))
-    })?;
-    let (mut title, mut kind, mut upload) = (String::new(), VideoKind::Other, None);
-    while let Some(mut field) = multipart.next_field().await.map_err(multipart_error)? {
-        match field.name() {
-            Some("file") => {
-                let original = field.file_name().unwrap_or_default().to_owned();
-                let mut writer = state
-                    .store
-                    .blobs
-                    .writer()
-                    .await
-                    .map_err(HttpError::internal)?;
-                while let Some(chunk) = field.chunk().await.map_err(multipart_error)? {
-                    if writer.size() + chunk.len() as u64 > limit {
-                        return Err(too_large(limit));
-                    }
-                    writer.write(&chunk).await.map_err(HttpError::internal)?;
-                }
-                upload = Some((
-                    writer.finish().await.map_err(HttpError::internal)?,
-                    original,
-                ));
-            }
-            Some("title") => title = field.text().await.map_err(multipart_error)?,
-            Some("kind") => {
-                let text = field.text().await.map_err(multipart_error)?;
-                if !text.trim().is_empty() {
-                    kind = VideoKind::parse(&text)?;
-                }
-            }
-            _ => {}
-        }
-    }
-    let (pending, original) =
-        upload.ok_or_else(|| Invalid::new("file", "is required: choose a video file"))?;
-    if pending.size == 0 {
-        return Err(Invalid::new("file", "is empty").into());
-    }
+    let upload = upload::receive(state, request, "a video file").await?;
+    let kind = match upload.field("kind") {
+        "" => VideoKind::Other,
+        text => VideoKind::parse(text)?,
+    };
+    let mut title = upload.field("title").to_owned();
+    let (pending, original) = (upload.file, upload.file_name);
     let (path, size) = (pending.path().to_owned(), pending.size);
     let probe = tokio::task::spawn_blocking(move || {
         let file = std::fs::File::open(path)?;

@@ -76,3 +76,15 @@ pub async fn study_of_video(db: &SqlitePool, id: VideoId) -> StoreResult<StudyId
             .await?,
     )
 }
+
+pub async fn study_of_recording(
+    db: &SqlitePool,
+    id: crate::ids::RecordingId,
+) -> StoreResult<StudyId> {
+    Ok(
+        sqlx::query_scalar("SELECT study_id FROM recordings WHERE id = ?")
+            .bind(id)
+            .fetch_one(db)
+            .await?,
+    )
+}

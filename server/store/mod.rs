@@ -4,6 +4,7 @@
 pub mod blobs;
 pub mod members;
 pub mod participants;
+pub mod recordings;
 pub mod sessions;
 pub mod studies;
 pub mod tokens;

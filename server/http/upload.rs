@@ -1,0 +1,134 @@
+//! Receiving a multipart upload: the `file` part streams to a temporary file (hashed as it
+//! goes, never held in memory) under the configured size limit; the other parts are small
+//! text fields. Whatever fails, the temporary file is removed.
+
+use std::collections::HashMap;
+
+use axum::extract::multipart::MultipartError;
+use axum::extract::{FromRequest, Multipart, Request};
+use axum::http::StatusCode;
+use axum::http::header::CONTENT_LENGTH;
+
+use super::AppState;
+use super::error::{HttpError, HttpResult};
+use super::videos::human_bytes;
+use crate::store::blobs::Pending;
+use crate::study::Invalid;
+
+/// A text field longer than this is not a form value but a mistake.
+const MAX_FIELD: usize = 64 * 1024;
+
+pub struct Upload {
+    pub file: Pending,
+    /// The name on the uploader's machine, for display only.
+    pub file_name: String,
+    fields: HashMap<String, Vec<String>>,
+}
+
+impl Upload {
+    /// The first value of a text field, trimmed; empty when absent.
+    pub fn field(&self, name: &str) -> &str {
+        self.fields
+            .get(name)
+            .and_then(|v| v.first())
+            .map_or("", |s| s.trim())
+    }
+
+    /// Every value of a repeated field, with comma-separated lists split.
+    pub fn list(&self, name: &str) -> Vec<String> {
+        self.fields
+            .get(name)
+            .into_iter()
+            .flatten()
+            .flat_map(|v| v.split(','))
+            .map(str::trim)
+            .filter(|s| !s.is_empty())
+            .map(str::to_owned)
+            .collect()
+    }
+}
+
+fn multipart_error(err: MultipartError) -> HttpError {
+    if err.status() == StatusCode::PAYLOAD_TOO_LARGE {
+        HttpError::TooLarge(err.body_text())
+    } else {
+        HttpError::BadRequest(format!(
+            "the upload was cut off or is not a valid form: {}",
+            err.body_text()
+        ))
+    }
+}
+
+fn too_large(limit: u64) -> HttpError {
+    HttpError::TooLarge(format!(
+        "the file is larger than the upload limit of {}",
+        human_bytes(limit)
+    ))
+}
+
+/// Reads a `multipart/form-data` request whose file part is named `file`.
+pub async fn receive(state: &AppState, request: Request, what: &str) -> HttpResult<Upload> {
+    let limit = state.config.max_upload_bytes;
+    let declared = request
+        .headers()
+        .get(CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<u64>().ok());
+    // A little room for the form's other fields and boundaries.
+    if declared.is_some_and(|len| len > limit.saturating_add(64 * 1024)) {
+        return Err(too_large(limit));
+    }
+    let mut multipart = Multipart::from_request(request, state).await.map_err(|e| {
+        HttpError::BadRequest(format!(
+            "expected a multipart/form-data upload: {}",
+            e.body_text()
+        ))
+    })?;
+    let (mut file, mut fields) = (None, HashMap::<String, Vec<String>>::new());
+    while let Some(mut field) = multipart.next_field().await.map_err(multipart_error)? {
+        let name = field.name().unwrap_or_default().to_owned();
+        if name == "file" {
+            let file_name = field.file_name().unwrap_or_default().to_owned();
+            let mut writer = state
+                .store
+                .blobs
+                .writer()
+                .await
+                .map_err(HttpError::internal)?;
+            while let Some(chunk) = field.chunk().await.map_err(multipart_error)? {
+                if writer.size() + chunk.len() as u64 > limit {
+                    return Err(too_large(limit));
+                }
+                writer.write(&chunk).await.map_err(HttpError::internal)?;
+            }
+            file = Some((
+                writer.finish().await.map_err(HttpError::internal)?,
+                file_name,
+            ));
+        } else {
+            let mut text = Vec::new();
+            while let Some(chunk) = field.chunk().await.map_err(multipart_error)? {
+                text.extend_from_slice(&chunk);
+                if text.len() > MAX_FIELD {
+                    return Err(HttpError::TooLarge(format!(
+                        "the form field '{name}' is longer than 64 KiB"
+                    )));
+                }
+            }
+            fields
+                .entry(name)
+                .or_default()
+                .push(String::from_utf8_lossy(&text).into_owned());
+        }
+    }
+    let (file, file_name) =
+        file.ok_or_else(|| Invalid::new("file", format!("is required: choose {what}")))?;
+    if file.size == 0 {
+        return Err(Invalid::new("file", "is empty").into());
+    }
+    Ok(Upload {
+        file,
+        file_name,
+        fields,
+    })
+}

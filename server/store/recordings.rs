@@ -1,0 +1,203 @@
+//! EyeLink recordings and their per-frame gaze.
+
+use serde::Serialize;
+use sqlx::{QueryBuilder, Sqlite, SqlitePool};
+
+use super::blobs::{self, Stored};
+use super::{Store, StoreError, StoreResult, now};
+use crate::gaze::GazeFrame;
+use crate::ids::{ParticipantId, RecordingId, StudyId, VideoId};
+
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct Recording {
+    pub id: RecordingId,
+    pub study_id: StudyId,
+    pub participant_id: ParticipantId,
+    /// The participant's pseudonymous code.
+    pub participant_code: String,
+    pub participant_group: String,
+    pub video_id: VideoId,
+    pub video_title: String,
+    #[sqlx(rename = "blob_sha256")]
+    pub sha256: String,
+    pub original_name: String,
+    pub format: String,
+    /// Which START … END block of the file (0-based).
+    pub block_index: i64,
+    pub tracker: Option<String>,
+    pub rate_hz: f64,
+    /// Eyes recorded: L, R or LR.
+    pub eyes: String,
+    /// left, right or average.
+    pub eye_used: String,
+    pub onset_time: f64,
+    pub onset_source: String,
+    /// The import settings, so a figure always says which rule produced it.
+    #[schema(value_type = Object)]
+    pub settings_json: String,
+    pub samples: i64,
+    pub missing_samples: i64,
+    pub blinks: i64,
+    pub validation_avg_deg: Option<f64>,
+    pub validation_max_deg: Option<f64>,
+    pub frame_count: i64,
+    pub valid_frames: i64,
+    pub created_at: i64,
+}
+
+impl Recording {
+    pub fn valid_share(&self) -> f64 {
+        self.valid_frames as f64 / self.frame_count.max(1) as f64
+    }
+
+    pub fn missing_sample_share(&self) -> f64 {
+        self.missing_samples as f64 / self.samples.max(1) as f64
+    }
+}
+
+/// A recording ready to be stored, with its frames.
+#[derive(Debug, Clone)]
+pub struct NewRecording {
+    pub participant_id: ParticipantId,
+    pub video_id: VideoId,
+    pub original_name: String,
+    pub format: &'static str,
+    pub block_index: i64,
+    pub tracker: Option<String>,
+    pub rate_hz: f64,
+    pub eyes: &'static str,
+    pub eye_used: &'static str,
+    pub onset_time: f64,
+    pub onset_source: String,
+    pub settings_json: String,
+    pub samples: i64,
+    pub missing_samples: i64,
+    pub blinks: i64,
+    pub validation: Option<(f64, f64)>,
+    pub frames: Vec<GazeFrame>,
+}
+
+const SELECT: &str = "SELECT r.id, r.study_id, r.participant_id, p.code AS participant_code, p.grp AS participant_group,
+    r.video_id, v.title AS video_title, r.blob_sha256, r.original_name, r.format, r.block_index, r.tracker, r.rate_hz,
+    r.eyes, r.eye_used, r.onset_time, r.onset_source, r.settings_json, r.samples, r.missing_samples, r.blinks,
+    r.validation_avg_deg, r.validation_max_deg, r.frame_count, r.valid_frames, r.created_at
+    FROM recordings r JOIN participants p ON p.id = r.participant_id JOIN videos v ON v.id = r.video_id";
+
+pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Recording>> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "{SELECT} WHERE r.study_id = ? ORDER BY p.grp DESC, p.code, v.title, r.id"
+    )))
+    .bind(study)
+    .fetch_all(db)
+    .await?)
+}
+
+pub async fn get(db: &SqlitePool, id: RecordingId) -> StoreResult<Recording> {
+    Ok(
+        sqlx::query_as(sqlx::AssertSqlSafe(format!("{SELECT} WHERE r.id = ?")))
+            .bind(id)
+            .fetch_one(db)
+            .await?,
+    )
+}
+
+/// Recordings already made from this file in the study.
+pub async fn from_file(
+    db: &SqlitePool,
+    study: StudyId,
+    sha256: &str,
+) -> StoreResult<Vec<RecordingId>> {
+    Ok(sqlx::query_scalar(
+        "SELECT id FROM recordings WHERE study_id = ? AND blob_sha256 = ? ORDER BY id",
+    )
+    .bind(study)
+    .bind(sha256)
+    .fetch_all(db)
+    .await?)
+}
+
+/// Stores all recordings of one file and their frames in one transaction.
+pub async fn create(
+    db: &SqlitePool,
+    study: StudyId,
+    file: &Stored,
+    new: &[NewRecording],
+) -> StoreResult<Vec<RecordingId>> {
+    let mut tx = db.begin().await?;
+    blobs::register(&mut tx, file).await?;
+    let mut ids = Vec::with_capacity(new.len());
+    for r in new {
+        let valid = r.frames.iter().filter(|f| f.x.is_some()).count() as i64;
+        let id: RecordingId = sqlx::query_scalar(
+            "INSERT INTO recordings (study_id, participant_id, video_id, blob_sha256, original_name, format, block_index,
+                tracker, rate_hz, eyes, eye_used, onset_time, onset_source, settings_json, samples, missing_samples,
+                blinks, validation_avg_deg, validation_max_deg, frame_count, valid_frames, created_at)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+        )
+        .bind(study)
+        .bind(r.participant_id)
+        .bind(r.video_id)
+        .bind(&file.sha256)
+        .bind(&r.original_name)
+        .bind(r.format)
+        .bind(r.block_index)
+        .bind(&r.tracker)
+        .bind(r.rate_hz)
+        .bind(r.eyes)
+        .bind(r.eye_used)
+        .bind(r.onset_time)
+        .bind(&r.onset_source)
+        .bind(&r.settings_json)
+        .bind(r.samples)
+        .bind(r.missing_samples)
+        .bind(r.blinks)
+        .bind(r.validation.map(|v| v.0))
+        .bind(r.validation.map(|v| v.1))
+        .bind(r.frames.len() as i64)
+        .bind(valid)
+        .bind(now())
+        .fetch_one(&mut *tx)
+        .await?;
+        // SQLite allows 32,766 bound values; 5 per frame, so insert in chunks.
+        for (chunk_no, chunk) in r.frames.chunks(5_000).enumerate() {
+            let mut q: QueryBuilder<Sqlite> =
+                QueryBuilder::new("INSERT INTO gaze_frames (recording_id, frame, x, y, valid) ");
+            q.push_values(chunk.iter().enumerate(), |mut row, (i, f)| {
+                row.push_bind(id)
+                    .push_bind((chunk_no * 5_000 + i) as i64)
+                    .push_bind(f.x)
+                    .push_bind(f.y)
+                    .push_bind(f.valid);
+            });
+            q.build().execute(&mut *tx).await?;
+        }
+        ids.push(id);
+    }
+    tx.commit().await?;
+    Ok(ids)
+}
+
+pub async fn frames(db: &SqlitePool, id: RecordingId) -> StoreResult<Vec<GazeFrame>> {
+    let rows: Vec<(Option<f32>, Option<f32>, f32)> =
+        sqlx::query_as("SELECT x, y, valid FROM gaze_frames WHERE recording_id = ? ORDER BY frame")
+            .bind(id)
+            .fetch_all(db)
+            .await?;
+    Ok(rows
+        .into_iter()
+        .map(|(x, y, valid)| GazeFrame { x, y, valid })
+        .collect())
+}
+
+pub async fn delete(store: &Store, id: RecordingId) -> StoreResult<()> {
+    let mut conn = store.db.acquire().await?;
+    let done = sqlx::query("DELETE FROM recordings WHERE id = ?")
+        .bind(id)
+        .execute(&mut *conn)
+        .await?;
+    if done.rows_affected() == 0 {
+        return Err(StoreError::NotFound);
+    }
+    store.blobs.collect_garbage(&mut conn).await?;
+    Ok(())
+}
