@@ -20,7 +20,7 @@ use axum_extra::extract::cookie::Cookie;
 use super::AppState;
 use super::error::HttpError;
 use crate::account::Role;
-use crate::ids::{ParticipantId, StudyId, VideoId};
+use crate::ids::{ParticipantId, RecordingId, StudyId, VideoId};
 use crate::store::studies::Study;
 use crate::store::users::User;
 use crate::store::{StoreError, members, sessions, studies, tokens};
@@ -223,7 +223,8 @@ impl Permission for Manage {
     }
 }
 
-/// The study a route is about — named by `{study_id}`, `{participant_id}` or `{video_id}`
+/// The study a route is about — named by `{study_id}`, `{participant_id}`, `{video_id}` or
+/// `{recording_id}`
 /// in its path — checked against the caller. Non-members get "not found": they should not
 /// learn that a study exists.
 pub struct StudyAccess<P> {
@@ -244,13 +245,14 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
         let db = &state.store.db;
         let (name, value) = params
             .iter()
-            .find(|(name, _)| matches!(*name, "study_id" | "participant_id" | "video_id"))
+            .find(|(name, _)| matches!(*name, "study_id" | "participant_id" | "video_id" | "recording_id"))
             .ok_or_else(|| HttpError::internal("a study route without a study in its path"))?;
         let what = noun(name);
         let target: i64 = value.parse().map_err(|_| HttpError::NotFound(what))?;
         let study_id = match name {
             "participant_id" => members::study_of_participant(db, ParticipantId(target)).await,
             "video_id" => members::study_of_video(db, VideoId(target)).await,
+            "recording_id" => members::study_of_recording(db, RecordingId(target)).await,
             _ => Ok(StudyId(target)),
         }
         .map_err(|e| not_found_as(e, what))?;
@@ -278,6 +280,7 @@ fn noun(param: &str) -> &'static str {
     match param {
         "participant_id" => "participant",
         "video_id" => "video",
+        "recording_id" => "recording",
         _ => "study",
     }
 }

@@ -7,6 +7,7 @@ pub mod extract;
 mod health;
 mod members;
 mod participants;
+mod recordings;
 pub mod render;
 mod session;
 mod studies;
@@ -94,6 +95,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(members::routes())
         .merge(participants::routes())
         .merge(videos::routes())
+        .merge(recordings::routes())
         .merge(tokens::routes())
         .merge(users::routes())
 }

@@ -172,6 +172,11 @@ const ASSETS: &[(&str, &str, &[u8])] = &[
         include_bytes!("../../web/static/js/upload.js"),
     ),
     (
+        "recordings.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("../../web/static/js/recordings.js"),
+    ),
+    (
         "confirm.js",
         "text/javascript; charset=utf-8",
         include_bytes!("../../web/static/js/confirm.js"),

@@ -1,0 +1,279 @@
+//! EyeLink recordings: upload (one file, one or more videos), list with quality figures,
+//! per-frame gaze as JSON or CSV, and the quality page.
+
+use askama::Template;
+use axum::extract::{Query, Request, State};
+use axum::http::header::{CONTENT_DISPOSITION, CONTENT_TYPE};
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
+use utoipa_axum::routes;
+
+use super::auth::{Manage, Staff, StudyAccess};
+use super::error::{HttpError, HttpResult};
+use super::extract::Json;
+use super::render::{redirect, PageCtx};
+use super::upload;
+use super::AppState;
+use crate::gaze::GazeFrame;
+use crate::ids::{ParticipantId, RecordingId, VideoId};
+use crate::ingest::{import, ImportSettings, Imported, IngestError};
+use crate::store::recordings::{self, Recording};
+use crate::store::studies::Study;
+use crate::store::videos::{self, Video};
+use crate::store::{members, participants, StoreError};
+use crate::study::Invalid;
+
+pub fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(upload_api).layer(axum::extract::DefaultBodyLimit::disable()))
+        .routes(routes!(list_api))
+        .routes(routes!(get_api, delete_api))
+        .routes(routes!(frames_api))
+        .routes(routes!(list_page))
+        .routes(routes!(new_page))
+        .routes(routes!(show_page))
+        .routes(routes!(delete_page))
+}
+
+impl From<IngestError> for HttpError {
+    fn from(err: IngestError) -> Self {
+        match err {
+            IngestError::Parse(e) => HttpError::Invalid(Invalid::new("file", e.to_string())),
+            IngestError::Invalid(e) => HttpError::Invalid(e),
+            IngestError::Duplicate(ids) => HttpError::Conflict(format!(
+                "this file was already imported: {}",
+                ids.iter().map(|id| format!("/recordings/{id}")).collect::<Vec<_>>().join(", ")
+            )),
+            IngestError::Store(e) => e.into(),
+        }
+    }
+}
+
+/// The multipart form of an import, for the OpenAPI document.
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+struct ImportForm {
+    /// An ASC file (`.asc` or `.asc.gz`) or a Data Viewer sample report.
+    #[schema(format = Binary, content_media_type = "application/octet-stream")]
+    file: String,
+    /// The participant's id, or use `participant_code`.
+    participant: Option<i64>,
+    participant_code: Option<String>,
+    /// Video ids, in the order of the file's blocks (repeat the field or separate by commas).
+    video: Vec<i64>,
+    /// Import settings as JSON (onset patterns, eye, min_valid, screen, video_rect).
+    settings: Option<ImportSettings>,
+}
+
+/// Imports an EyeLink file for a participant: each block with a video onset becomes a
+/// recording of the next listed video, with its gaze per video frame.
+#[utoipa::path(post, path = "/api/v1/recordings", tag = "recordings",
+    request_body(content = ImportForm, content_type = "multipart/form-data"),
+    responses((status = 201, body = Imported), (status = 409, description = "the file was already imported"),
+              (status = 422, description = "the file cannot be read, or does not fit the videos")))]
+async fn upload_api(State(state): State<AppState>, Staff(user): Staff, request: Request) -> HttpResult<(StatusCode, Json<Imported>)> {
+    let upload = upload::receive(&state, request, "an EyeLink ASC file or sample report").await?;
+    let db = &state.store.db;
+    let participant = match (upload.field("participant"), upload.field("participant_code")) {
+        ("", "") => return Err(Invalid::new("participant", "is required").into()),
+        ("", code) => {
+            let video: i64 = upload.list("video").first().and_then(|v| v.parse().ok()).ok_or_else(|| Invalid::new("video", "is required"))?;
+            let study = members::study_of_video(db, VideoId(video)).await.map_err(|_| HttpError::NotFound("video"))?;
+            participants::list(db, study)
+                .await?
+                .into_iter()
+                .find(|p| p.code == code)
+                .ok_or_else(|| Invalid::new("participant_code", format!("no participant '{code}' in the video's study")))?
+        }
+        (id, _) => {
+            let id: i64 = id.parse().map_err(|_| Invalid::new("participant", "must be a participant id"))?;
+            participants::get(db, ParticipantId(id)).await.map_err(|_| HttpError::NotFound("participant"))?
+        }
+    };
+    // The same membership rule as every study route: a foreign study is "not found".
+    if user.role != crate::account::Role::Admin && !members::is_member(db, participant.study_id, user.id).await? {
+        return Err(HttpError::NotFound("participant"));
+    }
+    let mut chosen = Vec::new();
+    for raw in upload.list("video") {
+        let id: i64 = raw.parse().map_err(|_| Invalid::new("video", format!("'{raw}' is not a video id")))?;
+        let video = videos::get(db, VideoId(id)).await.map_err(|_| HttpError::NotFound("video"))?;
+        if video.study_id != participant.study_id {
+            return Err(Invalid::new("video", "must belong to the participant's study").into());
+        }
+        chosen.push(video);
+    }
+    let settings: ImportSettings = match upload.field("settings") {
+        "" => ImportSettings::default(),
+        json => serde_json::from_str(json).map_err(|e| Invalid::new("settings", e.to_string()))?,
+    };
+    let name = upload.file_name.clone();
+    let imported = import(&state.store, participant.study_id, participant.id, chosen, upload.file, &name, settings).await?;
+    Ok((StatusCode::CREATED, Json(imported)))
+}
+
+#[utoipa::path(get, path = "/api/v1/studies/{study_id}/recordings", tag = "recordings",
+    params(("study_id" = i64, Path)), responses((status = 200, body = [Recording])))]
+async fn list_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Json<Vec<Recording>>> {
+    Ok(Json(recordings::list(&state.store.db, access.study.id).await?))
+}
+
+#[utoipa::path(get, path = "/api/v1/recordings/{recording_id}", tag = "recordings",
+    params(("recording_id" = i64, Path)), responses((status = 200, body = Recording), (status = 404)))]
+async fn get_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Json<Recording>> {
+    Ok(Json(recordings::get(&state.store.db, RecordingId(access.target)).await?))
+}
+
+#[utoipa::path(delete, path = "/api/v1/recordings/{recording_id}", tag = "recordings",
+    params(("recording_id" = i64, Path)), responses((status = 204), (status = 404)))]
+async fn delete_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<StatusCode> {
+    recordings::delete(&state.store, RecordingId(access.target)).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+#[derive(Deserialize, utoipa::IntoParams)]
+struct FramesQuery {
+    /// `json` (default) or `csv`.
+    format: Option<String>,
+}
+
+/// Gaze per video frame, columns of equal length; `null` marks a missing frame.
+#[derive(Serialize, utoipa::ToSchema)]
+struct Frames {
+    recording_id: RecordingId,
+    fps: f64,
+    frame_count: usize,
+    /// Video pixels.
+    x: Vec<Option<f32>>,
+    y: Vec<Option<f32>>,
+    /// Share of the frame's samples that were valid.
+    valid: Vec<f32>,
+}
+
+#[utoipa::path(get, path = "/api/v1/recordings/{recording_id}/frames", tag = "recordings",
+    params(("recording_id" = i64, Path), FramesQuery),
+    responses((status = 200, body = Frames), (status = 200, description = "CSV: frame,x,y,valid", content_type = "text/csv")))]
+async fn frames_api(State(state): State<AppState>, access: StudyAccess<Manage>, Query(q): Query<FramesQuery>) -> HttpResult<Response> {
+    let id = RecordingId(access.target);
+    let recording = recordings::get(&state.store.db, id).await?;
+    let video = videos::get(&state.store.db, recording.video_id).await?;
+    let frames = recordings::frames(&state.store.db, id).await?;
+    match q.format.as_deref() {
+        Some("csv") => {
+            let mut out = String::from("frame,x,y,valid\n");
+            for (k, f) in frames.iter().enumerate() {
+                let num = |v: Option<f32>| v.map(|v| format!("{v:.2}")).unwrap_or_default();
+                out.push_str(&format!("{k},{},{},{:.3}\n", num(f.x), num(f.y), f.valid));
+            }
+            let disposition = format!("attachment; filename=\"recording-{id}-frames.csv\"");
+            Ok(([(CONTENT_TYPE, "text/csv; charset=utf-8".to_owned()), (CONTENT_DISPOSITION, disposition)], out).into_response())
+        }
+        None | Some("json") => Ok(Json(Frames {
+            recording_id: id,
+            fps: video.fps,
+            frame_count: frames.len(),
+            x: frames.iter().map(|f| f.x).collect(),
+            y: frames.iter().map(|f| f.y).collect(),
+            valid: frames.iter().map(|f| f.valid).collect(),
+        })
+        .into_response()),
+        Some(other) => Err(HttpError::BadRequest(format!("format must be json or csv, not '{other}'"))),
+    }
+}
+
+/// Thresholds that flag a recording as poor on the study's list.
+pub struct Thresholds {
+    pub min_valid_frames: f64,
+    pub max_validation_deg: f64,
+}
+
+const THRESHOLDS: Thresholds = Thresholds { min_valid_frames: 0.75, max_validation_deg: 1.0 };
+
+/// Why a recording is flagged, if it is.
+pub fn problems(r: &Recording) -> Vec<String> {
+    let mut out = Vec::new();
+    if r.valid_share() < THRESHOLDS.min_valid_frames {
+        out.push(format!("only {:.0} % of frames have gaze", 100.0 * r.valid_share()));
+    }
+    if let Some(err) = r.validation_avg_deg.filter(|e| *e > THRESHOLDS.max_validation_deg) {
+        out.push(format!("validation error {err:.2}°"));
+    }
+    out
+}
+
+struct Row {
+    r: Recording,
+    problems: Vec<String>,
+}
+
+#[derive(Template)]
+#[template(path = "recordings/index.html")]
+struct ListPage {
+    ctx: PageCtx,
+    study: Study,
+    rows: Vec<Row>,
+    thresholds: Thresholds,
+}
+
+#[utoipa::path(get, path = "/studies/{study_id}/recordings", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
+async fn list_page(State(state): State<AppState>, access: StudyAccess<Manage>, ctx: PageCtx) -> HttpResult<Response> {
+    let rows = recordings::list(&state.store.db, access.study.id)
+        .await?
+        .into_iter()
+        .map(|r| Row { problems: problems(&r), r })
+        .collect();
+    Ok(ctx.ok(&ListPage { ctx: ctx.clone(), study: access.study, rows, thresholds: THRESHOLDS }))
+}
+
+#[derive(Template)]
+#[template(path = "recordings/new.html")]
+struct NewPage {
+    ctx: PageCtx,
+    study: Study,
+    videos: Vec<Video>,
+    participants: Vec<crate::store::participants::Participant>,
+}
+
+#[utoipa::path(get, path = "/studies/{study_id}/recordings/new", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
+async fn new_page(State(state): State<AppState>, access: StudyAccess<Manage>, ctx: PageCtx) -> HttpResult<Response> {
+    let db = &state.store.db;
+    let videos = videos::list(db, access.study.id).await?;
+    let participants = participants::list(db, access.study.id).await?;
+    Ok(ctx.ok(&NewPage { ctx: ctx.clone(), study: access.study, videos, participants }))
+}
+
+#[derive(Template)]
+#[template(path = "recordings/show.html")]
+struct ShowPage {
+    ctx: PageCtx,
+    study: Study,
+    r: Recording,
+    video: Video,
+    problems: Vec<String>,
+    plot: crate::plot::TimePlot,
+    heatmap: crate::plot::Heatmap,
+}
+
+/// The quality page: figures, gaze x/y over video time, a heatmap over the video.
+#[utoipa::path(get, path = "/recordings/{recording_id}", tag = "pages", params(("recording_id" = i64, Path)), responses((status = 200)))]
+async fn show_page(State(state): State<AppState>, access: StudyAccess<Manage>, ctx: PageCtx) -> HttpResult<Response> {
+    let db = &state.store.db;
+    let r = recordings::get(db, RecordingId(access.target)).await?;
+    let video = videos::get(db, r.video_id).await?;
+    let frames: Vec<GazeFrame> = recordings::frames(db, r.id).await?;
+    let plot = crate::plot::TimePlot::of(&frames, video.fps, video.width as f32, video.height as f32);
+    let heatmap = crate::plot::Heatmap::of(&frames, video.width as f32, video.height as f32);
+    let problems = problems(&r);
+    Ok(ctx.ok(&ShowPage { ctx: ctx.clone(), study: access.study, r, video, problems, plot, heatmap }))
+}
+
+#[utoipa::path(post, path = "/recordings/{recording_id}/delete", tag = "pages", params(("recording_id" = i64, Path)), responses((status = 303)))]
+async fn delete_page(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Response> {
+    match recordings::delete(&state.store, RecordingId(access.target)).await {
+        Ok(()) | Err(StoreError::NotFound) => {}
+        Err(e) => return Err(e.into()),
+    }
+    Ok(redirect(&format!("/studies/{}/recordings", access.study.id), Some("Recording deleted.")))
+}

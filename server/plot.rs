@@ -1,0 +1,127 @@
+//! Figures for pages, as plain geometry an SVG template draws: a gaze time series with
+//! missing stretches shaded, and a gaze heatmap over the video. Pure.
+
+use crate::gaze::GazeFrame;
+
+/// Plot area in SVG user units.
+pub const PLOT_W: f32 = 1000.0;
+pub const PLOT_H: f32 = 200.0;
+
+/// Gaze x and y (as shares of the video's width and height) over video time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TimePlot {
+    /// SVG path data, one `M`-started run per stretch of valid frames.
+    pub x_path: String,
+    pub y_path: String,
+    /// Missing stretches: (start, width) along the time axis.
+    pub gaps: Vec<(f32, f32)>,
+    /// Time axis ticks: (position, label in seconds).
+    pub ticks: Vec<(f32, String)>,
+}
+
+impl TimePlot {
+    pub fn of(frames: &[GazeFrame], fps: f64, width: f32, height: f32) -> TimePlot {
+        let n = frames.len().max(1) as f32;
+        let at = |k: usize| k as f32 / n * PLOT_W;
+        let mut x_path = String::new();
+        let mut y_path = String::new();
+        let mut gaps = Vec::new();
+        let mut gap_start = None;
+        let mut pen_down = false;
+        // Thin long series to about two points per horizontal unit.
+        let step = (frames.len() / 2000).max(1);
+        for (k, f) in frames.iter().enumerate() {
+            match (f.x, f.y) {
+                (Some(x), Some(y)) => {
+                    if let Some(s) = gap_start.take() {
+                        gaps.push((at(s), at(k) - at(s)));
+                    }
+                    if k % step == 0 || !pen_down {
+                        let cmd = if pen_down { 'L' } else { 'M' };
+                        let fx = PLOT_H * (1.0 - (x / width).clamp(0.0, 1.0));
+                        let fy = PLOT_H * (1.0 - (y / height).clamp(0.0, 1.0));
+                        x_path.push_str(&format!("{cmd}{:.1} {fx:.1}", at(k)));
+                        y_path.push_str(&format!("{cmd}{:.1} {fy:.1}", at(k)));
+                        pen_down = true;
+                    }
+                }
+                _ => {
+                    pen_down = false;
+                    gap_start.get_or_insert(k);
+                }
+            }
+        }
+        if let Some(s) = gap_start {
+            gaps.push((at(s), PLOT_W - at(s)));
+        }
+        let seconds = frames.len() as f64 / fps;
+        let every = [1.0, 2.0, 5.0, 10.0, 15.0, 30.0, 60.0].into_iter().find(|e| seconds / e <= 12.0).unwrap_or(120.0);
+        let ticks = (0..=(seconds / every) as usize)
+            .map(|i| ((i as f64 * every / seconds) as f32 * PLOT_W, format!("{}", i as f64 * every)))
+            .collect();
+        TimePlot { x_path, y_path, gaps, ticks }
+    }
+}
+
+/// Counts of gaze frames per cell of a grid laid over the video.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Heatmap {
+    pub width: f32,
+    pub height: f32,
+    pub cell_w: f32,
+    pub cell_h: f32,
+    /// Non-empty cells: (x, y, opacity 0..1).
+    pub cells: Vec<(f32, f32, f32)>,
+}
+
+impl Heatmap {
+    pub const COLUMNS: usize = 48;
+
+    pub fn of(frames: &[GazeFrame], width: f32, height: f32) -> Heatmap {
+        let cols = Self::COLUMNS;
+        let rows = ((cols as f32 * height / width).round() as usize).max(1);
+        let (cell_w, cell_h) = (width / cols as f32, height / rows as f32);
+        let mut counts = vec![0u32; cols * rows];
+        for f in frames {
+            if let (Some(x), Some(y)) = (f.x, f.y) {
+                if (0.0..width).contains(&x) && (0.0..height).contains(&y) {
+                    counts[(y / cell_h) as usize * cols + (x / cell_w) as usize] += 1;
+                }
+            }
+        }
+        let max = counts.iter().copied().max().unwrap_or(0).max(1) as f32;
+        let cells = counts
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| **c > 0)
+            // Square root so brief glances stay visible beside long dwells.
+            .map(|(i, c)| ((i % cols) as f32 * cell_w, (i / cols) as f32 * cell_h, 0.15 + 0.7 * (*c as f32 / max).sqrt()))
+            .collect();
+        Heatmap { width, height, cell_w, cell_h, cells }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn f(x: Option<f32>) -> GazeFrame {
+        GazeFrame { x, y: x, valid: if x.is_some() { 1.0 } else { 0.0 } }
+    }
+
+    #[test]
+    fn missing_stretches_become_shaded_gaps_and_break_the_line() {
+        let frames = [f(Some(10.0)), f(Some(20.0)), f(None), f(None), f(Some(30.0))];
+        let plot = TimePlot::of(&frames, 30.0, 100.0, 100.0);
+        assert_eq!(plot.gaps, vec![(400.0, 400.0)]);
+        assert_eq!(plot.x_path.matches('M').count(), 2, "{}", plot.x_path);
+    }
+
+    #[test]
+    fn the_heatmap_counts_gaze_in_its_cells() {
+        let frames = [f(Some(1.0)), f(Some(1.5)), f(Some(99.0)), f(None)];
+        let h = Heatmap::of(&frames, 100.0, 100.0);
+        assert_eq!(h.cells.len(), 2);
+        assert!(h.cells[0].2 > h.cells[1].2, "two frames weigh more than one");
+    }
+}
