@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::eyelink::{self, Format, ParseError};
 use crate::gaze::frames::resolve_eye;
-use crate::gaze::{find_onset, gaze_frames, EyeChoice, FrameOptions, OnsetRule, Screen};
+use crate::gaze::{EyeChoice, FrameOptions, OnsetRule, Screen, find_onset, gaze_frames};
 use crate::ids::{ParticipantId, RecordingId, StudyId};
 use crate::store::blobs::Pending;
 use crate::store::recordings::{self, NewRecording};
@@ -30,7 +30,13 @@ pub struct ImportSettings {
 
 impl Default for ImportSettings {
     fn default() -> Self {
-        ImportSettings { onset: OnsetRule::default(), eye: EyeChoice::Best, min_valid: 0.5, screen: None, video_rect: None }
+        ImportSettings {
+            onset: OnsetRule::default(),
+            eye: EyeChoice::Best,
+            min_valid: 0.5,
+            screen: None,
+            video_rect: None,
+        }
     }
 }
 
@@ -77,18 +83,27 @@ pub fn plan(
 ) -> Result<(Vec<NewRecording>, Vec<usize>), IngestError> {
     settings.validate()?;
     if videos.is_empty() {
-        return Err(Invalid::new("video", "is required: name the video(s) the file recorded").into());
+        return Err(
+            Invalid::new("video", "is required: name the video(s) the file recorded").into(),
+        );
     }
     let rec = eyelink::parse(bytes)?;
     let coords = settings
         .screen
-        .or_else(|| rec.display_coords.map(Screen::from_coords))
-        .ok_or_else(|| Invalid::new("screen", "the file has no DISPLAY_COORDS message; give the screen size"))?;
+        .or_else(|| rec.display_coords.or(rec.gaze_coords).map(Screen::from_coords))
+        .ok_or_else(|| {
+            Invalid::new(
+                "screen",
+                "is unknown: the file has no DISPLAY_COORDS or GAZE_COORDS message; give it in the settings",
+            )
+        })?;
     let with_onset: Vec<(usize, crate::gaze::Onset)> = rec
         .blocks
         .iter()
         .enumerate()
-        .filter_map(|(i, b)| find_onset(b, &rec.messages, &settings.onset, videos[0].fps).map(|o| (i, o)))
+        .filter_map(|(i, b)| {
+            find_onset(b, &rec.messages, &settings.onset, videos[0].fps).map(|o| (i, o))
+        })
         .collect();
     if with_onset.len() < videos.len() {
         return Err(Invalid::new(
@@ -109,10 +124,15 @@ pub fn plan(
     for ((index, _), video) in with_onset.iter().zip(videos) {
         let block = &rec.blocks[*index];
         if block.href {
-            return Err(Invalid::new("file", "the samples are HREF (head-referenced), not screen pixels; export GAZE samples").into());
+            return Err(Invalid::new(
+                "file",
+                "the samples are HREF (head-referenced), not screen pixels; export GAZE samples",
+            )
+            .into());
         }
         // The onset depends on the video's frame rate when it comes from VFRAME messages.
-        let onset = find_onset(block, &rec.messages, &settings.onset, video.fps).expect("the block had an onset");
+        let onset = find_onset(block, &rec.messages, &settings.onset, video.fps)
+            .expect("the block had an onset");
         let eye = resolve_eye(block, settings.eye, &rec.validations);
         let opts = FrameOptions {
             fps: video.fps,
@@ -125,13 +145,12 @@ pub fn plan(
             video_height: video.height as f64,
         };
         let frames = gaze_frames(block, onset.sample, eye, &opts);
-        let validation = match eye {
-            EyeChoice::Left | EyeChoice::Right => {
-                let wanted = if eye == EyeChoice::Left { eyelink::Eye::Left } else { eyelink::Eye::Right };
-                rec.validations.iter().filter(|v| v.eye == wanted && v.time <= block.start).last()
-            }
-            _ => rec.validations.iter().filter(|v| v.time <= block.start).last(),
+        let wanted = match eye {
+            EyeChoice::Left => Some(eyelink::Eye::Left),
+            EyeChoice::Right => Some(eyelink::Eye::Right),
+            _ => None,
         };
+        let validation = eyelink::latest_validation(&rec.validations, wanted, block.start);
         planned.push(NewRecording {
             participant_id: participant,
             video_id: video.id,
@@ -159,8 +178,14 @@ pub fn plan(
             frames,
         });
     }
-    let used: Vec<usize> = with_onset.iter().take(videos.len()).map(|(i, _)| *i).collect();
-    let ignored = (0..rec.blocks.len()).filter(|i| !used.contains(i)).collect();
+    let used: Vec<usize> = with_onset
+        .iter()
+        .take(videos.len())
+        .map(|(i, _)| *i)
+        .collect();
+    let ignored = (0..rec.blocks.len())
+        .filter(|i| !used.contains(i))
+        .collect();
     Ok((planned, ignored))
 }
 
@@ -182,14 +207,17 @@ pub async fn import(
     let path = file.path().to_owned();
     let name = original_name.to_owned();
     let (planned, blocks_ignored) = tokio::task::spawn_blocking(move || {
-        let bytes = std::fs::read(path).map_err(|e| StoreError::Io(e))?;
+        let bytes = std::fs::read(path).map_err(StoreError::Io)?;
         plan(&bytes, participant, &videos, &settings, &name)
     })
     .await
     .map_err(|e| StoreError::Io(std::io::Error::other(e.to_string())))??;
     let stored = store.blobs.persist(file).await.map_err(StoreError::Io)?;
     match recordings::create(&store.db, study, &stored, &planned).await {
-        Ok(ids) => Ok(Imported { recordings: ids, blocks_ignored }),
+        Ok(ids) => Ok(Imported {
+            recordings: ids,
+            blocks_ignored,
+        }),
         Err(err) => {
             store.blobs.discard(&stored).await;
             Err(err.into())

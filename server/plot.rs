@@ -55,11 +55,24 @@ impl TimePlot {
             gaps.push((at(s), PLOT_W - at(s)));
         }
         let seconds = frames.len() as f64 / fps;
-        let every = [1.0, 2.0, 5.0, 10.0, 15.0, 30.0, 60.0].into_iter().find(|e| seconds / e <= 12.0).unwrap_or(120.0);
+        let every = [1.0, 2.0, 5.0, 10.0, 15.0, 30.0, 60.0]
+            .into_iter()
+            .find(|e| seconds / e <= 12.0)
+            .unwrap_or(120.0);
         let ticks = (0..=(seconds / every) as usize)
-            .map(|i| ((i as f64 * every / seconds) as f32 * PLOT_W, format!("{}", i as f64 * every)))
+            .map(|i| {
+                (
+                    (i as f64 * every / seconds) as f32 * PLOT_W,
+                    format!("{}", i as f64 * every),
+                )
+            })
             .collect();
-        TimePlot { x_path, y_path, gaps, ticks }
+        TimePlot {
+            x_path,
+            y_path,
+            gaps,
+            ticks,
+        }
     }
 }
 
@@ -95,9 +108,21 @@ impl Heatmap {
             .enumerate()
             .filter(|(_, c)| **c > 0)
             // Square root so brief glances stay visible beside long dwells.
-            .map(|(i, c)| ((i % cols) as f32 * cell_w, (i / cols) as f32 * cell_h, 0.15 + 0.7 * (*c as f32 / max).sqrt()))
+            .map(|(i, c)| {
+                (
+                    (i % cols) as f32 * cell_w,
+                    (i / cols) as f32 * cell_h,
+                    0.15 + 0.7 * (*c as f32 / max).sqrt(),
+                )
+            })
             .collect();
-        Heatmap { width, height, cell_w, cell_h, cells }
+        Heatmap {
+            width,
+            height,
+            cell_w,
+            cell_h,
+            cells,
+        }
     }
 }
 
@@ -106,12 +131,22 @@ mod tests {
     use super::*;
 
     fn f(x: Option<f32>) -> GazeFrame {
-        GazeFrame { x, y: x, valid: if x.is_some() { 1.0 } else { 0.0 } }
+        GazeFrame {
+            x,
+            y: x,
+            valid: if x.is_some() { 1.0 } else { 0.0 },
+        }
     }
 
     #[test]
     fn missing_stretches_become_shaded_gaps_and_break_the_line() {
-        let frames = [f(Some(10.0)), f(Some(20.0)), f(None), f(None), f(Some(30.0))];
+        let frames = [
+            f(Some(10.0)),
+            f(Some(20.0)),
+            f(None),
+            f(None),
+            f(Some(30.0)),
+        ];
         let plot = TimePlot::of(&frames, 30.0, 100.0, 100.0);
         assert_eq!(plot.gaps, vec![(400.0, 400.0)]);
         assert_eq!(plot.x_path.matches('M').count(), 2, "{}", plot.x_path);
@@ -122,6 +157,9 @@ mod tests {
         let frames = [f(Some(1.0)), f(Some(1.5)), f(Some(99.0)), f(None)];
         let h = Heatmap::of(&frames, 100.0, 100.0);
         assert_eq!(h.cells.len(), 2);
-        assert!(h.cells[0].2 > h.cells[1].2, "two frames weigh more than one");
+        assert!(
+            h.cells[0].2 > h.cells[1].2,
+            "two frames weigh more than one"
+        );
     }
 }

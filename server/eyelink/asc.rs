@@ -46,6 +46,7 @@ pub fn parse(text: &[u8]) -> Result<Recording, ParseError> {
             messages: Vec::new(),
             inputs: Vec::new(),
             display_coords: None,
+            gaze_coords: None,
             validations: Vec::new(),
         },
         block: None,
@@ -169,10 +170,14 @@ impl Parser {
     fn interpret(&mut self, time: f64, text: &[u8]) {
         let mut w = words(text);
         match w.next() {
-            Some(b"DISPLAY_COORDS") => {
+            Some(which @ (b"DISPLAY_COORDS" | b"GAZE_COORDS")) => {
                 let values: Vec<f64> = w.filter(|t| *t != b"=").filter_map(float).collect();
                 if let [l, t, r, b] = values[..] {
-                    self.rec.display_coords = Some([l, t, r, b]);
+                    if which == b"DISPLAY_COORDS" {
+                        self.rec.display_coords = Some([l, t, r, b]);
+                    } else {
+                        self.rec.gaze_coords = Some([l, t, r, b]);
+                    }
                 }
             }
             Some(b"!CAL") if w.next() == Some(b"VALIDATION") => {

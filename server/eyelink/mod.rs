@@ -6,6 +6,7 @@ mod asc;
 mod num;
 mod report;
 mod summary;
+pub mod writer;
 
 use std::borrow::Cow;
 use std::io::Read;
@@ -127,6 +128,18 @@ pub struct Validation {
     pub max_deg: f64,
 }
 
+/// The last validation before `time`, of `eye` or of any eye.
+pub fn latest_validation(
+    validations: &[Validation],
+    eye: Option<Eye>,
+    time: f64,
+) -> Option<&Validation> {
+    validations
+        .iter()
+        .rev()
+        .find(|v| v.time <= time && eye.is_none_or(|e| e == v.eye))
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct Recording {
     pub format: Format,
@@ -139,6 +152,8 @@ pub struct Recording {
     pub inputs: Vec<(f64, f64)>,
     /// `DISPLAY_COORDS left top right bottom`, the screen in pixels.
     pub display_coords: Option<[f64; 4]>,
+    /// `GAZE_COORDS`, the gaze coordinate frame, a stand-in when `DISPLAY_COORDS` is absent.
+    pub gaze_coords: Option<[f64; 4]>,
     pub validations: Vec<Validation>,
 }
 

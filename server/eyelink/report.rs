@@ -87,6 +87,7 @@ pub fn parse(text: &[u8]) -> Result<Recording, ParseError> {
         messages: Vec::new(),
         inputs: Vec::new(),
         display_coords: None,
+        gaze_coords: None,
         validations: Vec::new(),
     };
     let mut current: Option<(Vec<u8>, Block)> = None;

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::eyelink::{Block, Eye, EyeTrack, Validation};
+use crate::eyelink::{Block, Eye, EyeTrack, Validation, latest_validation};
 
 /// Which eye's samples make a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
@@ -77,10 +77,7 @@ pub fn resolve_eye(block: &Block, choice: EyeChoice, validations: &[Validation])
         (EyeChoice::Best, true, true) => {
             // The latest validation of each eye before the block started.
             let error = |eye: Eye| {
-                validations
-                    .iter()
-                    .filter(|v| v.eye == eye && v.time <= block.start)
-                    .last()
+                latest_validation(validations, Some(eye), block.start)
                     .map_or(f64::INFINITY, |v| v.avg_deg)
             };
             if error(Eye::Right) < error(Eye::Left) {

@@ -245,7 +245,12 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
         let db = &state.store.db;
         let (name, value) = params
             .iter()
-            .find(|(name, _)| matches!(*name, "study_id" | "participant_id" | "video_id" | "recording_id"))
+            .find(|(name, _)| {
+                matches!(
+                    *name,
+                    "study_id" | "participant_id" | "video_id" | "recording_id"
+                )
+            })
             .ok_or_else(|| HttpError::internal("a study route without a study in its path"))?;
         let what = noun(name);
         let target: i64 = value.parse().map_err(|_| HttpError::NotFound(what))?;

@@ -3,26 +3,26 @@
 
 use askama::Template;
 use axum::extract::{Query, Request, State};
-use axum::http::header::{CONTENT_DISPOSITION, CONTENT_TYPE};
 use axum::http::StatusCode;
+use axum::http::header::{CONTENT_DISPOSITION, CONTENT_TYPE};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
+use super::AppState;
 use super::auth::{Manage, Staff, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
-use super::render::{redirect, PageCtx};
+use super::render::{PageCtx, redirect};
 use super::upload;
-use super::AppState;
 use crate::gaze::GazeFrame;
 use crate::ids::{ParticipantId, RecordingId, VideoId};
-use crate::ingest::{import, ImportSettings, Imported, IngestError};
+use crate::ingest::{ImportSettings, Imported, IngestError, import};
 use crate::store::recordings::{self, Recording};
 use crate::store::studies::Study;
 use crate::store::videos::{self, Video};
-use crate::store::{members, participants, StoreError};
+use crate::store::{StoreError, members, participants};
 use crate::study::Invalid;
 
 pub fn routes() -> OpenApiRouter<AppState> {
@@ -40,11 +40,16 @@ pub fn routes() -> OpenApiRouter<AppState> {
 impl From<IngestError> for HttpError {
     fn from(err: IngestError) -> Self {
         match err {
-            IngestError::Parse(e) => HttpError::Invalid(Invalid::new("file", e.to_string())),
+            IngestError::Parse(e) => {
+                HttpError::Invalid(Invalid::new("file", format!("cannot be read: {e}")))
+            }
             IngestError::Invalid(e) => HttpError::Invalid(e),
             IngestError::Duplicate(ids) => HttpError::Conflict(format!(
                 "this file was already imported: {}",
-                ids.iter().map(|id| format!("/recordings/{id}")).collect::<Vec<_>>().join(", ")
+                ids.iter()
+                    .map(|id| format!("/recordings/{id}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             )),
             IngestError::Store(e) => e.into(),
         }
@@ -73,33 +78,61 @@ struct ImportForm {
     request_body(content = ImportForm, content_type = "multipart/form-data"),
     responses((status = 201, body = Imported), (status = 409, description = "the file was already imported"),
               (status = 422, description = "the file cannot be read, or does not fit the videos")))]
-async fn upload_api(State(state): State<AppState>, Staff(user): Staff, request: Request) -> HttpResult<(StatusCode, Json<Imported>)> {
+async fn upload_api(
+    State(state): State<AppState>,
+    Staff(user): Staff,
+    request: Request,
+) -> HttpResult<(StatusCode, Json<Imported>)> {
     let upload = upload::receive(&state, request, "an EyeLink ASC file or sample report").await?;
     let db = &state.store.db;
-    let participant = match (upload.field("participant"), upload.field("participant_code")) {
+    let participant = match (
+        upload.field("participant"),
+        upload.field("participant_code"),
+    ) {
         ("", "") => return Err(Invalid::new("participant", "is required").into()),
         ("", code) => {
-            let video: i64 = upload.list("video").first().and_then(|v| v.parse().ok()).ok_or_else(|| Invalid::new("video", "is required"))?;
-            let study = members::study_of_video(db, VideoId(video)).await.map_err(|_| HttpError::NotFound("video"))?;
+            let video: i64 = upload
+                .list("video")
+                .first()
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| Invalid::new("video", "is required"))?;
+            let study = members::study_of_video(db, VideoId(video))
+                .await
+                .map_err(|_| HttpError::NotFound("video"))?;
             participants::list(db, study)
                 .await?
                 .into_iter()
                 .find(|p| p.code == code)
-                .ok_or_else(|| Invalid::new("participant_code", format!("no participant '{code}' in the video's study")))?
+                .ok_or_else(|| {
+                    Invalid::new(
+                        "participant_code",
+                        format!("no participant '{code}' in the video's study"),
+                    )
+                })?
         }
         (id, _) => {
-            let id: i64 = id.parse().map_err(|_| Invalid::new("participant", "must be a participant id"))?;
-            participants::get(db, ParticipantId(id)).await.map_err(|_| HttpError::NotFound("participant"))?
+            let id: i64 = id
+                .parse()
+                .map_err(|_| Invalid::new("participant", "must be a participant id"))?;
+            participants::get(db, ParticipantId(id))
+                .await
+                .map_err(|_| HttpError::NotFound("participant"))?
         }
     };
     // The same membership rule as every study route: a foreign study is "not found".
-    if user.role != crate::account::Role::Admin && !members::is_member(db, participant.study_id, user.id).await? {
+    if user.role != crate::account::Role::Admin
+        && !members::is_member(db, participant.study_id, user.id).await?
+    {
         return Err(HttpError::NotFound("participant"));
     }
     let mut chosen = Vec::new();
     for raw in upload.list("video") {
-        let id: i64 = raw.parse().map_err(|_| Invalid::new("video", format!("'{raw}' is not a video id")))?;
-        let video = videos::get(db, VideoId(id)).await.map_err(|_| HttpError::NotFound("video"))?;
+        let id: i64 = raw
+            .parse()
+            .map_err(|_| Invalid::new("video", format!("'{raw}' is not a video id")))?;
+        let video = videos::get(db, VideoId(id))
+            .await
+            .map_err(|_| HttpError::NotFound("video"))?;
         if video.study_id != participant.study_id {
             return Err(Invalid::new("video", "must belong to the participant's study").into());
         }
@@ -110,25 +143,47 @@ async fn upload_api(State(state): State<AppState>, Staff(user): Staff, request: 
         json => serde_json::from_str(json).map_err(|e| Invalid::new("settings", e.to_string()))?,
     };
     let name = upload.file_name.clone();
-    let imported = import(&state.store, participant.study_id, participant.id, chosen, upload.file, &name, settings).await?;
+    let imported = import(
+        &state.store,
+        participant.study_id,
+        participant.id,
+        chosen,
+        upload.file,
+        &name,
+        settings,
+    )
+    .await?;
     Ok((StatusCode::CREATED, Json(imported)))
 }
 
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/recordings", tag = "recordings",
     params(("study_id" = i64, Path)), responses((status = 200, body = [Recording])))]
-async fn list_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Json<Vec<Recording>>> {
-    Ok(Json(recordings::list(&state.store.db, access.study.id).await?))
+async fn list_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Json<Vec<Recording>>> {
+    Ok(Json(
+        recordings::list(&state.store.db, access.study.id).await?,
+    ))
 }
 
 #[utoipa::path(get, path = "/api/v1/recordings/{recording_id}", tag = "recordings",
     params(("recording_id" = i64, Path)), responses((status = 200, body = Recording), (status = 404)))]
-async fn get_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Json<Recording>> {
-    Ok(Json(recordings::get(&state.store.db, RecordingId(access.target)).await?))
+async fn get_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Json<Recording>> {
+    Ok(Json(
+        recordings::get(&state.store.db, RecordingId(access.target)).await?,
+    ))
 }
 
 #[utoipa::path(delete, path = "/api/v1/recordings/{recording_id}", tag = "recordings",
     params(("recording_id" = i64, Path)), responses((status = 204), (status = 404)))]
-async fn delete_api(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<StatusCode> {
+async fn delete_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<StatusCode> {
     recordings::delete(&state.store, RecordingId(access.target)).await?;
     Ok(StatusCode::NO_CONTENT)
 }
@@ -155,7 +210,11 @@ struct Frames {
 #[utoipa::path(get, path = "/api/v1/recordings/{recording_id}/frames", tag = "recordings",
     params(("recording_id" = i64, Path), FramesQuery),
     responses((status = 200, body = Frames), (status = 200, description = "CSV: frame,x,y,valid", content_type = "text/csv")))]
-async fn frames_api(State(state): State<AppState>, access: StudyAccess<Manage>, Query(q): Query<FramesQuery>) -> HttpResult<Response> {
+async fn frames_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Query(q): Query<FramesQuery>,
+) -> HttpResult<Response> {
     let id = RecordingId(access.target);
     let recording = recordings::get(&state.store.db, id).await?;
     let video = videos::get(&state.store.db, recording.video_id).await?;
@@ -168,7 +227,14 @@ async fn frames_api(State(state): State<AppState>, access: StudyAccess<Manage>, 
                 out.push_str(&format!("{k},{},{},{:.3}\n", num(f.x), num(f.y), f.valid));
             }
             let disposition = format!("attachment; filename=\"recording-{id}-frames.csv\"");
-            Ok(([(CONTENT_TYPE, "text/csv; charset=utf-8".to_owned()), (CONTENT_DISPOSITION, disposition)], out).into_response())
+            Ok((
+                [
+                    (CONTENT_TYPE, "text/csv; charset=utf-8".to_owned()),
+                    (CONTENT_DISPOSITION, disposition),
+                ],
+                out,
+            )
+                .into_response())
         }
         None | Some("json") => Ok(Json(Frames {
             recording_id: id,
@@ -179,7 +245,9 @@ async fn frames_api(State(state): State<AppState>, access: StudyAccess<Manage>, 
             valid: frames.iter().map(|f| f.valid).collect(),
         })
         .into_response()),
-        Some(other) => Err(HttpError::BadRequest(format!("format must be json or csv, not '{other}'"))),
+        Some(other) => Err(HttpError::BadRequest(format!(
+            "format must be json or csv, not '{other}'"
+        ))),
     }
 }
 
@@ -189,15 +257,24 @@ pub struct Thresholds {
     pub max_validation_deg: f64,
 }
 
-const THRESHOLDS: Thresholds = Thresholds { min_valid_frames: 0.75, max_validation_deg: 1.0 };
+const THRESHOLDS: Thresholds = Thresholds {
+    min_valid_frames: 0.75,
+    max_validation_deg: 1.0,
+};
 
 /// Why a recording is flagged, if it is.
 pub fn problems(r: &Recording) -> Vec<String> {
     let mut out = Vec::new();
     if r.valid_share() < THRESHOLDS.min_valid_frames {
-        out.push(format!("only {:.0} % of frames have gaze", 100.0 * r.valid_share()));
+        out.push(format!(
+            "only {:.0} % of frames have gaze",
+            100.0 * r.valid_share()
+        ));
     }
-    if let Some(err) = r.validation_avg_deg.filter(|e| *e > THRESHOLDS.max_validation_deg) {
+    if let Some(err) = r
+        .validation_avg_deg
+        .filter(|e| *e > THRESHOLDS.max_validation_deg)
+    {
         out.push(format!("validation error {err:.2}°"));
     }
     out
@@ -218,13 +295,25 @@ struct ListPage {
 }
 
 #[utoipa::path(get, path = "/studies/{study_id}/recordings", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
-async fn list_page(State(state): State<AppState>, access: StudyAccess<Manage>, ctx: PageCtx) -> HttpResult<Response> {
+async fn list_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
     let rows = recordings::list(&state.store.db, access.study.id)
         .await?
         .into_iter()
-        .map(|r| Row { problems: problems(&r), r })
+        .map(|r| Row {
+            problems: problems(&r),
+            r,
+        })
         .collect();
-    Ok(ctx.ok(&ListPage { ctx: ctx.clone(), study: access.study, rows, thresholds: THRESHOLDS }))
+    Ok(ctx.ok(&ListPage {
+        ctx: ctx.clone(),
+        study: access.study,
+        rows,
+        thresholds: THRESHOLDS,
+    }))
 }
 
 #[derive(Template)]
@@ -237,11 +326,20 @@ struct NewPage {
 }
 
 #[utoipa::path(get, path = "/studies/{study_id}/recordings/new", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
-async fn new_page(State(state): State<AppState>, access: StudyAccess<Manage>, ctx: PageCtx) -> HttpResult<Response> {
+async fn new_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
     let db = &state.store.db;
     let videos = videos::list(db, access.study.id).await?;
     let participants = participants::list(db, access.study.id).await?;
-    Ok(ctx.ok(&NewPage { ctx: ctx.clone(), study: access.study, videos, participants }))
+    Ok(ctx.ok(&NewPage {
+        ctx: ctx.clone(),
+        study: access.study,
+        videos,
+        participants,
+    }))
 }
 
 #[derive(Template)]
@@ -258,22 +356,41 @@ struct ShowPage {
 
 /// The quality page: figures, gaze x/y over video time, a heatmap over the video.
 #[utoipa::path(get, path = "/recordings/{recording_id}", tag = "pages", params(("recording_id" = i64, Path)), responses((status = 200)))]
-async fn show_page(State(state): State<AppState>, access: StudyAccess<Manage>, ctx: PageCtx) -> HttpResult<Response> {
+async fn show_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
     let db = &state.store.db;
     let r = recordings::get(db, RecordingId(access.target)).await?;
     let video = videos::get(db, r.video_id).await?;
     let frames: Vec<GazeFrame> = recordings::frames(db, r.id).await?;
-    let plot = crate::plot::TimePlot::of(&frames, video.fps, video.width as f32, video.height as f32);
+    let plot =
+        crate::plot::TimePlot::of(&frames, video.fps, video.width as f32, video.height as f32);
     let heatmap = crate::plot::Heatmap::of(&frames, video.width as f32, video.height as f32);
     let problems = problems(&r);
-    Ok(ctx.ok(&ShowPage { ctx: ctx.clone(), study: access.study, r, video, problems, plot, heatmap }))
+    Ok(ctx.ok(&ShowPage {
+        ctx: ctx.clone(),
+        study: access.study,
+        r,
+        video,
+        problems,
+        plot,
+        heatmap,
+    }))
 }
 
 #[utoipa::path(post, path = "/recordings/{recording_id}/delete", tag = "pages", params(("recording_id" = i64, Path)), responses((status = 303)))]
-async fn delete_page(State(state): State<AppState>, access: StudyAccess<Manage>) -> HttpResult<Response> {
+async fn delete_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Response> {
     match recordings::delete(&state.store, RecordingId(access.target)).await {
         Ok(()) | Err(StoreError::NotFound) => {}
         Err(e) => return Err(e.into()),
     }
-    Ok(redirect(&format!("/studies/{}/recordings", access.study.id), Some("Recording deleted.")))
+    Ok(redirect(
+        &format!("/studies/{}/recordings", access.study.id),
+        Some("Recording deleted."),
+    ))
 }

@@ -26,9 +26,14 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
         who,
         Who::Admin | Who::Experimenter | Who::ForeignExperimenter
     );
-    let study_scoped = ["{study_id}", "{participant_id}", "{video_id}"]
-        .iter()
-        .any(|p| path.contains(p));
+    let study_scoped = [
+        "{study_id}",
+        "{participant_id}",
+        "{video_id}",
+        "{recording_id}",
+    ]
+    .iter()
+    .any(|p| path.contains(p));
     if path.starts_with("/api/v1/users") || path.starts_with("/users") {
         return who == Who::Admin;
     }
@@ -47,6 +52,10 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
         };
     }
     if path == "/studies/new" || path == "/studies" {
+        return staff;
+    }
+    // Imports name their participant in the body; the study check happens there.
+    if path == "/api/v1/recordings" {
         return staff;
     }
     if study_scoped {
@@ -80,6 +89,7 @@ struct Ids {
     participant: i64,
     video: i64,
     member: i64,
+    recording: i64,
 }
 
 impl World {
@@ -170,11 +180,23 @@ impl World {
                 json!({"email": member.email}),
             )
             .await;
+        let settings =
+            json!({"onset": {"patterns": ["SYNCTIME"], "fallback_offset_ms": 0.0}}).to_string();
+        let fields = [
+            ("participant", participant.to_string()),
+            ("video", video.to_string()),
+            ("settings", settings),
+        ];
+        let file = crate::recordings::shared("pymovements__eyelink_binocular_example.asc");
+        let (status, imported) =
+            crate::recordings::import(&self.owner, file, "P.asc", &fields).await;
+        assert_eq!(status, StatusCode::CREATED, "{imported}");
         Ids {
             study,
             participant,
             video,
             member: member.id.0,
+            recording: imported["recordings"][0].as_i64().unwrap(),
         }
     }
 }
@@ -230,6 +252,7 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
                 .replace("{study_id}", &ids.study.to_string())
                 .replace("{participant_id}", &ids.participant.to_string())
                 .replace("{video_id}", &ids.video.to_string())
+                .replace("{recording_id}", &ids.recording.to_string())
                 .replace("{user_id}", &ids.member.to_string())
                 .replace("{token_id}", &token_id.to_string());
             let is_api = path.starts_with("/api/");

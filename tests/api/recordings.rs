@@ -1,0 +1,389 @@
+//! Importing EyeLink files into a study: frames on the sample clock, duplicates, bad files,
+//! several videos in one file, and the pages that show the result.
+
+use gazelab::eyelink::writer::{example_gaze, example_session, write_asc};
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+
+use crate::helpers::{Api, TestApp, fixture_video, message, spawn_app};
+
+pub fn shared(name: &str) -> Vec<u8> {
+    std::fs::read(format!(
+        "{}/../shared/eyelink-samples/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+}
+
+/// A study with one participant and a video described as the paper's stimulus
+/// (1920×1080, 30 fps, 3,600 frames).
+async fn paper_setup(app: &TestApp) -> (Api, i64, i64, i64) {
+    let (api, study) = app.experimenter_study().await;
+    let p = api
+        .post(
+            &format!("/api/v1/studies/{study}/participants"),
+            json!({"code": "C01", "group": "child"}),
+        )
+        .await
+        .1;
+    let video = api
+        .upload(study, fixture_video(), &[("title", "Animation")])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+    let paper = json!({"title": "Animation", "kind": "animation", "width": 1920, "height": 1080, "fps": 30.0, "frame_count": 3600});
+    assert_eq!(
+        api.put(&format!("/api/v1/videos/{video}"), paper).await.0,
+        StatusCode::OK
+    );
+    (api, study, p["id"].as_i64().unwrap(), video)
+}
+
+pub async fn import(
+    api: &Api,
+    file: Vec<u8>,
+    name: &str,
+    fields: &[(&str, String)],
+) -> (StatusCode, Value) {
+    let mut form = reqwest::multipart::Form::new();
+    for (k, v) in fields {
+        form = form.text(k.to_string(), v.clone());
+    }
+    form = form.part(
+        "file",
+        reqwest::multipart::Part::bytes(file).file_name(name.to_owned()),
+    );
+    let response = api
+        .request(reqwest::Method::POST, "/api/v1/recordings")
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    crate::helpers::json(response).await
+}
+
+#[tokio::test]
+async fn a_two_minute_1000_hz_recording_becomes_3600_frames_on_the_sample_clock() {
+    let app = spawn_app().await;
+    let (api, study, participant, video) = paper_setup(&app).await;
+    let session = example_session(120.0, 1000.0, 30.0);
+    let asc = write_asc(&session);
+    let (status, body) = import(
+        &api,
+        asc,
+        "C01.asc",
+        &[
+            ("participant", participant.to_string()),
+            ("video", video.to_string()),
+        ],
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+    let id = body["recordings"][0].as_i64().unwrap();
+
+    let (_, frames) = api.get(&format!("/api/v1/recordings/{id}/frames")).await;
+    assert_eq!(frames["frame_count"], 3600);
+    let (xs, ys) = (
+        frames["x"].as_array().unwrap(),
+        frames["y"].as_array().unwrap(),
+    );
+    // Each frame's samples all look at that frame's point, and consecutive frames' points
+    // differ: a frame that took one sample of a neighbour (34/33/33 instead of 33/33/34)
+    // would not average to its own point.
+    let mut missing = 0;
+    for k in 0..3600 {
+        match (xs[k].as_f64(), ys[k].as_f64()) {
+            (Some(x), Some(y)) => {
+                let (ex, ey) = example_gaze(k);
+                assert!(
+                    (x - f64::from(ex)).abs() < 1e-3 && (y - f64::from(ey)).abs() < 1e-3,
+                    "frame {k}: ({x}, {y}) ≠ {:?}",
+                    (ex, ey)
+                );
+            }
+            _ => missing += 1,
+        }
+    }
+    // A 150 ms blink every 4 s blanks 4 or 5 frames of the 120 per 4 s: 30 blinks.
+    assert!(
+        (30 * 4..=30 * 5).contains(&missing),
+        "{missing} missing frames"
+    );
+
+    let (_, rec) = api.get(&format!("/api/v1/recordings/{id}")).await;
+    assert_eq!(
+        (
+            rec["samples"].as_i64(),
+            rec["blinks"].as_i64(),
+            rec["eyes"].as_str()
+        ),
+        (Some(121_000), Some(60), Some("LR"))
+    );
+    assert_eq!(
+        rec["eye_used"], "right",
+        "the better-validated eye (0.32° against 0.41°)"
+    );
+    assert_eq!(rec["validation_avg_deg"].as_f64(), Some(0.32));
+    assert_eq!(rec["valid_frames"].as_i64(), Some(3600 - missing as i64));
+    assert!(
+        rec["onset_source"]
+            .as_str()
+            .unwrap()
+            .contains("VIDEO_START")
+    );
+    assert!(
+        rec["settings_json"]
+            .as_str()
+            .unwrap()
+            .contains("\"min_valid\":0.5"),
+        "the rule is stored with the result"
+    );
+
+    let csv = api
+        .request(
+            reqwest::Method::GET,
+            &format!("/api/v1/recordings/{id}/frames?format=csv"),
+        )
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let (ex, ey) = example_gaze(1);
+    assert!(csv.starts_with("frame,x,y,valid\n0,"));
+    assert!(
+        csv.contains(&format!("\n1,{ex:.2},{ey:.2},1.000\n")),
+        "{}",
+        &csv[..200]
+    );
+    assert_eq!(csv.lines().count(), 3601);
+
+    let list = api
+        .get(&format!("/api/v1/studies/{study}/recordings"))
+        .await
+        .1;
+    assert_eq!(list.as_array().unwrap().len(), 1);
+}
+
+#[tokio::test]
+async fn the_same_file_twice_is_a_conflict_that_links_the_existing_recording() {
+    let app = spawn_app().await;
+    let (api, _, participant, video) = paper_setup(&app).await;
+    let asc = write_asc(&example_session(2.0, 1000.0, 30.0));
+    let fields = [
+        ("participant", participant.to_string()),
+        ("video", video.to_string()),
+    ];
+    let first = import(&api, asc.clone(), "C01.asc", &fields).await.1["recordings"][0]
+        .as_i64()
+        .unwrap();
+    let (status, body) = import(&api, asc, "copy.asc", &fields).await;
+    assert_eq!(status, StatusCode::CONFLICT);
+    assert!(
+        message(&body).contains(&format!("/recordings/{first}")),
+        "{body}"
+    );
+    assert_eq!(app.count("recordings").await, 1);
+}
+
+#[tokio::test]
+async fn a_broken_file_is_refused_whole_and_leaves_nothing_behind() {
+    let app = spawn_app().await;
+    let (api, _, participant, video) = paper_setup(&app).await;
+    let files_before = app.stored_files();
+    let fields = [
+        ("participant", participant.to_string()),
+        ("video", video.to_string()),
+    ];
+    let text = String::from_utf8(write_asc(&example_session(2.0, 1000.0, 30.0))).unwrap();
+    let cut = text.find("\n1001500\t").unwrap() + 14;
+    let (status, body) = import(&api, text[..cut].as_bytes().to_vec(), "cut.asc", &fields).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        message(&body).starts_with("file cannot be read: line "),
+        "{body}"
+    );
+    let (status, body) = import(
+        &api,
+        b"SR_RESEARCH_COMBFILE\0\0\0binary".to_vec(),
+        "C01.edf",
+        &fields,
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&body).contains("convert it with edf2asc first"));
+    let no_onset = text.replace("VIDEO_START example", "SOMETHING_ELSE");
+    let (status, body) = import(&api, no_onset.into_bytes(), "C01.asc", &fields).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&body).contains("have a video onset"), "{body}");
+    assert_eq!(
+        (
+            app.count("recordings").await,
+            app.count("gaze_frames").await
+        ),
+        (0, 0)
+    );
+    assert_eq!(
+        app.stored_files(),
+        files_before,
+        "no file of a refused import stays"
+    );
+}
+
+#[tokio::test]
+async fn a_file_with_two_blocks_maps_each_block_to_its_video() {
+    let app = spawn_app().await;
+    let (api, study, participant, first) = paper_setup(&app).await;
+    let second = api
+        .upload(
+            study,
+            fixture_video(),
+            &[("title", "Live action"), ("kind", "live_action")],
+        )
+        .await;
+    // Identical content is stored once; the second video row reuses the file.
+    let second = second.1["id"].as_i64().unwrap();
+    let settings =
+        json!({"onset": {"patterns": ["NO_SUCH_MESSAGE"], "fallback_offset_ms": 0.0}}).to_string();
+    let fields = [
+        ("participant", participant.to_string()),
+        ("video", format!("{first},{second}")),
+        ("settings", settings),
+    ];
+    let (status, body) = import(&api, shared("chen-a__0001.asc"), "0001.asc", &fields).await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+    let ids: Vec<i64> = body["recordings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_i64().unwrap())
+        .collect();
+    assert_eq!(ids.len(), 2);
+    let a = api.get(&format!("/api/v1/recordings/{}", ids[0])).await.1;
+    let b = api.get(&format!("/api/v1/recordings/{}", ids[1])).await.1;
+    assert_eq!(
+        (a["video_id"].as_i64(), a["block_index"].as_i64()),
+        (Some(first), Some(0))
+    );
+    assert_eq!(
+        (b["video_id"].as_i64(), b["block_index"].as_i64()),
+        (Some(second), Some(1))
+    );
+    assert_eq!(
+        (a["samples"].as_i64(), b["samples"].as_i64()),
+        (Some(2134), Some(683))
+    );
+}
+
+#[tokio::test]
+async fn participants_are_found_by_code_and_other_studies_stay_closed() {
+    let app = spawn_app().await;
+    let (api, _, _, video) = paper_setup(&app).await;
+    let settings =
+        json!({"onset": {"patterns": ["SYNCTIME"], "fallback_offset_ms": 0.0}}).to_string();
+    let fields = [
+        ("participant_code", "C01".to_owned()),
+        ("video", video.to_string()),
+        ("settings", settings.clone()),
+    ];
+    let (status, body) = import(
+        &api,
+        shared("mne-testing-data__test_eyelink.asc"),
+        "mne.asc",
+        &fields,
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+    let id = body["recordings"][0].as_i64().unwrap();
+    let rec = api.get(&format!("/api/v1/recordings/{id}")).await.1;
+    assert_eq!(
+        (rec["rate_hz"].as_f64(), rec["eyes"].as_str()),
+        (Some(500.0), Some("LR"))
+    );
+
+    let outsider = app
+        .add_user("eve@lab.example", gazelab::account::Role::Experimenter)
+        .await;
+    let outsider = app.api_as(&outsider).await;
+    assert_eq!(
+        outsider.get(&format!("/api/v1/recordings/{id}")).await.0,
+        StatusCode::NOT_FOUND
+    );
+    let fields = [
+        ("participant_code", "C01".to_owned()),
+        ("video", video.to_string()),
+        ("settings", settings),
+    ];
+    let (status, _) = import(&outsider, shared("chen-a__0001.asc"), "x.asc", &fields).await;
+    assert_eq!(
+        status,
+        StatusCode::NOT_FOUND,
+        "a foreign participant is not found"
+    );
+}
+
+#[tokio::test]
+async fn the_quality_page_plots_gaze_and_the_study_list_flags_poor_recordings() {
+    let app = spawn_app().await;
+    let (api, study, participant, video) = paper_setup(&app).await;
+    let fields = [
+        ("participant", participant.to_string()),
+        ("video", video.to_string()),
+    ];
+    let id = import(
+        &api,
+        write_asc(&example_session(120.0, 1000.0, 30.0)),
+        "C01.asc",
+        &fields,
+    )
+    .await
+    .1["recordings"][0]
+        .as_i64()
+        .unwrap();
+    let browser = app.login("ada@lab.example").await;
+    let page = browser
+        .get(&format!("/recordings/{id}"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        page.contains(r#"<path class="gx" d="M"#),
+        "a gaze x line is drawn"
+    );
+    assert_eq!(
+        page.matches(r#"<rect class="gap""#).count(),
+        30,
+        "one shaded band per blink"
+    );
+    assert!(page.contains("<svg class=\"heat\"") && page.contains("fill-opacity"));
+    assert!(page.contains("0.32° average"));
+
+    let strict = json!({"min_valid": 1.0}).to_string();
+    let text = String::from_utf8(write_asc(&example_session(120.0, 1000.0, 30.0)))
+        .unwrap()
+        .replace("VIDEO_START example", "VIDEO_START again");
+    let fields = [
+        ("participant", participant.to_string()),
+        ("video", video.to_string()),
+        ("settings", strict),
+    ];
+    assert_eq!(
+        import(&api, text.into_bytes(), "C01b.asc", &fields).await.0,
+        StatusCode::CREATED
+    );
+    let list = browser
+        .get(&format!("/studies/{study}/recordings"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert_eq!(
+        list.matches("class=\"flagged\"").count(),
+        0,
+        "blinks alone do not make a poor recording"
+    );
+    assert_eq!(list.matches("<span class=\"ok\">good</span>").count(), 2);
+}
