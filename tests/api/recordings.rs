@@ -199,7 +199,7 @@ async fn a_broken_file_is_refused_whole_and_leaves_nothing_behind() {
     ];
     let text = String::from_utf8(write_asc(&example_session(2.0, 1000.0, 30.0))).unwrap();
     let cut = text.find("\n1001500\t").unwrap() + 14;
-    let (status, body) = import(&api, text[..cut].as_bytes().to_vec(), "cut.asc", &fields).await;
+    let (status, body) = import(&api, text.as_bytes()[..cut].to_vec(), "cut.asc", &fields).await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(
         message(&body).starts_with("file cannot be read: line "),
