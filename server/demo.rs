@@ -1,11 +1,16 @@
 //! `gazelab demo`: a data folder with an admin account and a demo study shaped like the
-//! paper's (12 children, 12 adults, a stimulus video), so a newcomer sees a working service.
+//! paper's (12 children, 12 adults, a stimulus video, an example EyeLink recording), so a
+//! newcomer sees a working service.
 
 use crate::account::{Password, Role};
 use crate::admin::{AdminError, add_user};
+use crate::eyelink::writer::{example_session, write_asc};
 use crate::ids::StudyId;
+use crate::ingest::{self, ImportSettings, IngestError};
+use crate::store::StoreError;
 use crate::store::blobs::Stored;
 use crate::store::{Store, participants, studies, users, videos};
+use crate::study::Invalid;
 use crate::study::{Group, ParticipantDraft, Sex, StudyDraft, VideoDraft, VideoKind};
 
 pub const DEMO_EMAIL: &str = "admin@demo.gazelab";
@@ -15,7 +20,19 @@ const DEMO_STUDY: &str = "Demo: social gaze of children and adults";
 const FIXTURE_VIDEO: &[u8] = include_bytes!("../fixtures/tiny.mp4");
 
 /// Creates what is missing; running it again changes nothing.
-pub async fn seed(store: &Store) -> Result<StudyId, AdminError> {
+#[derive(Debug, thiserror::Error)]
+pub enum DemoError {
+    #[error(transparent)]
+    Admin(#[from] AdminError),
+    #[error(transparent)]
+    Ingest(#[from] IngestError),
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error(transparent)]
+    Invalid(#[from] Invalid),
+}
+
+pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
     let admin = match users::find_by_email(&store.db, DEMO_EMAIL).await? {
         Some(user) => user,
         None => {
@@ -39,10 +56,11 @@ pub async fn seed(store: &Store) -> Result<StudyId, AdminError> {
     let draft = StudyDraft {
         name: DEMO_STUDY.into(),
         description: "Where do children and adults look when several people act at once? \
-                      A stand-in for the paper's study: 12 children, 12 adults, one stimulus video."
+                      A stand-in for the paper's study: 12 children, 12 adults, one stimulus video, an example recording."
             .into(),
     };
     let study = studies::create(&store.db, &draft, &admin).await?;
+    let mut first_child = None;
     for i in 1..=24 {
         let (group, code, age) = if i <= 12 {
             (Group::Child, format!("C{i:02}"), 6 + i % 7)
@@ -57,32 +75,25 @@ pub async fn seed(store: &Store) -> Result<StudyId, AdminError> {
             sex,
             notes: String::new(),
         };
-        participants::create(&store.db, study.id, &p).await?;
+        let created = participants::create(&store.db, study.id, &p).await?;
+        first_child.get_or_insert(created.id);
     }
-    let mut writer = store
+    let pending = store
         .blobs
-        .writer()
+        .pending_from(FIXTURE_VIDEO)
         .await
-        .map_err(crate::store::StoreError::from)?;
-    writer
-        .write(FIXTURE_VIDEO)
-        .await
-        .map_err(crate::store::StoreError::from)?;
-    let pending = writer
-        .finish()
-        .await
-        .map_err(crate::store::StoreError::from)?;
+        .map_err(StoreError::from)?;
     let probe = crate::media::probe(
         std::io::Cursor::new(FIXTURE_VIDEO),
         FIXTURE_VIDEO.len() as u64,
     )
-    .map_err(|e| crate::study::Invalid::new("file", e.to_string()))?;
+    .map_err(|e| Invalid::new("file", e.to_string()))?;
     let stored: Stored = store
         .blobs
         .persist(pending)
         .await
-        .map_err(crate::store::StoreError::from)?;
-    let video = VideoDraft {
+        .map_err(StoreError::from)?;
+    let draft = VideoDraft {
         title: "Test pattern (fixture)".into(),
         kind: VideoKind::Animation,
         width: probe.width,
@@ -90,13 +101,31 @@ pub async fn seed(store: &Store) -> Result<StudyId, AdminError> {
         fps: probe.fps,
         frame_count: probe.frame_count,
     };
-    videos::create(
+    let video = videos::create(
         &store.db,
         study.id,
-        &video,
+        &draft,
         &stored,
         probe.content_type,
         "tiny.mp4",
+    )
+    .await?;
+    // One example recording, so the quality page has something to show.
+    let asc = write_asc(&example_session(video.duration_s, 1000.0, video.fps));
+    let pending = store
+        .blobs
+        .pending_from(&asc)
+        .await
+        .map_err(StoreError::from)?;
+    let c01 = first_child.expect("the demo has children");
+    ingest::import(
+        store,
+        study.id,
+        c01,
+        vec![video],
+        pending,
+        "C01.asc",
+        ImportSettings::default(),
     )
     .await?;
     Ok(study.id)

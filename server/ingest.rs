@@ -9,6 +9,7 @@ use crate::gaze::frames::resolve_eye;
 use crate::gaze::{EyeChoice, FrameOptions, OnsetRule, Screen, find_onset, gaze_frames};
 use crate::ids::{ParticipantId, RecordingId, StudyId};
 use crate::store::blobs::Pending;
+use crate::store::participants::Participant;
 use crate::store::recordings::{self, NewRecording};
 use crate::store::videos::Video;
 use crate::store::{Store, StoreError};
@@ -222,5 +223,177 @@ pub async fn import(
             store.blobs.discard(&stored).await;
             Err(err.into())
         }
+    }
+}
+
+/// The participant a file is for, from its name: `C07.asc`, `c07.asc.gz` or `study_C07_run1.asc`
+/// all name `C07`. An exact match of the whole stem wins over a match of one of its parts.
+pub fn participant_for_file<'a>(
+    file_name: &str,
+    participants: &'a [Participant],
+) -> Option<&'a Participant> {
+    let base = file_name
+        .rsplit(['/', '\\'])
+        .next()
+        .unwrap_or(file_name)
+        .to_lowercase();
+    let stem = [".asc.gz", ".asc", ".gz", ".txt", ".tsv", ".xls"]
+        .iter()
+        .find_map(|ext| base.strip_suffix(ext))
+        .unwrap_or(&base);
+    participants
+        .iter()
+        .find(|p| p.code.to_lowercase() == stem)
+        .or_else(|| {
+            let parts: Vec<&str> = stem.split(|c: char| !c.is_ascii_alphanumeric()).collect();
+            participants
+                .iter()
+                .find(|p| parts.contains(&p.code.to_lowercase().as_str()))
+        })
+}
+
+/// What became of one file of a folder import.
+#[derive(Debug)]
+pub struct FileOutcome {
+    pub path: std::path::PathBuf,
+    pub result: Result<(Participant, Imported), String>,
+}
+
+/// Imports every EyeLink file among `paths` (folders are read one level deep), each for the
+/// participant its name gives. One file's failure does not stop the others.
+pub async fn import_paths(
+    store: &Store,
+    study: StudyId,
+    videos: &[Video],
+    settings: &ImportSettings,
+    paths: &[std::path::PathBuf],
+    mut progress: impl FnMut(usize, usize, &FileOutcome),
+) -> Result<Vec<FileOutcome>, IngestError> {
+    let mut files = Vec::new();
+    for path in paths {
+        if path.is_dir() {
+            let mut inside: Vec<_> = std::fs::read_dir(path)
+                .map_err(StoreError::Io)?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_file() && is_eyelink_name(p))
+                .collect();
+            inside.sort();
+            files.extend(inside);
+        } else {
+            files.push(path.clone());
+        }
+    }
+    let participants = crate::store::participants::list(&store.db, study).await?;
+    let mut outcomes = Vec::new();
+    let total = files.len();
+    for (i, path) in files.into_iter().enumerate() {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let result = match participant_for_file(&name, &participants) {
+            None => Err(format!(
+                "no participant of the study matches the file name '{name}'"
+            )),
+            Some(p) => match copy_in(store, &path).await {
+                Err(e) => Err(e.to_string()),
+                Ok(pending) => import(
+                    store,
+                    study,
+                    p.id,
+                    videos.to_vec(),
+                    pending,
+                    &name,
+                    settings.clone(),
+                )
+                .await
+                .map(|imported| (p.clone(), imported))
+                .map_err(|e| match e {
+                    IngestError::Duplicate(ids) => format!(
+                        "already imported as recording {}",
+                        ids.iter()
+                            .map(ToString::to_string)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                    other => other.to_string(),
+                }),
+            },
+        };
+        let outcome = FileOutcome { path, result };
+        progress(i + 1, total, &outcome);
+        outcomes.push(outcome);
+    }
+    Ok(outcomes)
+}
+
+fn is_eyelink_name(path: &std::path::Path) -> bool {
+    let name = path.to_string_lossy().to_lowercase();
+    [".asc", ".asc.gz", ".txt", ".tsv", ".xls"]
+        .iter()
+        .any(|ext| name.ends_with(ext))
+}
+
+/// Copies a local file into the upload area, as an upload would arrive.
+async fn copy_in(store: &Store, path: &std::path::Path) -> std::io::Result<Pending> {
+    use tokio::io::AsyncReadExt;
+    let mut file = tokio::fs::File::open(path).await?;
+    let mut writer = store.blobs.writer().await?;
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = file.read(&mut buf).await?;
+        if n == 0 {
+            break;
+        }
+        writer.write(&buf[..n]).await?;
+    }
+    writer.finish().await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::study::{Group, Sex};
+
+    fn p(id: i64, code: &str) -> Participant {
+        Participant {
+            id: ParticipantId(id),
+            study_id: StudyId(1),
+            code: code.into(),
+            group: Group::Child,
+            age_years: None,
+            sex: Sex::Unknown,
+            notes: String::new(),
+            created_at: 0,
+        }
+    }
+
+    #[test]
+    fn file_names_name_their_participant() {
+        let ps = [p(1, "C07"), p(2, "C070"), p(3, "A01")];
+        assert_eq!(
+            participant_for_file("C07.asc", &ps).unwrap().id,
+            ParticipantId(1)
+        );
+        assert_eq!(
+            participant_for_file("c070.asc.gz", &ps).unwrap().id,
+            ParticipantId(2)
+        );
+        assert_eq!(
+            participant_for_file("/data/gaze_A01_run1.asc", &ps)
+                .unwrap()
+                .id,
+            ParticipantId(3)
+        );
+        assert!(participant_for_file("B99.asc", &ps).is_none());
+    }
+
+    #[test]
+    fn settings_are_checked() {
+        let bad = ImportSettings {
+            min_valid: 1.5,
+            ..ImportSettings::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().field, "min_valid");
     }
 }

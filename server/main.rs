@@ -34,6 +34,29 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Import EyeLink files (or folders of them) into a study, each for the participant its
+    /// file name gives (`C07.asc` → participant C07).
+    Import {
+        #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
+        data_dir: PathBuf,
+        /// The study's id.
+        #[arg(long)]
+        study: i64,
+        /// The video ids, in the order the files' blocks recorded them (comma-separated).
+        #[arg(long, value_delimiter = ',', required = true)]
+        video: Vec<i64>,
+        /// Which eye: best, left, right or average.
+        #[arg(long, default_value = "best")]
+        eye: String,
+        /// A message that marks the video onset (repeatable; default: VIDEO_START, !V VFRAME 1, SYNCTIME, …).
+        #[arg(long)]
+        onset: Vec<String>,
+        /// Without an onset message, take the block start plus this many ms.
+        #[arg(long)]
+        onset_offset_ms: Option<f64>,
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+    },
     /// Manage accounts from the shell.
     User {
         #[command(subcommand)]
@@ -86,6 +109,15 @@ async fn run(command: Command) -> Result<(), String> {
             );
             serve(config, Some(login)).await
         }
+        Command::Import {
+            data_dir,
+            study,
+            video,
+            eye,
+            onset,
+            onset_offset_ms,
+            paths,
+        } => import(data_dir, study, video, eye, onset, onset_offset_ms, paths).await,
         Command::Inspect { file, json } => {
             let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
             let recording =
@@ -137,6 +169,65 @@ async fn run(command: Command) -> Result<(), String> {
             }
             Ok(())
         }
+    }
+}
+
+async fn import(
+    data_dir: PathBuf,
+    study: i64,
+    video_ids: Vec<i64>,
+    eye: String,
+    onset: Vec<String>,
+    onset_offset_ms: Option<f64>,
+    paths: Vec<PathBuf>,
+) -> Result<(), String> {
+    use gazelab::ids::{StudyId, VideoId};
+    let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+    let study = gazelab::store::studies::get(&store.db, StudyId(study))
+        .await
+        .map_err(|_| format!("no study {study}"))?;
+    let mut videos = Vec::new();
+    for id in video_ids {
+        let v = gazelab::store::videos::get(&store.db, VideoId(id))
+            .await
+            .map_err(|_| format!("no video {id}"))?;
+        if v.study_id != study.id {
+            return Err(format!("video {id} is not in study {}", study.id));
+        }
+        videos.push(v);
+    }
+    let mut settings = gazelab::ingest::ImportSettings::default();
+    settings.eye = serde_json::from_value(serde_json::Value::String(eye))
+        .map_err(|_| "--eye must be best, left, right or average".to_owned())?;
+    if !onset.is_empty() {
+        settings.onset.patterns = onset;
+    }
+    settings.onset.fallback_offset_ms = onset_offset_ms;
+    let outcomes =
+        gazelab::ingest::import_paths(&store, study.id, &videos, &settings, &paths, |i, n, o| {
+            match &o.result {
+                Ok((p, imported)) => println!(
+                    "[{i}/{n}] {} → {}: recording {}",
+                    o.path.display(),
+                    p.code,
+                    imported
+                        .recordings
+                        .iter()
+                        .map(ToString::to_string)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                Err(e) => println!("[{i}/{n}] {} failed: {e}", o.path.display()),
+            }
+        })
+        .await
+        .map_err(|e| e.to_string())?;
+    let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
+    println!("{} imported, {failed} failed", outcomes.len() - failed);
+    if failed > 0 {
+        Err(format!("{failed} file(s) could not be imported"))
+    } else {
+        Ok(())
     }
 }
 

@@ -50,6 +50,13 @@ impl Blobs {
         })
     }
 
+    /// A pending upload of bytes already in memory (the demo's fixtures).
+    pub async fn pending_from(&self, bytes: &[u8]) -> io::Result<Pending> {
+        let mut writer = self.writer().await?;
+        writer.write(bytes).await?;
+        writer.finish().await
+    }
+
     /// Moves a finished upload to its content address. `true` when the content is new.
     pub async fn persist(&self, mut pending: Pending) -> io::Result<Stored> {
         let target = self.path_of(&pending.sha256);

@@ -142,3 +142,64 @@ async fn demo_serves_a_fresh_folder_and_prints_the_login() {
     assert_eq!(health.status(), 200);
     child.kill().await.unwrap();
 }
+
+/// `gazelab import` on a folder: each file goes to the participant its name gives.
+#[tokio::test]
+async fn import_reads_a_folder_and_refuses_the_same_files_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let store = gazelab::store::Store::open(&data).await.unwrap();
+    let study = gazelab::demo::seed(&store).await.unwrap();
+    let video = gazelab::store::videos::list(&store.db, study)
+        .await
+        .unwrap()[0]
+        .id;
+    let folder = dir.path().join("asc");
+    std::fs::create_dir(&folder).unwrap();
+    let session = gazelab::eyelink::writer::example_session(2.0, 1000.0, 30.0);
+    let asc = gazelab::eyelink::writer::write_asc(&session);
+    // The demo already holds this session for C01; these are other runs.
+    let text = String::from_utf8(asc).unwrap();
+    std::fs::write(
+        folder.join("C01.asc"),
+        text.replace("VIDEO_START example", "VIDEO_START run 2"),
+    )
+    .unwrap();
+    let text = text.replace("VIDEO_START example", "VIDEO_START other run");
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+    std::io::Write::write_all(&mut gz, text.as_bytes()).unwrap();
+    std::fs::write(folder.join("a01.asc.gz"), gz.finish().unwrap()).unwrap();
+    std::fs::write(folder.join("README.md"), "not eye data").unwrap();
+    drop(store);
+
+    let run = || {
+        Command::new(BIN)
+            .args([
+                "import",
+                "--study",
+                &study.to_string(),
+                "--video",
+                &video.to_string(),
+                "--data-dir",
+            ])
+            .arg(&data)
+            .arg(&folder)
+            .output()
+            .unwrap()
+    };
+    let first = run();
+    let stdout = String::from_utf8_lossy(&first.stdout);
+    assert!(
+        first.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    assert!(
+        stdout.contains("[1/2]") && stdout.contains("→ A01") && stdout.contains("→ C01"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("2 imported, 0 failed"));
+    let again = run();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stdout).contains("already imported"));
+}
