@@ -196,9 +196,12 @@ async fn import(
         }
         videos.push(v);
     }
-    let mut settings = gazelab::ingest::ImportSettings::default();
-    settings.eye = serde_json::from_value(serde_json::Value::String(eye))
+    let eye = serde_json::from_value(serde_json::Value::String(eye))
         .map_err(|_| "--eye must be best, left, right or average".to_owned())?;
+    let mut settings = gazelab::ingest::ImportSettings {
+        eye,
+        ..Default::default()
+    };
     if !onset.is_empty() {
         settings.onset.patterns = onset;
     }
