@@ -29,6 +29,12 @@ pub struct Config {
     /// Failed logins allowed per account (and five times that per address) in 15 minutes.
     #[arg(long, env = "GAZELAB_LOGIN_ATTEMPTS", default_value_t = 5)]
     pub login_attempts: u32,
+    /// A recording is flagged as poor when fewer of its frames than this share have gaze.
+    #[arg(long, env = "GAZELAB_QUALITY_MIN_VALID_FRAMES", default_value_t = 0.75)]
+    pub quality_min_valid_frames: f64,
+    /// … or when its validation error (degrees) is above this.
+    #[arg(long, env = "GAZELAB_QUALITY_MAX_VALIDATION_DEG", default_value_t = 1.0)]
+    pub quality_max_validation_deg: f64,
 }
 
 impl Config {
@@ -49,6 +55,8 @@ impl Config {
             secure_cookies: false,
             session_hours: 24 * 14,
             login_attempts: 5,
+            quality_min_valid_frames: 0.75,
+            quality_max_validation_deg: 1.0,
         }
     }
 }

@@ -257,15 +257,19 @@ pub struct Thresholds {
     pub max_validation_deg: f64,
 }
 
-const THRESHOLDS: Thresholds = Thresholds {
-    min_valid_frames: 0.75,
-    max_validation_deg: 1.0,
-};
+impl Thresholds {
+    fn of(config: &crate::config::Config) -> Thresholds {
+        Thresholds {
+            min_valid_frames: config.quality_min_valid_frames,
+            max_validation_deg: config.quality_max_validation_deg,
+        }
+    }
+}
 
 /// Why a recording is flagged, if it is.
-pub fn problems(r: &Recording) -> Vec<String> {
+pub fn problems(r: &Recording, thresholds: &Thresholds) -> Vec<String> {
     let mut out = Vec::new();
-    if r.valid_share() < THRESHOLDS.min_valid_frames {
+    if r.valid_share() < thresholds.min_valid_frames {
         out.push(format!(
             "only {:.0} % of frames have gaze",
             100.0 * r.valid_share()
@@ -273,7 +277,7 @@ pub fn problems(r: &Recording) -> Vec<String> {
     }
     if let Some(err) = r
         .validation_avg_deg
-        .filter(|e| *e > THRESHOLDS.max_validation_deg)
+        .filter(|e| *e > thresholds.max_validation_deg)
     {
         out.push(format!("validation error {err:.2}°"));
     }
@@ -300,11 +304,12 @@ async fn list_page(
     access: StudyAccess<Manage>,
     ctx: PageCtx,
 ) -> HttpResult<Response> {
+    let thresholds = Thresholds::of(&state.config);
     let rows = recordings::list(&state.store.db, access.study.id)
         .await?
         .into_iter()
         .map(|r| Row {
-            problems: problems(&r),
+            problems: problems(&r, &thresholds),
             r,
         })
         .collect();
@@ -312,7 +317,7 @@ async fn list_page(
         ctx: ctx.clone(),
         study: access.study,
         rows,
-        thresholds: THRESHOLDS,
+        thresholds,
     }))
 }
 
@@ -368,7 +373,7 @@ async fn show_page(
     let plot =
         crate::plot::TimePlot::of(&frames, video.fps, video.width as f32, video.height as f32);
     let heatmap = crate::plot::Heatmap::of(&frames, video.width as f32, video.height as f32);
-    let problems = problems(&r);
+    let problems = problems(&r, &Thresholds::of(&state.config));
     Ok(ctx.ok(&ShowPage {
         ctx: ctx.clone(),
         study: access.study,

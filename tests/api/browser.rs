@@ -167,3 +167,48 @@ async fn an_experimenter_logs_in_adds_a_participant_and_uploads_a_video_that_pla
     assert_eq!(played["width"], 320);
     c.close().await.unwrap();
 }
+
+#[tokio::test]
+async fn an_experimenter_imports_eyelink_files_and_reads_the_quality_page() {
+    let app = spawn_app().await;
+    gazelab::demo::seed(&app.store).await.unwrap();
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    let files = tempfile::tempdir().unwrap();
+    let asc = String::from_utf8(gazelab::eyelink::writer::write_asc(
+        &gazelab::eyelink::writer::example_session(2.0, 1000.0, 30.0),
+    ))
+    .unwrap();
+    let path = files.path().join("A03.asc");
+    std::fs::write(
+        &path,
+        asc.replace("VIDEO_START example", "VIDEO_START browser"),
+    )
+    .unwrap();
+
+    c.goto(&app.url("/login")).await.unwrap();
+    fill(&c, "#email", gazelab::demo::DEMO_EMAIL).await;
+    fill(&c, "#password", gazelab::demo::DEMO_PASSWORD).await;
+    click(&c, "form[action='/login'] button").await;
+    element(&c, "header .who").await;
+    c.goto(&app.url("/studies/1/recordings/new")).await.unwrap();
+    fill(&c, "#files", &path.display().to_string()).await;
+    // The row guesses the participant from the file name and imports at once.
+    let row = element(&c, "#queue li.done").await;
+    let text = row.text().await.unwrap();
+    assert!(
+        text.contains("A03.asc") && text.contains("Imported"),
+        "{text}"
+    );
+    click(&c, "#queue li.done .status a").await;
+    element(&c, "svg.timeplot").await;
+    assert!(text_of(&c, "main h1").await.starts_with("A03 watching"));
+    let gaps = c
+        .find_all(Locator::Css("svg.timeplot rect.gap"))
+        .await
+        .unwrap()
+        .len();
+    assert_eq!(gaps, 0, "two seconds without a blink have no gaps");
+    c.close().await.unwrap();
+}
