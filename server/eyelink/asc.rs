@@ -213,21 +213,14 @@ impl Parser {
         if let Some((block, _)) = self.block.take() {
             self.rec.blocks.push(block);
         }
-        let mut w = words(rest);
-        let start = number(w.next().unwrap_or_default(), line, "the START time")?;
-        let mut layout = Layout::default();
-        for word in w {
-            match eye_of(word) {
-                Some(Eye::Left) => layout.left = true,
-                Some(Eye::Right) => layout.right = true,
-                None => {}
-            }
-        }
+        let start = number(words(rest).next().unwrap_or_default(), line, "the START time")?;
         let block = Block {
             start,
             ..Block::default()
         };
-        self.block = Some((block, layout));
+        // The sample layout, eyes included, comes only from the block's SAMPLES line, so the
+        // eyes named on START cannot promise tracks that were never made.
+        self.block = Some((block, Layout::default()));
         Ok(())
     }
 
@@ -395,5 +388,17 @@ impl Parser {
             _ => block.blinks.push(event),
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{parse, ParseError};
+
+    /// Found by the fuzzer: eyes on START but no SAMPLES line, then a sample.
+    #[test]
+    fn a_sample_without_a_samples_line_is_an_error_not_a_panic() {
+        let err = parse(b"START\t8 \tLEFT\tSAMPLES\tEVENTS\n8\t1.0\t2.0\t3.0\t...\n").unwrap_err();
+        assert_eq!(err, ParseError::at(2, "a sample before the block's SAMPLES line"));
     }
 }
