@@ -33,7 +33,11 @@ pub struct Config {
     #[arg(long, env = "GAZELAB_QUALITY_MIN_VALID_FRAMES", default_value_t = 0.75)]
     pub quality_min_valid_frames: f64,
     /// … or when its validation error (degrees) is above this.
-    #[arg(long, env = "GAZELAB_QUALITY_MAX_VALIDATION_DEG", default_value_t = 1.0)]
+    #[arg(
+        long,
+        env = "GAZELAB_QUALITY_MAX_VALIDATION_DEG",
+        default_value_t = 1.0
+    )]
     pub quality_max_validation_deg: f64,
 }
 

@@ -213,7 +213,11 @@ impl Parser {
         if let Some((block, _)) = self.block.take() {
             self.rec.blocks.push(block);
         }
-        let start = number(words(rest).next().unwrap_or_default(), line, "the START time")?;
+        let start = number(
+            words(rest).next().unwrap_or_default(),
+            line,
+            "the START time",
+        )?;
         let block = Block {
             start,
             ..Block::default()
@@ -393,12 +397,42 @@ impl Parser {
 
 #[cfg(test)]
 mod tests {
-    use super::super::{parse, ParseError};
+    use super::super::{ParseError, parse};
+
+    const BLOCK: &str = "START\t100 \tRIGHT\tSAMPLES\tEVENTS\n";
+
+    #[test]
+    fn remote_mode_target_fields_follow_the_flags() {
+        // ASC_FORMAT.md §5.5: HTARGET adds target x, y and "distance flags" after the flags.
+        let text = format!(
+            "{BLOCK}SAMPLES\tGAZE\tRIGHT\tHTARGET\tRATE\t 250.00\tTRACKING\tCR\tFILTER\t2\n\
+             100\t  513.2\t  402.0\t  228.0\t... \t 4717.0\t 2908.0\t  611.2 .............\n\
+             104\t   .\t   .\t    0.0\t... \t   .\t   .\t   . .............\nEND\t104 \tSAMPLES\tEVENTS\n"
+        );
+        let b = &parse(text.as_bytes()).unwrap().blocks[0];
+        assert_eq!((b.samples(), b.missing(), b.rate_hz), (2, 1, 250.0));
+        assert_eq!(b.right.as_ref().unwrap().x[0], 513.2);
+    }
+
+    #[test]
+    fn velocity_resolution_and_input_columns_sit_after_the_positions() {
+        // §5.11: binocular + VEL + RES + INPUT, 15 fields.
+        let text = "START\t114409 \tLEFT\tRIGHT\tSAMPLES\tEVENTS\n\
+            SAMPLES\tGAZE\tLEFT\tRIGHT\tVEL\tRES\tRATE\t 500.00\tTRACKING\tCR\tFILTER\t2\tINPUT\n\
+            114409\t 1920.8\t 1091.8\t  296.0\t 1924.5\t 1090.0\t  410.0\t    8.4\t   17.0\t   -1.5\t   -0.3\t  48.50\t  48.75\t  127.0\t.....\n";
+        let b = &parse(text.as_bytes()).unwrap().blocks[0];
+        assert_eq!(b.right.as_ref().unwrap().x[0], 1924.5);
+        assert_eq!(b.left.as_ref().unwrap().pupil[0], 296.0);
+        assert_eq!(b.end, None);
+    }
 
     /// Found by the fuzzer: eyes on START but no SAMPLES line, then a sample.
     #[test]
     fn a_sample_without_a_samples_line_is_an_error_not_a_panic() {
         let err = parse(b"START\t8 \tLEFT\tSAMPLES\tEVENTS\n8\t1.0\t2.0\t3.0\t...\n").unwrap_err();
-        assert_eq!(err, ParseError::at(2, "a sample before the block's SAMPLES line"));
+        assert_eq!(
+            err,
+            ParseError::at(2, "a sample before the block's SAMPLES line")
+        );
     }
 }

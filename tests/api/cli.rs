@@ -203,3 +203,65 @@ async fn import_reads_a_folder_and_refuses_the_same_files_twice() {
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stdout).contains("already imported"));
 }
+
+/// `gazelab inspect --json` is an interface scripts depend on: its field names are checked.
+#[test]
+fn inspect_prints_the_documented_json_summary() {
+    let file = format!(
+        "{}/../shared/eyelink-samples/syelink__left_eye.asc",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let out = Command::new(BIN)
+        .args(["inspect", "--json", &file])
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["format"], "asc");
+    assert!(v["tracker"].as_str().unwrap().contains("EyeLink 1000 Plus"));
+    assert_eq!(
+        (
+            v["samples"].as_u64(),
+            v["messages"].as_u64(),
+            v["blinks"].as_u64()
+        ),
+        (Some(70291), Some(194), Some(13))
+    );
+    assert_eq!(
+        v["display_coords"],
+        serde_json::json!([0.0, 0.0, 1279.0, 1023.0])
+    );
+    let block = &v["blocks"][0];
+    for key in [
+        "start",
+        "end",
+        "eyes",
+        "rate_hz",
+        "samples",
+        "missing",
+        "fixations",
+        "saccades",
+        "blinks",
+    ] {
+        assert!(!block[key].is_null(), "blocks[0].{key}");
+    }
+    assert_eq!(block["eyes"], "L");
+    let validation = &v["validation"][0];
+    assert!(
+        validation["eye"].is_string()
+            && validation["avg_deg"].is_number()
+            && validation["max_deg"].is_number()
+    );
+
+    let text = Command::new(BIN).args(["inspect", &file]).output().unwrap();
+    assert!(String::from_utf8_lossy(&text.stdout).contains("blocks:     4"));
+    let bad = Command::new(BIN)
+        .args(["inspect", "Cargo.toml"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr)
+            .contains("line 1: cannot read a line starting with '[package]'")
+    );
+}
