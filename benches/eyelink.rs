@@ -136,7 +136,7 @@ fn main() {
             gazelab::ingest::plan(
                 &bytes,
                 gazelab::ids::ParticipantId(1),
-                &[video.clone()],
+                std::slice::from_ref(&video),
                 &settings,
                 "g.asc",
             )
