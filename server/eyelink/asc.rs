@@ -37,18 +37,7 @@ struct Parser {
 
 pub fn parse(text: &[u8]) -> Result<Recording, ParseError> {
     let mut p = Parser {
-        rec: Recording {
-            format: Format::Asc,
-            tracker: None,
-            recorded: None,
-            converter: None,
-            blocks: Vec::new(),
-            messages: Vec::new(),
-            inputs: Vec::new(),
-            display_coords: None,
-            gaze_coords: None,
-            validations: Vec::new(),
-        },
+        rec: Recording::empty(Format::Asc),
         block: None,
     };
     let mut source = None;

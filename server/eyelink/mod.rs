@@ -158,6 +158,21 @@ pub struct Recording {
 }
 
 impl Recording {
+    pub fn empty(format: Format) -> Recording {
+        Recording {
+            format,
+            tracker: None,
+            recorded: None,
+            converter: None,
+            blocks: Vec::new(),
+            messages: Vec::new(),
+            inputs: Vec::new(),
+            display_coords: None,
+            gaze_coords: None,
+            validations: Vec::new(),
+        }
+    }
+
     pub fn summary(&self) -> Summary {
         Summary::of(self)
     }

@@ -79,16 +79,8 @@ pub fn parse(text: &[u8]) -> Result<Recording, ParseError> {
         .map(|l| l.strip_suffix(b"\r").unwrap_or(l));
     let cols = columns(lines.next().unwrap_or_default())?;
     let mut rec = Recording {
-        format: Format::SampleReport,
-        tracker: None,
-        recorded: None,
         converter: Some("Data Viewer sample report".into()),
-        blocks: Vec::new(),
-        messages: Vec::new(),
-        inputs: Vec::new(),
-        display_coords: None,
-        gaze_coords: None,
-        validations: Vec::new(),
+        ..Recording::empty(Format::SampleReport)
     };
     let mut current: Option<(Vec<u8>, Block)> = None;
     let mut in_blink = [false; 2];

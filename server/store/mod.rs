@@ -116,6 +116,25 @@ async fn connect(path: &Path) -> StoreResult<SqlitePool> {
         .await?)
 }
 
+/// Deletes one row by id with `sql` (`DELETE FROM … WHERE id = ?`), then the files that
+/// no row refers to any more: deleting a video, participant or recording frees its files.
+pub(crate) async fn delete_collecting<'q, Id>(
+    store: &Store,
+    sql: &'static str,
+    id: Id,
+) -> StoreResult<()>
+where
+    Id: 'q + Send + sqlx::Encode<'q, sqlx::Sqlite> + sqlx::Type<sqlx::Sqlite>,
+{
+    let mut conn = store.db.acquire().await?;
+    let done = sqlx::query(sql).bind(id).execute(&mut *conn).await?;
+    if done.rows_affected() == 0 {
+        return Err(StoreError::NotFound);
+    }
+    store.blobs.collect_garbage(&mut conn).await?;
+    Ok(())
+}
+
 /// Seconds since the Unix epoch, the schema's time unit.
 pub fn now() -> i64 {
     std::time::SystemTime::now()

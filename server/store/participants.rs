@@ -5,7 +5,7 @@ use sqlx::sqlite::SqliteRow;
 use sqlx::{FromRow, Row, SqlitePool};
 
 use super::users::decode;
-use super::{Store, StoreError, StoreResult, now};
+use super::{Store, StoreResult, now};
 use crate::ids::{ParticipantId, StudyId};
 use crate::study::{Group, ParticipantDraft, Sex};
 
@@ -97,14 +97,5 @@ pub async fn update(
 
 /// Deletes the participant with their recordings, and files nothing else uses.
 pub async fn delete(store: &Store, id: ParticipantId) -> StoreResult<()> {
-    let mut conn = store.db.acquire().await?;
-    let done = sqlx::query("DELETE FROM participants WHERE id = ?")
-        .bind(id)
-        .execute(&mut *conn)
-        .await?;
-    if done.rows_affected() == 0 {
-        return Err(StoreError::NotFound);
-    }
-    store.blobs.collect_garbage(&mut conn).await?;
-    Ok(())
+    super::delete_collecting(store, "DELETE FROM participants WHERE id = ?", id).await
 }

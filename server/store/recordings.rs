@@ -4,7 +4,7 @@ use serde::Serialize;
 use sqlx::{QueryBuilder, Sqlite, SqlitePool};
 
 use super::blobs::{self, Stored};
-use super::{Store, StoreError, StoreResult, now};
+use super::{Store, StoreResult, now};
 use crate::gaze::GazeFrame;
 use crate::ids::{ParticipantId, RecordingId, StudyId, VideoId};
 
@@ -190,14 +190,5 @@ pub async fn frames(db: &SqlitePool, id: RecordingId) -> StoreResult<Vec<GazeFra
 }
 
 pub async fn delete(store: &Store, id: RecordingId) -> StoreResult<()> {
-    let mut conn = store.db.acquire().await?;
-    let done = sqlx::query("DELETE FROM recordings WHERE id = ?")
-        .bind(id)
-        .execute(&mut *conn)
-        .await?;
-    if done.rows_affected() == 0 {
-        return Err(StoreError::NotFound);
-    }
-    store.blobs.collect_garbage(&mut conn).await?;
-    Ok(())
+    super::delete_collecting(store, "DELETE FROM recordings WHERE id = ?", id).await
 }

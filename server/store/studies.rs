@@ -80,16 +80,5 @@ pub async fn update(db: &SqlitePool, id: StudyId, draft: &StudyDraft) -> StoreRe
 
 /// Deletes the study with everything in it, and the files only it used.
 pub async fn delete(store: &Store, id: StudyId) -> StoreResult<()> {
-    let mut tx = store.db.begin().await?;
-    let done = sqlx::query("DELETE FROM studies WHERE id = ?")
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
-    if done.rows_affected() == 0 {
-        return Err(StoreError::NotFound);
-    }
-    tx.commit().await?;
-    let mut conn = store.db.acquire().await?;
-    store.blobs.collect_garbage(&mut conn).await?;
-    Ok(())
+    super::delete_collecting(store, "DELETE FROM studies WHERE id = ?", id).await
 }

@@ -6,7 +6,7 @@ use sqlx::{FromRow, Row, SqlitePool};
 
 use super::blobs::{self, Stored};
 use super::users::decode;
-use super::{Store, StoreError, StoreResult, now};
+use super::{Store, StoreResult, now};
 use crate::ids::{StudyId, VideoId};
 use crate::study::{VideoDraft, VideoKind};
 
@@ -127,14 +127,5 @@ pub async fn update(db: &SqlitePool, id: VideoId, draft: &VideoDraft) -> StoreRe
 
 /// Deletes the video, and its file when no other video uses the same content.
 pub async fn delete(store: &Store, id: VideoId) -> StoreResult<()> {
-    let mut conn = store.db.acquire().await?;
-    let done = sqlx::query("DELETE FROM videos WHERE id = ?")
-        .bind(id)
-        .execute(&mut *conn)
-        .await?;
-    if done.rows_affected() == 0 {
-        return Err(StoreError::NotFound);
-    }
-    store.blobs.collect_garbage(&mut conn).await?;
-    Ok(())
+    super::delete_collecting(store, "DELETE FROM videos WHERE id = ?", id).await
 }
