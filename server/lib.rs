@@ -14,6 +14,7 @@ pub mod ingest;
 pub mod media;
 pub mod plot;
 pub mod startup;
+pub mod stats;
 pub mod store;
 pub mod study;
 
