@@ -17,6 +17,7 @@ pub mod startup;
 pub mod stats;
 pub mod store;
 pub mod study;
+pub mod survey;
 
 /// Logs to stderr, filtered by `RUST_LOG` (default: info for gazelab, warn for the rest).
 pub fn init_tracing() {
