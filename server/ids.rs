@@ -22,5 +22,9 @@ id_type!(
     ParticipantId,
     VideoId,
     TokenId,
-    RecordingId
+    RecordingId,
+    QuestionnaireId,
+    ResponseId,
+    ConditionId,
+    StatementId
 );

@@ -4,6 +4,7 @@
 pub mod blobs;
 pub mod members;
 pub mod participants;
+pub mod questionnaires;
 pub mod recordings;
 pub mod sessions;
 pub mod studies;

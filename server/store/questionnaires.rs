@@ -1,0 +1,371 @@
+//! Questionnaires, their conditions and statements, and respondents' responses.
+
+use serde::Serialize;
+use sqlx::SqlitePool;
+
+use super::{now, StoreError, StoreResult};
+use crate::ids::{ConditionId, QuestionnaireId, ResponseId, StatementId, StudyId, VideoId};
+use crate::survey::{latin_square, least_used, shuffled, Answers, Stage};
+
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct Condition {
+    pub id: ConditionId,
+    pub position: i64,
+    /// What it is, for the experimenter ("children model").
+    pub name: String,
+    /// The neutral name respondents see ("Video A").
+    pub label: String,
+    pub video_id: VideoId,
+}
+
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct Statement {
+    pub id: StatementId,
+    pub position: i64,
+    pub text: String,
+}
+
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct Questionnaire {
+    pub id: QuestionnaireId,
+    pub study_id: StudyId,
+    /// The public link is `/q/{slug}`.
+    pub slug: String,
+    pub title: String,
+    pub introduction: String,
+    pub consent: String,
+    /// draft, published or closed.
+    pub status: String,
+    pub closes_at: Option<i64>,
+    pub max_responses: Option<i64>,
+    pub inactive_minutes: i64,
+    pub created_at: i64,
+    pub published_at: Option<i64>,
+    #[sqlx(skip)]
+    pub conditions: Vec<Condition>,
+    #[sqlx(skip)]
+    pub statements: Vec<Statement>,
+    #[sqlx(skip)]
+    pub complete: i64,
+}
+
+/// A questionnaire as the builder form or the API sends it.
+#[derive(Debug, Clone, Default, serde::Deserialize, utoipa::ToSchema)]
+pub struct QuestionnaireDraft {
+    pub title: String,
+    #[serde(default)]
+    pub introduction: String,
+    #[serde(default)]
+    pub consent: String,
+    /// (name, neutral label, video) per condition, in order.
+    pub conditions: Vec<ConditionDraft>,
+    pub statements: Vec<String>,
+    pub closes_at: Option<i64>,
+    pub max_responses: Option<i64>,
+}
+
+#[derive(Debug, Clone, serde::Deserialize, utoipa::ToSchema)]
+pub struct ConditionDraft {
+    pub name: String,
+    pub label: String,
+    pub video_id: VideoId,
+}
+
+const COLUMNS: &str = "id, study_id, slug, title, introduction, consent, status, closes_at, max_responses,
+    inactive_minutes, created_at, published_at";
+
+async fn fill(db: &SqlitePool, mut q: Questionnaire) -> StoreResult<Questionnaire> {
+    q.conditions = sqlx::query_as(
+        "SELECT id, position, name, label, video_id FROM questionnaire_conditions WHERE questionnaire_id = ? ORDER BY position",
+    )
+    .bind(q.id)
+    .fetch_all(db)
+    .await?;
+    q.statements =
+        sqlx::query_as("SELECT id, position, text FROM questionnaire_statements WHERE questionnaire_id = ? ORDER BY position")
+            .bind(q.id)
+            .fetch_all(db)
+            .await?;
+    q.complete = sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE questionnaire_id = ? AND completed_at IS NOT NULL")
+        .bind(q.id)
+        .fetch_one(db)
+        .await?;
+    Ok(q)
+}
+
+pub async fn get(db: &SqlitePool, id: QuestionnaireId) -> StoreResult<Questionnaire> {
+    let q = sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM questionnaires WHERE id = ?")))
+        .bind(id)
+        .fetch_one(db)
+        .await?;
+    fill(db, q).await
+}
+
+pub async fn by_slug(db: &SqlitePool, slug: &str) -> StoreResult<Questionnaire> {
+    let q = sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM questionnaires WHERE slug = ?")))
+        .bind(slug)
+        .fetch_one(db)
+        .await?;
+    fill(db, q).await
+}
+
+pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Questionnaire>> {
+    let rows: Vec<Questionnaire> =
+        sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM questionnaires WHERE study_id = ? ORDER BY id")))
+            .bind(study)
+            .fetch_all(db)
+            .await?;
+    let mut out = Vec::with_capacity(rows.len());
+    for q in rows {
+        out.push(fill(db, q).await?);
+    }
+    Ok(out)
+}
+
+/// Creates a draft, or replaces a draft's content; published ones keep theirs.
+pub async fn save(db: &SqlitePool, study: StudyId, id: Option<QuestionnaireId>, d: &QuestionnaireDraft) -> StoreResult<QuestionnaireId> {
+    let mut tx = db.begin().await?;
+    let id = match id {
+        None => {
+            let slug = crate::account::new_secret()[..10].to_owned();
+            sqlx::query_scalar(
+                "INSERT INTO questionnaires (study_id, slug, title, introduction, consent, closes_at, max_responses, created_at)
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+            )
+            .bind(study)
+            .bind(slug)
+            .bind(&d.title)
+            .bind(&d.introduction)
+            .bind(&d.consent)
+            .bind(d.closes_at)
+            .bind(d.max_responses)
+            .bind(now())
+            .fetch_one(&mut *tx)
+            .await?
+        }
+        Some(id) => {
+            let status: String = sqlx::query_scalar("SELECT status FROM questionnaires WHERE id = ?").bind(id).fetch_one(&mut *tx).await?;
+            if status != "draft" {
+                return Err(StoreError::Conflict(
+                    "a published questionnaire keeps its videos and statements, so its answers stay comparable; make a new one".into(),
+                ));
+            }
+            sqlx::query("UPDATE questionnaires SET title = ?, introduction = ?, consent = ?, closes_at = ?, max_responses = ? WHERE id = ?")
+                .bind(&d.title)
+                .bind(&d.introduction)
+                .bind(&d.consent)
+                .bind(d.closes_at)
+                .bind(d.max_responses)
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+            sqlx::query("DELETE FROM questionnaire_conditions WHERE questionnaire_id = ?").bind(id).execute(&mut *tx).await?;
+            sqlx::query("DELETE FROM questionnaire_statements WHERE questionnaire_id = ?").bind(id).execute(&mut *tx).await?;
+            id
+        }
+    };
+    for (i, c) in d.conditions.iter().enumerate() {
+        sqlx::query("INSERT INTO questionnaire_conditions (questionnaire_id, position, name, label, video_id) VALUES (?, ?, ?, ?, ?)")
+            .bind(id)
+            .bind(i as i64)
+            .bind(&c.name)
+            .bind(&c.label)
+            .bind(c.video_id)
+            .execute(&mut *tx)
+            .await?;
+    }
+    for (i, text) in d.statements.iter().enumerate() {
+        sqlx::query("INSERT INTO questionnaire_statements (questionnaire_id, position, text) VALUES (?, ?, ?)")
+            .bind(id)
+            .bind(i as i64)
+            .bind(text)
+            .execute(&mut *tx)
+            .await?;
+    }
+    tx.commit().await?;
+    Ok(id)
+}
+
+pub async fn set_status(db: &SqlitePool, id: QuestionnaireId, status: &str) -> StoreResult<()> {
+    let published = (status == "published").then(now);
+    sqlx::query("UPDATE questionnaires SET status = ?, published_at = COALESCE(?, published_at) WHERE id = ?")
+        .bind(status)
+        .bind(published)
+        .bind(id)
+        .execute(db)
+        .await?;
+    Ok(())
+}
+
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct Response {
+    pub id: ResponseId,
+    pub questionnaire_id: QuestionnaireId,
+    pub order_row: i64,
+    pub video_order: sqlx::types::Json<Vec<usize>>,
+    pub statement_orders: sqlx::types::Json<Vec<Vec<usize>>>,
+    pub stage: String,
+    pub stage_since: i64,
+    pub age: Option<i64>,
+    pub gender: Option<String>,
+    pub started_at: i64,
+    pub completed_at: Option<i64>,
+}
+
+impl Response {
+    pub fn stage(&self) -> Stage {
+        Stage::decode(&self.stage).unwrap_or(Stage::Done)
+    }
+}
+
+const RESPONSE_COLUMNS: &str = "id, questionnaire_id, order_row, video_order, statement_orders, stage, stage_since, age,
+    gender, started_at, completed_at";
+
+/// Starts a response with the least-used video order. The count and the insert happen in
+/// one write transaction, so concurrent respondents cannot both take the same "least".
+pub async fn start(db: &SqlitePool, q: &Questionnaire, token_hash: &str) -> StoreResult<Response> {
+    let rows = latin_square(q.conditions.len());
+    let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
+    let t = now();
+    let active_since = t - q.inactive_minutes * 60;
+    let used: Vec<(i64, i64)> = sqlx::query_as(
+        "SELECT order_row, COUNT(*) FROM responses
+         WHERE questionnaire_id = ? AND (completed_at IS NOT NULL OR last_active_at >= ?) GROUP BY order_row",
+    )
+    .bind(q.id)
+    .bind(active_since)
+    .fetch_all(&mut *tx)
+    .await?;
+    let loads: Vec<usize> =
+        (0..rows.len()).map(|r| used.iter().find(|(row, _)| *row == r as i64).map_or(0, |(_, n)| *n as usize)).collect();
+    let row = least_used(&loads);
+    let orders: Vec<Vec<usize>> = q.conditions.iter().map(|_| shuffled(q.statements.len())).collect();
+    let id: ResponseId = sqlx::query_scalar(
+        "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since,
+                                started_at, last_active_at)
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+    )
+    .bind(q.id)
+    .bind(token_hash)
+    .bind(row as i64)
+    .bind(sqlx::types::Json(&rows[row]))
+    .bind(sqlx::types::Json(&orders))
+    .bind(Stage::Demographics.encode())
+    .bind(t)
+    .bind(t)
+    .bind(t)
+    .fetch_one(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    response(db, id).await
+}
+
+pub async fn response(db: &SqlitePool, id: ResponseId) -> StoreResult<Response> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {RESPONSE_COLUMNS} FROM responses WHERE id = ?")))
+        .bind(id)
+        .fetch_one(db)
+        .await?)
+}
+
+pub async fn response_by_token(db: &SqlitePool, q: QuestionnaireId, token_hash: &str) -> StoreResult<Option<Response>> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {RESPONSE_COLUMNS} FROM responses WHERE questionnaire_id = ? AND token_hash = ?"
+    )))
+    .bind(q)
+    .bind(token_hash)
+    .fetch_optional(db)
+    .await?)
+}
+
+/// Moves a response from `from` to `to`, with its demographics or answers, in one
+/// transaction. A response no longer at `from` (a replayed or double submission) is a
+/// conflict and nothing is written.
+pub async fn advance(
+    db: &SqlitePool,
+    r: &Response,
+    from: Stage,
+    to: Stage,
+    demographics: Option<(Option<i64>, Option<String>)>,
+    answers: &[(ConditionId, StatementId, i64, u8)],
+) -> StoreResult<()> {
+    let mut tx = db.begin().await?;
+    let t = now();
+    let done = sqlx::query(
+        "UPDATE responses SET stage = ?, stage_since = ?, last_active_at = ?,
+            completed_at = CASE WHEN ? THEN ? ELSE completed_at END
+         WHERE id = ? AND stage = ?",
+    )
+    .bind(to.encode())
+    .bind(t)
+    .bind(t)
+    .bind(to == Stage::Done)
+    .bind(t)
+    .bind(r.id)
+    .bind(from.encode())
+    .execute(&mut *tx)
+    .await?;
+    if done.rows_affected() == 0 {
+        return Err(StoreError::Conflict("this step was already submitted".into()));
+    }
+    if let Some((age, gender)) = demographics {
+        sqlx::query("UPDATE responses SET age = ?, gender = ? WHERE id = ?").bind(age).bind(gender).bind(r.id).execute(&mut *tx).await?;
+    }
+    for (condition, statement, position, value) in answers {
+        sqlx::query("INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES (?, ?, ?, ?, ?, ?)")
+            .bind(r.id)
+            .bind(condition)
+            .bind(statement)
+            .bind(position)
+            .bind(i64::from(*value))
+            .bind(t)
+            .execute(&mut *tx)
+            .await?;
+    }
+    tx.commit().await?;
+    Ok(())
+}
+
+/// One answer of a complete response, for the long export.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct AnswerRow {
+    pub response_id: ResponseId,
+    pub video_order: sqlx::types::Json<Vec<usize>>,
+    pub age: Option<i64>,
+    pub gender: Option<String>,
+    pub started_at: i64,
+    pub completed_at: i64,
+    pub condition_position: i64,
+    pub statement_position: i64,
+    pub position: i64,
+    pub value: i64,
+    pub answered_at: i64,
+}
+
+pub async fn answer_rows(db: &SqlitePool, q: QuestionnaireId) -> StoreResult<Vec<AnswerRow>> {
+    Ok(sqlx::query_as(
+        "SELECT r.id AS response_id, r.video_order, r.age, r.gender, r.started_at, r.completed_at,
+                c.position AS condition_position, s.position AS statement_position, a.position, a.value, a.answered_at
+         FROM answers a JOIN responses r ON r.id = a.response_id
+         JOIN questionnaire_conditions c ON c.id = a.condition_id JOIN questionnaire_statements s ON s.id = a.statement_id
+         WHERE r.questionnaire_id = ? AND r.completed_at IS NOT NULL
+         ORDER BY r.id, c.position, s.position",
+    )
+    .bind(q)
+    .fetch_all(db)
+    .await?)
+}
+
+/// The complete responses as the results need them.
+pub fn complete_answers(rows: &[AnswerRow], conditions: usize, statements: usize) -> Vec<Answers> {
+    let mut out: Vec<Answers> = Vec::new();
+    let mut last = None;
+    for row in rows {
+        if last != Some(row.response_id) {
+            out.push(Answers { order: row.video_order.0.clone(), values: vec![vec![0; statements]; conditions] });
+            last = Some(row.response_id);
+        }
+        let r = out.last_mut().expect("pushed above");
+        r.values[row.condition_position as usize][row.statement_position as usize] = row.value as u8;
+    }
+    out
+}
