@@ -9,6 +9,7 @@ mod members;
 mod participants;
 mod recordings;
 pub mod render;
+mod respond;
 mod session;
 mod studies;
 mod tokens;
@@ -96,6 +97,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(participants::routes())
         .merge(videos::routes())
         .merge(recordings::routes())
+        .merge(respond::routes())
         .merge(tokens::routes())
         .merge(users::routes())
 }

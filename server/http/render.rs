@@ -172,6 +172,11 @@ const ASSETS: &[(&str, &str, &[u8])] = &[
         include_bytes!("../../web/static/js/upload.js"),
     ),
     (
+        "respond.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("../../web/static/js/respond.js"),
+    ),
+    (
         "recordings.js",
         "text/javascript; charset=utf-8",
         include_bytes!("../../web/static/js/recordings.js"),
@@ -188,7 +193,7 @@ const ASSETS: &[(&str, &str, &[u8])] = &[
     ),
 ];
 
-fn asset_version() -> &'static str {
+pub fn asset_version() -> &'static str {
     static VERSION: OnceLock<String> = OnceLock::new();
     VERSION.get_or_init(|| {
         let mut h = Sha256::new();

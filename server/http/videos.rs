@@ -194,6 +194,11 @@ async fn file(
     request: Request,
 ) -> HttpResult<Response> {
     let video = videos::get(&state.store.db, VideoId(access.target)).await?;
+    serve(&state, &video, request).await
+}
+
+/// Streams a video's file, answering `Range` requests (also for questionnaire respondents).
+pub async fn serve(state: &AppState, video: &Video, request: Request) -> HttpResult<Response> {
     let mime: mime::Mime = video
         .content_type
         .parse()

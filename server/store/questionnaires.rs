@@ -3,9 +3,9 @@
 use serde::Serialize;
 use sqlx::SqlitePool;
 
-use super::{now, StoreError, StoreResult};
+use super::{StoreError, StoreResult, now};
 use crate::ids::{ConditionId, QuestionnaireId, ResponseId, StatementId, StudyId, VideoId};
-use crate::survey::{latin_square, least_used, shuffled, Answers, Stage};
+use crate::survey::{Answers, Stage, latin_square, least_used, shuffled};
 
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Condition {
@@ -71,7 +71,8 @@ pub struct ConditionDraft {
     pub video_id: VideoId,
 }
 
-const COLUMNS: &str = "id, study_id, slug, title, introduction, consent, status, closes_at, max_responses,
+const COLUMNS: &str =
+    "id, study_id, slug, title, introduction, consent, status, closes_at, max_responses,
     inactive_minutes, created_at, published_at";
 
 async fn fill(db: &SqlitePool, mut q: Questionnaire) -> StoreResult<Questionnaire> {
@@ -86,35 +87,42 @@ async fn fill(db: &SqlitePool, mut q: Questionnaire) -> StoreResult<Questionnair
             .bind(q.id)
             .fetch_all(db)
             .await?;
-    q.complete = sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE questionnaire_id = ? AND completed_at IS NOT NULL")
-        .bind(q.id)
-        .fetch_one(db)
-        .await?;
+    q.complete = sqlx::query_scalar(
+        "SELECT COUNT(*) FROM responses WHERE questionnaire_id = ? AND completed_at IS NOT NULL",
+    )
+    .bind(q.id)
+    .fetch_one(db)
+    .await?;
     Ok(q)
 }
 
 pub async fn get(db: &SqlitePool, id: QuestionnaireId) -> StoreResult<Questionnaire> {
-    let q = sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM questionnaires WHERE id = ?")))
-        .bind(id)
-        .fetch_one(db)
-        .await?;
+    let q = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM questionnaires WHERE id = ?"
+    )))
+    .bind(id)
+    .fetch_one(db)
+    .await?;
     fill(db, q).await
 }
 
 pub async fn by_slug(db: &SqlitePool, slug: &str) -> StoreResult<Questionnaire> {
-    let q = sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM questionnaires WHERE slug = ?")))
-        .bind(slug)
-        .fetch_one(db)
-        .await?;
+    let q = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM questionnaires WHERE slug = ?"
+    )))
+    .bind(slug)
+    .fetch_one(db)
+    .await?;
     fill(db, q).await
 }
 
 pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Questionnaire>> {
-    let rows: Vec<Questionnaire> =
-        sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {COLUMNS} FROM questionnaires WHERE study_id = ? ORDER BY id")))
-            .bind(study)
-            .fetch_all(db)
-            .await?;
+    let rows: Vec<Questionnaire> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM questionnaires WHERE study_id = ? ORDER BY id"
+    )))
+    .bind(study)
+    .fetch_all(db)
+    .await?;
     let mut out = Vec::with_capacity(rows.len());
     for q in rows {
         out.push(fill(db, q).await?);
@@ -123,7 +131,12 @@ pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Questionna
 }
 
 /// Creates a draft, or replaces a draft's content; published ones keep theirs.
-pub async fn save(db: &SqlitePool, study: StudyId, id: Option<QuestionnaireId>, d: &QuestionnaireDraft) -> StoreResult<QuestionnaireId> {
+pub async fn save(
+    db: &SqlitePool,
+    study: StudyId,
+    id: Option<QuestionnaireId>,
+    d: &QuestionnaireDraft,
+) -> StoreResult<QuestionnaireId> {
     let mut tx = db.begin().await?;
     let id = match id {
         None => {
@@ -144,7 +157,11 @@ pub async fn save(db: &SqlitePool, study: StudyId, id: Option<QuestionnaireId>, 
             .await?
         }
         Some(id) => {
-            let status: String = sqlx::query_scalar("SELECT status FROM questionnaires WHERE id = ?").bind(id).fetch_one(&mut *tx).await?;
+            let status: String =
+                sqlx::query_scalar("SELECT status FROM questionnaires WHERE id = ?")
+                    .bind(id)
+                    .fetch_one(&mut *tx)
+                    .await?;
             if status != "draft" {
                 return Err(StoreError::Conflict(
                     "a published questionnaire keeps its videos and statements, so its answers stay comparable; make a new one".into(),
@@ -159,8 +176,14 @@ pub async fn save(db: &SqlitePool, study: StudyId, id: Option<QuestionnaireId>, 
                 .bind(id)
                 .execute(&mut *tx)
                 .await?;
-            sqlx::query("DELETE FROM questionnaire_conditions WHERE questionnaire_id = ?").bind(id).execute(&mut *tx).await?;
-            sqlx::query("DELETE FROM questionnaire_statements WHERE questionnaire_id = ?").bind(id).execute(&mut *tx).await?;
+            sqlx::query("DELETE FROM questionnaire_conditions WHERE questionnaire_id = ?")
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
+            sqlx::query("DELETE FROM questionnaire_statements WHERE questionnaire_id = ?")
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
             id
         }
     };
@@ -218,7 +241,8 @@ impl Response {
     }
 }
 
-const RESPONSE_COLUMNS: &str = "id, questionnaire_id, order_row, video_order, statement_orders, stage, stage_since, age,
+const RESPONSE_COLUMNS: &str =
+    "id, questionnaire_id, order_row, video_order, statement_orders, stage, stage_since, age,
     gender, started_at, completed_at";
 
 /// Starts a response with the least-used video order. The count and the insert happen in
@@ -236,10 +260,19 @@ pub async fn start(db: &SqlitePool, q: &Questionnaire, token_hash: &str) -> Stor
     .bind(active_since)
     .fetch_all(&mut *tx)
     .await?;
-    let loads: Vec<usize> =
-        (0..rows.len()).map(|r| used.iter().find(|(row, _)| *row == r as i64).map_or(0, |(_, n)| *n as usize)).collect();
+    let loads: Vec<usize> = (0..rows.len())
+        .map(|r| {
+            used.iter()
+                .find(|(row, _)| *row == r as i64)
+                .map_or(0, |(_, n)| *n as usize)
+        })
+        .collect();
     let row = least_used(&loads);
-    let orders: Vec<Vec<usize>> = q.conditions.iter().map(|_| shuffled(q.statements.len())).collect();
+    let orders: Vec<Vec<usize>> = q
+        .conditions
+        .iter()
+        .map(|_| shuffled(q.statements.len()))
+        .collect();
     let id: ResponseId = sqlx::query_scalar(
         "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since,
                                 started_at, last_active_at)
@@ -261,13 +294,19 @@ pub async fn start(db: &SqlitePool, q: &Questionnaire, token_hash: &str) -> Stor
 }
 
 pub async fn response(db: &SqlitePool, id: ResponseId) -> StoreResult<Response> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT {RESPONSE_COLUMNS} FROM responses WHERE id = ?")))
-        .bind(id)
-        .fetch_one(db)
-        .await?)
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {RESPONSE_COLUMNS} FROM responses WHERE id = ?"
+    )))
+    .bind(id)
+    .fetch_one(db)
+    .await?)
 }
 
-pub async fn response_by_token(db: &SqlitePool, q: QuestionnaireId, token_hash: &str) -> StoreResult<Option<Response>> {
+pub async fn response_by_token(
+    db: &SqlitePool,
+    q: QuestionnaireId,
+    token_hash: &str,
+) -> StoreResult<Option<Response>> {
     Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
         "SELECT {RESPONSE_COLUMNS} FROM responses WHERE questionnaire_id = ? AND token_hash = ?"
     )))
@@ -305,10 +344,17 @@ pub async fn advance(
     .execute(&mut *tx)
     .await?;
     if done.rows_affected() == 0 {
-        return Err(StoreError::Conflict("this step was already submitted".into()));
+        return Err(StoreError::Conflict(
+            "this step was already submitted".into(),
+        ));
     }
     if let Some((age, gender)) = demographics {
-        sqlx::query("UPDATE responses SET age = ?, gender = ? WHERE id = ?").bind(age).bind(gender).bind(r.id).execute(&mut *tx).await?;
+        sqlx::query("UPDATE responses SET age = ?, gender = ? WHERE id = ?")
+            .bind(age)
+            .bind(gender)
+            .bind(r.id)
+            .execute(&mut *tx)
+            .await?;
     }
     for (condition, statement, position, value) in answers {
         sqlx::query("INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES (?, ?, ?, ?, ?, ?)")
@@ -361,11 +407,15 @@ pub fn complete_answers(rows: &[AnswerRow], conditions: usize, statements: usize
     let mut last = None;
     for row in rows {
         if last != Some(row.response_id) {
-            out.push(Answers { order: row.video_order.0.clone(), values: vec![vec![0; statements]; conditions] });
+            out.push(Answers {
+                order: row.video_order.0.clone(),
+                values: vec![vec![0; statements]; conditions],
+            });
             last = Some(row.response_id);
         }
         let r = out.last_mut().expect("pushed above");
-        r.values[row.condition_position as usize][row.statement_position as usize] = row.value as u8;
+        r.values[row.condition_position as usize][row.statement_position as usize] =
+            row.value as u8;
     }
     out
 }

@@ -1,0 +1,477 @@
+//! The public respondent flow at `/q/{slug}`: consent, demographics, each video and its
+//! statements, thanks. Anonymous: a random token in a cookie (only its hash is stored)
+//! resumes the response after a reload; no IP address or user agent is kept.
+
+use askama::Template;
+use axum::extract::{Path, Request, State};
+use axum::http::header::SET_COOKIE;
+use axum::http::{HeaderMap, HeaderValue, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum_extra::extract::cookie::{Cookie, SameSite};
+use utoipa_axum::{router::OpenApiRouter, routes};
+
+use super::AppState;
+use super::error::{HttpError, HttpResult};
+use super::extract::Form;
+use super::render::{asset_version, redirect};
+use crate::account::{new_secret, secret_hash};
+use crate::ids::{ConditionId, StatementId};
+use crate::store::now;
+use crate::store::questionnaires::{self, Questionnaire, Response as Resp};
+use crate::store::{StoreError, videos};
+use crate::survey::{LIKERT, Stage, likert};
+
+pub fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(landing))
+        .routes(routes!(start))
+        .routes(routes!(step))
+        .routes(routes!(demographics))
+        .routes(routes!(watched))
+        .routes(routes!(answers))
+        .routes(routes!(video))
+}
+
+const GENDERS: [&str; 4] = ["female", "male", "diverse", "prefer not to say"];
+
+fn cookie_name(slug: &str) -> String {
+    format!("gazelab_q_{slug}")
+}
+
+fn token(headers: &HeaderMap, slug: &str) -> Option<String> {
+    let name = cookie_name(slug);
+    headers
+        .get_all(axum::http::header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| Cookie::split_parse(v.to_owned()))
+        .filter_map(Result::ok)
+        .find(|c| c.name() == name)
+        .map(|c| c.value().to_owned())
+}
+
+/// Why a questionnaire takes no new respondents, if it does not.
+fn closed_reason(q: &Questionnaire) -> Option<&'static str> {
+    if q.status != "published" {
+        return Some("This questionnaire is closed. Thank you for your interest.");
+    }
+    if q.closes_at.is_some_and(|t| t <= now()) {
+        return Some("This questionnaire closed on its end date. Thank you for your interest.");
+    }
+    if q.max_responses.is_some_and(|m| q.complete >= m) {
+        return Some(
+            "This questionnaire has all the responses it needs. Thank you for your interest.",
+        );
+    }
+    None
+}
+
+async fn questionnaire(state: &AppState, slug: &str) -> HttpResult<Questionnaire> {
+    match questionnaires::by_slug(&state.store.db, slug).await {
+        Ok(q) if q.status != "draft" => Ok(q),
+        Ok(_) | Err(StoreError::NotFound) => Err(HttpError::NotFound("questionnaire")),
+        Err(e) => Err(e.into()),
+    }
+}
+
+/// The respondent's response, from their cookie.
+async fn current(
+    state: &AppState,
+    q: &Questionnaire,
+    headers: &HeaderMap,
+) -> HttpResult<Option<Resp>> {
+    match token(headers, &q.slug) {
+        Some(t) => {
+            Ok(questionnaires::response_by_token(&state.store.db, q.id, &secret_hash(&t)).await?)
+        }
+        None => Ok(None),
+    }
+}
+
+async fn required(state: &AppState, q: &Questionnaire, headers: &HeaderMap) -> HttpResult<Resp> {
+    current(state, q, headers)
+        .await?
+        .ok_or(HttpError::Forbidden(
+            "start the questionnaire from its link first (the page needs cookies)",
+        ))
+}
+
+#[derive(Template)]
+#[template(path = "respond/consent.html")]
+struct ConsentPage<'a> {
+    q: &'a Questionnaire,
+    minutes: u64,
+    asset_version: &'static str,
+}
+
+#[derive(Template)]
+#[template(path = "respond/closed.html")]
+struct ClosedPage<'a> {
+    q: &'a Questionnaire,
+    reason: &'static str,
+    asset_version: &'static str,
+}
+
+fn html(status: StatusCode, page: &impl Template) -> Response {
+    match page.render() {
+        Ok(body) => (status, axum::response::Html(body)).into_response(),
+        Err(e) => HttpError::internal(e).into_response(),
+    }
+}
+
+/// The public link: consent, or back to where the respondent was.
+#[utoipa::path(get, path = "/q/{slug}", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 200)))]
+async fn landing(
+    State(state): State<AppState>,
+    Path(slug): Path<String>,
+    headers: HeaderMap,
+) -> HttpResult<Response> {
+    let q = questionnaire(&state, &slug).await?;
+    if current(&state, &q, &headers).await?.is_some() {
+        return Ok(redirect(&format!("/q/{slug}/step"), None));
+    }
+    if let Some(reason) = closed_reason(&q) {
+        return Ok(html(
+            StatusCode::GONE,
+            &ClosedPage {
+                q: &q,
+                reason,
+                asset_version: asset_version(),
+            },
+        ));
+    }
+    let seconds: f64 = {
+        let mut s = 0.0;
+        for c in &q.conditions {
+            s += videos::get(&state.store.db, c.video_id).await?.duration_s;
+        }
+        s
+    };
+    let minutes = ((seconds + 30.0 * q.statements.len() as f64 * q.conditions.len() as f64 / 5.0)
+        / 60.0)
+        .ceil()
+        .max(1.0) as u64;
+    Ok(html(
+        StatusCode::OK,
+        &ConsentPage {
+            q: &q,
+            minutes,
+            asset_version: asset_version(),
+        },
+    ))
+}
+
+/// Consent given: a new response with the least-used video order.
+#[utoipa::path(post, path = "/q/{slug}/start", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303)))]
+async fn start(
+    State(state): State<AppState>,
+    Path(slug): Path<String>,
+    headers: HeaderMap,
+) -> HttpResult<Response> {
+    let q = questionnaire(&state, &slug).await?;
+    if current(&state, &q, &headers).await?.is_some() {
+        return Ok(redirect(&format!("/q/{slug}/step"), None));
+    }
+    if let Some(reason) = closed_reason(&q) {
+        return Ok(html(
+            StatusCode::GONE,
+            &ClosedPage {
+                q: &q,
+                reason,
+                asset_version: asset_version(),
+            },
+        ));
+    }
+    let secret = new_secret();
+    questionnaires::start(&state.store.db, &q, &secret_hash(&secret)).await?;
+    let cookie = Cookie::build((cookie_name(&slug), secret))
+        .path(format!("/q/{slug}"))
+        .http_only(true)
+        .same_site(SameSite::Lax)
+        .secure(state.config.secure_cookies)
+        .max_age(time::Duration::days(30));
+    let mut response = redirect(&format!("/q/{slug}/step"), None);
+    response.headers_mut().append(
+        SET_COOKIE,
+        HeaderValue::from_str(&cookie.to_string()).map_err(HttpError::internal)?,
+    );
+    Ok(response)
+}
+
+enum View {
+    Demographics,
+    Video {
+        label: String,
+        seconds: u64,
+    },
+    Statements {
+        label: String,
+        items: Vec<(StatementId, String)>,
+    },
+    Thanks,
+}
+
+#[derive(Template)]
+#[template(path = "respond/step.html")]
+struct StepPage<'a> {
+    q: &'a Questionnaire,
+    view: View,
+    done: usize,
+    total: usize,
+    error: Option<String>,
+    genders: [&'static str; 4],
+    scale: Vec<(u8, &'static str)>,
+    asset_version: &'static str,
+}
+
+async fn render_step(
+    state: &AppState,
+    q: &Questionnaire,
+    r: &Resp,
+    error: Option<String>,
+    status: StatusCode,
+) -> HttpResult<Response> {
+    let stage = r.stage();
+    let condition = |k: usize| &q.conditions[r.video_order.0[k]];
+    let view = match stage {
+        Stage::Demographics => View::Demographics,
+        Stage::Video(k) => {
+            let v = videos::get(&state.store.db, condition(k).video_id).await?;
+            View::Video {
+                label: condition(k).label.clone(),
+                seconds: v.duration_s.ceil() as u64,
+            }
+        }
+        Stage::Statements(k) => {
+            let order = &r.statement_orders.0[r.video_order.0[k]];
+            let items = order
+                .iter()
+                .map(|&i| (q.statements[i].id, q.statements[i].text.clone()))
+                .collect();
+            View::Statements {
+                label: condition(k).label.clone(),
+                items,
+            }
+        }
+        Stage::Done => View::Thanks,
+    };
+    let (done, total) = stage.progress(q.conditions.len());
+    let scale = LIKERT
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (i as u8 + 1, *a))
+        .collect();
+    let page = StepPage {
+        q,
+        view,
+        done,
+        total,
+        error,
+        genders: GENDERS,
+        scale,
+        asset_version: asset_version(),
+    };
+    Ok(html(status, &page))
+}
+
+#[utoipa::path(get, path = "/q/{slug}/step", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 200)))]
+async fn step(
+    State(state): State<AppState>,
+    Path(slug): Path<String>,
+    headers: HeaderMap,
+) -> HttpResult<Response> {
+    let q = questionnaire(&state, &slug).await?;
+    match current(&state, &q, &headers).await? {
+        Some(r) => render_step(&state, &q, &r, None, StatusCode::OK).await,
+        None => Ok(redirect(&format!("/q/{slug}"), None)),
+    }
+}
+
+/// A step submitted out of turn (a replay, a second tab, a tampered form).
+fn out_of_turn() -> HttpError {
+    HttpError::Conflict(
+        "this step was already submitted or is not the current one; reload the page to continue"
+            .into(),
+    )
+}
+
+#[derive(serde::Deserialize)]
+struct DemographicsForm {
+    #[serde(default)]
+    age: String,
+    #[serde(default)]
+    gender: String,
+}
+
+#[utoipa::path(post, path = "/q/{slug}/demographics", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303), (status = 422)))]
+async fn demographics(
+    State(state): State<AppState>,
+    Path(slug): Path<String>,
+    headers: HeaderMap,
+    Form(form): Form<DemographicsForm>,
+) -> HttpResult<Response> {
+    let q = questionnaire(&state, &slug).await?;
+    let r = required(&state, &q, &headers).await?;
+    if r.stage() != Stage::Demographics {
+        return Err(out_of_turn());
+    }
+    let age: Option<i64> = form
+        .age
+        .trim()
+        .parse()
+        .ok()
+        .filter(|a| (10..=120).contains(a));
+    let Some(age) = age else {
+        return render_step(
+            &state,
+            &q,
+            &r,
+            Some("Please give your age in years (10–120).".into()),
+            StatusCode::UNPROCESSABLE_ENTITY,
+        )
+        .await;
+    };
+    let Some(gender) = GENDERS.iter().find(|g| **g == form.gender.trim()) else {
+        return render_step(
+            &state,
+            &q,
+            &r,
+            Some("Please choose one of the gender options.".into()),
+            StatusCode::UNPROCESSABLE_ENTITY,
+        )
+        .await;
+    };
+    advance(
+        &state,
+        &q,
+        &r,
+        Some((Some(age), Some((*gender).to_owned()))),
+        &[],
+    )
+    .await?;
+    Ok(redirect(&format!("/q/{slug}/step"), None))
+}
+
+async fn advance(
+    state: &AppState,
+    q: &Questionnaire,
+    r: &Resp,
+    demographics: Option<(Option<i64>, Option<String>)>,
+    answers: &[(ConditionId, StatementId, i64, u8)],
+) -> HttpResult<()> {
+    let from = r.stage();
+    match questionnaires::advance(
+        &state.store.db,
+        r,
+        from,
+        from.next(q.conditions.len()),
+        demographics,
+        answers,
+    )
+    .await
+    {
+        Err(StoreError::Conflict(_)) => Err(out_of_turn()),
+        other => Ok(other?),
+    }
+}
+
+/// The video played to the end. The server checks that the time since the video was shown
+/// is at least the video's length, so the statements cannot be reached by skipping.
+#[utoipa::path(post, path = "/q/{slug}/watched", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303), (status = 409)))]
+async fn watched(
+    State(state): State<AppState>,
+    Path(slug): Path<String>,
+    headers: HeaderMap,
+) -> HttpResult<Response> {
+    let q = questionnaire(&state, &slug).await?;
+    let r = required(&state, &q, &headers).await?;
+    let Stage::Video(k) = r.stage() else {
+        return Err(out_of_turn());
+    };
+    let v = videos::get(&state.store.db, q.conditions[r.video_order.0[k]].video_id).await?;
+    let elapsed = now() - r.stage_since;
+    if (elapsed as f64) < v.duration_s.floor() - 1.0 {
+        return render_step(
+            &state,
+            &q,
+            &r,
+            Some("Please watch the whole video first.".into()),
+            StatusCode::CONFLICT,
+        )
+        .await;
+    }
+    advance(&state, &q, &r, None, &[]).await?;
+    Ok(redirect(&format!("/q/{slug}/step"), None))
+}
+
+/// The statements of one video: every one answered 1–5, none unknown.
+#[utoipa::path(post, path = "/q/{slug}/answers", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303), (status = 409), (status = 422)))]
+async fn answers(
+    State(state): State<AppState>,
+    Path(slug): Path<String>,
+    headers: HeaderMap,
+    Form(form): Form<Vec<(String, String)>>,
+) -> HttpResult<Response> {
+    let q = questionnaire(&state, &slug).await?;
+    let r = required(&state, &q, &headers).await?;
+    let Stage::Statements(k) = r.stage() else {
+        return Err(out_of_turn());
+    };
+    let condition = &q.conditions[r.video_order.0[k]];
+    let order = &r.statement_orders.0[r.video_order.0[k]];
+    let mut chosen = Vec::with_capacity(q.statements.len());
+    for (key, value) in &form {
+        let Some(id) = key.strip_prefix('s').and_then(|id| id.parse::<i64>().ok()) else {
+            continue;
+        };
+        let Some(position) = order.iter().position(|&i| q.statements[i].id.0 == id) else {
+            return Err(HttpError::Invalid(crate::study::Invalid::new(
+                "statement",
+                format!("{key} is not a statement of this questionnaire"),
+            )));
+        };
+        let value = likert(value).ok_or_else(|| {
+            crate::study::Invalid::new("answer", format!("answers are 1 to 5, not '{value}'"))
+        })?;
+        if chosen
+            .iter()
+            .any(|(_, s, _, _): &(ConditionId, StatementId, i64, u8)| s.0 == id)
+        {
+            return Err(crate::study::Invalid::new(
+                "statement",
+                format!("{key} is answered twice"),
+            )
+            .into());
+        }
+        chosen.push((condition.id, StatementId(id), position as i64, value));
+    }
+    if chosen.len() < q.statements.len() {
+        return render_step(
+            &state,
+            &q,
+            &r,
+            Some("Please answer every statement.".into()),
+            StatusCode::UNPROCESSABLE_ENTITY,
+        )
+        .await;
+    }
+    advance(&state, &q, &r, None, &chosen).await?;
+    Ok(redirect(&format!("/q/{slug}/step"), None))
+}
+
+/// The current video, for this respondent only, with Range support.
+#[utoipa::path(get, path = "/q/{slug}/video", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 200), (status = 206)))]
+async fn video(
+    State(state): State<AppState>,
+    Path(slug): Path<String>,
+    request: Request,
+) -> HttpResult<Response> {
+    let q = questionnaire(&state, &slug).await?;
+    let r = required(&state, &q, request.headers()).await?;
+    let k = match r.stage() {
+        Stage::Video(k) | Stage::Statements(k) => k,
+        _ => return Err(HttpError::NotFound("video")),
+    };
+    let v = videos::get(&state.store.db, q.conditions[r.video_order.0[k]].video_id).await?;
+    super::videos::serve(&state, &v, request).await
+}
