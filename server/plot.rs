@@ -163,3 +163,39 @@ mod tests {
         );
     }
 }
+
+/// A diverging stacked bar per statement and condition: disagreement to the left of the
+/// neutral midpoint, agreement to the right (the usual picture of Likert answers).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LikertBar {
+    pub y: f32,
+    pub label: String,
+    /// (x, width, answer 1–5, count) in a 0–600 wide plot with the midpoint at 300.
+    pub segments: Vec<(f32, f32, usize, usize)>,
+}
+
+pub const LIKERT_MID: f32 = 300.0;
+
+pub fn likert_bars(rows: &[(String, [usize; 5])]) -> Vec<LikertBar> {
+    rows.iter()
+        .enumerate()
+        .map(|(i, (label, counts))| {
+            let n = counts.iter().sum::<usize>().max(1) as f32;
+            let w: Vec<f32> = counts.iter().map(|c| *c as f32 / n * LIKERT_MID).collect();
+            // Left edge: the disagreeing answers and half the neutral ones lie left of 300.
+            let mut x = LIKERT_MID - w[0] - w[1] - w[2] / 2.0;
+            let mut segments = Vec::new();
+            for (k, width) in w.iter().enumerate() {
+                if counts[k] > 0 {
+                    segments.push((x, *width, k + 1, counts[k]));
+                }
+                x += width;
+            }
+            LikertBar {
+                y: i as f32 * 22.0,
+                label: label.clone(),
+                segments,
+            }
+        })
+        .collect()
+}

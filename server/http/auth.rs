@@ -20,7 +20,7 @@ use axum_extra::extract::cookie::Cookie;
 use super::AppState;
 use super::error::HttpError;
 use crate::account::Role;
-use crate::ids::{ParticipantId, RecordingId, StudyId, VideoId};
+use crate::ids::{ParticipantId, QuestionnaireId, RecordingId, StudyId, VideoId};
 use crate::store::studies::Study;
 use crate::store::users::User;
 use crate::store::{StoreError, members, sessions, studies, tokens};
@@ -248,7 +248,11 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
             .find(|(name, _)| {
                 matches!(
                     *name,
-                    "study_id" | "participant_id" | "video_id" | "recording_id"
+                    "study_id"
+                        | "participant_id"
+                        | "video_id"
+                        | "recording_id"
+                        | "questionnaire_id"
                 )
             })
             .ok_or_else(|| HttpError::internal("a study route without a study in its path"))?;
@@ -258,6 +262,9 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
             "participant_id" => members::study_of_participant(db, ParticipantId(target)).await,
             "video_id" => members::study_of_video(db, VideoId(target)).await,
             "recording_id" => members::study_of_recording(db, RecordingId(target)).await,
+            "questionnaire_id" => {
+                members::study_of_questionnaire(db, QuestionnaireId(target)).await
+            }
             _ => Ok(StudyId(target)),
         }
         .map_err(|e| not_found_as(e, what))?;
@@ -286,6 +293,7 @@ fn noun(param: &str) -> &'static str {
         "participant_id" => "participant",
         "video_id" => "video",
         "recording_id" => "recording",
+        "questionnaire_id" => "questionnaire",
         _ => "study",
     }
 }

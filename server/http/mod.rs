@@ -7,6 +7,7 @@ pub mod extract;
 mod health;
 mod members;
 mod participants;
+mod questionnaires;
 mod recordings;
 pub mod render;
 mod respond;
@@ -98,6 +99,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(videos::routes())
         .merge(recordings::routes())
         .merge(respond::routes())
+        .merge(questionnaires::routes())
         .merge(tokens::routes())
         .merge(users::routes())
 }

@@ -88,3 +88,15 @@ pub async fn study_of_recording(
             .await?,
     )
 }
+
+pub async fn study_of_questionnaire(
+    db: &SqlitePool,
+    id: crate::ids::QuestionnaireId,
+) -> StoreResult<StudyId> {
+    Ok(
+        sqlx::query_scalar("SELECT study_id FROM questionnaires WHERE id = ?")
+            .bind(id)
+            .fetch_one(db)
+            .await?,
+    )
+}

@@ -31,6 +31,7 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
         "{participant_id}",
         "{video_id}",
         "{recording_id}",
+        "{questionnaire_id}",
     ]
     .iter()
     .any(|p| path.contains(p));
@@ -75,7 +76,7 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
 
 /// Routes anyone may call, whose answers mean something else (a wrong password is a 401).
 fn public(path: &str) -> bool {
-    matches!(path, "/healthz" | "/login" | "/logout")
+    matches!(path, "/healthz" | "/login" | "/logout") || path.starts_with("/q/")
 }
 
 struct World {
@@ -90,6 +91,7 @@ struct Ids {
     video: i64,
     member: i64,
     recording: i64,
+    questionnaire: i64,
 }
 
 impl World {
@@ -191,7 +193,15 @@ impl World {
         let (status, imported) =
             crate::recordings::import(&self.owner, file, "P.asc", &fields).await;
         assert_eq!(status, StatusCode::CREATED, "{imported}");
+        let draft = json!({"title": "Q", "statements": [], "conditions": [
+            {"name": "a", "label": "", "video_id": video}, {"name": "b", "label": "", "video_id": video}]});
+        let (status, q) = self
+            .owner
+            .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
+            .await;
+        assert_eq!(status, StatusCode::CREATED, "{q}");
         Ids {
+            questionnaire: q["id"].as_i64().unwrap(),
             study,
             participant,
             video,
@@ -253,6 +263,7 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
                 .replace("{participant_id}", &ids.participant.to_string())
                 .replace("{video_id}", &ids.video.to_string())
                 .replace("{recording_id}", &ids.recording.to_string())
+                .replace("{questionnaire_id}", &ids.questionnaire.to_string())
                 .replace("{user_id}", &ids.member.to_string())
                 .replace("{token_id}", &token_id.to_string());
             let is_api = path.starts_with("/api/");

@@ -8,6 +8,7 @@ mod health;
 mod helpers;
 mod openapi;
 mod participants;
+mod questionnaires;
 mod recordings;
 mod sessions;
 mod studies;

@@ -1,0 +1,545 @@
+//! Building, publishing and reading questionnaires (experimenters), with the results laid
+//! out like the paper's Table 4 and exported in long format for R, JASP or SPSS.
+
+use askama::Template;
+use axum::extract::State;
+use axum::http::StatusCode;
+use axum::http::header::{CONTENT_DISPOSITION, CONTENT_TYPE};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use utoipa_axum::{router::OpenApiRouter, routes};
+
+use super::AppState;
+use super::auth::{Manage, StudyAccess};
+use super::error::{HttpError, HttpResult};
+use super::extract::{Form, Json};
+use super::render::{PageCtx, redirect};
+use crate::ids::{QuestionnaireId, VideoId};
+use crate::store::questionnaires::{self, ConditionDraft, Questionnaire, QuestionnaireDraft};
+use crate::store::studies::Study;
+use crate::store::videos::{self, Video};
+use crate::study::{Invalid, required_text};
+use crate::survey::{LIKERT, PAPER_STATEMENTS, Results, results};
+
+pub fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(list_api, create_api))
+        .routes(routes!(get_api))
+        .routes(routes!(publish_api))
+        .routes(routes!(close_api))
+        .routes(routes!(results_api))
+        .routes(routes!(export_csv))
+        .routes(routes!(list_page, create_page))
+        .routes(routes!(show_page))
+        .routes(routes!(update_page))
+        .routes(routes!(publish_page))
+        .routes(routes!(close_page))
+}
+
+/// Checks a draft against the study: two or more distinct videos of it, some statements.
+async fn validate(
+    state: &AppState,
+    study: &Study,
+    mut d: QuestionnaireDraft,
+) -> HttpResult<QuestionnaireDraft> {
+    d.title = required_text("title", &d.title, 200)?;
+    if d.statements.iter().all(|s| s.trim().is_empty()) {
+        d.statements = PAPER_STATEMENTS.iter().map(|s| (*s).to_owned()).collect();
+    }
+    d.statements = d
+        .statements
+        .iter()
+        .map(|s| s.trim().to_owned())
+        .filter(|s| !s.is_empty())
+        .collect();
+    if d.statements.iter().any(|s| s.chars().count() > 500) {
+        return Err(Invalid::new("statements", "must each be at most 500 characters").into());
+    }
+    if d.conditions.len() < 2 {
+        return Err(Invalid::new("conditions", "need at least two videos to compare").into());
+    }
+    for (i, c) in d.conditions.iter_mut().enumerate() {
+        let video = videos::get(&state.store.db, c.video_id)
+            .await
+            .map_err(|_| Invalid::new("conditions", "name a video of the study"))?;
+        if video.study_id != study.id {
+            return Err(Invalid::new("conditions", "name a video of the study").into());
+        }
+        c.label = if c.label.trim().is_empty() {
+            format!("Video {}", (b'A' + i as u8) as char)
+        } else {
+            c.label.trim().to_owned()
+        };
+        c.name = if c.name.trim().is_empty() {
+            video.title.clone()
+        } else {
+            c.name.trim().to_owned()
+        };
+    }
+    let mut labels: Vec<&str> = d.conditions.iter().map(|c| c.label.as_str()).collect();
+    labels.sort();
+    labels.dedup();
+    if labels.len() != d.conditions.len() {
+        return Err(Invalid::new(
+            "conditions",
+            "need distinct neutral names (Video A, Video B)",
+        )
+        .into());
+    }
+    if d.max_responses.is_some_and(|m| m < 1) {
+        return Err(Invalid::new("max_responses", "must be at least 1").into());
+    }
+    Ok(d)
+}
+
+#[utoipa::path(get, path = "/api/v1/studies/{study_id}/questionnaires", tag = "questionnaires",
+    params(("study_id" = i64, Path)), responses((status = 200, body = [Questionnaire])))]
+async fn list_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Json<Vec<Questionnaire>>> {
+    Ok(Json(
+        questionnaires::list(&state.store.db, access.study.id).await?,
+    ))
+}
+
+/// Creates a draft. Empty statements mean the paper's ten (Table 1).
+#[utoipa::path(post, path = "/api/v1/studies/{study_id}/questionnaires", tag = "questionnaires", request_body = QuestionnaireDraft,
+    params(("study_id" = i64, Path)), responses((status = 201, body = Questionnaire), (status = 422)))]
+async fn create_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Json(d): Json<QuestionnaireDraft>,
+) -> HttpResult<(StatusCode, Json<Questionnaire>)> {
+    let d = validate(&state, &access.study, d).await?;
+    let id = questionnaires::save(&state.store.db, access.study.id, None, &d).await?;
+    Ok((
+        StatusCode::CREATED,
+        Json(questionnaires::get(&state.store.db, id).await?),
+    ))
+}
+
+#[utoipa::path(get, path = "/api/v1/questionnaires/{questionnaire_id}", tag = "questionnaires",
+    params(("questionnaire_id" = i64, Path)), responses((status = 200, body = Questionnaire)))]
+async fn get_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Json<Questionnaire>> {
+    Ok(Json(
+        questionnaires::get(&state.store.db, QuestionnaireId(access.target)).await?,
+    ))
+}
+
+#[utoipa::path(post, path = "/api/v1/questionnaires/{questionnaire_id}/publish", tag = "questionnaires",
+    params(("questionnaire_id" = i64, Path)), responses((status = 200, body = Questionnaire)))]
+async fn publish_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Json<Questionnaire>> {
+    let id = QuestionnaireId(access.target);
+    questionnaires::set_status(&state.store.db, id, "published").await?;
+    Ok(Json(questionnaires::get(&state.store.db, id).await?))
+}
+
+#[utoipa::path(post, path = "/api/v1/questionnaires/{questionnaire_id}/close", tag = "questionnaires",
+    params(("questionnaire_id" = i64, Path)), responses((status = 200, body = Questionnaire)))]
+async fn close_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Json<Questionnaire>> {
+    let id = QuestionnaireId(access.target);
+    questionnaires::set_status(&state.store.db, id, "closed").await?;
+    Ok(Json(questionnaires::get(&state.store.db, id).await?))
+}
+
+async fn compute(state: &AppState, q: &Questionnaire) -> HttpResult<Results> {
+    let rows = questionnaires::answer_rows(&state.store.db, q.id).await?;
+    let answers = questionnaires::complete_answers(&rows, q.conditions.len(), q.statements.len());
+    Ok(results(q.statements.len(), q.conditions.len(), &answers))
+}
+
+/// Per statement: mean (SD) per condition, paired t-test of the first two conditions, CI,
+/// d_z, Wilcoxon and Holm-adjusted p; the order check; n complete.
+#[utoipa::path(get, path = "/api/v1/questionnaires/{questionnaire_id}/results", tag = "questionnaires",
+    params(("questionnaire_id" = i64, Path)), responses((status = 200, body = Results)))]
+async fn results_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Json<Results>> {
+    let q = questionnaires::get(&state.store.db, QuestionnaireId(access.target)).await?;
+    Ok(Json(compute(&state, &q).await?))
+}
+
+/// Every answer of every complete response, one row each (long format).
+#[utoipa::path(get, path = "/api/v1/questionnaires/{questionnaire_id}/export.csv", tag = "questionnaires",
+    params(("questionnaire_id" = i64, Path)), responses((status = 200, content_type = "text/csv")))]
+async fn export_csv(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Response> {
+    let q = questionnaires::get(&state.store.db, QuestionnaireId(access.target)).await?;
+    let rows = questionnaires::answer_rows(&state.store.db, q.id).await?;
+    let mut out = csv::Writer::from_writer(Vec::new());
+    let header = [
+        "respondent",
+        "order",
+        "condition",
+        "condition_label",
+        "statement",
+        "statement_text",
+        "position_shown",
+        "answer",
+        "age",
+        "gender",
+        "started_at",
+        "completed_at",
+        "answered_at",
+    ];
+    out.write_record(header).map_err(HttpError::internal)?;
+    let stamp = |t: i64| {
+        time::OffsetDateTime::from_unix_timestamp(t)
+            .ok()
+            .and_then(|d| {
+                d.format(&time::format_description::well_known::Rfc3339)
+                    .ok()
+            })
+            .unwrap_or_default()
+    };
+    for r in &rows {
+        let c = &q.conditions[r.condition_position as usize];
+        let order: String = r
+            .video_order
+            .0
+            .iter()
+            .map(|&i| {
+                q.conditions[i]
+                    .label
+                    .trim_start_matches("Video ")
+                    .to_owned()
+            })
+            .collect::<Vec<_>>()
+            .join("");
+        out.write_record([
+            r.response_id.to_string(),
+            order,
+            c.name.clone(),
+            c.label.clone(),
+            (r.statement_position + 1).to_string(),
+            q.statements[r.statement_position as usize].text.clone(),
+            (r.position + 1).to_string(),
+            r.value.to_string(),
+            r.age.map(|a| a.to_string()).unwrap_or_default(),
+            r.gender.clone().unwrap_or_default(),
+            stamp(r.started_at),
+            stamp(r.completed_at),
+            stamp(r.answered_at),
+        ])
+        .map_err(HttpError::internal)?;
+    }
+    let body = out.into_inner().map_err(HttpError::internal)?;
+    let name = format!(
+        "attachment; filename=\"questionnaire-{}-responses.csv\"",
+        q.id
+    );
+    Ok((
+        [
+            (CONTENT_TYPE, "text/csv; charset=utf-8".to_owned()),
+            (CONTENT_DISPOSITION, name),
+        ],
+        body,
+    )
+        .into_response())
+}
+
+#[derive(Template)]
+#[template(path = "questionnaires/index.html")]
+struct ListPage {
+    ctx: PageCtx,
+    study: Study,
+    questionnaires: Vec<Questionnaire>,
+    videos: Vec<Video>,
+    error: Option<Invalid>,
+}
+
+#[utoipa::path(get, path = "/studies/{study_id}/questionnaires", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
+async fn list_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
+    let db = &state.store.db;
+    let questionnaires = questionnaires::list(db, access.study.id).await?;
+    let videos = videos::list(db, access.study.id).await?;
+    Ok(ctx.ok(&ListPage {
+        ctx: ctx.clone(),
+        study: access.study,
+        questionnaires,
+        videos,
+        error: None,
+    }))
+}
+
+/// The builder form: two conditions, statements one per line (reorder by moving lines).
+#[derive(Debug, Default, Deserialize)]
+struct DraftForm {
+    #[serde(default)]
+    title: String,
+    #[serde(default)]
+    introduction: String,
+    #[serde(default)]
+    consent: String,
+    #[serde(default)]
+    statements: String,
+    #[serde(default)]
+    name_a: String,
+    #[serde(default)]
+    video_a: String,
+    #[serde(default)]
+    name_b: String,
+    #[serde(default)]
+    video_b: String,
+    #[serde(default)]
+    max_responses: String,
+}
+
+impl DraftForm {
+    fn draft(&self) -> Result<QuestionnaireDraft, Invalid> {
+        let video = |raw: &str| {
+            raw.trim()
+                .parse::<i64>()
+                .map(VideoId)
+                .map_err(|_| Invalid::new("conditions", "choose a video for each condition"))
+        };
+        let max_responses = match self.max_responses.trim() {
+            "" => None,
+            n => Some(
+                n.parse()
+                    .map_err(|_| Invalid::new("max_responses", "must be a whole number"))?,
+            ),
+        };
+        Ok(QuestionnaireDraft {
+            title: self.title.clone(),
+            introduction: self.introduction.replace("\r\n", "\n"),
+            consent: self.consent.replace("\r\n", "\n"),
+            conditions: vec![
+                ConditionDraft {
+                    name: self.name_a.clone(),
+                    label: "Video A".into(),
+                    video_id: video(&self.video_a)?,
+                },
+                ConditionDraft {
+                    name: self.name_b.clone(),
+                    label: "Video B".into(),
+                    video_id: video(&self.video_b)?,
+                },
+            ],
+            statements: self.statements.lines().map(str::to_owned).collect(),
+            closes_at: None,
+            max_responses,
+        })
+    }
+}
+
+#[utoipa::path(post, path = "/studies/{study_id}/questionnaires", tag = "pages", params(("study_id" = i64, Path)), responses((status = 303), (status = 422)))]
+async fn create_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+    Form(form): Form<DraftForm>,
+) -> HttpResult<Response> {
+    let checked = match form.draft() {
+        Ok(d) => validate(&state, &access.study, d).await,
+        Err(e) => Err(e.into()),
+    };
+    match checked {
+        Ok(d) => {
+            let id = questionnaires::save(&state.store.db, access.study.id, None, &d).await?;
+            Ok(redirect(
+                &format!("/questionnaires/{id}"),
+                Some("Questionnaire created as a draft. Check it, then publish."),
+            ))
+        }
+        Err(HttpError::Invalid(invalid)) => {
+            let db = &state.store.db;
+            let page = ListPage {
+                ctx: ctx.clone(),
+                questionnaires: questionnaires::list(db, access.study.id).await?,
+                videos: videos::list(db, access.study.id).await?,
+                study: access.study,
+                error: Some(invalid),
+            };
+            Ok(ctx.render(StatusCode::UNPROCESSABLE_ENTITY, &page))
+        }
+        Err(e) => Err(e),
+    }
+}
+
+struct Row {
+    significant: bool,
+    number: usize,
+    text: String,
+    r: crate::survey::StatementResult,
+}
+
+#[derive(Template)]
+#[template(path = "questionnaires/show.html")]
+struct ShowPage {
+    ctx: PageCtx,
+    study: Study,
+    q: Questionnaire,
+    videos: Vec<Video>,
+    statements_text: String,
+    results: Results,
+    rows: Vec<Row>,
+    bars: Vec<crate::plot::LikertBar>,
+    anchors: [&'static str; 5],
+    error: Option<Invalid>,
+}
+
+impl ShowPage {
+    fn fmt(v: &Option<f64>, digits: usize) -> String {
+        v.map_or_else(|| "–".to_owned(), |v| format!("{v:.digits$}"))
+    }
+    fn p(v: &Option<f64>) -> String {
+        v.map_or_else(
+            || "–".to_owned(),
+            |v| {
+                if v < 0.001 {
+                    "< 0.001".to_owned()
+                } else {
+                    format!("{v:.3}")
+                }
+            },
+        )
+    }
+}
+
+async fn show(
+    state: &AppState,
+    ctx: &PageCtx,
+    study: Study,
+    id: QuestionnaireId,
+    error: Option<Invalid>,
+) -> HttpResult<Response> {
+    let db = &state.store.db;
+    let q = questionnaires::get(db, id).await?;
+    let results = compute(state, &q).await?;
+    let rows = results
+        .statements
+        .iter()
+        .map(|r| Row {
+            significant: r.p.is_some_and(|p| p < 0.05),
+            number: r.statement + 1,
+            text: q.statements[r.statement].text.clone(),
+            r: r.clone(),
+        })
+        .collect();
+    let bar_rows: Vec<(String, [usize; 5])> = results
+        .statements
+        .iter()
+        .flat_map(|r| {
+            r.conditions.iter().zip(&q.conditions).map(move |(s, c)| {
+                (
+                    format!(
+                        "S{} {}",
+                        r.statement + 1,
+                        c.label.trim_start_matches("Video ")
+                    ),
+                    s.counts,
+                )
+            })
+        })
+        .collect();
+    let page = ShowPage {
+        ctx: ctx.clone(),
+        videos: videos::list(db, study.id).await?,
+        study,
+        statements_text: q
+            .statements
+            .iter()
+            .map(|s| s.text.as_str())
+            .collect::<Vec<_>>()
+            .join("\n"),
+        bars: crate::plot::likert_bars(&bar_rows),
+        q,
+        results,
+        rows,
+        anchors: LIKERT,
+        error,
+    };
+    let status = if page.error.is_some() {
+        StatusCode::UNPROCESSABLE_ENTITY
+    } else {
+        StatusCode::OK
+    };
+    Ok(ctx.render(status, &page))
+}
+
+#[utoipa::path(get, path = "/questionnaires/{questionnaire_id}", tag = "pages", params(("questionnaire_id" = i64, Path)), responses((status = 200)))]
+async fn show_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
+    show(
+        &state,
+        &ctx,
+        access.study,
+        QuestionnaireId(access.target),
+        None,
+    )
+    .await
+}
+
+#[utoipa::path(post, path = "/questionnaires/{questionnaire_id}/edit", tag = "pages", params(("questionnaire_id" = i64, Path)), responses((status = 303), (status = 409), (status = 422)))]
+async fn update_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+    Form(form): Form<DraftForm>,
+) -> HttpResult<Response> {
+    let id = QuestionnaireId(access.target);
+    let checked = match form.draft() {
+        Ok(d) => validate(&state, &access.study, d).await,
+        Err(e) => Err(e.into()),
+    };
+    match checked {
+        Ok(d) => {
+            questionnaires::save(&state.store.db, access.study.id, Some(id), &d).await?;
+            Ok(redirect(
+                &format!("/questionnaires/{id}"),
+                Some("Questionnaire saved."),
+            ))
+        }
+        Err(HttpError::Invalid(invalid)) => {
+            show(&state, &ctx, access.study, id, Some(invalid)).await
+        }
+        Err(e) => Err(e),
+    }
+}
+
+#[utoipa::path(post, path = "/questionnaires/{questionnaire_id}/publish", tag = "pages", params(("questionnaire_id" = i64, Path)), responses((status = 303)))]
+async fn publish_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Response> {
+    let id = QuestionnaireId(access.target);
+    questionnaires::set_status(&state.store.db, id, "published").await?;
+    Ok(redirect(
+        &format!("/questionnaires/{id}"),
+        Some("Published: share the public link."),
+    ))
+}
+
+#[utoipa::path(post, path = "/questionnaires/{questionnaire_id}/close", tag = "pages", params(("questionnaire_id" = i64, Path)), responses((status = 303)))]
+async fn close_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Response> {
+    let id = QuestionnaireId(access.target);
+    questionnaires::set_status(&state.store.db, id, "closed").await?;
+    Ok(redirect(
+        &format!("/questionnaires/{id}"),
+        Some("Closed: no new respondents can start."),
+    ))
+}

@@ -1,0 +1,477 @@
+//! Questionnaires: building, the respondent flow with its guards, balanced assignment under
+//! concurrency, results that match SciPy, and the long export.
+
+use reqwest::{Client, StatusCode};
+use serde_json::{Value, json};
+
+use crate::helpers::{Api, TestApp, fixture_video, spawn_app};
+
+/// A published questionnaire comparing two videos, with the paper's statements.
+async fn published(app: &TestApp) -> (Api, i64, String) {
+    let (api, study) = app.experimenter_study().await;
+    let a = api
+        .upload(study, fixture_video(), &[("title", "Children model robot")])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+    let b = api
+        .upload(study, fixture_video(), &[("title", "Adult model robot")])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+    let draft = json!({
+        "title": "Robot gaze", "statements": [],
+        "conditions": [{"name": "children model", "label": "", "video_id": a}, {"name": "adult model", "label": "", "video_id": b}]
+    });
+    let (status, q) = api
+        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{q}");
+    assert_eq!(
+        q["statements"].as_array().unwrap().len(),
+        10,
+        "the paper's ten statements by default"
+    );
+    assert_eq!(
+        q["statements"][4]["text"],
+        gazelab::survey::PAPER_STATEMENTS[4]
+    );
+    assert_eq!(
+        (
+            q["conditions"][0]["label"].as_str(),
+            q["conditions"][1]["label"].as_str()
+        ),
+        (Some("Video A"), Some("Video B"))
+    );
+    let id = q["id"].as_i64().unwrap();
+    let (status, q) = api
+        .post(&format!("/api/v1/questionnaires/{id}/publish"), json!({}))
+        .await;
+    assert_eq!(status, StatusCode::OK);
+    (api, id, q["slug"].as_str().unwrap().to_owned())
+}
+
+fn respondent() -> Client {
+    Client::builder()
+        .cookie_store(true)
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap()
+}
+
+/// Pretends the video stage began `seconds` ago, instead of waiting for playback.
+async fn time_passes(app: &TestApp, seconds: i64) {
+    sqlx::query("UPDATE responses SET stage_since = stage_since - ?")
+        .bind(seconds)
+        .execute(&app.store.db)
+        .await
+        .unwrap();
+}
+
+/// The statement ids of the current statements page, in the order shown.
+async fn statement_ids(app: &TestApp, c: &Client, slug: &str) -> Vec<i64> {
+    let page = c
+        .get(app.url(&format!("/q/{slug}/step")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let mut ids: Vec<i64> = page
+        .split("name=\"s")
+        .skip(1)
+        .filter_map(|s| s.split('"').next()?.parse().ok())
+        .collect();
+    ids.dedup();
+    ids
+}
+
+/// A full respondent: answers chosen per condition label and statement position (0-based).
+async fn respond(app: &TestApp, slug: &str, answer: impl Fn(char, usize) -> u8) -> Client {
+    let c = respondent();
+    let post = |path: String, form: Vec<(String, String)>| {
+        let c = c.clone();
+        async move { c.post(app.url(&path)).form(&form).send().await.unwrap() }
+    };
+    assert_eq!(
+        post(format!("/q/{slug}/start"), vec![]).await.status(),
+        StatusCode::SEE_OTHER
+    );
+    let demo = vec![
+        ("age".into(), "25".into()),
+        ("gender".into(), "female".into()),
+    ];
+    assert_eq!(
+        post(format!("/q/{slug}/demographics"), demo).await.status(),
+        StatusCode::SEE_OTHER
+    );
+    for _ in 0..2 {
+        let page = c
+            .get(app.url(&format!("/q/{slug}/step")))
+            .send()
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap();
+        let label = page
+            .split("<h2>Video ")
+            .nth(1)
+            .and_then(|s| s.chars().next())
+            .expect("a video page");
+        time_passes(app, 10).await;
+        assert_eq!(
+            post(format!("/q/{slug}/watched"), vec![]).await.status(),
+            StatusCode::SEE_OTHER
+        );
+        let ids = statement_ids(app, &c, slug).await;
+        let positions = statement_positions(app, &ids).await;
+        let form = ids
+            .iter()
+            .zip(&positions)
+            .map(|(id, pos)| (format!("s{id}"), answer(label, *pos).to_string()))
+            .collect();
+        let done = post(format!("/q/{slug}/answers"), form).await;
+        assert_eq!(done.status(), StatusCode::SEE_OTHER);
+    }
+    c
+}
+
+async fn statement_positions(app: &TestApp, ids: &[i64]) -> Vec<usize> {
+    let mut out = Vec::new();
+    for id in ids {
+        let pos: i64 =
+            sqlx::query_scalar("SELECT position FROM questionnaire_statements WHERE id = ?")
+                .bind(id)
+                .fetch_one(&app.store.db)
+                .await
+                .unwrap();
+        out.push(pos as usize);
+    }
+    out
+}
+
+#[tokio::test]
+async fn a_respondent_goes_from_consent_to_thanks_and_cannot_skip_replay_or_tamper() {
+    let app = spawn_app().await;
+    let (_, qid, slug) = published(&app).await;
+    let c = respondent();
+    let landing = c.get(app.url(&format!("/q/{slug}"))).send().await.unwrap();
+    assert_eq!(landing.status(), StatusCode::OK);
+    assert!(landing.text().await.unwrap().contains("I agree, start"));
+    let started = c
+        .post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    let cookie = started.headers()["set-cookie"].to_str().unwrap().to_owned();
+    assert!(
+        cookie.contains("HttpOnly") && cookie.contains(&format!("Path=/q/{slug}")),
+        "{cookie}"
+    );
+    let again = c.get(app.url(&format!("/q/{slug}"))).send().await.unwrap();
+    assert_eq!(
+        again.headers()["location"],
+        format!("/q/{slug}/step").as_str(),
+        "a reload resumes"
+    );
+
+    let bad_age = c
+        .post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&[("age", "abc"), ("gender", "male")])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(bad_age.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    c.post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&[("age", "31"), ("gender", "male")])
+        .send()
+        .await
+        .unwrap();
+    let replay = c
+        .post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&[("age", "40"), ("gender", "male")])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(
+        replay.status(),
+        StatusCode::CONFLICT,
+        "one submission per step"
+    );
+
+    let video_page = c
+        .get(app.url(&format!("/q/{slug}/step")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(video_page.contains(r#"<video id="stimulus""#) && video_page.contains("Step 2 of 6"));
+    let file = c
+        .get(app.url(&format!("/q/{slug}/video")))
+        .header("range", "bytes=0-9")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(file.status(), StatusCode::PARTIAL_CONTENT);
+    let too_soon = c
+        .post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(
+        too_soon.status(),
+        StatusCode::CONFLICT,
+        "the statements wait until the video could have played"
+    );
+    time_passes(&app, 10).await;
+    assert_eq!(
+        c.post(app.url(&format!("/q/{slug}/watched")))
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::SEE_OTHER
+    );
+
+    let ids = statement_ids(&app, &c, &slug).await;
+    assert_eq!(ids.len(), 10);
+    let mut all: Vec<(String, String)> = ids
+        .iter()
+        .map(|id| (format!("s{id}"), "4".to_owned()))
+        .collect();
+    let mut out_of_range = all.clone();
+    out_of_range[0].1 = "6".into();
+    let r = c
+        .post(app.url(&format!("/q/{slug}/answers")))
+        .form(&out_of_range)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    let mut unknown = all.clone();
+    unknown.push(("s999999".into(), "3".into()));
+    assert_eq!(
+        c.post(app.url(&format!("/q/{slug}/answers")))
+            .form(&unknown)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
+    let missing = &all[..9];
+    assert_eq!(
+        c.post(app.url(&format!("/q/{slug}/answers")))
+            .form(missing)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
+    assert_eq!(
+        app.count("answers").await,
+        0,
+        "refused answers store nothing"
+    );
+    assert_eq!(
+        c.post(app.url(&format!("/q/{slug}/answers")))
+            .form(&all)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::SEE_OTHER
+    );
+    assert_eq!(
+        c.post(app.url(&format!("/q/{slug}/answers")))
+            .form(&all)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::CONFLICT
+    );
+    assert_eq!(app.count("answers").await, 10);
+
+    let stranger = respondent();
+    let forged = stranger
+        .post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(
+        forged.status(),
+        StatusCode::FORBIDDEN,
+        "no token, no answers"
+    );
+    time_passes(&app, 10).await;
+    c.post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+    all = statement_ids(&app, &c, &slug)
+        .await
+        .iter()
+        .map(|id| (format!("s{id}"), "2".to_owned()))
+        .collect();
+    assert_eq!(
+        c.post(app.url(&format!("/q/{slug}/answers")))
+            .form(&all)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::SEE_OTHER
+    );
+    let thanks = c
+        .get(app.url(&format!("/q/{slug}/step")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(thanks.contains("Thank you!"));
+    let stored: (Option<i64>, String) =
+        sqlx::query_as("SELECT completed_at, stage FROM responses WHERE questionnaire_id = ?")
+            .bind(qid)
+            .fetch_one(&app.store.db)
+            .await
+            .unwrap();
+    assert!(stored.0.is_some() && stored.1 == "done");
+}
+
+#[tokio::test]
+async fn concurrent_respondents_get_balanced_video_orders() {
+    let app = spawn_app().await;
+    let (_, _, slug) = published(&app).await;
+    let starts = (0..20).map(|_| {
+        let url = app.url(&format!("/q/{slug}/start"));
+        tokio::spawn(async move { respondent().post(url).send().await.unwrap().status() })
+    });
+    for s in futures_join(starts).await {
+        assert_eq!(s, StatusCode::SEE_OTHER);
+    }
+    let rows: Vec<(i64, i64)> = sqlx::query_as(
+        "SELECT order_row, COUNT(*) FROM responses GROUP BY order_row ORDER BY order_row",
+    )
+    .fetch_all(&app.store.db)
+    .await
+    .unwrap();
+    assert_eq!(
+        rows,
+        vec![(0, 10), (1, 10)],
+        "AB and BA equally often, not by coin flips"
+    );
+}
+
+async fn futures_join<T>(handles: impl Iterator<Item = tokio::task::JoinHandle<T>>) -> Vec<T> {
+    let mut out = Vec::new();
+    for h in handles.collect::<Vec<_>>() {
+        out.push(h.await.unwrap());
+    }
+    out
+}
+
+#[tokio::test]
+async fn results_match_scipy_and_the_export_is_long_format() {
+    let app = spawn_app().await;
+    let (api, qid, slug) = published(&app).await;
+    // Statement 1's answers under A and B are the X and Y of the statistics tests:
+    // SciPy 1.17.1 ttest_rel(X, Y): t = 3.905393813731995, p = 0.0014056795194428093, df = 15;
+    // wilcoxon(X, Y, zero_method="pratt"): p = 0.003994891147583564.
+    let x = [4, 3, 5, 4, 2, 4, 5, 3, 4, 4, 3, 5, 4, 2, 3, 4];
+    let y = [3, 3, 4, 2, 2, 3, 4, 3, 5, 3, 2, 4, 3, 2, 2, 3];
+    for i in 0..16 {
+        respond(&app, &slug, |label, s| {
+            if s == 0 {
+                if label == 'A' { x[i] } else { y[i] }
+            } else {
+                3
+            }
+        })
+        .await;
+    }
+    let (status, r) = api
+        .get(&format!("/api/v1/questionnaires/{qid}/results"))
+        .await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(r["n_complete"], 16);
+    let s1 = &r["statements"][0];
+    let close = |v: &Value, e: f64| assert!((v.as_f64().unwrap() - e).abs() < 1e-6, "{v} vs {e}");
+    close(&s1["t"], 3.905393813731995);
+    close(&s1["p"], 0.0014056795194428093);
+    close(&s1["df"], 15.0);
+    close(&s1["wilcoxon_p"], 0.003994891147583564);
+    close(&s1["conditions"][0]["mean"], 3.6875);
+    assert_eq!(r["order_check"]["n_per_order"], json!([8, 8]));
+
+    let csv = api
+        .request(
+            reqwest::Method::GET,
+            &format!("/api/v1/questionnaires/{qid}/export.csv"),
+        )
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 1 + 16 * 2 * 10);
+    assert!(lines[0].starts_with("respondent,order,condition,condition_label,statement,statement_text,position_shown,answer,age,gender"));
+    assert!(csv.contains(",children model,Video A,1,I feel satisfied with the interaction of the robot in the video.,"), "{}", lines[1]);
+
+    let browser = app.login("ada@lab.example").await;
+    let page = browser
+        .get(&format!("/questionnaires/{qid}"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        page.contains("3.69 (0.95)") && page.contains("<td class=\"num sig\">0.001</td>"),
+        "Table 4 layout"
+    );
+    assert!(page.contains("<svg class=\"likert-chart\""));
+}
+
+#[tokio::test]
+async fn a_closed_or_full_questionnaire_takes_no_new_respondents() {
+    let app = spawn_app().await;
+    let (api, qid, slug) = published(&app).await;
+    api.post(&format!("/api/v1/questionnaires/{qid}/close"), json!({}))
+        .await;
+    let landing = respondent()
+        .get(app.url(&format!("/q/{slug}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(landing.status(), StatusCode::GONE);
+    assert_eq!(
+        respondent()
+            .post(app.url(&format!("/q/{slug}/start")))
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::GONE
+    );
+    assert_eq!(app.count("responses").await, 0);
+    assert_eq!(
+        respondent()
+            .get(app.url("/q/nosuchslug"))
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::NOT_FOUND
+    );
+}
