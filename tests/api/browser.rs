@@ -42,6 +42,10 @@ async fn chromedriver() -> (Child, u16) {
 }
 
 async fn browser(port: u16, profile: &std::path::Path) -> Client {
+    browser_sized(port, profile, "1280,900").await
+}
+
+async fn browser_sized(port: u16, profile: &std::path::Path, size: &str) -> Client {
     let args = [
         "--headless",
         "--no-sandbox",
@@ -52,10 +56,10 @@ async fn browser(port: u16, profile: &std::path::Path) -> Client {
         "--disable-sync",
         "--disable-dev-shm-usage",
         "--autoplay-policy=no-user-gesture-required",
-        "--window-size=1280,900",
     ];
     let mut args: Vec<String> = args.iter().map(|s| s.to_string()).collect();
     args.push(format!("--user-data-dir={}", profile.display()));
+    args.push(format!("--window-size={size}"));
     let mut caps = serde_json::Map::new();
     caps.insert(
         "goog:chromeOptions".into(),
@@ -210,5 +214,58 @@ async fn an_experimenter_imports_eyelink_files_and_reads_the_quality_page() {
         .unwrap()
         .len();
     assert_eq!(gaps, 0, "two seconds without a blink have no gaps");
+    c.close().await.unwrap();
+}
+
+#[tokio::test]
+async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let a = api.upload(study, crate::helpers::fixture_video(), &[("title", "A")]).await.1["id"].as_i64().unwrap();
+    let b = api.upload(study, crate::helpers::fixture_video(), &[("title", "B")]).await.1["id"].as_i64().unwrap();
+    let draft = json!({"title": "Robot gaze", "statements": ["The robot looked at the right person.", "The robot seemed attentive."],
+        "conditions": [{"name": "children model", "label": "", "video_id": a}, {"name": "adult model", "label": "", "video_id": b}]});
+    let q = api.post(&format!("/api/v1/studies/{study}/questionnaires"), draft).await.1;
+    let id = q["id"].as_i64().unwrap();
+    let slug = api.post(&format!("/api/v1/questionnaires/{id}/publish"), json!({})).await.1["slug"].as_str().unwrap().to_owned();
+
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser_sized(port, profile.path(), "390,844").await;
+    c.goto(&app.url(&format!("/q/{slug}"))).await.unwrap();
+    let width: Value = c.execute("return document.documentElement.scrollWidth <= window.innerWidth + 1;", vec![]).await.unwrap();
+    assert_eq!(width, true, "nothing wider than a phone screen");
+    click(&c, "form[action$='/start'] button").await;
+    fill(&c, "#age", "27").await;
+    click(&c, "input[name=gender][value=female]").await;
+    click(&c, "form[action$='/demographics'] button").await;
+    for round in 0..2 {
+        element(&c, "video#stimulus").await;
+        let disabled = element(&c, "#continue").await.attr("disabled").await.unwrap();
+        assert!(disabled.is_some(), "the statements are locked until the video has played");
+        c.execute("const v = document.getElementById('stimulus'); v.muted = true; v.play();", vec![]).await.unwrap();
+        // The button unlocks when the video ends (2 s).
+        c.wait()
+            .at_most(Duration::from_secs(20))
+            .for_element(Locator::Css("#continue:not([disabled])"))
+            .await
+            .unwrap();
+        click(&c, "#continue").await;
+        let legends = c.find_all(Locator::Css("fieldset.likert")).await.unwrap();
+        assert_eq!(legends.len(), 2);
+        // By keyboard: focus the first option of each statement, move to "Agree" with arrows.
+        for fieldset in legends {
+            let first = fieldset.find(Locator::Css("input[type=radio]")).await.unwrap();
+            first.click().await.unwrap();
+            first.send_keys("\u{E014}\u{E014}\u{E014}").await.unwrap();
+        }
+        click(&c, "form#answers button[type=submit]").await;
+        if round == 0 {
+            assert!(text_of(&c, ".steps span").await.contains("Step 4 of 6"));
+        }
+    }
+    assert!(text_of(&c, "main h2").await.contains("Thank you"));
+    let values: Vec<i64> = sqlx::query_scalar("SELECT value FROM answers").fetch_all(&app.store.db).await.unwrap();
+    assert_eq!(values, vec![4, 4, 4, 4], "arrow keys moved each answer from 1 to 4");
     c.close().await.unwrap();
 }
