@@ -9,6 +9,7 @@ use crate::ids::StudyId;
 use crate::ingest::{self, ImportSettings, IngestError};
 use crate::store::StoreError;
 use crate::store::blobs::Stored;
+use crate::store::videos::Video;
 use crate::store::{Store, participants, studies, users, videos};
 use crate::study::Invalid;
 use crate::study::{Group, ParticipantDraft, Sex, StudyDraft, VideoDraft, VideoKind};
@@ -110,8 +111,22 @@ pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
         "tiny.mp4",
     )
     .await?;
+    let second = VideoDraft {
+        title: "Test pattern, second robot video (fixture)".into(),
+        ..draft
+    };
+    let second = videos::create(
+        &store.db,
+        study.id,
+        &second,
+        &stored,
+        probe.content_type,
+        "tiny.mp4",
+    )
+    .await?;
+    questionnaire(store, study.id, &video, &second).await?;
     // One example recording, so the quality page has something to show.
-    let asc = write_asc(&example_session(video.duration_s, 1000.0, video.fps));
+    let asc = write_asc(&example_session(2.0, 1000.0, 30.0));
     let pending = store
         .blobs
         .pending_from(&asc)
@@ -129,4 +144,93 @@ pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
     )
     .await?;
     Ok(study.id)
+}
+
+/// The paper's Table 4 means (children model, adult model) per statement, which the demo's
+/// synthetic answers scatter around.
+const TABLE_4_MEANS: [(f64, f64); 10] = [
+    (4.05, 4.16),
+    (4.21, 4.16),
+    (3.81, 3.93),
+    (3.14, 3.19),
+    (2.86, 3.16),
+    (2.81, 3.04),
+    (3.95, 4.18),
+    (3.53, 3.79),
+    (3.95, 4.12),
+    (3.84, 3.89),
+];
+
+/// A published questionnaire comparing the two demo videos, with 60 complete synthetic
+/// responses so its results page has something to show.
+async fn questionnaire(
+    store: &Store,
+    study: StudyId,
+    a: &Video,
+    b: &Video,
+) -> Result<(), DemoError> {
+    use crate::store::questionnaires::{self as qs, ConditionDraft, QuestionnaireDraft};
+    let draft = QuestionnaireDraft {
+        title: "How does the robot behave?".into(),
+        introduction: "You will watch two short videos of a robot among people and say how much you agree with ten statements after each.".into(),
+        consent: "Taking part is voluntary and anonymous; you can stop at any time.".into(),
+        conditions: vec![
+            ConditionDraft { name: "children model".into(), label: "Video A".into(), video_id: a.id },
+            ConditionDraft { name: "adult model".into(), label: "Video B".into(), video_id: b.id },
+        ],
+        statements: crate::survey::PAPER_STATEMENTS.iter().map(|s| (*s).to_owned()).collect(),
+        closes_at: None,
+        max_responses: None,
+    };
+    let id = qs::save(&store.db, study, None, &draft).await?;
+    qs::set_status(&store.db, id, "published").await?;
+    let q = qs::get(&store.db, id).await?;
+    // A small deterministic generator: the demo looks the same on every machine.
+    let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut uniform = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for respondent in 0..60 {
+        let r = qs::start(
+            &store.db,
+            &q,
+            &crate::account::secret_hash(&format!("demo respondent {respondent}")),
+        )
+        .await?;
+        let age = 18 + (uniform() * 20.0) as i64;
+        let gender = if uniform() < 0.77 { "male" } else { "female" };
+        let mut stage = r.stage();
+        qs::advance(
+            &store.db,
+            &r,
+            stage,
+            stage.next(2),
+            Some((Some(age), Some(gender.into()))),
+            &[],
+        )
+        .await?;
+        stage = stage.next(2);
+        while stage != crate::survey::Stage::Done {
+            let mut answers = Vec::new();
+            if let crate::survey::Stage::Statements(k) = stage {
+                let c = r.video_order.0[k];
+                for (pos, &s) in r.statement_orders.0[c].iter().enumerate() {
+                    let mean = if c == 0 {
+                        TABLE_4_MEANS[s].0
+                    } else {
+                        TABLE_4_MEANS[s].1
+                    };
+                    let noise = (uniform() + uniform() + uniform() - 1.5) * 1.6;
+                    let value = (mean + noise).round().clamp(1.0, 5.0) as u8;
+                    answers.push((q.conditions[c].id, q.statements[s].id, pos as i64, value));
+                }
+            }
+            qs::advance(&store.db, &r, stage, stage.next(2), None, &answers).await?;
+            stage = stage.next(2);
+        }
+    }
+    Ok(())
 }

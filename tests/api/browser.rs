@@ -221,19 +221,44 @@ async fn an_experimenter_imports_eyelink_files_and_reads_the_quality_page() {
 async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let a = api.upload(study, crate::helpers::fixture_video(), &[("title", "A")]).await.1["id"].as_i64().unwrap();
-    let b = api.upload(study, crate::helpers::fixture_video(), &[("title", "B")]).await.1["id"].as_i64().unwrap();
+    let a = api
+        .upload(study, crate::helpers::fixture_video(), &[("title", "A")])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+    let b = api
+        .upload(study, crate::helpers::fixture_video(), &[("title", "B")])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
     let draft = json!({"title": "Robot gaze", "statements": ["The robot looked at the right person.", "The robot seemed attentive."],
         "conditions": [{"name": "children model", "label": "", "video_id": a}, {"name": "adult model", "label": "", "video_id": b}]});
-    let q = api.post(&format!("/api/v1/studies/{study}/questionnaires"), draft).await.1;
+    let q = api
+        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
+        .await
+        .1;
     let id = q["id"].as_i64().unwrap();
-    let slug = api.post(&format!("/api/v1/questionnaires/{id}/publish"), json!({})).await.1["slug"].as_str().unwrap().to_owned();
+    let slug = api
+        .post(&format!("/api/v1/questionnaires/{id}/publish"), json!({}))
+        .await
+        .1["slug"]
+        .as_str()
+        .unwrap()
+        .to_owned();
 
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
     let c = browser_sized(port, profile.path(), "390,844").await;
     c.goto(&app.url(&format!("/q/{slug}"))).await.unwrap();
-    let width: Value = c.execute("return document.documentElement.scrollWidth <= window.innerWidth + 1;", vec![]).await.unwrap();
+    let width: Value = c
+        .execute(
+            "return document.documentElement.scrollWidth <= window.innerWidth + 1;",
+            vec![],
+        )
+        .await
+        .unwrap();
     assert_eq!(width, true, "nothing wider than a phone screen");
     click(&c, "form[action$='/start'] button").await;
     fill(&c, "#age", "27").await;
@@ -241,9 +266,21 @@ async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
     click(&c, "form[action$='/demographics'] button").await;
     for round in 0..2 {
         element(&c, "video#stimulus").await;
-        let disabled = element(&c, "#continue").await.attr("disabled").await.unwrap();
-        assert!(disabled.is_some(), "the statements are locked until the video has played");
-        c.execute("const v = document.getElementById('stimulus'); v.muted = true; v.play();", vec![]).await.unwrap();
+        let disabled = element(&c, "#continue")
+            .await
+            .attr("disabled")
+            .await
+            .unwrap();
+        assert!(
+            disabled.is_some(),
+            "the statements are locked until the video has played"
+        );
+        c.execute(
+            "const v = document.getElementById('stimulus'); v.muted = true; v.play();",
+            vec![],
+        )
+        .await
+        .unwrap();
         // The button unlocks when the video ends (2 s).
         c.wait()
             .at_most(Duration::from_secs(20))
@@ -251,21 +288,37 @@ async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
             .await
             .unwrap();
         click(&c, "#continue").await;
+        element(&c, "form#answers").await;
         let legends = c.find_all(Locator::Css("fieldset.likert")).await.unwrap();
         assert_eq!(legends.len(), 2);
         // By keyboard: focus the first option of each statement, move to "Agree" with arrows.
         for fieldset in legends {
-            let first = fieldset.find(Locator::Css("input[type=radio]")).await.unwrap();
+            let first = fieldset
+                .find(Locator::Css("input[type=radio]"))
+                .await
+                .unwrap();
             first.click().await.unwrap();
             first.send_keys("\u{E014}\u{E014}\u{E014}").await.unwrap();
         }
         click(&c, "form#answers button[type=submit]").await;
         if round == 0 {
+            element(&c, "video#stimulus").await;
             assert!(text_of(&c, ".steps span").await.contains("Step 4 of 6"));
         }
     }
-    assert!(text_of(&c, "main h2").await.contains("Thank you"));
-    let values: Vec<i64> = sqlx::query_scalar("SELECT value FROM answers").fetch_all(&app.store.db).await.unwrap();
-    assert_eq!(values, vec![4, 4, 4, 4], "arrow keys moved each answer from 1 to 4");
+    assert!(
+        text_of(&c, "section[role=status] h2")
+            .await
+            .contains("Thank you")
+    );
+    let values: Vec<i64> = sqlx::query_scalar("SELECT value FROM answers")
+        .fetch_all(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(
+        values,
+        vec![4, 4, 4, 4],
+        "arrow keys moved each answer from 1 to 4"
+    );
     c.close().await.unwrap();
 }
