@@ -148,6 +148,8 @@ pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
 
 /// The paper's Table 4 means (children model, adult model) per statement, which the demo's
 /// synthetic answers scatter around.
+// 3.14 is statement 4's mean in the paper, not an approximation of π.
+#[allow(clippy::approx_constant)]
 const TABLE_4_MEANS: [(f64, f64); 10] = [
     (4.05, 4.16),
     (4.21, 4.16),
