@@ -1,0 +1,122 @@
+//! Load test of complete respondent flows on loopback: many concurrent respondents each go
+//! consent → demographics → video → statements → video → statements → thanks against the
+//! real server on a random port. Reports complete questionnaires per second, per-request
+//! latency percentiles, and checks afterwards that no response was lost or duplicated.
+//! `cargo bench --bench questionnaire_load`; results go in benches/README.md.
+
+use std::time::{Duration, Instant};
+
+use gazelab::config::Config;
+use gazelab::startup::Application;
+use reqwest::{Client, StatusCode};
+use serde_json::json;
+
+const RESPONDENTS: usize = 2_000;
+const CONCURRENCY: usize = 64;
+
+#[tokio::main]
+async fn main() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = Config::for_data_dir(dir.path().join("data"));
+    config.bind = "127.0.0.1:0".parse().unwrap();
+    let app = Application::build(config).await.unwrap();
+    let base = format!("http://{}", app.addr());
+    let store = app.store().clone();
+    tokio::spawn(app.run());
+
+    // A study with two one-frame "videos", so the watched-to-the-end check passes at once
+    // and the benchmark measures the server, not the playback.
+    let admin = gazelab::admin::add_user(&store, "load@lab.example", gazelab::account::Role::Admin, None).await.unwrap().0;
+    let (_, token) = gazelab::store::tokens::create(&store.db, admin.id, "load").await.unwrap();
+    let api = Client::builder()
+        .default_headers([("authorization".parse().unwrap(), format!("Bearer {token}").parse().unwrap())].into_iter().collect())
+        .build()
+        .unwrap();
+    let study: serde_json::Value = api.post(format!("{base}/api/v1/studies")).json(&json!({"name": "load"})).send().await.unwrap().json().await.unwrap();
+    let study = study["id"].as_i64().unwrap();
+    let mut videos = Vec::new();
+    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/tiny.mp4")).unwrap();
+    for title in ["A", "B"] {
+        let form = reqwest::multipart::Form::new()
+            .text("title", title)
+            .part("file", reqwest::multipart::Part::bytes(bytes.clone()).file_name("v.mp4"));
+        let v: serde_json::Value =
+            api.post(format!("{base}/api/v1/studies/{study}/videos")).multipart(form).send().await.unwrap().json().await.unwrap();
+        let id = v["id"].as_i64().unwrap();
+        let short = json!({"title": title, "kind": "other", "width": 320, "height": 180, "fps": 30.0, "frame_count": 1});
+        api.put(format!("{base}/api/v1/videos/{id}")).json(&short).send().await.unwrap();
+        videos.push(id);
+    }
+    let draft = json!({"title": "load", "statements": [],
+        "conditions": [{"name": "a", "label": "", "video_id": videos[0]}, {"name": "b", "label": "", "video_id": videos[1]}]});
+    let q: serde_json::Value =
+        api.post(format!("{base}/api/v1/studies/{study}/questionnaires")).json(&draft).send().await.unwrap().json().await.unwrap();
+    let qid = q["id"].as_i64().unwrap();
+    let q: serde_json::Value = api.post(format!("{base}/api/v1/questionnaires/{qid}/publish")).send().await.unwrap().json().await.unwrap();
+    let slug = q["slug"].as_str().unwrap().to_owned();
+
+    let started = Instant::now();
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<Vec<Duration>>();
+    let next = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut workers = Vec::new();
+    for _ in 0..CONCURRENCY {
+        let (base, slug, tx, next) = (base.clone(), slug.clone(), tx.clone(), next.clone());
+        workers.push(tokio::spawn(async move {
+            while next.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < RESPONDENTS {
+                tx.send(respondent(&base, &slug).await).unwrap();
+            }
+        }));
+    }
+    drop(tx);
+    let mut latencies = Vec::new();
+    let mut complete = 0;
+    while let Some(l) = rx.recv().await {
+        latencies.extend(l);
+        complete += 1;
+    }
+    let elapsed = started.elapsed();
+    for w in workers {
+        w.await.unwrap();
+    }
+    latencies.sort();
+    let pct = |p: f64| latencies[((latencies.len() as f64 * p) as usize).min(latencies.len() - 1)];
+    let stored: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE completed_at IS NOT NULL").fetch_one(&store.db).await.unwrap();
+    let answers: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM answers").fetch_one(&store.db).await.unwrap();
+    let orders: Vec<(i64, i64)> = sqlx::query_as("SELECT order_row, COUNT(*) FROM responses GROUP BY order_row").fetch_all(&store.db).await.unwrap();
+    println!("{complete} complete questionnaires by {CONCURRENCY} concurrent respondents in {:.2} s: {:.0} per second", elapsed.as_secs_f64(), complete as f64 / elapsed.as_secs_f64());
+    println!("{} requests: p50 {:.1} ms, p90 {:.1} ms, p99 {:.1} ms, max {:.1} ms", latencies.len(), ms(pct(0.5)), ms(pct(0.9)), ms(pct(0.99)), ms(*latencies.last().unwrap()));
+    println!("stored: {stored} complete responses, {answers} answers (expected {RESPONDENTS} and {}), orders {orders:?}", RESPONDENTS * 20);
+    assert_eq!(stored as usize, RESPONDENTS, "no response lost or duplicated");
+    assert_eq!(answers as usize, RESPONDENTS * 20);
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+/// One respondent's whole flow; the latency of every request.
+async fn respondent(base: &str, slug: &str) -> Vec<Duration> {
+    let c = Client::builder().cookie_store(true).redirect(reqwest::redirect::Policy::none()).build().unwrap();
+    let mut times = Vec::with_capacity(12);
+    let mut timed = async |req: reqwest::RequestBuilder, want: StatusCode| -> String {
+        let t = Instant::now();
+        let r = req.send().await.unwrap();
+        assert_eq!(r.status(), want);
+        let body = r.text().await.unwrap();
+        times.push(t.elapsed());
+        body
+    };
+    timed(c.get(format!("{base}/q/{slug}")), StatusCode::OK).await;
+    timed(c.post(format!("{base}/q/{slug}/start")), StatusCode::SEE_OTHER).await;
+    timed(c.post(format!("{base}/q/{slug}/demographics")).form(&[("age", "30"), ("gender", "female")]), StatusCode::SEE_OTHER).await;
+    for _ in 0..2 {
+        timed(c.get(format!("{base}/q/{slug}/step")), StatusCode::OK).await;
+        timed(c.post(format!("{base}/q/{slug}/watched")), StatusCode::SEE_OTHER).await;
+        let page = timed(c.get(format!("{base}/q/{slug}/step")), StatusCode::OK).await;
+        let mut ids: Vec<String> = page.split("name=\"s").skip(1).filter_map(|s| s.split('"').next().map(str::to_owned)).collect();
+        ids.dedup();
+        let form: Vec<(String, String)> = ids.iter().map(|id| (format!("s{id}"), "4".to_owned())).collect();
+        timed(c.post(format!("{base}/q/{slug}/answers")).form(&form), StatusCode::SEE_OTHER).await;
+    }
+    times
+}
