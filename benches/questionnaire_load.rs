@@ -26,33 +26,84 @@ async fn main() {
 
     // A study with two one-frame "videos", so the watched-to-the-end check passes at once
     // and the benchmark measures the server, not the playback.
-    let admin = gazelab::admin::add_user(&store, "load@lab.example", gazelab::account::Role::Admin, None).await.unwrap().0;
-    let (_, token) = gazelab::store::tokens::create(&store.db, admin.id, "load").await.unwrap();
+    let admin = gazelab::admin::add_user(
+        &store,
+        "load@lab.example",
+        gazelab::account::Role::Admin,
+        None,
+    )
+    .await
+    .unwrap()
+    .0;
+    let (_, token) = gazelab::store::tokens::create(&store.db, admin.id, "load")
+        .await
+        .unwrap();
     let api = Client::builder()
-        .default_headers([("authorization".parse().unwrap(), format!("Bearer {token}").parse().unwrap())].into_iter().collect())
+        .default_headers(
+            [(
+                "authorization".parse().unwrap(),
+                format!("Bearer {token}").parse().unwrap(),
+            )]
+            .into_iter()
+            .collect(),
+        )
         .build()
         .unwrap();
-    let study: serde_json::Value = api.post(format!("{base}/api/v1/studies")).json(&json!({"name": "load"})).send().await.unwrap().json().await.unwrap();
+    let study: serde_json::Value = api
+        .post(format!("{base}/api/v1/studies"))
+        .json(&json!({"name": "load"}))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     let study = study["id"].as_i64().unwrap();
     let mut videos = Vec::new();
     let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/tiny.mp4")).unwrap();
     for title in ["A", "B"] {
-        let form = reqwest::multipart::Form::new()
-            .text("title", title)
-            .part("file", reqwest::multipart::Part::bytes(bytes.clone()).file_name("v.mp4"));
-        let v: serde_json::Value =
-            api.post(format!("{base}/api/v1/studies/{study}/videos")).multipart(form).send().await.unwrap().json().await.unwrap();
+        let form = reqwest::multipart::Form::new().text("title", title).part(
+            "file",
+            reqwest::multipart::Part::bytes(bytes.clone()).file_name("v.mp4"),
+        );
+        let v: serde_json::Value = api
+            .post(format!("{base}/api/v1/studies/{study}/videos"))
+            .multipart(form)
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
         let id = v["id"].as_i64().unwrap();
         let short = json!({"title": title, "kind": "other", "width": 320, "height": 180, "fps": 30.0, "frame_count": 1});
-        api.put(format!("{base}/api/v1/videos/{id}")).json(&short).send().await.unwrap();
+        api.put(format!("{base}/api/v1/videos/{id}"))
+            .json(&short)
+            .send()
+            .await
+            .unwrap();
         videos.push(id);
     }
     let draft = json!({"title": "load", "statements": [],
         "conditions": [{"name": "a", "label": "", "video_id": videos[0]}, {"name": "b", "label": "", "video_id": videos[1]}]});
-    let q: serde_json::Value =
-        api.post(format!("{base}/api/v1/studies/{study}/questionnaires")).json(&draft).send().await.unwrap().json().await.unwrap();
+    let q: serde_json::Value = api
+        .post(format!("{base}/api/v1/studies/{study}/questionnaires"))
+        .json(&draft)
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     let qid = q["id"].as_i64().unwrap();
-    let q: serde_json::Value = api.post(format!("{base}/api/v1/questionnaires/{qid}/publish")).send().await.unwrap().json().await.unwrap();
+    let q: serde_json::Value = api
+        .post(format!("{base}/api/v1/questionnaires/{qid}/publish"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     let slug = q["slug"].as_str().unwrap().to_owned();
 
     let started = Instant::now();
@@ -80,13 +131,41 @@ async fn main() {
     }
     latencies.sort();
     let pct = |p: f64| latencies[((latencies.len() as f64 * p) as usize).min(latencies.len() - 1)];
-    let stored: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE completed_at IS NOT NULL").fetch_one(&store.db).await.unwrap();
-    let answers: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM answers").fetch_one(&store.db).await.unwrap();
-    let orders: Vec<(i64, i64)> = sqlx::query_as("SELECT order_row, COUNT(*) FROM responses GROUP BY order_row").fetch_all(&store.db).await.unwrap();
-    println!("{complete} complete questionnaires by {CONCURRENCY} concurrent respondents in {:.2} s: {:.0} per second", elapsed.as_secs_f64(), complete as f64 / elapsed.as_secs_f64());
-    println!("{} requests: p50 {:.1} ms, p90 {:.1} ms, p99 {:.1} ms, max {:.1} ms", latencies.len(), ms(pct(0.5)), ms(pct(0.9)), ms(pct(0.99)), ms(*latencies.last().unwrap()));
-    println!("stored: {stored} complete responses, {answers} answers (expected {RESPONDENTS} and {}), orders {orders:?}", RESPONDENTS * 20);
-    assert_eq!(stored as usize, RESPONDENTS, "no response lost or duplicated");
+    let stored: i64 =
+        sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE completed_at IS NOT NULL")
+            .fetch_one(&store.db)
+            .await
+            .unwrap();
+    let answers: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM answers")
+        .fetch_one(&store.db)
+        .await
+        .unwrap();
+    let orders: Vec<(i64, i64)> =
+        sqlx::query_as("SELECT order_row, COUNT(*) FROM responses GROUP BY order_row")
+            .fetch_all(&store.db)
+            .await
+            .unwrap();
+    println!(
+        "{complete} complete questionnaires by {CONCURRENCY} concurrent respondents in {:.2} s: {:.0} per second",
+        elapsed.as_secs_f64(),
+        complete as f64 / elapsed.as_secs_f64()
+    );
+    println!(
+        "{} requests: p50 {:.1} ms, p90 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+        latencies.len(),
+        ms(pct(0.5)),
+        ms(pct(0.9)),
+        ms(pct(0.99)),
+        ms(*latencies.last().unwrap())
+    );
+    println!(
+        "stored: {stored} complete responses, {answers} answers (expected {RESPONDENTS} and {}), orders {orders:?}",
+        RESPONDENTS * 20
+    );
+    assert_eq!(
+        stored as usize, RESPONDENTS,
+        "no response lost or duplicated"
+    );
     assert_eq!(answers as usize, RESPONDENTS * 20);
 }
 
@@ -96,7 +175,11 @@ fn ms(d: Duration) -> f64 {
 
 /// One respondent's whole flow; the latency of every request.
 async fn respondent(base: &str, slug: &str) -> Vec<Duration> {
-    let c = Client::builder().cookie_store(true).redirect(reqwest::redirect::Policy::none()).build().unwrap();
+    let c = Client::builder()
+        .cookie_store(true)
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap();
     let mut times = Vec::with_capacity(12);
     let mut timed = async |req: reqwest::RequestBuilder, want: StatusCode| -> String {
         let t = Instant::now();
@@ -107,16 +190,40 @@ async fn respondent(base: &str, slug: &str) -> Vec<Duration> {
         body
     };
     timed(c.get(format!("{base}/q/{slug}")), StatusCode::OK).await;
-    timed(c.post(format!("{base}/q/{slug}/start")), StatusCode::SEE_OTHER).await;
-    timed(c.post(format!("{base}/q/{slug}/demographics")).form(&[("age", "30"), ("gender", "female")]), StatusCode::SEE_OTHER).await;
+    timed(
+        c.post(format!("{base}/q/{slug}/start")),
+        StatusCode::SEE_OTHER,
+    )
+    .await;
+    timed(
+        c.post(format!("{base}/q/{slug}/demographics"))
+            .form(&[("age", "30"), ("gender", "female")]),
+        StatusCode::SEE_OTHER,
+    )
+    .await;
     for _ in 0..2 {
         timed(c.get(format!("{base}/q/{slug}/step")), StatusCode::OK).await;
-        timed(c.post(format!("{base}/q/{slug}/watched")), StatusCode::SEE_OTHER).await;
+        timed(
+            c.post(format!("{base}/q/{slug}/watched")),
+            StatusCode::SEE_OTHER,
+        )
+        .await;
         let page = timed(c.get(format!("{base}/q/{slug}/step")), StatusCode::OK).await;
-        let mut ids: Vec<String> = page.split("name=\"s").skip(1).filter_map(|s| s.split('"').next().map(str::to_owned)).collect();
+        let mut ids: Vec<String> = page
+            .split("name=\"s")
+            .skip(1)
+            .filter_map(|s| s.split('"').next().map(str::to_owned))
+            .collect();
         ids.dedup();
-        let form: Vec<(String, String)> = ids.iter().map(|id| (format!("s{id}"), "4".to_owned())).collect();
-        timed(c.post(format!("{base}/q/{slug}/answers")).form(&form), StatusCode::SEE_OTHER).await;
+        let form: Vec<(String, String)> = ids
+            .iter()
+            .map(|id| (format!("s{id}"), "4".to_owned()))
+            .collect();
+        timed(
+            c.post(format!("{base}/q/{slug}/answers")).form(&form),
+            StatusCode::SEE_OTHER,
+        )
+        .await;
     }
     times
 }

@@ -56,6 +56,8 @@ CREATE TABLE responses (
     started_at       INTEGER NOT NULL,
     last_active_at   INTEGER NOT NULL,
     completed_at     INTEGER,
+    -- The invitation code the respondent started with, when the questionnaire uses codes.
+    invitation_hash  TEXT,
     source           TEXT    NOT NULL DEFAULT 'online' CHECK (source IN ('online', 'import')),
     CONSTRAINT responses_token_unique UNIQUE (token_hash)
 );
@@ -69,4 +71,15 @@ CREATE TABLE answers (
     value        INTEGER NOT NULL CHECK (value BETWEEN 1 AND 5),
     answered_at  INTEGER NOT NULL,
     PRIMARY KEY (response_id, condition_id, statement_id)
+) WITHOUT ROWID;
+
+-- Optional single-use invitation codes (hashed). A code is used up only by the response
+-- that completes with it, not by opening the link.
+CREATE TABLE invitations (
+    questionnaire_id INTEGER NOT NULL REFERENCES questionnaires (id) ON DELETE CASCADE,
+    code_hash        TEXT    NOT NULL,
+    created_at       INTEGER NOT NULL,
+    used_at          INTEGER,
+    response_id      INTEGER REFERENCES responses (id) ON DELETE SET NULL,
+    PRIMARY KEY (questionnaire_id, code_hash)
 ) WITHOUT ROWID;

@@ -183,6 +183,7 @@ async fn questionnaire(
         statements: crate::survey::PAPER_STATEMENTS.iter().map(|s| (*s).to_owned()).collect(),
         closes_at: None,
         max_responses: None,
+        inactive_minutes: None,
     };
     let id = qs::save(&store.db, study, None, &draft).await?;
     qs::set_status(&store.db, id, "published").await?;
@@ -200,6 +201,7 @@ async fn questionnaire(
             &store.db,
             &q,
             &crate::account::secret_hash(&format!("demo respondent {respondent}")),
+            None,
         )
         .await?;
         let age = 18 + (uniform() * 20.0) as i64;

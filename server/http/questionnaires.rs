@@ -34,6 +34,73 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(update_page))
         .routes(routes!(publish_page))
         .routes(routes!(close_page))
+        .routes(routes!(invitations_api))
+        .routes(routes!(invitations_page))
+}
+
+#[derive(Deserialize, utoipa::ToSchema)]
+struct NewInvitations {
+    /// How many codes (1–1000).
+    count: usize,
+}
+
+#[derive(serde::Serialize, utoipa::ToSchema)]
+struct Invitations {
+    /// Single-use codes, shown this once; only their hashes are stored.
+    codes: Vec<String>,
+}
+
+fn invitation_count(n: usize) -> Result<usize, Invalid> {
+    if (1..=1000).contains(&n) {
+        Ok(n)
+    } else {
+        Err(Invalid::new("count", "must be between 1 and 1000"))
+    }
+}
+
+/// Creates single-use invitation codes: once a questionnaire has codes, respondents need one
+/// (`/q/{slug}?code=…`), and each code is used up by the response that completes with it.
+#[utoipa::path(post, path = "/api/v1/questionnaires/{questionnaire_id}/invitations", tag = "questionnaires", request_body = NewInvitations,
+    params(("questionnaire_id" = i64, Path)), responses((status = 201, body = Invitations), (status = 422)))]
+async fn invitations_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Json(n): Json<NewInvitations>,
+) -> HttpResult<(StatusCode, Json<Invitations>)> {
+    let count = invitation_count(n.count)?;
+    let codes =
+        questionnaires::create_invitations(&state.store.db, QuestionnaireId(access.target), count)
+            .await?;
+    Ok((StatusCode::CREATED, Json(Invitations { codes })))
+}
+
+#[derive(Deserialize)]
+struct InvitationForm {
+    #[serde(default)]
+    count: String,
+}
+
+#[utoipa::path(post, path = "/questionnaires/{questionnaire_id}/invitations", tag = "pages", params(("questionnaire_id" = i64, Path)), responses((status = 201), (status = 422)))]
+async fn invitations_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+    Form(form): Form<InvitationForm>,
+) -> HttpResult<Response> {
+    let id = QuestionnaireId(access.target);
+    match form
+        .count
+        .trim()
+        .parse()
+        .map_err(|_| Invalid::new("count", "must be a number"))
+        .and_then(invitation_count)
+    {
+        Ok(count) => {
+            let codes = questionnaires::create_invitations(&state.store.db, id, count).await?;
+            show(&state, &ctx, access.study, id, None, codes).await
+        }
+        Err(invalid) => show(&state, &ctx, access.study, id, Some(invalid), Vec::new()).await,
+    }
 }
 
 /// Checks a draft against the study: two or more distinct videos of it, some statements.
@@ -300,9 +367,30 @@ struct DraftForm {
     video_b: String,
     #[serde(default)]
     max_responses: String,
+    /// `YYYY-MM-DD`: the last day new respondents may start (UTC).
+    #[serde(default)]
+    closes_on: String,
+    #[serde(default)]
+    inactive_minutes: String,
 }
 
 impl DraftForm {
+    fn closes_at(&self) -> Result<Option<i64>, Invalid> {
+        let raw = self.closes_on.trim();
+        if raw.is_empty() {
+            return Ok(None);
+        }
+        let day = time::Date::parse(
+            raw,
+            time::macros::format_description!("[year]-[month]-[day]"),
+        )
+        .map_err(|_| Invalid::new("closes_on", "must be a date such as 2027-03-31"))?;
+        let next = day
+            .next_day()
+            .ok_or_else(|| Invalid::new("closes_on", "is too far in the future"))?;
+        Ok(Some(next.midnight().assume_utc().unix_timestamp()))
+    }
+
     fn draft(&self) -> Result<QuestionnaireDraft, Invalid> {
         let video = |raw: &str| {
             raw.trim()
@@ -334,8 +422,14 @@ impl DraftForm {
                 },
             ],
             statements: self.statements.lines().map(str::to_owned).collect(),
-            closes_at: None,
+            closes_at: self.closes_at()?,
             max_responses,
+            inactive_minutes: match self.inactive_minutes.trim() {
+                "" => None,
+                n => Some(n.parse().ok().filter(|m| *m > 0).ok_or_else(|| {
+                    Invalid::new("inactive_minutes", "must be a whole number of minutes")
+                })?),
+            },
         })
     }
 }
@@ -394,6 +488,10 @@ struct ShowPage {
     bars: Vec<crate::plot::LikertBar>,
     anchors: [&'static str; 5],
     error: Option<Invalid>,
+    /// Invitation codes just created, shown once.
+    codes: Vec<String>,
+    invitations: (i64, i64),
+    closes_on: String,
 }
 
 impl ShowPage {
@@ -420,6 +518,7 @@ async fn show(
     study: Study,
     id: QuestionnaireId,
     error: Option<Invalid>,
+    codes: Vec<String>,
 ) -> HttpResult<Response> {
     let db = &state.store.db;
     let q = questionnaires::get(db, id).await?;
@@ -450,8 +549,16 @@ async fn show(
             })
         })
         .collect();
+    let closes_on = q
+        .closes_at
+        .and_then(|t| time::OffsetDateTime::from_unix_timestamp(t - 1).ok())
+        .map(|d| d.date().to_string())
+        .unwrap_or_default();
     let page = ShowPage {
         ctx: ctx.clone(),
+        codes,
+        invitations: questionnaires::invitation_counts(db, id).await?,
+        closes_on,
         videos: videos::list(db, study.id).await?,
         study,
         statements_text: q
@@ -487,6 +594,7 @@ async fn show_page(
         access.study,
         QuestionnaireId(access.target),
         None,
+        Vec::new(),
     )
     .await
 }
@@ -512,7 +620,7 @@ async fn update_page(
             ))
         }
         Err(HttpError::Invalid(invalid)) => {
-            show(&state, &ctx, access.study, id, Some(invalid)).await
+            show(&state, &ctx, access.study, id, Some(invalid), Vec::new()).await
         }
         Err(e) => Err(e),
     }

@@ -3,7 +3,7 @@
 //! resumes the response after a reload; no IP address or user agent is kept.
 
 use askama::Template;
-use axum::extract::{Path, Request, State};
+use axum::extract::{Path, Query, Request, State};
 use axum::http::header::SET_COOKIE;
 use axum::http::{HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -101,7 +101,27 @@ async fn required(state: &AppState, q: &Questionnaire, headers: &HeaderMap) -> H
 struct ConsentPage<'a> {
     q: &'a Questionnaire,
     minutes: u64,
+    /// The invitation code from the link, carried into the start form.
+    code: String,
+    needs_code: bool,
+    error: Option<String>,
     asset_version: &'static str,
+}
+
+#[derive(Debug, Default, serde::Deserialize)]
+struct CodeForm {
+    #[serde(default)]
+    code: String,
+}
+
+/// About how long the questionnaire takes: the videos plus a few seconds per statement.
+async fn minutes(state: &AppState, q: &Questionnaire) -> HttpResult<u64> {
+    let mut seconds = 0.0;
+    for c in &q.conditions {
+        seconds += videos::get(&state.store.db, c.video_id).await?.duration_s;
+    }
+    seconds += 6.0 * (q.statements.len() * q.conditions.len()) as f64;
+    Ok((seconds / 60.0).ceil().max(1.0) as u64)
 }
 
 #[derive(Template)]
@@ -124,6 +144,7 @@ fn html(status: StatusCode, page: &impl Template) -> Response {
 async fn landing(
     State(state): State<AppState>,
     Path(slug): Path<String>,
+    Query(invite): Query<CodeForm>,
     headers: HeaderMap,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
@@ -140,25 +161,16 @@ async fn landing(
             },
         ));
     }
-    let seconds: f64 = {
-        let mut s = 0.0;
-        for c in &q.conditions {
-            s += videos::get(&state.store.db, c.video_id).await?.duration_s;
-        }
-        s
+    let (codes, _) = questionnaires::invitation_counts(&state.store.db, q.id).await?;
+    let page = ConsentPage {
+        q: &q,
+        minutes: minutes(&state, &q).await?,
+        code: invite.code.trim().to_owned(),
+        needs_code: codes > 0,
+        error: None,
+        asset_version: asset_version(),
     };
-    let minutes = ((seconds + 30.0 * q.statements.len() as f64 * q.conditions.len() as f64 / 5.0)
-        / 60.0)
-        .ceil()
-        .max(1.0) as u64;
-    Ok(html(
-        StatusCode::OK,
-        &ConsentPage {
-            q: &q,
-            minutes,
-            asset_version: asset_version(),
-        },
-    ))
+    Ok(html(StatusCode::OK, &page))
 }
 
 /// Consent given: a new response with the least-used video order.
@@ -167,7 +179,15 @@ async fn start(
     State(state): State<AppState>,
     Path(slug): Path<String>,
     headers: HeaderMap,
+    body: axum::body::Bytes,
 ) -> HttpResult<Response> {
+    // The form may be empty (no code field at all), so it is read leniently.
+    let invite = CodeForm {
+        code: form_urlencoded::parse(&body)
+            .find(|(k, _)| k == "code")
+            .map(|(_, v)| v.into_owned())
+            .unwrap_or_default(),
+    };
     let q = questionnaire(&state, &slug).await?;
     if current(&state, &q, &headers).await?.is_some() {
         return Ok(redirect(&format!("/q/{slug}/step"), None));
@@ -182,8 +202,34 @@ async fn start(
             },
         ));
     }
+    let (codes, _) = questionnaires::invitation_counts(&state.store.db, q.id).await?;
+    let invitation = if codes > 0 {
+        let code = invite.code.trim().to_uppercase();
+        let hash = secret_hash(&code);
+        if code.is_empty() || !questionnaires::invitation_open(&state.store.db, q.id, &hash).await?
+        {
+            let page = ConsentPage {
+                q: &q,
+                minutes: minutes(&state, &q).await?,
+                code: invite.code.clone(),
+                needs_code: true,
+                error: Some("This invitation code is not valid or has already been used.".into()),
+                asset_version: asset_version(),
+            };
+            return Ok(html(StatusCode::FORBIDDEN, &page));
+        }
+        Some(hash)
+    } else {
+        None
+    };
     let secret = new_secret();
-    questionnaires::start(&state.store.db, &q, &secret_hash(&secret)).await?;
+    questionnaires::start(
+        &state.store.db,
+        &q,
+        &secret_hash(&secret),
+        invitation.as_deref(),
+    )
+    .await?;
     let cookie = Cookie::build((cookie_name(&slug), secret))
         .path(format!("/q/{slug}"))
         .http_only(true)
@@ -370,6 +416,7 @@ async fn advance(
     )
     .await
     {
+        Err(StoreError::Conflict(m)) if m.contains("invitation") => Err(HttpError::Conflict(m)),
         Err(StoreError::Conflict(_)) => Err(out_of_turn()),
         other => Ok(other?),
     }

@@ -60,8 +60,11 @@ pub struct QuestionnaireDraft {
     /// (name, neutral label, video) per condition, in order.
     pub conditions: Vec<ConditionDraft>,
     pub statements: Vec<String>,
+    /// Unix time after which no new respondent may start.
     pub closes_at: Option<i64>,
     pub max_responses: Option<i64>,
+    /// A started response inactive this long no longer counts for balancing (default 60).
+    pub inactive_minutes: Option<i64>,
 }
 
 #[derive(Debug, Clone, serde::Deserialize, utoipa::ToSchema)]
@@ -142,8 +145,9 @@ pub async fn save(
         None => {
             let slug = crate::account::new_secret()[..10].to_owned();
             sqlx::query_scalar(
-                "INSERT INTO questionnaires (study_id, slug, title, introduction, consent, closes_at, max_responses, created_at)
-                 VALUES (?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                "INSERT INTO questionnaires (study_id, slug, title, introduction, consent, closes_at, max_responses,
+                                            inactive_minutes, created_at)
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
             )
             .bind(study)
             .bind(slug)
@@ -152,6 +156,7 @@ pub async fn save(
             .bind(&d.consent)
             .bind(d.closes_at)
             .bind(d.max_responses)
+            .bind(d.inactive_minutes.unwrap_or(60))
             .bind(now())
             .fetch_one(&mut *tx)
             .await?
@@ -167,13 +172,17 @@ pub async fn save(
                     "a published questionnaire keeps its videos and statements, so its answers stay comparable; make a new one".into(),
                 ));
             }
-            sqlx::query("UPDATE questionnaires SET title = ?, introduction = ?, consent = ?, closes_at = ?, max_responses = ? WHERE id = ?")
-                .bind(&d.title)
-                .bind(&d.introduction)
-                .bind(&d.consent)
-                .bind(d.closes_at)
-                .bind(d.max_responses)
-                .bind(id)
+            sqlx::query(
+                "UPDATE questionnaires SET title = ?, introduction = ?, consent = ?, closes_at = ?, max_responses = ?,
+                    inactive_minutes = ? WHERE id = ?",
+            )
+            .bind(&d.title)
+            .bind(&d.introduction)
+            .bind(&d.consent)
+            .bind(d.closes_at)
+            .bind(d.max_responses)
+            .bind(d.inactive_minutes.unwrap_or(60))
+            .bind(id)
                 .execute(&mut *tx)
                 .await?;
             sqlx::query("DELETE FROM questionnaire_conditions WHERE questionnaire_id = ?")
@@ -233,6 +242,7 @@ pub struct Response {
     pub gender: Option<String>,
     pub started_at: i64,
     pub completed_at: Option<i64>,
+    pub invitation_hash: Option<String>,
 }
 
 impl Response {
@@ -243,11 +253,16 @@ impl Response {
 
 const RESPONSE_COLUMNS: &str =
     "id, questionnaire_id, order_row, video_order, statement_orders, stage, stage_since, age,
-    gender, started_at, completed_at";
+    gender, started_at, completed_at, invitation_hash";
 
 /// Starts a response with the least-used video order. The count and the insert happen in
 /// one write transaction, so concurrent respondents cannot both take the same "least".
-pub async fn start(db: &SqlitePool, q: &Questionnaire, token_hash: &str) -> StoreResult<Response> {
+pub async fn start(
+    db: &SqlitePool,
+    q: &Questionnaire,
+    token_hash: &str,
+    invitation_hash: Option<&str>,
+) -> StoreResult<Response> {
     let rows = latin_square(q.conditions.len());
     let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
     let t = now();
@@ -275,8 +290,8 @@ pub async fn start(db: &SqlitePool, q: &Questionnaire, token_hash: &str) -> Stor
         .collect();
     let id: ResponseId = sqlx::query_scalar(
         "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since,
-                                started_at, last_active_at)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                                started_at, last_active_at, invitation_hash)
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
     )
     .bind(q.id)
     .bind(token_hash)
@@ -287,6 +302,7 @@ pub async fn start(db: &SqlitePool, q: &Questionnaire, token_hash: &str) -> Stor
     .bind(t)
     .bind(t)
     .bind(t)
+    .bind(invitation_hash)
     .fetch_one(&mut *tx)
     .await?;
     tx.commit().await?;
@@ -347,6 +363,24 @@ pub async fn advance(
         return Err(StoreError::Conflict(
             "this step was already submitted".into(),
         ));
+    }
+    // Completing uses up the invitation code, once: a second response with the same code
+    // cannot complete.
+    if let (Stage::Done, Some(code)) = (to, &r.invitation_hash) {
+        let used = sqlx::query(
+            "UPDATE invitations SET used_at = ?, response_id = ? WHERE questionnaire_id = ? AND code_hash = ? AND used_at IS NULL",
+        )
+        .bind(t)
+        .bind(r.id)
+        .bind(r.questionnaire_id)
+        .bind(code)
+        .execute(&mut *tx)
+        .await?;
+        if used.rows_affected() == 0 {
+            return Err(StoreError::Conflict(
+                "this invitation code has already been used by another response".into(),
+            ));
+        }
     }
     if let Some((age, gender)) = demographics {
         sqlx::query("UPDATE responses SET age = ?, gender = ? WHERE id = ?")
@@ -418,4 +452,52 @@ pub fn complete_answers(rows: &[AnswerRow], conditions: usize, statements: usize
             row.value as u8;
     }
     out
+}
+
+/// Creates `n` single-use invitation codes (8 characters), returned this once.
+pub async fn create_invitations(
+    db: &SqlitePool,
+    q: QuestionnaireId,
+    n: usize,
+) -> StoreResult<Vec<String>> {
+    let mut tx = db.begin().await?;
+    let mut codes = Vec::with_capacity(n);
+    for _ in 0..n {
+        let code = crate::account::new_secret()[..8].to_uppercase();
+        sqlx::query(
+            "INSERT INTO invitations (questionnaire_id, code_hash, created_at) VALUES (?, ?, ?)",
+        )
+        .bind(q)
+        .bind(crate::account::secret_hash(&code))
+        .bind(now())
+        .execute(&mut *tx)
+        .await?;
+        codes.push(code);
+    }
+    tx.commit().await?;
+    Ok(codes)
+}
+
+/// (codes, used codes) of a questionnaire; with no codes, anyone with the link may answer.
+pub async fn invitation_counts(db: &SqlitePool, q: QuestionnaireId) -> StoreResult<(i64, i64)> {
+    Ok(sqlx::query_as(
+        "SELECT COUNT(*), COUNT(used_at) FROM invitations WHERE questionnaire_id = ?",
+    )
+    .bind(q)
+    .fetch_one(db)
+    .await?)
+}
+
+pub async fn invitation_open(
+    db: &SqlitePool,
+    q: QuestionnaireId,
+    code_hash: &str,
+) -> StoreResult<bool> {
+    let found: Option<i64> =
+        sqlx::query_scalar("SELECT 1 FROM invitations WHERE questionnaire_id = ? AND code_hash = ? AND used_at IS NULL")
+            .bind(q)
+            .bind(code_hash)
+            .fetch_optional(db)
+            .await?;
+    Ok(found.is_some())
 }

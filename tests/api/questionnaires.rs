@@ -90,14 +90,22 @@ async fn statement_ids(app: &TestApp, c: &Client, slug: &str) -> Vec<i64> {
 }
 
 /// A full respondent: answers chosen per condition label and statement position (0-based).
-async fn respond(app: &TestApp, slug: &str, answer: impl Fn(char, usize) -> u8) -> Client {
+async fn respond(
+    app: &TestApp,
+    slug: &str,
+    code: Option<&str>,
+    answer: impl Fn(char, usize) -> u8,
+) -> Client {
     let c = respondent();
+    let start: Vec<(String, String)> = code
+        .map(|c| vec![("code".to_owned(), c.to_owned())])
+        .unwrap_or_default();
     let post = |path: String, form: Vec<(String, String)>| {
         let c = c.clone();
         async move { c.post(app.url(&path)).form(&form).send().await.unwrap() }
     };
     assert_eq!(
-        post(format!("/q/{slug}/start"), vec![]).await.status(),
+        post(format!("/q/{slug}/start"), start).await.status(),
         StatusCode::SEE_OTHER
     );
     let demo = vec![
@@ -390,7 +398,7 @@ async fn results_match_scipy_and_the_export_is_long_format() {
     let x = [4, 3, 5, 4, 2, 4, 5, 3, 4, 4, 3, 5, 4, 2, 3, 4];
     let y = [3, 3, 4, 2, 2, 3, 4, 3, 5, 3, 2, 4, 3, 2, 2, 3];
     for i in 0..16 {
-        respond(&app, &slug, |label, s| {
+        respond(&app, &slug, None, |label, s| {
             if s == 0 {
                 if label == 'A' { x[i] } else { y[i] }
             } else {
@@ -474,4 +482,118 @@ async fn a_closed_or_full_questionnaire_takes_no_new_respondents() {
             .status(),
         StatusCode::NOT_FOUND
     );
+}
+
+#[tokio::test]
+async fn invitation_codes_admit_one_complete_response_each() {
+    let app = spawn_app().await;
+    let (api, qid, slug) = published(&app).await;
+    let (status, body) = api
+        .post(
+            &format!("/api/v1/questionnaires/{qid}/invitations"),
+            json!({"count": 2}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED);
+    let codes: Vec<String> = body["codes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap().to_owned())
+        .collect();
+    assert_eq!(codes.len(), 2);
+    let stored: Vec<String> = sqlx::query_scalar("SELECT code_hash FROM invitations")
+        .fetch_all(&app.store.db)
+        .await
+        .unwrap();
+    assert!(!stored.contains(&codes[0]), "only hashes are stored");
+
+    let landing = respondent()
+        .get(app.url(&format!("/q/{slug}?code={}", codes[0])))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        landing.contains(&format!(r#"value="{}""#, codes[0])),
+        "the link's code fills the form"
+    );
+    let refused = respondent()
+        .post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(refused.status(), StatusCode::FORBIDDEN);
+    let wrong = respondent()
+        .post(app.url(&format!("/q/{slug}/start")))
+        .form(&[("code", "NOTACODE")])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(wrong.status(), StatusCode::FORBIDDEN);
+
+    // Opening the link does not use the code up: a second person may start with it too...
+    let second = respondent();
+    let lower = codes[0].to_lowercase();
+    assert_eq!(
+        second
+            .post(app.url(&format!("/q/{slug}/start")))
+            .form(&[("code", lower.as_str())])
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::SEE_OTHER
+    );
+    respond(&app, &slug, Some(&codes[0]), |_, _| 3).await;
+    // ...but only the first complete response counts.
+    second
+        .post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&[("age", "30"), ("gender", "male")])
+        .send()
+        .await
+        .unwrap();
+    for _ in 0..2 {
+        time_passes(&app, 10).await;
+        second
+            .post(app.url(&format!("/q/{slug}/watched")))
+            .send()
+            .await
+            .unwrap();
+        let form: Vec<(String, String)> = statement_ids(&app, &second, &slug)
+            .await
+            .iter()
+            .map(|id| (format!("s{id}"), "3".to_owned()))
+            .collect();
+        let last = second
+            .post(app.url(&format!("/q/{slug}/answers")))
+            .form(&form)
+            .send()
+            .await
+            .unwrap();
+        if last.status() != StatusCode::SEE_OTHER {
+            assert_eq!(last.status(), StatusCode::CONFLICT);
+            assert!(last.text().await.unwrap().contains("already been used"));
+        }
+    }
+    let complete: i64 =
+        sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE completed_at IS NOT NULL")
+            .fetch_one(&app.store.db)
+            .await
+            .unwrap();
+    assert_eq!(complete, 1);
+    let used = respondent()
+        .post(app.url(&format!("/q/{slug}/start")))
+        .form(&[("code", codes[0].as_str())])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(
+        used.status(),
+        StatusCode::FORBIDDEN,
+        "a used code opens nothing"
+    );
+    respond(&app, &slug, Some(&codes[1]), |_, _| 4).await;
 }
