@@ -19,6 +19,8 @@ async fn main() {
     let dir = tempfile::tempdir().unwrap();
     let mut config = Config::for_data_dir(dir.path().join("data"));
     config.bind = "127.0.0.1:0".parse().unwrap();
+    // Every simulated respondent comes from 127.0.0.1: the per-address limit is lifted.
+    config.survey_posts_per_minute = 0;
     let app = Application::build(config).await.unwrap();
     let base = format!("http://{}", app.addr());
     let store = app.store().clone();

@@ -39,6 +39,9 @@ pub struct Config {
         default_value_t = 1.0
     )]
     pub quality_max_validation_deg: f64,
+    /// Questionnaire submissions allowed per client address and minute (0: no limit).
+    #[arg(long, env = "GAZELAB_SURVEY_POSTS_PER_MINUTE", default_value_t = 600)]
+    pub survey_posts_per_minute: u32,
 }
 
 impl Config {
@@ -61,6 +64,7 @@ impl Config {
             login_attempts: 5,
             quality_min_valid_frames: 0.75,
             quality_max_validation_deg: 1.0,
+            survey_posts_per_minute: 600,
         }
     }
 }

@@ -2,11 +2,9 @@
 //! token or session cookie) and enforces CSRF on cookie-authenticated writes; extractors
 //! then demand what a handler needs, before any body is read.
 
-use std::collections::{HashMap, VecDeque};
 use std::marker::PhantomData;
 use std::net::{IpAddr, SocketAddr};
-use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use axum::body::{Body, Bytes};
 use axum::extract::{ConnectInfo, FromRequestParts, RawPathParams, Request, State};
@@ -19,6 +17,7 @@ use axum_extra::extract::cookie::Cookie;
 
 use super::AppState;
 use super::error::HttpError;
+use super::limit::SlidingWindow;
 use crate::account::Role;
 use crate::ids::{ParticipantId, QuestionnaireId, RecordingId, StudyId, VideoId};
 use crate::store::studies::Study;
@@ -326,16 +325,14 @@ impl<S: Send + Sync> FromRequestParts<S> for ClientIp {
 /// from one address goes unchecked.
 pub struct LoginLimiter {
     per_account: u32,
-    window: Duration,
-    failures: Mutex<HashMap<String, VecDeque<Instant>>>,
+    failures: SlidingWindow,
 }
 
 impl LoginLimiter {
     pub fn new(per_account: u32) -> Self {
         LoginLimiter {
             per_account,
-            window: Duration::from_secs(15 * 60),
-            failures: Mutex::new(HashMap::new()),
+            failures: SlidingWindow::new(Duration::from_secs(15 * 60)),
         }
     }
 
@@ -351,36 +348,20 @@ impl LoginLimiter {
 
     /// `Err(wait)` when a limit is reached.
     pub fn check(&self, email: &str, ip: Option<IpAddr>) -> Result<(), Duration> {
-        let now = Instant::now();
-        let mut failures = self.failures.lock().unwrap_or_else(|p| p.into_inner());
         for (key, factor) in Self::keys(email, ip) {
-            let Some(times) = failures.get_mut(&key) else {
-                continue;
-            };
-            while times
-                .front()
-                .is_some_and(|t| now.duration_since(*t) > self.window)
-            {
-                times.pop_front();
-            }
-            if times.len() as u32 >= self.per_account * factor {
-                let oldest = *times.front().expect("a full window has entries");
-                return Err(self.window.saturating_sub(now.duration_since(oldest)));
-            }
+            self.failures.check(&key, self.per_account * factor)?;
         }
         Ok(())
     }
 
     pub fn failed(&self, email: &str, ip: Option<IpAddr>) {
-        let mut failures = self.failures.lock().unwrap_or_else(|p| p.into_inner());
         for (key, _) in Self::keys(email, ip) {
-            failures.entry(key).or_default().push_back(Instant::now());
+            self.failures.record(&key);
         }
     }
 
     pub fn succeeded(&self, email: &str) {
-        let mut failures = self.failures.lock().unwrap_or_else(|p| p.into_inner());
-        failures.remove(&format!("account:{email}"));
+        self.failures.clear(&format!("account:{email}"));
     }
 }
 

@@ -5,6 +5,7 @@ pub mod auth;
 pub mod error;
 pub mod extract;
 mod health;
+pub mod limit;
 mod members;
 mod participants;
 mod questionnaires;
@@ -46,15 +47,19 @@ pub struct Inner {
     pub store: Store,
     pub config: Config,
     pub logins: LoginLimiter,
+    /// Questionnaire submissions per client address, per minute.
+    pub survey_posts: limit::SlidingWindow,
 }
 
 impl AppState {
     pub fn new(store: Store, config: Config) -> AppState {
         let logins = LoginLimiter::new(config.login_attempts);
+        let survey_posts = limit::SlidingWindow::new(std::time::Duration::from_secs(60));
         AppState(Arc::new(Inner {
             store,
             config,
             logins,
+            survey_posts,
         }))
     }
 }

@@ -11,6 +11,7 @@ use axum_extra::extract::cookie::{Cookie, SameSite};
 use utoipa_axum::{router::OpenApiRouter, routes};
 
 use super::AppState;
+use super::auth::ClientIp;
 use super::error::{HttpError, HttpResult};
 use super::extract::Form;
 use super::render::{asset_version, redirect};
@@ -177,10 +178,12 @@ async fn landing(
 #[utoipa::path(post, path = "/q/{slug}/start", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303)))]
 async fn start(
     State(state): State<AppState>,
+    ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
     body: axum::body::Bytes,
 ) -> HttpResult<Response> {
+    throttle(&state, ip)?;
     // The form may be empty (no code field at all), so it is read leniently.
     let invite = CodeForm {
         code: form_urlencoded::parse(&body)
@@ -333,6 +336,22 @@ async fn step(
     }
 }
 
+/// Submissions per client address are limited, so one client cannot flood the study with
+/// responses; the limit is per minute and configurable.
+fn throttle(state: &AppState, ip: Option<std::net::IpAddr>) -> HttpResult<()> {
+    let max = state.config.survey_posts_per_minute;
+    if max == 0 {
+        return Ok(());
+    }
+    let key = ip.map_or_else(|| "unknown".to_owned(), |ip| ip.to_string());
+    state.survey_posts.hit(&key, max).map_err(|wait| {
+        HttpError::TooManyRequests(format!(
+            "Too many submissions from your network. Please wait {} seconds and try again.",
+            wait.as_secs().max(1)
+        ))
+    })
+}
+
 /// A step submitted out of turn (a replay, a second tab, a tampered form).
 fn out_of_turn() -> HttpError {
     HttpError::Conflict(
@@ -352,10 +371,12 @@ struct DemographicsForm {
 #[utoipa::path(post, path = "/q/{slug}/demographics", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303), (status = 422)))]
 async fn demographics(
     State(state): State<AppState>,
+    ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
     Form(form): Form<DemographicsForm>,
 ) -> HttpResult<Response> {
+    throttle(&state, ip)?;
     let q = questionnaire(&state, &slug).await?;
     let r = required(&state, &q, &headers).await?;
     if r.stage() != Stage::Demographics {
@@ -427,9 +448,11 @@ async fn advance(
 #[utoipa::path(post, path = "/q/{slug}/watched", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303), (status = 409)))]
 async fn watched(
     State(state): State<AppState>,
+    ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
 ) -> HttpResult<Response> {
+    throttle(&state, ip)?;
     let q = questionnaire(&state, &slug).await?;
     let r = required(&state, &q, &headers).await?;
     let Stage::Video(k) = r.stage() else {
@@ -455,10 +478,12 @@ async fn watched(
 #[utoipa::path(post, path = "/q/{slug}/answers", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303), (status = 409), (status = 422)))]
 async fn answers(
     State(state): State<AppState>,
+    ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
     Form(form): Form<Vec<(String, String)>>,
 ) -> HttpResult<Response> {
+    throttle(&state, ip)?;
     let q = questionnaire(&state, &slug).await?;
     let r = required(&state, &q, &headers).await?;
     let Stage::Statements(k) = r.stage() else {

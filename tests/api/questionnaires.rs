@@ -597,3 +597,34 @@ async fn invitation_codes_admit_one_complete_response_each() {
     );
     respond(&app, &slug, Some(&codes[1]), |_, _| 4).await;
 }
+
+#[tokio::test]
+async fn submissions_are_rate_limited_per_client() {
+    let app = crate::helpers::spawn_app_with(|c| c.survey_posts_per_minute = 3).await;
+    let (_, _, slug) = published(&app).await;
+    for _ in 0..3 {
+        assert_eq!(
+            respondent()
+                .post(app.url(&format!("/q/{slug}/start")))
+                .send()
+                .await
+                .unwrap()
+                .status(),
+            StatusCode::SEE_OTHER
+        );
+    }
+    let refused = respondent()
+        .post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(refused.status(), StatusCode::TOO_MANY_REQUESTS);
+    assert!(
+        refused
+            .text()
+            .await
+            .unwrap()
+            .contains("Too many submissions")
+    );
+    assert_eq!(app.count("responses").await, 3);
+}
