@@ -36,6 +36,86 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(close_page))
         .routes(routes!(invitations_api))
         .routes(routes!(invitations_page))
+        .routes(routes!(import_api))
+        .routes(routes!(import_page))
+}
+
+#[derive(serde::Serialize, utoipa::ToSchema)]
+struct ImportResult {
+    imported: usize,
+}
+
+/// Checks an import file and stores its responses, or names every problem row.
+async fn import_csv(state: &AppState, id: QuestionnaireId, text: &str) -> HttpResult<usize> {
+    let q = questionnaires::get(&state.store.db, id).await?;
+    let labels: Vec<String> = q.conditions.iter().map(|c| c.label.clone()).collect();
+    let imported =
+        crate::survey::parse_import(text, &labels, q.statements.len()).map_err(|problems| {
+            let shown: Vec<&str> = problems.iter().take(20).map(String::as_str).collect();
+            let more = problems.len().saturating_sub(shown.len());
+            let tail = if more > 0 {
+                format!(" (and {more} more)")
+            } else {
+                String::new()
+            };
+            Invalid::new(
+                "file",
+                format!("was not imported: {}{tail}", shown.join("; ")),
+            )
+        })?;
+    Ok(questionnaires::import_responses(&state.store.db, &q, &imported).await?)
+}
+
+/// Imports complete responses from CSV in the long format of the export (responses
+/// collected on paper or in another tool). A file with any bad row is refused whole.
+#[utoipa::path(post, path = "/api/v1/questionnaires/{questionnaire_id}/import", tag = "questionnaires",
+    request_body(content = String, content_type = "text/csv"),
+    params(("questionnaire_id" = i64, Path)), responses((status = 201, body = ImportResult), (status = 422)))]
+async fn import_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    body: axum::body::Bytes,
+) -> HttpResult<(StatusCode, Json<ImportResult>)> {
+    let text =
+        std::str::from_utf8(&body).map_err(|_| Invalid::new("file", "must be UTF-8 text"))?;
+    let imported = import_csv(&state, QuestionnaireId(access.target), text).await?;
+    Ok((StatusCode::CREATED, Json(ImportResult { imported })))
+}
+
+#[utoipa::path(post, path = "/questionnaires/{questionnaire_id}/import", tag = "pages", params(("questionnaire_id" = i64, Path)), responses((status = 303), (status = 422)))]
+async fn import_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+    mut multipart: axum::extract::Multipart,
+) -> HttpResult<Response> {
+    let id = QuestionnaireId(access.target);
+    let mut text = None;
+    while let Some(field) = multipart
+        .next_field()
+        .await
+        .map_err(|e| HttpError::BadRequest(e.body_text()))?
+    {
+        if field.name() == Some("file") {
+            text = Some(
+                field
+                    .text()
+                    .await
+                    .map_err(|e| HttpError::BadRequest(e.body_text()))?,
+            );
+        }
+    }
+    let text = text.ok_or_else(|| Invalid::new("file", "is required: choose a CSV file"))?;
+    match import_csv(&state, id, &text).await {
+        Ok(n) => Ok(redirect(
+            &format!("/questionnaires/{id}"),
+            Some(&format!("{n} responses imported.")),
+        )),
+        Err(HttpError::Invalid(invalid)) => {
+            show(&state, &ctx, access.study, id, Some(invalid), Vec::new()).await
+        }
+        Err(e) => Err(e),
+    }
 }
 
 #[derive(Deserialize, utoipa::ToSchema)]

@@ -501,3 +501,51 @@ pub async fn invitation_open(
             .await?;
     Ok(found.is_some())
 }
+
+/// Stores imported complete responses, all or none.
+pub async fn import_responses(
+    db: &SqlitePool,
+    q: &Questionnaire,
+    imported: &[crate::survey::ImportedResponse],
+) -> StoreResult<usize> {
+    let rows = latin_square(q.conditions.len());
+    let mut tx = db.begin().await?;
+    let t = now();
+    for r in imported {
+        let order_row = rows.iter().position(|row| *row == r.order).unwrap_or(0);
+        let token = crate::account::secret_hash(&crate::account::new_secret());
+        let id: ResponseId = sqlx::query_scalar(
+            "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since,
+                                    age, gender, started_at, last_active_at, completed_at, source)
+             VALUES (?, ?, ?, ?, ?, 'done', ?, ?, ?, ?, ?, ?, 'import') RETURNING id",
+        )
+        .bind(q.id)
+        .bind(token)
+        .bind(order_row as i64)
+        .bind(sqlx::types::Json(&r.order))
+        .bind(sqlx::types::Json(&r.statement_orders))
+        .bind(t)
+        .bind(r.age)
+        .bind(&r.gender)
+        .bind(t)
+        .bind(t)
+        .bind(t)
+        .fetch_one(&mut *tx)
+        .await?;
+        for (c, shown) in r.statement_orders.iter().enumerate() {
+            for (position, &s) in shown.iter().enumerate() {
+                sqlx::query("INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES (?, ?, ?, ?, ?, ?)")
+                    .bind(id)
+                    .bind(q.conditions[c].id)
+                    .bind(q.statements[s].id)
+                    .bind(position as i64)
+                    .bind(i64::from(r.values[c][s]))
+                    .bind(t)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+        }
+    }
+    tx.commit().await?;
+    Ok(imported.len())
+}

@@ -1,7 +1,10 @@
 //! Questionnaires: the paper's statements, balanced assignment of video orders, statement
 //! shuffling, the respondent's progress, and the results (paper Table 4). Pure.
 
+mod import;
 mod results;
+
+pub use import::{ImportedResponse, parse_import};
 
 pub use results::{Answers, ConditionSummary, OrderCheck, Results, StatementResult, results};
 

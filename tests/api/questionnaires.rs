@@ -628,3 +628,89 @@ async fn submissions_are_rate_limited_per_client() {
     );
     assert_eq!(app.count("responses").await, 3);
 }
+
+#[tokio::test]
+async fn an_export_imports_into_another_questionnaire_with_the_same_results_and_bad_files_are_refused_whole()
+ {
+    let app = spawn_app().await;
+    let (api, qid, slug) = published(&app).await;
+    for i in 0..6u8 {
+        respond(&app, &slug, None, move |label, s| {
+            if label == 'A' {
+                1 + (i + s as u8) % 5
+            } else {
+                1 + (2 * i + s as u8) % 5
+            }
+        })
+        .await;
+    }
+    let csv = api
+        .request(
+            reqwest::Method::GET,
+            &format!("/api/v1/questionnaires/{qid}/export.csv"),
+        )
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let (_, original) = api
+        .get(&format!("/api/v1/questionnaires/{qid}/results"))
+        .await;
+
+    let q = api.get(&format!("/api/v1/questionnaires/{qid}")).await.1;
+    let study = q["study_id"].as_i64().unwrap();
+    let conditions: Vec<Value> = q["conditions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| json!({"name": c["name"], "label": c["label"], "video_id": c["video_id"]}))
+        .collect();
+    let (_, copy) = api
+        .post(
+            &format!("/api/v1/studies/{study}/questionnaires"),
+            json!({"title": "Paper copy", "statements": [], "conditions": conditions}),
+        )
+        .await;
+    let copy = copy["id"].as_i64().unwrap();
+    let import = |body: String| {
+        api.request(
+            reqwest::Method::POST,
+            &format!("/api/v1/questionnaires/{copy}/import"),
+        )
+        .header("content-type", "text/csv")
+        .body(body)
+        .send()
+    };
+
+    let mut lines: Vec<String> = csv.lines().map(str::to_owned).collect();
+    let bad_row = 5;
+    lines[bad_row - 1] = lines[bad_row - 1].replacen(",Video A,", ",Video Z,", 1);
+    let (status, body) = crate::helpers::json(import(lines.join("\n")).await.unwrap()).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        crate::helpers::message(&body)
+            .contains(&format!("row {bad_row}: unknown condition 'Video Z'")),
+        "{body}"
+    );
+    let stored: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE source = 'import'")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(stored, 0, "a bad file stores nothing");
+
+    let (status, body) = crate::helpers::json(import(csv.clone()).await.unwrap()).await;
+    assert_eq!(
+        (status, body["imported"].as_i64()),
+        (StatusCode::CREATED, Some(6))
+    );
+    let (_, imported) = api
+        .get(&format!("/api/v1/questionnaires/{copy}/results"))
+        .await;
+    assert_eq!(
+        imported["statements"], original["statements"],
+        "the same answers give the same table"
+    );
+    assert_eq!(imported["order_check"], original["order_check"]);
+}
