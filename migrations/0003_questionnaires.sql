@@ -12,6 +12,10 @@ CREATE TABLE questionnaires (
     closes_at        INTEGER,
     max_responses    INTEGER CHECK (max_responses > 0),
     inactive_minutes INTEGER NOT NULL DEFAULT 60 CHECK (inactive_minutes > 0),
+    -- Optional attention check: an item shown among the first video's statements whose
+    -- instructed answer (1–5) a reading respondent gives.
+    attention_text   TEXT,
+    attention_answer INTEGER CHECK (attention_answer BETWEEN 1 AND 5),
     created_at       INTEGER NOT NULL,
     published_at     INTEGER,
     CONSTRAINT questionnaires_slug_unique UNIQUE (slug)
@@ -58,6 +62,8 @@ CREATE TABLE responses (
     completed_at     INTEGER,
     -- The invitation code the respondent started with, when the questionnaire uses codes.
     invitation_hash  TEXT,
+    -- 1 when the attention check was passed, 0 when failed, NULL without one.
+    attention_ok     INTEGER,
     source           TEXT    NOT NULL DEFAULT 'online' CHECK (source IN ('online', 'import')),
     CONSTRAINT responses_token_unique UNIQUE (token_hash)
 );

@@ -184,6 +184,7 @@ async fn questionnaire(
         closes_at: None,
         max_responses: None,
         inactive_minutes: None,
+        attention: None,
     };
     let id = qs::save(&store.db, study, None, &draft).await?;
     qs::set_status(&store.db, id, "published").await?;
@@ -214,6 +215,7 @@ async fn questionnaire(
             stage.next(2),
             Some((Some(age), Some(gender.into()))),
             &[],
+            None,
         )
         .await?;
         stage = stage.next(2);
@@ -232,7 +234,7 @@ async fn questionnaire(
                     answers.push((q.conditions[c].id, q.statements[s].id, pos as i64, value));
                 }
             }
-            qs::advance(&store.db, &r, stage, stage.next(2), None, &answers).await?;
+            qs::advance(&store.db, &r, stage, stage.next(2), None, &answers, None).await?;
             stage = stage.next(2);
         }
     }

@@ -452,6 +452,10 @@ struct DraftForm {
     closes_on: String,
     #[serde(default)]
     inactive_minutes: String,
+    #[serde(default)]
+    attention_text: String,
+    #[serde(default)]
+    attention_answer: String,
 }
 
 impl DraftForm {
@@ -504,6 +508,14 @@ impl DraftForm {
             statements: self.statements.lines().map(str::to_owned).collect(),
             closes_at: self.closes_at()?,
             max_responses,
+            attention: match self.attention_text.trim() {
+                "" => None,
+                text => Some((
+                    text.to_owned(),
+                    crate::survey::likert(&self.attention_answer)
+                        .ok_or_else(|| Invalid::new("attention_answer", "must be 1 to 5"))?,
+                )),
+            },
             inactive_minutes: match self.inactive_minutes.trim() {
                 "" => None,
                 n => Some(n.parse().ok().filter(|m| *m > 0).ok_or_else(|| {
@@ -572,6 +584,8 @@ struct ShowPage {
     codes: Vec<String>,
     invitations: (i64, i64),
     closes_on: String,
+    failed_attention: i64,
+    attention_options: Vec<(i64, &'static str, bool)>,
 }
 
 impl ShowPage {
@@ -637,6 +651,12 @@ async fn show(
     let page = ShowPage {
         ctx: ctx.clone(),
         codes,
+        failed_attention: questionnaires::failed_attention(db, id).await?,
+        attention_options: LIKERT
+            .iter()
+            .enumerate()
+            .map(|(i, a)| (i as i64 + 1, *a, q.attention_answer == Some(i as i64 + 1)))
+            .collect(),
         invitations: questionnaires::invitation_counts(db, id).await?,
         closes_on,
         videos: videos::list(db, study.id).await?,

@@ -256,6 +256,8 @@ enum View {
     Statements {
         label: String,
         items: Vec<(StatementId, String)>,
+        /// The attention-check item and the position it is shown at.
+        attention: Option<(usize, String)>,
     },
     Thanks,
 }
@@ -297,9 +299,16 @@ async fn render_step(
                 .iter()
                 .map(|&i| (q.statements[i].id, q.statements[i].text.clone()))
                 .collect();
+            // Shown at a position that differs between respondents but not between reloads.
+            let attention = q
+                .attention_text
+                .clone()
+                .filter(|_| k == 0)
+                .map(|text| ((r.id.0 as usize) % (q.statements.len() + 1), text));
             View::Statements {
                 label: condition(k).label.clone(),
                 items,
+                attention,
             }
         }
         Stage::Done => View::Thanks,
@@ -414,6 +423,7 @@ async fn demographics(
         &r,
         Some((Some(age), Some((*gender).to_owned()))),
         &[],
+        None,
     )
     .await?;
     Ok(redirect(&format!("/q/{slug}/step"), None))
@@ -425,6 +435,7 @@ async fn advance(
     r: &Resp,
     demographics: Option<(Option<i64>, Option<String>)>,
     answers: &[(ConditionId, StatementId, i64, u8)],
+    attention_ok: Option<bool>,
 ) -> HttpResult<()> {
     let from = r.stage();
     match questionnaires::advance(
@@ -434,6 +445,7 @@ async fn advance(
         from.next(q.conditions.len()),
         demographics,
         answers,
+        attention_ok,
     )
     .await
     {
@@ -470,7 +482,7 @@ async fn watched(
         )
         .await;
     }
-    advance(&state, &q, &r, None, &[]).await?;
+    advance(&state, &q, &r, None, &[], None).await?;
     Ok(redirect(&format!("/q/{slug}/step"), None))
 }
 
@@ -527,7 +539,28 @@ async fn answers(
         )
         .await;
     }
-    advance(&state, &q, &r, None, &chosen).await?;
+    // The attention check sits among the first video's statements.
+    let attention_ok = match (&q.attention_text, q.attention_answer, k) {
+        (Some(_), Some(expected), 0) => {
+            let given = form
+                .iter()
+                .find(|(key, _)| key == "attention")
+                .and_then(|(_, v)| likert(v));
+            let Some(given) = given else {
+                return render_step(
+                    &state,
+                    &q,
+                    &r,
+                    Some("Please answer every statement.".into()),
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                )
+                .await;
+            };
+            Some(i64::from(given) == expected)
+        }
+        _ => None,
+    };
+    advance(&state, &q, &r, None, &chosen, attention_ok).await?;
     Ok(redirect(&format!("/q/{slug}/step"), None))
 }
 

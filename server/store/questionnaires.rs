@@ -39,6 +39,8 @@ pub struct Questionnaire {
     pub closes_at: Option<i64>,
     pub max_responses: Option<i64>,
     pub inactive_minutes: i64,
+    pub attention_text: Option<String>,
+    pub attention_answer: Option<i64>,
     pub created_at: i64,
     pub published_at: Option<i64>,
     #[sqlx(skip)]
@@ -65,6 +67,8 @@ pub struct QuestionnaireDraft {
     pub max_responses: Option<i64>,
     /// A started response inactive this long no longer counts for balancing (default 60).
     pub inactive_minutes: Option<i64>,
+    /// An attention-check item ("Please choose 'Disagree' here.") and its instructed answer.
+    pub attention: Option<(String, u8)>,
 }
 
 #[derive(Debug, Clone, serde::Deserialize, utoipa::ToSchema)]
@@ -76,7 +80,7 @@ pub struct ConditionDraft {
 
 const COLUMNS: &str =
     "id, study_id, slug, title, introduction, consent, status, closes_at, max_responses,
-    inactive_minutes, created_at, published_at";
+    inactive_minutes, attention_text, attention_answer, created_at, published_at";
 
 async fn fill(db: &SqlitePool, mut q: Questionnaire) -> StoreResult<Questionnaire> {
     q.conditions = sqlx::query_as(
@@ -146,8 +150,8 @@ pub async fn save(
             let slug = crate::account::new_secret()[..10].to_owned();
             sqlx::query_scalar(
                 "INSERT INTO questionnaires (study_id, slug, title, introduction, consent, closes_at, max_responses,
-                                            inactive_minutes, created_at)
-                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                                            inactive_minutes, attention_text, attention_answer, created_at)
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
             )
             .bind(study)
             .bind(slug)
@@ -157,6 +161,8 @@ pub async fn save(
             .bind(d.closes_at)
             .bind(d.max_responses)
             .bind(d.inactive_minutes.unwrap_or(60))
+            .bind(d.attention.as_ref().map(|a| a.0.clone()))
+            .bind(d.attention.as_ref().map(|a| i64::from(a.1)))
             .bind(now())
             .fetch_one(&mut *tx)
             .await?
@@ -174,7 +180,7 @@ pub async fn save(
             }
             sqlx::query(
                 "UPDATE questionnaires SET title = ?, introduction = ?, consent = ?, closes_at = ?, max_responses = ?,
-                    inactive_minutes = ? WHERE id = ?",
+                    inactive_minutes = ?, attention_text = ?, attention_answer = ? WHERE id = ?",
             )
             .bind(&d.title)
             .bind(&d.introduction)
@@ -182,6 +188,8 @@ pub async fn save(
             .bind(d.closes_at)
             .bind(d.max_responses)
             .bind(d.inactive_minutes.unwrap_or(60))
+            .bind(d.attention.as_ref().map(|a| a.0.clone()))
+            .bind(d.attention.as_ref().map(|a| i64::from(a.1)))
             .bind(id)
                 .execute(&mut *tx)
                 .await?;
@@ -342,6 +350,7 @@ pub async fn advance(
     to: Stage,
     demographics: Option<(Option<i64>, Option<String>)>,
     answers: &[(ConditionId, StatementId, i64, u8)],
+    attention_ok: Option<bool>,
 ) -> StoreResult<()> {
     let mut tx = db.begin().await?;
     let t = now();
@@ -381,6 +390,13 @@ pub async fn advance(
                 "this invitation code has already been used by another response".into(),
             ));
         }
+    }
+    if let Some(ok) = attention_ok {
+        sqlx::query("UPDATE responses SET attention_ok = ? WHERE id = ?")
+            .bind(ok)
+            .bind(r.id)
+            .execute(&mut *tx)
+            .await?;
     }
     if let Some((age, gender)) = demographics {
         sqlx::query("UPDATE responses SET age = ?, gender = ? WHERE id = ?")
@@ -427,7 +443,7 @@ pub async fn answer_rows(db: &SqlitePool, q: QuestionnaireId) -> StoreResult<Vec
                 c.position AS condition_position, s.position AS statement_position, a.position, a.value, a.answered_at
          FROM answers a JOIN responses r ON r.id = a.response_id
          JOIN questionnaire_conditions c ON c.id = a.condition_id JOIN questionnaire_statements s ON s.id = a.statement_id
-         WHERE r.questionnaire_id = ? AND r.completed_at IS NOT NULL
+         WHERE r.questionnaire_id = ? AND r.completed_at IS NOT NULL AND COALESCE(r.attention_ok, 1) = 1
          ORDER BY r.id, c.position, s.position",
     )
     .bind(q)
@@ -548,4 +564,12 @@ pub async fn import_responses(
     }
     tx.commit().await?;
     Ok(imported.len())
+}
+
+/// Complete responses that failed the attention check: left out of results and exports.
+pub async fn failed_attention(db: &SqlitePool, q: QuestionnaireId) -> StoreResult<i64> {
+    Ok(sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE questionnaire_id = ? AND completed_at IS NOT NULL AND attention_ok = 0")
+        .bind(q)
+        .fetch_one(db)
+        .await?)
 }

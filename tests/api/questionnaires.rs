@@ -96,6 +96,17 @@ async fn respond(
     code: Option<&str>,
     answer: impl Fn(char, usize) -> u8,
 ) -> Client {
+    respond_with(app, slug, code, None, answer).await
+}
+
+/// [`respond`], also answering an attention check on the first video's page.
+async fn respond_with(
+    app: &TestApp,
+    slug: &str,
+    code: Option<&str>,
+    attention: Option<u8>,
+    answer: impl Fn(char, usize) -> u8,
+) -> Client {
     let c = respondent();
     let start: Vec<(String, String)> = code
         .map(|c| vec![("code".to_owned(), c.to_owned())])
@@ -116,7 +127,7 @@ async fn respond(
         post(format!("/q/{slug}/demographics"), demo).await.status(),
         StatusCode::SEE_OTHER
     );
-    for _ in 0..2 {
+    for round in 0..2 {
         let page = c
             .get(app.url(&format!("/q/{slug}/step")))
             .send()
@@ -137,11 +148,14 @@ async fn respond(
         );
         let ids = statement_ids(app, &c, slug).await;
         let positions = statement_positions(app, &ids).await;
-        let form = ids
+        let mut form: Vec<(String, String)> = ids
             .iter()
             .zip(&positions)
             .map(|(id, pos)| (format!("s{id}"), answer(label, *pos).to_string()))
             .collect();
+        if let Some(a) = attention.filter(|_| round == 0) {
+            form.push(("attention".into(), a.to_string()));
+        }
         let done = post(format!("/q/{slug}/answers"), form).await;
         assert_eq!(done.status(), StatusCode::SEE_OTHER);
     }
@@ -713,4 +727,94 @@ async fn an_export_imports_into_another_questionnaire_with_the_same_results_and_
         "the same answers give the same table"
     );
     assert_eq!(imported["order_check"], original["order_check"]);
+}
+
+#[tokio::test]
+async fn respondents_who_fail_the_attention_check_are_left_out_of_the_results() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let v = api.upload(study, fixture_video(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
+    let draft = json!({"title": "Q", "statements": ["One.", "Two."], "attention": ["To show you are reading, choose 2 here.", 2],
+        "conditions": [{"name": "a", "label": "", "video_id": v}, {"name": "b", "label": "", "video_id": v}]});
+    let (status, q) = api
+        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{q}");
+    let qid = q["id"].as_i64().unwrap();
+    let slug = api
+        .post(&format!("/api/v1/questionnaires/{qid}/publish"), json!({}))
+        .await
+        .1["slug"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    respond_with(&app, &slug, None, Some(2), |_, _| 5).await;
+    respond_with(&app, &slug, None, Some(4), |_, _| 1).await;
+    let (_, r) = api
+        .get(&format!("/api/v1/questionnaires/{qid}/results"))
+        .await;
+    assert_eq!(r["n_complete"], 1, "the careless respondent is left out");
+    assert_eq!(
+        r["statements"][0]["conditions"][0]["mean"].as_f64(),
+        Some(5.0)
+    );
+    let csv = api
+        .request(
+            reqwest::Method::GET,
+            &format!("/api/v1/questionnaires/{qid}/export.csv"),
+        )
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2 * 2);
+    let browser = app.login("ada@lab.example").await;
+    let page = browser
+        .get(&format!("/questionnaires/{qid}"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(page.contains("1 more failed the attention check"));
+    // Without the attention answer the first video's statements are not accepted.
+    let c = respondent();
+    c.post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    c.post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&[("age", "30"), ("gender", "male")])
+        .send()
+        .await
+        .unwrap();
+    time_passes(&app, 10).await;
+    c.post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+    let page = c
+        .get(app.url(&format!("/q/{slug}/step")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(page.contains("To show you are reading, choose 2 here."));
+    let form: Vec<(String, String)> = statement_ids(&app, &c, &slug)
+        .await
+        .iter()
+        .map(|id| (format!("s{id}"), "3".to_owned()))
+        .collect();
+    let r = c
+        .post(app.url(&format!("/q/{slug}/answers")))
+        .form(&form)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
 }
