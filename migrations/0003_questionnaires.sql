@@ -42,6 +42,18 @@ CREATE TABLE questionnaire_statements (
     CONSTRAINT statements_position_unique UNIQUE (questionnaire_id, position)
 );
 
+-- Extra demographic questions beyond age and gender.
+CREATE TABLE questionnaire_questions (
+    id               INTEGER PRIMARY KEY,
+    questionnaire_id INTEGER NOT NULL REFERENCES questionnaires (id) ON DELETE CASCADE,
+    position         INTEGER NOT NULL,
+    kind             TEXT    NOT NULL CHECK (kind IN ('choice', 'number', 'text')),
+    label            TEXT    NOT NULL,
+    -- For a choice: the options, one per line.
+    options          TEXT    NOT NULL DEFAULT '',
+    CONSTRAINT questions_position_unique UNIQUE (questionnaire_id, position)
+);
+
 -- The token lives in the respondent's cookie; only its hash is here. No IP address or user
 -- agent is stored.
 CREATE TABLE responses (
@@ -88,4 +100,11 @@ CREATE TABLE invitations (
     used_at          INTEGER,
     response_id      INTEGER REFERENCES responses (id) ON DELETE SET NULL,
     PRIMARY KEY (questionnaire_id, code_hash)
+) WITHOUT ROWID;
+
+CREATE TABLE question_answers (
+    response_id INTEGER NOT NULL REFERENCES responses (id) ON DELETE CASCADE,
+    question_id INTEGER NOT NULL REFERENCES questionnaire_questions (id) ON DELETE CASCADE,
+    value       TEXT    NOT NULL,
+    PRIMARY KEY (response_id, question_id)
 ) WITHOUT ROWID;

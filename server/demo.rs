@@ -185,6 +185,7 @@ async fn questionnaire(
         max_responses: None,
         inactive_minutes: None,
         attention: None,
+        questions: Vec::new(),
     };
     let id = qs::save(&store.db, study, None, &draft).await?;
     qs::set_status(&store.db, id, "published").await?;
@@ -213,7 +214,11 @@ async fn questionnaire(
             &r,
             stage,
             stage.next(2),
-            Some((Some(age), Some(gender.into()))),
+            Some(&qs::Demographics {
+                age: Some(age),
+                gender: Some(gender.into()),
+                extra: Vec::new(),
+            }),
             &[],
             None,
         )

@@ -233,6 +233,19 @@ async fn validate(
         )
         .into());
     }
+    for question in &mut d.questions {
+        question.label = required_text("questions", &question.label, 300)?;
+        if !matches!(question.kind.as_str(), "choice" | "number" | "text") {
+            return Err(Invalid::new("questions", "kinds are choice, number or text").into());
+        }
+        if question.kind == "choice" && question.choices().len() < 2 {
+            return Err(Invalid::new(
+                "questions",
+                format!("“{}” needs at least two options", question.label),
+            )
+            .into());
+        }
+    }
     if d.max_responses.is_some_and(|m| m < 1) {
         return Err(Invalid::new("max_responses", "must be at least 1").into());
     }
@@ -342,7 +355,14 @@ async fn export_csv(
         "completed_at",
         "answered_at",
     ];
-    out.write_record(header).map_err(HttpError::internal)?;
+    // The extra questions' answers repeat on every row of their respondent, one column each.
+    let extra = questionnaires::question_answers(&state.store.db, q.id).await?;
+    let header: Vec<String> = header
+        .iter()
+        .map(|h| (*h).to_owned())
+        .chain(q.questions.iter().map(|x| x.label.clone()))
+        .collect();
+    out.write_record(&header).map_err(HttpError::internal)?;
     let stamp = |t: i64| {
         time::OffsetDateTime::from_unix_timestamp(t)
             .ok()
@@ -366,21 +386,31 @@ async fn export_csv(
             })
             .collect::<Vec<_>>()
             .join("");
-        out.write_record([
-            r.response_id.to_string(),
-            order,
-            c.name.clone(),
-            c.label.clone(),
-            (r.statement_position + 1).to_string(),
-            q.statements[r.statement_position as usize].text.clone(),
-            (r.position + 1).to_string(),
-            r.value.to_string(),
-            r.age.map(|a| a.to_string()).unwrap_or_default(),
-            r.gender.clone().unwrap_or_default(),
-            stamp(r.started_at),
-            stamp(r.completed_at),
-            stamp(r.answered_at),
-        ])
+        out.write_record(
+            [
+                r.response_id.to_string(),
+                order,
+                c.name.clone(),
+                c.label.clone(),
+                (r.statement_position + 1).to_string(),
+                q.statements[r.statement_position as usize].text.clone(),
+                (r.position + 1).to_string(),
+                r.value.to_string(),
+                r.age.map(|a| a.to_string()).unwrap_or_default(),
+                r.gender.clone().unwrap_or_default(),
+                stamp(r.started_at),
+                stamp(r.completed_at),
+                stamp(r.answered_at),
+            ]
+            .into_iter()
+            .chain(q.questions.iter().map(|x| {
+                extra
+                    .iter()
+                    .find(|(resp, qid, _)| *resp == r.response_id && *qid == x.id)
+                    .map(|(_, _, v)| v.clone())
+                    .unwrap_or_default()
+            })),
+        )
         .map_err(HttpError::internal)?;
     }
     let body = out.into_inner().map_err(HttpError::internal)?;
@@ -452,10 +482,44 @@ struct DraftForm {
     closes_on: String,
     #[serde(default)]
     inactive_minutes: String,
+    /// One extra question per line: `choice: Label | option, option`, `number: Label` or
+    /// `text: Label`.
+    #[serde(default)]
+    questions: String,
     #[serde(default)]
     attention_text: String,
     #[serde(default)]
     attention_answer: String,
+}
+
+/// `choice: Handedness | left, right` → a choice question with two options.
+fn parse_question(line: &str) -> Result<crate::store::questionnaires::Question, Invalid> {
+    let (kind, rest) = line.split_once(':').ok_or_else(|| {
+        Invalid::new(
+            "questions",
+            format!("'{line}' needs a kind: choice:, number: or text:"),
+        )
+    })?;
+    let (label, options) = rest.split_once('|').unwrap_or((rest, ""));
+    Ok(crate::store::questionnaires::Question {
+        id: 0,
+        kind: kind.trim().to_lowercase(),
+        label: label.trim().to_owned(),
+        options: options
+            .split(',')
+            .map(str::trim)
+            .filter(|o| !o.is_empty())
+            .collect::<Vec<_>>()
+            .join("\n"),
+    })
+}
+
+/// The builder's text form of a question, the inverse of [`parse_question`].
+fn question_line(q: &crate::store::questionnaires::Question) -> String {
+    match q.kind.as_str() {
+        "choice" => format!("choice: {} | {}", q.label, q.choices().join(", ")),
+        kind => format!("{kind}: {}", q.label),
+    }
 }
 
 impl DraftForm {
@@ -508,6 +572,13 @@ impl DraftForm {
             statements: self.statements.lines().map(str::to_owned).collect(),
             closes_at: self.closes_at()?,
             max_responses,
+            questions: self
+                .questions
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty())
+                .map(parse_question)
+                .collect::<Result<_, _>>()?,
             attention: match self.attention_text.trim() {
                 "" => None,
                 text => Some((
@@ -585,6 +656,7 @@ struct ShowPage {
     invitations: (i64, i64),
     closes_on: String,
     failed_attention: i64,
+    questions_text: String,
     attention_options: Vec<(i64, &'static str, bool)>,
 }
 
@@ -652,6 +724,12 @@ async fn show(
         ctx: ctx.clone(),
         codes,
         failed_attention: questionnaires::failed_attention(db, id).await?,
+        questions_text: q
+            .questions
+            .iter()
+            .map(question_line)
+            .collect::<Vec<_>>()
+            .join("\n"),
         attention_options: LIKERT
             .iter()
             .enumerate()

@@ -18,7 +18,7 @@ use super::render::{asset_version, redirect};
 use crate::account::{new_secret, secret_hash};
 use crate::ids::{ConditionId, StatementId};
 use crate::store::now;
-use crate::store::questionnaires::{self, Questionnaire, Response as Resp};
+use crate::store::questionnaires::{self, Demographics, Questionnaire, Response as Resp};
 use crate::store::{StoreError, videos};
 use crate::survey::{LIKERT, Stage, likert};
 
@@ -369,11 +369,8 @@ fn out_of_turn() -> HttpError {
     )
 }
 
-#[derive(serde::Deserialize)]
 struct DemographicsForm {
-    #[serde(default)]
     age: String,
-    #[serde(default)]
     gender: String,
 }
 
@@ -383,9 +380,19 @@ async fn demographics(
     ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
-    Form(form): Form<DemographicsForm>,
+    Form(fields): Form<Vec<(String, String)>>,
 ) -> HttpResult<Response> {
     throttle(&state, ip)?;
+    let field = |name: &str| {
+        fields
+            .iter()
+            .find(|(k, _)| k == name)
+            .map_or("", |(_, v)| v.as_str())
+    };
+    let form = DemographicsForm {
+        age: field("age").to_owned(),
+        gender: field("gender").to_owned(),
+    };
     let q = questionnaire(&state, &slug).await?;
     let r = required(&state, &q, &headers).await?;
     if r.stage() != Stage::Demographics {
@@ -417,11 +424,31 @@ async fn demographics(
         )
         .await;
     };
+    let mut extra = Vec::with_capacity(q.questions.len());
+    for question in &q.questions {
+        match question.check(field(&format!("question_{}", question.id))) {
+            Ok(value) => extra.push((question.id, value)),
+            Err(message) => {
+                return render_step(
+                    &state,
+                    &q,
+                    &r,
+                    Some(message),
+                    StatusCode::UNPROCESSABLE_ENTITY,
+                )
+                .await;
+            }
+        }
+    }
     advance(
         &state,
         &q,
         &r,
-        Some((Some(age), Some((*gender).to_owned()))),
+        Some(&Demographics {
+            age: Some(age),
+            gender: Some((*gender).to_owned()),
+            extra,
+        }),
         &[],
         None,
     )
@@ -433,7 +460,7 @@ async fn advance(
     state: &AppState,
     q: &Questionnaire,
     r: &Resp,
-    demographics: Option<(Option<i64>, Option<String>)>,
+    demographics: Option<&Demographics>,
     answers: &[(ConditionId, StatementId, i64, u8)],
     attention_ok: Option<bool>,
 ) -> HttpResult<()> {

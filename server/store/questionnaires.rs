@@ -25,6 +25,59 @@ pub struct Statement {
     pub text: String,
 }
 
+/// An extra demographic question.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct Question {
+    #[serde(default)]
+    pub id: i64,
+    /// choice, number or text.
+    pub kind: String,
+    pub label: String,
+    /// A choice's options, one per line.
+    #[serde(default)]
+    pub options: String,
+}
+
+impl Question {
+    pub fn choices(&self) -> Vec<&str> {
+        self.options
+            .lines()
+            .map(str::trim)
+            .filter(|o| !o.is_empty())
+            .collect()
+    }
+
+    /// The answer as stored, or why it is not acceptable.
+    pub fn check(&self, raw: &str) -> Result<String, String> {
+        let v = raw.trim();
+        if v.is_empty() {
+            return Err(format!("Please answer “{}”.", self.label));
+        }
+        match self.kind.as_str() {
+            "number" => v
+                .parse::<f64>()
+                .map(|_| v.to_owned())
+                .map_err(|_| format!("“{}” needs a number.", self.label)),
+            "choice" if !self.choices().contains(&v) => Err(format!(
+                "Please choose one of the options for “{}”.",
+                self.label
+            )),
+            _ if v.chars().count() > 500 => {
+                Err(format!("The answer to “{}” is too long.", self.label))
+            }
+            _ => Ok(v.to_owned()),
+        }
+    }
+}
+
+/// Age, gender and the answers to the extra questions (question id, value).
+#[derive(Debug, Clone, Default)]
+pub struct Demographics {
+    pub age: Option<i64>,
+    pub gender: Option<String>,
+    pub extra: Vec<(i64, String)>,
+}
+
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Questionnaire {
     pub id: QuestionnaireId,
@@ -48,6 +101,8 @@ pub struct Questionnaire {
     #[sqlx(skip)]
     pub statements: Vec<Statement>,
     #[sqlx(skip)]
+    pub questions: Vec<Question>,
+    #[sqlx(skip)]
     pub complete: i64,
 }
 
@@ -69,6 +124,9 @@ pub struct QuestionnaireDraft {
     pub inactive_minutes: Option<i64>,
     /// An attention-check item ("Please choose 'Disagree' here.") and its instructed answer.
     pub attention: Option<(String, u8)>,
+    /// Extra demographic questions.
+    #[serde(default)]
+    pub questions: Vec<Question>,
 }
 
 #[derive(Debug, Clone, serde::Deserialize, utoipa::ToSchema)]
@@ -94,6 +152,12 @@ async fn fill(db: &SqlitePool, mut q: Questionnaire) -> StoreResult<Questionnair
             .bind(q.id)
             .fetch_all(db)
             .await?;
+    q.questions = sqlx::query_as(
+        "SELECT id, kind, label, options FROM questionnaire_questions WHERE questionnaire_id = ? ORDER BY position",
+    )
+    .bind(q.id)
+    .fetch_all(db)
+    .await?;
     q.complete = sqlx::query_scalar(
         "SELECT COUNT(*) FROM responses WHERE questionnaire_id = ? AND completed_at IS NOT NULL",
     )
@@ -197,6 +261,10 @@ pub async fn save(
                 .bind(id)
                 .execute(&mut *tx)
                 .await?;
+            sqlx::query("DELETE FROM questionnaire_questions WHERE questionnaire_id = ?")
+                .bind(id)
+                .execute(&mut *tx)
+                .await?;
             sqlx::query("DELETE FROM questionnaire_statements WHERE questionnaire_id = ?")
                 .bind(id)
                 .execute(&mut *tx)
@@ -219,6 +287,16 @@ pub async fn save(
             .bind(id)
             .bind(i as i64)
             .bind(text)
+            .execute(&mut *tx)
+            .await?;
+    }
+    for (i, question) in d.questions.iter().enumerate() {
+        sqlx::query("INSERT INTO questionnaire_questions (questionnaire_id, position, kind, label, options) VALUES (?, ?, ?, ?, ?)")
+            .bind(id)
+            .bind(i as i64)
+            .bind(&question.kind)
+            .bind(&question.label)
+            .bind(&question.options)
             .execute(&mut *tx)
             .await?;
     }
@@ -348,7 +426,7 @@ pub async fn advance(
     r: &Response,
     from: Stage,
     to: Stage,
-    demographics: Option<(Option<i64>, Option<String>)>,
+    demographics: Option<&Demographics>,
     answers: &[(ConditionId, StatementId, i64, u8)],
     attention_ok: Option<bool>,
 ) -> StoreResult<()> {
@@ -398,13 +476,23 @@ pub async fn advance(
             .execute(&mut *tx)
             .await?;
     }
-    if let Some((age, gender)) = demographics {
+    if let Some(d) = demographics {
         sqlx::query("UPDATE responses SET age = ?, gender = ? WHERE id = ?")
-            .bind(age)
-            .bind(gender)
+            .bind(d.age)
+            .bind(&d.gender)
             .bind(r.id)
             .execute(&mut *tx)
             .await?;
+        for (question, value) in &d.extra {
+            sqlx::query(
+                "INSERT INTO question_answers (response_id, question_id, value) VALUES (?, ?, ?)",
+            )
+            .bind(r.id)
+            .bind(question)
+            .bind(value)
+            .execute(&mut *tx)
+            .await?;
+        }
     }
     for (condition, statement, position, value) in answers {
         sqlx::query("INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES (?, ?, ?, ?, ?, ?)")
@@ -572,4 +660,18 @@ pub async fn failed_attention(db: &SqlitePool, q: QuestionnaireId) -> StoreResul
         .bind(q)
         .fetch_one(db)
         .await?)
+}
+
+/// The extra questions' answers of complete responses: (response, question, value).
+pub async fn question_answers(
+    db: &SqlitePool,
+    q: QuestionnaireId,
+) -> StoreResult<Vec<(ResponseId, i64, String)>> {
+    Ok(sqlx::query_as(
+        "SELECT a.response_id, a.question_id, a.value FROM question_answers a JOIN responses r ON r.id = a.response_id
+         WHERE r.questionnaire_id = ? ORDER BY a.response_id",
+    )
+    .bind(q)
+    .fetch_all(db)
+    .await?)
 }

@@ -818,3 +818,131 @@ async fn respondents_who_fail_the_attention_check_are_left_out_of_the_results() 
         .unwrap();
     assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
 }
+
+#[tokio::test]
+async fn extra_demographic_questions_are_asked_checked_and_exported() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let v = api.upload(study, fixture_video(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
+    let draft = json!({"title": "Q", "statements": ["One."],
+        "questions": [{"kind": "choice", "label": "Handedness", "options": "left\nright"}, {"kind": "number", "label": "Years with robots"}],
+        "conditions": [{"name": "a", "label": "", "video_id": v}, {"name": "b", "label": "", "video_id": v}]});
+    let (status, q) = api
+        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{q}");
+    let qid = q["id"].as_i64().unwrap();
+    let (hand, years) = (
+        q["questions"][0]["id"].as_i64().unwrap(),
+        q["questions"][1]["id"].as_i64().unwrap(),
+    );
+    let slug = api
+        .post(&format!("/api/v1/questionnaires/{qid}/publish"), json!({}))
+        .await
+        .1["slug"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+
+    let c = respondent();
+    c.post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    let page = c
+        .get(app.url(&format!("/q/{slug}/step")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(page.contains("Handedness") && page.contains(&format!("name=\"question_{years}\"")));
+    let (h, y) = (format!("question_{hand}"), format!("question_{years}"));
+    let bad = [
+        ("age", "30"),
+        ("gender", "male"),
+        (h.as_str(), "both"),
+        (y.as_str(), "2"),
+    ];
+    let r = c
+        .post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&bad)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        r.text()
+            .await
+            .unwrap()
+            .contains("choose one of the options for “Handedness”")
+    );
+    let nan = [
+        ("age", "30"),
+        ("gender", "male"),
+        (h.as_str(), "left"),
+        (y.as_str(), "many"),
+    ];
+    assert_eq!(
+        c.post(app.url(&format!("/q/{slug}/demographics")))
+            .form(&nan)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::UNPROCESSABLE_ENTITY
+    );
+    let good = [
+        ("age", "30"),
+        ("gender", "male"),
+        (h.as_str(), "left"),
+        (y.as_str(), "2.5"),
+    ];
+    assert_eq!(
+        c.post(app.url(&format!("/q/{slug}/demographics")))
+            .form(&good)
+            .send()
+            .await
+            .unwrap()
+            .status(),
+        StatusCode::SEE_OTHER
+    );
+    for _ in 0..2 {
+        time_passes(&app, 10).await;
+        c.post(app.url(&format!("/q/{slug}/watched")))
+            .send()
+            .await
+            .unwrap();
+        let form: Vec<(String, String)> = statement_ids(&app, &c, &slug)
+            .await
+            .iter()
+            .map(|id| (format!("s{id}"), "4".to_owned()))
+            .collect();
+        c.post(app.url(&format!("/q/{slug}/answers")))
+            .form(&form)
+            .send()
+            .await
+            .unwrap();
+    }
+    let csv = api
+        .request(
+            reqwest::Method::GET,
+            &format!("/api/v1/questionnaires/{qid}/export.csv"),
+        )
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(
+        lines[0].ends_with(",answered_at,Handedness,Years with robots"),
+        "{}",
+        lines[0]
+    );
+    assert!(lines[1].ends_with(",left,2.5"), "{}", lines[1]);
+}
