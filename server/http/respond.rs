@@ -140,6 +140,27 @@ fn html(status: StatusCode, page: &impl Template) -> Response {
     }
 }
 
+/// A returning respondent goes back to their step; a closed questionnaire says so.
+async fn resume_or_closed(
+    state: &AppState,
+    q: &Questionnaire,
+    headers: &HeaderMap,
+) -> HttpResult<Option<Response>> {
+    if current(state, q, headers).await?.is_some() {
+        return Ok(Some(redirect(&format!("/q/{}/step", q.slug), None)));
+    }
+    Ok(closed_reason(q).map(|reason| {
+        html(
+            StatusCode::GONE,
+            &ClosedPage {
+                q,
+                reason,
+                asset_version: asset_version(),
+            },
+        )
+    }))
+}
+
 /// The public link: consent, or back to where the respondent was.
 #[utoipa::path(get, path = "/q/{slug}", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 200)))]
 async fn landing(
@@ -149,18 +170,8 @@ async fn landing(
     headers: HeaderMap,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
-    if current(&state, &q, &headers).await?.is_some() {
-        return Ok(redirect(&format!("/q/{slug}/step"), None));
-    }
-    if let Some(reason) = closed_reason(&q) {
-        return Ok(html(
-            StatusCode::GONE,
-            &ClosedPage {
-                q: &q,
-                reason,
-                asset_version: asset_version(),
-            },
-        ));
+    if let Some(answer) = resume_or_closed(&state, &q, &headers).await? {
+        return Ok(answer);
     }
     let (codes, _) = questionnaires::invitation_counts(&state.store.db, q.id).await?;
     let page = ConsentPage {
@@ -192,18 +203,8 @@ async fn start(
             .unwrap_or_default(),
     };
     let q = questionnaire(&state, &slug).await?;
-    if current(&state, &q, &headers).await?.is_some() {
-        return Ok(redirect(&format!("/q/{slug}/step"), None));
-    }
-    if let Some(reason) = closed_reason(&q) {
-        return Ok(html(
-            StatusCode::GONE,
-            &ClosedPage {
-                q: &q,
-                reason,
-                asset_version: asset_version(),
-            },
-        ));
+    if let Some(answer) = resume_or_closed(&state, &q, &headers).await? {
+        return Ok(answer);
     }
     let (codes, _) = questionnaires::invitation_counts(&state.store.db, q.id).await?;
     let invitation = if codes > 0 {
