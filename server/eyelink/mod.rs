@@ -182,7 +182,9 @@ impl Recording {
 pub enum ParseError {
     #[error("this is an EyeLink EDF (binary) file; convert it with edf2asc first")]
     Edf,
-    #[error("this is not an EyeLink ASC file or sample report (it looks binary)")]
+    #[error(
+        "this is a binary file, not an EyeLink ASC file or sample report; if it is an EDF file, convert it with edf2asc first"
+    )]
     Binary,
     #[error("the .gz file could not be decompressed: {0}")]
     Gzip(String),
