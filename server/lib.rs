@@ -13,6 +13,7 @@ pub mod ids;
 pub mod ingest;
 pub mod media;
 pub mod plot;
+pub mod scene;
 pub mod startup;
 pub mod stats;
 pub mod store;
