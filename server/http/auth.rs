@@ -209,6 +209,14 @@ pub trait Permission: Send + Sync {
 pub struct View;
 /// Change the study, its participants, videos and members, and see participants.
 pub struct Manage;
+/// Edit a video's annotation: every member, annotators above all.
+pub struct Annotate;
+
+impl Permission for Annotate {
+    fn allows(_: Role) -> bool {
+        true
+    }
+}
 
 impl Permission for View {
     fn allows(_: Role) -> bool {

@@ -12,6 +12,7 @@ mod questionnaires;
 mod recordings;
 pub mod render;
 mod respond;
+mod scenes;
 mod session;
 mod studies;
 mod tokens;
@@ -102,6 +103,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(members::routes())
         .merge(participants::routes())
         .merge(videos::routes())
+        .merge(scenes::routes())
         .merge(recordings::routes())
         .merge(respond::routes())
         .merge(questionnaires::routes())

@@ -6,6 +6,7 @@ pub mod members;
 pub mod participants;
 pub mod questionnaires;
 pub mod recordings;
+pub mod scenes;
 pub mod sessions;
 pub mod studies;
 pub mod tokens;

@@ -10,6 +10,7 @@ mod openapi;
 mod participants;
 mod questionnaires;
 mod recordings;
+mod scenes;
 mod sessions;
 mod studies;
 mod videos;

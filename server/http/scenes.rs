@@ -1,0 +1,225 @@
+//! A video's annotation: the scene document (versioned), and its dense regions and
+//! features as JSON, CSV or NumPy `.npy`.
+
+use axum::extract::{Query, State};
+use axum::http::header::{CONTENT_DISPOSITION, CONTENT_TYPE};
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use utoipa_axum::{router::OpenApiRouter, routes};
+
+use super::AppState;
+use super::auth::{Annotate, StudyAccess, View};
+use super::error::{HttpError, HttpResult};
+use super::extract::Json;
+use crate::ids::VideoId;
+use crate::scene::{FEATURES, Scene, Slot, features, regions};
+use crate::store::{scenes, videos};
+use crate::study::Invalid;
+
+pub fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(get_scene, put_scene))
+        .routes(routes!(get_regions))
+        .routes(routes!(get_features))
+}
+
+#[derive(Serialize, Deserialize, utoipa::ToSchema)]
+struct Versioned {
+    /// The version this document is based on (0 for a video never annotated).
+    version: i64,
+    scene: Scene,
+}
+
+#[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene", tag = "scenes",
+    params(("video_id" = i64, Path)), responses((status = 200, body = Versioned)))]
+async fn get_scene(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+) -> HttpResult<Json<Versioned>> {
+    let (version, scene) = scenes::get(&state.store.db, VideoId(access.target)).await?;
+    Ok(Json(Versioned { version, scene }))
+}
+
+/// Replaces the scene. The body names the version it was edited from; if someone saved
+/// since, the answer is 409 and nothing changes. A bad document is refused whole.
+#[utoipa::path(put, path = "/api/v1/videos/{video_id}/scene", tag = "scenes", request_body = Versioned,
+    params(("video_id" = i64, Path)), responses((status = 200, body = Versioned), (status = 409), (status = 422)))]
+async fn put_scene(
+    State(state): State<AppState>,
+    access: StudyAccess<Annotate>,
+    Json(body): Json<Versioned>,
+) -> HttpResult<Json<Versioned>> {
+    let id = VideoId(access.target);
+    let video = videos::get(&state.store.db, id).await?;
+    let scene = body
+        .scene
+        .validate(
+            video.width as f32,
+            video.height as f32,
+            video.frame_count as u32,
+        )
+        .map_err(|e| Invalid::new("scene", e.to_string()))?;
+    let version = scenes::put(&state.store.db, id, body.version, &scene, access.user.id).await?;
+    Ok(Json(Versioned { version, scene }))
+}
+
+#[derive(Deserialize, utoipa::IntoParams)]
+struct Format {
+    /// `json` (default), `csv` or `npy`.
+    format: Option<String>,
+}
+
+fn download(body: Vec<u8>, content_type: &str, name: String) -> Response {
+    (
+        [
+            (CONTENT_TYPE, content_type.to_owned()),
+            (
+                CONTENT_DISPOSITION,
+                format!("attachment; filename=\"{name}\""),
+            ),
+        ],
+        body,
+    )
+        .into_response()
+}
+
+fn npy(array: &ndarray::ArrayD<f32>) -> HttpResult<Vec<u8>> {
+    use ndarray_npy::WriteNpyExt;
+    let mut out = Vec::new();
+    array.write_npy(&mut out).map_err(HttpError::internal)?;
+    Ok(out)
+}
+
+async fn dense_inputs(state: &AppState, id: VideoId) -> HttpResult<(Scene, u32)> {
+    let video = videos::get(&state.store.db, id).await?;
+    let (_, scene) = scenes::get(&state.store.db, id).await?;
+    Ok((scene, video.frame_count as u32))
+}
+
+/// Every slot's box per frame (L13 order); `.npy` is float32 [frames, 13, 4] (x, y, w, h),
+/// NaN where not visible.
+#[utoipa::path(get, path = "/api/v1/videos/{video_id}/regions", tag = "scenes",
+    params(("video_id" = i64, Path), Format), responses((status = 200, description = "JSON, CSV or .npy")))]
+async fn get_regions(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+    Query(f): Query<Format>,
+) -> HttpResult<Response> {
+    let id = VideoId(access.target);
+    let (scene, frames) = dense_inputs(&state, id).await?;
+    let rows = regions(&scene, frames);
+    match f.format.as_deref() {
+        None | Some("json") => {
+            let slots: Vec<String> = Slot::ALL.iter().map(|s| s.name()).collect();
+            Ok(axum::Json(
+                serde_json::json!({"frame_count": frames, "slots": slots, "frames": rows}),
+            )
+            .into_response())
+        }
+        Some("csv") => {
+            let mut out = csv::Writer::from_writer(Vec::new());
+            out.write_record(["frame", "slot", "x", "y", "w", "h"])
+                .map_err(HttpError::internal)?;
+            for (k, row) in rows.iter().enumerate() {
+                for (slot, r) in Slot::ALL.iter().zip(row) {
+                    if let Some(r) = r {
+                        out.write_record([
+                            k.to_string(),
+                            slot.name(),
+                            r.x.to_string(),
+                            r.y.to_string(),
+                            r.w.to_string(),
+                            r.h.to_string(),
+                        ])
+                        .map_err(HttpError::internal)?;
+                    }
+                }
+            }
+            Ok(download(
+                out.into_inner().map_err(HttpError::internal)?,
+                "text/csv; charset=utf-8",
+                format!("video-{id}-regions.csv"),
+            ))
+        }
+        Some("npy") => {
+            let flat: Vec<f32> = rows
+                .iter()
+                .flatten()
+                .flat_map(|r| r.map_or([f32::NAN; 4], |r| [r.x, r.y, r.w, r.h]))
+                .collect();
+            let array = ndarray::ArrayD::from_shape_vec(vec![rows.len(), 13, 4], flat)
+                .map_err(HttpError::internal)?;
+            Ok(download(
+                npy(&array)?,
+                "application/octet-stream",
+                format!("video-{id}-regions.npy"),
+            ))
+        }
+        Some(other) => Err(HttpError::BadRequest(format!(
+            "format must be json, csv or npy, not '{other}'"
+        ))),
+    }
+}
+
+fn feature_names() -> Vec<String> {
+    let names = [
+        "present",
+        "distance_m",
+        "waving",
+        "pointing",
+        "speaking",
+        "angle_deg",
+        "movement",
+    ];
+    (1..=4)
+        .flat_map(|p| names.iter().map(move |n| format!("p{p}.{n}")))
+        .collect()
+}
+
+/// The 28 scene features per frame (person-major); `.npy` is float32 [frames, 28].
+#[utoipa::path(get, path = "/api/v1/videos/{video_id}/features", tag = "scenes",
+    params(("video_id" = i64, Path), Format), responses((status = 200, description = "JSON, CSV or .npy")))]
+async fn get_features(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+    Query(f): Query<Format>,
+) -> HttpResult<Response> {
+    let id = VideoId(access.target);
+    let (scene, frames) = dense_inputs(&state, id).await?;
+    let rows = features(&scene, frames);
+    match f.format.as_deref() {
+        None | Some("json") => Ok(axum::Json(
+            serde_json::json!({"frame_count": frames, "names": feature_names(), "frames": rows}),
+        )
+        .into_response()),
+        Some("csv") => {
+            let mut out = csv::Writer::from_writer(Vec::new());
+            out.write_record(std::iter::once("frame".to_owned()).chain(feature_names()))
+                .map_err(HttpError::internal)?;
+            for (k, row) in rows.iter().enumerate() {
+                out.write_record(
+                    std::iter::once(k.to_string()).chain(row.iter().map(|v| v.to_string())),
+                )
+                .map_err(HttpError::internal)?;
+            }
+            Ok(download(
+                out.into_inner().map_err(HttpError::internal)?,
+                "text/csv; charset=utf-8",
+                format!("video-{id}-features.csv"),
+            ))
+        }
+        Some("npy") => {
+            let flat: Vec<f32> = rows.iter().flatten().copied().collect();
+            let array = ndarray::ArrayD::from_shape_vec(vec![rows.len(), FEATURES], flat)
+                .map_err(HttpError::internal)?;
+            Ok(download(
+                npy(&array)?,
+                "application/octet-stream",
+                format!("video-{id}-features.npy"),
+            ))
+        }
+        Some(other) => Err(HttpError::BadRequest(format!(
+            "format must be json, csv or npy, not '{other}'"
+        ))),
+    }
+}

@@ -1,0 +1,138 @@
+//! Scene documents through the API: versioned saves, validation, dense views.
+
+use gazelab::account::Role;
+use reqwest::StatusCode;
+use serde_json::json;
+
+use crate::helpers::{fixture_video, message, spawn_app};
+
+#[tokio::test]
+async fn an_annotator_keys_a_box_at_frames_0_and_30_and_finds_it_halfway_at_15() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let video = api.upload(study, fixture_video(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
+    let ann = app.add_user("ann@lab.example", Role::Annotator).await;
+    api.post(
+        &format!("/api/v1/studies/{study}/members"),
+        json!({"email": "ann@lab.example"}),
+    )
+    .await;
+    let ann = app.api_as(&ann).await;
+    let path = format!("/api/v1/videos/{video}/scene");
+    assert_eq!(ann.get(&path).await.1["version"], 0);
+
+    let scene = json!({"tracks": [{"slot": "person1.body", "keyframes": [
+        {"frame": 0, "x": 10, "y": 20, "w": 40, "h": 100}, {"frame": 30, "x": 70, "y": 20, "w": 40, "h": 100}]}],
+        "states": [{"person": 1, "keyframes": [{"frame": 0, "distance_m": 2.0, "waving": true, "angle_deg": -60, "movement": 1}]}]});
+    let (status, saved) = ann.put(&path, json!({"version": 0, "scene": scene})).await;
+    assert_eq!(
+        (status, saved["version"].as_i64()),
+        (StatusCode::OK, Some(1)),
+        "{saved}"
+    );
+
+    let (_, regions) = ann.get(&format!("/api/v1/videos/{video}/regions")).await;
+    assert_eq!(
+        regions["frames"][15][0],
+        json!({"x": 40.0, "y": 20.0, "w": 40.0, "h": 100.0}),
+        "halfway between the keyframes"
+    );
+    assert_eq!(
+        regions["frames"][59][0]["x"], 70.0,
+        "held after the last keyframe"
+    );
+    assert!(regions["frames"][15][1].is_null(), "no right hand track");
+
+    let (_, features) = ann.get(&format!("/api/v1/videos/{video}/features")).await;
+    assert_eq!(features["names"][5], "p1.angle_deg");
+    assert_eq!(
+        features["frames"][15].as_array().unwrap()[..7],
+        [
+            json!(1.0),
+            json!(2.0),
+            json!(1.0),
+            json!(0.0),
+            json!(0.0),
+            json!(-60.0),
+            json!(1.0)
+        ]
+    );
+
+    let (status, body) = ann
+        .put(&path, json!({"version": 0, "scene": {"tracks": []}}))
+        .await;
+    assert_eq!(
+        status,
+        StatusCode::CONFLICT,
+        "a stale version does not overwrite"
+    );
+    assert!(message(&body).contains("changed by someone else"));
+    assert_eq!(
+        ann.get(&path).await.1["scene"]["tracks"]
+            .as_array()
+            .unwrap()
+            .len(),
+        1
+    );
+
+    let outside = json!({"tracks": [{"slot": "box", "keyframes": [{"frame": 0, "x": 300, "y": 0, "w": 40, "h": 40}]}]});
+    let (status, body) = ann
+        .put(&path, json!({"version": 1, "scene": outside}))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        message(&body).contains(
+            "tracks[0].keyframes[0] (frame 0): the box must lie inside the 320×180 frame"
+        ),
+        "{body}"
+    );
+}
+
+#[tokio::test]
+async fn dense_views_download_as_csv_and_npy() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let video = api.upload(study, fixture_video(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
+    let scene = json!({"tracks": [{"slot": "box", "keyframes": [{"frame": 10, "x": 1, "y": 2, "w": 3, "h": 4}]}]});
+    api.put(
+        &format!("/api/v1/videos/{video}/scene"),
+        json!({"version": 0, "scene": scene}),
+    )
+    .await;
+    let get = |path: String| api.request(reqwest::Method::GET, &path).send();
+    let csv = get(format!("/api/v1/videos/{video}/regions?format=csv"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert_eq!(csv.lines().count(), 1 + 50, "frames 10 to 59 have the box");
+    assert!(csv.contains("\n10,box,1,2,3,4\n"));
+    let npy = get(format!("/api/v1/videos/{video}/features?format=npy"))
+        .await
+        .unwrap()
+        .bytes()
+        .await
+        .unwrap();
+    assert_eq!(&npy[..6], b"\x93NUMPY");
+    let header = String::from_utf8_lossy(&npy[10..80]);
+    assert!(
+        header.contains("'shape': (60, 28)") && header.contains("'descr': '<f4'"),
+        "{header}"
+    );
+    let npy = get(format!("/api/v1/videos/{video}/regions?format=npy"))
+        .await
+        .unwrap()
+        .bytes()
+        .await
+        .unwrap();
+    assert!(String::from_utf8_lossy(&npy[10..80]).contains("'shape': (60, 13, 4)"));
+    let bad = get(format!("/api/v1/videos/{video}/features?format=xlsx"))
+        .await
+        .unwrap();
+    assert_eq!(bad.status(), StatusCode::BAD_REQUEST);
+}
