@@ -12,13 +12,13 @@ use super::auth::{Annotate, StudyAccess, View};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
 use crate::ids::VideoId;
-use crate::scene::{FEATURES, Scene, Slot, features, regions};
+use crate::scene::{Edit, FEATURES, Scene, Slot, features, regions};
 use crate::store::{scenes, videos};
 use crate::study::Invalid;
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
-        .routes(routes!(get_scene, put_scene))
+        .routes(routes!(get_scene, put_scene, patch_scene))
         .routes(routes!(get_regions))
         .routes(routes!(get_features))
 }
@@ -49,18 +49,57 @@ async fn put_scene(
     access: StudyAccess<Annotate>,
     Json(body): Json<Versioned>,
 ) -> HttpResult<Json<Versioned>> {
+    save(&state, &access, body.version, body.scene).await
+}
+
+async fn save(
+    state: &AppState,
+    access: &StudyAccess<Annotate>,
+    version: i64,
+    scene: Scene,
+) -> HttpResult<Json<Versioned>> {
     let id = VideoId(access.target);
     let video = videos::get(&state.store.db, id).await?;
-    let scene = body
-        .scene
+    let scene = scene
         .validate(
             video.width as f32,
             video.height as f32,
             video.frame_count as u32,
         )
         .map_err(|e| Invalid::new("scene", e.to_string()))?;
-    let version = scenes::put(&state.store.db, id, body.version, &scene, access.user.id).await?;
+    let version = scenes::put(&state.store.db, id, version, &scene, access.user.id).await?;
     Ok(Json(Versioned { version, scene }))
+}
+
+#[derive(Deserialize, utoipa::ToSchema)]
+struct Edits {
+    /// The version the edits apply to.
+    version: i64,
+    edits: Vec<Edit>,
+}
+
+/// Small edits for autosave (set or delete a keyframe or state keyframe), applied to the
+/// stored scene of `version`: cheap to send, and refused with 409 when someone saved since.
+#[utoipa::path(patch, path = "/api/v1/videos/{video_id}/scene", tag = "scenes", request_body = Edits,
+    params(("video_id" = i64, Path)), responses((status = 200, body = Versioned), (status = 409), (status = 422)))]
+async fn patch_scene(
+    State(state): State<AppState>,
+    access: StudyAccess<Annotate>,
+    Json(body): Json<Edits>,
+) -> HttpResult<Json<Versioned>> {
+    let (current, mut scene) = scenes::get(&state.store.db, VideoId(access.target)).await?;
+    if current != body.version {
+        return Err(HttpError::Conflict(format!(
+            "the scene was changed by someone else (version {current}, you edited version {}); reload it and apply your change again",
+            body.version
+        )));
+    }
+    for edit in body.edits {
+        scene
+            .apply(edit)
+            .map_err(|e| Invalid::new("edits", e.to_string()))?;
+    }
+    save(&state, &access, body.version, scene).await
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]

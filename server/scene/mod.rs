@@ -161,6 +161,84 @@ pub struct Scene {
     pub states: Vec<PersonStates>,
 }
 
+/// A small change for autosave: one keyframe or state keyframe set (added or replaced at
+/// its frame) or deleted.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(tag = "op", rename_all = "snake_case")]
+pub enum Edit {
+    SetKeyframe { slot: String, keyframe: Keyframe },
+    DeleteKeyframe { slot: String, frame: u32 },
+    SetState { person: u8, keyframe: StateKeyframe },
+    DeleteState { person: u8, frame: u32 },
+}
+
+impl Scene {
+    /// Applies one edit; [`Scene::validate`] checks the result.
+    pub fn apply(&mut self, edit: Edit) -> Result<(), SceneError> {
+        match edit {
+            Edit::SetKeyframe { slot, keyframe } => {
+                let track = match self.tracks.iter_mut().position(|t| t.slot == slot) {
+                    Some(i) => &mut self.tracks[i],
+                    None => {
+                        self.tracks.push(Track {
+                            slot,
+                            keyframes: Vec::new(),
+                        });
+                        self.tracks.last_mut().expect("just pushed")
+                    }
+                };
+                track.keyframes.retain(|k| k.frame != keyframe.frame);
+                track.keyframes.push(keyframe);
+                track.keyframes.sort_by_key(|k| k.frame);
+            }
+            Edit::DeleteKeyframe { slot, frame } => {
+                let track = self
+                    .tracks
+                    .iter_mut()
+                    .find(|t| t.slot == slot)
+                    .ok_or_else(|| problem(&slot, "no such track"))?;
+                let before = track.keyframes.len();
+                track.keyframes.retain(|k| k.frame != frame);
+                if track.keyframes.len() == before {
+                    return Err(problem(slot, format!("no keyframe at frame {frame}")));
+                }
+            }
+            Edit::SetState { person, keyframe } => {
+                let states = match self.states.iter_mut().position(|s| s.person == person) {
+                    Some(i) => &mut self.states[i],
+                    None => {
+                        self.states.push(PersonStates {
+                            person,
+                            keyframes: Vec::new(),
+                        });
+                        self.states.last_mut().expect("just pushed")
+                    }
+                };
+                states.keyframes.retain(|k| k.frame != keyframe.frame);
+                states.keyframes.push(keyframe);
+                states.keyframes.sort_by_key(|k| k.frame);
+            }
+            Edit::DeleteState { person, frame } => {
+                let at = format!("person {person}");
+                let states = self
+                    .states
+                    .iter_mut()
+                    .find(|s| s.person == person)
+                    .ok_or_else(|| problem(&at, "has no states"))?;
+                let before = states.keyframes.len();
+                states.keyframes.retain(|k| k.frame != frame);
+                if states.keyframes.len() == before {
+                    return Err(problem(
+                        at,
+                        format!("has no state keyframe at frame {frame}"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
 /// The first problem of a refused document, with where it is.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{at}: {message}")]
@@ -433,6 +511,59 @@ mod tests {
         assert_eq!(
             serde_json::to_string(&out).unwrap(),
             r#"{"frame":9,"outside":true}"#
+        );
+    }
+
+    #[test]
+    fn edits_set_replace_and_delete_keyframes() {
+        let mut scene = Scene::default();
+        scene
+            .apply(Edit::SetKeyframe {
+                slot: "box".into(),
+                keyframe: kf(30, 5.0),
+            })
+            .unwrap();
+        scene
+            .apply(Edit::SetKeyframe {
+                slot: "box".into(),
+                keyframe: kf(0, 1.0),
+            })
+            .unwrap();
+        scene
+            .apply(Edit::SetKeyframe {
+                slot: "box".into(),
+                keyframe: kf(30, 9.0),
+            })
+            .unwrap();
+        assert_eq!(
+            scene.tracks[0]
+                .keyframes
+                .iter()
+                .map(|k| (k.frame, k.rect.unwrap().x))
+                .collect::<Vec<_>>(),
+            [(0, 1.0), (30, 9.0)]
+        );
+        scene
+            .apply(Edit::DeleteKeyframe {
+                slot: "box".into(),
+                frame: 0,
+            })
+            .unwrap();
+        assert_eq!(
+            scene
+                .apply(Edit::DeleteKeyframe {
+                    slot: "box".into(),
+                    frame: 0
+                })
+                .unwrap_err()
+                .message,
+            "no keyframe at frame 0"
+        );
+        let edit: Edit =
+            serde_json::from_str(r#"{"op": "delete_state", "person": 2, "frame": 4}"#).unwrap();
+        assert_eq!(
+            scene.apply(edit).unwrap_err().to_string(),
+            "person 2: has no states"
         );
     }
 

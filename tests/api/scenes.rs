@@ -136,3 +136,45 @@ async fn dense_views_download_as_csv_and_npy() {
         .unwrap();
     assert_eq!(bad.status(), StatusCode::BAD_REQUEST);
 }
+
+#[tokio::test]
+async fn autosave_edits_are_small_and_refused_when_stale() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let video = api.upload(study, fixture_video(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
+    let path = format!("/api/v1/videos/{video}/scene");
+    let patch = |body: serde_json::Value| {
+        api.request(reqwest::Method::PATCH, &path)
+            .json(&body)
+            .send()
+    };
+    let add = json!({"version": 0, "edits": [
+        {"op": "set_keyframe", "slot": "person3.right_hand", "keyframe": {"frame": 5, "x": 1, "y": 1, "w": 10, "h": 10}},
+        {"op": "set_state", "person": 3, "keyframe": {"frame": 5, "present": true, "pointing": true, "angle_deg": 30}}]});
+    let (status, body) = crate::helpers::json(patch(add.clone()).await.unwrap()).await;
+    assert_eq!(
+        (status, body["version"].as_i64()),
+        (StatusCode::OK, Some(1)),
+        "{body}"
+    );
+    let (status, _) = crate::helpers::json(patch(add).await.unwrap()).await;
+    assert_eq!(status, StatusCode::CONFLICT, "version 0 is stale now");
+    let bad = json!({"version": 1, "edits": [{"op": "delete_keyframe", "slot": "person3.right_hand", "frame": 6}]});
+    let (status, body) = crate::helpers::json(patch(bad).await.unwrap()).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&body).contains("no keyframe at frame 6"));
+    let outside = json!({"version": 1, "edits": [{"op": "set_keyframe", "slot": "person3.right_hand", "keyframe": {"frame": 60, "outside": true}}]});
+    let (status, body) = crate::helpers::json(patch(outside).await.unwrap()).await;
+    assert_eq!(
+        status,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "frame 60 is past the 60-frame video: {body}"
+    );
+    let (_, features) = api.get(&format!("/api/v1/videos/{video}/features")).await;
+    assert_eq!(
+        features["frames"][10][17], 1.0,
+        "person 3 points (their 4th feature)"
+    );
+}
