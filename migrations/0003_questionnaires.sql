@@ -66,7 +66,9 @@ CREATE TABLE responses (
     video_order      TEXT    NOT NULL,
     statement_orders TEXT    NOT NULL,
     stage            TEXT    NOT NULL,
-    stage_since      INTEGER NOT NULL,
+    -- When the current step was shown, in milliseconds: the watched-to-the-end check
+    -- compares it with the video's length.
+    stage_since_ms   INTEGER NOT NULL,
     age              INTEGER CHECK (age BETWEEN 0 AND 120),
     gender           TEXT,
     started_at       INTEGER NOT NULL,

@@ -499,8 +499,9 @@ async fn watched(
         return Err(out_of_turn());
     };
     let v = videos::get(&state.store.db, q.conditions[r.video_order.0[k]].video_id).await?;
-    let elapsed = now() - r.stage_since;
-    if (elapsed as f64) < v.duration_s.floor() - 1.0 {
+    // A quarter second of slack for the player's and the network's timing.
+    let elapsed_s = (crate::store::now_ms() - r.stage_since_ms) as f64 / 1000.0;
+    if elapsed_s < v.duration_s - 0.25 {
         return render_step(
             &state,
             &q,

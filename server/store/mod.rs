@@ -137,6 +137,13 @@ where
     Ok(())
 }
 
+/// Milliseconds since the Unix epoch, for the few columns that need them (`*_ms`).
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as i64)
+}
+
 /// Seconds since the Unix epoch, the schema's time unit.
 pub fn now() -> i64 {
     std::time::SystemTime::now()

@@ -323,7 +323,7 @@ pub struct Response {
     pub video_order: sqlx::types::Json<Vec<usize>>,
     pub statement_orders: sqlx::types::Json<Vec<Vec<usize>>>,
     pub stage: String,
-    pub stage_since: i64,
+    pub stage_since_ms: i64,
     pub age: Option<i64>,
     pub gender: Option<String>,
     pub started_at: i64,
@@ -338,7 +338,7 @@ impl Response {
 }
 
 const RESPONSE_COLUMNS: &str =
-    "id, questionnaire_id, order_row, video_order, statement_orders, stage, stage_since, age,
+    "id, questionnaire_id, order_row, video_order, statement_orders, stage, stage_since_ms, age,
     gender, started_at, completed_at, invitation_hash";
 
 /// Starts a response with the least-used video order. The count and the insert happen in
@@ -375,7 +375,7 @@ pub async fn start(
         .map(|_| shuffled(q.statements.len()))
         .collect();
     let id: ResponseId = sqlx::query_scalar(
-        "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since,
+        "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since_ms,
                                 started_at, last_active_at, invitation_hash)
          VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
     )
@@ -385,7 +385,7 @@ pub async fn start(
     .bind(sqlx::types::Json(&rows[row]))
     .bind(sqlx::types::Json(&orders))
     .bind(Stage::Demographics.encode())
-    .bind(t)
+    .bind(super::now_ms())
     .bind(t)
     .bind(t)
     .bind(invitation_hash)
@@ -433,12 +433,12 @@ pub async fn advance(
     let mut tx = db.begin().await?;
     let t = now();
     let done = sqlx::query(
-        "UPDATE responses SET stage = ?, stage_since = ?, last_active_at = ?,
+        "UPDATE responses SET stage = ?, stage_since_ms = ?, last_active_at = ?,
             completed_at = CASE WHEN ? THEN ? ELSE completed_at END
          WHERE id = ? AND stage = ?",
     )
     .bind(to.encode())
-    .bind(t)
+    .bind(super::now_ms())
     .bind(t)
     .bind(to == Stage::Done)
     .bind(t)
@@ -619,7 +619,7 @@ pub async fn import_responses(
         let order_row = rows.iter().position(|row| *row == r.order).unwrap_or(0);
         let token = crate::account::secret_hash(&crate::account::new_secret());
         let id: ResponseId = sqlx::query_scalar(
-            "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since,
+            "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since_ms,
                                     age, gender, started_at, last_active_at, completed_at, source)
              VALUES (?, ?, ?, ?, ?, 'done', ?, ?, ?, ?, ?, ?, 'import') RETURNING id",
         )
@@ -628,7 +628,7 @@ pub async fn import_responses(
         .bind(order_row as i64)
         .bind(sqlx::types::Json(&r.order))
         .bind(sqlx::types::Json(&r.statement_orders))
-        .bind(t)
+        .bind(t * 1000)
         .bind(r.age)
         .bind(&r.gender)
         .bind(t)

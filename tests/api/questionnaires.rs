@@ -63,7 +63,7 @@ fn respondent() -> Client {
 
 /// Pretends the video stage began `seconds` ago, instead of waiting for playback.
 async fn time_passes(app: &TestApp, seconds: i64) {
-    sqlx::query("UPDATE responses SET stage_since = stage_since - ?")
+    sqlx::query("UPDATE responses SET stage_since_ms = stage_since_ms - 1000 * ?")
         .bind(seconds)
         .execute(&app.store.db)
         .await
