@@ -362,6 +362,23 @@ fn throttle(state: &AppState, ip: Option<std::net::IpAddr>) -> HttpResult<()> {
     })
 }
 
+/// The same step again with `message` (422): something the respondent can fix.
+async fn ask_again(
+    state: &AppState,
+    q: &Questionnaire,
+    r: &Resp,
+    message: impl Into<String>,
+) -> HttpResult<Response> {
+    render_step(
+        state,
+        q,
+        r,
+        Some(message.into()),
+        StatusCode::UNPROCESSABLE_ENTITY,
+    )
+    .await
+}
+
 /// A step submitted out of turn (a replay, a second tab, a tampered form).
 fn out_of_turn() -> HttpError {
     HttpError::Conflict(
@@ -406,38 +423,17 @@ async fn demographics(
         .ok()
         .filter(|a| (10..=120).contains(a));
     let Some(age) = age else {
-        return render_step(
-            &state,
-            &q,
-            &r,
-            Some("Please give your age in years (10–120).".into()),
-            StatusCode::UNPROCESSABLE_ENTITY,
-        )
-        .await;
+        return ask_again(&state, &q, &r, "Please give your age in years (10–120).").await;
     };
     let Some(gender) = GENDERS.iter().find(|g| **g == form.gender.trim()) else {
-        return render_step(
-            &state,
-            &q,
-            &r,
-            Some("Please choose one of the gender options.".into()),
-            StatusCode::UNPROCESSABLE_ENTITY,
-        )
-        .await;
+        return ask_again(&state, &q, &r, "Please choose one of the gender options.").await;
     };
     let mut extra = Vec::with_capacity(q.questions.len());
     for question in &q.questions {
         match question.check(field(&format!("question_{}", question.id))) {
             Ok(value) => extra.push((question.id, value)),
             Err(message) => {
-                return render_step(
-                    &state,
-                    &q,
-                    &r,
-                    Some(message),
-                    StatusCode::UNPROCESSABLE_ENTITY,
-                )
-                .await;
+                return ask_again(&state, &q, &r, message).await;
             }
         }
     }
@@ -559,14 +555,7 @@ async fn answers(
         chosen.push((condition.id, StatementId(id), position as i64, value));
     }
     if chosen.len() < q.statements.len() {
-        return render_step(
-            &state,
-            &q,
-            &r,
-            Some("Please answer every statement.".into()),
-            StatusCode::UNPROCESSABLE_ENTITY,
-        )
-        .await;
+        return ask_again(&state, &q, &r, "Please answer every statement.").await;
     }
     // The attention check sits among the first video's statements.
     let attention_ok = match (&q.attention_text, q.attention_answer, k) {
@@ -576,14 +565,7 @@ async fn answers(
                 .find(|(key, _)| key == "attention")
                 .and_then(|(_, v)| likert(v));
             let Some(given) = given else {
-                return render_step(
-                    &state,
-                    &q,
-                    &r,
-                    Some("Please answer every statement.".into()),
-                    StatusCode::UNPROCESSABLE_ENTITY,
-                )
-                .await;
+                return ask_again(&state, &q, &r, "Please answer every statement.").await;
             };
             Some(i64::from(given) == expected)
         }

@@ -122,11 +122,30 @@ fn download(body: Vec<u8>, content_type: &str, name: String) -> Response {
         .into_response()
 }
 
-fn npy(array: &ndarray::ArrayD<f32>) -> HttpResult<Vec<u8>> {
+/// A float32 `.npy` file of `shape`.
+fn npy(shape: Vec<usize>, flat: Vec<f32>) -> HttpResult<Vec<u8>> {
     use ndarray_npy::WriteNpyExt;
+    let array = ndarray::ArrayD::from_shape_vec(shape, flat).map_err(HttpError::internal)?;
     let mut out = Vec::new();
     array.write_npy(&mut out).map_err(HttpError::internal)?;
     Ok(out)
+}
+
+/// A CSV file of `header` and `records`.
+fn csv_file<R: IntoIterator<Item = String>>(
+    header: R,
+    records: impl IntoIterator<Item = R>,
+) -> HttpResult<Vec<u8>> {
+    let mut out = csv::Writer::from_writer(Vec::new());
+    out.write_record(header).map_err(HttpError::internal)?;
+    for record in records {
+        out.write_record(record).map_err(HttpError::internal)?;
+    }
+    out.into_inner().map_err(HttpError::internal)
+}
+
+fn unknown_format(other: &str) -> HttpError {
+    HttpError::BadRequest(format!("format must be json, csv or npy, not '{other}'"))
 }
 
 async fn dense_inputs(state: &AppState, id: VideoId) -> HttpResult<(Scene, u32)> {
@@ -156,47 +175,42 @@ async fn get_regions(
             .into_response())
         }
         Some("csv") => {
-            let mut out = csv::Writer::from_writer(Vec::new());
-            out.write_record(["frame", "slot", "x", "y", "w", "h"])
-                .map_err(HttpError::internal)?;
-            for (k, row) in rows.iter().enumerate() {
-                for (slot, r) in Slot::ALL.iter().zip(row) {
-                    if let Some(r) = r {
-                        out.write_record([
+            let header = ["frame", "slot", "x", "y", "w", "h"]
+                .map(String::from)
+                .to_vec();
+            let records = rows.iter().enumerate().flat_map(|(k, row)| {
+                Slot::ALL.iter().zip(row).filter_map(move |(slot, r)| {
+                    r.map(|r| {
+                        vec![
                             k.to_string(),
                             slot.name(),
                             r.x.to_string(),
                             r.y.to_string(),
                             r.w.to_string(),
                             r.h.to_string(),
-                        ])
-                        .map_err(HttpError::internal)?;
-                    }
-                }
-            }
+                        ]
+                    })
+                })
+            });
             Ok(download(
-                out.into_inner().map_err(HttpError::internal)?,
+                csv_file(header, records)?,
                 "text/csv; charset=utf-8",
                 format!("video-{id}-regions.csv"),
             ))
         }
         Some("npy") => {
-            let flat: Vec<f32> = rows
+            let flat = rows
                 .iter()
                 .flatten()
                 .flat_map(|r| r.map_or([f32::NAN; 4], |r| [r.x, r.y, r.w, r.h]))
                 .collect();
-            let array = ndarray::ArrayD::from_shape_vec(vec![rows.len(), 13, 4], flat)
-                .map_err(HttpError::internal)?;
             Ok(download(
-                npy(&array)?,
+                npy(vec![rows.len(), 13, 4], flat)?,
                 "application/octet-stream",
                 format!("video-{id}-regions.npy"),
             ))
         }
-        Some(other) => Err(HttpError::BadRequest(format!(
-            "format must be json, csv or npy, not '{other}'"
-        ))),
+        Some(other) => Err(unknown_format(other)),
     }
 }
 
@@ -232,33 +246,28 @@ async fn get_features(
         )
         .into_response()),
         Some("csv") => {
-            let mut out = csv::Writer::from_writer(Vec::new());
-            out.write_record(std::iter::once("frame".to_owned()).chain(feature_names()))
-                .map_err(HttpError::internal)?;
-            for (k, row) in rows.iter().enumerate() {
-                out.write_record(
-                    std::iter::once(k.to_string()).chain(row.iter().map(|v| v.to_string())),
-                )
-                .map_err(HttpError::internal)?;
-            }
+            let header: Vec<String> = std::iter::once("frame".to_owned())
+                .chain(feature_names())
+                .collect();
+            let records = rows.iter().enumerate().map(|(k, row)| {
+                std::iter::once(k.to_string())
+                    .chain(row.iter().map(|v| v.to_string()))
+                    .collect()
+            });
             Ok(download(
-                out.into_inner().map_err(HttpError::internal)?,
+                csv_file(header, records)?,
                 "text/csv; charset=utf-8",
                 format!("video-{id}-features.csv"),
             ))
         }
         Some("npy") => {
-            let flat: Vec<f32> = rows.iter().flatten().copied().collect();
-            let array = ndarray::ArrayD::from_shape_vec(vec![rows.len(), FEATURES], flat)
-                .map_err(HttpError::internal)?;
+            let flat = rows.iter().flatten().copied().collect();
             Ok(download(
-                npy(&array)?,
+                npy(vec![rows.len(), FEATURES], flat)?,
                 "application/octet-stream",
                 format!("video-{id}-features.npy"),
             ))
         }
-        Some(other) => Err(HttpError::BadRequest(format!(
-            "format must be json, csv or npy, not '{other}'"
-        ))),
+        Some(other) => Err(unknown_format(other)),
     }
 }
