@@ -21,6 +21,73 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(get_scene, put_scene, patch_scene))
         .routes(routes!(get_regions))
         .routes(routes!(get_features))
+        .routes(routes!(export_cvat, import_cvat))
+}
+
+/// The scene's tracks as CVAT for video 1.1 XML.
+#[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene/cvat", tag = "scenes",
+    params(("video_id" = i64, Path)), responses((status = 200, content_type = "application/xml")))]
+async fn export_cvat(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+) -> HttpResult<Response> {
+    let id = VideoId(access.target);
+    let video = videos::get(&state.store.db, id).await?;
+    let (_, scene) = scenes::get(&state.store.db, id).await?;
+    let xml = crate::scene::cvat::export(
+        &scene,
+        video.width as u32,
+        video.height as u32,
+        video.frame_count as u32,
+    );
+    Ok(download(
+        xml.into_bytes(),
+        "application/xml; charset=utf-8",
+        format!("video-{id}-cvat.xml"),
+    ))
+}
+
+#[derive(Deserialize, utoipa::IntoParams)]
+struct CvatImport {
+    /// The scene version the import replaces (409 when someone saved since).
+    version: i64,
+    /// JSON object from CVAT track id or label to our slot, e.g. `{"0": "person1.body",
+    /// "dog": "box"}`; unmapped labels are guessed from their names.
+    mapping: Option<String>,
+}
+
+#[derive(Serialize, utoipa::ToSchema)]
+struct CvatImported {
+    version: i64,
+    report: crate::scene::cvat::ImportReport,
+}
+
+/// Replaces the scene's tracks with those of a CVAT for video 1.1 export (states stay).
+#[utoipa::path(post, path = "/api/v1/videos/{video_id}/scene/cvat", tag = "scenes",
+    request_body(content = String, content_type = "application/xml"),
+    params(("video_id" = i64, Path), CvatImport), responses((status = 200, body = CvatImported), (status = 409), (status = 422)))]
+async fn import_cvat(
+    State(state): State<AppState>,
+    access: StudyAccess<Annotate>,
+    Query(q): Query<CvatImport>,
+    body: axum::body::Bytes,
+) -> HttpResult<Json<CvatImported>> {
+    let xml = std::str::from_utf8(&body).map_err(|_| Invalid::new("file", "must be UTF-8 XML"))?;
+    let mapping: std::collections::BTreeMap<String, String> = match q.mapping.as_deref() {
+        None | Some("") => Default::default(),
+        Some(json) => {
+            serde_json::from_str(json).map_err(|e| Invalid::new("mapping", e.to_string()))?
+        }
+    };
+    let tracks = crate::scene::cvat::parse(xml).map_err(|e| Invalid::new("file", e.to_string()))?;
+    let (tracks, report) = crate::scene::cvat::to_tracks(&tracks, &mapping);
+    let (_, mut scene) = scenes::get(&state.store.db, VideoId(access.target)).await?;
+    scene.tracks = tracks;
+    let saved = save(&state, &access, q.version, scene).await?;
+    Ok(Json(CvatImported {
+        version: saved.0.version,
+        report,
+    }))
 }
 
 #[derive(Serialize, Deserialize, utoipa::ToSchema)]

@@ -63,7 +63,7 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
         return match who {
             Who::Admin | Who::Experimenter => true,
             // Annotators annotate: the scene is theirs to edit.
-            Who::Annotator if path.ends_with("/scene") => true,
+            Who::Annotator if path.contains("/scene") => true,
             Who::Annotator => {
                 method == Method::GET
                     && ((path.contains("video") && !path.ends_with("/new"))

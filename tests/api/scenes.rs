@@ -178,3 +178,69 @@ async fn autosave_edits_are_small_and_refused_when_stale() {
         "person 3 points (their 4th feature)"
     );
 }
+
+#[tokio::test]
+async fn cvat_xml_round_trips_and_a_cvat_for_images_file_is_refused_with_advice() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let video = api.upload(study, fixture_video(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
+    let scene = json!({"tracks": [{"slot": "person1.body", "keyframes": [
+        {"frame": 0, "x": 10, "y": 20, "w": 40, "h": 100}, {"frame": 30, "x": 70, "y": 20, "w": 40, "h": 100}, {"frame": 45, "outside": true}]}]});
+    api.put(
+        &format!("/api/v1/videos/{video}/scene"),
+        json!({"version": 0, "scene": scene}),
+    )
+    .await;
+    let xml = api
+        .request(
+            reqwest::Method::GET,
+            &format!("/api/v1/videos/{video}/scene/cvat"),
+        )
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(xml.contains("<version>1.1</version>") && xml.contains(r#"label="person1.body""#));
+
+    let import = |version: i64, body: String| {
+        api.request(
+            reqwest::Method::POST,
+            &format!("/api/v1/videos/{video}/scene/cvat?version={version}"),
+        )
+        .header("content-type", "application/xml")
+        .body(body)
+        .send()
+    };
+    let (status, body) = crate::helpers::json(import(1, xml).await.unwrap()).await;
+    assert_eq!(
+        (
+            status,
+            body["version"].as_i64(),
+            body["report"]["imported_tracks"].as_i64()
+        ),
+        (StatusCode::OK, Some(2), Some(1)),
+        "{body}"
+    );
+    let (_, saved) = api.get(&format!("/api/v1/videos/{video}/scene")).await;
+    let tracks = |v: &serde_json::Value| {
+        serde_json::from_value::<Vec<gazelab::scene::Track>>(v.clone()).unwrap()
+    };
+    assert_eq!(
+        tracks(&saved["scene"]["tracks"]),
+        tracks(&scene["tracks"]),
+        "the same keyframes come back"
+    );
+
+    let images = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/cvat-samples/AmnyamNyam-CVAT_Visualisation__annotations.xml"
+    ))
+    .unwrap();
+    let (status, body) = crate::helpers::json(import(2, images).await.unwrap()).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&body).contains("CVAT for video 1.1"), "{body}");
+}
