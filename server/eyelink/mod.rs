@@ -97,13 +97,6 @@ impl Block {
         }
     }
 
-    pub fn eye(&self, eye: Eye) -> Option<&EyeTrack> {
-        match eye {
-            Eye::Left => self.left.as_ref(),
-            Eye::Right => self.right.as_ref(),
-        }
-    }
-
     /// The last sample time, standing in for `END` when it is missing.
     pub fn end_or_last(&self) -> f64 {
         self.end

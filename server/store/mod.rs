@@ -13,7 +13,7 @@ pub mod tokens;
 pub mod users;
 pub mod videos;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::str::FromStr;
 use std::time::Duration;
 
@@ -92,14 +92,6 @@ impl Store {
         sqlx::migrate!("./migrations").run(&db).await?;
         let blobs = Blobs::open(data_dir.join("blobs"))?;
         Ok(Store { db, blobs })
-    }
-
-    pub fn data_dir(&self) -> PathBuf {
-        self.blobs
-            .root()
-            .parent()
-            .map(Path::to_path_buf)
-            .unwrap_or_default()
     }
 }
 

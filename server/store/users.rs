@@ -88,12 +88,3 @@ pub async fn list(db: &SqlitePool) -> StoreResult<Vec<User>> {
             .await?,
     )
 }
-
-pub async fn set_password(db: &SqlitePool, id: UserId, password_hash: &str) -> StoreResult<()> {
-    sqlx::query("UPDATE users SET password_hash = ? WHERE id = ?")
-        .bind(password_hash)
-        .bind(id)
-        .execute(db)
-        .await?;
-    Ok(())
-}
