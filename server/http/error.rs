@@ -120,7 +120,9 @@ impl From<StoreError> for HttpError {
     fn from(err: StoreError) -> Self {
         match err {
             StoreError::NotFound => HttpError::NotFound("record"),
-            StoreError::Conflict(message) => HttpError::Conflict(message),
+            StoreError::Conflict(message) | StoreError::Stale(message) => {
+                HttpError::Conflict(message)
+            }
             other => HttpError::internal(other),
         }
     }

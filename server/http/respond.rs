@@ -473,8 +473,7 @@ async fn advance(
     )
     .await
     {
-        Err(StoreError::Conflict(m)) if m.contains("invitation") => Err(HttpError::Conflict(m)),
-        Err(StoreError::Conflict(_)) => Err(out_of_turn()),
+        Err(StoreError::Stale(_)) => Err(out_of_turn()),
         other => Ok(other?),
     }
 }

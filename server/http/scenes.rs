@@ -155,11 +155,9 @@ async fn patch_scene(
     Json(body): Json<Edits>,
 ) -> HttpResult<Json<Versioned>> {
     let (current, mut scene) = scenes::get(&state.store.db, VideoId(access.target)).await?;
+    // Stale edits are refused before they are tried on a scene they were not made for.
     if current != body.version {
-        return Err(HttpError::Conflict(format!(
-            "the scene was changed by someone else (version {current}, you edited version {}); reload it and apply your change again",
-            body.version
-        )));
+        return Err(scenes::stale(current, body.version).into());
     }
     for edit in body.edits {
         scene

@@ -30,6 +30,10 @@ pub enum StoreError {
     /// the clash in a user's words.
     #[error("{0}")]
     Conflict(String),
+    /// A write based on a state that has moved on since (a stale version, a step already
+    /// submitted); the message says what to do.
+    #[error("{0}")]
+    Stale(String),
     #[error("database error: {0}")]
     Db(sqlx::Error),
     #[error("migration failed: {0}")]

@@ -447,9 +447,7 @@ pub async fn advance(
     .execute(&mut *tx)
     .await?;
     if done.rows_affected() == 0 {
-        return Err(StoreError::Conflict(
-            "this step was already submitted".into(),
-        ));
+        return Err(StoreError::Stale("this step was already submitted".into()));
     }
     // Completing uses up the invitation code, once: a second response with the same code
     // cannot complete.

@@ -16,6 +16,13 @@ pub async fn get(db: &SqlitePool, video: VideoId) -> StoreResult<(i64, Scene)> {
     Ok(row.map_or((0, Scene::default()), |(v, d)| (v, d.0)))
 }
 
+/// The answer to an edit of `expected` when the stored scene is at `current`.
+pub fn stale(current: i64, expected: i64) -> StoreError {
+    StoreError::Stale(format!(
+        "the scene was changed by someone else (version {current}, you edited version {expected}); reload it and apply your change again"
+    ))
+}
+
 /// Saves `scene` if the stored version is still `expected`; answers the new version.
 pub async fn put(
     db: &SqlitePool,
@@ -31,9 +38,7 @@ pub async fn put(
         .await?
         .unwrap_or(0);
     if current != expected {
-        return Err(StoreError::Conflict(format!(
-            "the scene was changed by someone else (version {current}, you edited version {expected}); reload it and apply your change again"
-        )));
+        return Err(stale(current, expected));
     }
     let version = current + 1;
     sqlx::query(
