@@ -256,9 +256,8 @@ enum View {
     },
     Statements {
         label: String,
-        items: Vec<(StatementId, String)>,
-        /// The attention-check item and the position it is shown at.
-        attention: Option<(usize, String)>,
+        /// (form field, text) in the order shown, the attention check among them.
+        items: Vec<(String, String)>,
     },
     Thanks,
 }
@@ -296,20 +295,23 @@ async fn render_step(
         }
         Stage::Statements(k) => {
             let order = &r.statement_orders.0[r.video_order.0[k]];
-            let items = order
+            let mut items: Vec<(String, String)> = order
                 .iter()
-                .map(|&i| (q.statements[i].id, q.statements[i].text.clone()))
+                .map(|&i| {
+                    (
+                        format!("s{}", q.statements[i].id),
+                        q.statements[i].text.clone(),
+                    )
+                })
                 .collect();
             // Shown at a position that differs between respondents but not between reloads.
-            let attention = q
-                .attention_text
-                .clone()
-                .filter(|_| k == 0)
-                .map(|text| ((r.id.0 as usize) % (q.statements.len() + 1), text));
+            if let Some(text) = q.attention_text.clone().filter(|_| k == 0) {
+                let at = (r.id.0 as usize) % (items.len() + 1);
+                items.insert(at, ("attention".to_owned(), text));
+            }
             View::Statements {
                 label: condition(k).label.clone(),
                 items,
-                attention,
             }
         }
         Stage::Done => View::Thanks,
