@@ -946,3 +946,57 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
     );
     assert!(lines[1].ends_with(",left,2.5"), "{}", lines[1]);
 }
+
+#[tokio::test]
+async fn a_published_questionnaire_shows_its_content_read_only() {
+    let app = spawn_app().await;
+    let (_, qid, _) = published(&app).await;
+    let browser = app.login("ada@lab.example").await;
+    let page = browser
+        .get(&format!("/questionnaires/{qid}"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        page.contains(r#"<fieldset class="plain" disabled>"#),
+        "fields cannot be edited after publishing"
+    );
+}
+
+#[tokio::test]
+async fn a_started_response_idle_too_long_stops_counting_for_the_balance() {
+    let app = spawn_app().await;
+    let (_, _, slug) = published(&app).await;
+    // The first respondent takes order 0 and then leaves; after the idle time (60 minutes by
+    // default) the next respondent gets order 0 again rather than order 1.
+    respondent()
+        .post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    sqlx::query("UPDATE responses SET last_active_at = last_active_at - 61 * 60")
+        .execute(&app.store.db)
+        .await
+        .unwrap();
+    respondent()
+        .post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    let rows: Vec<i64> = sqlx::query_scalar("SELECT order_row FROM responses ORDER BY id")
+        .fetch_all(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(rows, vec![0, 0]);
+    respondent()
+        .post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    let last: i64 = sqlx::query_scalar("SELECT order_row FROM responses ORDER BY id DESC")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(last, 1, "an active response still counts");
+}
