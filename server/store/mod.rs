@@ -68,6 +68,11 @@ fn conflict_message(sqlite_message: &str) -> String {
             "users.email",
             "an account with this e-mail address already exists",
         ),
+        // Rows that others point to, such as a video a questionnaire shows.
+        (
+            "FOREIGN KEY constraint failed",
+            "it is still in use (a questionnaire shows this video, for example)",
+        ),
     ];
     known
         .iter()

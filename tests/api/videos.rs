@@ -293,3 +293,33 @@ async fn a_webm_upload_is_recognised_by_its_content_and_served_as_webm() {
         .unwrap();
     assert_eq!(file.headers()["content-type"], "video/webm");
 }
+
+#[tokio::test]
+async fn a_video_a_questionnaire_shows_cannot_be_deleted_and_says_why() {
+    let app = spawn_app().await;
+    let (api, id) = app.experimenter_study().await;
+    let vid = api.upload(id, fixture_video(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
+    let draft = json!({"title": "Q", "statements": [], "conditions": [
+        {"name": "a", "label": "", "video_id": vid}, {"name": "b", "label": "", "video_id": vid}]});
+    assert_eq!(
+        api.post(&format!("/api/v1/studies/{id}/questionnaires"), draft)
+            .await
+            .0,
+        StatusCode::CREATED
+    );
+    let response = api
+        .request(reqwest::Method::DELETE, &format!("/api/v1/videos/{vid}"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.status(), StatusCode::CONFLICT);
+    let body: serde_json::Value = response.json().await.unwrap();
+    assert!(message(&body).contains("still in use"), "{body}");
+    assert_eq!(
+        api.get(&format!("/api/v1/videos/{vid}")).await.0,
+        StatusCode::OK
+    );
+    assert_eq!(app.stored_files().len(), 1, "its file stays");
+}
