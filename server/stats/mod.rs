@@ -105,8 +105,13 @@ pub fn holm(p: &[f64]) -> Vec<f64> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
+
+    /// Agreement with SciPy's reference values, to 1e-6.
+    pub(crate) fn close(a: f64, b: f64) {
+        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+    }
 
     #[test]
     fn holm_multiplies_by_the_remaining_family_size_and_keeps_order() {

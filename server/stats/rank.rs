@@ -186,6 +186,7 @@ pub fn mann_whitney_u(a: &[f64], b: &[f64]) -> Result<TestResult, StatsError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stats::tests::close;
 
     // Reference values from SciPy 1.17.1:
     //   wilcoxon(X, Y, zero_method="pratt"); wilcoxon(XS, YS, zero_method="pratt");
@@ -196,10 +197,6 @@ mod tests {
     const Y: [f64; 16] = [
         3., 3., 4., 2., 2., 3., 4., 3., 5., 3., 2., 4., 3., 2., 2., 3.,
     ];
-
-    fn close(a: f64, b: f64) {
-        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
-    }
 
     #[test]
     fn wilcoxon_with_ties_and_zeros_uses_the_normal_approximation_like_scipy() {

@@ -96,6 +96,7 @@ pub fn paired_t(a: &[f64], b: &[f64]) -> Result<TestResult, StatsError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stats::tests::close;
 
     // Reference values from SciPy 1.17.1 on the same data:
     //   ttest_ind(A, B, equal_var=False) / (equal_var=True), with .df and
@@ -113,10 +114,6 @@ mod tests {
     const Y: [f64; 16] = [
         3., 3., 4., 2., 2., 3., 4., 3., 5., 3., 2., 4., 3., 2., 2., 3.,
     ];
-
-    fn close(a: f64, b: f64) {
-        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
-    }
 
     #[test]
     fn welch_matches_scipy() {

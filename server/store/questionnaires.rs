@@ -257,18 +257,19 @@ pub async fn save(
             .bind(id)
                 .execute(&mut *tx)
                 .await?;
-            sqlx::query("DELETE FROM questionnaire_conditions WHERE questionnaire_id = ?")
+            // The draft's parts are written anew below.
+            for table in [
+                "questionnaire_conditions",
+                "questionnaire_questions",
+                "questionnaire_statements",
+            ] {
+                sqlx::query(sqlx::AssertSqlSafe(format!(
+                    "DELETE FROM {table} WHERE questionnaire_id = ?"
+                )))
                 .bind(id)
                 .execute(&mut *tx)
                 .await?;
-            sqlx::query("DELETE FROM questionnaire_questions WHERE questionnaire_id = ?")
-                .bind(id)
-                .execute(&mut *tx)
-                .await?;
-            sqlx::query("DELETE FROM questionnaire_statements WHERE questionnaire_id = ?")
-                .bind(id)
-                .execute(&mut *tx)
-                .await?;
+            }
             id
         }
     };
