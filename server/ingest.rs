@@ -98,13 +98,14 @@ pub fn plan(
                 "is unknown: the file has no DISPLAY_COORDS or GAZE_COORDS message; give it in the settings",
             )
         })?;
-    let with_onset: Vec<(usize, crate::gaze::Onset)> = rec
+    // Which blocks have an onset at all; the onset itself is found below with the frame
+    // rate of the video each block is mapped to (per-frame messages depend on it).
+    let with_onset: Vec<usize> = rec
         .blocks
         .iter()
         .enumerate()
-        .filter_map(|(i, b)| {
-            find_onset(b, &rec.messages, &settings.onset, videos[0].fps).map(|o| (i, o))
-        })
+        .filter(|(_, b)| find_onset(b, &rec.messages, &settings.onset, videos[0].fps).is_some())
+        .map(|(i, _)| i)
         .collect();
     if with_onset.len() < videos.len() {
         return Err(Invalid::new(
@@ -122,7 +123,7 @@ pub fn plan(
     }
     let settings_json = serde_json::to_string(settings).expect("settings serialise");
     let mut planned = Vec::new();
-    for ((index, _), video) in with_onset.iter().zip(videos) {
+    for (index, video) in with_onset.iter().zip(videos) {
         let block = &rec.blocks[*index];
         if block.href {
             return Err(Invalid::new(
@@ -179,11 +180,7 @@ pub fn plan(
             frames,
         });
     }
-    let used: Vec<usize> = with_onset
-        .iter()
-        .take(videos.len())
-        .map(|(i, _)| *i)
-        .collect();
+    let used = &with_onset[..videos.len()];
     let ignored = (0..rec.blocks.len())
         .filter(|i| !used.contains(i))
         .collect();
