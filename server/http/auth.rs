@@ -278,7 +278,7 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
         let study = studies::get(db, study_id)
             .await
             .map_err(|e| not_found_as(e, what))?;
-        if user.role != Role::Admin && !members::is_member(db, study_id, user.id).await? {
+        if !may_see(state, &user, study_id).await? {
             return Err(HttpError::NotFound(what));
         }
         if !P::allows(user.role) {
@@ -293,6 +293,11 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
             _permission: PhantomData,
         })
     }
+}
+
+/// Whether `user` may see the study at all: admins see every study, others their own.
+pub async fn may_see(state: &AppState, user: &User, study: StudyId) -> Result<bool, HttpError> {
+    Ok(user.role == Role::Admin || members::is_member(&state.store.db, study, user.id).await?)
 }
 
 fn noun(param: &str) -> &'static str {

@@ -120,9 +120,7 @@ async fn upload_api(
         }
     };
     // The same membership rule as every study route: a foreign study is "not found".
-    if user.role != crate::account::Role::Admin
-        && !members::is_member(db, participant.study_id, user.id).await?
-    {
+    if !super::auth::may_see(&state, &user, participant.study_id).await? {
         return Err(HttpError::NotFound("participant"));
     }
     let mut chosen = Vec::new();
