@@ -81,11 +81,7 @@ impl TestApp {
     }
 
     pub async fn try_login(&self, email: &str, password: &str) -> Result<Browser, Response> {
-        let client = Client::builder()
-            .cookie_store(true)
-            .redirect(reqwest::redirect::Policy::none())
-            .build()
-            .unwrap();
+        let client = browser_client();
         let response = client
             .post(self.url("/login"))
             .form(&[("email", email), ("password", password)])
@@ -150,6 +146,15 @@ fn walk(dir: &Path, found: &mut Vec<String>) {
             found.push(path.display().to_string());
         }
     }
+}
+
+/// A client that keeps cookies and does not follow redirects, as the tests read them.
+pub fn browser_client() -> Client {
+    Client::builder()
+        .cookie_store(true)
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap()
 }
 
 /// The text between `start` and the next `end`.

@@ -53,12 +53,9 @@ async fn published(app: &TestApp) -> (Api, i64, String) {
     (api, id, q["slug"].as_str().unwrap().to_owned())
 }
 
+/// An anonymous respondent's browser.
 fn respondent() -> Client {
-    Client::builder()
-        .cookie_store(true)
-        .redirect(reqwest::redirect::Policy::none())
-        .build()
-        .unwrap()
+    crate::helpers::browser_client()
 }
 
 /// Pretends the video stage began `seconds` ago, instead of waiting for playback.
