@@ -57,15 +57,26 @@ pub async fn delete(db: &SqlitePool, user: UserId, id: TokenId) -> StoreResult<(
     Ok(())
 }
 
-/// The token's owner, noting the use.
+/// The token's owner. The last use is noted at most once a minute: a robot asking 30 times
+/// a second must not turn every request into a database write.
 pub async fn resolve(db: &SqlitePool, secret: &str) -> StoreResult<Option<User>> {
-    let user_id: Option<UserId> = sqlx::query_scalar(
-        "UPDATE api_tokens SET last_used_at = ? WHERE token_hash = ? RETURNING user_id",
-    )
-    .bind(now())
-    .bind(secret_hash(secret))
-    .fetch_optional(db)
-    .await?;
+    let hash = secret_hash(secret);
+    let found: Option<(UserId, Option<i64>)> =
+        sqlx::query_as("SELECT user_id, last_used_at FROM api_tokens WHERE token_hash = ?")
+            .bind(&hash)
+            .fetch_optional(db)
+            .await?;
+    let t = now();
+    if let Some((_, last)) = found {
+        if last.is_none_or(|last| t - last >= 60) {
+            sqlx::query("UPDATE api_tokens SET last_used_at = ? WHERE token_hash = ?")
+                .bind(t)
+                .bind(&hash)
+                .execute(db)
+                .await?;
+        }
+    }
+    let user_id = found.map(|(id, _)| id);
     match user_id {
         Some(id) => Ok(Some(super::users::get(db, id).await?)),
         None => Ok(None),
