@@ -1,7 +1,7 @@
 //! Server-side login sessions. The cookie holds a random secret; the row is keyed by its
 //! hash and carries the session's CSRF token.
 
-use sqlx::SqlitePool;
+use sqlx::{FromRow, Row, SqlitePool};
 
 use super::users::User;
 use super::{StoreResult, now};
@@ -39,17 +39,17 @@ pub async fn create(db: &SqlitePool, user: UserId, ttl_s: i64) -> StoreResult<Ne
 
 /// The live session's user and CSRF token, if the cookie value names one.
 pub async fn resolve(db: &SqlitePool, cookie_value: &str) -> StoreResult<Option<(User, String)>> {
-    let row: Option<(i64, String)> = sqlx::query_as(
-        "SELECT user_id, csrf_token FROM sessions WHERE id_hash = ? AND expires_at >= ?",
+    // Every page asks this, so user and token come in one query.
+    let row = sqlx::query(
+        "SELECT u.id, u.email, u.role, u.created_at, s.csrf_token FROM sessions s JOIN users u ON u.id = s.user_id
+         WHERE s.id_hash = ? AND s.expires_at >= ?",
     )
     .bind(secret_hash(cookie_value))
     .bind(now())
     .fetch_optional(db)
     .await?;
-    match row {
-        Some((user_id, csrf)) => Ok(Some((super::users::get(db, UserId(user_id)).await?, csrf))),
-        None => Ok(None),
-    }
+    row.map(|row| Ok((User::from_row(&row)?, row.try_get("csrf_token")?)))
+        .transpose()
 }
 
 pub async fn delete(db: &SqlitePool, cookie_value: &str) -> StoreResult<()> {
