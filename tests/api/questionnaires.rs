@@ -67,6 +67,26 @@ async fn time_passes(app: &TestApp, seconds: i64) {
         .unwrap();
 }
 
+/// One video step: the video "has played" (see [`time_passes`]), then every statement of
+/// its page is answered with `value`. The answers' response comes back.
+async fn watch_and_answer(app: &TestApp, c: &Client, slug: &str, value: &str) -> reqwest::Response {
+    time_passes(app, 10).await;
+    c.post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+    let form: Vec<(String, String)> = statement_ids(app, c, slug)
+        .await
+        .iter()
+        .map(|id| (format!("s{id}"), value.to_owned()))
+        .collect();
+    c.post(app.url(&format!("/q/{slug}/answers")))
+        .form(&form)
+        .send()
+        .await
+        .unwrap()
+}
+
 /// The statement ids of the current statements page, in the order shown.
 async fn statement_ids(app: &TestApp, c: &Client, slug: &str) -> Vec<i64> {
     let page = c
@@ -567,23 +587,7 @@ async fn invitation_codes_admit_one_complete_response_each() {
         .await
         .unwrap();
     for _ in 0..2 {
-        time_passes(&app, 10).await;
-        second
-            .post(app.url(&format!("/q/{slug}/watched")))
-            .send()
-            .await
-            .unwrap();
-        let form: Vec<(String, String)> = statement_ids(&app, &second, &slug)
-            .await
-            .iter()
-            .map(|id| (format!("s{id}"), "3".to_owned()))
-            .collect();
-        let last = second
-            .post(app.url(&format!("/q/{slug}/answers")))
-            .form(&form)
-            .send()
-            .await
-            .unwrap();
+        let last = watch_and_answer(&app, &second, &slug, "3").await;
         if last.status() != StatusCode::SEE_OTHER {
             assert_eq!(last.status(), StatusCode::CONFLICT);
             assert!(last.text().await.unwrap().contains("already been used"));
@@ -864,12 +868,12 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
         (h.as_str(), "both"),
         (y.as_str(), "2"),
     ];
-    let r = c
-        .post(app.url(&format!("/q/{slug}/demographics")))
-        .form(&bad)
-        .send()
-        .await
-        .unwrap();
+    let demographics = |form: [(&str, &str); 4]| {
+        c.post(app.url(&format!("/q/{slug}/demographics")))
+            .form(&form)
+            .send()
+    };
+    let r = demographics(bad).await.unwrap();
     assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
     assert!(
         r.text()
@@ -884,12 +888,7 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
         (y.as_str(), "many"),
     ];
     assert_eq!(
-        c.post(app.url(&format!("/q/{slug}/demographics")))
-            .form(&nan)
-            .send()
-            .await
-            .unwrap()
-            .status(),
+        demographics(nan).await.unwrap().status(),
         StatusCode::UNPROCESSABLE_ENTITY
     );
     let good = [
@@ -899,30 +898,11 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
         (y.as_str(), "2.5"),
     ];
     assert_eq!(
-        c.post(app.url(&format!("/q/{slug}/demographics")))
-            .form(&good)
-            .send()
-            .await
-            .unwrap()
-            .status(),
+        demographics(good).await.unwrap().status(),
         StatusCode::SEE_OTHER
     );
     for _ in 0..2 {
-        time_passes(&app, 10).await;
-        c.post(app.url(&format!("/q/{slug}/watched")))
-            .send()
-            .await
-            .unwrap();
-        let form: Vec<(String, String)> = statement_ids(&app, &c, &slug)
-            .await
-            .iter()
-            .map(|id| (format!("s{id}"), "4".to_owned()))
-            .collect();
-        c.post(app.url(&format!("/q/{slug}/answers")))
-            .form(&form)
-            .send()
-            .await
-            .unwrap();
+        watch_and_answer(&app, &c, &slug, "4").await;
     }
     let csv = api
         .request(
