@@ -19,6 +19,7 @@ pub mod stats;
 pub mod store;
 pub mod study;
 pub mod survey;
+pub mod synth;
 
 /// Logs to stderr, filtered by `RUST_LOG` (default: info for gazelab, warn for the rest).
 pub fn init_tracing() {

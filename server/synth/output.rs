@@ -1,0 +1,1 @@
+//! Writes a generated study to a folder.
