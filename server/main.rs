@@ -57,6 +57,25 @@ enum Command {
         #[arg(required = true)]
         paths: Vec<PathBuf>,
     },
+    /// Generate the synthetic study: two videos, their scenes, simulated children and
+    /// adults and their EyeLink files, and the truth (deterministic for a seed).
+    Synth {
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = gazelab::synth::DEFAULT_SEED)]
+        seed: u64,
+        /// Children and adults, as `12+12`.
+        #[arg(long, default_value = "12+12")]
+        participants: String,
+        #[arg(long, default_value_t = 120.0)]
+        seconds: f64,
+        /// The videos' and scenes' size, as `1920x1080`.
+        #[arg(long, default_value = "1920x1080")]
+        size: String,
+        /// Skip the videos (they need ffmpeg).
+        #[arg(long)]
+        no_video: bool,
+    },
     /// Manage accounts from the shell.
     User {
         #[command(subcommand)]
@@ -118,6 +137,14 @@ async fn run(command: Command) -> Result<(), String> {
             onset_offset_ms,
             paths,
         } => import(data_dir, study, video, eye, onset, onset_offset_ms, paths).await,
+        Command::Synth {
+            out,
+            seed,
+            participants,
+            seconds,
+            size,
+            no_video,
+        } => synth(out, seed, &participants, seconds, &size, no_video),
         Command::Inspect { file, json } => {
             let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
             let recording =
@@ -170,6 +197,64 @@ async fn run(command: Command) -> Result<(), String> {
             Ok(())
         }
     }
+}
+
+/// `a+b` or `WxH` as two numbers.
+fn pair(text: &str, sep: char, what: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("{what} must look like 12{sep}12, not '{text}'");
+    let (a, b) = text.split_once(sep).ok_or_else(bad)?;
+    Ok((
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    ))
+}
+
+fn synth(
+    out: PathBuf,
+    seed: u64,
+    participants: &str,
+    seconds: f64,
+    size: &str,
+    no_video: bool,
+) -> Result<(), String> {
+    use gazelab::synth::{self, output};
+    let (children, adults) = pair(participants, '+', "--participants")?;
+    let (width, height) = pair(size, 'x', "--size")?;
+    if !(seconds > 0.0 && seconds <= 3600.0) {
+        return Err("--seconds must be more than 0 and at most 3600".into());
+    }
+    if width < 64 || height < 36 || width % 2 == 1 || height % 2 == 1 {
+        return Err("--size must be even and at least 64x36".into());
+    }
+    let settings = synth::Settings {
+        seed,
+        children: children as usize,
+        adults: adults as usize,
+        seconds,
+        width,
+        height,
+        ..synth::Settings::default()
+    };
+    eprintln!("generating {children} children and {adults} adults, seed {seed}");
+    let study = synth::generate(&settings);
+    output::write(&study, &out, |path| eprintln!("wrote {}", path.display()))
+        .map_err(|e| e.to_string())?;
+    if !no_video {
+        for (i, v) in study.videos.iter().enumerate() {
+            let path = out.join(format!("videos/{}.mp4", v.style.name()));
+            let mut shown = 0;
+            output::encode(&study, i, &path, |k, n| {
+                let tenth = k * 10 / n;
+                if tenth > shown {
+                    shown = tenth;
+                    eprintln!("{}: {}0 %", v.style.name(), tenth);
+                }
+            })
+            .map_err(|e| e.to_string())?;
+            eprintln!("wrote {}", path.display());
+        }
+    }
+    Ok(())
 }
 
 async fn import(

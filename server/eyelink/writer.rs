@@ -153,13 +153,7 @@ fn write_block(out: &mut String, b: &Block, messages: &[Message], until: f64) {
                         }
                         out.push_str("\t    800");
                     }
-                    "ESACC" => {
-                        for v in [e.x, e.y, e.x, e.y] {
-                            out.push('\t');
-                            value(out, v);
-                        }
-                        out.push_str("\t   0.00\t      0");
-                    }
+                    "ESACC" => saccade_values(out, b, e),
                     _ => {}
                 }
                 out.push('\n');
@@ -172,6 +166,43 @@ fn write_block(out: &mut String, b: &Block, messages: &[Message], until: f64) {
         time(out, end);
         out.push_str(" \tSAMPLES\tEVENTS\tRES\t  38.00\t  38.00\n");
     }
+}
+
+/// A saccade's start and end positions, amplitude (degrees, at the `RES` of 38 pixels per
+/// degree the END line states) and peak velocity, from the block's own samples.
+fn saccade_values(out: &mut String, b: &Block, e: &Event) {
+    let period = 1000.0 / b.rate_hz;
+    let index = |t: f64| {
+        (((t - b.start) / period).round().max(0.0) as usize).min(b.samples().saturating_sub(1))
+    };
+    let track = b
+        .right
+        .as_ref()
+        .or(b.left.as_ref())
+        .filter(|_| b.samples() > 0);
+    let (from, to) = (index(e.start), index(e.end));
+    let at = |i: usize| track.map_or((e.x, e.y), |t| (t.x[i], t.y[i]));
+    let ((x0, y0), (x1, y1)) = (at(from), at(to));
+    for v in [x0, y0, x1, y1] {
+        out.push('\t');
+        value(out, v);
+    }
+    let mut peak = 0f32;
+    if let Some(t) = track {
+        for i in from + 1..=to {
+            let step = (t.x[i] - t.x[i - 1]).hypot(t.y[i] - t.y[i - 1]);
+            if step.is_finite() {
+                peak = peak.max(step / 38.0 * 1000.0 / period as f32);
+            }
+        }
+    }
+    let amplitude = (x1 - x0).hypot(y1 - y0) / 38.0;
+    let amplitude = if amplitude.is_finite() {
+        amplitude
+    } else {
+        0.0
+    };
+    let _ = write!(out, "\t{amplitude:7.2}\t{:7.0}", peak);
 }
 
 fn sample_values(out: &mut String, t: &EyeTrack, i: usize) {

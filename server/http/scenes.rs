@@ -196,19 +196,6 @@ fn npy(shape: Vec<usize>, flat: Vec<f32>) -> HttpResult<Vec<u8>> {
     Ok(out)
 }
 
-/// A CSV file of `header` and `records`.
-fn csv_file<R: IntoIterator<Item = String>>(
-    header: R,
-    records: impl IntoIterator<Item = R>,
-) -> HttpResult<Vec<u8>> {
-    let mut out = csv::Writer::from_writer(Vec::new());
-    out.write_record(header).map_err(HttpError::internal)?;
-    for record in records {
-        out.write_record(record).map_err(HttpError::internal)?;
-    }
-    out.into_inner().map_err(HttpError::internal)
-}
-
 fn unknown_format(other: &str) -> HttpError {
     HttpError::BadRequest(format!("format must be json, csv or npy, not '{other}'"))
 }
@@ -239,30 +226,11 @@ async fn get_regions(
             )
             .into_response())
         }
-        Some("csv") => {
-            let header = ["frame", "slot", "x", "y", "w", "h"]
-                .map(String::from)
-                .to_vec();
-            let records = rows.iter().enumerate().flat_map(|(k, row)| {
-                Slot::ALL.iter().zip(row).filter_map(move |(slot, r)| {
-                    r.map(|r| {
-                        vec![
-                            k.to_string(),
-                            slot.name(),
-                            r.x.to_string(),
-                            r.y.to_string(),
-                            r.w.to_string(),
-                            r.h.to_string(),
-                        ]
-                    })
-                })
-            });
-            Ok(download(
-                csv_file(header, records)?,
-                "text/csv; charset=utf-8",
-                format!("video-{id}-regions.csv"),
-            ))
-        }
+        Some("csv") => Ok(download(
+            crate::scene::table::regions_csv(&rows),
+            "text/csv; charset=utf-8",
+            format!("video-{id}-regions.csv"),
+        )),
         Some("npy") => {
             let flat = rows
                 .iter()
@@ -279,21 +247,6 @@ async fn get_regions(
     }
 }
 
-fn feature_names() -> Vec<String> {
-    let names = [
-        "present",
-        "distance_m",
-        "waving",
-        "pointing",
-        "speaking",
-        "angle_deg",
-        "movement",
-    ];
-    (1..=4)
-        .flat_map(|p| names.iter().map(move |n| format!("p{p}.{n}")))
-        .collect()
-}
-
 /// The 28 scene features per frame (person-major); `.npy` is float32 [frames, 28].
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/features", tag = "scenes",
     params(("video_id" = i64, Path), Format), responses((status = 200, description = "JSON, CSV or .npy")))]
@@ -307,24 +260,14 @@ async fn get_features(
     let rows = features(&scene, frames);
     match f.format.as_deref() {
         None | Some("json") => Ok(axum::Json(
-            serde_json::json!({"frame_count": frames, "names": feature_names(), "frames": rows}),
+            serde_json::json!({"frame_count": frames, "names": crate::scene::table::feature_names(), "frames": rows}),
         )
         .into_response()),
-        Some("csv") => {
-            let header: Vec<String> = std::iter::once("frame".to_owned())
-                .chain(feature_names())
-                .collect();
-            let records = rows.iter().enumerate().map(|(k, row)| {
-                std::iter::once(k.to_string())
-                    .chain(row.iter().map(|v| v.to_string()))
-                    .collect()
-            });
-            Ok(download(
-                csv_file(header, records)?,
-                "text/csv; charset=utf-8",
-                format!("video-{id}-features.csv"),
-            ))
-        }
+        Some("csv") => Ok(download(
+            crate::scene::table::features_csv(&rows),
+            "text/csv; charset=utf-8",
+            format!("video-{id}-features.csv"),
+        )),
         Some("npy") => {
             let flat = rows.iter().flatten().copied().collect();
             Ok(download(

@@ -5,6 +5,7 @@
 
 pub mod cvat;
 mod dense;
+pub mod table;
 
 pub use dense::{FEATURES, REGIONS, features, regions};
 

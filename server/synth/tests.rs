@@ -2,23 +2,6 @@ use super::*;
 use crate::gaze::metrics::metrics;
 use crate::stats::{Group, welch_t};
 
-/// The L5 index of each frame's truth, `None` where the frame is missing or `none`.
-fn l5_sequence(t: &Truth) -> Vec<Option<usize>> {
-    t.slot
-        .iter()
-        .zip(&t.valid)
-        .map(|(s, ok)| {
-            let s = (*s)?;
-            ok.then(|| {
-                ["person1", "person2", "person3", "person4", "box"]
-                    .iter()
-                    .position(|n| *n == l5(s))
-                    .expect("an L5 label")
-            })
-        })
-        .collect()
-}
-
 #[test]
 fn the_truth_of_the_default_study_shows_the_papers_group_differences() {
     let study = generate(&Settings::default());
@@ -28,7 +11,7 @@ fn the_truth_of_the_default_study_shows_the_papers_group_differences() {
                 .participants
                 .iter()
                 .filter(|p| p.child == child)
-                .map(|p| metrics(&l5_sequence(&p.truth[v]), 5))
+                .map(|p| metrics(&output::truth_l5(&p.truth[v]), 5))
                 .collect()
         };
         let (children, adults) = (of(true), of(false));

@@ -1,0 +1,63 @@
+//! The dense views as CSV tables: one row per visible region per frame, and one row of 28
+//! features per frame. Shared by the API's downloads and the synthetic study's files.
+
+use super::{FEATURES, REGIONS, Rect, Slot};
+
+/// `p1.present`, `p1.distance_m`, … in the features' order.
+pub fn feature_names() -> Vec<String> {
+    let names = [
+        "present",
+        "distance_m",
+        "waving",
+        "pointing",
+        "speaking",
+        "angle_deg",
+        "movement",
+    ];
+    (1..=4)
+        .flat_map(|p| names.iter().map(move |n| format!("p{p}.{n}")))
+        .collect()
+}
+
+fn csv_bytes(header: Vec<String>, records: impl Iterator<Item = Vec<String>>) -> Vec<u8> {
+    let mut out = csv::Writer::from_writer(Vec::new());
+    // Writing to memory cannot fail.
+    out.write_record(header).expect("in memory");
+    for record in records {
+        out.write_record(record).expect("in memory");
+    }
+    out.into_inner().expect("in memory")
+}
+
+pub fn regions_csv(rows: &[[Option<Rect>; REGIONS]]) -> Vec<u8> {
+    let header = ["frame", "slot", "x", "y", "w", "h"]
+        .map(String::from)
+        .to_vec();
+    let records = rows.iter().enumerate().flat_map(|(k, row)| {
+        Slot::ALL.iter().zip(row).filter_map(move |(slot, r)| {
+            r.map(|r| {
+                vec![
+                    k.to_string(),
+                    slot.name(),
+                    r.x.to_string(),
+                    r.y.to_string(),
+                    r.w.to_string(),
+                    r.h.to_string(),
+                ]
+            })
+        })
+    });
+    csv_bytes(header, records)
+}
+
+pub fn features_csv(rows: &[[f32; FEATURES]]) -> Vec<u8> {
+    let header = std::iter::once("frame".to_owned())
+        .chain(feature_names())
+        .collect();
+    let records = rows.iter().enumerate().map(|(k, row)| {
+        std::iter::once(k.to_string())
+            .chain(row.iter().map(|v| v.to_string()))
+            .collect()
+    });
+    csv_bytes(header, records)
+}
