@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The whole test suite, on a fresh machine: installs what the tests need (Debian's Chromium
-# and chromedriver for the browser tests), then checks formatting and lints, then runs
+# and chromedriver for the browser tests, ffmpeg for the synthetic study's encoder), then checks formatting and lints, then runs
 # every test against the real server, a real SQLite file and real Chromium.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -8,8 +8,9 @@ cd "$(dirname "$0")/.."
 missing=()
 [ -x /usr/bin/chromium ] || missing+=(chromium)
 [ -x /usr/bin/chromedriver ] || missing+=(chromium-driver)
+[ -x /usr/bin/ffmpeg ] || missing+=(ffmpeg)
 if [ ${#missing[@]} -gt 0 ]; then
-    echo "installing ${missing[*]} for the browser tests"
+    echo "installing ${missing[*]} for the tests"
     sudo=""
     [ "$(id -u)" -eq 0 ] || sudo=sudo
     $sudo apt-get update -qq

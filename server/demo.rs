@@ -1,24 +1,33 @@
-//! `gazelab demo`: a data folder with an admin account and a demo study shaped like the
-//! paper's (12 children, 12 adults, a stimulus video, an example EyeLink recording), so a
-//! newcomer sees a working service.
+//! `gazelab demo`: a data folder with an admin account and the synthetic study (12
+//! children, 12 adults, two annotated stimulus videos, 48 recordings) and a published
+//! questionnaire with responses, so a newcomer sees a working service.
 
 use crate::account::{Password, Role};
 use crate::admin::{AdminError, add_user};
-use crate::eyelink::writer::{example_session, write_asc};
+use std::io::Write as _;
+
+use crate::eyelink::writer::write_asc;
 use crate::ids::StudyId;
 use crate::ingest::{self, ImportSettings, IngestError};
 use crate::store::StoreError;
 use crate::store::blobs::Stored;
 use crate::store::videos::Video;
-use crate::store::{Store, participants, studies, users, videos};
+use crate::store::{Store, participants, scenes, studies, users, videos};
 use crate::study::Invalid;
 use crate::study::{Group, ParticipantDraft, Sex, StudyDraft, VideoDraft, VideoKind};
+use crate::synth;
 
 pub const DEMO_EMAIL: &str = "admin@demo.gazelab";
 /// Printed at start; the demo folder is for trying gazelab out, not for real data.
 pub const DEMO_PASSWORD: &str = "gazelab-demo";
 const DEMO_STUDY: &str = "Demo: social gaze of children and adults";
-const FIXTURE_VIDEO: &[u8] = include_bytes!("../fixtures/tiny.mp4");
+const ROBOT_VIDEO: &[u8] = include_bytes!("../fixtures/tiny.mp4");
+/// The synthetic study's videos at 640×360 (`fixtures/synth/README.md`), in the order of
+/// [`synth::Style::BOTH`].
+const FIXTURE_STIMULI: [&[u8]; 2] = [
+    include_bytes!("../fixtures/synth/animation.mp4"),
+    include_bytes!("../fixtures/synth/live_action.mp4"),
+];
 
 /// Creates what is missing; running it again changes nothing.
 #[derive(Debug, thiserror::Error)]
@@ -57,93 +66,106 @@ pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
     let draft = StudyDraft {
         name: DEMO_STUDY.into(),
         description: "Where do children and adults look when several people act at once? \
-                      A stand-in for the paper's study: 12 children, 12 adults, one stimulus video, an example recording."
+                      The synthetic stand-in for the paper's study (gazelab synth, seed 2024): \
+                      12 children and 12 adults watching an animation and a live-action video, \
+                      with the videos' scenes and every participant's EyeLink session."
             .into(),
     };
     let study = studies::create(&store.db, &draft, &admin).await?;
-    let mut first_child = None;
-    for i in 1..=24 {
-        let (group, code, age) = if i <= 12 {
-            (Group::Child, format!("C{i:02}"), 6 + i % 7)
-        } else {
-            (Group::Adult, format!("A{:02}", i - 12), 20 + i)
+    let synthetic = synth::generate(&synth::fixture_settings());
+    let mut stimuli = Vec::new();
+    for (video, bytes) in synthetic.videos.iter().zip(FIXTURE_STIMULI) {
+        let (title, kind) = match video.style {
+            synth::Style::Animation => ("Animation (synthetic)", VideoKind::Animation),
+            synth::Style::LiveAction => ("Live action (synthetic)", VideoKind::LiveAction),
         };
-        let sex = if i % 2 == 0 { Sex::Female } else { Sex::Male };
-        let p = ParticipantDraft {
-            code,
-            group,
-            age_years: Some(i64::from(age)),
-            sex,
+        let name = format!("{}.mp4", video.style.name());
+        let v = add_video(store, study.id, bytes, &name, title, kind).await?;
+        scenes::put(&store.db, v.id, 0, &video.scene, admin.id).await?;
+        stimuli.push(v);
+    }
+    for p in &synthetic.participants {
+        let draft = ParticipantDraft {
+            code: p.code.clone(),
+            group: if p.child { Group::Child } else { Group::Adult },
+            age_years: Some(p.age_years),
+            sex: if p.female { Sex::Female } else { Sex::Male },
             notes: String::new(),
         };
-        let created = participants::create(&store.db, study.id, &p).await?;
-        first_child.get_or_insert(created.id);
+        let created = participants::create(&store.db, study.id, &draft).await?;
+        // Stored gzipped, as labs often keep their exports: a quarter of the size.
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        gz.write_all(&write_asc(&p.recording))
+            .map_err(StoreError::Io)?;
+        let bytes = gz.finish().map_err(StoreError::Io)?;
+        let pending = store
+            .blobs
+            .pending_from(&bytes)
+            .await
+            .map_err(StoreError::from)?;
+        ingest::import(
+            store,
+            study.id,
+            created.id,
+            stimuli.clone(),
+            pending,
+            &format!("{}.asc.gz", p.code),
+            ImportSettings::default(),
+        )
+        .await?;
     }
+    // The questionnaire's robot videos: a test pattern stands in for both.
+    let a = add_video(
+        store,
+        study.id,
+        ROBOT_VIDEO,
+        "robot.mp4",
+        "Robot driven by the children model (test pattern)",
+        VideoKind::Other,
+    )
+    .await?;
+    let b = add_video(
+        store,
+        study.id,
+        ROBOT_VIDEO,
+        "robot.mp4",
+        "Robot driven by the adult model (test pattern)",
+        VideoKind::Other,
+    )
+    .await?;
+    questionnaire(store, study.id, &a, &b).await?;
+    Ok(study.id)
+}
+
+async fn add_video(
+    store: &Store,
+    study: StudyId,
+    bytes: &[u8],
+    name: &str,
+    title: &str,
+    kind: VideoKind,
+) -> Result<Video, DemoError> {
+    let probe = crate::media::probe(std::io::Cursor::new(bytes), bytes.len() as u64)
+        .map_err(|e| Invalid::new("file", e.to_string()))?;
     let pending = store
         .blobs
-        .pending_from(FIXTURE_VIDEO)
+        .pending_from(bytes)
         .await
         .map_err(StoreError::from)?;
-    let probe = crate::media::probe(
-        std::io::Cursor::new(FIXTURE_VIDEO),
-        FIXTURE_VIDEO.len() as u64,
-    )
-    .map_err(|e| Invalid::new("file", e.to_string()))?;
     let stored: Stored = store
         .blobs
         .persist(pending)
         .await
         .map_err(StoreError::from)?;
     let draft = VideoDraft {
-        title: "Test pattern (fixture)".into(),
-        kind: VideoKind::Animation,
+        title: title.into(),
+        kind,
         width: probe.width,
         height: probe.height,
         fps: probe.fps,
         frame_count: probe.frame_count,
     };
-    let video = videos::create(
-        &store.db,
-        study.id,
-        &draft,
-        &stored,
-        probe.content_type,
-        "tiny.mp4",
-    )
-    .await?;
-    let second = VideoDraft {
-        title: "Test pattern, second robot video (fixture)".into(),
-        ..draft
-    };
-    let second = videos::create(
-        &store.db,
-        study.id,
-        &second,
-        &stored,
-        probe.content_type,
-        "tiny.mp4",
-    )
-    .await?;
-    questionnaire(store, study.id, &video, &second).await?;
-    // One example recording, so the quality page has something to show.
-    let asc = write_asc(&example_session(2.0, 1000.0, 30.0));
-    let pending = store
-        .blobs
-        .pending_from(&asc)
-        .await
-        .map_err(StoreError::from)?;
-    let c01 = first_child.expect("the demo has children");
-    ingest::import(
-        store,
-        study.id,
-        c01,
-        vec![video],
-        pending,
-        "C01.asc",
-        ImportSettings::default(),
-    )
-    .await?;
-    Ok(study.id)
+    Ok(videos::create(&store.db, study, &draft, &stored, probe.content_type, name).await?)
 }
 
 /// The paper's Table 4 means (children model, adult model) per statement, which the demo's

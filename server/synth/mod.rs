@@ -51,6 +51,16 @@ impl Default for Settings {
     }
 }
 
+/// The settings of the committed fixture (`fixtures/synth/`): the default study with its
+/// scenes and videos at 640×360.
+pub fn fixture_settings() -> Settings {
+    Settings {
+        width: 640,
+        height: 360,
+        ..Settings::default()
+    }
+}
+
 impl Settings {
     pub fn frames(&self) -> u32 {
         (self.seconds * self.fps).round() as u32

@@ -163,8 +163,11 @@ pub fn encode(
     Ok(())
 }
 
+/// A row of the parameters table: its name and how to print it for one group.
+type Row = (&'static str, fn(&Params) -> String);
+
 fn params_table() -> String {
-    let rows: [(&str, fn(&Params) -> String); 13] = [
+    let rows: [Row; 13] = [
         ("mean look duration, group mean (frames)", |p| {
             format!("{}", p.dwell_frames)
         }),

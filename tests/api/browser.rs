@@ -180,8 +180,9 @@ async fn an_experimenter_imports_eyelink_files_and_reads_the_quality_page() {
     let profile = tempfile::tempdir().unwrap();
     let c = browser(port, profile.path()).await;
     let files = tempfile::tempdir().unwrap();
+    // As long as the demo's first video, with a 150 ms blink every 4 s.
     let asc = String::from_utf8(gazelab::eyelink::writer::write_asc(
-        &gazelab::eyelink::writer::example_session(2.0, 1000.0, 30.0),
+        &gazelab::eyelink::writer::example_session(120.0, 1000.0, 30.0),
     ))
     .unwrap();
     let path = files.path().join("A03.asc");
@@ -213,7 +214,7 @@ async fn an_experimenter_imports_eyelink_files_and_reads_the_quality_page() {
         .await
         .unwrap()
         .len();
-    assert_eq!(gaps, 0, "two seconds without a blink have no gaps");
+    assert_eq!(gaps, 30, "one gap for each of the 30 blinks");
     c.close().await.unwrap();
 }
 

@@ -13,4 +13,5 @@ mod recordings;
 mod scenes;
 mod sessions;
 mod studies;
+mod synth;
 mod videos;

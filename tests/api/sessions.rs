@@ -232,9 +232,10 @@ async fn the_demo_seed_makes_a_login_and_a_study_and_is_idempotent() {
             app.count("participants").await,
             app.count("videos").await,
             app.count("recordings").await,
+            app.count("scenes").await,
             app.count("responses").await
         ),
-        (1, 24, 2, 1, 60)
+        (1, 24, 4, 48, 2, 60)
     );
     let browser = app
         .try_login(demo::DEMO_EMAIL, demo::DEMO_PASSWORD)
