@@ -177,6 +177,8 @@ pub fn plan(
             missing_samples: block.missing() as i64,
             blinks: block.blinks.len() as i64,
             validation: validation.map(|v| (v.avg_deg, v.max_deg)),
+            screen_width_px: opts.screen.right - opts.screen.left + 1.0,
+            shown_width_px: opts.video_rect.right - opts.video_rect.left + 1.0,
             frames,
         });
     }

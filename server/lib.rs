@@ -4,6 +4,7 @@
 
 pub mod account;
 pub mod admin;
+pub mod analysis;
 pub mod config;
 pub mod demo;
 pub mod eyelink;

@@ -2,6 +2,7 @@
 //! beside the aggregate they serve, one file each.
 
 pub mod blobs;
+pub mod labels;
 pub mod members;
 pub mod participants;
 pub mod questionnaires;

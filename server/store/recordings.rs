@@ -43,6 +43,10 @@ pub struct Recording {
     pub frame_count: i64,
     pub valid_frames: i64,
     pub created_at: i64,
+    /// The screen's width and the width the video was shown at, in screen pixels (unknown
+    /// for recordings imported before they were kept).
+    pub screen_width_px: Option<f64>,
+    pub shown_width_px: Option<f64>,
 }
 
 impl Recording {
@@ -74,13 +78,16 @@ pub struct NewRecording {
     pub missing_samples: i64,
     pub blinks: i64,
     pub validation: Option<(f64, f64)>,
+    pub screen_width_px: f64,
+    pub shown_width_px: f64,
     pub frames: Vec<GazeFrame>,
 }
 
 const SELECT: &str = "SELECT r.id, r.study_id, r.participant_id, p.code AS participant_code, p.grp AS participant_group,
     r.video_id, v.title AS video_title, r.blob_sha256, r.original_name, r.format, r.block_index, r.tracker, r.rate_hz,
     r.eyes, r.eye_used, r.onset_time, r.onset_source, r.settings_json, r.samples, r.missing_samples, r.blinks,
-    r.validation_avg_deg, r.validation_max_deg, r.frame_count, r.valid_frames, r.created_at
+    r.validation_avg_deg, r.validation_max_deg, r.frame_count, r.valid_frames, r.created_at,
+    r.screen_width_px, r.shown_width_px
     FROM recordings r JOIN participants p ON p.id = r.participant_id JOIN videos v ON v.id = r.video_id";
 
 pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Recording>> {
@@ -131,8 +138,8 @@ pub async fn create(
         let id: RecordingId = sqlx::query_scalar(
             "INSERT INTO recordings (study_id, participant_id, video_id, blob_sha256, original_name, format, block_index,
                 tracker, rate_hz, eyes, eye_used, onset_time, onset_source, settings_json, samples, missing_samples,
-                blinks, validation_avg_deg, validation_max_deg, frame_count, valid_frames, created_at)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                blinks, validation_avg_deg, validation_max_deg, frame_count, valid_frames, created_at, screen_width_px, shown_width_px)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
         )
         .bind(study)
         .bind(r.participant_id)
@@ -156,6 +163,8 @@ pub async fn create(
         .bind(r.frames.len() as i64)
         .bind(valid)
         .bind(now())
+        .bind(r.screen_width_px)
+        .bind(r.shown_width_px)
         .fetch_one(&mut *tx)
         .await?;
         // SQLite allows 32,766 bound values; 5 per frame, so insert in chunks.

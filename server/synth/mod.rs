@@ -273,23 +273,14 @@ fn participant(settings: &Settings, videos: &[Video], i: usize) -> Participant {
 }
 
 /// The L5 label of a slot (`person1` … `person4`, `box`).
-pub fn l5(slot: Slot) -> &'static str {
-    match slot {
-        Slot::Body(p) | Slot::RightHand(p) | Slot::LeftHand(p) => {
-            ["person1", "person2", "person3", "person4"][usize::from(p) - 1]
-        }
-        Slot::Box => "box",
-    }
+pub fn l5(slot: Slot) -> String {
+    let set = crate::gaze::labels::LabelSet::L5;
+    set.names().swap_remove(set.index(slot))
 }
 
 /// The L13 label of a slot (`person1`, `person1_right_hand`, …, `box`).
 pub fn l13(slot: Slot) -> String {
-    match slot {
-        Slot::Body(p) => format!("person{p}"),
-        Slot::RightHand(p) => format!("person{p}_right_hand"),
-        Slot::LeftHand(p) => format!("person{p}_left_hand"),
-        Slot::Box => "box".into(),
-    }
+    crate::gaze::labels::label_name(slot)
 }
 
 #[cfg(test)]

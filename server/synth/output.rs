@@ -35,9 +35,7 @@ fn put(path: PathBuf, bytes: &[u8]) -> Result<(), OutputError> {
 pub fn truth_csv(t: &Truth) -> Vec<u8> {
     let mut out = String::from("frame,l5,l13,valid\n");
     for (k, (slot, valid)) in t.slot.iter().zip(&t.valid).enumerate() {
-        let (a, b) = slot.map_or(("none".to_owned(), "none".to_owned()), |s| {
-            (l5(s).to_owned(), l13(s))
-        });
+        let (a, b) = slot.map_or(("none".to_owned(), "none".to_owned()), |s| (l5(s), l13(s)));
         out.push_str(&format!("{k},{a},{b},{}\n", u8::from(*valid)));
     }
     out.into_bytes()
@@ -45,14 +43,11 @@ pub fn truth_csv(t: &Truth) -> Vec<u8> {
 
 /// The L5 truth sequence with missing and `none` frames as `None`, for metrics.
 pub fn truth_l5(t: &Truth) -> Vec<Option<usize>> {
-    const L5: [&str; 5] = ["person1", "person2", "person3", "person4", "box"];
+    let set = crate::gaze::labels::LabelSet::L5;
     t.slot
         .iter()
         .zip(&t.valid)
-        .map(|(s, ok)| {
-            let s = (*s)?;
-            ok.then(|| L5.iter().position(|n| *n == l5(s)).expect("an L5 label"))
-        })
+        .map(|(s, ok)| s.filter(|_| *ok).map(|s| set.index(s)))
         .collect()
 }
 

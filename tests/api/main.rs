@@ -6,6 +6,7 @@ mod cli;
 mod eyelink;
 mod health;
 mod helpers;
+mod labels;
 mod openapi;
 mod participants;
 mod questionnaires;

@@ -1,0 +1,420 @@
+//! Gaze labels, metrics and group comparisons of stored recordings: loads what the pure
+//! `gaze` and `stats` modules need from the store and puts their answers together. Labels
+//! are computed from the scene's current version and the study's current rule on every
+//! request, and every answer names both, so a result is never silently stale.
+
+use std::collections::{BTreeMap, HashMap};
+
+use serde::{Deserialize, Serialize};
+
+use crate::gaze::labels::{self, Label, LabelRule, LabelSet};
+use crate::gaze::metrics::{Metrics, metrics};
+use crate::ids::{ParticipantId, RecordingId, StudyId, VideoId};
+use crate::scene::{REGIONS, Rect, regions};
+use crate::stats::{self, StatsError, TestResult};
+use crate::store::recordings::{self, Recording};
+use crate::store::videos::{self, Video};
+use crate::store::{Store, StoreError, labels as rules, scenes};
+use crate::study::{Group, Invalid, VideoKind};
+
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error(transparent)]
+    Invalid(#[from] Invalid),
+    #[error("{0}")]
+    Stats(#[from] StatsError),
+}
+
+type Regions = Vec<[Option<Rect>; REGIONS]>;
+
+/// A video's dense regions under its current scene.
+struct VideoScene {
+    video: Video,
+    version: i64,
+    regions: Regions,
+}
+
+async fn video_scene(store: &Store, id: VideoId) -> Result<VideoScene, StoreError> {
+    let video = videos::get(&store.db, id).await?;
+    let (version, scene) = scenes::get(&store.db, id).await?;
+    let regions = regions(&scene, video.frame_count as u32);
+    Ok(VideoScene {
+        video,
+        version,
+        regions,
+    })
+}
+
+fn margin_px(rule: &LabelRule, r: &Recording, video: &Video) -> f64 {
+    let width = video.width as f64;
+    rule.margin_video_px(
+        r.screen_width_px.unwrap_or(width),
+        r.shown_width_px.unwrap_or(width),
+        width,
+    )
+}
+
+/// A recording's labels and what produced them.
+pub struct RecordingLabels {
+    pub recording: Recording,
+    pub video: Video,
+    pub rule: LabelRule,
+    /// The margin in video pixels for this recording.
+    pub margin_px: f64,
+    pub scene_version: i64,
+    pub labels: Vec<Label>,
+    pub frames: Vec<crate::gaze::GazeFrame>,
+}
+
+pub async fn recording_labels(
+    store: &Store,
+    id: RecordingId,
+) -> Result<RecordingLabels, StoreError> {
+    let recording = recordings::get(&store.db, id).await?;
+    let vs = video_scene(store, recording.video_id).await?;
+    let rule = rules::rule(&store.db, recording.study_id).await?;
+    let frames = recordings::frames(&store.db, id).await?;
+    let margin = margin_px(&rule, &recording, &vs.video);
+    let labels = labels::labels(&frames, &vs.regions, margin as f32);
+    Ok(RecordingLabels {
+        recording,
+        video: vs.video,
+        rule,
+        margin_px: margin,
+        scene_version: vs.version,
+        labels,
+        frames,
+    })
+}
+
+/// One participant × video's metrics.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct MetricsRow {
+    pub recording_id: RecordingId,
+    pub participant_id: ParticipantId,
+    pub participant_code: String,
+    pub group: String,
+    pub video_id: VideoId,
+    pub video_title: String,
+    pub video_kind: VideoKind,
+    pub scene_version: i64,
+    #[serde(flatten)]
+    pub metrics: Metrics,
+}
+
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct StudyMetrics {
+    pub set: LabelSet,
+    pub labels: Vec<String>,
+    pub rule: LabelRule,
+    pub rows: Vec<MetricsRow>,
+}
+
+/// Metrics of every recording of the study under `set`.
+pub async fn study_metrics(
+    store: &Store,
+    study: StudyId,
+    set: LabelSet,
+) -> Result<StudyMetrics, StoreError> {
+    let rule = rules::rule(&store.db, study).await?;
+    let mut scenes: HashMap<VideoId, VideoScene> = HashMap::new();
+    let mut rows = Vec::new();
+    for r in recordings::list(&store.db, study).await? {
+        if !scenes.contains_key(&r.video_id) {
+            scenes.insert(r.video_id, video_scene(store, r.video_id).await?);
+        }
+        let vs = &scenes[&r.video_id];
+        let frames = recordings::frames(&store.db, r.id).await?;
+        let margin = margin_px(&rule, &r, &vs.video);
+        let ls = labels::labels(&frames, &vs.regions, margin as f32);
+        rows.push(MetricsRow {
+            recording_id: r.id,
+            participant_id: r.participant_id,
+            participant_code: r.participant_code.clone(),
+            group: r.participant_group.clone(),
+            video_id: r.video_id,
+            video_title: vs.video.title.clone(),
+            video_kind: vs.video.kind,
+            scene_version: vs.version,
+            metrics: metrics(&labels::indices(&ls, set), set.len()),
+        });
+    }
+    Ok(StudyMetrics {
+        set,
+        labels: set.names(),
+        rule,
+        rows,
+    })
+}
+
+/// Which recordings form one side of a comparison; every field left out matches all.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct Selection {
+    pub group: Option<Group>,
+    pub video_id: Option<VideoId>,
+    pub video_kind: Option<VideoKind>,
+}
+
+impl Selection {
+    fn matches(&self, row: &MetricsRow) -> bool {
+        self.group.is_none_or(|g| g.as_str() == row.group)
+            && self.video_id.is_none_or(|v| v == row.video_id)
+            && self.video_kind.is_none_or(|k| k == row.video_kind)
+    }
+
+    /// "children, Animation (synthetic)", for tables and plots.
+    pub fn describe(&self, videos: &[Video]) -> String {
+        let mut parts = vec![match self.group {
+            Some(Group::Child) => "children".to_owned(),
+            Some(Group::Adult) => "adults".to_owned(),
+            None => "everyone".to_owned(),
+        }];
+        if let Some(v) = self.video_id {
+            parts.push(
+                videos
+                    .iter()
+                    .find(|x| x.id == v)
+                    .map_or_else(|| format!("video {v}"), |x| x.title.clone()),
+            );
+        }
+        if let Some(k) = self.video_kind {
+            parts.push(k.as_str().replace('_', " "));
+        }
+        parts.join(", ")
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TestKind {
+    /// Welch's two-sample t-test (the paper's).
+    #[default]
+    Welch,
+    Student,
+    /// Paired t-test over the participants in both selections.
+    Paired,
+    /// Wilcoxon signed-rank (Pratt), paired.
+    Wilcoxon,
+    MannWhitney,
+}
+
+impl TestKind {
+    pub fn paired(self) -> bool {
+        matches!(self, TestKind::Paired | TestKind::Wilcoxon)
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Metric {
+    MaxLabelFrame,
+    TotalLabelShifts,
+    MeanLabelFrame,
+}
+
+impl Metric {
+    pub const ALL: [Metric; 3] = [
+        Metric::MaxLabelFrame,
+        Metric::TotalLabelShifts,
+        Metric::MeanLabelFrame,
+    ];
+
+    pub fn title(self) -> &'static str {
+        match self {
+            Metric::MaxLabelFrame => "Max Label Frame",
+            Metric::TotalLabelShifts => "Total Label Shifts",
+            Metric::MeanLabelFrame => "Mean Label Frame",
+        }
+    }
+
+    fn of(self, m: &Metrics) -> f64 {
+        match self {
+            Metric::MaxLabelFrame => m.max_label_frame as f64,
+            Metric::TotalLabelShifts => m.total_label_shifts as f64,
+            Metric::MeanLabelFrame => m.mean_label_frame,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct CompareRequest {
+    pub set: LabelSet,
+    pub test: TestKind,
+    pub a: Selection,
+    pub b: Selection,
+    /// Default: the paper's three.
+    pub metrics: Vec<Metric>,
+}
+
+impl Default for CompareRequest {
+    fn default() -> Self {
+        CompareRequest {
+            set: LabelSet::L5,
+            test: TestKind::Welch,
+            a: Selection::default(),
+            b: Selection::default(),
+            metrics: Metric::ALL.to_vec(),
+        }
+    }
+}
+
+/// One metric's comparison: the values per side (one per participant) and the test.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct MetricComparison {
+    pub metric: Metric,
+    pub title: &'static str,
+    /// Participant codes and values, side A then side B, in the same order (paired tests
+    /// pair them by position).
+    pub a: Vec<(String, f64)>,
+    pub b: Vec<(String, f64)>,
+    pub result: TestResult,
+    /// Holm-adjusted over the metrics compared together.
+    pub p_holm: f64,
+}
+
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct Comparison {
+    pub request: CompareRequest,
+    pub a_label: String,
+    pub b_label: String,
+    pub rule: LabelRule,
+    pub rows: Vec<MetricComparison>,
+}
+
+/// Per participant, the mean of `metric` over the selected recordings (one value each:
+/// the participant is the unit of the test).
+fn per_participant(rows: &[MetricsRow], sel: &Selection, metric: Metric) -> BTreeMap<String, f64> {
+    let mut sums: BTreeMap<String, (f64, usize)> = BTreeMap::new();
+    for r in rows.iter().filter(|r| sel.matches(r)) {
+        let e = sums.entry(r.participant_code.clone()).or_default();
+        e.0 += metric.of(&r.metrics);
+        e.1 += 1;
+    }
+    sums.into_iter()
+        .map(|(k, (s, n))| (k, s / n as f64))
+        .collect()
+}
+
+/// Compares two selections on each requested metric. Pure over the metrics rows.
+pub fn compare(
+    rows: &[MetricsRow],
+    request: &CompareRequest,
+    videos: &[Video],
+    rule: LabelRule,
+) -> Result<Comparison, AnalysisError> {
+    if request.metrics.is_empty() {
+        return Err(Invalid::new("metrics", "name at least one metric").into());
+    }
+    let mut out = Vec::new();
+    for &metric in &request.metrics {
+        let (mut a, mut b): (Vec<(String, f64)>, Vec<(String, f64)>) = (
+            per_participant(rows, &request.a, metric)
+                .into_iter()
+                .collect(),
+            per_participant(rows, &request.b, metric)
+                .into_iter()
+                .collect(),
+        );
+        if request.test.paired() {
+            let in_b: BTreeMap<String, f64> = b.iter().cloned().collect();
+            a.retain(|(code, _)| in_b.contains_key(code));
+            b = a
+                .iter()
+                .map(|(code, _)| (code.clone(), in_b[code]))
+                .collect();
+            if a.len() < 2 {
+                return Err(Invalid::new(
+                    "test",
+                    "a paired test needs at least two participants in both selections",
+                )
+                .into());
+            }
+        }
+        let (va, vb): (Vec<f64>, Vec<f64>) = (
+            a.iter().map(|x| x.1).collect(),
+            b.iter().map(|x| x.1).collect(),
+        );
+        let result = match request.test {
+            TestKind::Welch => stats::welch_t(&va, &vb),
+            TestKind::Student => stats::student_t(&va, &vb),
+            TestKind::Paired => stats::paired_t(&va, &vb),
+            TestKind::Wilcoxon => stats::wilcoxon_signed_rank(&va, &vb),
+            TestKind::MannWhitney => stats::mann_whitney_u(&va, &vb),
+        }?;
+        out.push(MetricComparison {
+            metric,
+            title: metric.title(),
+            a,
+            b,
+            result,
+            p_holm: f64::NAN,
+        });
+    }
+    let adjusted = stats::holm(&out.iter().map(|m| m.result.p).collect::<Vec<_>>());
+    for (m, p) in out.iter_mut().zip(adjusted) {
+        m.p_holm = p;
+    }
+    Ok(Comparison {
+        request: request.clone(),
+        a_label: request.a.describe(videos),
+        b_label: request.b.describe(videos),
+        rule,
+        rows: out,
+    })
+}
+
+/// The comparison as CSV: one row per metric, the paper's columns and the extra ones.
+pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let header = [
+        "metric",
+        "group_a",
+        "n_a",
+        "mean_a",
+        "sd_a",
+        "group_b",
+        "n_b",
+        "mean_b",
+        "sd_b",
+        "test",
+        "statistic",
+        "df",
+        "p",
+        "p_holm",
+        "mean_difference",
+        "ci95_low",
+        "ci95_high",
+        "effect_size",
+    ];
+    w.write_record(header).expect("in memory");
+    let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+    for m in &c.rows {
+        let [ga, gb] = m.result.groups;
+        w.write_record([
+            m.title.to_owned(),
+            c.a_label.clone(),
+            ga.n.to_string(),
+            ga.mean.to_string(),
+            ga.sd.to_string(),
+            c.b_label.clone(),
+            gb.n.to_string(),
+            gb.mean.to_string(),
+            gb.sd.to_string(),
+            m.result.test.to_owned(),
+            m.result.statistic.to_string(),
+            opt(m.result.df),
+            m.result.p.to_string(),
+            m.p_holm.to_string(),
+            m.result.mean_difference.to_string(),
+            opt(m.result.ci95.map(|c| c[0])),
+            opt(m.result.ci95.map(|c| c[1])),
+            opt(m.result.effect_size),
+        ])
+        .expect("in memory");
+    }
+    w.into_inner().expect("in memory")
+}
