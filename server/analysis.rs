@@ -112,35 +112,67 @@ pub struct StudyMetrics {
     pub rows: Vec<MetricsRow>,
 }
 
+/// A stored recording with its labels.
+pub struct Labelled {
+    pub recording: Recording,
+    pub video: Video,
+    pub scene_version: i64,
+    pub labels: Vec<Label>,
+}
+
+/// The labels of every recording of the study (or of one of its videos), under the
+/// study's rule.
+pub async fn study_labels(
+    store: &Store,
+    study: StudyId,
+    only: Option<VideoId>,
+) -> Result<(LabelRule, Vec<Labelled>), StoreError> {
+    let rule = rules::rule(&store.db, study).await?;
+    let mut scenes: HashMap<VideoId, VideoScene> = HashMap::new();
+    let mut out = Vec::new();
+    for r in recordings::list(&store.db, study).await? {
+        if only.is_some_and(|v| v != r.video_id) {
+            continue;
+        }
+        let vs = match scenes.entry(r.video_id) {
+            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                e.insert(video_scene(store, r.video_id).await?)
+            }
+        };
+        let frames = recordings::frames(&store.db, r.id).await?;
+        let margin = margin_px(&rule, &r, &vs.video);
+        out.push(Labelled {
+            labels: labels::labels(&frames, &vs.regions, margin as f32),
+            video: vs.video.clone(),
+            scene_version: vs.version,
+            recording: r,
+        });
+    }
+    Ok((rule, out))
+}
+
 /// Metrics of every recording of the study under `set`.
 pub async fn study_metrics(
     store: &Store,
     study: StudyId,
     set: LabelSet,
 ) -> Result<StudyMetrics, StoreError> {
-    let rule = rules::rule(&store.db, study).await?;
-    let mut scenes: HashMap<VideoId, VideoScene> = HashMap::new();
-    let mut rows = Vec::new();
-    for r in recordings::list(&store.db, study).await? {
-        if !scenes.contains_key(&r.video_id) {
-            scenes.insert(r.video_id, video_scene(store, r.video_id).await?);
-        }
-        let vs = &scenes[&r.video_id];
-        let frames = recordings::frames(&store.db, r.id).await?;
-        let margin = margin_px(&rule, &r, &vs.video);
-        let ls = labels::labels(&frames, &vs.regions, margin as f32);
-        rows.push(MetricsRow {
-            recording_id: r.id,
-            participant_id: r.participant_id,
-            participant_code: r.participant_code.clone(),
-            group: r.participant_group.clone(),
-            video_id: r.video_id,
-            video_title: vs.video.title.clone(),
-            video_kind: vs.video.kind,
-            scene_version: vs.version,
-            metrics: metrics(&labels::indices(&ls, set), set.len()),
-        });
-    }
+    let (rule, labelled) = study_labels(store, study, None).await?;
+    let rows = labelled
+        .into_iter()
+        .map(|l| MetricsRow {
+            recording_id: l.recording.id,
+            participant_id: l.recording.participant_id,
+            participant_code: l.recording.participant_code,
+            group: l.recording.participant_group,
+            video_id: l.video.id,
+            video_title: l.video.title,
+            video_kind: l.video.kind,
+            scene_version: l.scene_version,
+            metrics: metrics(&labels::indices(&l.labels, set), set.count()),
+        })
+        .collect();
     Ok(StudyMetrics {
         set,
         labels: set.names(),
@@ -311,14 +343,12 @@ pub fn compare(
     }
     let mut out = Vec::new();
     for &metric in &request.metrics {
-        let (mut a, mut b): (Vec<(String, f64)>, Vec<(String, f64)>) = (
-            per_participant(rows, &request.a, metric)
-                .into_iter()
-                .collect(),
-            per_participant(rows, &request.b, metric)
-                .into_iter()
-                .collect(),
-        );
+        let mut a: Vec<(String, f64)> = per_participant(rows, &request.a, metric)
+            .into_iter()
+            .collect();
+        let mut b: Vec<(String, f64)> = per_participant(rows, &request.b, metric)
+            .into_iter()
+            .collect();
         if request.test.paired() {
             let in_b: BTreeMap<String, f64> = b.iter().cloned().collect();
             a.retain(|(code, _)| in_b.contains_key(code));

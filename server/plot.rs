@@ -199,3 +199,175 @@ pub fn likert_bars(rows: &[(String, [usize; 5])]) -> Vec<LikertBar> {
         })
         .collect()
 }
+
+/// Label colours: one hue per person and the box; in L13 a person's hands are lighter and
+/// darker shades of the person's hue, so the plot reads at both levels.
+pub fn label_colour(set: crate::gaze::labels::LabelSet, index: usize) -> &'static str {
+    const PERSONS: [[&str; 3]; 4] = [
+        ["#1f77b4", "#6baed6", "#08306b"],
+        ["#d62728", "#fc9272", "#67000d"],
+        ["#2ca02c", "#a1d99b", "#00441b"],
+        ["#9467bd", "#cbc9e2", "#3f007d"],
+    ];
+    const BOX: &str = "#ff7f0e";
+    match set {
+        crate::gaze::labels::LabelSet::L5 => {
+            if index < 4 {
+                PERSONS[index][0]
+            } else {
+                BOX
+            }
+        }
+        crate::gaze::labels::LabelSet::L13 => {
+            if index < 12 {
+                PERSONS[index / 3][index % 3]
+            } else {
+                BOX
+            }
+        }
+    }
+}
+
+/// One participant's labels over video time: runs of one label as (x, width, label index)
+/// on a 0–1000 axis; missing and `none` frames are left empty.
+pub fn label_runs(labels: &[Option<usize>]) -> Vec<(f32, f32, usize)> {
+    let n = labels.len().max(1) as f32;
+    let mut out: Vec<(f32, f32, usize)> = Vec::new();
+    let mut start = 0;
+    for k in 1..=labels.len() {
+        if k == labels.len() || labels[k] != labels[start] {
+            if let Some(l) = labels[start] {
+                out.push((
+                    start as f32 / n * PLOT_W,
+                    (k - start) as f32 / n * PLOT_W,
+                    l,
+                ));
+            }
+            start = k;
+        }
+    }
+    out
+}
+
+/// A box plot with the points strewn over it, one per group, in a 400 × 200 plot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoxStrip {
+    pub groups: Vec<BoxGroup>,
+    /// Value axis ticks: (y, label).
+    pub ticks: Vec<(f32, String)>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoxGroup {
+    pub name: String,
+    pub x: f32,
+    /// y of the first quartile, median, third quartile and whisker ends (min and max
+    /// within 1.5 IQR of the box).
+    pub q1: f32,
+    pub median: f32,
+    pub q3: f32,
+    pub low: f32,
+    pub high: f32,
+    /// (x, y, title) per value.
+    pub points: Vec<(f32, f32, String)>,
+}
+
+pub const BOX_W: f32 = 400.0;
+pub const BOX_H: f32 = 200.0;
+
+/// The `q` quantile of sorted values, linear between order statistics (NumPy's default).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let pos = q * (sorted.len() - 1) as f64;
+    let (i, frac) = (pos.floor() as usize, pos.fract());
+    let next = sorted.get(i + 1).copied().unwrap_or(sorted[i]);
+    sorted[i] + (next - sorted[i]) * frac
+}
+
+pub fn box_strip(groups: &[(String, Vec<(String, f64)>)]) -> BoxStrip {
+    let all: Vec<f64> = groups
+        .iter()
+        .flat_map(|(_, v)| v.iter().map(|x| x.1))
+        .collect();
+    let lo = all.iter().copied().fold(f64::INFINITY, f64::min).min(0.0);
+    let hi = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let hi = if hi > lo { hi * 1.05 } else { lo + 1.0 };
+    let y = |v: f64| (BOX_H as f64 * (1.0 - (v - lo) / (hi - lo))) as f32;
+    let slot = BOX_W / groups.len().max(1) as f32;
+    let out = groups
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, v))| !v.is_empty())
+        .map(|(i, (name, values))| {
+            let mut sorted: Vec<f64> = values.iter().map(|x| x.1).collect();
+            sorted.sort_by(f64::total_cmp);
+            let (q1, med, q3) = (
+                quantile(&sorted, 0.25),
+                quantile(&sorted, 0.5),
+                quantile(&sorted, 0.75),
+            );
+            let reach = 1.5 * (q3 - q1);
+            let low = sorted
+                .iter()
+                .copied()
+                .find(|v| *v >= q1 - reach)
+                .unwrap_or(q1);
+            let high = sorted
+                .iter()
+                .rev()
+                .copied()
+                .find(|v| *v <= q3 + reach)
+                .unwrap_or(q3);
+            let x = slot * (i as f32 + 0.5);
+            let points = values
+                .iter()
+                .enumerate()
+                .map(|(j, (code, v))| {
+                    // A fixed jitter by position, so the picture is the same on every load.
+                    let jitter = ((j * 7919) % 23) as f32 / 22.0 - 0.5;
+                    (x + jitter * slot * 0.35, y(*v), format!("{code}: {v:.1}"))
+                })
+                .collect();
+            BoxGroup {
+                name: name.clone(),
+                x,
+                q1: y(q1),
+                median: y(med),
+                q3: y(q3),
+                low: y(low),
+                high: y(high),
+                points,
+            }
+        })
+        .collect();
+    let ticks = (0..=4)
+        .map(|t| {
+            let v = lo + (hi - lo) * t as f64 / 4.0;
+            (y(v), format!("{v:.0}"))
+        })
+        .collect();
+    BoxStrip { groups: out, ticks }
+}
+
+#[cfg(test)]
+mod figure_tests {
+    use super::*;
+
+    #[test]
+    fn runs_skip_missing_frames_and_span_the_axis() {
+        let runs = label_runs(&[Some(0), Some(0), None, Some(4), Some(4)]);
+        assert_eq!(runs, vec![(0.0, 400.0, 0), (600.0, 400.0, 4)]);
+    }
+
+    #[test]
+    fn a_box_spans_the_quartiles_and_keeps_every_point() {
+        let values: Vec<(String, f64)> = (1..=5)
+            .map(|v| (format!("P{v}"), v as f64 * 10.0))
+            .collect();
+        let b = box_strip(&[("a".into(), values)]);
+        let g = &b.groups[0];
+        assert_eq!(g.points.len(), 5);
+        // Quartiles 20, 30, 40 of a 0–52.5 axis, drawn top-down.
+        assert!(g.q3 < g.median && g.median < g.q1);
+        assert!((g.median - BOX_H * (1.0 - 30.0 / 52.5)).abs() < 1e-3);
+    }
+}

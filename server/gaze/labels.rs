@@ -49,7 +49,8 @@ impl LabelSet {
         }
     }
 
-    pub fn len(self) -> usize {
+    /// How many labels the set has.
+    pub fn count(self) -> usize {
         match self {
             LabelSet::L5 => 5,
             LabelSet::L13 => REGIONS,

@@ -2,11 +2,14 @@
 //! resource. Handlers are thin: extract, call the domain and the store, render.
 
 pub mod auth;
+mod download;
 pub mod error;
 pub mod extract;
 mod health;
+mod labels;
 pub mod limit;
 mod members;
+mod metrics;
 mod participants;
 mod questionnaires;
 mod recordings;
@@ -105,6 +108,8 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(videos::routes())
         .merge(scenes::routes())
         .merge(recordings::routes())
+        .merge(labels::routes())
+        .merge(metrics::routes())
         .merge(respond::routes())
         .merge(questionnaires::routes())
         .merge(tokens::routes())

@@ -4,16 +4,15 @@
 use askama::Template;
 use axum::extract::State;
 use axum::http::StatusCode;
-use axum::http::header::{CONTENT_DISPOSITION, CONTENT_TYPE};
-use axum::response::{IntoResponse, Response};
+use axum::response::Response;
 use serde::Deserialize;
 use utoipa_axum::{router::OpenApiRouter, routes};
 
-use super::AppState;
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
+use super::{AppState, download};
 use crate::ids::{QuestionnaireId, VideoId};
 use crate::store::questionnaires::{self, ConditionDraft, Questionnaire, QuestionnaireDraft};
 use crate::store::studies::Study;
@@ -414,18 +413,10 @@ async fn export_csv(
         .map_err(HttpError::internal)?;
     }
     let body = out.into_inner().map_err(HttpError::internal)?;
-    let name = format!(
-        "attachment; filename=\"questionnaire-{}-responses.csv\"",
-        q.id
-    );
-    Ok((
-        [
-            (CONTENT_TYPE, "text/csv; charset=utf-8".to_owned()),
-            (CONTENT_DISPOSITION, name),
-        ],
+    Ok(download::csv(
         body,
-    )
-        .into_response())
+        &format!("questionnaire-{}-responses.csv", q.id),
+    ))
 }
 
 #[derive(Template)]

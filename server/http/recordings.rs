@@ -4,18 +4,17 @@
 use askama::Template;
 use axum::extract::{Query, Request, State};
 use axum::http::StatusCode;
-use axum::http::header::{CONTENT_DISPOSITION, CONTENT_TYPE};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
-use super::AppState;
 use super::auth::{Manage, Staff, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
 use super::render::{PageCtx, redirect};
 use super::upload;
+use super::{AppState, download};
 use crate::gaze::GazeFrame;
 use crate::ids::{ParticipantId, RecordingId, VideoId};
 use crate::ingest::{ImportSettings, Imported, IngestError, import};
@@ -224,15 +223,7 @@ async fn frames_api(
                 let num = |v: Option<f32>| v.map(|v| format!("{v:.2}")).unwrap_or_default();
                 out.push_str(&format!("{k},{},{},{:.3}\n", num(f.x), num(f.y), f.valid));
             }
-            let disposition = format!("attachment; filename=\"recording-{id}-frames.csv\"");
-            Ok((
-                [
-                    (CONTENT_TYPE, "text/csv; charset=utf-8".to_owned()),
-                    (CONTENT_DISPOSITION, disposition),
-                ],
-                out,
-            )
-                .into_response())
+            Ok(download::csv(out, &format!("recording-{id}-frames.csv")))
         }
         None | Some("json") => Ok(Json(Frames {
             recording_id: id,

@@ -2,15 +2,14 @@
 //! features as JSON, CSV or NumPy `.npy`.
 
 use axum::extract::{Query, State};
-use axum::http::header::{CONTENT_DISPOSITION, CONTENT_TYPE};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa_axum::{router::OpenApiRouter, routes};
 
-use super::AppState;
 use super::auth::{Annotate, StudyAccess, View};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
+use super::{AppState, download};
 use crate::ids::VideoId;
 use crate::scene::{Edit, FEATURES, Scene, Slot, features, regions};
 use crate::store::{scenes, videos};
@@ -40,10 +39,10 @@ async fn export_cvat(
         video.height as u32,
         video.frame_count as u32,
     );
-    Ok(download(
+    Ok(download::file(
         xml.into_bytes(),
         "application/xml; charset=utf-8",
-        format!("video-{id}-cvat.xml"),
+        &format!("video-{id}-cvat.xml"),
     ))
 }
 
@@ -173,20 +172,6 @@ struct Format {
     format: Option<String>,
 }
 
-fn download(body: Vec<u8>, content_type: &str, name: String) -> Response {
-    (
-        [
-            (CONTENT_TYPE, content_type.to_owned()),
-            (
-                CONTENT_DISPOSITION,
-                format!("attachment; filename=\"{name}\""),
-            ),
-        ],
-        body,
-    )
-        .into_response()
-}
-
 /// A float32 `.npy` file of `shape`.
 fn npy(shape: Vec<usize>, flat: Vec<f32>) -> HttpResult<Vec<u8>> {
     use ndarray_npy::WriteNpyExt;
@@ -194,10 +179,6 @@ fn npy(shape: Vec<usize>, flat: Vec<f32>) -> HttpResult<Vec<u8>> {
     let mut out = Vec::new();
     array.write_npy(&mut out).map_err(HttpError::internal)?;
     Ok(out)
-}
-
-fn unknown_format(other: &str) -> HttpError {
-    HttpError::BadRequest(format!("format must be json, csv or npy, not '{other}'"))
 }
 
 async fn dense_inputs(state: &AppState, id: VideoId) -> HttpResult<(Scene, u32)> {
@@ -226,10 +207,9 @@ async fn get_regions(
             )
             .into_response())
         }
-        Some("csv") => Ok(download(
+        Some("csv") => Ok(download::csv(
             crate::scene::table::regions_csv(&rows),
-            "text/csv; charset=utf-8",
-            format!("video-{id}-regions.csv"),
+            &format!("video-{id}-regions.csv"),
         )),
         Some("npy") => {
             let flat = rows
@@ -237,13 +217,13 @@ async fn get_regions(
                 .flatten()
                 .flat_map(|r| r.map_or([f32::NAN; 4], |r| [r.x, r.y, r.w, r.h]))
                 .collect();
-            Ok(download(
+            Ok(download::file(
                 npy(vec![rows.len(), 13, 4], flat)?,
                 "application/octet-stream",
-                format!("video-{id}-regions.npy"),
+                &format!("video-{id}-regions.npy"),
             ))
         }
-        Some(other) => Err(unknown_format(other)),
+        Some(other) => Err(download::unknown_format(other, "json, csv or npy")),
     }
 }
 
@@ -263,19 +243,18 @@ async fn get_features(
             serde_json::json!({"frame_count": frames, "names": crate::scene::table::feature_names(), "frames": rows}),
         )
         .into_response()),
-        Some("csv") => Ok(download(
+        Some("csv") => Ok(download::csv(
             crate::scene::table::features_csv(&rows),
-            "text/csv; charset=utf-8",
-            format!("video-{id}-features.csv"),
+            &format!("video-{id}-features.csv"),
         )),
         Some("npy") => {
             let flat = rows.iter().flatten().copied().collect();
-            Ok(download(
+            Ok(download::file(
                 npy(vec![rows.len(), FEATURES], flat)?,
                 "application/octet-stream",
-                format!("video-{id}-features.npy"),
+                &format!("video-{id}-features.npy"),
             ))
         }
-        Some(other) => Err(unknown_format(other)),
+        Some(other) => Err(download::unknown_format(other, "json, csv or npy")),
     }
 }

@@ -64,8 +64,10 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
             Who::Admin | Who::Experimenter => true,
             // Annotators annotate: the scene is theirs to edit.
             Who::Annotator if path.contains("/scene") => true,
+            // A video's timeline shows participants' gaze, which annotators do not see.
             Who::Annotator => {
                 method == Method::GET
+                    && !path.ends_with("/timeline")
                     && ((path.contains("video") && !path.ends_with("/new"))
                         || path == "/api/v1/studies/{study_id}"
                         || path == "/studies/{study_id}")

@@ -323,3 +323,85 @@ async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
     );
     c.close().await.unwrap();
 }
+
+/// The timeline: one row per participant of the demo, children and adults apart; the
+/// cursor follows the playing video and a clicked row's gaze dot sits on that participant's
+/// gaze of the frame shown.
+#[tokio::test]
+async fn the_timeline_shows_everyone_and_a_chosen_participants_gaze_over_the_video() {
+    let app = spawn_app().await;
+    gazelab::demo::seed(&app.store).await.unwrap();
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    c.goto(&app.url("/login")).await.unwrap();
+    fill(&c, "#email", gazelab::demo::DEMO_EMAIL).await;
+    fill(&c, "#password", gazelab::demo::DEMO_PASSWORD).await;
+    click(&c, "form[action='/login'] button").await;
+    element(&c, "header .who").await;
+    c.goto(&app.url("/videos/1/timeline")).await.unwrap();
+    element(&c, "#timeline").await;
+    let rows = c.find_all(Locator::Css("#timeline .row")).await.unwrap();
+    assert_eq!(rows.len(), 24);
+    let groups: Vec<String> = {
+        let mut out = Vec::new();
+        for g in c
+            .find_all(Locator::Css("#timeline text.group"))
+            .await
+            .unwrap()
+        {
+            out.push(g.text().await.unwrap());
+        }
+        out
+    };
+    assert_eq!(groups, ["Children", "Adults"]);
+
+    click(&c, "#timeline .row[data-code='A05']").await;
+    element(&c, "#stage[data-showing='A05']").await;
+    // Seek to 10 s: frame 300; the dot must be A05's gaze there.
+    let shown: Value = c
+        .execute_async(
+            r#"const done = arguments[arguments.length - 1];
+               const v = document.getElementById('stimulus');
+               const canvas = document.getElementById('gaze');
+               v.addEventListener('seeked', () => setTimeout(() => done({frame: canvas.dataset.frame, dot: canvas.dataset.dot}), 50), {once: true});
+               v.currentTime = 10.01;"#,
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(shown["frame"], "300", "{shown}");
+    let a05 = gazelab::store::recordings::list(&app.store.db, gazelab::ids::StudyId(1))
+        .await
+        .unwrap()
+        .into_iter()
+        .find(|r| r.participant_code == "A05" && r.video_id == gazelab::ids::VideoId(1))
+        .unwrap();
+    let frames = gazelab::store::recordings::frames(&app.store.db, a05.id)
+        .await
+        .unwrap();
+    let expected = match (frames[300].x, frames[300].y) {
+        (Some(x), Some(y)) => format!("{x:.1},{y:.1}"),
+        _ => "none".into(),
+    };
+    assert_eq!(shown["dot"], expected.as_str());
+
+    let moved: Value = c
+        .execute_async(
+            r#"const done = arguments[arguments.length - 1];
+               const v = document.getElementById('stimulus');
+               const cursor = document.getElementById('cursor');
+               const before = parseFloat(cursor.getAttribute('x1'));
+               v.play().then(() => setTimeout(() => { v.pause(); done({before, after: parseFloat(cursor.getAttribute('x1'))}); }, 800))
+                 .catch((e) => done({error: String(e)}));"#,
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert!(
+        moved["after"].as_f64().unwrap() > moved["before"].as_f64().unwrap(),
+        "the cursor follows the video: {moved}"
+    );
+    std::fs::write("/tmp/timeline.png", c.screenshot().await.unwrap()).ok();
+    c.close().await.unwrap();
+}

@@ -232,6 +232,17 @@ impl Api {
         .await
     }
 
+    /// The body of a GET as text: CSV downloads and pages.
+    pub async fn text(&self, path: &str) -> String {
+        self.request(reqwest::Method::GET, path)
+            .send()
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap()
+    }
+
     pub async fn post(&self, path: &str, body: Value) -> (StatusCode, Value) {
         json(
             self.request(reqwest::Method::POST, path)

@@ -17,7 +17,7 @@ pub fn shared(name: &str) -> Vec<u8> {
 
 /// A study with one participant and a video described as the paper's stimulus
 /// (1920×1080, 30 fps, 3,600 frames).
-async fn paper_setup(app: &TestApp) -> (Api, i64, i64, i64) {
+pub(crate) async fn paper_setup(app: &TestApp) -> (Api, i64, i64, i64) {
     let (api, study) = app.experimenter_study().await;
     let p = api
         .post(
@@ -40,7 +40,7 @@ async fn paper_setup(app: &TestApp) -> (Api, i64, i64, i64) {
     (api, study, p["id"].as_i64().unwrap(), video)
 }
 
-pub async fn import(
+pub(crate) async fn import(
     api: &Api,
     file: Vec<u8>,
     name: &str,
@@ -63,14 +63,11 @@ pub async fn import(
     crate::helpers::json(response).await
 }
 
-#[tokio::test]
-async fn a_two_minute_1000_hz_recording_becomes_3600_frames_on_the_sample_clock() {
-    let app = spawn_app().await;
-    let (api, study, participant, video) = paper_setup(&app).await;
-    let session = example_session(120.0, 1000.0, 30.0);
-    let asc = write_asc(&session);
+/// Imports [`example_session`] of `seconds` as `C01.asc`; answers the recording's id.
+pub(crate) async fn import_example(api: &Api, participant: i64, video: i64, seconds: f64) -> i64 {
+    let asc = write_asc(&example_session(seconds, 1000.0, 30.0));
     let (status, body) = import(
-        &api,
+        api,
         asc,
         "C01.asc",
         &[
@@ -80,7 +77,14 @@ async fn a_two_minute_1000_hz_recording_becomes_3600_frames_on_the_sample_clock(
     )
     .await;
     assert_eq!(status, StatusCode::CREATED, "{body}");
-    let id = body["recordings"][0].as_i64().unwrap();
+    body["recordings"][0].as_i64().unwrap()
+}
+
+#[tokio::test]
+async fn a_two_minute_1000_hz_recording_becomes_3600_frames_on_the_sample_clock() {
+    let app = spawn_app().await;
+    let (api, study, participant, video) = paper_setup(&app).await;
+    let id = import_example(&api, participant, video, 120.0).await;
 
     let (_, frames) = api.get(&format!("/api/v1/recordings/{id}/frames")).await;
     assert_eq!(frames["frame_count"], 3600);
