@@ -168,6 +168,14 @@ mod tests {
         close(r.statistic, -2.0010101287875295);
         close(r.p, 0.059729725457026275);
         assert_eq!(format!("{:.3}", r.p), "0.060");
+        // Total Label Shifts: 108.2 ± 22.2 vs 79.0 ± 31.6 → p = 0.017 (scipy.stats.
+        // ttest_ind_from_stats(..., equal_var=False) gives t = 2.619246698077183,
+        // p = 0.016543599693790358).
+        let shifts = |mean, sd| Group { n: 12, mean, sd };
+        let r = welch_t_from_summary(shifts(108.2, 22.2), shifts(79.0, 31.6)).unwrap();
+        close(r.statistic, 2.619246698077183);
+        close(r.p, 0.016543599693790358);
+        assert_eq!(format!("{:.3}", r.p), "0.017");
     }
 
     #[test]
