@@ -17,6 +17,7 @@ use crate::study::Invalid;
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
+        .routes(routes!(annotate_page))
         .routes(routes!(get_scene, put_scene, patch_scene))
         .routes(routes!(get_regions))
         .routes(routes!(get_features))
@@ -257,4 +258,31 @@ async fn get_features(
         }
         Some(other) => Err(download::unknown_format(other, "json, csv or npy")),
     }
+}
+
+#[derive(askama::Template)]
+#[template(path = "videos/annotate.html")]
+struct AnnotatePage {
+    ctx: crate::http::render::PageCtx,
+    study: crate::store::studies::Study,
+    video: crate::store::videos::Video,
+    slots: Vec<String>,
+}
+
+/// The annotator: the video with a drawing overlay, per-track timelines, the persons'
+/// states, keyboard control and autosave through `PATCH …/scene`.
+#[utoipa::path(get, path = "/videos/{video_id}/annotate", tag = "pages",
+    params(("video_id" = i64, Path)), responses((status = 200)))]
+async fn annotate_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Annotate>,
+    ctx: crate::http::render::PageCtx,
+) -> HttpResult<Response> {
+    let video = videos::get(&state.store.db, VideoId(access.target)).await?;
+    Ok(ctx.ok(&AnnotatePage {
+        ctx: ctx.clone(),
+        study: access.study,
+        video,
+        slots: Slot::ALL.iter().map(|s| s.name()).collect(),
+    }))
 }

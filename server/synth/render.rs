@@ -113,8 +113,9 @@ const DIGITS: [[u8; 5]; 10] = [
     [0b111, 0b101, 0b111, 0b001, 0b111],
 ];
 
+/// The frame number, large enough to be read back from a 640×360 encode (tests decode it).
 fn counter(c: &mut Canvas, frame: u32) {
-    let cell = 8.0;
+    let cell = 16.0;
     let text = format!("{frame:04}");
     c.rect(
         Rect {

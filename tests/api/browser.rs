@@ -402,6 +402,311 @@ async fn the_timeline_shows_everyone_and_a_chosen_participants_gaze_over_the_vid
         moved["after"].as_f64().unwrap() > moved["before"].as_f64().unwrap(),
         "the cursor follows the video: {moved}"
     );
-    std::fs::write("/tmp/timeline.png", c.screenshot().await.unwrap()).ok();
+    c.close().await.unwrap();
+}
+
+/// Reads the frame number the synthetic video burns into its top-left corner (a 3×5 pixel
+/// font, 16 reference pixels a cell), from the picture the browser shows.
+const READ_COUNTER: &str = r#"
+    const v = document.getElementById('video');
+    const c = document.createElement('canvas');
+    c.width = v.videoWidth; c.height = v.videoHeight;
+    const g = c.getContext('2d');
+    g.drawImage(v, 0, 0);
+    const s = v.videoWidth / 1920;
+    const glyphs = [[7,5,5,5,7],[2,6,2,2,7],[7,1,7,4,7],[7,1,7,1,7],[5,5,7,1,1],[7,4,7,1,7],[7,4,7,5,7],[7,1,2,2,2],[7,5,7,5,7],[7,5,7,1,7]];
+    let n = 0;
+    for (let i = 0; i < 4; i++) {
+      const rows = [];
+      for (let r = 0; r < 5; r++) {
+        let bits = 0;
+        for (let col = 0; col < 3; col++) {
+          const x = Math.round((32 + (i * 4 + col) * 16 + 8) * s), y = Math.round((32 + r * 16 + 8) * s);
+          const p = g.getImageData(x, y, 1, 1).data;
+          if (p[0] + p[1] + p[2] > 384) bits |= 4 >> col;
+        }
+        rows.push(bits);
+      }
+      const d = glyphs.findIndex((gl) => gl.every((b, r) => b === rows[r]));
+      if (d < 0) return -1;
+      n = n * 10 + d;
+    }
+    return n;"#;
+
+/// What the annotator shows: its frame number, the frame the picture has settled on, and
+/// the number burned into that picture.
+async fn shown_frame(c: &Client, expected: u32) -> (String, i64) {
+    element(c, &format!("#overlay[data-shown='{expected}']")).await;
+    let number = text_of(c, "#frame-no").await;
+    let picture = c.execute(READ_COUNTER, vec![]).await.unwrap();
+    (number, picture.as_i64().unwrap())
+}
+
+async fn keys(c: &Client, keys: &[char]) {
+    let text: String = keys.iter().collect();
+    element(c, "#overlay").await.send_keys(&text).await.unwrap();
+}
+
+/// A drag on the annotator's canvas from one point to another, in video pixels.
+async fn drag(c: &Client, from: (f64, f64), to: (f64, f64)) {
+    use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
+    let rect = c
+        .execute(
+            "const r = document.getElementById('overlay').getBoundingClientRect(); return [r.left, r.top, r.width / 640];",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let (left, top, s) = (
+        rect[0].as_f64().unwrap(),
+        rect[1].as_f64().unwrap(),
+        rect[2].as_f64().unwrap(),
+    );
+    let at = |(x, y): (f64, f64)| ((left + x * s).round(), (top + y * s).round());
+    let ((x0, y0), (x1, y1)) = (at(from), at(to));
+    let mouse = MouseActions::new("mouse".into())
+        .then(PointerAction::MoveTo {
+            duration: None,
+            x: x0,
+            y: y0,
+        })
+        .then(PointerAction::Down {
+            button: MOUSE_BUTTON_LEFT,
+        })
+        .then(PointerAction::MoveTo {
+            duration: Some(Duration::from_millis(150)),
+            x: (x0 + x1) / 2.0,
+            y: (y0 + y1) / 2.0,
+        })
+        .then(PointerAction::MoveTo {
+            duration: Some(Duration::from_millis(150)),
+            x: x1,
+            y: y1,
+        })
+        .then(PointerAction::Up {
+            button: MOUSE_BUTTON_LEFT,
+        });
+    c.perform_actions(mouse).await.unwrap();
+}
+
+fn near(a: &Value, b: f64) -> bool {
+    (a.as_f64().unwrap() - b).abs() <= 2.0
+}
+
+/// An annotator draws a box at frame 0, steps to frame 30 with the keyboard (the number
+/// shown is always the picture's), moves the box there, and the API interpolates frame 15
+/// between the two; undo and redo go through the server; a reload shows the saved work.
+#[tokio::test]
+async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
+    use fantoccini::key::Key;
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let synthetic = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/synth/animation.mp4"
+    ))
+    .unwrap();
+    let video = api
+        .upload(study, synthetic, &[("title", "Animation")])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+    app.add_user("ann@lab.example", Role::Annotator).await;
+    api.post(
+        &format!("/api/v1/studies/{study}/members"),
+        json!({"email": "ann@lab.example"}),
+    )
+    .await;
+
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    c.goto(&app.url("/login")).await.unwrap();
+    fill(&c, "#email", "ann@lab.example").await;
+    fill(&c, "#password", PASSWORD).await;
+    click(&c, "form[action='/login'] button").await;
+    element(&c, "header .who").await;
+    c.goto(&app.url(&format!("/videos/{video}/annotate")))
+        .await
+        .unwrap();
+    element(&c, "#annotator[data-ready='true']").await;
+    assert_eq!(shown_frame(&c, 0).await, ("0".into(), 0));
+
+    // Frame stepping: one, ten, back one; the picture agrees every time.
+    keys(
+        &c,
+        &[Key::Right.into(), Key::Right.into(), Key::Right.into()],
+    )
+    .await;
+    assert_eq!(shown_frame(&c, 3).await, ("3".into(), 3));
+    keys(
+        &c,
+        &[Key::Shift.into(), Key::Right.into(), Key::Null.into()],
+    )
+    .await;
+    assert_eq!(shown_frame(&c, 13).await, ("13".into(), 13));
+    keys(&c, &[Key::Left.into()]).await;
+    assert_eq!(shown_frame(&c, 12).await, ("12".into(), 12));
+    keys(
+        &c,
+        &[
+            Key::Shift.into(),
+            Key::Left.into(),
+            Key::Left.into(),
+            Key::Null.into(),
+        ],
+    )
+    .await;
+    assert_eq!(shown_frame(&c, 0).await, ("0".into(), 0));
+
+    // Person 1's body, drawn at frame 0.
+    keys(&c, &['1']).await;
+    element(
+        &c,
+        "#track-list button[data-slot='person1.body'][aria-pressed='true']",
+    )
+    .await;
+    drag(&c, (100.0, 100.0), (200.0, 300.0)).await;
+    element(&c, "#save-status[data-state='saved']").await;
+    let scene = format!("/api/v1/videos/{video}/scene");
+    let saved = api.get(&scene).await.1;
+    let body = &saved["scene"]["tracks"][0];
+    assert_eq!(body["slot"], "person1.body");
+    let k0 = &body["keyframes"][0];
+    assert!(
+        k0["frame"] == 0 && near(&k0["x"], 100.0) && near(&k0["w"], 100.0) && near(&k0["h"], 200.0),
+        "{k0}"
+    );
+
+    // Frame 30, and the box moved 90 pixels right there.
+    keys(
+        &c,
+        &[
+            Key::Shift.into(),
+            Key::Right.into(),
+            Key::Right.into(),
+            Key::Right.into(),
+            Key::Null.into(),
+        ],
+    )
+    .await;
+    assert_eq!(shown_frame(&c, 30).await, ("30".into(), 30));
+    drag(&c, (150.0, 200.0), (240.0, 200.0)).await;
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::Css(
+            "#track-list button[data-slot='person1.body'] .count",
+        ))
+        .await
+        .unwrap();
+    element(&c, "#save-status[data-state='saved']").await;
+    let regions = api.get(&format!("/api/v1/videos/{video}/regions")).await.1;
+    let (at0, at15, at30) = (
+        &regions["frames"][0][0],
+        &regions["frames"][15][0],
+        &regions["frames"][30][0],
+    );
+    assert!(near(&at30["x"], 190.0) && near(&at30["w"], 100.0), "{at30}");
+    let mid = (at0["x"].as_f64().unwrap() + at30["x"].as_f64().unwrap()) / 2.0;
+    assert!(
+        (at15["x"].as_f64().unwrap() - mid).abs() < 0.01,
+        "frame 15 lies halfway: {at15}"
+    );
+
+    // A state edited in place makes a state keyframe at this frame.
+    click(&c, "#states fieldset[data-person='1'] input[name=waving]").await;
+    element(&c, "#states fieldset[data-person='1'] .here:not([hidden])").await;
+    element(&c, "#save-status[data-state='saved']").await;
+    let saved = api.get(&scene).await.1;
+    assert_eq!(saved["scene"]["states"][0]["keyframes"][0]["frame"], 30);
+    assert_eq!(saved["scene"]["states"][0]["keyframes"][0]["waving"], true);
+
+    // Undo the state and the move; redo the move.
+    keys(&c, &[Key::Control.into(), 'z', 'z', Key::Null.into()]).await;
+    element(&c, "#track-list button[data-slot='person1.body'] .count").await;
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::XPath(
+            "//button[@data-slot='person1.body']/span[@class='count' and text()='1']",
+        ))
+        .await
+        .unwrap();
+    element(&c, "#save-status[data-state='saved']").await;
+    let saved = api.get(&scene).await.1;
+    assert_eq!(
+        saved["scene"]["tracks"][0]["keyframes"]
+            .as_array()
+            .unwrap()
+            .len(),
+        1,
+        "{saved}"
+    );
+    assert!(
+        saved["scene"]["states"][0]["keyframes"]
+            .as_array()
+            .unwrap()
+            .is_empty()
+    );
+    keys(
+        &c,
+        &[
+            Key::Control.into(),
+            Key::Shift.into(),
+            'z',
+            Key::Null.into(),
+        ],
+    )
+    .await;
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::XPath(
+            "//button[@data-slot='person1.body']/span[@class='count' and text()='2']",
+        ))
+        .await
+        .unwrap();
+    element(&c, "#save-status[data-state='saved']").await;
+    assert_eq!(
+        api.get(&scene).await.1["scene"]["tracks"][0]["keyframes"]
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
+
+    // A reload shows the saved work.
+    c.refresh().await.unwrap();
+    element(&c, "#annotator[data-ready='true']").await;
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::XPath(
+            "//button[@data-slot='person1.body']/span[@class='count' and text()='2']",
+        ))
+        .await
+        .unwrap();
+    assert_eq!(text_of(&c, "#save-status").await, "All changes saved");
+
+    // Someone else saves meanwhile: the next edit is refused, the annotator is told and
+    // offered a reload, which shows the other's work.
+    let theirs = json!({"tracks": [{"slot": "box", "keyframes": [{"frame": 0, "x": 290, "y": 265, "w": 55, "h": 45}]}]});
+    let version = api.get(&scene).await.1["version"].as_i64().unwrap();
+    assert_eq!(
+        api.put(&scene, json!({"version": version, "scene": theirs}))
+            .await
+            .0,
+        200
+    );
+    keys(&c, &['k']).await;
+    element(&c, "#save-status[data-state='conflict']").await;
+    assert!(text_of(&c, "#conflict").await.contains("reload"));
+    click(&c, "#reload").await;
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::XPath(
+            "//button[@data-slot='box']/span[@class='count' and text()='1']",
+        ))
+        .await
+        .unwrap();
+    element(&c, "#save-status[data-state='saved']").await;
     c.close().await.unwrap();
 }

@@ -1,0 +1,583 @@
+// The scene annotator. The scene document lives here as the server stores it (tracks of
+// keyframes, persons' state keyframes); every change is an edit the server's PATCH
+// understands, applied here at once, kept for undo, and saved in order. Interpolation
+// follows the server's rule exactly (scene::Track::at), so what is drawn is what the
+// regions and features will say.
+(function () {
+  "use strict";
+  var root = document.getElementById("annotator");
+  if (!root) return;
+  var VIDEO = root.dataset.video;
+  var W = parseFloat(root.dataset.width), H = parseFloat(root.dataset.height);
+  var FPS = parseFloat(root.dataset.fps), FRAMES = parseInt(root.dataset.frames, 10);
+  var video = document.getElementById("video");
+  var canvas = document.getElementById("overlay");
+  var ctx = canvas.getContext("2d");
+  var timeline = document.getElementById("timeline");
+  var tctx = timeline.getContext("2d");
+  var frameNo = document.getElementById("frame-no");
+  var frameTime = document.getElementById("frame-time");
+  var status = document.getElementById("save-status");
+  var conflictBox = document.getElementById("conflict");
+  var csrf = document.querySelector('meta[name="csrf-token"]').content;
+  var STORE_KEY = "gazelab-scene-edits-" + VIDEO;
+
+  var SLOTS = [];
+  document.querySelectorAll("#track-list button").forEach(function (b) { SLOTS.push(b.dataset.slot); });
+  var HUES = [["#1f77b4", "#6baed6", "#08306b"], ["#d62728", "#fc9272", "#67000d"],
+              ["#2ca02c", "#a1d99b", "#00441b"], ["#9467bd", "#cbc9e2", "#3f007d"]];
+  function colour(slot) {
+    var i = SLOTS.indexOf(slot);
+    return i < 12 ? HUES[Math.floor(i / 3)][i % 3] : "#ff7f0e";
+  }
+  var ANGLES = [-60, -30, 30, 60];
+
+  var scene = { tracks: [], states: [] };
+  var version = 0;
+  var frame = 0;
+  var selected = "person1.body";
+  var lastPerson = 1;
+  var undoStack = [], redoStack = [];
+  var queue = [];
+  var inFlight = false, conflict = false, retryDelay = 1000, retryTimer = null;
+
+  // ---- The model, as the server has it. ----
+  function track(slot) {
+    for (var i = 0; i < scene.tracks.length; i++) if (scene.tracks[i].slot === slot) return scene.tracks[i];
+    return null;
+  }
+  function people(person) {
+    for (var i = 0; i < scene.states.length; i++) if (scene.states[i].person === person) return scene.states[i];
+    return null;
+  }
+  function keyAt(list, k) {
+    for (var i = 0; i < list.length; i++) if (list[i].frame === k) return list[i];
+    return null;
+  }
+  function copy(o) { return o ? JSON.parse(JSON.stringify(o)) : o; }
+
+  function boxAt(slot, k) {
+    var t = track(slot);
+    if (!t) return null;
+    var kfs = t.keyframes, i = 0;
+    while (i < kfs.length && kfs[i].frame <= k) i++;
+    if (i === 0) return null;
+    var cur = kfs[i - 1];
+    if (cur.outside) return null;
+    var next = kfs[i];
+    if (next && !next.outside) {
+      var f = (k - cur.frame) / (next.frame - cur.frame);
+      var mix = function (a, b) { return a + (b - a) * f; };
+      return { x: mix(cur.x, next.x), y: mix(cur.y, next.y), w: mix(cur.w, next.w), h: mix(cur.h, next.h) };
+    }
+    return { x: cur.x, y: cur.y, w: cur.w, h: cur.h };
+  }
+  function stateAt(person, k) {
+    var s = people(person);
+    if (!s) return null;
+    var found = null;
+    s.keyframes.forEach(function (kf) { if (kf.frame <= k) found = kf; });
+    return found;
+  }
+
+  function apply(edit) {
+    var list;
+    if (edit.op === "set_keyframe" || edit.op === "delete_keyframe") {
+      var t = track(edit.slot);
+      if (!t) { t = { slot: edit.slot, keyframes: [] }; scene.tracks.push(t); }
+      list = t.keyframes;
+    } else {
+      var s = people(edit.person);
+      if (!s) { s = { person: edit.person, keyframes: [] }; scene.states.push(s); }
+      list = s.keyframes;
+    }
+    var at = edit.keyframe ? edit.keyframe.frame : edit.frame;
+    for (var i = list.length - 1; i >= 0; i--) if (list[i].frame === at) list.splice(i, 1);
+    if (edit.keyframe) {
+      list.push(copy(edit.keyframe));
+      list.sort(function (a, b) { return a.frame - b.frame; });
+    }
+  }
+  // The edit that undoes `edit` on the current scene.
+  function inverse(edit) {
+    var keyed = edit.op === "set_keyframe" || edit.op === "delete_keyframe";
+    var at = edit.keyframe ? edit.keyframe.frame : edit.frame;
+    var holder = keyed ? track(edit.slot) : people(edit.person);
+    var old = holder ? keyAt(holder.keyframes, at) : null;
+    var base = keyed ? { slot: edit.slot } : { person: edit.person };
+    if (old) {
+      base.op = keyed ? "set_keyframe" : "set_state";
+      base.keyframe = copy(old);
+    } else {
+      base.op = keyed ? "delete_keyframe" : "delete_state";
+      base.frame = at;
+    }
+    return base;
+  }
+  // Deleting what is not there is refused by the server; such an edit is a no-op here.
+  function effective(edit) {
+    if (edit.op === "delete_keyframe") { var t = track(edit.slot); return !!(t && keyAt(t.keyframes, edit.frame)); }
+    if (edit.op === "delete_state") { var s = people(edit.person); return !!(s && keyAt(s.keyframes, edit.frame)); }
+    return true;
+  }
+
+  function change(edits, history) {
+    edits = edits.filter(effective);
+    if (!edits.length) return;
+    var inverses = [];
+    edits.forEach(function (e) { inverses.unshift(inverse(e)); apply(e); });
+    if (history !== false) {
+      undoStack.push({ edits: edits, inverses: inverses });
+      redoStack = [];
+    }
+    queue = queue.concat(edits);
+    remember();
+    render();
+    flush();
+    return inverses;
+  }
+  function undo() {
+    var step = undoStack.pop();
+    if (!step) return;
+    change(step.inverses, false);
+    redoStack.push(step);
+    render();
+  }
+  function redo() {
+    var step = redoStack.pop();
+    if (!step) return;
+    change(step.edits, false);
+    undoStack.push(step);
+    render();
+  }
+
+  // ---- Saving: in order, one request at a time, kept in the browser until saved. ----
+  function remember() {
+    try {
+      if (queue.length) localStorage.setItem(STORE_KEY, JSON.stringify({ base: version, edits: queue }));
+      else localStorage.removeItem(STORE_KEY);
+    } catch (e) { /* storage full or disabled: saving still works */ }
+  }
+  function show(state, text) {
+    status.dataset.state = state;
+    status.textContent = text;
+  }
+  function flush() {
+    if (inFlight || conflict || !queue.length) {
+      if (!queue.length && !inFlight && !conflict) show("saved", "All changes saved");
+      return;
+    }
+    var batch = queue.slice();
+    inFlight = true;
+    show("saving", "Saving " + batch.length + " change" + (batch.length > 1 ? "s" : "") + "…");
+    fetch("/api/v1/videos/" + VIDEO + "/scene", {
+      method: "PATCH",
+      credentials: "same-origin",
+      headers: { "Content-Type": "application/json", "X-CSRF-Token": csrf },
+      body: JSON.stringify({ version: version, edits: batch })
+    }).then(function (r) {
+      return r.json().catch(function () { return {}; }).then(function (body) { return { r: r, body: body }; });
+    }).then(function (res) {
+      inFlight = false;
+      if (res.r.ok) {
+        version = res.body.version;
+        queue = queue.slice(batch.length);
+        retryDelay = 1000;
+        remember();
+        flush();
+      } else if (res.r.status === 409) {
+        conflict = true;
+        show("conflict", "Not saved: conflict");
+        document.getElementById("conflict-text").textContent =
+          (res.body.error && res.body.error.message || "Someone else saved this scene.") +
+          " Your " + queue.length + " unsaved change(s) stay here until you reload.";
+        conflictBox.hidden = false;
+      } else if (res.r.status >= 400 && res.r.status < 500) {
+        // Refused for good (say, a box outside the picture): drop it and show the reason.
+        queue = queue.slice(batch.length);
+        remember();
+        show("error", "Not saved: " + (res.body.error && res.body.error.message || res.r.status));
+        load();
+      } else {
+        retry("the server answered " + res.r.status);
+      }
+    }).catch(function () {
+      inFlight = false;
+      retry("no connection");
+    });
+  }
+  function retry(why) {
+    show("unsaved", "Unsaved: " + why + "; retrying in " + Math.round(retryDelay / 1000) + " s");
+    clearTimeout(retryTimer);
+    retryTimer = setTimeout(flush, retryDelay);
+    retryDelay = Math.min(retryDelay * 2, 30000);
+  }
+  function load() {
+    return fetch("/api/v1/videos/" + VIDEO + "/scene", { credentials: "same-origin" })
+      .then(function (r) { if (!r.ok) throw new Error("HTTP " + r.status); return r.json(); })
+      .then(function (body) {
+        scene = body.scene;
+        version = body.version;
+        conflict = false;
+        conflictBox.hidden = true;
+        undoStack = [];
+        redoStack = [];
+        queue = [];
+        // Edits a closed tab or a lost connection left unsaved, made on this very version.
+        try {
+          var kept = JSON.parse(localStorage.getItem(STORE_KEY) || "null");
+          if (kept && kept.base === version && kept.edits.length) {
+            kept.edits.forEach(apply);
+            queue = kept.edits;
+          } else {
+            localStorage.removeItem(STORE_KEY);
+          }
+        } catch (e) { /* nothing kept */ }
+        render();
+        flush();
+        root.dataset.ready = "true";
+      })
+      .catch(function (e) { show("error", "Could not load the scene: " + e.message); });
+  }
+  document.getElementById("reload").addEventListener("click", function () {
+    try { localStorage.removeItem(STORE_KEY); } catch (e) { /* ignore */ }
+    load();
+  });
+
+  // ---- Frames: the number shown is the frame shown. ----
+  function seek(k) {
+    k = Math.max(0, Math.min(FRAMES - 1, k));
+    if (!video.paused) video.pause();
+    frame = k;
+    delete canvas.dataset.shown;
+    // The middle of the frame: never on a boundary the decoder may round either way.
+    video.currentTime = (k + 0.5) / FPS;
+    render();
+  }
+  video.addEventListener("seeked", function () {
+    if (video.paused) {
+      canvas.dataset.shown = frame;
+      render();
+    }
+  });
+  function follow() {
+    if (video.requestVideoFrameCallback) {
+      var tick = function (now, meta) {
+        frame = Math.min(FRAMES - 1, Math.floor(meta.mediaTime * FPS + 1e-4));
+        render();
+        if (!video.paused) video.requestVideoFrameCallback(tick);
+      };
+      video.requestVideoFrameCallback(tick);
+    } else {
+      var loop = function () {
+        frame = Math.min(FRAMES - 1, Math.floor(video.currentTime * FPS + 1e-4));
+        render();
+        if (!video.paused) requestAnimationFrame(loop);
+      };
+      requestAnimationFrame(loop);
+    }
+  }
+  function togglePlay() {
+    if (video.paused) {
+      video.play().then(follow).catch(function () { /* autoplay refused */ });
+    } else {
+      video.pause();
+      seek(Math.floor(video.currentTime * FPS + 1e-4));
+    }
+  }
+  video.addEventListener("play", function () { document.getElementById("play").textContent = "Pause"; });
+  video.addEventListener("pause", function () { document.getElementById("play").textContent = "Play"; });
+  document.getElementById("rate").addEventListener("change", function (e) { video.playbackRate = parseFloat(e.target.value); });
+  document.getElementById("play").addEventListener("click", togglePlay);
+
+  // ---- Drawing. ----
+  function scale() { return W / (canvas.clientWidth || W); }
+  function render() {
+    frameNo.textContent = frame;
+    frameTime.textContent = "(" + (frame / FPS).toFixed(2) + " s)";
+    var s = scale();
+    ctx.clearRect(0, 0, W, H);
+    ctx.font = Math.round(13 * s) + "px sans-serif";
+    SLOTS.forEach(function (slot) {
+      var b = boxAt(slot, frame);
+      if (!b) return;
+      var t = track(slot);
+      var isKey = !!keyAt(t.keyframes, frame);
+      var sel = slot === selected;
+      ctx.strokeStyle = colour(slot);
+      ctx.lineWidth = (sel ? 3 : 2) * s;
+      ctx.setLineDash(isKey ? [] : [6 * s, 4 * s]);
+      ctx.strokeRect(b.x, b.y, b.w, b.h);
+      ctx.setLineDash([]);
+      ctx.fillStyle = colour(slot);
+      ctx.fillText(slot + (isKey ? " ◆" : ""), b.x + 2 * s, Math.max(12 * s, b.y - 3 * s));
+      if (sel) {
+        corners(b).forEach(function (c) { ctx.fillRect(c.x - 4 * s, c.y - 4 * s, 8 * s, 8 * s); });
+      }
+    });
+    if (drag && drag.preview) {
+      ctx.strokeStyle = colour(selected);
+      ctx.lineWidth = 2 * s;
+      ctx.strokeRect(drag.preview.x, drag.preview.y, drag.preview.w, drag.preview.h);
+    }
+    document.querySelectorAll("#track-list button").forEach(function (b) {
+      var t = track(b.dataset.slot);
+      b.setAttribute("aria-pressed", b.dataset.slot === selected ? "true" : "false");
+      b.querySelector(".count").textContent = t ? t.keyframes.length : 0;
+    });
+    drawTimeline();
+    showStates();
+    document.getElementById("undo").disabled = !undoStack.length;
+    document.getElementById("redo").disabled = !redoStack.length;
+  }
+  function corners(b) {
+    return [{ x: b.x, y: b.y, c: "nw" }, { x: b.x + b.w, y: b.y, c: "ne" },
+            { x: b.x, y: b.y + b.h, c: "sw" }, { x: b.x + b.w, y: b.y + b.h, c: "se" }];
+  }
+  document.querySelectorAll("#track-list .swatch-box").forEach(function (el) {
+    el.style.background = colour(el.dataset.slot);
+  });
+
+  var ROW = 12, LEFT = 130;
+  function drawTimeline() {
+    var w = timeline.width, rows = SLOTS.length + 4;
+    timeline.height = rows * ROW + 10;
+    tctx.clearRect(0, 0, w, timeline.height);
+    tctx.font = "10px sans-serif";
+    var x = function (k) { return LEFT + (k / FRAMES) * (w - LEFT - 4); };
+    SLOTS.forEach(function (slot, r) {
+      var y = r * ROW + 2, t = track(slot);
+      tctx.fillStyle = "#333";
+      tctx.fillText(slot, 2, y + 9);
+      tctx.fillStyle = "#e4e4e4";
+      tctx.fillRect(LEFT, y, w - LEFT - 4, ROW - 2);
+      if (!t) return;
+      var kfs = t.keyframes;
+      for (var i = 0; i < kfs.length; i++) {
+        if (kfs[i].outside) continue;
+        var end = i + 1 < kfs.length ? kfs[i + 1].frame : FRAMES;
+        tctx.fillStyle = colour(slot);
+        tctx.globalAlpha = slot === selected ? 0.8 : 0.45;
+        tctx.fillRect(x(kfs[i].frame), y, Math.max(1, x(end) - x(kfs[i].frame)), ROW - 2);
+        tctx.globalAlpha = 1;
+      }
+      tctx.fillStyle = "#000";
+      kfs.forEach(function (kf) { tctx.fillRect(x(kf.frame) - 1, y - 1, 2, ROW); });
+    });
+    for (var p = 1; p <= 4; p++) {
+      var y = (SLOTS.length + p - 1) * ROW + 6, s = people(p);
+      tctx.fillStyle = "#333";
+      tctx.fillText("person" + p + " states", 2, y + 9);
+      tctx.fillStyle = "#f2f2f2";
+      tctx.fillRect(LEFT, y, w - LEFT - 4, ROW - 2);
+      if (s) {
+        tctx.fillStyle = "#b35900";
+        s.keyframes.forEach(function (kf) { tctx.fillRect(x(kf.frame) - 1, y - 1, 2, ROW); });
+      }
+    }
+    tctx.fillStyle = "#000";
+    tctx.fillRect(x(frame) - 1, 0, 2, timeline.height);
+  }
+  timeline.addEventListener("click", function (e) {
+    var r = timeline.getBoundingClientRect();
+    var px = (e.clientX - r.left) * (timeline.width / r.width);
+    var py = (e.clientY - r.top) * (timeline.height / r.height);
+    var row = Math.floor((py - 2) / ROW);
+    if (row >= 0 && row < SLOTS.length) select(SLOTS[row]);
+    if (px >= LEFT) seek(Math.round(((px - LEFT) / (timeline.width - LEFT - 4)) * FRAMES));
+  });
+
+  // ---- The states panel. ----
+  function stateFields(person) {
+    return document.querySelector('#states fieldset[data-person="' + person + '"]');
+  }
+  function showStates() {
+    for (var p = 1; p <= 4; p++) {
+      var f = stateFields(p), s = stateAt(p, frame), holder = people(p);
+      f.querySelector(".here").hidden = !(holder && keyAt(holder.keyframes, frame));
+      var values = {
+        present: !s || s.present === undefined || s.present === null ? "auto" : (s.present ? "yes" : "no"),
+        distance_m: s ? s.distance_m : "",
+        angle_deg: s ? s.angle_deg : ANGLES[p - 1],
+        movement: s ? String(s.movement || 0) : "0"
+      };
+      // The field being typed in keeps what is typed.
+      Object.keys(values).forEach(function (name) {
+        if (f.elements[name] !== document.activeElement) f.elements[name].value = values[name];
+      });
+      ["waving", "pointing", "speaking"].forEach(function (name) {
+        f.elements[name].checked = !!(s && s[name]);
+      });
+    }
+  }
+  document.querySelectorAll("#states fieldset").forEach(function (f) {
+    f.addEventListener("change", function () {
+      var p = parseInt(f.dataset.person, 10);
+      var kf = {
+        frame: frame,
+        distance_m: Math.max(0, parseFloat(f.elements.distance_m.value) || 0),
+        angle_deg: Math.max(-180, Math.min(180, parseFloat(f.elements.angle_deg.value) || 0)),
+        movement: parseInt(f.elements.movement.value, 10),
+        waving: f.elements.waving.checked,
+        pointing: f.elements.pointing.checked,
+        speaking: f.elements.speaking.checked
+      };
+      if (f.elements.present.value !== "auto") kf.present = f.elements.present.value === "yes";
+      change([{ op: "set_state", person: p, keyframe: kf }]);
+    });
+  });
+
+  // ---- Tracks and keyframes. ----
+  function select(slot) {
+    selected = slot;
+    var m = /^person(\d)/.exec(slot);
+    if (m) lastPerson = parseInt(m[1], 10);
+    render();
+  }
+  document.querySelectorAll("#track-list button").forEach(function (b) {
+    b.addEventListener("click", function () { select(b.dataset.slot); canvas.focus(); });
+  });
+  function round(r) {
+    var x0 = Math.max(0, Math.min(W, r.x)), y0 = Math.max(0, Math.min(H, r.y));
+    var x1 = Math.max(0, Math.min(W, r.x + r.w)), y1 = Math.max(0, Math.min(H, r.y + r.h));
+    var t = function (v) { return Math.round(v * 10) / 10; };
+    return { x: t(Math.min(x0, x1)), y: t(Math.min(y0, y1)), w: t(Math.abs(x1 - x0)), h: t(Math.abs(y1 - y0)) };
+  }
+  function setBox(slot, r) {
+    r = round(r);
+    if (r.w < 2 || r.h < 2) return;
+    change([{ op: "set_keyframe", slot: slot, keyframe: { frame: frame, x: r.x, y: r.y, w: r.w, h: r.h } }]);
+  }
+  function toggleKeyframe() {
+    var t = track(selected);
+    if (t && keyAt(t.keyframes, frame)) {
+      change([{ op: "delete_keyframe", slot: selected, frame: frame }]);
+      return;
+    }
+    var b = boxAt(selected, frame);
+    if (b) setBox(selected, b);
+    else show(status.dataset.state, selected + " is not visible here: draw its box first");
+  }
+  function toggleOutside() {
+    var t = track(selected), here = t && keyAt(t.keyframes, frame);
+    if (here && here.outside) change([{ op: "delete_keyframe", slot: selected, frame: frame }]);
+    else if (t) change([{ op: "set_keyframe", slot: selected, keyframe: { frame: frame, outside: true } }]);
+  }
+  function jump(dir) {
+    var t = track(selected);
+    if (!t) return;
+    var kfs = t.keyframes.map(function (k) { return k.frame; });
+    var target = dir > 0 ? kfs.filter(function (f) { return f > frame; })[0]
+                         : kfs.filter(function (f) { return f < frame; }).pop();
+    if (target !== undefined) seek(target);
+  }
+  document.getElementById("keyframe").addEventListener("click", toggleKeyframe);
+  document.getElementById("outside").addEventListener("click", toggleOutside);
+  document.getElementById("undo").addEventListener("click", undo);
+  document.getElementById("redo").addEventListener("click", redo);
+  var help = document.getElementById("help");
+  document.getElementById("help-open").addEventListener("click", function () { help.showModal(); });
+
+  // ---- The mouse: draw, move, resize; coordinates always in video pixels. ----
+  var drag = null;
+  function point(e) {
+    var r = canvas.getBoundingClientRect();
+    return { x: (e.clientX - r.left) * (W / r.width), y: (e.clientY - r.top) * (H / r.height) };
+  }
+  canvas.addEventListener("pointerdown", function (e) {
+    if (e.button !== 0) return;
+    if (!video.paused) togglePlay();
+    canvas.focus();
+    var p = point(e), tol = 8 * scale();
+    var b = boxAt(selected, frame);
+    if (b) {
+      var c = corners(b).filter(function (c) { return Math.abs(c.x - p.x) <= tol && Math.abs(c.y - p.y) <= tol; })[0];
+      if (c) { drag = { mode: "resize", corner: c.c, start: p, box: b, slot: selected }; canvas.setPointerCapture(e.pointerId); return; }
+    }
+    // The smallest visible box under the pointer: a hand on its body is picked first.
+    var hit = null;
+    SLOTS.forEach(function (slot) {
+      var r = boxAt(slot, frame);
+      if (r && p.x >= r.x && p.x <= r.x + r.w && p.y >= r.y && p.y <= r.y + r.h) {
+        if (!hit || r.w * r.h < hit.box.w * hit.box.h) hit = { slot: slot, box: r };
+      }
+    });
+    if (hit) {
+      select(hit.slot);
+      drag = { mode: "move", start: p, box: hit.box, slot: hit.slot };
+    } else {
+      drag = { mode: "draw", start: p, slot: selected };
+    }
+    canvas.setPointerCapture(e.pointerId);
+  });
+  canvas.addEventListener("pointermove", function (e) {
+    if (!drag) return;
+    var p = point(e), dx = p.x - drag.start.x, dy = p.y - drag.start.y, b = drag.box;
+    if (drag.mode === "draw") {
+      drag.preview = { x: Math.min(p.x, drag.start.x), y: Math.min(p.y, drag.start.y), w: Math.abs(dx), h: Math.abs(dy) };
+    } else if (drag.mode === "move") {
+      drag.preview = { x: b.x + dx, y: b.y + dy, w: b.w, h: b.h };
+    } else {
+      var x0 = b.x, y0 = b.y, x1 = b.x + b.w, y1 = b.y + b.h;
+      if (drag.corner.indexOf("w") >= 0) x0 += dx; else x1 += dx;
+      if (drag.corner.indexOf("n") >= 0) y0 += dy; else y1 += dy;
+      drag.preview = { x: Math.min(x0, x1), y: Math.min(y0, y1), w: Math.abs(x1 - x0), h: Math.abs(y1 - y0) };
+    }
+    render();
+  });
+  function endDrag() {
+    if (!drag) return;
+    var d = drag;
+    drag = null;
+    if (d.preview) {
+      if (d.mode === "move") {
+        // Moved, not squeezed: keep the size when the box is pushed against an edge.
+        d.preview.x = Math.max(0, Math.min(W - d.preview.w, d.preview.x));
+        d.preview.y = Math.max(0, Math.min(H - d.preview.h, d.preview.y));
+      }
+      setBox(d.slot, d.preview);
+    }
+    render();
+  }
+  canvas.addEventListener("pointerup", endDrag);
+  canvas.addEventListener("pointercancel", function () { drag = null; render(); });
+
+  // ---- Keys. ----
+  document.addEventListener("keydown", function (e) {
+    var tag = e.target && e.target.tagName;
+    if (tag === "INPUT" || tag === "SELECT" || tag === "TEXTAREA") return;
+    var key = e.key.length === 1 ? e.key.toLowerCase() : e.key;
+    var ctrl = e.ctrlKey || e.metaKey;
+    var handled = true;
+    if (ctrl && key === "z") { if (e.shiftKey) redo(); else undo(); }
+    else if (ctrl && key === "y") redo();
+    else if (ctrl) handled = false;
+    else if (key === " ") togglePlay();
+    else if (key === "ArrowRight") seek(frame + (e.shiftKey ? 10 : 1));
+    else if (key === "ArrowLeft") seek(frame - (e.shiftKey ? 10 : 1));
+    else if (key === "k") toggleKeyframe();
+    else if (key === "o") toggleOutside();
+    else if (key === "n") jump(1);
+    else if (key === "p") jump(-1);
+    else if (key >= "1" && key <= "4") select("person" + key + ".body");
+    else if (key === "b") select("person" + lastPerson + ".body");
+    else if (key === "r") select("person" + lastPerson + ".right_hand");
+    else if (key === "l") select("person" + lastPerson + ".left_hand");
+    else if (key === "x") select("box");
+    else if (key === "Delete" || key === "Backspace") {
+      var t = track(selected);
+      if (t && keyAt(t.keyframes, frame)) change([{ op: "delete_keyframe", slot: selected, frame: frame }]);
+    }
+    else if (key === "?") { if (help.open) help.close(); else help.showModal(); }
+    else handled = false;
+    if (handled) e.preventDefault();
+  });
+  window.addEventListener("beforeunload", function (e) {
+    if (queue.length) { e.preventDefault(); e.returnValue = ""; }
+  });
+  window.addEventListener("resize", render);
+  window.addEventListener("online", flush);
+
+  video.addEventListener("loadeddata", function () { seek(0); }, { once: true });
+  load();
+})();
