@@ -86,24 +86,10 @@ async fn import_page(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
     ctx: PageCtx,
-    mut multipart: axum::extract::Multipart,
+    multipart: axum::extract::Multipart,
 ) -> HttpResult<Response> {
     let id = QuestionnaireId(access.target);
-    let mut text = None;
-    while let Some(field) = multipart
-        .next_field()
-        .await
-        .map_err(|e| HttpError::BadRequest(e.body_text()))?
-    {
-        if field.name() == Some("file") {
-            text = Some(
-                field
-                    .text()
-                    .await
-                    .map_err(|e| HttpError::BadRequest(e.body_text()))?,
-            );
-        }
-    }
+    let text = super::upload::text_field(multipart, "file").await?;
     let text = text.ok_or_else(|| Invalid::new("file", "is required: choose a CSV file"))?;
     match import_csv(&state, id, &text).await {
         Ok(n) => Ok(redirect(

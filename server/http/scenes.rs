@@ -4,7 +4,8 @@
 use axum::extract::{Query, State};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
-use utoipa_axum::{router::OpenApiRouter, routes};
+use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
+use utoipa_axum::routes;
 
 use super::auth::{Annotate, StudyAccess, View};
 use super::error::{HttpError, HttpResult};
@@ -18,6 +19,11 @@ use crate::study::Invalid;
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(annotate_page))
+        .routes(
+            routes!(cvat_page, cvat_preview_page)
+                .layer(axum::extract::DefaultBodyLimit::max(CVAT_LIMIT)),
+        )
+        .routes(routes!(cvat_import_page).layer(axum::extract::DefaultBodyLimit::max(CVAT_LIMIT)))
         .routes(routes!(get_scene, put_scene, patch_scene))
         .routes(routes!(get_regions))
         .routes(routes!(get_features))
@@ -62,7 +68,8 @@ struct CvatImported {
     report: crate::scene::cvat::ImportReport,
 }
 
-/// Replaces the scene's tracks with those of a CVAT for video 1.1 export (states stay).
+/// Replaces the scene's tracks with those of a CVAT for video 1.1 export, and the states of
+/// the persons whose body boxes carry state attributes (`waving`, `distance_m`, …).
 #[utoipa::path(post, path = "/api/v1/videos/{video_id}/scene/cvat", tag = "scenes",
     request_body(content = String, content_type = "application/xml"),
     params(("video_id" = i64, Path), CvatImport), responses((status = 200, body = CvatImported), (status = 409), (status = 422)))]
@@ -80,9 +87,8 @@ async fn import_cvat(
         }
     };
     let tracks = crate::scene::cvat::parse(xml).map_err(|e| Invalid::new("file", e.to_string()))?;
-    let (tracks, report) = crate::scene::cvat::to_tracks(&tracks, &mapping);
-    let (_, mut scene) = scenes::get(&state.store.db, VideoId(access.target)).await?;
-    scene.tracks = tracks;
+    let (_, current) = scenes::get(&state.store.db, VideoId(access.target)).await?;
+    let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(current);
     let saved = save(&state, &access, q.version, scene).await?;
     Ok(Json(CvatImported {
         version: saved.0.version,
@@ -285,4 +291,139 @@ async fn annotate_page(
         video,
         slots: Slot::ALL.iter().map(|s| s.name()).collect(),
     }))
+}
+
+/// CVAT exports of long videos run to tens of megabytes.
+const CVAT_LIMIT: usize = 256 * 1024 * 1024;
+
+/// One CVAT track on the mapping form.
+struct CvatRow {
+    id: String,
+    label: String,
+    keyframes: usize,
+    attributes: Vec<String>,
+    guess: String,
+}
+
+#[derive(askama::Template)]
+#[template(path = "videos/cvat.html")]
+struct CvatPage {
+    ctx: crate::http::render::PageCtx,
+    study: crate::store::studies::Study,
+    video: crate::store::videos::Video,
+    version: i64,
+    slots: Vec<String>,
+    rows: Vec<CvatRow>,
+    xml: String,
+    error: Option<String>,
+}
+
+async fn cvat_form(
+    state: &AppState,
+    access: StudyAccess<Annotate>,
+    ctx: crate::http::render::PageCtx,
+    xml: Option<String>,
+) -> HttpResult<Response> {
+    let id = VideoId(access.target);
+    let video = videos::get(&state.store.db, id).await?;
+    let (version, _) = scenes::get(&state.store.db, id).await?;
+    let (rows, error, xml) = match xml {
+        None => (Vec::new(), None, String::new()),
+        Some(xml) => match crate::scene::cvat::parse(&xml) {
+            Ok(tracks) => {
+                let rows = tracks
+                    .iter()
+                    .map(|t| {
+                        let mut attributes: Vec<String> = t
+                            .keyframes
+                            .iter()
+                            .flat_map(|b| b.attributes.iter().map(|a| a.0.clone()))
+                            .collect();
+                        attributes.sort();
+                        attributes.dedup();
+                        CvatRow {
+                            id: t.id.clone(),
+                            label: t.label.clone(),
+                            keyframes: t.keyframes.len(),
+                            attributes,
+                            guess: crate::scene::cvat::guess_slot(&t.label)
+                                .map_or_else(|| crate::scene::cvat::SKIP.to_owned(), |s| s.name()),
+                        }
+                    })
+                    .collect();
+                (rows, None, xml)
+            }
+            Err(e) => (Vec::new(), Some(e.to_string()), String::new()),
+        },
+    };
+    let page = CvatPage {
+        ctx: ctx.clone(),
+        study: access.study,
+        video,
+        version,
+        slots: Slot::ALL.iter().map(|s| s.name()).collect(),
+        rows,
+        xml,
+        error,
+    };
+    Ok(ctx.form(&page.error.clone(), &page))
+}
+
+/// Import from CVAT, step 1: choose the "CVAT for video 1.1" export.
+#[utoipa::path(get, path = "/videos/{video_id}/cvat", tag = "pages",
+    params(("video_id" = i64, Path)), responses((status = 200)))]
+async fn cvat_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Annotate>,
+    ctx: crate::http::render::PageCtx,
+) -> HttpResult<Response> {
+    cvat_form(&state, access, ctx, None).await
+}
+
+/// Step 2: each CVAT track with the slot guessed from its name, to confirm or change.
+#[utoipa::path(post, path = "/videos/{video_id}/cvat", tag = "pages",
+    params(("video_id" = i64, Path)), responses((status = 200), (status = 422)))]
+async fn cvat_preview_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Annotate>,
+    ctx: crate::http::render::PageCtx,
+    multipart: axum::extract::Multipart,
+) -> HttpResult<Response> {
+    let xml = super::upload::text_field(multipart, "file")
+        .await?
+        .ok_or_else(|| Invalid::new("file", "is required: choose a CVAT XML file"))?;
+    cvat_form(&state, access, ctx, Some(xml)).await
+}
+
+/// Step 3: import with the chosen mapping, then back to the annotator.
+#[utoipa::path(post, path = "/videos/{video_id}/cvat/import", tag = "pages",
+    params(("video_id" = i64, Path)), responses((status = 303), (status = 409), (status = 422)))]
+async fn cvat_import_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Annotate>,
+    super::extract::Form(form): super::extract::Form<std::collections::BTreeMap<String, String>>,
+) -> HttpResult<Response> {
+    let version: i64 = form
+        .get("version")
+        .and_then(|v| v.parse().ok())
+        .ok_or_else(|| Invalid::new("version", "is missing"))?;
+    let xml = form
+        .get("xml")
+        .ok_or_else(|| Invalid::new("xml", "is missing"))?;
+    let mapping = form
+        .iter()
+        .filter_map(|(k, v)| Some((k.strip_prefix("map.")?.to_owned(), v.clone())))
+        .collect();
+    let tracks = crate::scene::cvat::parse(xml).map_err(|e| Invalid::new("file", e.to_string()))?;
+    let (_, current) = scenes::get(&state.store.db, VideoId(access.target)).await?;
+    let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(current);
+    save(&state, &access, version, scene).await?;
+    let mut message = format!("Imported {} track(s) from CVAT.", report.imported_tracks);
+    if !report.skipped.is_empty() {
+        message.push_str(&format!(" Left out: {}.", report.skipped.join("; ")));
+    }
+    Ok(crate::http::render::redirect(
+        &format!("/videos/{}/annotate", access.target),
+        Some(&message),
+    ))
 }

@@ -132,3 +132,26 @@ pub async fn receive(state: &AppState, request: Request, what: &str) -> HttpResu
         fields,
     })
 }
+
+/// The text of the multipart form's field `name` (a small uploaded file: a CSV, an XML).
+pub async fn text_field(
+    mut multipart: axum::extract::Multipart,
+    name: &str,
+) -> HttpResult<Option<String>> {
+    let mut text = None;
+    while let Some(field) = multipart
+        .next_field()
+        .await
+        .map_err(|e| HttpError::BadRequest(e.body_text()))?
+    {
+        if field.name() == Some(name) {
+            text = Some(
+                field
+                    .text()
+                    .await
+                    .map_err(|e| HttpError::BadRequest(e.body_text()))?,
+            );
+        }
+    }
+    Ok(text)
+}

@@ -8,15 +8,25 @@ use std::collections::BTreeMap;
 use quick_xml::Reader;
 use quick_xml::events::{BytesStart, Event};
 
-use super::{Keyframe, Rect, Scene, Slot, Track};
+use super::{Keyframe, PersonStates, Rect, Scene, Slot, StateKeyframe, Track};
+
+/// A keyframe box as CVAT wrote it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CvatBox {
+    pub frame: u32,
+    pub outside: bool,
+    /// xtl, ytl, xbr, ybr.
+    pub corners: [f32; 4],
+    /// The box's `<attribute name="…">value</attribute>` children.
+    pub attributes: Vec<(String, String)>,
+}
 
 /// A track as CVAT wrote it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CvatTrack {
     pub id: String,
     pub label: String,
-    /// (frame, outside, xtl, ytl, xbr, ybr) of the keyframe boxes.
-    pub keyframes: Vec<(u32, bool, [f32; 4])>,
+    pub keyframes: Vec<CvatBox>,
     /// Non-box shapes (polygons, points, skeletons …) in the track.
     pub other_shapes: usize,
 }
@@ -43,9 +53,12 @@ fn attr(e: &BytesStart, name: &str) -> Option<String> {
 /// Reads the tracks of a CVAT for video export.
 pub fn parse(xml: &str) -> Result<Vec<CvatTrack>, CvatError> {
     let mut reader = Reader::from_str(xml);
-    let mut tracks = Vec::new();
+    let mut tracks: Vec<CvatTrack> = Vec::new();
     let mut depth_in_track = 0usize;
     let mut saw_annotations = false;
+    // The name of a keyframe box's attribute whose text comes next.
+    let mut attribute: Option<String> = None;
+    let mut in_keyframe = false;
     loop {
         let event = reader.read_event().map_err(|e| {
             CvatError::NotCvat(format!("at byte {}: {e}", reader.buffer_position()))
@@ -55,6 +68,15 @@ pub fn parse(xml: &str) -> Result<Vec<CvatTrack>, CvatError> {
             Event::Empty(e) => (e, true),
             Event::End(_) => {
                 depth_in_track = depth_in_track.saturating_sub(1);
+                continue;
+            }
+            Event::Text(t) => {
+                if let (Some(name), Some(track)) = (attribute.take(), tracks.last_mut()) {
+                    let value = t.xml10_content().trim().to_owned();
+                    if let Some(b) = track.keyframes.last_mut() {
+                        b.attributes.push((name, value));
+                    }
+                }
                 continue;
             }
             Event::Eof => break,
@@ -84,12 +106,19 @@ pub fn parse(xml: &str) -> Result<Vec<CvatTrack>, CvatError> {
                     let frame = attr(e, "frame")
                         .and_then(|v| v.parse().ok())
                         .ok_or_else(|| CvatError::NotCvat("a box without a frame".into()))?;
-                    track.keyframes.push((
+                    track.keyframes.push(CvatBox {
                         frame,
-                        flag("outside"),
-                        [num("xtl"), num("ytl"), num("xbr"), num("ybr")],
-                    ));
+                        outside: flag("outside"),
+                        corners: [num("xtl"), num("ytl"), num("xbr"), num("ybr")],
+                        attributes: Vec::new(),
+                    });
+                    in_keyframe = !empty;
+                } else {
+                    in_keyframe = false;
                 }
+            }
+            "attribute" if depth_in_track == 2 && in_keyframe => {
+                attribute = attr(e, "name");
             }
             _ if depth_in_track == 1 => {
                 if let Some(t) = tracks.last_mut() {
@@ -134,6 +163,9 @@ pub fn guess_slot(name: &str) -> Option<Slot> {
     })
 }
 
+/// The mapping value that leaves a track out (instead of guessing its slot).
+pub const SKIP: &str = "skip";
+
 /// What an import did not take.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize, utoipa::ToSchema)]
 pub struct ImportReport {
@@ -142,18 +174,123 @@ pub struct ImportReport {
     pub skipped: Vec<String>,
 }
 
+/// The state attributes a body track's boxes may carry, by our names (CVAT's are free, so
+/// `distance` and `angle` are taken too).
+const STATE_ATTRIBUTES: [&str; 7] = [
+    "present",
+    "distance_m",
+    "waving",
+    "pointing",
+    "speaking",
+    "angle_deg",
+    "movement",
+];
+
+fn truth(v: &str) -> Option<bool> {
+    match v.to_lowercase().as_str() {
+        "true" | "1" | "yes" => Some(true),
+        "false" | "0" | "no" | "" => Some(false),
+        _ => None,
+    }
+}
+
+/// A person's states from the attributes of their body track's keyframe boxes. An
+/// attribute a box leaves out keeps its last value (CVAT users complain that theirs do not).
+fn states_of(person: u8, boxes: &[CvatBox]) -> Option<PersonStates> {
+    let mut keyframes: Vec<StateKeyframe> = Vec::new();
+    let mut current = StateKeyframe {
+        frame: 0,
+        present: None,
+        distance_m: 0.0,
+        waving: false,
+        pointing: false,
+        speaking: false,
+        angle_deg: 0.0,
+        movement: 0,
+    };
+    for b in boxes {
+        let mut any = false;
+        for (name, value) in &b.attributes {
+            let name = match name.to_lowercase().as_str() {
+                "distance" => "distance_m".to_owned(),
+                "angle" => "angle_deg".to_owned(),
+                other => other.to_owned(),
+            };
+            let num = value.parse::<f32>().ok();
+            let known = match name.as_str() {
+                "present" => truth(value).map(|v| current.present = Some(v)),
+                "distance_m" => num.map(|v| current.distance_m = v),
+                "waving" => truth(value).map(|v| current.waving = v),
+                "pointing" => truth(value).map(|v| current.pointing = v),
+                "speaking" => truth(value).map(|v| current.speaking = v),
+                "angle_deg" => num.map(|v| current.angle_deg = v),
+                "movement" => match value.to_lowercase().as_str() {
+                    "0" | "standing" => Some(0),
+                    "1" | "entering" => Some(1),
+                    "2" | "leaving" => Some(2),
+                    _ => None,
+                }
+                .map(|v| current.movement = v),
+                _ => None,
+            };
+            any |= known.is_some();
+        }
+        let same = keyframes.last().is_some_and(|last| {
+            StateKeyframe {
+                frame: b.frame,
+                ..*last
+            } == StateKeyframe {
+                frame: b.frame,
+                ..current
+            }
+        });
+        if any && !same {
+            keyframes.push(StateKeyframe {
+                frame: b.frame,
+                ..current
+            });
+        }
+    }
+    (!keyframes.is_empty()).then_some(PersonStates { person, keyframes })
+}
+
+/// What an import makes of a CVAT file: tracks, and the states of the persons whose body
+/// track carries state attributes.
+pub struct Imported {
+    pub tracks: Vec<Track>,
+    pub states: Vec<PersonStates>,
+    pub report: ImportReport,
+}
+
+impl Imported {
+    /// The scene with these tracks, and these persons' states in place of theirs.
+    pub fn into_scene(self, mut scene: Scene) -> (Scene, ImportReport) {
+        scene.tracks = self.tracks;
+        for s in self.states {
+            scene.states.retain(|x| x.person != s.person);
+            scene.states.push(s);
+        }
+        scene.states.sort_by_key(|s| s.person);
+        (scene, self.report)
+    }
+}
+
 /// Builds the tracks of a scene from CVAT tracks, mapped by track id or label (the id wins),
-/// falling back to [`guess_slot`] on the label. States are not in CVAT and stay as they were.
-pub fn to_tracks(
-    cvat: &[CvatTrack],
-    mapping: &BTreeMap<String, String>,
-) -> (Vec<Track>, ImportReport) {
+/// falling back to [`guess_slot`] on the label; body tracks' state attributes become the
+/// person's states.
+pub fn import(cvat: &[CvatTrack], mapping: &BTreeMap<String, String>) -> Imported {
     let mut report = ImportReport::default();
+    let mut states = Vec::new();
     let mut by_slot: BTreeMap<Slot, Track> = BTreeMap::new();
     for t in cvat {
-        let chosen = mapping
-            .get(&t.id)
-            .or_else(|| mapping.get(&t.label))
+        let named = mapping.get(&t.id).or_else(|| mapping.get(&t.label));
+        if named.is_some_and(|s| s == SKIP) {
+            report
+                .skipped
+                .push(format!("track {} ({}): left out by choice", t.id, t.label));
+            continue;
+        }
+        let chosen = named
             .and_then(|s| Slot::parse(s))
             .or_else(|| guess_slot(&t.label));
         if t.other_shapes > 0 {
@@ -184,17 +321,25 @@ pub fn to_tracks(
         let keyframes = t
             .keyframes
             .iter()
-            .map(|&(frame, outside, [xtl, ytl, xbr, ybr])| Keyframe {
-                frame,
-                outside,
-                rect: (!outside).then_some(Rect {
-                    x: xtl,
-                    y: ytl,
-                    w: xbr - xtl,
-                    h: ybr - ytl,
-                }),
+            .map(|b| {
+                let [xtl, ytl, xbr, ybr] = b.corners;
+                Keyframe {
+                    frame: b.frame,
+                    outside: b.outside,
+                    rect: (!b.outside).then_some(Rect {
+                        x: xtl,
+                        y: ytl,
+                        w: xbr - xtl,
+                        h: ybr - ytl,
+                    }),
+                }
             })
             .collect();
+        if let Slot::Body(person) = slot {
+            if let Some(s) = states_of(person, &t.keyframes) {
+                states.push(s);
+            }
+        }
         by_slot.insert(
             slot,
             Track {
@@ -204,10 +349,16 @@ pub fn to_tracks(
         );
         report.imported_tracks += 1;
     }
-    (by_slot.into_values().collect(), report)
+    Imported {
+        tracks: by_slot.into_values().collect(),
+        states,
+        report,
+    }
 }
 
-/// The scene's tracks as CVAT for video 1.1: every keyframe as a `keyframe="1"` box.
+/// The scene's tracks as CVAT for video 1.1: every keyframe as a `keyframe="1"` box; a
+/// person's states as attributes of their body's boxes, with a box added (on the
+/// interpolated path, so nothing moves) wherever a state changes between keyframes.
 pub fn export(scene: &Scene, width: u32, height: u32, frame_count: u32) -> String {
     use std::fmt::Write as _;
     let mut out = String::from(
@@ -218,12 +369,21 @@ pub fn export(scene: &Scene, width: u32, height: u32, frame_count: u32) -> Strin
         "      <size>{frame_count}</size>\n      <mode>interpolation</mode>\n      <start_frame>0</start_frame>\n      <stop_frame>{}</stop_frame>\n      <labels>",
         frame_count.saturating_sub(1)
     );
+    let states_of = |t: &Track| match Slot::parse(&t.slot) {
+        Some(Slot::Body(p)) => scene.states.iter().find(|s| s.person == p),
+        _ => None,
+    };
     for t in &scene.tracks {
-        let _ = writeln!(
-            out,
-            "        <label><name>{}</name><attributes></attributes></label>",
-            t.slot
-        );
+        let _ = write!(out, "        <label><name>{}</name><attributes>", t.slot);
+        if states_of(t).is_some() {
+            for name in STATE_ATTRIBUTES {
+                let _ = write!(
+                    out,
+                    "<attribute><name>{name}</name><mutable>True</mutable><input_type>text</input_type></attribute>"
+                );
+            }
+        }
+        out.push_str("</attributes></label>\n");
     }
     let _ = writeln!(
         out,
@@ -235,25 +395,53 @@ pub fn export(scene: &Scene, width: u32, height: u32, frame_count: u32) -> Strin
             "  <track id=\"{i}\" label=\"{}\" source=\"manual\">",
             t.slot
         );
+        let states = states_of(t);
+        let mut frames: Vec<u32> = t.keyframes.iter().map(|k| k.frame).collect();
+        if let Some(s) = states {
+            frames.extend(s.keyframes.iter().map(|k| k.frame));
+        }
+        frames.sort_unstable();
+        frames.dedup();
         let mut last = None;
-        for k in &t.keyframes {
-            let r = k.rect.or(last).unwrap_or(Rect {
+        for frame in frames {
+            let key = t.keyframes.iter().find(|k| k.frame == frame);
+            let rect = key.map_or_else(|| t.at(frame), |k| k.rect);
+            let outside = rect.is_none();
+            // CVAT wants coordinates even on an outside box: the last ones seen.
+            let r = rect.or(last).unwrap_or(Rect {
                 x: 0.0,
                 y: 0.0,
                 w: 1.0,
                 h: 1.0,
             });
-            let _ = writeln!(
+            let _ = write!(
                 out,
-                "    <box frame=\"{}\" keyframe=\"1\" outside=\"{}\" occluded=\"0\" xtl=\"{:.2}\" ytl=\"{:.2}\" xbr=\"{:.2}\" ybr=\"{:.2}\" z_order=\"0\"></box>",
-                k.frame,
-                u8::from(k.outside),
+                "    <box frame=\"{frame}\" keyframe=\"1\" outside=\"{}\" occluded=\"0\" xtl=\"{:.2}\" ytl=\"{:.2}\" xbr=\"{:.2}\" ybr=\"{:.2}\" z_order=\"0\">",
+                u8::from(outside),
                 r.x,
                 r.y,
                 r.x + r.w,
                 r.y + r.h
             );
-            last = k.rect.or(last);
+            if let Some(k) = states.and_then(|s| s.at(frame)) {
+                let present = k.present.map_or(String::new(), |p| p.to_string());
+                let values = [
+                    present,
+                    k.distance_m.to_string(),
+                    k.waving.to_string(),
+                    k.pointing.to_string(),
+                    k.speaking.to_string(),
+                    k.angle_deg.to_string(),
+                    k.movement.to_string(),
+                ];
+                for (name, v) in STATE_ATTRIBUTES.iter().zip(values) {
+                    if !v.is_empty() {
+                        let _ = write!(out, "<attribute name=\"{name}\">{v}</attribute>");
+                    }
+                }
+            }
+            out.push_str("</box>\n");
+            last = rect.or(last);
         }
         out.push_str("  </track>\n");
     }
@@ -283,7 +471,7 @@ mod tests {
                 .all(|t| t.label == "head" && !t.keyframes.is_empty())
         );
         assert!(
-            tracks.iter().any(|t| t.keyframes.iter().any(|k| k.1)),
+            tracks.iter().any(|t| t.keyframes.iter().any(|k| k.outside)),
             "an outside keyframe"
         );
         let datumaro = parse(&sample(
@@ -309,54 +497,91 @@ mod tests {
         assert_eq!(guess_slot("Box"), Some(Slot::Box));
         assert_eq!(guess_slot("head"), None);
         let tracks = parse(&sample("mmaaz60-cvat_id_switch_solution__annotations.xml")).unwrap();
-        let (none, report) = to_tracks(&tracks, &BTreeMap::new());
-        assert!(none.is_empty() && report.skipped.len() == 2, "{report:?}");
+        let none = import(&tracks, &BTreeMap::new());
+        assert!(
+            none.tracks.is_empty() && none.report.skipped.len() == 2,
+            "{:?}",
+            none.report
+        );
         let mapping = BTreeMap::from([
             (tracks[0].id.clone(), "person1.body".to_owned()),
             (tracks[1].id.clone(), "person2.body".to_owned()),
         ]);
-        let (ours, report) = to_tracks(&tracks, &mapping);
-        assert_eq!((ours.len(), report.imported_tracks), (2, 2));
+        let ours = import(&tracks, &mapping);
+        assert_eq!((ours.tracks.len(), ours.report.imported_tracks), (2, 2));
     }
 
     #[test]
-    fn our_export_reads_back_to_the_same_tracks() {
+    fn our_export_reads_back_to_the_same_tracks_and_states() {
+        let rect = |x: f32| {
+            Some(Rect {
+                x,
+                y: 20.0,
+                w: 30.0,
+                h: 40.0,
+            })
+        };
+        let key = |frame, outside, rect| Keyframe {
+            frame,
+            outside,
+            rect,
+        };
+        let state = |frame, waving, distance_m| StateKeyframe {
+            frame,
+            present: None,
+            distance_m,
+            waving,
+            pointing: false,
+            speaking: true,
+            angle_deg: -60.0,
+            movement: 0,
+        };
         let scene = Scene {
             tracks: vec![Track {
                 slot: "person1.body".into(),
                 keyframes: vec![
-                    Keyframe {
-                        frame: 0,
-                        outside: false,
-                        rect: Some(Rect {
-                            x: 10.0,
-                            y: 20.0,
-                            w: 30.0,
-                            h: 40.0,
-                        }),
-                    },
-                    Keyframe {
-                        frame: 30,
-                        outside: false,
-                        rect: Some(Rect {
-                            x: 50.0,
-                            y: 20.0,
-                            w: 30.0,
-                            h: 40.0,
-                        }),
-                    },
-                    Keyframe {
-                        frame: 40,
-                        outside: true,
-                        rect: None,
-                    },
+                    key(0, false, rect(10.0)),
+                    key(30, false, rect(50.0)),
+                    key(40, true, None),
                 ],
             }],
-            states: vec![],
+            // A state change at frame 15, between two box keyframes.
+            states: vec![PersonStates {
+                person: 1,
+                keyframes: vec![state(0, false, 3.0), state(15, true, 1.5)],
+            }],
         };
         let xml = export(&scene, 320, 180, 60);
-        let (back, report) = to_tracks(&parse(&xml).unwrap(), &BTreeMap::new());
-        assert_eq!(report.imported_tracks, 1);
-        assert_eq!(back, scene.tracks);
+        let back = import(&parse(&xml).unwrap(), &BTreeMap::new());
+        assert_eq!(back.report.imported_tracks, 1);
+        let (scene_back, _) = back.into_scene(Scene::default());
+        assert_eq!(scene_back.states, scene.states);
+        // The added box at frame 15 lies on the interpolated path: the boxes do not move.
+        let (a, b) = (&scene.tracks[0], &scene_back.tracks[0]);
+        for k in 0..60 {
+            match (a.at(k), b.at(k)) {
+                (None, None) => {}
+                (Some(p), Some(q)) => assert!((p.x - q.x).abs() < 0.01 && p.w == q.w, "frame {k}"),
+                other => panic!("frame {k}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn missing_attributes_carry_forward() {
+        let xml = r#"<annotations><track id="0" label="Person 2 body">
+            <box frame="0" keyframe="1" outside="0" xtl="1" ytl="1" xbr="9" ybr="9"><attribute name="speaking">true</attribute><attribute name="distance">2.5</attribute></box>
+            <box frame="5" keyframe="0" outside="0" xtl="1" ytl="1" xbr="9" ybr="9"><attribute name="speaking">false</attribute></box>
+            <box frame="10" keyframe="1" outside="0" xtl="2" ytl="1" xbr="10" ybr="9"><attribute name="waving">true</attribute></box>
+        </track></annotations>"#;
+        let got = import(&parse(xml).unwrap(), &BTreeMap::new());
+        let s = &got.states[0];
+        assert_eq!(s.person, 2);
+        assert_eq!(s.keyframes.len(), 2, "the non-keyframe box is not read");
+        let at10 = s.keyframes[1];
+        assert!(
+            at10.speaking && at10.waving && at10.distance_m == 2.5,
+            "{at10:?}"
+        );
     }
 }

@@ -63,7 +63,13 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
         return match who {
             Who::Admin | Who::Experimenter => true,
             // Annotators annotate: the scene is theirs to edit.
-            Who::Annotator if path.contains("/scene") => true,
+            Who::Annotator
+                if path.contains("/scene")
+                    || path.ends_with("/annotate")
+                    || path.contains("/cvat") =>
+            {
+                true
+            }
             // A video's timeline shows participants' gaze, which annotators do not see.
             Who::Annotator => {
                 method == Method::GET

@@ -187,7 +187,10 @@ async fn cvat_xml_round_trips_and_a_cvat_for_images_file_is_refused_with_advice(
         .as_i64()
         .unwrap();
     let scene = json!({"tracks": [{"slot": "person1.body", "keyframes": [
-        {"frame": 0, "x": 10, "y": 20, "w": 40, "h": 100}, {"frame": 30, "x": 70, "y": 20, "w": 40, "h": 100}, {"frame": 45, "outside": true}]}]});
+        {"frame": 0, "x": 10, "y": 20, "w": 40, "h": 100}, {"frame": 30, "x": 70, "y": 20, "w": 40, "h": 100}, {"frame": 45, "outside": true}]}],
+        "states": [{"person": 1, "keyframes": [
+            {"frame": 0, "distance_m": 3.0, "angle_deg": -60.0, "speaking": true},
+            {"frame": 30, "distance_m": 1.5, "angle_deg": -60.0, "waving": true, "movement": 2}]}]});
     api.put(
         &format!("/api/v1/videos/{video}/scene"),
         json!({"version": 0, "scene": scene}),
@@ -234,6 +237,14 @@ async fn cvat_xml_round_trips_and_a_cvat_for_images_file_is_refused_with_advice(
         tracks(&scene["tracks"]),
         "the same keyframes come back"
     );
+    let states = |v: &serde_json::Value| {
+        serde_json::from_value::<Vec<gazelab::scene::PersonStates>>(v.clone()).unwrap()
+    };
+    assert_eq!(
+        states(&saved["scene"]["states"]),
+        states(&scene["states"]),
+        "states travel as attributes of the body's boxes"
+    );
 
     let images = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -243,4 +254,81 @@ async fn cvat_xml_round_trips_and_a_cvat_for_images_file_is_refused_with_advice(
     let (status, body) = crate::helpers::json(import(2, images).await.unwrap()).await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(message(&body).contains("CVAT for video 1.1"), "{body}");
+}
+
+/// The CVAT import form: a file's tracks are listed with slots guessed from their labels
+/// (none for "head"), and the import takes the slots the annotator chose.
+#[tokio::test]
+async fn the_cvat_form_maps_free_labels_to_slots() {
+    let app = spawn_app().await;
+    let (api, _study, _participant, video) = crate::recordings::paper_setup(&app).await;
+    let browser = app.login("ada@lab.example").await;
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/cvat-samples/mmaaz60-cvat_id_switch_solution__annotations.xml"
+    );
+    let xml = std::fs::read_to_string(path).unwrap();
+    let form = reqwest::multipart::Form::new().part(
+        "file",
+        reqwest::multipart::Part::text(xml.clone()).file_name("annotations.xml"),
+    );
+    let page = browser
+        .client
+        .post(app.url(&format!("/videos/{video}/cvat?_csrf={}", browser.csrf)))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(page.status(), StatusCode::OK);
+    let page = page.text().await.unwrap();
+    let tracks = gazelab::scene::cvat::parse(&xml).unwrap();
+    for t in &tracks {
+        assert!(
+            page.contains(&format!("name=\"map.{}\"", t.id)),
+            "a row for track {}",
+            t.id
+        );
+    }
+    assert!(
+        page.contains(r#"<option value="skip" selected>"#),
+        "'head' has no slot to guess"
+    );
+
+    let version = "0".to_owned();
+    let (a, b) = (
+        format!("map.{}", tracks[0].id),
+        format!("map.{}", tracks[1].id),
+    );
+    let done = browser
+        .submit(
+            &format!("/videos/{video}/cvat/import"),
+            &[
+                ("version", &version),
+                ("xml", &xml),
+                (&a, "person1.body"),
+                (&b, "skip"),
+            ],
+        )
+        .await;
+    assert_eq!(done.status(), StatusCode::SEE_OTHER);
+    assert_eq!(
+        done.headers()["location"],
+        format!("/videos/{video}/annotate").as_str()
+    );
+    let (_, saved) = api.get(&format!("/api/v1/videos/{video}/scene")).await;
+    let slots: Vec<&str> = saved["scene"]["tracks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["slot"].as_str().unwrap())
+        .collect();
+    assert_eq!(slots, ["person1.body"]);
+
+    let wrong = browser
+        .submit(
+            &format!("/videos/{video}/cvat/import"),
+            &[("version", "1"), ("xml", "<html/>")],
+        )
+        .await;
+    assert_eq!(wrong.status(), StatusCode::UNPROCESSABLE_ENTITY);
 }
