@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use quick_xml::Reader;
 use quick_xml::events::{BytesStart, Event};
 
-use super::{Keyframe, PersonStates, Rect, Scene, Slot, StateKeyframe, Track};
+use super::{Keyframe, PersonStates, Rect, STATE_NAMES, Scene, Slot, StateKeyframe, Track};
 
 /// A keyframe box as CVAT wrote it.
 #[derive(Debug, Clone, PartialEq)]
@@ -174,18 +174,6 @@ pub struct ImportReport {
     pub skipped: Vec<String>,
 }
 
-/// The state attributes a body track's boxes may carry, by our names (CVAT's are free, so
-/// `distance` and `angle` are taken too).
-const STATE_ATTRIBUTES: [&str; 7] = [
-    "present",
-    "distance_m",
-    "waving",
-    "pointing",
-    "speaking",
-    "angle_deg",
-    "movement",
-];
-
 fn truth(v: &str) -> Option<bool> {
     match v.to_lowercase().as_str() {
         "true" | "1" | "yes" => Some(true),
@@ -194,7 +182,8 @@ fn truth(v: &str) -> Option<bool> {
     }
 }
 
-/// A person's states from the attributes of their body track's keyframe boxes. An
+/// A person's states from the attributes of their body track's keyframe boxes, named as
+/// [`STATE_NAMES`] (CVAT's names are free, so `distance` and `angle` are taken too). An
 /// attribute a box leaves out keeps its last value (CVAT users complain that theirs do not).
 fn states_of(person: u8, boxes: &[CvatBox]) -> Option<PersonStates> {
     let mut keyframes: Vec<StateKeyframe> = Vec::new();
@@ -376,7 +365,7 @@ pub fn export(scene: &Scene, width: u32, height: u32, frame_count: u32) -> Strin
     for t in &scene.tracks {
         let _ = write!(out, "        <label><name>{}</name><attributes>", t.slot);
         if states_of(t).is_some() {
-            for name in STATE_ATTRIBUTES {
+            for name in STATE_NAMES {
                 let _ = write!(
                     out,
                     "<attribute><name>{name}</name><mutable>True</mutable><input_type>text</input_type></attribute>"
@@ -434,7 +423,7 @@ pub fn export(scene: &Scene, width: u32, height: u32, frame_count: u32) -> Strin
                     k.angle_deg.to_string(),
                     k.movement.to_string(),
                 ];
-                for (name, v) in STATE_ATTRIBUTES.iter().zip(values) {
+                for (name, v) in STATE_NAMES.iter().zip(values) {
                     if !v.is_empty() {
                         let _ = write!(out, "<attribute name=\"{name}\">{v}</attribute>");
                     }

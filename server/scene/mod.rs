@@ -118,6 +118,17 @@ impl Track {
     }
 }
 
+/// The 7 state values of a person, in the features' order (DESIGN.md).
+pub const STATE_NAMES: [&str; 7] = [
+    "present",
+    "distance_m",
+    "waving",
+    "pointing",
+    "speaking",
+    "angle_deg",
+    "movement",
+];
+
 /// A person's social state from `frame` until the next state keyframe (DESIGN.md's 7
 /// features). `present` left out means "the body track is visible".
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]

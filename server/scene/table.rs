@@ -5,17 +5,8 @@ use super::{FEATURES, REGIONS, Rect, Slot};
 
 /// `p1.present`, `p1.distance_m`, … in the features' order.
 pub fn feature_names() -> Vec<String> {
-    let names = [
-        "present",
-        "distance_m",
-        "waving",
-        "pointing",
-        "speaking",
-        "angle_deg",
-        "movement",
-    ];
     (1..=4)
-        .flat_map(|p| names.iter().map(move |n| format!("p{p}.{n}")))
+        .flat_map(|p| super::STATE_NAMES.iter().map(move |n| format!("p{p}.{n}")))
         .collect()
 }
 
