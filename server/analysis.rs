@@ -448,3 +448,46 @@ pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
     }
     w.into_inner().expect("in memory")
 }
+
+/// The windows of a dataset: every recording the spec takes, labelled under the study's
+/// rule, over its video's scene features.
+pub async fn dataset_samples(
+    store: &Store,
+    study: StudyId,
+    spec: &crate::learn::DatasetSpec,
+) -> Result<crate::learn::Samples, StoreError> {
+    let (_, labelled) = study_labels(store, study, None).await?;
+    let mut features: HashMap<VideoId, Vec<[f32; crate::scene::FEATURES]>> = HashMap::new();
+    let mut samples = crate::learn::Samples::default();
+    for l in labelled {
+        // The database's CHECK allows only these two.
+        let group = if l.recording.participant_group == "child" {
+            Group::Child
+        } else {
+            Group::Adult
+        };
+        if !spec.takes(
+            group,
+            &l.recording.participant_code,
+            l.video.id,
+            l.video.kind,
+        ) {
+            continue;
+        }
+        let f = match features.entry(l.video.id) {
+            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                let (_, scene) = scenes::get(&store.db, l.video.id).await?;
+                e.insert(crate::scene::features(&scene, l.video.frame_count as u32))
+            }
+        };
+        samples.push_recording(
+            f,
+            &labels::indices(&l.labels, spec.set),
+            spec.step,
+            &l.recording.participant_code,
+            l.video.id,
+        );
+    }
+    Ok(samples)
+}

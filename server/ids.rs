@@ -26,5 +26,6 @@ id_type!(
     QuestionnaireId,
     ResponseId,
     ConditionId,
-    StatementId
+    StatementId,
+    DatasetId
 );

@@ -2,6 +2,7 @@
 //! resource. Handlers are thin: extract, call the domain and the store, render.
 
 pub mod auth;
+mod datasets;
 mod download;
 pub mod error;
 pub mod extract;
@@ -110,6 +111,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(recordings::routes())
         .merge(labels::routes())
         .merge(metrics::routes())
+        .merge(datasets::routes())
         .merge(respond::routes())
         .merge(questionnaires::routes())
         .merge(tokens::routes())

@@ -2,6 +2,7 @@
 //! beside the aggregate they serve, one file each.
 
 pub mod blobs;
+pub mod datasets;
 pub mod labels;
 pub mod members;
 pub mod participants;
@@ -64,6 +65,10 @@ fn conflict_message(sqlite_message: &str) -> String {
         (
             "participants.code",
             "a participant with this code already exists in the study",
+        ),
+        (
+            "datasets.study_id, datasets.name",
+            "a dataset with this name already exists in the study",
         ),
         (
             "users.email",

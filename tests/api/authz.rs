@@ -97,6 +97,7 @@ struct World {
 
 struct Ids {
     study: i64,
+    dataset: i64,
     participant: i64,
     video: i64,
     member: i64,
@@ -210,7 +211,16 @@ impl World {
             .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
             .await;
         assert_eq!(status, StatusCode::CREATED, "{q}");
+        let (status, dataset) = self
+            .owner
+            .post(
+                &format!("/api/v1/studies/{study}/datasets"),
+                json!({"name": "all", "spec": {}}),
+            )
+            .await;
+        assert_eq!(status, StatusCode::CREATED, "{dataset}");
         Ids {
+            dataset: dataset["id"].as_i64().unwrap(),
             questionnaire: q["id"].as_i64().unwrap(),
             study,
             participant,
@@ -275,6 +285,7 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
                 .replace("{recording_id}", &ids.recording.to_string())
                 .replace("{questionnaire_id}", &ids.questionnaire.to_string())
                 .replace("{user_id}", &ids.member.to_string())
+                .replace("{dataset_id}", &ids.dataset.to_string())
                 .replace("{token_id}", &token_id.to_string());
             let is_api = path.starts_with("/api/");
             let response = match (caller, is_api) {

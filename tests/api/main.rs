@@ -3,6 +3,7 @@
 mod authz;
 mod browser;
 mod cli;
+mod datasets;
 mod eyelink;
 mod health;
 mod helpers;

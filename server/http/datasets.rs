@@ -1,0 +1,422 @@
+//! Training sets: saved filters over a study's recordings, their sample counts per class and
+//! per participant, the paper's eight configurations in one click, and exports (`.npy`, CSV)
+//! for training elsewhere on exactly the same data.
+
+use askama::Template;
+use axum::extract::{Path, Query, State};
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::auth::{Manage, StudyAccess};
+use super::error::{HttpError, HttpResult};
+use super::extract::{Form, Json};
+use super::render::{PageCtx, redirect};
+use super::{AppState, download};
+use crate::gaze::labels::LabelSet;
+use crate::ids::{DatasetId, VideoId};
+use crate::learn::{DatasetSpec, Samples, export};
+use crate::store::datasets::{self, Dataset};
+use crate::store::studies::Study;
+use crate::store::videos::{self, Video};
+use crate::study::{Group, Invalid, VideoKind};
+
+pub fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(list_api, create_api))
+        .routes(routes!(paper_api))
+        .routes(routes!(get_api, delete_api))
+        .routes(routes!(export_api))
+        .routes(routes!(list_page, create_page))
+        .routes(routes!(paper_page))
+        .routes(routes!(show_page))
+}
+
+#[derive(Deserialize, utoipa::ToSchema)]
+struct NewDataset {
+    name: String,
+    #[serde(default)]
+    spec: DatasetSpec,
+}
+
+/// A dataset with what it holds now.
+#[derive(Serialize, utoipa::ToSchema)]
+struct Summary {
+    #[serde(flatten)]
+    dataset: Dataset,
+    samples: usize,
+    /// (label, windows) in the label set's order.
+    per_class: Vec<(String, usize)>,
+    /// (participant code, windows).
+    per_participant: Vec<(String, usize)>,
+}
+
+async fn materialise(state: &AppState, d: &Dataset) -> HttpResult<Samples> {
+    Ok(crate::analysis::dataset_samples(&state.store, d.study_id, &d.spec).await?)
+}
+
+fn summary(dataset: Dataset, s: &Samples) -> Summary {
+    let names = dataset.spec.set.names();
+    Summary {
+        samples: s.len(),
+        per_class: names
+            .into_iter()
+            .zip(s.per_class(dataset.spec.set.count()))
+            .collect(),
+        per_participant: s.per_participant(),
+        dataset,
+    }
+}
+
+async fn create(
+    state: &AppState,
+    study: &Study,
+    name: &str,
+    spec: DatasetSpec,
+) -> HttpResult<Dataset> {
+    let name = name.trim();
+    if name.is_empty() || name.chars().count() > 200 {
+        return Err(Invalid::new("name", "must be 1 to 200 characters").into());
+    }
+    spec.validate()?;
+    let known = videos::list(&state.store.db, study.id).await?;
+    if let Some(v) = spec
+        .video_ids
+        .iter()
+        .find(|v| !known.iter().any(|k| k.id == **v))
+    {
+        return Err(Invalid::new("video_ids", format!("video {v} is not in this study")).into());
+    }
+    Ok(datasets::create(&state.store.db, study.id, name, &spec).await?)
+}
+
+#[utoipa::path(get, path = "/api/v1/studies/{study_id}/datasets", tag = "datasets",
+    params(("study_id" = i64, Path)), responses((status = 200, body = [Dataset])))]
+async fn list_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Json<Vec<Dataset>>> {
+    Ok(Json(
+        datasets::list(&state.store.db, access.study.id).await?,
+    ))
+}
+
+/// Saves a filter (groups, videos or video kinds, participants, label set, step).
+#[utoipa::path(post, path = "/api/v1/studies/{study_id}/datasets", tag = "datasets",
+    params(("study_id" = i64, Path)), request_body = NewDataset,
+    responses((status = 201, body = Summary), (status = 409), (status = 422)))]
+async fn create_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Json(new): Json<NewDataset>,
+) -> HttpResult<Response> {
+    let d = create(&state, &access.study, &new.name, new.spec).await?;
+    let s = materialise(&state, &d).await?;
+    Ok((StatusCode::CREATED, Json(summary(d, &s))).into_response())
+}
+
+#[derive(Deserialize, utoipa::IntoParams)]
+struct SetQuery {
+    /// `L5` (default) or `L13`.
+    set: Option<String>,
+}
+
+async fn create_paper(
+    state: &AppState,
+    study: &Study,
+    set: Option<&str>,
+) -> HttpResult<Vec<Dataset>> {
+    let set = set.map_or(Ok(LabelSet::L5), LabelSet::parse)?;
+    let existing = datasets::list(&state.store.db, study.id).await?;
+    let mut out = Vec::new();
+    for (name, spec) in DatasetSpec::paper(set) {
+        match existing.iter().find(|d| d.name == name) {
+            Some(d) => out.push(d.clone()),
+            None => out.push(create(state, study, &name, spec).await?),
+        }
+    }
+    Ok(out)
+}
+
+/// The paper's eight configurations for a label set ({children, adults} × {animation, live
+/// action}, both groups per video kind, both kinds per group); existing ones are kept.
+#[utoipa::path(post, path = "/api/v1/studies/{study_id}/datasets/paper", tag = "datasets",
+    params(("study_id" = i64, Path), SetQuery), responses((status = 200, body = [Dataset])))]
+async fn paper_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Query(q): Query<SetQuery>,
+) -> HttpResult<Json<Vec<Dataset>>> {
+    Ok(Json(
+        create_paper(&state, &access.study, q.set.as_deref()).await?,
+    ))
+}
+
+async fn find(state: &AppState, access: &StudyAccess<Manage>, id: i64) -> HttpResult<Dataset> {
+    datasets::get(&state.store.db, access.study.id, DatasetId(id))
+        .await
+        .map_err(|e| match e {
+            crate::store::StoreError::NotFound => HttpError::NotFound("dataset"),
+            other => other.into(),
+        })
+}
+
+#[utoipa::path(get, path = "/api/v1/studies/{study_id}/datasets/{dataset_id}", tag = "datasets",
+    params(("study_id" = i64, Path), ("dataset_id" = i64, Path)), responses((status = 200, body = Summary), (status = 404)))]
+async fn get_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Path((_, id)): Path<(i64, i64)>,
+) -> HttpResult<Json<Summary>> {
+    let d = find(&state, &access, id).await?;
+    let s = materialise(&state, &d).await?;
+    Ok(Json(summary(d, &s)))
+}
+
+#[utoipa::path(delete, path = "/api/v1/studies/{study_id}/datasets/{dataset_id}", tag = "datasets",
+    params(("study_id" = i64, Path), ("dataset_id" = i64, Path)), responses((status = 204), (status = 404)))]
+async fn delete_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Path((_, id)): Path<(i64, i64)>,
+) -> HttpResult<StatusCode> {
+    let d = find(&state, &access, id).await?;
+    datasets::delete(&state.store.db, access.study.id, d.id).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
+#[derive(Deserialize, utoipa::IntoParams)]
+struct ExportQuery {
+    /// `x` (X.npy, float32 n×30×28), `y` (y.npy, int64 n), `groups` (groups.npy, participant
+    /// codes) or `csv` (one row per window and step).
+    file: String,
+}
+
+#[utoipa::path(get, path = "/api/v1/studies/{study_id}/datasets/{dataset_id}/export", tag = "datasets",
+    params(("study_id" = i64, Path), ("dataset_id" = i64, Path), ExportQuery),
+    responses((status = 200, description = ".npy or CSV"), (status = 400)))]
+async fn export_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Path((_, id)): Path<(i64, i64)>,
+    Query(q): Query<ExportQuery>,
+) -> HttpResult<Response> {
+    let d = find(&state, &access, id).await?;
+    let s = materialise(&state, &d).await?;
+    let npy = "application/octet-stream";
+    Ok(match q.file.as_str() {
+        "x" => download::file(export::x_npy(&s), npy, &format!("dataset-{id}-X.npy")),
+        "y" => download::file(export::y_npy(&s), npy, &format!("dataset-{id}-y.npy")),
+        "groups" => download::file(
+            export::groups_npy(&s),
+            npy,
+            &format!("dataset-{id}-groups.npy"),
+        ),
+        "csv" => download::csv(export::csv(&s), &format!("dataset-{id}.csv")),
+        other => return Err(download::unknown_format(other, "x, y, groups or csv")),
+    })
+}
+
+#[derive(Template)]
+#[template(path = "datasets/list.html")]
+struct ListPage {
+    ctx: PageCtx,
+    study: Study,
+    datasets: Vec<Dataset>,
+    videos: Vec<Video>,
+    error: Option<Invalid>,
+}
+
+#[utoipa::path(get, path = "/studies/{study_id}/datasets", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
+async fn list_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
+    list(&state, access.study, ctx, None).await
+}
+
+async fn list(
+    state: &AppState,
+    study: Study,
+    ctx: PageCtx,
+    error: Option<Invalid>,
+) -> HttpResult<Response> {
+    let page = ListPage {
+        ctx: ctx.clone(),
+        datasets: datasets::list(&state.store.db, study.id).await?,
+        videos: videos::list(&state.store.db, study.id).await?,
+        study,
+        error,
+    };
+    Ok(ctx.form(&page.error, &page))
+}
+
+/// The custom dataset form: checkboxes arrive as repeated fields.
+#[derive(Deserialize, Default)]
+#[serde(default)]
+struct DatasetForm {
+    name: String,
+    group: Vec<String>,
+    video: Vec<String>,
+    set: String,
+    step: String,
+}
+
+impl DatasetForm {
+    fn spec(&self) -> Result<DatasetSpec, Invalid> {
+        let groups = self
+            .group
+            .iter()
+            .map(|g| Group::parse(g))
+            .collect::<Result<_, _>>()?;
+        let video_ids = self
+            .video
+            .iter()
+            .map(|v| {
+                v.parse()
+                    .map(VideoId)
+                    .map_err(|_| Invalid::new("video", "must be video ids"))
+            })
+            .collect::<Result<_, _>>()?;
+        let step = self
+            .step
+            .trim()
+            .parse()
+            .map_err(|_| Invalid::new("step", "must be a whole number of frames"))?;
+        Ok(DatasetSpec {
+            groups,
+            video_ids,
+            video_kinds: Vec::<VideoKind>::new(),
+            participants: Vec::new(),
+            set: LabelSet::parse(&self.set)?,
+            step,
+        })
+    }
+}
+
+#[utoipa::path(post, path = "/studies/{study_id}/datasets", tag = "pages", params(("study_id" = i64, Path)), responses((status = 303), (status = 422)))]
+async fn create_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+    axum_extra::extract::Form(form): axum_extra::extract::Form<DatasetForm>,
+) -> HttpResult<Response> {
+    let made = match form.spec() {
+        Ok(spec) => create(&state, &access.study, &form.name, spec).await,
+        Err(e) => Err(e.into()),
+    };
+    match made {
+        Ok(d) => Ok(redirect(
+            &format!("/studies/{}/datasets/{}", access.study.id, d.id),
+            Some("Dataset saved."),
+        )),
+        Err(HttpError::Invalid(e)) => list(&state, access.study, ctx, Some(e)).await,
+        Err(HttpError::Conflict(message)) => {
+            list(
+                &state,
+                access.study,
+                ctx,
+                Some(Invalid::new("name", message)),
+            )
+            .await
+        }
+        Err(e) => Err(e),
+    }
+}
+
+#[derive(Deserialize)]
+struct PaperForm {
+    set: String,
+}
+
+#[utoipa::path(post, path = "/studies/{study_id}/datasets/paper", tag = "pages", params(("study_id" = i64, Path)), responses((status = 303)))]
+async fn paper_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Form(form): Form<PaperForm>,
+) -> HttpResult<Response> {
+    let made = create_paper(&state, &access.study, Some(&form.set)).await?;
+    Ok(redirect(
+        &format!("/studies/{}/datasets", access.study.id),
+        Some(&format!(
+            "The paper's {} configurations are ready.",
+            made.len()
+        )),
+    ))
+}
+
+#[derive(Template)]
+#[template(path = "datasets/show.html")]
+struct ShowPage {
+    ctx: PageCtx,
+    study: Study,
+    summary: Summary,
+    videos: Vec<Video>,
+}
+
+impl ShowPage {
+    fn describe(&self) -> String {
+        let s = &self.summary.dataset.spec;
+        let list = |v: Vec<String>, all: &str| {
+            if v.is_empty() {
+                all.to_owned()
+            } else {
+                v.join(", ")
+            }
+        };
+        let videos = if s.video_ids.is_empty() {
+            list(
+                s.video_kinds
+                    .iter()
+                    .map(|k| k.as_str().replace('_', " "))
+                    .collect(),
+                "all videos",
+            )
+        } else {
+            list(
+                s.video_ids
+                    .iter()
+                    .map(|v| {
+                        self.videos
+                            .iter()
+                            .find(|x| x.id == *v)
+                            .map_or_else(|| v.to_string(), |x| x.title.clone())
+                    })
+                    .collect(),
+                "all videos",
+            )
+        };
+        format!(
+            "{}; {}; {}; {:?} labels; a window every {} frame(s)",
+            list(
+                s.groups.iter().map(|g| g.as_str().to_owned()).collect(),
+                "both groups"
+            ),
+            videos,
+            list(s.participants.clone(), "every participant"),
+            s.set,
+            s.step
+        )
+    }
+}
+
+#[utoipa::path(get, path = "/studies/{study_id}/datasets/{dataset_id}", tag = "pages",
+    params(("study_id" = i64, Path), ("dataset_id" = i64, Path)), responses((status = 200)))]
+async fn show_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Path((_, id)): Path<(i64, i64)>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
+    let d = find(&state, &access, id).await?;
+    let s = materialise(&state, &d).await?;
+    Ok(ctx.ok(&ShowPage {
+        ctx: ctx.clone(),
+        videos: videos::list(&state.store.db, access.study.id).await?,
+        study: access.study,
+        summary: summary(d, &s),
+    }))
+}

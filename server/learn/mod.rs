@@ -1,0 +1,7 @@
+//! Learning where people look: training sets cut from scene features and gaze labels, and
+//! (next) the paper's models. Pure.
+
+pub mod dataset;
+pub mod export;
+
+pub use dataset::{DatasetSpec, Samples, WINDOW};
