@@ -3,5 +3,6 @@
 
 pub mod dataset;
 pub mod export;
+pub mod model;
 
 pub use dataset::{DatasetSpec, Samples, WINDOW};
