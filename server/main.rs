@@ -76,6 +76,30 @@ enum Command {
         #[arg(long)]
         no_video: bool,
     },
+    /// Cross-validate a model on a study's dataset (6 folds by participant) and print the
+    /// results as JSON; progress goes to stderr.
+    Train {
+        #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
+        data_dir: PathBuf,
+        #[arg(long)]
+        study: i64,
+        /// The dataset's id (see the study's Datasets page).
+        #[arg(long)]
+        dataset: i64,
+        /// lstm or transformer.
+        #[arg(long, default_value = "lstm")]
+        model: String,
+        /// quick (every 10th window, at most 10 epochs) or paper (every window, up to 100).
+        #[arg(long, default_value = "quick")]
+        preset: String,
+        #[arg(long, default_value_t = 6)]
+        folds: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Monitor the test fold for early stopping, as the paper did (optimistic).
+        #[arg(long)]
+        paper_validation: bool,
+    },
     /// Manage accounts from the shell.
     User {
         #[command(subcommand)]
@@ -145,6 +169,28 @@ async fn run(command: Command) -> Result<(), String> {
             size,
             no_video,
         } => synth(out, seed, &participants, seconds, &size, no_video),
+        Command::Train {
+            data_dir,
+            study,
+            dataset,
+            model,
+            preset,
+            folds,
+            seed,
+            paper_validation,
+        } => {
+            train(
+                data_dir,
+                study,
+                dataset,
+                &model,
+                &preset,
+                folds,
+                seed,
+                paper_validation,
+            )
+            .await
+        }
         Command::Inspect { file, json } => {
             let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;
             let recording =
@@ -197,6 +243,67 @@ async fn run(command: Command) -> Result<(), String> {
             Ok(())
         }
     }
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn train(
+    data_dir: PathBuf,
+    study: i64,
+    dataset: i64,
+    model: &str,
+    preset: &str,
+    folds: usize,
+    seed: u64,
+    paper_validation: bool,
+) -> Result<(), String> {
+    use gazelab::ids::{DatasetId, StudyId};
+    use gazelab::learn::model::Architecture;
+    use gazelab::learn::train::{self, TrainConfig, Validation};
+    let architecture = match model {
+        "lstm" => Architecture::Lstm,
+        "transformer" => Architecture::Transformer,
+        other => {
+            return Err(format!(
+                "--model must be lstm or transformer, not '{other}'"
+            ));
+        }
+    };
+    let mut config = match preset {
+        "quick" => TrainConfig::quick(architecture),
+        "paper" => TrainConfig::paper(architecture),
+        other => return Err(format!("--preset must be quick or paper, not '{other}'")),
+    };
+    config.folds = folds;
+    config.seed = seed;
+    if paper_validation {
+        config.validation = Validation::Paper;
+    }
+    let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+    let d = gazelab::store::datasets::get(&store.db, StudyId(study), DatasetId(dataset))
+        .await
+        .map_err(|_| format!("no dataset {dataset} in study {study}"))?;
+    let samples = gazelab::analysis::dataset_samples(&store, d.study_id, &d.spec)
+        .await
+        .map_err(|e| e.to_string())?;
+    eprintln!("{}: {} windows, {:?}", d.name, samples.len(), config);
+    let labels = d.spec.set.count();
+    let result = tokio::task::spawn_blocking(move || {
+        train::cross_validate(&samples, labels, &config, &mut |p| {
+            eprintln!(
+                "fold {}/{} epoch {}/{}: loss {:.4}, accuracy {:.3}, validation {:.3} ({:.0} windows/s)",
+                p.fold, p.folds, p.epoch, p.max_epochs, p.loss, p.accuracy, p.validation_accuracy, p.windows_per_second
+            );
+            true
+        })
+    })
+    .await
+    .map_err(|e| e.to_string())?
+    .map_err(|e| e.to_string())?;
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&result).map_err(|e| e.to_string())?
+    );
+    Ok(())
 }
 
 /// `a+b` or `WxH` as two numbers.

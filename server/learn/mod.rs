@@ -4,5 +4,6 @@
 pub mod dataset;
 pub mod export;
 pub mod model;
+pub mod train;
 
 pub use dataset::{DatasetSpec, Samples, WINDOW};

@@ -54,7 +54,10 @@ impl Params {
 
     /// A copy of every value, for restoring the best epoch's weights.
     pub fn snapshot(&self) -> Result<Vec<Tensor>> {
-        self.vars.iter().map(|(_, v)| v.as_tensor().copy()).collect()
+        self.vars
+            .iter()
+            .map(|(_, v)| v.as_tensor().copy())
+            .collect()
     }
 
     pub fn restore(&self, values: &[Tensor]) -> Result<()> {
@@ -74,7 +77,9 @@ struct Init<'a> {
 impl Init<'_> {
     fn uniform(&mut self, name: &str, shape: &[usize], limit: f32) -> Result<()> {
         let n: usize = shape.iter().product();
-        let values: Vec<f32> = (0..n).map(|_| self.rng.random_range(-limit..limit)).collect();
+        let values: Vec<f32> = (0..n)
+            .map(|_| self.rng.random_range(-limit..limit))
+            .collect();
         let t = Tensor::from_vec(values, shape, self.dev)?;
         self.vars.push((name.to_owned(), Var::from_tensor(&t)?));
         Ok(())
@@ -125,7 +130,12 @@ fn dense(p: &Params, name: &str, x: &Tensor) -> Result<Tensor> {
 }
 
 impl Model {
-    pub fn new(architecture: Architecture, labels: usize, seed: u64, dev: &Device) -> Result<Model> {
+    pub fn new(
+        architecture: Architecture,
+        labels: usize,
+        seed: u64,
+        dev: &Device,
+    ) -> Result<Model> {
         use rand::SeedableRng;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut init = Init {
@@ -273,8 +283,18 @@ mod tests {
             let sums: Vec<f32> = p.sum(1).unwrap().to_vec1().unwrap();
             assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-5), "{sums:?}");
             // The same seed, the same model.
-            let again = Model::new(a, 5, 7, &dev).unwrap().probabilities(&x).unwrap();
-            let diff: f32 = (p - again).unwrap().abs().unwrap().sum_all().unwrap().to_scalar().unwrap();
+            let again = Model::new(a, 5, 7, &dev)
+                .unwrap()
+                .probabilities(&x)
+                .unwrap();
+            let diff: f32 = (p - again)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar()
+                .unwrap();
             assert_eq!(diff, 0.0);
         }
     }
