@@ -42,6 +42,9 @@ pub struct Config {
     /// Questionnaire submissions allowed per client address and minute (0: no limit).
     #[arg(long, env = "GAZELAB_SURVEY_POSTS_PER_MINUTE", default_value_t = 600)]
     pub survey_posts_per_minute: u32,
+    /// Job workers inside the server (training runs); 0 leaves jobs to `gazelab worker`.
+    #[arg(long, env = "GAZELAB_WORKERS", default_value_t = 1)]
+    pub workers: usize,
 }
 
 impl Config {
@@ -65,6 +68,7 @@ impl Config {
             quality_min_valid_frames: 0.75,
             quality_max_validation_deg: 1.0,
             survey_posts_per_minute: 600,
+            workers: 1,
         }
     }
 }

@@ -27,5 +27,6 @@ id_type!(
     ResponseId,
     ConditionId,
     StatementId,
-    DatasetId
+    DatasetId,
+    JobId
 );

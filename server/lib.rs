@@ -12,6 +12,7 @@ pub mod gaze;
 pub mod http;
 pub mod ids;
 pub mod ingest;
+pub mod jobs;
 pub mod learn;
 pub mod media;
 pub mod plot;

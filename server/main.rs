@@ -100,6 +100,12 @@ enum Command {
         #[arg(long)]
         paper_validation: bool,
     },
+    /// Run background jobs (training) from the data folder's queue, beside or instead of
+    /// the server's own workers.
+    Worker {
+        #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
+        data_dir: PathBuf,
+    },
     /// Manage accounts from the shell.
     User {
         #[command(subcommand)]
@@ -190,6 +196,14 @@ async fn run(command: Command) -> Result<(), String> {
                 paper_validation,
             )
             .await
+        }
+        Command::Worker { data_dir } => {
+            let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let name = format!("worker-{}", std::process::id());
+            eprintln!("{name} is taking jobs from {}", data_dir.display());
+            gazelab::jobs::work(store, name, stop).await;
+            Ok(())
         }
         Command::Inspect { file, json } => {
             let bytes = std::fs::read(&file).map_err(|e| format!("{}: {e}", file.display()))?;

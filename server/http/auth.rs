@@ -260,6 +260,7 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
                         | "video_id"
                         | "recording_id"
                         | "questionnaire_id"
+                        | "job_id"
                 )
             })
             .ok_or_else(|| HttpError::internal("a study route without a study in its path"))?;
@@ -272,6 +273,7 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
             "questionnaire_id" => {
                 members::study_of_questionnaire(db, QuestionnaireId(target)).await
             }
+            "job_id" => members::study_of_job(db, crate::ids::JobId(target)).await,
             _ => Ok(StudyId(target)),
         }
         .map_err(|e| not_found_as(e, what))?;
@@ -306,6 +308,7 @@ fn noun(param: &str) -> &'static str {
         "video_id" => "video",
         "recording_id" => "recording",
         "questionnaire_id" => "questionnaire",
+        "job_id" => "job",
         _ => "study",
     }
 }

@@ -7,6 +7,7 @@ mod download;
 pub mod error;
 pub mod extract;
 mod health;
+mod jobs;
 mod labels;
 pub mod limit;
 mod members;
@@ -112,6 +113,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(labels::routes())
         .merge(metrics::routes())
         .merge(datasets::routes())
+        .merge(jobs::routes())
         .merge(respond::routes())
         .merge(questionnaires::routes())
         .merge(tokens::routes())

@@ -177,6 +177,11 @@ const ASSETS: &[(&str, &str, &[u8])] = &[
         include_bytes!("../../web/static/js/respond.js"),
     ),
     (
+        "jobs.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("../../web/static/js/jobs.js"),
+    ),
+    (
         "annotate.js",
         "text/javascript; charset=utf-8",
         include_bytes!("../../web/static/js/annotate.js"),

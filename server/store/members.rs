@@ -100,3 +100,10 @@ pub async fn study_of_questionnaire(
             .await?,
     )
 }
+
+pub async fn study_of_job(db: &SqlitePool, id: crate::ids::JobId) -> StoreResult<StudyId> {
+    Ok(sqlx::query_scalar("SELECT study_id FROM jobs WHERE id = ?")
+        .bind(id)
+        .fetch_one(db)
+        .await?)
+}

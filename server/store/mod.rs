@@ -3,6 +3,7 @@
 
 pub mod blobs;
 pub mod datasets;
+pub mod jobs;
 pub mod labels;
 pub mod members;
 pub mod participants;

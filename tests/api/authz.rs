@@ -32,6 +32,7 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
         "{video_id}",
         "{recording_id}",
         "{questionnaire_id}",
+        "{job_id}",
     ]
     .iter()
     .any(|p| path.contains(p));
@@ -98,6 +99,7 @@ struct World {
 struct Ids {
     study: i64,
     dataset: i64,
+    job: i64,
     participant: i64,
     video: i64,
     member: i64,
@@ -219,7 +221,16 @@ impl World {
             )
             .await;
         assert_eq!(status, StatusCode::CREATED, "{dataset}");
+        let (status, job) = self
+            .owner
+            .post(
+                &format!("/api/v1/studies/{study}/jobs"),
+                json!({"dataset_id": dataset["id"]}),
+            )
+            .await;
+        assert_eq!(status, StatusCode::CREATED, "{job}");
         Ids {
+            job: job["id"].as_i64().unwrap(),
             dataset: dataset["id"].as_i64().unwrap(),
             questionnaire: q["id"].as_i64().unwrap(),
             study,
@@ -286,6 +297,7 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
                 .replace("{questionnaire_id}", &ids.questionnaire.to_string())
                 .replace("{user_id}", &ids.member.to_string())
                 .replace("{dataset_id}", &ids.dataset.to_string())
+                .replace("{job_id}", &ids.job.to_string())
                 .replace("{token_id}", &token_id.to_string());
             let is_api = path.starts_with("/api/");
             let response = match (caller, is_api) {

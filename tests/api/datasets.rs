@@ -9,12 +9,7 @@ use crate::helpers::spawn_app;
 #[tokio::test]
 async fn the_papers_eight_datasets_count_and_export_their_windows() {
     let app = spawn_app().await;
-    let study = gazelab::demo::seed(&app.store).await.unwrap();
-    let admin = gazelab::store::users::find_by_email(&app.store.db, gazelab::demo::DEMO_EMAIL)
-        .await
-        .unwrap()
-        .unwrap();
-    let api = app.api_as(&admin).await;
+    let (study, api) = app.demo().await;
     let (status, made) = api
         .post(
             &format!("/api/v1/studies/{study}/datasets/paper?set=L5"),

@@ -108,6 +108,16 @@ impl TestApp {
         })
     }
 
+    /// Seeds the demo (the synthetic study) and answers it with an API client of its admin.
+    pub async fn demo(&self) -> (gazelab::ids::StudyId, Api) {
+        let study = gazelab::demo::seed(&self.store).await.unwrap();
+        let admin = gazelab::store::users::find_by_email(&self.store.db, gazelab::demo::DEMO_EMAIL)
+            .await
+            .unwrap()
+            .unwrap();
+        (study, self.api_as(&admin).await)
+    }
+
     /// A client that authenticates with a fresh API token of `user`.
     pub async fn api_as(&self, user: &User) -> Api {
         let (_, secret) = gazelab::store::tokens::create(&self.store.db, user.id, "test")

@@ -62,12 +62,7 @@ async fn labels_recover_the_synthetic_truth() {
 #[tokio::test]
 async fn the_demo_comparison_shows_the_papers_direction_of_effects() {
     let app = spawn_app().await;
-    let study = gazelab::demo::seed(&app.store).await.unwrap();
-    let admin = gazelab::store::users::find_by_email(&app.store.db, gazelab::demo::DEMO_EMAIL)
-        .await
-        .unwrap()
-        .unwrap();
-    let api = app.api_as(&admin).await;
+    let (study, api) = app.demo().await;
     let (status, metrics) = api.get(&format!("/api/v1/studies/{study}/metrics")).await;
     assert_eq!(status, StatusCode::OK);
     let rows = metrics["rows"].as_array().unwrap();

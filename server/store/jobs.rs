@@ -1,0 +1,173 @@
+//! The job queue's rows: enqueue, claim with a lease, heartbeat, finish, cancel.
+
+use serde::Serialize;
+use sqlx::SqlitePool;
+
+use super::{StoreResult, now, now_ms};
+use crate::ids::{JobId, StudyId, UserId};
+
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct Job {
+    pub id: JobId,
+    pub study_id: StudyId,
+    pub kind: String,
+    #[schema(value_type = Object)]
+    pub params: sqlx::types::Json<serde_json::Value>,
+    /// queued, running, succeeded, failed or cancelled.
+    pub status: String,
+    #[schema(value_type = Option<Object>)]
+    pub progress: Option<sqlx::types::Json<serde_json::Value>>,
+    #[schema(value_type = Option<Object>)]
+    pub result: Option<sqlx::types::Json<serde_json::Value>>,
+    pub error: Option<String>,
+    pub attempts: i64,
+    pub max_attempts: i64,
+    pub cancel_requested: bool,
+    pub created_at: i64,
+    pub started_at: Option<i64>,
+    pub finished_at: Option<i64>,
+}
+
+const COLUMNS: &str =
+    "id, study_id, kind, params, status, progress, result, error, attempts, max_attempts,
+    cancel_requested, created_at, started_at, finished_at";
+
+pub async fn enqueue(
+    db: &SqlitePool,
+    study: StudyId,
+    kind: &str,
+    params: &serde_json::Value,
+    by: UserId,
+) -> StoreResult<Job> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "INSERT INTO jobs (study_id, kind, params, created_by, created_at) VALUES (?, ?, ?, ?, ?) RETURNING {COLUMNS}"
+    )))
+    .bind(study)
+    .bind(kind)
+    .bind(sqlx::types::Json(params))
+    .bind(by)
+    .bind(now())
+    .fetch_one(db)
+    .await?)
+}
+
+pub async fn get(db: &SqlitePool, id: JobId) -> StoreResult<Job> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM jobs WHERE id = ?"
+    )))
+    .bind(id)
+    .fetch_one(db)
+    .await?)
+}
+
+pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Job>> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM jobs WHERE study_id = ? ORDER BY id DESC"
+    )))
+    .bind(study)
+    .fetch_all(db)
+    .await?)
+}
+
+/// Takes the oldest claimable job for `worker`: a queued one, or a running one whose lease
+/// ran out (its worker died) with attempts left. One statement, so two workers never take
+/// the same job. Jobs out of attempts are failed first.
+pub async fn claim(db: &SqlitePool, worker: &str, lease_ms: i64) -> StoreResult<Option<Job>> {
+    let now = now_ms();
+    sqlx::query(
+        "UPDATE jobs SET status = 'failed', error = 'its worker stopped answering ' || attempts || ' time(s)',
+            finished_at = ? WHERE status = 'running' AND lease_until_ms < ? AND attempts >= max_attempts",
+    )
+    .bind(super::now())
+    .bind(now)
+    .execute(db)
+    .await?;
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "UPDATE jobs SET status = 'running', lease_owner = ?, lease_until_ms = ?, attempts = attempts + 1,
+            started_at = COALESCE(started_at, ?)
+         WHERE id = (SELECT id FROM jobs
+                     WHERE status = 'queued' OR (status = 'running' AND lease_until_ms < ?)
+                     ORDER BY id LIMIT 1)
+         RETURNING {COLUMNS}"
+    )))
+    .bind(worker)
+    .bind(now + lease_ms)
+    .bind(super::now())
+    .bind(now)
+    .fetch_optional(db)
+    .await?)
+}
+
+/// Renews `worker`'s lease and records the progress; answers whether a cancel was asked for,
+/// or `None` when the job is no longer this worker's.
+pub async fn heartbeat(
+    db: &SqlitePool,
+    id: JobId,
+    worker: &str,
+    lease_ms: i64,
+    progress: Option<&serde_json::Value>,
+) -> StoreResult<Option<bool>> {
+    Ok(sqlx::query_scalar(
+        "UPDATE jobs SET lease_until_ms = ?, progress = COALESCE(?, progress)
+         WHERE id = ? AND lease_owner = ? AND status = 'running' RETURNING cancel_requested",
+    )
+    .bind(now_ms() + lease_ms)
+    .bind(progress.map(sqlx::types::Json))
+    .bind(id)
+    .bind(worker)
+    .fetch_optional(db)
+    .await?)
+}
+
+/// Ends a job `worker` holds: succeeded with a result, failed or cancelled with a reason.
+pub async fn finish(
+    db: &SqlitePool,
+    id: JobId,
+    worker: &str,
+    status: &str,
+    result: Option<&serde_json::Value>,
+    error: Option<&str>,
+) -> StoreResult<bool> {
+    let done = sqlx::query(
+        "UPDATE jobs SET status = ?, result = ?, error = ?, finished_at = ?, lease_owner = NULL
+         WHERE id = ? AND lease_owner = ? AND status = 'running'",
+    )
+    .bind(status)
+    .bind(result.map(sqlx::types::Json))
+    .bind(error)
+    .bind(now())
+    .bind(id)
+    .bind(worker)
+    .execute(db)
+    .await?;
+    Ok(done.rows_affected() == 1)
+}
+
+/// A queued job is cancelled at once; a running one is asked to stop (its worker checks
+/// between batches). Answers the job as it is now.
+pub async fn cancel(db: &SqlitePool, id: JobId) -> StoreResult<Job> {
+    sqlx::query(
+        "UPDATE jobs SET status = CASE status WHEN 'queued' THEN 'cancelled' ELSE status END,
+            finished_at = CASE status WHEN 'queued' THEN ? ELSE finished_at END,
+            cancel_requested = CASE status WHEN 'running' THEN 1 ELSE cancel_requested END
+         WHERE id = ?",
+    )
+    .bind(now())
+    .bind(id)
+    .execute(db)
+    .await?;
+    get(db, id).await
+}
+
+/// Puts a failed or cancelled job back in the queue with fresh attempts.
+pub async fn retry(db: &SqlitePool, id: JobId) -> StoreResult<Job> {
+    sqlx::query(
+        "UPDATE jobs SET status = 'queued', attempts = 0, cancel_requested = 0, error = NULL,
+            progress = NULL, result = NULL, finished_at = NULL, lease_owner = NULL
+         WHERE id = ? AND status IN ('failed', 'cancelled')",
+    )
+    .bind(id)
+    .execute(db)
+    .await?;
+    get(db, id).await
+}

@@ -1,0 +1,211 @@
+//! Training jobs on the demo's synthetic study: queued through the API, run by the server's
+//! worker on its own threads, followed by Server-Sent Events, cancelled, and taken up again
+//! when their worker dies.
+
+use std::time::{Duration, Instant};
+
+use gazelab::store::jobs;
+use reqwest::StatusCode;
+use serde_json::{Value, json};
+
+use crate::helpers::{Api, TestApp, spawn_app_with};
+
+/// A cross-validation small enough for a test: two folds, one window in `step`, `epochs`.
+fn small(epochs: usize, step: usize) -> Value {
+    json!({"architecture": "lstm", "max_epochs": epochs, "batch": 20, "patience": 10,
+           "learning_rate": 0.001, "folds": 2, "window_step": step, "validation": "held_out",
+           "validation_share": 0.15, "seed": 3})
+}
+
+async fn demo(workers: usize) -> (TestApp, Api, i64, i64) {
+    let app = spawn_app_with(|c| c.workers = workers).await;
+    let (study, api) = app.demo().await;
+    let made = api
+        .post(
+            &format!("/api/v1/studies/{study}/datasets/paper"),
+            json!({}),
+        )
+        .await
+        .1;
+    let dataset = made[0]["id"].as_i64().unwrap();
+    (app, api, study.0, dataset)
+}
+
+async fn wait_for(api: &Api, job: i64, done: impl Fn(&Value) -> bool) -> Value {
+    let started = Instant::now();
+    loop {
+        let (_, j) = api.get(&format!("/api/v1/jobs/{job}")).await;
+        if done(&j) {
+            return j;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(120),
+            "job {job} stuck: {j}"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+}
+
+#[tokio::test]
+async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
+    let (app, api, study, dataset) = demo(1).await;
+    let (status, job) = api
+        .post(
+            &format!("/api/v1/studies/{study}/jobs"),
+            json!({"dataset_id": dataset, "config": small(2, 40)}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{job}");
+    let id = job["id"].as_i64().unwrap();
+
+    // The event stream: the job as it changes, ending with its result.
+    let mut response = api
+        .request(reqwest::Method::GET, &format!("/api/v1/jobs/{id}/events"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(response.headers()["content-type"], "text/event-stream");
+    let (mut text, mut health_ms) = (String::new(), Vec::new());
+    while let Some(chunk) = tokio::time::timeout(Duration::from_secs(120), response.chunk())
+        .await
+        .unwrap()
+        .unwrap()
+    {
+        text.push_str(&String::from_utf8_lossy(&chunk));
+        // The web answers while training runs on its own threads.
+        let t = Instant::now();
+        assert_eq!(
+            reqwest::get(app.url("/healthz")).await.unwrap().status(),
+            200
+        );
+        health_ms.push(t.elapsed().as_millis());
+    }
+    let events: Vec<Value> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("data:"))
+        .map(|d| serde_json::from_str(d.trim()).unwrap())
+        .collect();
+    assert!(
+        events
+            .iter()
+            .any(|e| e["status"] == "running" && e["progress"]["epoch"].is_number()),
+        "{text}"
+    );
+    let last = events.last().unwrap();
+    assert_eq!(last["status"], "succeeded", "{last}");
+    let cv = &last["result"]["cv"];
+    assert_eq!(cv["folds"].as_array().unwrap().len(), 2);
+    assert!(
+        cv["top_mean"][0].as_f64().unwrap() > 0.0 && cv["ceiling_mean"].as_f64().unwrap() > 0.0
+    );
+    assert!(
+        health_ms.iter().all(|ms| *ms < 2_000),
+        "requests during training: {health_ms:?} ms"
+    );
+
+    // A longer job, cancelled while it runs, stops within a couple of seconds.
+    let id = api
+        .post(
+            &format!("/api/v1/studies/{study}/jobs"),
+            json!({"dataset_id": dataset, "config": small(200, 5)}),
+        )
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+    wait_for(&api, id, |j| j["progress"]["epoch"].is_number()).await;
+    let asked = Instant::now();
+    api.post(&format!("/api/v1/jobs/{id}/cancel"), json!({}))
+        .await;
+    let cancelled = wait_for(&api, id, |j| j["status"] != "running").await;
+    assert_eq!(cancelled["status"], "cancelled");
+    assert!(
+        asked.elapsed() < Duration::from_secs(5),
+        "took {:?}",
+        asked.elapsed()
+    );
+    let (_, again) = api
+        .post(&format!("/api/v1/jobs/{id}/retry"), json!({}))
+        .await;
+    assert_eq!(again["status"], "queued");
+    api.post(&format!("/api/v1/jobs/{id}/cancel"), json!({}))
+        .await;
+
+    let (status, body) = api
+        .post(
+            &format!("/api/v1/studies/{study}/jobs"),
+            json!({"dataset_id": 999}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    let page = api.text(&format!("/studies/{study}/jobs")).await;
+    assert!(
+        page.contains("top-1") && page.contains("lookup baseline"),
+        "the page shows the results"
+    );
+}
+
+/// A worker that dies holding a job leaves its lease to run out; another worker takes the
+/// job up again and finishes it. A queued job outlives a restart.
+#[tokio::test]
+async fn a_dead_workers_job_is_taken_up_again() {
+    // No worker in the server: this test plays the workers itself.
+    let (app, api, study, dataset) = demo(0).await;
+    let params = json!({"dataset_id": dataset, "config": small(1, 60)});
+    let admin = gazelab::store::users::find_by_email(&app.store.db, gazelab::demo::DEMO_EMAIL)
+        .await
+        .unwrap()
+        .unwrap();
+    let job = jobs::enqueue(
+        &app.store.db,
+        gazelab::ids::StudyId(study),
+        "train",
+        &params,
+        admin.id,
+    )
+    .await
+    .unwrap();
+    // What a restarted server finds in the same data folder.
+    let reopened = gazelab::store::Store::open(&app.dir.path().join("data"))
+        .await
+        .unwrap();
+    assert_eq!(
+        jobs::get(&reopened.db, job.id).await.unwrap().status,
+        "queued"
+    );
+    // The "dead" worker claims with a lease that has already run out, and never beats.
+    let taken = jobs::claim(&app.store.db, "dead-worker", -1)
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!((taken.id, taken.attempts), (job.id, 1));
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    tokio::spawn(gazelab::jobs::work(
+        app.store.clone(),
+        "live-worker".into(),
+        stop.clone(),
+    ));
+    let done = wait_for(&api, job.id.0, |j| {
+        j["status"] == "succeeded" || j["status"] == "failed"
+    })
+    .await;
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(
+        done["attempts"], 2,
+        "the dead worker's attempt and the live one's"
+    );
+    // The dead worker, back, cannot overwrite the result.
+    assert!(
+        !jobs::finish(
+            &app.store.db,
+            job.id,
+            "dead-worker",
+            "failed",
+            None,
+            Some("late")
+        )
+        .await
+        .unwrap()
+    );
+}
