@@ -489,6 +489,16 @@ async fn drag(c: &Client, from: (f64, f64), to: (f64, f64)) {
     c.perform_actions(mouse).await.unwrap();
 }
 
+/// Waits until the track list shows `n` keyframes for `slot`.
+async fn keyframes_listed(c: &Client, slot: &str, n: usize) {
+    let xpath = format!("//button[@data-slot='{slot}']/span[@class='count' and text()='{n}']");
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::XPath(&xpath))
+        .await
+        .unwrap_or_else(|e| panic!("{slot} never listed {n} keyframes: {e}"));
+}
+
 fn near(a: &Value, b: f64) -> bool {
     (a.as_f64().unwrap() - b).abs() <= 2.0
 }
@@ -593,13 +603,7 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
     .await;
     assert_eq!(shown_frame(&c, 30).await, ("30".into(), 30));
     drag(&c, (150.0, 200.0), (240.0, 200.0)).await;
-    c.wait()
-        .at_most(Duration::from_secs(10))
-        .for_element(Locator::Css(
-            "#track-list button[data-slot='person1.body'] .count",
-        ))
-        .await
-        .unwrap();
+    keyframes_listed(&c, "person1.body", 2).await;
     element(&c, "#save-status[data-state='saved']").await;
     let regions = api.get(&format!("/api/v1/videos/{video}/regions")).await.1;
     let (at0, at15, at30) = (
@@ -624,14 +628,7 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
 
     // Undo the state and the move; redo the move.
     keys(&c, &[Key::Control.into(), 'z', 'z', Key::Null.into()]).await;
-    element(&c, "#track-list button[data-slot='person1.body'] .count").await;
-    c.wait()
-        .at_most(Duration::from_secs(10))
-        .for_element(Locator::XPath(
-            "//button[@data-slot='person1.body']/span[@class='count' and text()='1']",
-        ))
-        .await
-        .unwrap();
+    keyframes_listed(&c, "person1.body", 1).await;
     element(&c, "#save-status[data-state='saved']").await;
     let saved = api.get(&scene).await.1;
     assert_eq!(
@@ -658,13 +655,7 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
         ],
     )
     .await;
-    c.wait()
-        .at_most(Duration::from_secs(10))
-        .for_element(Locator::XPath(
-            "//button[@data-slot='person1.body']/span[@class='count' and text()='2']",
-        ))
-        .await
-        .unwrap();
+    keyframes_listed(&c, "person1.body", 2).await;
     element(&c, "#save-status[data-state='saved']").await;
     assert_eq!(
         api.get(&scene).await.1["scene"]["tracks"][0]["keyframes"]
@@ -677,13 +668,7 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
     // A reload shows the saved work.
     c.refresh().await.unwrap();
     element(&c, "#annotator[data-ready='true']").await;
-    c.wait()
-        .at_most(Duration::from_secs(10))
-        .for_element(Locator::XPath(
-            "//button[@data-slot='person1.body']/span[@class='count' and text()='2']",
-        ))
-        .await
-        .unwrap();
+    keyframes_listed(&c, "person1.body", 2).await;
     assert_eq!(text_of(&c, "#save-status").await, "All changes saved");
 
     // Someone else saves meanwhile: the next edit is refused, the annotator is told and
@@ -700,13 +685,7 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
     element(&c, "#save-status[data-state='conflict']").await;
     assert!(text_of(&c, "#conflict").await.contains("reload"));
     click(&c, "#reload").await;
-    c.wait()
-        .at_most(Duration::from_secs(10))
-        .for_element(Locator::XPath(
-            "//button[@data-slot='box']/span[@class='count' and text()='1']",
-        ))
-        .await
-        .unwrap();
+    keyframes_listed(&c, "box", 1).await;
     element(&c, "#save-status[data-state='saved']").await;
     c.close().await.unwrap();
 }
