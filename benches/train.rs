@@ -51,12 +51,18 @@ fn main() {
             let mut rate = 0.0;
             let started = Instant::now();
             let mut folds = 0;
-            let _ = cross_validate(&samples, LabelSet::L5.count(), &config, &mut |p| {
-                rate = p.windows_per_second;
-                folds += 1;
-                // One fold is enough to measure.
-                folds < 1
-            });
+            let _ = cross_validate(
+                &samples,
+                LabelSet::L5.count(),
+                &config,
+                &Default::default(),
+                &mut |p| {
+                    rate = p.windows_per_second;
+                    folds += 1;
+                    // One fold is enough to measure.
+                    folds < 1
+                },
+            );
             println!(
                 "{architecture:?} batch {batch}: {rate:.0} windows/s ({:.1} s), peak memory {:.0} MB",
                 started.elapsed().as_secs_f64(),

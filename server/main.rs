@@ -302,7 +302,7 @@ async fn train(
     eprintln!("{}: {} windows, {:?}", d.name, samples.len(), config);
     let labels = d.spec.set.count();
     let result = tokio::task::spawn_blocking(move || {
-        train::cross_validate(&samples, labels, &config, &mut |p| {
+        train::cross_validate(&samples, labels, &config, &Default::default(), &mut |p| {
             eprintln!(
                 "fold {}/{} epoch {}/{}: loss {:.4}, accuracy {:.3}, validation {:.3} ({:.0} windows/s)",
                 p.fold, p.folds, p.epoch, p.max_epochs, p.loss, p.accuracy, p.validation_accuracy, p.windows_per_second

@@ -54,7 +54,7 @@ struct NewJob {
 }
 
 async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> HttpResult<Job> {
-    datasets::get(&state.store.db, access.study.id, new.dataset_id)
+    let dataset = datasets::get(&state.store.db, access.study.id, new.dataset_id)
         .await
         .map_err(|_| Invalid::new("dataset_id", "is not a dataset of this study"))?;
     let architecture = new.architecture.unwrap_or(Architecture::Lstm);
@@ -80,9 +80,33 @@ async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> H
         )
         .into());
     }
+    let samples =
+        crate::analysis::dataset_samples(&state.store, access.study.id, &dataset.spec).await?;
+    let windows = samples
+        .start
+        .iter()
+        .filter(|s| **s as usize % config.window_step == 0)
+        .count();
+    // The last finished run of this architecture measured the study's real throughput.
+    let architecture = serde_json::to_value(config.architecture).expect("serialises");
+    let measured = jobs::list(&state.store.db, access.study.id)
+        .await?
+        .into_iter()
+        .filter(|j| j.status == "succeeded")
+        .filter_map(|j| {
+            let cv = &j.result.as_ref()?.0["cv"];
+            (cv["config"]["architecture"] == architecture)
+                .then(|| cv["windows_per_second"].as_f64())
+                .flatten()
+        })
+        .next();
+    let throughput =
+        measured.unwrap_or_else(|| crate::jobs::default_throughput(config.architecture));
+    let estimate = Some(crate::jobs::Estimate::of(windows, &config, throughput));
     let params = serde_json::to_value(TrainParams {
         dataset_id: new.dataset_id,
         config,
+        estimate,
     })
     .expect("serialises");
     Ok(jobs::enqueue(
@@ -210,6 +234,17 @@ struct ListPage {
     error: Option<Invalid>,
 }
 
+/// "40 s", "12 min", "3.5 h".
+fn duration(seconds: f64) -> String {
+    if seconds < 90.0 {
+        format!("{seconds:.0} s")
+    } else if seconds < 5400.0 {
+        format!("{:.0} min", seconds / 60.0)
+    } else {
+        format!("{:.1} h", seconds / 3600.0)
+    }
+}
+
 fn row(job: Job, datasets: &[Dataset]) -> JobRow {
     let params: Option<TrainParams> = serde_json::from_value(job.params.0.clone()).ok();
     let dataset = params
@@ -217,8 +252,16 @@ fn row(job: Job, datasets: &[Dataset]) -> JobRow {
         .and_then(|p| datasets.iter().find(|d| d.id == p.dataset_id))
         .map_or_else(|| "?".to_owned(), |d| d.name.clone());
     let what = params.as_ref().map_or_else(String::new, |p| {
+        let estimate = p.estimate.map_or_else(String::new, |e| {
+            format!(
+                "; {} windows, at most about {} at {:.0} windows/s",
+                e.windows,
+                duration(e.seconds),
+                e.windows_per_second
+            )
+        });
         format!(
-            "{:?}, {} epochs at most, every {} window(s){}",
+            "{:?}, {} epochs at most, every {} window(s){}{estimate}",
             p.config.architecture,
             p.config.max_epochs,
             p.config.window_step,

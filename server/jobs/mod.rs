@@ -24,6 +24,42 @@ const IDLE: Duration = Duration::from_millis(500);
 pub struct TrainParams {
     pub dataset_id: DatasetId,
     pub config: TrainConfig,
+    /// How long it should take at most, estimated when it was queued.
+    #[serde(default)]
+    pub estimate: Option<Estimate>,
+}
+
+/// The longest a run can take (every fold running all its epochs; early stopping ends most
+/// sooner), from the dataset's size and a measured throughput.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct Estimate {
+    /// Windows the configuration keeps.
+    pub windows: usize,
+    pub windows_per_second: f64,
+    pub seconds: f64,
+}
+
+/// Training throughput when no job has measured one yet: `benches/train.rs` at batch 20 on
+/// the developer machine (release build, one thread).
+pub fn default_throughput(architecture: crate::learn::model::Architecture) -> f64 {
+    match architecture {
+        crate::learn::model::Architecture::Lstm => 940.0,
+        crate::learn::model::Architecture::Transformer => 630.0,
+    }
+}
+
+impl Estimate {
+    pub fn of(windows: usize, config: &TrainConfig, windows_per_second: f64) -> Estimate {
+        // Each fold trains on about (folds − 1) / folds of the windows, every epoch.
+        let per_fold = windows as f64 * (config.folds as f64 - 1.0) / config.folds as f64;
+        let seconds =
+            per_fold * (config.max_epochs * config.folds) as f64 / windows_per_second.max(1.0);
+        Estimate {
+            windows,
+            windows_per_second,
+            seconds,
+        }
+    }
 }
 
 /// Claims and runs jobs until `stop` is set.
@@ -86,9 +122,9 @@ async fn train_job(
     let (c, l) = (cancel.clone(), latest.clone());
     let config = params.config.clone();
     let mut handle = tokio::task::spawn_blocking(move || {
-        train::cross_validate(&samples, labels, &config, &mut |p| {
+        train::cross_validate(&samples, labels, &config, &c, &mut |p| {
             *l.lock().expect("not poisoned") = Some(p.clone());
-            !c.load(Ordering::Relaxed)
+            true
         })
     });
     loop {

@@ -264,11 +264,12 @@ fn ceiling_and_baseline(s: &Samples, train: &[usize], test: &[usize], labels: us
 }
 
 /// Cross-validates `config` on the samples; `progress` hears every epoch and stops the run
-/// by answering false.
+/// by answering false; `stop`, checked between batches, stops it sooner.
 pub fn cross_validate(
     samples: &Samples,
     labels: usize,
     config: &TrainConfig,
+    stop: &std::sync::atomic::AtomicBool,
     progress: &mut dyn FnMut(&Progress) -> bool,
 ) -> Result<CvResult, TrainError> {
     if config.batch == 0 || config.max_epochs == 0 || config.folds < 2 || config.window_step == 0 {
@@ -354,6 +355,9 @@ pub fn cross_validate(
             order.shuffle(&mut rng);
             let (mut loss_sum, mut hits) = (0.0, 0usize);
             for chunk in order.chunks(config.batch) {
+                if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    return Err(TrainError::Cancelled);
+                }
                 let (x, y) = data.batch(chunk)?;
                 let logits = model.forward(&x)?;
                 let loss = candle_nn::loss::cross_entropy(&logits, &y)?;
@@ -458,7 +462,7 @@ mod tests {
             ..TrainConfig::paper(Architecture::Lstm)
         };
         let mut epochs = 0;
-        let result = cross_validate(&s, 3, &config, &mut |_| {
+        let result = cross_validate(&s, 3, &config, &Default::default(), &mut |_| {
             epochs += 1;
             true
         })
@@ -489,11 +493,17 @@ mod tests {
             result.top_mean[2] >= result.top_mean[1] && result.top_mean[1] >= result.top_mean[0]
         );
         // A cancel stops at once.
-        let cancelled = cross_validate(&s, 3, &config, &mut |_| false);
+        let cancelled = cross_validate(&s, 3, &config, &Default::default(), &mut |_| false);
         assert!(matches!(cancelled, Err(TrainError::Cancelled)));
+        let stop = std::sync::atomic::AtomicBool::new(true);
+        let stopped = cross_validate(&s, 3, &config, &stop, &mut |_| true);
+        assert!(
+            matches!(stopped, Err(TrainError::Cancelled)),
+            "the flag stops it before a batch"
+        );
         let too_few = TrainConfig { folds: 7, ..config };
         assert!(matches!(
-            cross_validate(&s, 3, &too_few, &mut |_| true),
+            cross_validate(&s, 3, &too_few, &Default::default(), &mut |_| true),
             Err(TrainError::Invalid(_))
         ));
     }

@@ -57,6 +57,11 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
         .await;
     assert_eq!(status, StatusCode::CREATED, "{job}");
     let id = job["id"].as_i64().unwrap();
+    // An estimate before it starts: the dataset's windows (one in 40 kept) at the
+    // benchmark's throughput, as no job of the study has measured one yet.
+    let estimate = &job["params"]["estimate"];
+    assert!(estimate["windows"].as_u64().unwrap() > 500, "{estimate}");
+    assert_eq!(estimate["windows_per_second"], 940.0);
 
     // The event stream: the job as it changes, ending with its result.
     let mut response = api
@@ -143,6 +148,7 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
         page.contains("top-1") && page.contains("lookup baseline"),
         "the page shows the results"
     );
+    assert!(page.contains("at most about"), "and the estimates");
 }
 
 /// A worker that dies holding a job leaves its lease to run out; another worker takes the
