@@ -371,3 +371,49 @@ mod figure_tests {
         assert!((g.median - BOX_H * (1.0 - 30.0 / 52.5)).abs() < 1e-3);
     }
 }
+
+/// The paper's Figure 6 view: accuracy against the number of attempts (top-1, 2, 3), one
+/// line per model with error bars of ± 1 SD, on a 300 × 200 plot (0–100 % upwards).
+#[derive(Debug, Clone, PartialEq)]
+pub struct AttemptsLine {
+    pub name: String,
+    pub colour: &'static str,
+    /// SVG path through the means.
+    pub path: String,
+    /// (x, y of the mean, y of mean − SD, y of mean + SD, label).
+    pub points: Vec<(f32, f32, f32, f32, String)>,
+}
+
+pub fn attempts(lines: &[(String, [f64; 3], [f64; 3])]) -> Vec<AttemptsLine> {
+    const COLOURS: [&str; 4] = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd"];
+    let y = |v: f64| (200.0 * (1.0 - v.clamp(0.0, 1.0))) as f32;
+    lines
+        .iter()
+        .enumerate()
+        .map(|(i, (name, mean, sd))| {
+            let points: Vec<(f32, f32, f32, f32, String)> = (0..3)
+                .map(|k| {
+                    let x = 50.0 + 100.0 * k as f32;
+                    (
+                        x,
+                        y(mean[k]),
+                        y(mean[k] - sd[k]),
+                        y(mean[k] + sd[k]),
+                        format!("{:.1} % ± {:.1}", mean[k] * 100.0, sd[k] * 100.0),
+                    )
+                })
+                .collect();
+            let path = points
+                .iter()
+                .enumerate()
+                .map(|(k, p)| format!("{}{:.1} {:.1}", if k == 0 { 'M' } else { 'L' }, p.0, p.1))
+                .collect::<String>();
+            AttemptsLine {
+                name: name.clone(),
+                colour: COLOURS[i % COLOURS.len()],
+                path,
+                points,
+            }
+        })
+        .collect()
+}

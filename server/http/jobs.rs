@@ -37,6 +37,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(list_page, create_page))
         .routes(routes!(cancel_page))
         .routes(routes!(retry_page))
+        .routes(routes!(show_page))
 }
 
 #[derive(Debug, Deserialize, utoipa::ToSchema)]
@@ -419,4 +420,59 @@ async fn retry_page(
         &format!("/studies/{}/jobs", access.study.id),
         Some("Job queued again."),
     ))
+}
+
+#[derive(Template)]
+#[template(path = "jobs/show.html")]
+struct ShowPage {
+    ctx: PageCtx,
+    study: Study,
+    row: JobRow,
+    cv: Option<crate::learn::train::CvResult>,
+    lines: Vec<crate::plot::AttemptsLine>,
+    /// (name, y, value in %) of the top-1 reference levels.
+    references: Vec<(&'static str, f32, f64)>,
+}
+
+/// A job: what it runs, its progress, and once done its results per fold with the ceiling
+/// and the lookup baseline, and accuracy against the number of attempts (the paper's Figure 6).
+#[utoipa::path(get, path = "/jobs/{job_id}", tag = "pages", params(("job_id" = i64, Path)), responses((status = 200)))]
+async fn show_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
+    let job = jobs::get(&state.store.db, JobId(access.target)).await?;
+    let datasets = datasets::list(&state.store.db, access.study.id).await?;
+    let cv: Option<crate::learn::train::CvResult> = job
+        .result
+        .as_ref()
+        .and_then(|r| serde_json::from_value(r.0["cv"].clone()).ok());
+    let lines = cv.as_ref().map_or_else(Vec::new, |cv| {
+        crate::plot::attempts(&[(
+            format!("{:?}", cv.config.architecture),
+            cv.top_mean,
+            cv.top_sd,
+        )])
+    });
+    // The ceiling and the lookup baseline are top-1 figures: drawn across the plot.
+    let level = |v: f64| (200.0 * (1.0 - v.clamp(0.0, 1.0))) as f32;
+    let references = cv.as_ref().map_or_else(Vec::new, |cv| {
+        vec![
+            ("ceiling", level(cv.ceiling_mean), cv.ceiling_mean * 100.0),
+            (
+                "lookup baseline",
+                level(cv.baseline_mean),
+                cv.baseline_mean * 100.0,
+            ),
+        ]
+    });
+    Ok(ctx.ok(&ShowPage {
+        ctx: ctx.clone(),
+        study: access.study,
+        row: row(job, &datasets),
+        cv,
+        lines,
+        references,
+    }))
 }

@@ -105,7 +105,7 @@ pub struct Progress {
     pub windows_per_second: f64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct FoldResult {
     pub fold: usize,
     pub test_participants: Vec<String>,
@@ -120,7 +120,7 @@ pub struct FoldResult {
     pub baseline: f64,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct CvResult {
     pub config: TrainConfig,
     pub windows: usize,

@@ -108,6 +108,14 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
         "requests during training: {health_ms:?} ms"
     );
 
+    // Its page: accuracy against attempts, and the folds with ceiling and baseline.
+    let page = api.text(&format!("/jobs/{id}")).await;
+    assert!(
+        page.contains(r#"id="attempts""#) && page.contains("lookup baseline"),
+        "{page}"
+    );
+    assert_eq!(page.matches("<tr><td>").count(), 2, "one row per fold");
+
     // A longer job, cancelled while it runs, stops within a couple of seconds.
     let id = api
         .post(
