@@ -273,20 +273,9 @@ async fn train(
     use gazelab::ids::{DatasetId, StudyId};
     use gazelab::learn::model::Architecture;
     use gazelab::learn::train::{self, TrainConfig, Validation};
-    let architecture = match model {
-        "lstm" => Architecture::Lstm,
-        "transformer" => Architecture::Transformer,
-        other => {
-            return Err(format!(
-                "--model must be lstm or transformer, not '{other}'"
-            ));
-        }
-    };
-    let mut config = match preset {
-        "quick" => TrainConfig::quick(architecture),
-        "paper" => TrainConfig::paper(architecture),
-        other => return Err(format!("--preset must be quick or paper, not '{other}'")),
-    };
+    let architecture = Architecture::parse(model).map_err(|e| format!("--model {e}"))?;
+    let mut config =
+        TrainConfig::preset(preset, architecture).map_err(|e| format!("--preset {e}"))?;
     config.folds = folds;
     config.seed = seed;
     if paper_validation {

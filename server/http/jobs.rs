@@ -59,28 +59,12 @@ async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> H
         .await
         .map_err(|_| Invalid::new("dataset_id", "is not a dataset of this study"))?;
     let architecture = new.architecture.unwrap_or(Architecture::Lstm);
-    let config = match (new.config, new.preset.as_deref()) {
-        (Some(c), _) => c,
-        (None, None | Some("quick")) => TrainConfig::quick(architecture),
-        (None, Some("paper")) => TrainConfig::paper(architecture),
-        (None, Some(other)) => {
-            return Err(
-                Invalid::new("preset", format!("must be quick or paper, not '{other}'")).into(),
-            );
-        }
+    let config = match new.config {
+        Some(c) => c,
+        None => TrainConfig::preset(new.preset.as_deref().unwrap_or("quick"), architecture)
+            .map_err(|e| Invalid::new("preset", e))?,
     };
-    if config.batch == 0
-        || config.max_epochs == 0
-        || config.max_epochs > 1000
-        || config.folds < 2
-        || config.window_step == 0
-    {
-        return Err(Invalid::new(
-            "config",
-            "batch, epochs (≤ 1000) and window step must be at least 1, folds at least 2",
-        )
-        .into());
-    }
+    config.validate().map_err(|e| Invalid::new("config", e))?;
     let samples =
         crate::analysis::dataset_samples(&state.store, access.study.id, &dataset.spec).await?;
     let windows = samples
@@ -162,12 +146,12 @@ async fn events_api(
 ) -> Sse<impl futures_core::Stream<Item = Result<Event, Infallible>>> {
     let id = JobId(access.target);
     let db = state.store.db.clone();
-    let stream = async_stream(db, id);
+    let stream = job_changes(db, id);
     Sse::new(stream).keep_alive(KeepAlive::default())
 }
 
 /// Polls the job's row and sends it whenever it changed, until it has ended.
-fn async_stream(
+fn job_changes(
     db: sqlx::SqlitePool,
     id: JobId,
 ) -> impl futures_core::Stream<Item = Result<Event, Infallible>> {
@@ -372,11 +356,8 @@ async fn create_page(
         .map(DatasetId)
         .map_err(|_| Invalid::new("dataset_id", "choose a dataset"))
         .and_then(|d| {
-            let a = match form.architecture.as_str() {
-                "lstm" => Architecture::Lstm,
-                "transformer" => Architecture::Transformer,
-                _ => return Err(Invalid::new("architecture", "must be lstm or transformer")),
-            };
+            let a = Architecture::parse(&form.architecture)
+                .map_err(|e| Invalid::new("architecture", e))?;
             Ok(NewJob {
                 dataset_id: d,
                 architecture: Some(a),

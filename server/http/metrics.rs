@@ -39,7 +39,8 @@ impl From<AnalysisError> for HttpError {
         match err {
             AnalysisError::Store(e) => e.into(),
             AnalysisError::Invalid(e) => HttpError::Invalid(e),
-            AnalysisError::Stats(e) => HttpError::Invalid(Invalid::new("a", e.to_string())),
+            // Too few participants, or no variance: the groups chosen cannot be compared.
+            AnalysisError::Stats(e) => HttpError::Invalid(Invalid::new("groups", e.to_string())),
         }
     }
 }

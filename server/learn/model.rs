@@ -30,6 +30,16 @@ pub enum Architecture {
     Transformer,
 }
 
+impl Architecture {
+    pub fn parse(text: &str) -> std::result::Result<Architecture, String> {
+        match text {
+            "lstm" => Ok(Architecture::Lstm),
+            "transformer" => Ok(Architecture::Transformer),
+            other => Err(format!("must be lstm or transformer, not '{other}'")),
+        }
+    }
+}
+
 /// A model's trainable tensors by name, in a fixed order.
 pub struct Params {
     pub vars: Vec<(String, Var)>,

@@ -71,6 +71,31 @@ impl TrainConfig {
         }
     }
 
+    /// A preset by name: `quick` or `paper`.
+    pub fn preset(name: &str, architecture: Architecture) -> Result<TrainConfig, String> {
+        match name {
+            "quick" => Ok(TrainConfig::quick(architecture)),
+            "paper" => Ok(TrainConfig::paper(architecture)),
+            other => Err(format!("must be quick or paper, not '{other}'")),
+        }
+    }
+
+    /// What makes a run impossible, said before it is queued or started.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.batch == 0
+            || self.max_epochs == 0
+            || self.max_epochs > 1000
+            || self.folds < 2
+            || self.window_step == 0
+        {
+            return Err(
+                "batch, epochs (at most 1000) and window step must be at least 1, folds at least 2"
+                    .into(),
+            );
+        }
+        Ok(())
+    }
+
     /// Minutes instead of hours: every 10th window, at most 10 epochs.
     pub fn quick(architecture: Architecture) -> TrainConfig {
         TrainConfig {
@@ -272,11 +297,7 @@ pub fn cross_validate(
     stop: &std::sync::atomic::AtomicBool,
     progress: &mut dyn FnMut(&Progress) -> bool,
 ) -> Result<CvResult, TrainError> {
-    if config.batch == 0 || config.max_epochs == 0 || config.folds < 2 || config.window_step == 0 {
-        return Err(TrainError::Invalid(
-            "batch, epochs and window step must be at least 1, folds at least 2".into(),
-        ));
-    }
+    config.validate().map_err(TrainError::Invalid)?;
     let kept: Vec<usize> = (0..samples.len())
         .filter(|&i| samples.start[i] as usize % config.window_step == 0)
         .collect();
@@ -450,6 +471,28 @@ mod tests {
             s.push_recording(&features, &labels, 4, &format!("P{p}"), VideoId(1));
         }
         s
+    }
+
+    #[test]
+    fn presets_and_impossible_configurations_are_named() {
+        let quick = TrainConfig::preset("quick", Architecture::Transformer).unwrap();
+        assert_eq!((quick.window_step, quick.max_epochs), (10, 10));
+        assert!(
+            TrainConfig::preset("slow", Architecture::Lstm)
+                .unwrap_err()
+                .contains("quick or paper")
+        );
+        assert!(quick.validate().is_ok());
+        assert!(
+            TrainConfig {
+                folds: 1,
+                ..quick.clone()
+            }
+            .validate()
+            .is_err()
+        );
+        assert!(TrainConfig { batch: 0, ..quick }.validate().is_err());
+        assert!(Architecture::parse("gru").is_err());
     }
 
     #[test]

@@ -151,6 +151,14 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
         )
         .await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    let (status, body) = api
+        .post(
+            &format!("/api/v1/studies/{study}/jobs"),
+            json!({"dataset_id": dataset, "preset": "overnight"}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(body["error"]["field"], "preset");
     let page = api.text(&format!("/studies/{study}/jobs")).await;
     assert!(
         page.contains("top-1") && page.contains("lookup baseline"),
