@@ -38,6 +38,18 @@ impl LabelSet {
         }
     }
 
+    /// The name of a slot's label in this set, without building the list of names (labels
+    /// are named once per frame).
+    pub fn label(self, slot: Slot) -> String {
+        match (self, slot) {
+            (LabelSet::L13, s) => label_name(s),
+            (LabelSet::L5, Slot::Body(p) | Slot::RightHand(p) | Slot::LeftHand(p)) => {
+                format!("person{p}")
+            }
+            (LabelSet::L5, Slot::Box) => "box".into(),
+        }
+    }
+
     /// The index of a slot's label in this set.
     pub fn index(self, slot: Slot) -> usize {
         match (self, slot) {
@@ -215,7 +227,7 @@ pub fn name(label: Label, set: LabelSet) -> Option<String> {
     match label {
         Label::Missing => None,
         Label::None => Some("none".into()),
-        Label::Slot(s) => Some(set.names()[set.index(s)].clone()),
+        Label::Slot(s) => Some(set.label(s)),
     }
 }
 
@@ -253,6 +265,11 @@ mod tests {
         // L5 folds the hand into its person.
         assert_eq!(LabelSet::L5.index(Slot::RightHand(1)), 0);
         assert_eq!(LabelSet::L13.names()[1], "person1_right_hand");
+        for set in [LabelSet::L5, LabelSet::L13] {
+            for slot in Slot::ALL {
+                assert_eq!(set.label(slot), set.names()[set.index(slot)]);
+            }
+        }
         let frames = [
             GazeFrame {
                 x: Some(290.0),

@@ -274,8 +274,7 @@ fn participant(settings: &Settings, videos: &[Video], i: usize) -> Participant {
 
 /// The L5 label of a slot (`person1` … `person4`, `box`).
 pub fn l5(slot: Slot) -> String {
-    let set = crate::gaze::labels::LabelSet::L5;
-    set.names().swap_remove(set.index(slot))
+    crate::gaze::labels::LabelSet::L5.label(slot)
 }
 
 /// The L13 label of a slot (`person1`, `person1_right_hand`, …, `box`).
