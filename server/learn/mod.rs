@@ -3,6 +3,7 @@
 
 pub mod dataset;
 pub mod export;
+pub mod lstm;
 pub mod model;
 pub mod train;
 

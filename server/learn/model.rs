@@ -10,7 +10,7 @@
 //! LSTM's forget bias 1 as Keras's `unit_forget_bias`), so a seed gives the same model.
 //! The models output logits; the softmax is applied by the loss and by `probabilities`.
 
-use candle_core::{D, DType, Device, Module, Result, Tensor, Var};
+use candle_core::{D, Device, Module, Result, Tensor, Var};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -192,44 +192,19 @@ impl Model {
         candle_nn::ops::softmax(&self.forward(x)?, D::Minus1)
     }
 
-    /// One LSTM layer over a sequence of inputs, op by op: two GEMMs and the fused gate
-    /// arithmetic per step. Returns every step's hidden state.
-    fn lstm_layer(&self, name: &str, steps: &[Tensor]) -> Result<Vec<Tensor>> {
-        let p = &self.params;
-        let (kernel, recurrent, bias) = (
-            p.get(&format!("{name}.kernel")),
-            p.get(&format!("{name}.recurrent")),
-            p.get(&format!("{name}.bias")),
-        );
-        let batch = steps[0].dim(0)?;
-        let dev = steps[0].device();
-        let mut h = Tensor::zeros((batch, HIDDEN), DType::F32, dev)?;
-        let mut c = h.clone();
-        let mut out = Vec::with_capacity(steps.len());
-        for x in steps {
-            let gates = x
-                .matmul(kernel)?
-                .add(&h.matmul(recurrent)?)?
-                .broadcast_add(bias)?;
-            let chunks = gates.chunk(4, 1)?;
-            let i = candle_nn::ops::sigmoid(&chunks[0])?;
-            let f = candle_nn::ops::sigmoid(&chunks[1])?;
-            let g = chunks[2].tanh()?;
-            let o = candle_nn::ops::sigmoid(&chunks[3])?;
-            c = f.mul(&c)?.add(&i.mul(&g)?)?;
-            h = o.mul(&c.tanh()?)?;
-            out.push(h.clone());
-        }
-        Ok(out)
-    }
-
     fn lstm(&self, x: &Tensor) -> Result<Tensor> {
-        let steps: Vec<Tensor> = (0..x.dim(1)?)
-            .map(|t| x.narrow(1, t, 1)?.squeeze(1))
-            .collect::<Result<_>>()?;
-        let first = self.lstm_layer("lstm1", &steps)?;
-        let second = self.lstm_layer("lstm2", &first)?;
-        dense(&self.params, "out", second.last().expect("30 steps"))
+        let p = &self.params;
+        let layer = |name: &str, input: &Tensor| {
+            super::lstm::fused(
+                input,
+                p.get(&format!("{name}.kernel")),
+                p.get(&format!("{name}.recurrent")),
+                p.get(&format!("{name}.bias")),
+            )
+        };
+        let second = layer("lstm2", &layer("lstm1", x)?)?;
+        let last = second.dim(1)? - 1;
+        dense(p, "out", &second.narrow(1, last, 1)?.squeeze(1)?)
     }
 
     fn transformer(&self, x: &Tensor) -> Result<Tensor> {

@@ -1,0 +1,475 @@
+//! The LSTM layer as one fused candle op (DESIGN.md, "Engines"): op by op, each of the 30
+//! steps launches a dozen tiny tensor ops and their backward nodes, and that overhead, not
+//! arithmetic, is what made candle slower than Keras. Here the forward pass is one GEMM for
+//! the input projection of every step, one recurrent GEMM per step and the gates in one
+//! pass over memory; the backward pass is back-propagation through time written by hand,
+//! with the weight gradients as two GEMMs over all steps at once.
+//!
+//! Keras's conventions: gates in the order i, f, c, o, sigmoid for i, f, o and tanh for the
+//! cell, one bias vector. [`stepwise`] is the same layer op by op, the reference the fused
+//! op is checked against.
+
+use std::sync::Mutex;
+
+use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Tensor, bail};
+
+/// Every step's hidden state [batch, steps, hidden] of an LSTM over `x` [batch, steps,
+/// input], with `kernel` [input, 4·hidden], `recurrent` [hidden, 4·hidden], `bias`
+/// [4·hidden]; zero initial state.
+pub fn fused(x: &Tensor, kernel: &Tensor, recurrent: &Tensor, bias: &Tensor) -> Result<Tensor> {
+    // One weight tensor [input + hidden, 4·hidden] so the op has three arguments; the
+    // concatenation's backward hands each part its slice of the gradient.
+    let weights = Tensor::cat(&[kernel, recurrent], 0)?;
+    let op = Fused {
+        input: kernel.dim(0)?,
+        hidden: recurrent.dim(0)?,
+        saved: Mutex::new(None),
+    };
+    x.contiguous()?
+        .apply_op3(&weights.contiguous()?, &bias.contiguous()?, op)
+}
+
+/// The same layer op by op: two GEMMs and the gate arithmetic per step.
+pub fn stepwise(x: &Tensor, kernel: &Tensor, recurrent: &Tensor, bias: &Tensor) -> Result<Tensor> {
+    let (batch, steps, _) = x.dims3()?;
+    let hidden = recurrent.dim(0)?;
+    let mut h = Tensor::zeros((batch, hidden), DType::F32, x.device())?;
+    let mut c = h.clone();
+    let mut out = Vec::with_capacity(steps);
+    for t in 0..steps {
+        let gates = x
+            .narrow(1, t, 1)?
+            .squeeze(1)?
+            .matmul(kernel)?
+            .add(&h.matmul(recurrent)?)?
+            .broadcast_add(bias)?;
+        let chunks = gates.chunk(4, 1)?;
+        let i = candle_nn::ops::sigmoid(&chunks[0])?;
+        let f = candle_nn::ops::sigmoid(&chunks[1])?;
+        let g = chunks[2].tanh()?;
+        let o = candle_nn::ops::sigmoid(&chunks[3])?;
+        c = f.mul(&c)?.add(&i.mul(&g)?)?;
+        h = o.mul(&c.tanh()?)?;
+        out.push(h.clone());
+    }
+    Tensor::stack(&out, 1)
+}
+
+/// What the backward pass needs from the forward one: the gate activations [batch, steps,
+/// 4·hidden] (i, f, g, o) and the cell states [batch, steps, hidden].
+struct Saved {
+    gates: Vec<f32>,
+    cells: Vec<f32>,
+}
+
+struct Fused {
+    input: usize,
+    hidden: usize,
+    /// Filled by the forward pass; each call of [`fused`] has its own op, so this belongs to
+    /// exactly one forward pass.
+    saved: Mutex<Option<Saved>>,
+}
+
+fn sigmoid(v: f32) -> f32 {
+    1.0 / (1.0 + (-v).exp())
+}
+
+/// `dst (m×n) = [dst +] a (m×k) · b (k×n)` on row-major slices; `a_t` / `b_t` read `a` as
+/// stored k×m / `b` as stored n×k (their transposes), and `dst_row` is the distance between
+/// rows of `dst` (n for a dense matrix).
+#[allow(clippy::too_many_arguments)]
+fn gemm(
+    dst: &mut [f32],
+    dst_row: usize,
+    a: &[f32],
+    a_t: bool,
+    b: &[f32],
+    b_t: bool,
+    (m, k, n): (usize, usize, usize),
+    accumulate: bool,
+) {
+    assert!(a.len() >= m * k && b.len() >= k * n);
+    assert!(m == 0 || dst.len() >= (m - 1) * dst_row + n);
+    let (a_cs, a_rs) = if a_t { (m, 1) } else { (1, k) };
+    let (b_cs, b_rs) = if b_t { (k, 1) } else { (1, n) };
+    // SAFETY: the asserts above keep every index the strides reach inside the slices, and
+    // `dst` does not alias `a` or `b` (it is borrowed mutably).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            dst_row as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs as isize,
+            a_rs as isize,
+            b.as_ptr(),
+            b_cs as isize,
+            b_rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            // One thread: training runs beside the web server on a shared machine.
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+fn contiguous<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
+    let CpuStorage::F32(data) = s else {
+        bail!("the fused LSTM runs on f32")
+    };
+    match l.contiguous_offsets() {
+        Some((from, to)) => Ok(&data[from..to]),
+        None => bail!("the fused LSTM needs contiguous inputs"),
+    }
+}
+
+impl Fused {
+    /// The forward pass over `x` [batch, steps, input]: the hidden states and what the
+    /// backward pass needs.
+    fn run(
+        &self,
+        x: &[f32],
+        w: &[f32],
+        b: &[f32],
+        batch: usize,
+        steps: usize,
+    ) -> (Vec<f32>, Saved) {
+        let (d, h) = (self.input, self.hidden);
+        let g4 = 4 * h;
+        let (kernel, recurrent) = w.split_at(d * g4);
+        // Pre-activations of every step at once: x·W + b, then + h(t−1)·U per step.
+        let mut gates = vec![0f32; batch * steps * g4];
+        for row in gates.chunks_exact_mut(g4) {
+            row.copy_from_slice(b);
+        }
+        gemm(
+            &mut gates,
+            g4,
+            x,
+            false,
+            kernel,
+            false,
+            (batch * steps, d, g4),
+            true,
+        );
+        let mut hs = vec![0f32; batch * steps * h];
+        let mut cells = vec![0f32; batch * steps * h];
+        let mut prev_h = vec![0f32; batch * h];
+        for t in 0..steps {
+            if t > 0 {
+                gemm(
+                    &mut gates[t * g4..],
+                    steps * g4,
+                    &prev_h,
+                    false,
+                    recurrent,
+                    false,
+                    (batch, h, g4),
+                    true,
+                );
+            }
+            for n in 0..batch {
+                let at = n * steps + t;
+                let g = &mut gates[at * g4..(at + 1) * g4];
+                let (i, rest) = g.split_at_mut(h);
+                let (f, rest) = rest.split_at_mut(h);
+                let (c_in, o) = rest.split_at_mut(h);
+                let c_prev = (t > 0).then(|| at - 1);
+                for j in 0..h {
+                    i[j] = sigmoid(i[j]);
+                    f[j] = sigmoid(f[j]);
+                    c_in[j] = c_in[j].tanh();
+                    o[j] = sigmoid(o[j]);
+                    let before = c_prev.map_or(0.0, |p| cells[p * h + j]);
+                    let c = f[j] * before + i[j] * c_in[j];
+                    cells[at * h + j] = c;
+                    let out = o[j] * c.tanh();
+                    hs[at * h + j] = out;
+                    prev_h[n * h + j] = out;
+                }
+            }
+        }
+        (hs, Saved { gates, cells })
+    }
+}
+
+impl CustomOp3 for Fused {
+    fn name(&self) -> &'static str {
+        "fused-lstm"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (batch, steps, d) = l1.shape().dims3()?;
+        let (rows, g4) = l2.shape().dims2()?;
+        if d != self.input || rows != self.input + self.hidden || g4 != 4 * self.hidden {
+            bail!("fused LSTM: input {d}, weights {rows}×{g4} do not fit")
+        }
+        let (x, w, b) = (
+            contiguous(s1, l1)?,
+            contiguous(s2, l2)?,
+            contiguous(s3, l3)?,
+        );
+        let (hs, saved) = self.run(x, w, b, batch, steps);
+        *self.saved.lock().expect("not poisoned") = Some(saved);
+        Ok((
+            CpuStorage::F32(hs),
+            Shape::from((batch, steps, self.hidden)),
+        ))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        weights: &Tensor,
+        _bias: &Tensor,
+        res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (batch, steps, d) = x.dims3()?;
+        let h = self.hidden;
+        let g4 = 4 * h;
+        let saved = self.saved.lock().expect("not poisoned").take();
+        let Some(Saved { mut gates, cells }) = saved else {
+            bail!("fused LSTM: backward without its forward pass")
+        };
+        let flat = |t: &Tensor| t.contiguous()?.flatten_all()?.to_vec1::<f32>();
+        let (xs, w, hs, mut dh_out) = (flat(x)?, flat(weights)?, flat(res)?, flat(grad_res)?);
+        let recurrent = &w[d * g4..];
+        // Walk back through time; `gates` becomes the pre-activation gradients in place.
+        let mut dc_next = vec![0f32; batch * h];
+        let mut dh_next = vec![0f32; batch * h];
+        let mut step_rows = vec![0f32; batch * g4];
+        for t in (0..steps).rev() {
+            for n in 0..batch {
+                let at = n * steps + t;
+                let g = &mut gates[at * g4..(at + 1) * g4];
+                for j in 0..h {
+                    let (i, f, c_in, o) = (g[j], g[h + j], g[2 * h + j], g[3 * h + j]);
+                    let c = cells[at * h + j];
+                    let before = if t > 0 { cells[(at - 1) * h + j] } else { 0.0 };
+                    let dh = dh_out[at * h + j] + dh_next[n * h + j];
+                    let tc = c.tanh();
+                    let dc = dh * o * (1.0 - tc * tc) + dc_next[n * h + j];
+                    dc_next[n * h + j] = dc * f;
+                    g[j] = dc * c_in * i * (1.0 - i);
+                    g[h + j] = dc * before * f * (1.0 - f);
+                    g[2 * h + j] = dc * i * (1.0 - c_in * c_in);
+                    g[3 * h + j] = dh * tc * o * (1.0 - o);
+                }
+            }
+            if t > 0 {
+                // dh(t−1) = dgates(t) · Uᵀ, on the step's rows gathered into one matrix.
+                for n in 0..batch {
+                    let at = n * steps + t;
+                    step_rows[n * g4..(n + 1) * g4].copy_from_slice(&gates[at * g4..(at + 1) * g4]);
+                }
+                gemm(
+                    &mut dh_next,
+                    h,
+                    &step_rows,
+                    false,
+                    recurrent,
+                    true,
+                    (batch, g4, h),
+                    false,
+                );
+            }
+        }
+        dh_out.clear();
+        // Weight gradients over all steps at once: [x | h(t−1)]ᵀ · dgates.
+        let mut dw = vec![0f32; (d + h) * g4];
+        gemm(
+            &mut dw,
+            g4,
+            &xs,
+            true,
+            &gates,
+            false,
+            (d, batch * steps, g4),
+            false,
+        );
+        let mut prev = vec![0f32; batch * steps * h];
+        for n in 0..batch {
+            for t in 1..steps {
+                let at = n * steps + t;
+                prev[at * h..(at + 1) * h].copy_from_slice(&hs[(at - 1) * h..at * h]);
+            }
+        }
+        gemm(
+            &mut dw[d * g4..],
+            g4,
+            &prev,
+            true,
+            &gates,
+            false,
+            (h, batch * steps, g4),
+            false,
+        );
+        let mut db = vec![0f32; g4];
+        for row in gates.chunks_exact(g4) {
+            for (s, v) in db.iter_mut().zip(row) {
+                *s += v;
+            }
+        }
+        let mut dx = vec![0f32; batch * steps * d];
+        gemm(
+            &mut dx,
+            d,
+            &gates,
+            false,
+            &w[..d * g4],
+            true,
+            (batch * steps, g4, d),
+            false,
+        );
+        let dev = x.device();
+        Ok((
+            Some(Tensor::from_vec(dx, (batch, steps, d), dev)?),
+            Some(Tensor::from_vec(dw, (d + h, g4), dev)?),
+            Some(Tensor::from_vec(db, g4, dev)?),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+
+    struct Case {
+        x: Var,
+        kernel: Var,
+        recurrent: Var,
+        bias: Var,
+        /// A fixed random weighting of the outputs, so the loss sees every step.
+        r: Tensor,
+    }
+
+    fn case(batch: usize, steps: usize, d: usize, h: usize) -> Case {
+        let dev = Device::Cpu;
+        let var = |shape: &[usize], scale: f64| {
+            Var::from_tensor(&(Tensor::randn(0f32, 1.0, shape, &dev).unwrap() * scale).unwrap())
+                .unwrap()
+        };
+        Case {
+            x: var(&[batch, steps, d], 1.0),
+            kernel: var(&[d, 4 * h], 0.4),
+            recurrent: var(&[h, 4 * h], 0.4),
+            bias: var(&[4 * h], 0.3),
+            r: Tensor::randn(0f32, 1.0, (batch, steps, h), &dev).unwrap(),
+        }
+    }
+
+    type Layer = fn(&Tensor, &Tensor, &Tensor, &Tensor) -> Result<Tensor>;
+
+    impl Case {
+        fn loss(&self, layer: Layer) -> Tensor {
+            let out = layer(&self.x, &self.kernel, &self.recurrent, &self.bias).unwrap();
+            out.mul(&self.r).unwrap().sum_all().unwrap()
+        }
+
+        fn vars(&self) -> [&Var; 4] {
+            [&self.x, &self.kernel, &self.recurrent, &self.bias]
+        }
+
+        fn grads(&self, layer: Layer) -> Vec<Vec<f32>> {
+            let grads = self.loss(layer).backward().unwrap();
+            self.vars()
+                .iter()
+                .map(|v| {
+                    grads
+                        .get(v.as_tensor())
+                        .expect("a gradient for every input")
+                        .flatten_all()
+                        .unwrap()
+                        .to_vec1()
+                        .unwrap()
+                })
+                .collect()
+        }
+    }
+
+    fn values(t: &Tensor) -> Vec<f32> {
+        t.flatten_all().unwrap().to_vec1().unwrap()
+    }
+
+    #[test]
+    fn the_fused_layer_computes_what_the_stepwise_one_does() {
+        let c = case(3, 7, 5, 4);
+        let fused_out = values(&fused(&c.x, &c.kernel, &c.recurrent, &c.bias).unwrap());
+        let step_out = values(&stepwise(&c.x, &c.kernel, &c.recurrent, &c.bias).unwrap());
+        assert_eq!(fused_out.len(), 3 * 7 * 4);
+        for (a, b) in fused_out.iter().zip(&step_out) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn its_gradients_match_the_stepwise_layer() {
+        let c = case(4, 9, 6, 5);
+        let fused_grads = c.grads(fused);
+        let step_grads = c.grads(stepwise);
+        for (name, (a, b)) in ["x", "kernel", "recurrent", "bias"]
+            .iter()
+            .zip(fused_grads.iter().zip(&step_grads))
+        {
+            assert_eq!(a.len(), b.len());
+            let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1.0);
+            for (k, (p, q)) in a.iter().zip(b).enumerate() {
+                assert!((p - q).abs() < 1e-4 * scale, "d{name}[{k}]: {p} vs {q}");
+            }
+        }
+    }
+
+    #[test]
+    fn its_gradients_match_finite_differences() {
+        let c = case(2, 6, 3, 4);
+        let grads = c.grads(fused);
+        let eps = 1e-2f32;
+        for (which, var) in c.vars().into_iter().enumerate() {
+            let base = values(var.as_tensor());
+            // A spread of coordinates of every input, first and last included.
+            let picks = [0, base.len() / 3, base.len() / 2, base.len() - 1];
+            for &k in &picks {
+                let at = |delta: f32| {
+                    let mut v = base.clone();
+                    v[k] += delta;
+                    var.set(&Tensor::from_vec(v, var.shape(), &Device::Cpu).unwrap())
+                        .unwrap();
+                    let l: f32 = c.loss(fused).to_scalar().unwrap();
+                    l
+                };
+                let numeric = (at(eps) - at(-eps)) / (2.0 * eps);
+                var.set(&Tensor::from_vec(base.clone(), var.shape(), &Device::Cpu).unwrap())
+                    .unwrap();
+                let analytic = grads[which][k];
+                assert!(
+                    (numeric - analytic).abs() < 2e-3 + 2e-2 * analytic.abs(),
+                    "input {which}[{k}]: finite difference {numeric}, backward {analytic}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn impossible_shapes_are_refused() {
+        let c = case(2, 3, 5, 4);
+        let wrong = Tensor::zeros((4, 16), DType::F32, &Device::Cpu).unwrap();
+        assert!(fused(&c.x, &wrong, &c.recurrent, &c.bias).is_err());
+    }
+}
