@@ -29,6 +29,8 @@ import tensorflow as tf  # noqa: E402
 
 tf.config.threading.set_intra_op_parallelism_threads(1)
 tf.config.threading.set_inter_op_parallelism_threads(1)
+# A fresh model per fold retraces its functions by design; the warning about it is noise.
+tf.get_logger().setLevel("ERROR")
 
 import keras  # noqa: E402
 from keras import layers, ops  # noqa: E402

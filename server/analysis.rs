@@ -449,6 +449,77 @@ pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
     w.into_inner().expect("in memory")
 }
 
+/// Whether the dataset takes this labelled recording.
+fn taken(spec: &crate::learn::DatasetSpec, l: &Labelled) -> bool {
+    // The database's CHECK allows only these two.
+    let group = if l.recording.participant_group == "child" {
+        Group::Child
+    } else {
+        Group::Adult
+    };
+    spec.takes(
+        group,
+        &l.recording.participant_code,
+        l.video.id,
+        l.video.kind,
+    )
+}
+
+/// How many windows each dataset keeps at a run's window step, labelling the study once
+/// and cutting nothing: what a run-time estimate needs.
+pub async fn window_counts(
+    store: &Store,
+    study: StudyId,
+    runs: &[(&crate::learn::DatasetSpec, usize)],
+) -> Result<Vec<usize>, StoreError> {
+    let (_, labelled) = study_labels(store, study, None).await?;
+    Ok(runs
+        .iter()
+        .map(|(spec, window_step)| {
+            labelled
+                .iter()
+                .filter(|l| taken(spec, l))
+                .map(|l| {
+                    crate::learn::dataset::windows(
+                        &labels::indices(&l.labels, spec.set),
+                        l.video.frame_count as usize,
+                        spec.step,
+                    )
+                    .iter()
+                    .filter(|(start, _)| start % window_step == 0)
+                    .count()
+                })
+                .sum()
+        })
+        .collect())
+}
+
+/// Raw windows of scene features of every study video one of `specs` takes, starts `step`
+/// frames apart (each window followed by a frame, as a training window is): the inputs on
+/// which two models' decisions are compared, whoever watched.
+pub async fn video_windows(
+    store: &Store,
+    study: StudyId,
+    specs: &[&crate::learn::DatasetSpec],
+    step: usize,
+) -> Result<Vec<f32>, StoreError> {
+    let mut x = Vec::new();
+    for video in videos::list(&store.db, study).await? {
+        if !specs.iter().any(|s| s.takes_video(video.id, video.kind)) {
+            continue;
+        }
+        let (_, scene) = scenes::get(&store.db, video.id).await?;
+        let features = crate::scene::features(&scene, video.frame_count as u32);
+        let window = crate::learn::WINDOW;
+        for start in (0..features.len().saturating_sub(window)).step_by(step.max(1)) {
+            for f in &features[start..start + window] {
+                x.extend_from_slice(f);
+            }
+        }
+    }
+    Ok(x)
+}
+
 /// The windows of a dataset: every recording the spec takes, labelled under the study's
 /// rule, over its video's scene features.
 pub async fn dataset_samples(
@@ -459,21 +530,7 @@ pub async fn dataset_samples(
     let (_, labelled) = study_labels(store, study, None).await?;
     let mut features: HashMap<VideoId, Vec<[f32; crate::scene::FEATURES]>> = HashMap::new();
     let mut samples = crate::learn::Samples::default();
-    for l in labelled {
-        // The database's CHECK allows only these two.
-        let group = if l.recording.participant_group == "child" {
-            Group::Child
-        } else {
-            Group::Adult
-        };
-        if !spec.takes(
-            group,
-            &l.recording.participant_code,
-            l.video.id,
-            l.video.kind,
-        ) {
-            continue;
-        }
+    for l in labelled.into_iter().filter(|l| taken(spec, l)) {
         let f = match features.entry(l.video.id) {
             std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
             std::collections::hash_map::Entry::Vacant(e) => {

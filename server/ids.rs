@@ -28,5 +28,6 @@ id_type!(
     ConditionId,
     StatementId,
     DatasetId,
-    JobId
+    JobId,
+    ModelId
 );

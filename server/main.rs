@@ -271,8 +271,9 @@ async fn train(
     paper_validation: bool,
 ) -> Result<(), String> {
     use gazelab::ids::{DatasetId, StudyId};
+    use gazelab::jobs;
     use gazelab::learn::model::Architecture;
-    use gazelab::learn::train::{self, TrainConfig, Validation};
+    use gazelab::learn::train::{TrainConfig, Validation};
     let architecture = Architecture::parse(model).map_err(|e| format!("--model {e}"))?;
     let mut config =
         TrainConfig::preset(preset, architecture).map_err(|e| format!("--preset {e}"))?;
@@ -285,28 +286,64 @@ async fn train(
     let d = gazelab::store::datasets::get(&store.db, StudyId(study), DatasetId(dataset))
         .await
         .map_err(|_| format!("no dataset {dataset} in study {study}"))?;
-    let samples = gazelab::analysis::dataset_samples(&store, d.study_id, &d.spec)
+    // Through the job queue, so the run is on the study's jobs page and its model in the
+    // registry, exactly as one started from the web.
+    let run = jobs::Run {
+        dataset_id: d.id,
+        config,
+    };
+    let estimate = jobs::estimate(&store, d.study_id, std::slice::from_ref(&run))
         .await
         .map_err(|e| e.to_string())?;
-    eprintln!("{}: {} windows, {:?}", d.name, samples.len(), config);
-    let labels = d.spec.set.count();
-    let result = tokio::task::spawn_blocking(move || {
-        train::cross_validate(&samples, labels, &config, &Default::default(), &mut |p| {
-            eprintln!(
-                "fold {}/{} epoch {}/{}: loss {:.4}, accuracy {:.3}, validation {:.3} ({:.0} windows/s)",
-                p.fold, p.folds, p.epoch, p.max_epochs, p.loss, p.accuracy, p.validation_accuracy, p.windows_per_second
-            );
-            true
-        })
-    })
-    .await
-    .map_err(|e| e.to_string())?
-    .map_err(|e| e.to_string())?;
-    println!(
-        "{}",
-        serde_json::to_string_pretty(&result).map_err(|e| e.to_string())?
+    eprintln!(
+        "{}: {} windows, at most about {:.0} s; {:?}",
+        d.name, estimate.windows, estimate.seconds, run.config
     );
-    Ok(())
+    let params = serde_json::to_value(jobs::TrainParams::single(run, Some(estimate)))
+        .map_err(|e| e.to_string())?;
+    let job = gazelab::store::jobs::enqueue(&store.db, d.study_id, "train", &params, None)
+        .await
+        .map_err(|e| e.to_string())?;
+    eprintln!("job {} queued; training here", job.id);
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let worker = tokio::spawn(jobs::work(
+        store.clone(),
+        format!("train-{}", std::process::id()),
+        stop.clone(),
+    ));
+    let mut last = String::new();
+    let job = loop {
+        tokio::time::sleep(std::time::Duration::from_secs(2)).await;
+        let now = gazelab::store::jobs::get(&store.db, job.id)
+            .await
+            .map_err(|e| e.to_string())?;
+        if let Some(p) = &now.progress {
+            let line = p.0.to_string();
+            if line != last {
+                eprintln!("{line}");
+                last = line;
+            }
+        }
+        if !matches!(now.status.as_str(), "queued" | "running") {
+            break now;
+        }
+    };
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = worker.await;
+    match (job.status.as_str(), &job.result) {
+        ("succeeded", Some(result)) => {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&result.0).map_err(|e| e.to_string())?
+            );
+            Ok(())
+        }
+        (status, _) => Err(format!(
+            "job {} {status}: {}",
+            job.id,
+            job.error.unwrap_or_default()
+        )),
+    }
 }
 
 /// `a+b` or `WxH` as two numbers.

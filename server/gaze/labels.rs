@@ -28,6 +28,14 @@ impl LabelSet {
         }
     }
 
+    /// "L5" or "L13", as stored and shown.
+    pub fn name(self) -> &'static str {
+        match self {
+            LabelSet::L5 => "L5",
+            LabelSet::L13 => "L13",
+        }
+    }
+
     /// The label names, in the set's order.
     pub fn names(self) -> Vec<String> {
         match self {

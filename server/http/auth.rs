@@ -261,6 +261,7 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
                         | "recording_id"
                         | "questionnaire_id"
                         | "job_id"
+                        | "model_id"
                 )
             })
             .ok_or_else(|| HttpError::internal("a study route without a study in its path"))?;
@@ -274,6 +275,7 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
                 members::study_of_questionnaire(db, QuestionnaireId(target)).await
             }
             "job_id" => members::study_of_job(db, crate::ids::JobId(target)).await,
+            "model_id" => members::study_of_model(db, crate::ids::ModelId(target)).await,
             _ => Ok(StudyId(target)),
         }
         .map_err(|e| not_found_as(e, what))?;
@@ -309,6 +311,7 @@ fn noun(param: &str) -> &'static str {
         "recording_id" => "recording",
         "questionnaire_id" => "questionnaire",
         "job_id" => "job",
+        "model_id" => "model",
         _ => "study",
     }
 }

@@ -123,12 +123,17 @@ struct SetQuery {
     set: Option<String>,
 }
 
-async fn create_paper(
+/// `L5` unless another set is named.
+fn set_of(name: Option<&str>) -> Result<LabelSet, Invalid> {
+    name.map_or(Ok(LabelSet::L5), LabelSet::parse)
+}
+
+/// The paper's eight datasets for a label set, made where missing.
+pub(crate) async fn create_paper(
     state: &AppState,
     study: &Study,
-    set: Option<&str>,
+    set: LabelSet,
 ) -> HttpResult<Vec<Dataset>> {
-    let set = set.map_or(Ok(LabelSet::L5), LabelSet::parse)?;
     let existing = datasets::list(&state.store.db, study.id).await?;
     let mut out = Vec::new();
     for (name, spec) in DatasetSpec::paper(set) {
@@ -150,7 +155,7 @@ async fn paper_api(
     Query(q): Query<SetQuery>,
 ) -> HttpResult<Json<Vec<Dataset>>> {
     Ok(Json(
-        create_paper(&state, &access.study, q.set.as_deref()).await?,
+        create_paper(&state, &access.study, set_of(q.set.as_deref())?).await?,
     ))
 }
 
@@ -338,7 +343,7 @@ async fn paper_page(
     access: StudyAccess<Manage>,
     Form(form): Form<PaperForm>,
 ) -> HttpResult<Response> {
-    let made = create_paper(&state, &access.study, Some(&form.set)).await?;
+    let made = create_paper(&state, &access.study, set_of(Some(&form.set))?).await?;
     Ok(redirect(
         &format!("/studies/{}/datasets", access.study.id),
         Some(&format!(

@@ -9,7 +9,7 @@ use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
@@ -18,8 +18,9 @@ use super::auth::{Manage, StudyAccess};
 use super::error::HttpResult;
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
+use crate::gaze::labels::LabelSet;
 use crate::ids::{DatasetId, JobId};
-use crate::jobs::TrainParams;
+use crate::jobs::{Run, RunResult, TrainParams};
 use crate::learn::model::Architecture;
 use crate::learn::train::TrainConfig;
 use crate::store::datasets::{self, Dataset};
@@ -30,6 +31,8 @@ use crate::study::Invalid;
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(list_api, create_api))
+        .routes(routes!(grid_api))
+        .routes(routes!(grid_page))
         .routes(routes!(get_api))
         .routes(routes!(events_api))
         .routes(routes!(cancel_api))
@@ -38,6 +41,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(cancel_page))
         .routes(routes!(retry_page))
         .routes(routes!(show_page))
+        .routes(routes!(results_csv))
 }
 
 #[derive(Debug, Deserialize, utoipa::ToSchema)]
@@ -55,7 +59,7 @@ struct NewJob {
 }
 
 async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> HttpResult<Job> {
-    let dataset = datasets::get(&state.store.db, access.study.id, new.dataset_id)
+    datasets::get(&state.store.db, access.study.id, new.dataset_id)
         .await
         .map_err(|_| Invalid::new("dataset_id", "is not a dataset of this study"))?;
     let architecture = new.architecture.unwrap_or(Architecture::Lstm);
@@ -65,43 +69,134 @@ async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> H
             .map_err(|e| Invalid::new("preset", e))?,
     };
     config.validate().map_err(|e| Invalid::new("config", e))?;
-    let samples =
-        crate::analysis::dataset_samples(&state.store, access.study.id, &dataset.spec).await?;
-    let windows = samples
-        .start
-        .iter()
-        .filter(|s| **s as usize % config.window_step == 0)
-        .count();
-    // The last finished run of this architecture measured the study's real throughput.
-    let architecture = serde_json::to_value(config.architecture).expect("serialises");
-    let measured = jobs::list(&state.store.db, access.study.id)
-        .await?
-        .into_iter()
-        .filter(|j| j.status == "succeeded")
-        .filter_map(|j| {
-            let cv = &j.result.as_ref()?.0["cv"];
-            (cv["config"]["architecture"] == architecture)
-                .then(|| cv["windows_per_second"].as_f64())
-                .flatten()
-        })
-        .next();
-    let throughput =
-        measured.unwrap_or_else(|| crate::jobs::default_throughput(config.architecture));
-    let estimate = Some(crate::jobs::Estimate::of(windows, &config, throughput));
-    let params = serde_json::to_value(TrainParams {
+    let run = Run {
         dataset_id: new.dataset_id,
         config,
-        estimate,
-    })
-    .expect("serialises");
+    };
+    let estimate =
+        crate::jobs::estimate(&state.store, access.study.id, std::slice::from_ref(&run)).await?;
+    queue(
+        access,
+        state,
+        "train",
+        TrainParams::single(run, Some(estimate)),
+    )
+    .await
+}
+
+async fn queue(
+    access: &StudyAccess<Manage>,
+    state: &AppState,
+    kind: &str,
+    params: TrainParams,
+) -> HttpResult<Job> {
+    let params = serde_json::to_value(params).expect("serialises");
     Ok(jobs::enqueue(
         &state.store.db,
         access.study.id,
-        "train",
+        kind,
         &params,
-        access.user.id,
+        Some(access.user.id),
     )
     .await?)
+}
+
+/// What the paper's grid runs: both models on the paper's eight datasets under each label set.
+#[derive(Debug, Deserialize, utoipa::ToSchema)]
+struct NewGrid {
+    /// `quick` (default) or `paper`.
+    #[serde(default)]
+    preset: Option<String>,
+    /// Both by default.
+    #[serde(default)]
+    architectures: Option<Vec<Architecture>>,
+    /// `L5` and `L13` by default.
+    #[serde(default)]
+    sets: Option<Vec<String>>,
+}
+
+async fn start_grid(
+    state: &AppState,
+    access: &StudyAccess<Manage>,
+    new: NewGrid,
+) -> HttpResult<Job> {
+    let preset = new.preset.as_deref().unwrap_or("quick");
+    let architectures = new
+        .architectures
+        .unwrap_or_else(|| vec![Architecture::Lstm, Architecture::Transformer]);
+    let sets = match new.sets {
+        Some(names) => names
+            .iter()
+            .map(|n| LabelSet::parse(n))
+            .collect::<Result<Vec<_>, _>>()?,
+        None => vec![LabelSet::L5, LabelSet::L13],
+    };
+    if architectures.is_empty() || sets.is_empty() {
+        return Err(
+            Invalid::new("architectures", "name at least one model and one label set").into(),
+        );
+    }
+    let mut runs = Vec::new();
+    for set in sets {
+        for dataset in super::datasets::create_paper(state, &access.study, set).await? {
+            for &architecture in &architectures {
+                let config = TrainConfig::preset(preset, architecture)
+                    .map_err(|e| Invalid::new("preset", e))?;
+                runs.push(Run {
+                    dataset_id: dataset.id,
+                    config,
+                });
+            }
+        }
+    }
+    let estimate = crate::jobs::estimate(&state.store, access.study.id, &runs).await?;
+    queue(
+        access,
+        state,
+        "grid",
+        TrainParams::grid(runs, Some(estimate)),
+    )
+    .await
+}
+
+/// Queues the paper's grid in one job: the eight datasets × L5 and L13 × LSTM and
+/// Transformer (32 runs), each registering its model; one results table at the end.
+#[utoipa::path(post, path = "/api/v1/studies/{study_id}/jobs/grid", tag = "jobs",
+    params(("study_id" = i64, Path)), request_body = NewGrid, responses((status = 201, body = Job), (status = 422)))]
+async fn grid_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Json(new): Json<NewGrid>,
+) -> HttpResult<Response> {
+    let job = start_grid(&state, &access, new).await?;
+    Ok((StatusCode::CREATED, Json(job)).into_response())
+}
+
+#[derive(Deserialize)]
+struct GridForm {
+    preset: String,
+}
+
+#[utoipa::path(post, path = "/studies/{study_id}/jobs/grid", tag = "pages", params(("study_id" = i64, Path)), responses((status = 303), (status = 422)))]
+async fn grid_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+    Form(form): Form<GridForm>,
+) -> HttpResult<Response> {
+    let new = NewGrid {
+        preset: Some(form.preset),
+        architectures: None,
+        sets: None,
+    };
+    match start_grid(&state, &access, new).await {
+        Ok(job) => Ok(redirect(
+            &format!("/jobs/{}", job.id),
+            Some("The paper's grid is queued."),
+        )),
+        Err(super::error::HttpError::Invalid(e)) => list(&state, access.study, ctx, Some(e)).await,
+        Err(e) => Err(e),
+    }
 }
 
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/jobs", tag = "jobs",
@@ -163,7 +258,13 @@ fn job_changes(
             }
             loop {
                 let job = jobs::get(&db, id).await.ok()?;
-                let text = serde_json::to_string(&job).expect("a job serialises");
+                let (done, summary) = progress_of(&job);
+                let event = JobEvent {
+                    job: &job,
+                    done,
+                    summary,
+                };
+                let text = serde_json::to_string(&event).expect("a job serialises");
                 let over = !matches!(job.status.as_str(), "queued" | "running");
                 if last.as_deref() != Some(text.as_str()) {
                     let event = Event::default().event("job").data(text.clone());
@@ -232,48 +333,75 @@ fn duration(seconds: f64) -> String {
 
 fn row(job: Job, datasets: &[Dataset]) -> JobRow {
     let params: Option<TrainParams> = serde_json::from_value(job.params.0.clone()).ok();
-    let dataset = params
-        .as_ref()
-        .and_then(|p| datasets.iter().find(|d| d.id == p.dataset_id))
-        .map_or_else(|| "?".to_owned(), |d| d.name.clone());
-    let what = params.as_ref().map_or_else(String::new, |p| {
-        let estimate = p.estimate.map_or_else(String::new, |e| {
-            format!(
-                "; {} windows, at most about {} at {:.0} windows/s",
-                e.windows,
-                duration(e.seconds),
-                e.windows_per_second
-            )
-        });
-        format!(
-            "{:?}, {} epochs at most, every {} window(s){}{estimate}",
-            p.config.architecture,
-            p.config.max_epochs,
-            p.config.window_step,
-            if p.config.validation == crate::learn::train::Validation::Paper {
-                ", paper mode (monitors the test fold)"
+    let runs = params.as_ref().map_or_else(Vec::new, TrainParams::all_runs);
+    let dataset = match runs.as_slice() {
+        [one] => datasets
+            .iter()
+            .find(|d| d.id == one.dataset_id)
+            .map_or_else(|| "?".to_owned(), |d| d.name.clone()),
+        many => format!("the paper's grid, {} runs", many.len()),
+    };
+    let what = match (runs.first(), &params) {
+        (Some(first), Some(p)) => {
+            let estimate = p.estimate.map_or_else(String::new, |e| {
+                format!(
+                    "; {} windows, at most about {} at {:.0} windows/s",
+                    e.windows,
+                    duration(e.seconds),
+                    e.windows_per_second
+                )
+            });
+            let c = &first.config;
+            let models = if runs.len() == 1 {
+                c.architecture.title()
             } else {
-                ""
-            }
-        )
-    });
+                "LSTM and Transformer"
+            };
+            format!(
+                "{models}, {} epochs at most, every {} window(s){}{estimate}",
+                c.max_epochs,
+                c.window_step,
+                if c.validation == crate::learn::train::Validation::Paper {
+                    ", paper mode (monitors the test fold)"
+                } else {
+                    ""
+                }
+            )
+        }
+        _ => String::new(),
+    };
+    let (done, summary) = progress_of(&job);
+    JobRow {
+        job,
+        dataset,
+        what,
+        done,
+        summary,
+    }
+}
+
+/// How far a job is (0–1) and a line saying where it is or what it found.
+fn progress_of(job: &Job) -> (f64, String) {
     let progress = job.progress.as_ref().map(|p| &p.0);
     let num = |k: &str| progress.and_then(|p| p[k].as_f64()).unwrap_or(0.0);
+    let runs = num("runs").max(1.0);
+    // Each run trains its folds and then the network on everybody.
+    let steps = (num("folds") + 1.0) * num("max_epochs");
     let done = if job.status == "succeeded" {
         1.0
     } else if progress.is_some() {
-        ((num("fold") - 1.0) * num("max_epochs") + num("epoch"))
-            / (num("folds") * num("max_epochs")).max(1.0)
+        let run = ((num("fold") - 1.0) * num("max_epochs") + num("epoch")) / steps.max(1.0);
+        ((num("run") - 1.0).max(0.0) + run) / runs
     } else {
         0.0
     };
+    let pct = |v: &serde_json::Value| {
+        v.as_f64()
+            .map_or("?".into(), |v| format!("{:.1} %", v * 100.0))
+    };
     let summary = match (&job.result, progress) {
-        (Some(r), _) => {
+        (Some(r), _) if r.0["cv"].is_object() => {
             let cv = &r.0["cv"];
-            let pct = |v: &serde_json::Value| {
-                v.as_f64()
-                    .map_or("?".into(), |v| format!("{:.1} %", v * 100.0))
-            };
             format!(
                 "top-1 {} · top-2 {} · top-3 {} · ceiling {} · lookup baseline {}",
                 pct(&cv["top_mean"][0]),
@@ -283,26 +411,48 @@ fn row(job: Job, datasets: &[Dataset]) -> JobRow {
                 pct(&cv["baseline_mean"])
             )
         }
-        (None, Some(_)) => format!(
-            "fold {}/{}, epoch {}/{}: loss {:.3}, accuracy {:.1} %, validation {:.1} % ({:.0} windows/s)",
-            num("fold"),
-            num("folds"),
-            num("epoch"),
-            num("max_epochs"),
-            num("loss"),
-            num("accuracy") * 100.0,
-            num("validation_accuracy") * 100.0,
-            num("windows_per_second")
+        (Some(r), _) => format!(
+            "{} runs done: the results table is on the job's page",
+            r.0["runs"].as_array().map_or(0, Vec::len)
         ),
+        (None, Some(p)) => {
+            let stage = if num("fold") > num("folds") {
+                "the network on everybody".to_owned()
+            } else {
+                format!("fold {}/{}", num("fold"), num("folds"))
+            };
+            let run = if runs > 1.0 {
+                format!(
+                    "run {}/{} ({}), ",
+                    num("run"),
+                    runs,
+                    p["name"].as_str().unwrap_or("?")
+                )
+            } else {
+                String::new()
+            };
+            format!(
+                "{run}{stage}, epoch {}/{}: loss {:.3}, accuracy {:.1} %, validation {:.1} % ({:.0} windows/s)",
+                num("epoch"),
+                num("max_epochs"),
+                num("loss"),
+                num("accuracy") * 100.0,
+                num("validation_accuracy") * 100.0,
+                num("windows_per_second")
+            )
+        }
         (None, None) => job.error.clone().unwrap_or_default(),
     };
-    JobRow {
-        job,
-        dataset,
-        what,
-        done,
-        summary,
-    }
+    (done, summary)
+}
+
+/// A job as the live pages hear it: the row, and how far it is in words.
+#[derive(Serialize)]
+struct JobEvent<'a> {
+    #[serde(flatten)]
+    job: &'a Job,
+    done: f64,
+    summary: String,
 }
 
 async fn list(
@@ -403,20 +553,66 @@ async fn retry_page(
     ))
 }
 
+/// One Figure 6 panel: accuracy against attempts, one line per model, with the top-1
+/// ceiling and lookup baseline drawn across.
+struct Figure {
+    title: String,
+    lines: Vec<crate::plot::AttemptsLine>,
+    /// (name, y, value in %) of the top-1 reference levels.
+    references: Vec<(&'static str, f32, f64)>,
+}
+
+fn figure(title: String, runs: &[&RunResult]) -> Figure {
+    let lines = crate::plot::attempts(
+        &runs
+            .iter()
+            .map(|r| {
+                (
+                    r.cv.config.architecture.title().to_owned(),
+                    r.cv.top_mean,
+                    r.cv.top_sd,
+                )
+            })
+            .collect::<Vec<_>>(),
+    );
+    // The same folds give every model of a dataset the same ceiling and baseline.
+    let n = runs.len().max(1) as f64;
+    let ceiling = runs.iter().map(|r| r.cv.ceiling_mean).sum::<f64>() / n;
+    let baseline = runs.iter().map(|r| r.cv.baseline_mean).sum::<f64>() / n;
+    let level = |v: f64| (200.0 * (1.0 - v.clamp(0.0, 1.0))) as f32;
+    Figure {
+        title,
+        lines,
+        references: vec![
+            ("ceiling", level(ceiling), ceiling * 100.0),
+            ("lookup baseline", level(baseline), baseline * 100.0),
+        ],
+    }
+}
+
 #[derive(Template)]
 #[template(path = "jobs/show.html")]
 struct ShowPage {
     ctx: PageCtx,
     study: Study,
     row: JobRow,
+    /// Every finished run, in order (one for a `train` job).
+    runs: Vec<RunResult>,
+    /// A single run's folds.
     cv: Option<crate::learn::train::CvResult>,
-    lines: Vec<crate::plot::AttemptsLine>,
-    /// (name, y, value in %) of the top-1 reference levels.
-    references: Vec<(&'static str, f32, f64)>,
+    figures: Vec<Figure>,
 }
 
-/// A job: what it runs, its progress, and once done its results per fold with the ceiling
-/// and the lookup baseline, and accuracy against the number of attempts (the paper's Figure 6).
+fn runs_of(job: &Job) -> Vec<RunResult> {
+    job.result
+        .as_ref()
+        .and_then(|r| serde_json::from_value(r.0["runs"].clone()).ok())
+        .unwrap_or_default()
+}
+
+/// A job: what it runs, its progress, and once done its results: per fold with the ceiling
+/// and the lookup baseline for one run, a results table for a grid, and accuracy against
+/// the number of attempts (the paper's Figure 6), one line per model, per dataset.
 #[utoipa::path(get, path = "/jobs/{job_id}", tag = "pages", params(("job_id" = i64, Path)), responses((status = 200)))]
 async fn show_page(
     State(state): State<AppState>,
@@ -425,35 +621,88 @@ async fn show_page(
 ) -> HttpResult<Response> {
     let job = jobs::get(&state.store.db, JobId(access.target)).await?;
     let datasets = datasets::list(&state.store.db, access.study.id).await?;
-    let cv: Option<crate::learn::train::CvResult> = job
-        .result
-        .as_ref()
-        .and_then(|r| serde_json::from_value(r.0["cv"].clone()).ok());
-    let lines = cv.as_ref().map_or_else(Vec::new, |cv| {
-        crate::plot::attempts(&[(
-            format!("{:?}", cv.config.architecture),
-            cv.top_mean,
-            cv.top_sd,
-        )])
-    });
-    // The ceiling and the lookup baseline are top-1 figures: drawn across the plot.
-    let level = |v: f64| (200.0 * (1.0 - v.clamp(0.0, 1.0))) as f32;
-    let references = cv.as_ref().map_or_else(Vec::new, |cv| {
-        vec![
-            ("ceiling", level(cv.ceiling_mean), cv.ceiling_mean * 100.0),
-            (
-                "lookup baseline",
-                level(cv.baseline_mean),
-                cv.baseline_mean * 100.0,
-            ),
-        ]
-    });
+    let runs = runs_of(&job);
+    let mut figures = Vec::new();
+    let mut seen = Vec::new();
+    for r in &runs {
+        if seen.contains(&r.dataset_id) {
+            continue;
+        }
+        seen.push(r.dataset_id);
+        let same: Vec<&RunResult> = runs
+            .iter()
+            .filter(|o| o.dataset_id == r.dataset_id)
+            .collect();
+        figures.push(figure(r.dataset.clone(), &same));
+    }
+    let cv = match runs.as_slice() {
+        [one] => Some(one.cv.clone()),
+        _ => None,
+    };
     Ok(ctx.ok(&ShowPage {
         ctx: ctx.clone(),
         study: access.study,
         row: row(job, &datasets),
+        runs,
         cv,
-        lines,
-        references,
+        figures,
     }))
+}
+
+/// A grid's (or a run's) results table as CSV: one row per run.
+#[utoipa::path(get, path = "/api/v1/jobs/{job_id}/results.csv", tag = "jobs",
+    params(("job_id" = i64, Path)), responses((status = 200, content_type = "text/csv")))]
+async fn results_csv(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+) -> HttpResult<Response> {
+    let job = jobs::get(&state.store.db, JobId(access.target)).await?;
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let write = |w: &mut csv::Writer<Vec<u8>>, row: &[String]| {
+        w.write_record(row)
+            .map_err(|e| super::error::HttpError::internal(e.to_string()))
+    };
+    write(
+        &mut w,
+        &[
+            "dataset",
+            "label_set",
+            "model",
+            "model_id",
+            "windows",
+            "top1_mean",
+            "top1_sd",
+            "top2_mean",
+            "top2_sd",
+            "top3_mean",
+            "top3_sd",
+            "ceiling",
+            "lookup_baseline",
+        ]
+        .map(String::from),
+    )?;
+    for r in runs_of(&job) {
+        let c = &r.cv;
+        let mut row = vec![
+            r.dataset.clone(),
+            r.label_set.name().to_owned(),
+            c.config.architecture.slug().to_owned(),
+            r.model_id.to_string(),
+            c.windows.to_string(),
+        ];
+        for k in 0..3 {
+            row.push(format!("{:.4}", c.top_mean[k]));
+            row.push(format!("{:.4}", c.top_sd[k]));
+        }
+        row.push(format!("{:.4}", c.ceiling_mean));
+        row.push(format!("{:.4}", c.baseline_mean));
+        write(&mut w, &row)?;
+    }
+    let body = w
+        .into_inner()
+        .map_err(|e| super::error::HttpError::internal(e.to_string()))?;
+    Ok(super::download::csv(
+        body,
+        &format!("job-{}-results.csv", job.id),
+    ))
 }

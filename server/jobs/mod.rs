@@ -10,23 +10,92 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
-use crate::ids::DatasetId;
-use crate::learn::train::{self, Progress, TrainConfig, TrainError};
-use crate::store::{Store, datasets, jobs};
+use crate::gaze::labels::LabelSet;
+use crate::ids::{DatasetId, ModelId, StudyId};
+use crate::learn::model::Architecture;
+use crate::learn::network::{self, Network};
+use crate::learn::train::{self, CvResult, Progress, TrainConfig, TrainError};
+use crate::store::{Store, StoreResult, datasets, jobs, models};
 
 /// How long a claim lasts without a heartbeat.
 pub const LEASE_MS: i64 = 10_000;
 const HEARTBEAT: Duration = Duration::from_secs(1);
 const IDLE: Duration = Duration::from_millis(500);
 
-/// What a training job runs: a dataset of the job's study and a configuration.
+/// One training run: a dataset of the job's study and a configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct TrainParams {
+pub struct Run {
     pub dataset_id: DatasetId,
     pub config: TrainConfig,
+}
+
+/// What a job runs: one run (kind `train`) or many (kind `grid`, the paper's grid).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct TrainParams {
+    /// A `train` job's run, kept flat for the API.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dataset_id: Option<DatasetId>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub config: Option<TrainConfig>,
+    /// A `grid` job's runs, in order.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub runs: Vec<Run>,
     /// How long it should take at most, estimated when it was queued.
     #[serde(default)]
     pub estimate: Option<Estimate>,
+}
+
+impl TrainParams {
+    pub fn single(run: Run, estimate: Option<Estimate>) -> TrainParams {
+        TrainParams {
+            dataset_id: Some(run.dataset_id),
+            config: Some(run.config),
+            runs: Vec::new(),
+            estimate,
+        }
+    }
+
+    pub fn grid(runs: Vec<Run>, estimate: Option<Estimate>) -> TrainParams {
+        TrainParams {
+            dataset_id: None,
+            config: None,
+            runs,
+            estimate,
+        }
+    }
+
+    /// Every run, the single one included.
+    pub fn all_runs(&self) -> Vec<Run> {
+        match (self.dataset_id, &self.config) {
+            (Some(dataset_id), Some(config)) => vec![Run {
+                dataset_id,
+                config: config.clone(),
+            }],
+            _ => self.runs.clone(),
+        }
+    }
+}
+
+/// A job's progress: which run, and where its training is.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct JobProgress {
+    pub run: usize,
+    pub runs: usize,
+    /// The run's dataset and model.
+    pub name: String,
+    #[serde(flatten)]
+    pub training: Progress,
+}
+
+/// What a run left: its model in the registry and its cross-validation figures.
+#[derive(Debug, Clone, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct RunResult {
+    pub run: usize,
+    pub dataset_id: DatasetId,
+    pub dataset: String,
+    pub label_set: LabelSet,
+    pub model_id: ModelId,
+    pub cv: CvResult,
 }
 
 /// The longest a run can take (every fold running all its epochs; early stopping ends most
@@ -41,10 +110,10 @@ pub struct Estimate {
 
 /// Training throughput when no job has measured one yet: `benches/train.rs` at batch 20 on
 /// the developer machine (release build, one thread).
-pub fn default_throughput(architecture: crate::learn::model::Architecture) -> f64 {
+pub fn default_throughput(architecture: Architecture) -> f64 {
     match architecture {
-        crate::learn::model::Architecture::Lstm => 940.0,
-        crate::learn::model::Architecture::Transformer => 630.0,
+        Architecture::Lstm => 1550.0,
+        Architecture::Transformer => 590.0,
     }
 }
 
@@ -52,14 +121,58 @@ impl Estimate {
     pub fn of(windows: usize, config: &TrainConfig, windows_per_second: f64) -> Estimate {
         // Each fold trains on about (folds − 1) / folds of the windows, every epoch.
         let per_fold = windows as f64 * (config.folds as f64 - 1.0) / config.folds as f64;
-        let seconds =
-            per_fold * (config.max_epochs * config.folds) as f64 / windows_per_second.max(1.0);
+        // … and then the network on everybody, on all of them.
+        let seconds = (per_fold * config.folds as f64 + windows as f64) * config.max_epochs as f64
+            / windows_per_second.max(1.0);
         Estimate {
             windows,
             windows_per_second,
             seconds,
         }
     }
+}
+
+/// The run-time estimate of `runs` on the study: their windows, and the throughput the
+/// study's last finished run of each architecture measured (the benchmark's before any).
+pub async fn estimate(store: &Store, study: StudyId, runs: &[Run]) -> StoreResult<Estimate> {
+    let mut specs = Vec::with_capacity(runs.len());
+    for run in runs {
+        specs.push(datasets::get(&store.db, study, run.dataset_id).await?.spec);
+    }
+    let pairs: Vec<(&crate::learn::DatasetSpec, usize)> = specs
+        .iter()
+        .zip(runs)
+        .map(|(spec, run)| (spec, run.config.window_step))
+        .collect();
+    let counts = crate::analysis::window_counts(store, study, &pairs).await?;
+    let finished = jobs::list(&store.db, study).await?;
+    let measured = |architecture: Architecture| {
+        finished
+            .iter()
+            .filter(|j| j.status == "succeeded")
+            .filter_map(|j| {
+                let runs: Vec<RunResult> =
+                    serde_json::from_value(j.result.as_ref()?.0["runs"].clone()).ok()?;
+                runs.iter()
+                    .find(|r| r.cv.config.architecture == architecture)
+                    .map(|r| r.cv.windows_per_second)
+            })
+            .next()
+            .unwrap_or_else(|| default_throughput(architecture))
+    };
+    let (mut windows, mut seconds, mut passes) = (0, 0.0, 0.0);
+    for (run, count) in runs.iter().zip(counts) {
+        let e = Estimate::of(count, &run.config, measured(run.config.architecture));
+        windows += e.windows;
+        seconds += e.seconds;
+        passes += e.seconds * e.windows_per_second;
+    }
+    Ok(Estimate {
+        windows,
+        // Over several runs, the throughput their window passes average to.
+        windows_per_second: passes / seconds.max(1e-9),
+        seconds,
+    })
 }
 
 /// Claims and runs jobs until `stop` is set.
@@ -110,32 +223,84 @@ async fn train_job(
 ) -> Result<serde_json::Value, TrainError> {
     let params: TrainParams = serde_json::from_value(job.params.0.clone())
         .map_err(|e| TrainError::Invalid(format!("the job's parameters: {e}")))?;
-    let dataset = datasets::get(&store.db, job.study_id, params.dataset_id)
+    let runs = params.all_runs();
+    let registered = models::of_job(&store.db, job.id).await.map_err(invalid)?;
+    let mut results = Vec::with_capacity(runs.len());
+    for (index, run) in runs.iter().enumerate() {
+        // A resumed job keeps the runs its earlier attempts finished.
+        let done = registered
+            .iter()
+            .find(|m| m.run == Some(index as i64))
+            .and_then(|m| {
+                let mut r: RunResult = serde_json::from_value(m.result.as_ref()?.0.clone()).ok()?;
+                r.model_id = m.id;
+                Some(r)
+            });
+        let result = match done {
+            Some(result) => result,
+            None => train_run(store, worker, job, (index, runs.len()), run).await?,
+        };
+        results.push(result);
+    }
+    let mut out = serde_json::json!({ "runs": results });
+    if let [only] = &results[..] {
+        out["dataset"] = only.dataset.clone().into();
+        out["cv"] = serde_json::to_value(&only.cv).expect("serialises");
+        out["model_id"] = only.model_id.0.into();
+    }
+    Ok(out)
+}
+
+fn invalid(e: impl std::fmt::Display) -> TrainError {
+    TrainError::Invalid(e.to_string())
+}
+
+/// Trains one run on its own thread, heartbeating, and registers its model.
+async fn train_run(
+    store: &Store,
+    worker: &str,
+    job: &jobs::Job,
+    (index, count): (usize, usize),
+    run: &Run,
+) -> Result<RunResult, TrainError> {
+    let dataset = datasets::get(&store.db, job.study_id, run.dataset_id)
         .await
-        .map_err(|e| TrainError::Invalid(format!("dataset {}: {e}", params.dataset_id)))?;
+        .map_err(|e| TrainError::Invalid(format!("dataset {}: {e}", run.dataset_id)))?;
     let samples = crate::analysis::dataset_samples(store, job.study_id, &dataset.spec)
         .await
-        .map_err(|e| TrainError::Invalid(e.to_string()))?;
-    let labels = dataset.spec.set.count();
+        .map_err(invalid)?;
+    let set = dataset.spec.set;
+    let name = format!("{} · {}", dataset.name, run.config.architecture.title());
     let cancel = Arc::new(AtomicBool::new(false));
     let latest: Arc<Mutex<Option<Progress>>> = Arc::default();
     let (c, l) = (cancel.clone(), latest.clone());
-    let config = params.config.clone();
+    let config = run.config.clone();
     let mut handle = tokio::task::spawn_blocking(move || {
-        train::cross_validate(&samples, labels, &config, &c, &mut |p| {
+        let trained = train::cross_validate(&samples, set.count(), &config, &c, &mut |p| {
             *l.lock().expect("not poisoned") = Some(p.clone());
             true
-        })
+        })?;
+        let mut named: Vec<(String, &Network)> = trained
+            .folds
+            .iter()
+            .enumerate()
+            .map(|(k, n)| (format!("fold{}", k + 1), n))
+            .collect();
+        named.push(("all".to_owned(), &trained.everyone));
+        let bytes = network::save(&named)?;
+        Ok::<_, TrainError>((trained.result, bytes))
     });
-    loop {
+    let (cv, weights) = loop {
         tokio::select! {
             done = &mut handle => {
-                let result = done.map_err(|e| TrainError::Invalid(format!("the training thread: {e}")))??;
-                return Ok(serde_json::json!({"dataset": dataset.name, "cv": result}));
+                break done.map_err(|e| TrainError::Invalid(format!("the training thread: {e}")))??;
             }
             _ = tokio::time::sleep(HEARTBEAT) => {
-                let progress = latest.lock().expect("not poisoned").clone();
-                let progress = progress.map(|p| serde_json::to_value(p).expect("progress serialises"));
+                let training = latest.lock().expect("not poisoned").clone();
+                let progress = training.map(|training| {
+                    serde_json::to_value(JobProgress { run: index + 1, runs: count, name: name.clone(), training })
+                        .expect("progress serialises")
+                });
                 match jobs::heartbeat(&store.db, job.id, worker, LEASE_MS, progress.as_ref()).await {
                     Ok(Some(true)) => cancel.store(true, Ordering::Relaxed),
                     // Someone else holds the job now: stop, without writing its result.
@@ -145,7 +310,35 @@ async fn train_job(
                 }
             }
         }
-    }
+    };
+    // The model's id is its row's; the stored copy of the result leaves it out.
+    let mut result = RunResult {
+        run: index,
+        dataset_id: dataset.id,
+        dataset: dataset.name.clone(),
+        label_set: set,
+        model_id: ModelId(0),
+        cv,
+    };
+    let new = models::NewModel {
+        study: job.study_id,
+        name: format!("{name} (job {})", job.id),
+        source: "trained",
+        architecture: Some(run.config.architecture.slug().to_owned()),
+        label_set: set.name().to_owned(),
+        job: Some((job.id, index as i64)),
+        dataset: Some(dataset.id),
+        config: Some(serde_json::to_value(&run.config).expect("serialises")),
+        result: Some(serde_json::to_value(&result).expect("serialises")),
+        spec: Some(serde_json::to_value(&dataset.spec).expect("serialises")),
+        folds: result.cv.folds.len() as i64,
+        by: None,
+    };
+    let model = models::create(store, &new, &weights)
+        .await
+        .map_err(invalid)?;
+    result.model_id = model.id;
+    Ok(result)
 }
 
 /// Starts `count` workers inside the server process.

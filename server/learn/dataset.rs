@@ -48,11 +48,16 @@ impl DatasetSpec {
         Ok(())
     }
 
+    /// Whether the set takes recordings of this video.
+    pub fn takes_video(&self, video: VideoId, kind: VideoKind) -> bool {
+        (self.video_ids.is_empty() || self.video_ids.contains(&video))
+            && (self.video_kinds.is_empty() || self.video_kinds.contains(&kind))
+    }
+
     /// Whether a recording of this participant and video is in the set.
     pub fn takes(&self, group: Group, code: &str, video: VideoId, kind: VideoKind) -> bool {
         (self.groups.is_empty() || self.groups.contains(&group))
-            && (self.video_ids.is_empty() || self.video_ids.contains(&video))
-            && (self.video_kinds.is_empty() || self.video_kinds.contains(&kind))
+            && self.takes_video(video, kind)
             && (self.participants.is_empty() || self.participants.iter().any(|p| p == code))
     }
 

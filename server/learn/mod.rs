@@ -5,6 +5,8 @@ pub mod dataset;
 pub mod export;
 pub mod lstm;
 pub mod model;
+pub mod network;
+pub mod similarity;
 pub mod train;
 
 pub use dataset::{DatasetSpec, Samples, WINDOW};

@@ -38,6 +38,22 @@ impl Architecture {
             other => Err(format!("must be lstm or transformer, not '{other}'")),
         }
     }
+
+    /// The name the API and the database use.
+    pub fn slug(self) -> &'static str {
+        match self {
+            Architecture::Lstm => "lstm",
+            Architecture::Transformer => "transformer",
+        }
+    }
+
+    /// The name people read.
+    pub fn title(self) -> &'static str {
+        match self {
+            Architecture::Lstm => "LSTM",
+            Architecture::Transformer => "Transformer",
+        }
+    }
 }
 
 /// A model's trainable tensors by name, in a fixed order.

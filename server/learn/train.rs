@@ -18,6 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::model::{Architecture, Model};
+use super::network::Network;
 use super::{Samples, WINDOW};
 use crate::ids::VideoId;
 use crate::scene::FEATURES;
@@ -119,6 +120,7 @@ pub enum TrainError {
 /// Where training is, for a progress bar.
 #[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Progress {
+    /// 1 to `folds`; `folds + 1` while the network on everybody trains.
     pub fold: usize,
     pub folds: usize,
     pub epoch: usize,
@@ -288,15 +290,134 @@ fn ceiling_and_baseline(s: &Samples, train: &[usize], test: &[usize], labels: us
     (best as f64 / n, right as f64 / n)
 }
 
-/// Cross-validates `config` on the samples; `progress` hears every epoch and stops the run
-/// by answering false; `stop`, checked between batches, stops it sooner.
+/// A cross-validation's figures and its networks: one per fold, and one trained on every
+/// participant (the one to deploy; the folds' figures are its expected accuracy).
+pub struct Trained {
+    pub result: CvResult,
+    pub folds: Vec<Network>,
+    pub everyone: Network,
+}
+
+/// Holds out `share` of `people` (at least one, never all) for validation.
+fn hold_out<'a>(people: &mut Vec<&'a str>, share: f64, rng: &mut ChaCha8Rng) -> Vec<&'a str> {
+    people.sort_unstable();
+    people.shuffle(rng);
+    let n = ((people.len() as f64 * share).round() as usize).clamp(1, people.len() - 1);
+    people[..n].to_vec()
+}
+
+/// One training run with early stopping, as every fold and the final network have it.
+struct Run<'a> {
+    samples: &'a Samples,
+    labels: usize,
+    config: &'a TrainConfig,
+    stop: &'a std::sync::atomic::AtomicBool,
+    progress: &'a mut dyn FnMut(&Progress) -> bool,
+    started: std::time::Instant,
+    /// Windows trained on so far, over all runs, for the throughput.
+    trained: usize,
+}
+
+impl Run<'_> {
+    /// Trains a network on `train`, keeping the weights of its best epoch on `validation`;
+    /// `fold` is reported in the progress (folds + 1 for the network on everybody).
+    fn fit(
+        &mut self,
+        fold: usize,
+        train: &[usize],
+        validation: &[usize],
+        rng: &mut ChaCha8Rng,
+    ) -> Result<(Network, usize, usize), TrainError> {
+        let (config, samples) = (self.config, self.samples);
+        let dev = Device::Cpu;
+        let (mean, sd) = standardisation(samples, train);
+        let data = Data {
+            s: samples,
+            mean,
+            sd,
+            dev: &dev,
+        };
+        let model = Model::new(
+            config.architecture,
+            self.labels,
+            config.seed + fold as u64 - 1,
+            &dev,
+        )?;
+        let mut opt = AdamW::new(
+            model.params.all(),
+            ParamsAdamW {
+                lr: config.learning_rate,
+                beta1: 0.9,
+                beta2: 0.999,
+                // Keras's epsilon.
+                eps: 1e-7,
+                weight_decay: 0.0,
+            },
+        )?;
+        let (mut best, mut best_epoch, mut best_weights) = (-1.0, 0, model.params.snapshot()?);
+        let mut order = train.to_vec();
+        let mut epochs = 0;
+        for epoch in 1..=config.max_epochs {
+            epochs = epoch;
+            order.shuffle(rng);
+            let (mut loss_sum, mut hits) = (0.0, 0usize);
+            for chunk in order.chunks(config.batch) {
+                if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    return Err(TrainError::Cancelled);
+                }
+                let (x, y) = data.batch(chunk)?;
+                let logits = model.forward(&x)?;
+                let loss = candle_nn::loss::cross_entropy(&logits, &y)?;
+                opt.backward_step(&loss)?;
+                loss_sum += f64::from(loss.to_scalar::<f32>()?) * chunk.len() as f64;
+                let predicted: Vec<u32> = logits.argmax(1)?.to_vec1()?;
+                hits += predicted
+                    .iter()
+                    .zip(chunk)
+                    .filter(|(p, i)| **p == samples.y[**i])
+                    .count();
+                self.trained += chunk.len();
+            }
+            let val = accuracy(&model, &data, validation)?;
+            if val > best {
+                (best, best_epoch, best_weights) = (val, epoch, model.params.snapshot()?);
+            }
+            let report = Progress {
+                fold,
+                folds: config.folds,
+                epoch,
+                max_epochs: config.max_epochs,
+                loss: loss_sum / order.len().max(1) as f64,
+                accuracy: hits as f64 / order.len().max(1) as f64,
+                validation_accuracy: val,
+                windows_per_second: self.throughput(),
+            };
+            if !(self.progress)(&report) {
+                return Err(TrainError::Cancelled);
+            }
+            if epoch - best_epoch >= config.patience {
+                break;
+            }
+        }
+        model.params.restore(&best_weights)?;
+        Ok((Network { model, mean, sd }, epochs, best_epoch))
+    }
+
+    fn throughput(&self) -> f64 {
+        self.trained as f64 / self.started.elapsed().as_secs_f64().max(1e-9)
+    }
+}
+
+/// Cross-validates `config` on the samples, then trains the network on everybody;
+/// `progress` hears every epoch and stops the run by answering false; `stop`, checked
+/// between batches, stops it sooner.
 pub fn cross_validate(
     samples: &Samples,
     labels: usize,
     config: &TrainConfig,
     stop: &std::sync::atomic::AtomicBool,
     progress: &mut dyn FnMut(&Progress) -> bool,
-) -> Result<CvResult, TrainError> {
+) -> Result<Trained, TrainError> {
     config.validate().map_err(TrainError::Invalid)?;
     let kept: Vec<usize> = (0..samples.len())
         .filter(|&i| samples.start[i] as usize % config.window_step == 0)
@@ -322,10 +443,23 @@ pub fn cross_validate(
         .enumerate()
         .map(|(j, p)| (p.as_str(), j % config.folds))
         .collect();
-    let dev = Device::Cpu;
-    let started = std::time::Instant::now();
-    let mut trained = 0usize;
+    let mut run = Run {
+        samples,
+        labels,
+        config,
+        stop,
+        progress,
+        started: std::time::Instant::now(),
+        trained: 0,
+    };
+    let held_out = |rows: &[usize], held: &[&str]| -> (Vec<usize>, Vec<usize>) {
+        let (v, t) = rows
+            .iter()
+            .partition(|&&i| held.contains(&samples.participant[i].as_str()));
+        (t, v)
+    };
     let mut folds = Vec::new();
+    let mut networks = Vec::new();
     for fold in 0..config.folds {
         let in_fold = |i: &usize| fold_of[samples.participant[*i].as_str()] == fold;
         let test: Vec<usize> = kept.iter().copied().filter(in_fold).collect();
@@ -338,83 +472,18 @@ pub fn cross_validate(
                     .map(String::as_str)
                     .filter(|p| fold_of[p] != fold)
                     .collect();
-                others.sort_unstable();
-                others.shuffle(&mut rng);
-                let n = ((others.len() as f64 * config.validation_share).round() as usize)
-                    .clamp(1, others.len() - 1);
-                let held: Vec<&str> = others[..n].to_vec();
-                let (v, t): (Vec<usize>, Vec<usize>) = rest
-                    .iter()
-                    .partition(|&&i| held.contains(&samples.participant[i].as_str()));
-                (t, v)
+                let held = hold_out(&mut others, config.validation_share, &mut rng);
+                held_out(&rest, &held)
             }
         };
-        let (mean, sd) = standardisation(samples, &train);
+        let (network, epochs, best_epoch) = run.fit(fold + 1, &train, &validation, &mut rng)?;
         let data = Data {
             s: samples,
-            mean,
-            sd,
-            dev: &dev,
+            mean: network.mean,
+            sd: network.sd,
+            dev: &Device::Cpu,
         };
-        let model = Model::new(config.architecture, labels, config.seed + fold as u64, &dev)?;
-        let mut opt = AdamW::new(
-            model.params.all(),
-            ParamsAdamW {
-                lr: config.learning_rate,
-                beta1: 0.9,
-                beta2: 0.999,
-                // Keras's epsilon.
-                eps: 1e-7,
-                weight_decay: 0.0,
-            },
-        )?;
-        let (mut best, mut best_epoch, mut best_weights) = (-1.0, 0, model.params.snapshot()?);
-        let mut order = train.clone();
-        let mut epochs = 0;
-        for epoch in 1..=config.max_epochs {
-            epochs = epoch;
-            order.shuffle(&mut rng);
-            let (mut loss_sum, mut hits) = (0.0, 0usize);
-            for chunk in order.chunks(config.batch) {
-                if stop.load(std::sync::atomic::Ordering::Relaxed) {
-                    return Err(TrainError::Cancelled);
-                }
-                let (x, y) = data.batch(chunk)?;
-                let logits = model.forward(&x)?;
-                let loss = candle_nn::loss::cross_entropy(&logits, &y)?;
-                opt.backward_step(&loss)?;
-                loss_sum += f64::from(loss.to_scalar::<f32>()?) * chunk.len() as f64;
-                let predicted: Vec<u32> = logits.argmax(1)?.to_vec1()?;
-                hits += predicted
-                    .iter()
-                    .zip(chunk)
-                    .filter(|(p, i)| **p == samples.y[**i])
-                    .count();
-                trained += chunk.len();
-            }
-            let val = accuracy(&model, &data, &validation)?;
-            if val > best {
-                (best, best_epoch, best_weights) = (val, epoch, model.params.snapshot()?);
-            }
-            let report = Progress {
-                fold: fold + 1,
-                folds: config.folds,
-                epoch,
-                max_epochs: config.max_epochs,
-                loss: loss_sum / order.len().max(1) as f64,
-                accuracy: hits as f64 / order.len().max(1) as f64,
-                validation_accuracy: val,
-                windows_per_second: trained as f64 / started.elapsed().as_secs_f64().max(1e-9),
-            };
-            if !progress(&report) {
-                return Err(TrainError::Cancelled);
-            }
-            if epoch - best_epoch >= config.patience {
-                break;
-            }
-        }
-        model.params.restore(&best_weights)?;
-        let (hits, loss, confusion) = evaluate(&model, &data, &test)?;
+        let (hits, loss, confusion) = evaluate(&network.model, &data, &test)?;
         let n = test.len().max(1) as f64;
         let (ceiling, baseline) = ceiling_and_baseline(samples, &rest, &test, labels);
         let mut test_participants: Vec<String> = test
@@ -434,18 +503,30 @@ pub fn cross_validate(
             ceiling,
             baseline,
         });
+        networks.push(network);
     }
+    // The network to deploy learns from everybody, validated on a held-out share as the
+    // folds were (there is no test fold left to monitor, even in paper mode).
+    let mut everybody: Vec<&str> = people.iter().map(String::as_str).collect();
+    let held = hold_out(&mut everybody, config.validation_share, &mut rng);
+    let (train, validation) = held_out(&kept, &held);
+    let (everyone, _, _) = run.fit(config.folds + 1, &train, &validation, &mut rng)?;
     let stat = |k: usize| mean_sd(&folds.iter().map(|f| f.top[k]).collect::<Vec<_>>());
     let (t1, t2, t3) = (stat(0), stat(1), stat(2));
-    Ok(CvResult {
+    let result = CvResult {
         config: config.clone(),
         windows: kept.len(),
         top_mean: [t1.0, t2.0, t3.0],
         top_sd: [t1.1, t2.1, t3.1],
         ceiling_mean: mean_sd(&folds.iter().map(|f| f.ceiling).collect::<Vec<_>>()).0,
         baseline_mean: mean_sd(&folds.iter().map(|f| f.baseline).collect::<Vec<_>>()).0,
-        windows_per_second: trained as f64 / started.elapsed().as_secs_f64().max(1e-9),
+        windows_per_second: run.throughput(),
         folds,
+    };
+    Ok(Trained {
+        result,
+        folds: networks,
+        everyone,
     })
 }
 
@@ -505,11 +586,13 @@ mod tests {
             ..TrainConfig::paper(Architecture::Lstm)
         };
         let mut epochs = 0;
-        let result = cross_validate(&s, 3, &config, &Default::default(), &mut |_| {
+        let trained = cross_validate(&s, 3, &config, &Default::default(), &mut |_| {
             epochs += 1;
             true
         })
         .unwrap();
+        let result = &trained.result;
+        assert_eq!(trained.folds.len(), 3);
         assert!(epochs >= 3);
         assert_eq!(result.folds.len(), 3);
         let mut seen: Vec<String> = result
@@ -534,6 +617,18 @@ mod tests {
         assert!(result.top_mean[0] > 0.8, "top-1 {}", result.top_mean[0]);
         assert!(
             result.top_mean[2] >= result.top_mean[1] && result.top_mean[1] >= result.top_mean[0]
+        );
+        // The network trained on everybody, fed raw features, predicts the pattern too.
+        let predicted = trained.everyone.predictions(&s.x).unwrap();
+        let right = predicted
+            .iter()
+            .zip(&s.y)
+            .filter(|(p, y)| **p == **y as usize)
+            .count();
+        assert!(
+            right as f64 > 0.8 * s.len() as f64,
+            "{right} of {}",
+            s.len()
         );
         // A cancel stops at once.
         let cancelled = cross_validate(&s, 3, &config, &Default::default(), &mut |_| false);

@@ -91,7 +91,7 @@ impl Blobs {
     /// Deletes the rows and files of blobs nothing refers to any more.
     pub async fn collect_garbage(&self, conn: &mut SqliteConnection) -> StoreResult<usize> {
         let gone: Vec<String> = sqlx::query_scalar(
-            "DELETE FROM blobs WHERE sha256 NOT IN (SELECT blob_sha256 FROM videos UNION SELECT blob_sha256 FROM recordings) RETURNING sha256",
+            "DELETE FROM blobs WHERE sha256 NOT IN (SELECT blob_sha256 FROM videos UNION SELECT blob_sha256 FROM recordings UNION SELECT blob_sha256 FROM models) RETURNING sha256",
         )
         .fetch_all(&mut *conn)
         .await?;

@@ -37,7 +37,7 @@ pub async fn enqueue(
     study: StudyId,
     kind: &str,
     params: &serde_json::Value,
-    by: UserId,
+    by: Option<UserId>,
 ) -> StoreResult<Job> {
     Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
         "INSERT INTO jobs (study_id, kind, params, created_by, created_at) VALUES (?, ?, ?, ?, ?) RETURNING {COLUMNS}"

@@ -107,3 +107,12 @@ pub async fn study_of_job(db: &SqlitePool, id: crate::ids::JobId) -> StoreResult
         .fetch_one(db)
         .await?)
 }
+
+pub async fn study_of_model(db: &SqlitePool, id: crate::ids::ModelId) -> StoreResult<StudyId> {
+    Ok(
+        sqlx::query_scalar("SELECT study_id FROM models WHERE id = ?")
+            .bind(id)
+            .fetch_one(db)
+            .await?,
+    )
+}

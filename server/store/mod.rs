@@ -6,6 +6,7 @@ pub mod datasets;
 pub mod jobs;
 pub mod labels;
 pub mod members;
+pub mod models;
 pub mod participants;
 pub mod questionnaires;
 pub mod recordings;

@@ -61,7 +61,7 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
     // benchmark's throughput, as no job of the study has measured one yet.
     let estimate = &job["params"]["estimate"];
     assert!(estimate["windows"].as_u64().unwrap() > 500, "{estimate}");
-    assert_eq!(estimate["windows_per_second"], 940.0);
+    assert_eq!(estimate["windows_per_second"], 1550.0);
 
     // The event stream: the job as it changes, ending with its result.
     let mut response = api
@@ -111,7 +111,7 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
     // Its page: accuracy against attempts, and the folds with ceiling and baseline.
     let page = api.text(&format!("/jobs/{id}")).await;
     assert!(
-        page.contains(r#"id="attempts""#) && page.contains("lookup baseline"),
+        page.contains(r#"class="boxplot attempts""#) && page.contains("lookup baseline"),
         "{page}"
     );
     assert_eq!(page.matches("<tr><td>").count(), 2, "one row per fold");
@@ -183,7 +183,7 @@ async fn a_dead_workers_job_is_taken_up_again() {
         gazelab::ids::StudyId(study),
         "train",
         &params,
-        admin.id,
+        Some(admin.id),
     )
     .await
     .unwrap();

@@ -7,12 +7,10 @@
     source.addEventListener("job", function (e) {
       var job = JSON.parse(e.data);
       row.querySelector(".status").textContent = job.status;
-      var p = job.progress;
-      if (p) {
-        row.querySelector("progress").value = ((p.fold - 1) * p.max_epochs + p.epoch) / (p.folds * p.max_epochs);
-        row.querySelector(".summary").textContent = "fold " + p.fold + "/" + p.folds + ", epoch " + p.epoch + "/" + p.max_epochs +
-          ": loss " + p.loss.toFixed(3) + ", accuracy " + (100 * p.accuracy).toFixed(1) + " %, validation " +
-          (100 * p.validation_accuracy).toFixed(1) + " % (" + Math.round(p.windows_per_second) + " windows/s)";
+      // The server words the progress (fold, epoch, run of a grid) and how far it is.
+      if (job.progress) {
+        row.querySelector("progress").value = job.done;
+        row.querySelector(".summary").textContent = job.summary;
       }
       if (job.status !== "queued" && job.status !== "running") {
         source.close();

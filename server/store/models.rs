@@ -1,0 +1,132 @@
+//! The model registry's rows. A model's weights live in a blob; the row says what they are
+//! (architecture, label set, fold count) and where they came from (job, run, dataset,
+//! configuration, cross-validation results).
+
+use serde::Serialize;
+use sqlx::SqlitePool;
+
+use super::{Store, StoreError, StoreResult, blobs, now};
+use crate::ids::{DatasetId, JobId, ModelId, StudyId, UserId};
+
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct Model {
+    pub id: ModelId,
+    pub study_id: StudyId,
+    pub name: String,
+    /// `trained` (here) or `external` (an uploaded ONNX file).
+    pub source: String,
+    /// `lstm` or `transformer`; none for external models.
+    pub architecture: Option<String>,
+    pub label_set: String,
+    pub job_id: Option<JobId>,
+    pub run: Option<i64>,
+    pub dataset_id: Option<DatasetId>,
+    #[schema(value_type = Option<Object>)]
+    pub config: Option<sqlx::types::Json<serde_json::Value>>,
+    #[schema(value_type = Option<Object>)]
+    pub result: Option<sqlx::types::Json<serde_json::Value>>,
+    #[schema(value_type = Option<Object>)]
+    pub spec: Option<sqlx::types::Json<serde_json::Value>>,
+    pub folds: i64,
+    #[serde(skip)]
+    pub blob_sha256: String,
+    pub created_at: i64,
+}
+
+const COLUMNS: &str =
+    "id, study_id, name, source, architecture, label_set, job_id, run, dataset_id,
+    config, result, spec, folds, blob_sha256, created_at";
+
+/// What a new model row holds besides its weights.
+#[derive(Debug, Clone)]
+pub struct NewModel {
+    pub study: StudyId,
+    pub name: String,
+    pub source: &'static str,
+    pub architecture: Option<String>,
+    pub label_set: String,
+    pub job: Option<(JobId, i64)>,
+    pub dataset: Option<DatasetId>,
+    pub config: Option<serde_json::Value>,
+    pub result: Option<serde_json::Value>,
+    pub spec: Option<serde_json::Value>,
+    pub folds: i64,
+    pub by: Option<UserId>,
+}
+
+/// Stores the weights and the row together: the file is removed again when the row cannot
+/// be written, so nothing half-registered stays behind.
+pub async fn create(store: &Store, new: &NewModel, weights: &[u8]) -> StoreResult<Model> {
+    let pending = store.blobs.pending_from(weights).await?;
+    let stored = store.blobs.persist(pending).await?;
+    let inserted = async {
+        let mut tx = store.db.begin().await?;
+        blobs::register(&mut tx, &stored).await?;
+        let model: Model = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+            "INSERT INTO models (study_id, name, source, architecture, label_set, job_id, run,
+                dataset_id, config, result, spec, folds, blob_sha256, created_by, created_at)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING {COLUMNS}"
+        )))
+        .bind(new.study)
+        .bind(&new.name)
+        .bind(new.source)
+        .bind(&new.architecture)
+        .bind(&new.label_set)
+        .bind(new.job.map(|j| j.0))
+        .bind(new.job.map(|j| j.1))
+        .bind(new.dataset)
+        .bind(new.config.as_ref().map(sqlx::types::Json))
+        .bind(new.result.as_ref().map(sqlx::types::Json))
+        .bind(new.spec.as_ref().map(sqlx::types::Json))
+        .bind(new.folds)
+        .bind(&stored.sha256)
+        .bind(new.by)
+        .bind(now())
+        .fetch_one(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok::<_, StoreError>(model)
+    }
+    .await;
+    if inserted.is_err() {
+        store.blobs.discard(&stored).await;
+    }
+    inserted
+}
+
+pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Model>> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM models WHERE study_id = ? ORDER BY id"
+    )))
+    .bind(study)
+    .fetch_all(db)
+    .await?)
+}
+
+pub async fn get(db: &SqlitePool, id: ModelId) -> StoreResult<Model> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM models WHERE id = ?"
+    )))
+    .bind(id)
+    .fetch_one(db)
+    .await?)
+}
+
+/// The models a job has registered so far, by run: a resumed grid skips these.
+pub async fn of_job(db: &SqlitePool, job: JobId) -> StoreResult<Vec<Model>> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM models WHERE job_id = ? ORDER BY run"
+    )))
+    .bind(job)
+    .fetch_all(db)
+    .await?)
+}
+
+/// The model's weights file.
+pub async fn weights(store: &Store, model: &Model) -> StoreResult<Vec<u8>> {
+    Ok(tokio::fs::read(store.blobs.path_of(&model.blob_sha256)).await?)
+}
+
+pub async fn delete(store: &Store, id: ModelId) -> StoreResult<()> {
+    super::delete_collecting(store, "DELETE FROM models WHERE id = ?", id).await
+}
