@@ -113,6 +113,10 @@ struct NewGrid {
     /// `L5` and `L13` by default.
     #[serde(default)]
     sets: Option<Vec<String>>,
+    /// A protocol of one's own instead of a preset, for every run (its architecture is
+    /// each run's).
+    #[serde(default)]
+    config: Option<TrainConfig>,
 }
 
 async fn start_grid(
@@ -140,8 +144,15 @@ async fn start_grid(
     for set in sets {
         for dataset in super::datasets::create_paper(state, &access.study, set).await? {
             for &architecture in &architectures {
-                let config = TrainConfig::preset(preset, architecture)
-                    .map_err(|e| Invalid::new("preset", e))?;
+                let config = match &new.config {
+                    Some(c) => TrainConfig {
+                        architecture,
+                        ..c.clone()
+                    },
+                    None => TrainConfig::preset(preset, architecture)
+                        .map_err(|e| Invalid::new("preset", e))?,
+                };
+                config.validate().map_err(|e| Invalid::new("config", e))?;
                 runs.push(Run {
                     dataset_id: dataset.id,
                     config,
@@ -188,6 +199,7 @@ async fn grid_page(
         preset: Some(form.preset),
         architectures: None,
         sets: None,
+        config: None,
     };
     match start_grid(&state, &access, new).await {
         Ok(job) => Ok(redirect(
@@ -555,14 +567,14 @@ async fn retry_page(
 
 /// One Figure 6 panel: accuracy against attempts, one line per model, with the top-1
 /// ceiling and lookup baseline drawn across.
-struct Figure {
-    title: String,
-    lines: Vec<crate::plot::AttemptsLine>,
+pub(super) struct Figure {
+    pub(super) title: String,
+    pub(super) lines: Vec<crate::plot::AttemptsLine>,
     /// (name, y, value in %) of the top-1 reference levels.
-    references: Vec<(&'static str, f32, f64)>,
+    pub(super) references: Vec<(&'static str, f32, f64)>,
 }
 
-fn figure(title: String, runs: &[&RunResult]) -> Figure {
+pub(super) fn figure(title: String, runs: &[&RunResult]) -> Figure {
     let lines = crate::plot::attempts(
         &runs
             .iter()

@@ -12,6 +12,7 @@ mod labels;
 pub mod limit;
 mod members;
 mod metrics;
+mod models;
 mod participants;
 mod questionnaires;
 mod recordings;
@@ -114,6 +115,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(metrics::routes())
         .merge(datasets::routes())
         .merge(jobs::routes())
+        .merge(models::routes())
         .merge(respond::routes())
         .merge(questionnaires::routes())
         .merge(tokens::routes())

@@ -280,13 +280,10 @@ async fn train_run(
             *l.lock().expect("not poisoned") = Some(p.clone());
             true
         })?;
-        let mut named: Vec<(String, &Network)> = trained
-            .folds
-            .iter()
-            .enumerate()
-            .map(|(k, n)| (format!("fold{}", k + 1), n))
+        let named: Vec<(String, &Network)> = network::names(trained.folds.len())
+            .into_iter()
+            .zip(trained.folds.iter().chain([&trained.everyone]))
             .collect();
-        named.push(("all".to_owned(), &trained.everyone));
         let bytes = network::save(&named)?;
         Ok::<_, TrainError>((trained.result, bytes))
     });

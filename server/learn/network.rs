@@ -75,6 +75,15 @@ impl Network {
     }
 }
 
+/// The names of a registry model's networks: its folds' (`fold1` …) and, last, the one
+/// trained on everybody (`all`).
+pub fn names(folds: usize) -> Vec<String> {
+    (1..=folds)
+        .map(|k| format!("fold{k}"))
+        .chain(std::iter::once("all".to_owned()))
+        .collect()
+}
+
 /// One safetensors file holding `networks` under their names.
 pub fn save(networks: &[(String, &Network)]) -> Result<Vec<u8>> {
     let mut tensors = Vec::new();
@@ -145,7 +154,8 @@ mod tests {
                     sd: [2.0; FEATURES],
                 })
                 .collect();
-            let names = vec!["fold1".to_owned(), "all".to_owned()];
+            let names = names(1);
+            assert_eq!(names, ["fold1", "all"]);
             let bytes =
                 save(&[(names[0].clone(), &nets[0]), (names[1].clone(), &nets[1])]).unwrap();
             let back = load(&bytes, architecture, 5, &names).unwrap();

@@ -33,6 +33,7 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
         "{recording_id}",
         "{questionnaire_id}",
         "{job_id}",
+        "{model_id}",
     ]
     .iter()
     .any(|p| path.contains(p));
@@ -100,6 +101,7 @@ struct Ids {
     study: i64,
     dataset: i64,
     job: i64,
+    model: i64,
     participant: i64,
     video: i64,
     member: i64,
@@ -230,6 +232,7 @@ impl World {
             .await;
         assert_eq!(status, StatusCode::CREATED, "{job}");
         Ids {
+            model: self.model(study).await,
             job: job["id"].as_i64().unwrap(),
             dataset: dataset["id"].as_i64().unwrap(),
             questionnaire: q["id"].as_i64().unwrap(),
@@ -239,6 +242,41 @@ impl World {
             member: member.id.0,
             recording: imported["recordings"][0].as_i64().unwrap(),
         }
+    }
+}
+
+impl World {
+    /// A registered model with real (untrained) networks: two folds and the one on everybody.
+    async fn model(&self, study: i64) -> i64 {
+        use gazelab::learn::model::{Architecture, Model};
+        use gazelab::learn::network::{self, Network};
+        let nets: Vec<Network> = (0..3)
+            .map(|seed| Network {
+                model: Model::new(Architecture::Lstm, 5, seed, &candle_core::Device::Cpu).unwrap(),
+                mean: [0.0; 28],
+                sd: [1.0; 28],
+            })
+            .collect();
+        let bytes =
+            network::save(&network::names(2).into_iter().zip(&nets).collect::<Vec<_>>()).unwrap();
+        let new = gazelab::store::models::NewModel {
+            study: gazelab::ids::StudyId(study),
+            name: "m".into(),
+            source: "trained",
+            architecture: Some("lstm".into()),
+            label_set: "L5".into(),
+            job: None,
+            dataset: None,
+            config: None,
+            result: None,
+            spec: None,
+            folds: 2,
+            by: None,
+        };
+        let model = gazelab::store::models::create(&self.app.store, &new, &bytes)
+            .await
+            .unwrap();
+        model.id.0
     }
 }
 
@@ -298,6 +336,7 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
                 .replace("{user_id}", &ids.member.to_string())
                 .replace("{dataset_id}", &ids.dataset.to_string())
                 .replace("{job_id}", &ids.job.to_string())
+                .replace("{model_id}", &ids.model.to_string())
                 .replace("{token_id}", &token_id.to_string());
             let is_api = path.starts_with("/api/");
             let response = match (caller, is_api) {

@@ -11,13 +11,13 @@ use serde_json::{Value, json};
 use crate::helpers::{Api, TestApp, spawn_app_with};
 
 /// A cross-validation small enough for a test: two folds, one window in `step`, `epochs`.
-fn small(epochs: usize, step: usize) -> Value {
+pub fn small(epochs: usize, step: usize) -> Value {
     json!({"architecture": "lstm", "max_epochs": epochs, "batch": 20, "patience": 10,
            "learning_rate": 0.001, "folds": 2, "window_step": step, "validation": "held_out",
            "validation_share": 0.15, "seed": 3})
 }
 
-async fn demo(workers: usize) -> (TestApp, Api, i64, i64) {
+pub async fn demo(workers: usize) -> (TestApp, Api, i64, i64) {
     let app = spawn_app_with(|c| c.workers = workers).await;
     let (study, api) = app.demo().await;
     let made = api
@@ -31,7 +31,7 @@ async fn demo(workers: usize) -> (TestApp, Api, i64, i64) {
     (app, api, study.0, dataset)
 }
 
-async fn wait_for(api: &Api, job: i64, done: impl Fn(&Value) -> bool) -> Value {
+pub async fn wait_for(api: &Api, job: i64, done: impl Fn(&Value) -> bool) -> Value {
     let started = Instant::now();
     loop {
         let (_, j) = api.get(&format!("/api/v1/jobs/{job}")).await;
@@ -230,4 +230,73 @@ async fn a_dead_workers_job_is_taken_up_again() {
         .await
         .unwrap()
     );
+}
+
+/// The paper's grid in one job: one run per dataset and model, each registering its model,
+/// one results table. A grid whose worker dies resumes after its last finished run instead
+/// of training those again.
+#[tokio::test]
+async fn a_grid_fills_one_results_table_and_resumes_after_its_last_finished_run() {
+    let (app, api, study, _) = demo(0).await;
+    let (status, job) = api
+        .post(
+            &format!("/api/v1/studies/{study}/jobs/grid"),
+            json!({"sets": ["L5"], "architectures": ["lstm"], "config": small(1, 60)}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{job}");
+    assert_eq!(job["kind"], "grid");
+    let id = job["id"].as_i64().unwrap();
+    assert_eq!(job["params"]["runs"].as_array().unwrap().len(), 8);
+    assert!(job["params"]["estimate"]["seconds"].as_f64().unwrap() > 0.0);
+
+    let worker = |name: &str| {
+        tokio::spawn(gazelab::jobs::work(
+            app.store.clone(),
+            name.into(),
+            std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+        ))
+    };
+    let first = worker("first");
+    let running = wait_for(&api, id, |j| j["progress"]["run"].as_u64() >= Some(3)).await;
+    assert_eq!(running["progress"]["runs"], 8, "{running}");
+    // The worker dies mid-grid: its finished runs' models are registered, the rest not.
+    first.abort();
+    let before = gazelab::store::models::of_job(&app.store.db, gazelab::ids::JobId(id))
+        .await
+        .unwrap();
+    assert!((2..8).contains(&before.len()), "{} runs kept", before.len());
+
+    let second = worker("second");
+    let done = wait_for(&api, id, |j| {
+        j["status"] == "succeeded" || j["status"] == "failed"
+    })
+    .await;
+    second.abort();
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["attempts"], 2);
+    let runs = done["result"]["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 8);
+    let after = gazelab::store::models::of_job(&app.store.db, gazelab::ids::JobId(id))
+        .await
+        .unwrap();
+    assert_eq!(after.len(), 8, "one model per run, none trained twice");
+    for (k, (run, model)) in runs.iter().zip(&after).enumerate() {
+        assert_eq!(run["run"], k);
+        assert_eq!(run["model_id"], model.id.0);
+    }
+    for kept in &before {
+        assert!(
+            after.iter().any(|m| m.id == kept.id),
+            "model {} kept",
+            kept.id.0
+        );
+    }
+
+    // One results table, on the page and as CSV.
+    let page = api.text(&format!("/jobs/{id}")).await;
+    assert_eq!(page.matches(r#"<a href="/models/"#).count(), 8, "{page}");
+    let csv = api.text(&format!("/api/v1/jobs/{id}/results.csv")).await;
+    assert_eq!(csv.lines().count(), 9, "{csv}");
+    assert!(csv.starts_with("dataset,label_set,model,model_id"), "{csv}");
 }

@@ -9,6 +9,7 @@ mod health;
 mod helpers;
 mod jobs;
 mod labels;
+mod models;
 mod openapi;
 mod participants;
 mod questionnaires;
