@@ -1,16 +1,26 @@
-//! Training throughput of the two models on a paper-sized dataset (the synthetic study's
-//! children on the animation: about 30,000 windows of 30 × 28), in windows per second for
-//! one epoch at batch 20 and batch 256, with the process's peak memory. One thread, as
-//! DESIGN.md's figures. `cargo bench --bench train` (add `-- quick` for a tenth of the
-//! windows). The Keras comparison of issue 8 is not in this run yet: see README.md.
+//! Training speed and accuracy of the two models against TensorFlow/Keras, in the same run
+//! and on the same `.npy` export of a paper-sized dataset (the synthetic study's children on
+//! the animation: about 33,000 windows of 30 × 28).
+//!
+//! - Throughput: windows per second of one training epoch of one fold (the batches alone),
+//!   batch 20 and batch 256, and the process's peak memory.
+//! - Accuracy: 6-fold participant-grouped cross-validation under the same protocol (every
+//!   10th window, at most 10 epochs, early stopping on held-out participants), top-1 of both.
+//!
+//! One thread on both sides. Keras runs `benches/keras_train.py` with the Python named by
+//! `GAZELAB_KERAS_PYTHON` (default `/var/tmp/gazelab-keras/bin/python`, made by
+//! `scripts/bench-keras-env.sh`); without it the Rust figures alone are printed.
+//! `cargo bench --bench train` (add `-- quick` for a tenth of the windows in the throughput).
 
-use std::time::Instant;
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use gazelab::gaze::labels::LabelSet;
-use gazelab::learn::Samples;
 use gazelab::learn::model::Architecture;
 use gazelab::learn::train::{TrainConfig, cross_validate};
+use gazelab::learn::{Samples, export};
 use gazelab::synth;
+use serde_json::Value;
 
 fn peak_memory_mb() -> f64 {
     std::fs::read_to_string("/proc/self/status")
@@ -21,6 +31,62 @@ fn peak_memory_mb() -> f64 {
                 .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
         })
         .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// The Python with TensorFlow, if there is one.
+fn keras_python() -> Option<PathBuf> {
+    let python = std::env::var_os("GAZELAB_KERAS_PYTHON")
+        .map_or_else(|| "/var/tmp/gazelab-keras/bin/python".into(), PathBuf::from);
+    python.exists().then_some(python)
+}
+
+/// Runs the Keras side with `args` (words without spaces) and reads the JSON object it
+/// prints last.
+fn keras(python: &Path, args: &str) -> Option<Value> {
+    let args: Vec<&str> = args.split_whitespace().collect();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/keras_train.py");
+    let out = Command::new(python)
+        .arg(script)
+        .args(&args)
+        .output()
+        .expect("python starts");
+    if !out.status.success() {
+        eprintln!(
+            "keras_train.py {args:?} failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        return None;
+    }
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(stdout.lines().last()?).ok()
+}
+
+/// Rust's training throughput: one epoch of the first fold, the batches' time alone.
+fn rust_throughput(
+    samples: &Samples,
+    architecture: Architecture,
+    batch: usize,
+    step: usize,
+) -> f64 {
+    let config = TrainConfig {
+        max_epochs: 1,
+        batch,
+        window_step: step,
+        ..TrainConfig::paper(architecture)
+    };
+    let mut rate = 0.0;
+    let _ = cross_validate(
+        samples,
+        LabelSet::L5.count(),
+        &config,
+        &Default::default(),
+        &mut |p| {
+            rate = p.windows_per_second;
+            // One fold is enough to measure.
+            false
+        },
+    );
+    rate
 }
 
 fn main() {
@@ -34,40 +100,93 @@ fn main() {
         let labels = synth::output::truth_l5(&p.truth[0]);
         samples.push_recording(&features, &labels, 1, &p.code, gazelab::ids::VideoId(1));
     }
+    let dir = tempfile::tempdir().expect("a temporary folder");
+    for (name, bytes) in [
+        ("X.npy", export::x_npy(&samples)),
+        ("y.npy", export::y_npy(&samples)),
+        ("groups.npy", export::groups_npy(&samples)),
+        ("start.npy", export::start_npy(&samples)),
+    ] {
+        std::fs::write(dir.path().join(name), bytes).expect("export written");
+    }
+    let path = dir.path().to_str().expect("a UTF-8 path");
+    let python = keras_python();
     println!(
-        "{} windows (children, animation, L5 truth); {} threads",
+        "{} windows (children, animation, L5 truth); Keras: {}",
         samples.len(),
-        std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "default".into())
+        python.as_ref().map_or_else(
+            || "not installed (scripts/bench-keras-env.sh)".to_owned(),
+            |p| p.display().to_string()
+        )
     );
+
+    let step = if quick { 10 } else { 1 };
+    println!("\n| model | batch | gazelab windows/s | Keras windows/s | gazelab / Keras |");
+    println!("|---|---:|---:|---:|---:|");
+    let mut keras_memory: f64 = 0.0;
     for architecture in [Architecture::Lstm, Architecture::Transformer] {
         for batch in [20, 256] {
-            // One epoch of one fold: five sixths of the windows pass through training.
-            let config = TrainConfig {
-                max_epochs: 1,
-                batch,
-                window_step: if quick { 10 } else { 1 },
-                ..TrainConfig::paper(architecture)
-            };
-            let mut rate = 0.0;
-            let started = Instant::now();
-            let mut folds = 0;
-            let _ = cross_validate(
-                &samples,
-                LabelSet::L5.count(),
-                &config,
-                &Default::default(),
-                &mut |p| {
-                    rate = p.windows_per_second;
-                    folds += 1;
-                    // One fold is enough to measure.
-                    folds < 1
-                },
+            let ours = rust_throughput(&samples, architecture, batch, step);
+            let args = format!(
+                "throughput {path} --labels 5 --model {} --batch {batch}",
+                architecture.slug()
             );
+            let theirs = python.as_ref().and_then(|py| keras(py, &args));
+            let rate = theirs
+                .as_ref()
+                .and_then(|t| t["windows_per_second"].as_f64());
+            if let Some(t) = &theirs {
+                keras_memory = keras_memory.max(t["peak_memory_mb"].as_f64().unwrap_or(0.0));
+            }
             println!(
-                "{architecture:?} batch {batch}: {rate:.0} windows/s ({:.1} s), peak memory {:.0} MB",
-                started.elapsed().as_secs_f64(),
-                peak_memory_mb()
+                "| {} | {batch} | {ours:.0} | {} | {} |",
+                architecture.title(),
+                rate.map_or("–".into(), |r| format!("{r:.0}")),
+                rate.map_or("–".into(), |r| format!("{:.2}×", ours / r)),
             );
         }
+    }
+    println!(
+        "\npeak memory: gazelab {:.0} MB (the whole benchmark process, study included); Keras {:.0} MB (largest run)",
+        peak_memory_mb(),
+        keras_memory
+    );
+
+    // Accuracy under one protocol: the quick preset's, six folds by participant.
+    println!("\n| model | gazelab top-1 | Keras top-1 | difference | gazelab s | Keras s |");
+    println!("|---|---:|---:|---:|---:|---:|");
+    for architecture in [Architecture::Lstm, Architecture::Transformer] {
+        let config = TrainConfig::preset("quick", architecture).expect("a preset");
+        let started = std::time::Instant::now();
+        let ours = cross_validate(
+            &samples,
+            LabelSet::L5.count(),
+            &config,
+            &Default::default(),
+            &mut |_| true,
+        )
+        .expect("training runs");
+        let seconds = started.elapsed().as_secs_f64();
+        let top1 = ours.result.top_mean[0];
+        let args = format!(
+            "cv {path} --labels 5 --model {} --epochs {} --step {}",
+            architecture.slug(),
+            config.max_epochs,
+            config.window_step
+        );
+        let theirs = python.as_ref().and_then(|py| keras(py, &args));
+        let keras_top1 = theirs.as_ref().and_then(|t| t["top_mean"][0].as_f64());
+        println!(
+            "| {} | {:.1} % ± {:.1} | {} | {} | {seconds:.0} | {} |",
+            architecture.title(),
+            top1 * 100.0,
+            ours.result.top_sd[0] * 100.0,
+            keras_top1.map_or("–".into(), |k| format!("{:.1} %", k * 100.0)),
+            keras_top1.map_or("–".into(), |k| format!("{:+.1}", (top1 - k) * 100.0)),
+            theirs
+                .as_ref()
+                .and_then(|t| t["seconds"].as_f64())
+                .map_or("–".into(), |s| format!("{s:.0}")),
+        );
     }
 }

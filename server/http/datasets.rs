@@ -195,7 +195,8 @@ async fn delete_api(
 #[derive(Deserialize, utoipa::IntoParams)]
 struct ExportQuery {
     /// `x` (X.npy, float32 n×30×28), `y` (y.npy, int64 n), `groups` (groups.npy, participant
-    /// codes) or `csv` (one row per window and step).
+    /// codes), `start` (start.npy, each window's first frame, int64 n) or `csv` (one row per
+    /// window and step).
     file: String,
 }
 
@@ -219,8 +220,18 @@ async fn export_api(
             npy,
             &format!("dataset-{id}-groups.npy"),
         ),
+        "start" => download::file(
+            export::start_npy(&s),
+            npy,
+            &format!("dataset-{id}-start.npy"),
+        ),
         "csv" => download::csv(export::csv(&s), &format!("dataset-{id}.csv")),
-        other => return Err(download::unknown_format(other, "x, y, groups or csv")),
+        other => {
+            return Err(download::unknown_format(
+                other,
+                "x, y, groups, start or csv",
+            ));
+        }
     })
 }
 

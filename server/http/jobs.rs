@@ -393,6 +393,23 @@ fn row(job: Job, datasets: &[Dataset]) -> JobRow {
 }
 
 /// How far a job is (0–1) and a line saying where it is or what it found.
+/// The time left if the rest goes as fast as what is done, every network running all its
+/// epochs (early stopping ends most sooner, hence "at most").
+fn remaining(elapsed_s: f64, done: f64) -> String {
+    if done < 0.01 || elapsed_s < 1.0 {
+        return String::new();
+    }
+    let left = elapsed_s * (1.0 - done) / done;
+    let words = if left < 90.0 {
+        format!("{left:.0} s")
+    } else if left < 5400.0 {
+        format!("{:.0} min", left / 60.0)
+    } else {
+        format!("{:.1} h", left / 3600.0)
+    };
+    format!(", at most about {words} left")
+}
+
 fn progress_of(job: &Job) -> (f64, String) {
     let progress = job.progress.as_ref().map(|p| &p.0);
     let num = |k: &str| progress.and_then(|p| p[k].as_f64()).unwrap_or(0.0);
@@ -443,14 +460,18 @@ fn progress_of(job: &Job) -> (f64, String) {
             } else {
                 String::new()
             };
+            let elapsed = job
+                .started_at
+                .map_or(0.0, |t| (crate::store::now() - t) as f64);
             format!(
-                "{run}{stage}, epoch {}/{}: loss {:.3}, accuracy {:.1} %, validation {:.1} % ({:.0} windows/s)",
+                "{run}{stage}, epoch {}/{}: loss {:.3}, accuracy {:.1} %, validation {:.1} % ({:.0} windows/s){}",
                 num("epoch"),
                 num("max_epochs"),
                 num("loss"),
                 num("accuracy") * 100.0,
                 num("validation_accuracy") * 100.0,
-                num("windows_per_second")
+                num("windows_per_second"),
+                remaining(elapsed, done)
             )
         }
         (None, None) => job.error.clone().unwrap_or_default(),
@@ -717,4 +738,17 @@ async fn results_csv(
         body,
         &format!("job-{}-results.csv", job.id),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::remaining;
+
+    #[test]
+    fn the_time_left_scales_what_is_done_and_says_nothing_before_it_can_know() {
+        assert_eq!(remaining(60.0, 0.5), ", at most about 60 s left");
+        assert_eq!(remaining(600.0, 0.1), ", at most about 90 min left");
+        assert_eq!(remaining(3600.0, 0.25), ", at most about 3.0 h left");
+        assert_eq!(remaining(30.0, 0.001), "");
+    }
 }

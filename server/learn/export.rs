@@ -14,11 +14,22 @@ pub fn x_npy(s: &Samples) -> Vec<u8> {
     out
 }
 
-pub fn y_npy(s: &Samples) -> Vec<u8> {
-    let array = ndarray::Array1::from_iter(s.y.iter().map(|y| i64::from(*y)));
+fn int64_npy(values: impl Iterator<Item = i64>) -> Vec<u8> {
     let mut out = Vec::new();
-    array.write_npy(&mut out).expect("in memory");
+    ndarray::Array1::from_iter(values)
+        .write_npy(&mut out)
+        .expect("in memory");
     out
+}
+
+pub fn y_npy(s: &Samples) -> Vec<u8> {
+    int64_npy(s.y.iter().map(|y| i64::from(*y)))
+}
+
+/// Each window's first frame (int64, n): a `start % k == 0` filter keeps the windows a
+/// run with window step k trains on.
+pub fn start_npy(s: &Samples) -> Vec<u8> {
+    int64_npy(s.start.iter().map(|v| i64::from(*v)))
 }
 
 /// NumPy's `<U{width}` array of the codes: version 1.0 header, then each string as

@@ -128,8 +128,10 @@ pub struct Progress {
     pub loss: f64,
     pub accuracy: f64,
     pub validation_accuracy: f64,
-    /// Training windows per second so far.
+    /// Training windows per second so far (the batches' time alone, without validation).
     pub windows_per_second: f64,
+    /// This network's epochs so far: (loss, accuracy, validation accuracy), for the curves.
+    pub history: Vec<[f64; 3]>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -313,8 +315,9 @@ struct Run<'a> {
     config: &'a TrainConfig,
     stop: &'a std::sync::atomic::AtomicBool,
     progress: &'a mut dyn FnMut(&Progress) -> bool,
-    started: std::time::Instant,
-    /// Windows trained on so far, over all runs, for the throughput.
+    /// Time spent in training batches and the windows they held, over all networks, for
+    /// the throughput (validation passes left out, as a training benchmark counts it).
+    training: std::time::Duration,
     trained: usize,
 }
 
@@ -356,10 +359,11 @@ impl Run<'_> {
         )?;
         let (mut best, mut best_epoch, mut best_weights) = (-1.0, 0, model.params.snapshot()?);
         let mut order = train.to_vec();
-        let mut epochs = 0;
+        let (mut epochs, mut history) = (0, Vec::new());
         for epoch in 1..=config.max_epochs {
             epochs = epoch;
             order.shuffle(rng);
+            let batches = std::time::Instant::now();
             let (mut loss_sum, mut hits) = (0.0, 0usize);
             for chunk in order.chunks(config.batch) {
                 if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -378,19 +382,26 @@ impl Run<'_> {
                     .count();
                 self.trained += chunk.len();
             }
+            self.training += batches.elapsed();
             let val = accuracy(&model, &data, validation)?;
             if val > best {
                 (best, best_epoch, best_weights) = (val, epoch, model.params.snapshot()?);
             }
+            let (loss, train_accuracy) = (
+                loss_sum / order.len().max(1) as f64,
+                hits as f64 / order.len().max(1) as f64,
+            );
+            history.push([loss, train_accuracy, val]);
             let report = Progress {
                 fold,
                 folds: config.folds,
                 epoch,
                 max_epochs: config.max_epochs,
-                loss: loss_sum / order.len().max(1) as f64,
-                accuracy: hits as f64 / order.len().max(1) as f64,
+                loss,
+                accuracy: train_accuracy,
                 validation_accuracy: val,
                 windows_per_second: self.throughput(),
+                history: history.clone(),
             };
             if !(self.progress)(&report) {
                 return Err(TrainError::Cancelled);
@@ -404,7 +415,7 @@ impl Run<'_> {
     }
 
     fn throughput(&self) -> f64 {
-        self.trained as f64 / self.started.elapsed().as_secs_f64().max(1e-9)
+        self.trained as f64 / self.training.as_secs_f64().max(1e-9)
     }
 }
 
@@ -449,7 +460,7 @@ pub fn cross_validate(
         config,
         stop,
         progress,
-        started: std::time::Instant::now(),
+        training: std::time::Duration::ZERO,
         trained: 0,
     };
     let held_out = |rows: &[usize], held: &[&str]| -> (Vec<usize>, Vec<usize>) {

@@ -689,3 +689,61 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
     element(&c, "#save-status[data-state='saved']").await;
     c.close().await.unwrap();
 }
+
+/// A job's page draws its loss and accuracy curves as the epochs come in over the event
+/// stream, and shows the end of the job without a manual reload.
+#[tokio::test]
+async fn a_training_jobs_page_draws_its_curves_live() {
+    let (app, api, study, dataset) = crate::jobs::demo(1).await;
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    c.goto(&app.url("/login")).await.unwrap();
+    fill(&c, "#email", gazelab::demo::DEMO_EMAIL).await;
+    fill(&c, "#password", gazelab::demo::DEMO_PASSWORD).await;
+    click(&c, "form[action='/login'] button").await;
+    element(&c, "header .who").await;
+
+    let (_, job) = api
+        .post(
+            &format!("/api/v1/studies/{study}/jobs"),
+            json!({"dataset_id": dataset, "config": crate::jobs::small(300, 40)}),
+        )
+        .await;
+    let id = job["id"].as_i64().unwrap();
+    c.goto(&app.url(&format!("/jobs/{id}"))).await.unwrap();
+    // Three epochs in, both charts hold a line of three points.
+    let drawn: Value = c
+        .execute_async(
+            r#"const done = arguments[arguments.length - 1];
+               const t0 = performance.now();
+               const check = () => {
+                 const loss = document.querySelector('#loss-curve polyline');
+                 const acc = document.querySelectorAll('#accuracy-curve polyline');
+                 const n = loss ? loss.getAttribute('points').trim().split(' ').length : 0;
+                 if (n >= 3 && acc.length === 2) done({ok: true, n, hidden: document.getElementById('curves').hidden,
+                     summary: document.querySelector('#live .summary').textContent});
+                 else if (performance.now() - t0 > 60000) done({ok: false, n});
+                 else setTimeout(check, 100);
+               };
+               check();"#,
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(drawn["ok"], true, "{drawn}");
+    assert_eq!(drawn["hidden"], false);
+    assert!(
+        drawn["summary"].as_str().unwrap().contains("epoch"),
+        "{drawn}"
+    );
+
+    api.post(&format!("/api/v1/jobs/{id}/cancel"), json!({}))
+        .await;
+    c.wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(Locator::XPath("//strong[@id='status'][text()='cancelled']"))
+        .await
+        .expect("the page shows the job's end");
+    c.close().await.unwrap();
+}
