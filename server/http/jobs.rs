@@ -747,7 +747,7 @@ mod tests {
     #[test]
     fn the_time_left_scales_what_is_done_and_says_nothing_before_it_can_know() {
         assert_eq!(remaining(60.0, 0.5), ", at most about 60 s left");
-        assert_eq!(remaining(600.0, 0.1), ", at most about 90 min left");
+        assert_eq!(remaining(600.0, 0.125), ", at most about 70 min left");
         assert_eq!(remaining(3600.0, 0.25), ", at most about 3.0 h left");
         assert_eq!(remaining(30.0, 0.001), "");
     }
