@@ -10,7 +10,8 @@
 //! One thread on both sides. Keras runs `benches/keras_train.py` with the Python named by
 //! `GAZELAB_KERAS_PYTHON` (default `/var/tmp/gazelab-keras/bin/python`, made by
 //! `scripts/bench-keras-env.sh`); without it the Rust figures alone are printed.
-//! `cargo bench --bench train` (add `-- quick` for a tenth of the windows in the throughput).
+//! `cargo bench --bench train` (add `-- quick` for a tenth of the windows in the throughput,
+//! `-- throughput` to leave out the accuracy comparison).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -90,6 +91,9 @@ fn rust_throughput(
 }
 
 fn main() {
+    // One thread, as the Keras side: candle sizes its parallel loops from this.
+    // SAFETY: no other thread exists yet.
+    unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
     let quick = std::env::args().any(|a| a == "quick");
     let study = synth::generate(&synth::fixture_settings());
     let video = &study.videos[0];
@@ -152,6 +156,9 @@ fn main() {
         keras_memory
     );
 
+    if std::env::args().any(|a| a == "throughput") {
+        return;
+    }
     // Accuracy under one protocol: the quick preset's, six folds by participant.
     println!("\n| model | gazelab top-1 | Keras top-1 | difference | gazelab s | Keras s |");
     println!("|---|---:|---:|---:|---:|---:|");

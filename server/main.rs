@@ -128,8 +128,22 @@ enum UserCommand {
     },
 }
 
-#[tokio::main]
-async fn main() -> ExitCode {
+fn main() -> ExitCode {
+    // One core per training job unless asked otherwise: candle sizes its parallel loops from
+    // RAYON_NUM_THREADS, and on a small machine its spinning pool slows the web and the
+    // other workers more than it speeds the one job (benches/README.md).
+    if std::env::var_os("RAYON_NUM_THREADS").is_none() {
+        // SAFETY: no other thread exists yet; the runtime starts below.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
+    }
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .expect("the async runtime starts")
+        .block_on(start())
+}
+
+async fn start() -> ExitCode {
     gazelab::init_tracing();
     match run(Cli::parse().command).await {
         Ok(()) => ExitCode::SUCCESS,

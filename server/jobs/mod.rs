@@ -112,8 +112,8 @@ pub struct Estimate {
 /// the developer machine (release build, one thread).
 pub fn default_throughput(architecture: Architecture) -> f64 {
     match architecture {
-        Architecture::Lstm => 1550.0,
-        Architecture::Transformer => 590.0,
+        Architecture::Lstm => 2200.0,
+        Architecture::Transformer => 1600.0,
     }
 }
 

@@ -13,6 +13,8 @@ use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Tensor, bail};
 
+use super::cpu::{contiguous, gemm, sigmoid};
+
 /// Every step's hidden state [batch, steps, hidden] of an LSTM over `x` [batch, steps,
 /// input], with `kernel` [input, 4·hidden], `recurrent` [hidden, 4·hidden], `bias`
 /// [4·hidden]; zero initial state.
@@ -68,66 +70,6 @@ struct Fused {
     /// Filled by the forward pass; each call of [`fused`] has its own op, so this belongs to
     /// exactly one forward pass.
     saved: Mutex<Option<Saved>>,
-}
-
-fn sigmoid(v: f32) -> f32 {
-    1.0 / (1.0 + (-v).exp())
-}
-
-/// `dst (m×n) = [dst +] a (m×k) · b (k×n)` on row-major slices; `a_t` / `b_t` read `a` as
-/// stored k×m / `b` as stored n×k (their transposes), and `dst_row` is the distance between
-/// rows of `dst` (n for a dense matrix).
-#[allow(clippy::too_many_arguments)]
-fn gemm(
-    dst: &mut [f32],
-    dst_row: usize,
-    a: &[f32],
-    a_t: bool,
-    b: &[f32],
-    b_t: bool,
-    (m, k, n): (usize, usize, usize),
-    accumulate: bool,
-) {
-    assert!(a.len() >= m * k && b.len() >= k * n);
-    assert!(m == 0 || dst.len() >= (m - 1) * dst_row + n);
-    let (a_cs, a_rs) = if a_t { (m, 1) } else { (1, k) };
-    let (b_cs, b_rs) = if b_t { (k, 1) } else { (1, n) };
-    // SAFETY: the asserts above keep every index the strides reach inside the slices, and
-    // `dst` does not alias `a` or `b` (it is borrowed mutably).
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            dst_row as isize,
-            accumulate,
-            a.as_ptr(),
-            a_cs as isize,
-            a_rs as isize,
-            b.as_ptr(),
-            b_cs as isize,
-            b_rs as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            // One thread: training runs beside the web server on a shared machine.
-            gemm::Parallelism::None,
-        );
-    }
-}
-
-fn contiguous<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
-    let CpuStorage::F32(data) = s else {
-        bail!("the fused LSTM runs on f32")
-    };
-    match l.contiguous_offsets() {
-        Some((from, to)) => Ok(&data[from..to]),
-        None => bail!("the fused LSTM needs contiguous inputs"),
-    }
 }
 
 impl Fused {

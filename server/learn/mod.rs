@@ -1,8 +1,10 @@
 //! Learning where people look: training sets cut from scene features and gaze labels, and
 //! (next) the paper's models. Pure.
 
+pub mod cpu;
 pub mod dataset;
 pub mod export;
+pub mod feedforward;
 pub mod lstm;
 pub mod model;
 pub mod network;

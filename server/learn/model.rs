@@ -10,7 +10,7 @@
 //! LSTM's forget bias 1 as Keras's `unit_forget_bias`), so a seed gives the same model.
 //! The models output logits; the softmax is applied by the loss and by `probabilities`.
 
-use candle_core::{D, Device, Module, Result, Tensor, Var};
+use candle_core::{D, Device, Result, Tensor, Var};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -150,9 +150,21 @@ pub struct Model {
     pub params: Params,
 }
 
+/// `x · kernel + bias` over the last dimension. A 3-D input is flattened to one GEMM:
+/// `broadcast_matmul` would copy the kernel per window and sum its gradient back over them.
 fn dense(p: &Params, name: &str, x: &Tensor) -> Result<Tensor> {
-    x.broadcast_matmul(p.get(&format!("{name}.kernel")))?
-        .broadcast_add(p.get(&format!("{name}.bias")))
+    let (kernel, bias) = (
+        p.get(&format!("{name}.kernel")),
+        p.get(&format!("{name}.bias")),
+    );
+    match *x.dims() {
+        [batch, steps, width] => x
+            .reshape((batch * steps, width))?
+            .matmul(kernel)?
+            .broadcast_add(bias)?
+            .reshape((batch, steps, kernel.dim(1)?)),
+        _ => x.matmul(kernel)?.broadcast_add(bias),
+    }
 }
 
 impl Model {
@@ -252,9 +264,14 @@ impl Model {
             .contiguous()?
             .reshape((batch, steps, HEADS * KEY_DIM))?;
         let x = x.add(&dense(p, "attention.output", &attended)?)?;
-        let ff = dense(p, "ff1", &ln("ln2", &x)?)?;
-        let ff = candle_nn::Activation::Swish.forward(&ff)?;
-        let x = x.add(&dense(p, "ff2", &ff)?)?;
+        let ff = super::feedforward::fused(
+            &ln("ln2", &x)?.reshape((batch * steps, FEATURES))?,
+            p.get("ff1.kernel"),
+            p.get("ff1.bias"),
+            p.get("ff2.kernel"),
+            p.get("ff2.bias"),
+        )?;
+        let x = x.add(&ff.reshape((batch, steps, FEATURES))?)?;
         dense(p, "out", &x.max(1)?)
     }
 }

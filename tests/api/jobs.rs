@@ -61,7 +61,7 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
     // benchmark's throughput, as no job of the study has measured one yet.
     let estimate = &job["params"]["estimate"];
     assert!(estimate["windows"].as_u64().unwrap() > 500, "{estimate}");
-    assert_eq!(estimate["windows_per_second"], 1550.0);
+    assert_eq!(estimate["windows_per_second"], 2200.0);
 
     // The event stream: the job as it changes, ending with its result.
     let mut response = api

@@ -1,0 +1,64 @@
+//! The CPU kernels the fused ops share: a single-threaded GEMM on row-major slices, and a
+//! view of a tensor's contiguous f32 storage.
+
+use candle_core::{CpuStorage, Layout, Result, bail};
+
+pub fn sigmoid(v: f32) -> f32 {
+    1.0 / (1.0 + (-v).exp())
+}
+
+/// `dst (m×n) = [dst +] a (m×k) · b (k×n)` on row-major slices; `a_t` / `b_t` read `a` as
+/// stored k×m / `b` as stored n×k (their transposes), and `dst_row` is the distance between
+/// rows of `dst` (n for a dense matrix).
+#[allow(clippy::too_many_arguments)]
+pub fn gemm(
+    dst: &mut [f32],
+    dst_row: usize,
+    a: &[f32],
+    a_t: bool,
+    b: &[f32],
+    b_t: bool,
+    (m, k, n): (usize, usize, usize),
+    accumulate: bool,
+) {
+    assert!(a.len() >= m * k && b.len() >= k * n);
+    assert!(m == 0 || dst.len() >= (m - 1) * dst_row + n);
+    let (a_cs, a_rs) = if a_t { (m, 1) } else { (1, k) };
+    let (b_cs, b_rs) = if b_t { (k, 1) } else { (1, n) };
+    // SAFETY: the asserts above keep every index the strides reach inside the slices, and
+    // `dst` does not alias `a` or `b` (it is borrowed mutably).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            dst_row as isize,
+            accumulate,
+            a.as_ptr(),
+            a_cs as isize,
+            a_rs as isize,
+            b.as_ptr(),
+            b_cs as isize,
+            b_rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            // One thread: training runs beside the web server on a shared machine.
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+pub fn contiguous<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
+    let CpuStorage::F32(data) = s else {
+        bail!("the fused ops run on f32")
+    };
+    match l.contiguous_offsets() {
+        Some((from, to)) => Ok(&data[from..to]),
+        None => bail!("the fused ops need contiguous inputs"),
+    }
+}

@@ -1,0 +1,328 @@
+//! The Transformer block's feed-forward sublayer, `Dense(1024, swish) → Dense(28)`, as one
+//! fused candle op. A profile of the op-by-op block showed its time in the elementwise work
+//! on the 1,024-wide hidden layer, not in the GEMMs: the bias broadcast, the swish and the
+//! half-dozen ops of its gradient each allocate and stream a fresh [windows·30, 1024] tensor.
+//! Here the forward pass is two GEMMs with the bias and swish applied in place, and the
+//! backward pass four GEMMs with the swish gradient in one loop. [`stepwise`] is the same
+//! sublayer op by op, the reference the fused op is checked against.
+
+use std::sync::Mutex;
+
+use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor, bail};
+
+use super::cpu::{contiguous, gemm, sigmoid};
+
+/// `swish(x · w1 + b1) · w2 + b2` for `x` [rows, d], `w1` [d, hidden], `b1` [hidden],
+/// `w2` [hidden, d], `b2` [d].
+pub fn fused(x: &Tensor, w1: &Tensor, b1: &Tensor, w2: &Tensor, b2: &Tensor) -> Result<Tensor> {
+    // Each bias as its weight's last row, so the op has three arguments; the
+    // concatenation's backward hands each part its slice of the gradient.
+    let first = Tensor::cat(&[w1, &b1.unsqueeze(0)?], 0)?;
+    let second = Tensor::cat(&[w2, &b2.unsqueeze(0)?], 0)?;
+    let op = Fused {
+        saved: Mutex::new(None),
+    };
+    x.contiguous()?
+        .apply_op3(&first.contiguous()?, &second.contiguous()?, op)
+}
+
+/// The same sublayer op by op.
+pub fn stepwise(x: &Tensor, w1: &Tensor, b1: &Tensor, w2: &Tensor, b2: &Tensor) -> Result<Tensor> {
+    let hidden = x.matmul(w1)?.broadcast_add(b1)?.silu()?;
+    hidden.matmul(w2)?.broadcast_add(b2)
+}
+
+/// The forward pass's pre-activations and activations of the hidden layer [rows, hidden].
+struct Saved {
+    pre: Vec<f32>,
+    act: Vec<f32>,
+}
+
+struct Fused {
+    /// Filled by the forward pass; each call of [`fused`] has its own op.
+    saved: Mutex<Option<Saved>>,
+}
+
+/// Adds `bias` to every row of `m` (rows × bias.len()).
+fn add_rows(m: &mut [f32], bias: &[f32]) {
+    for row in m.chunks_exact_mut(bias.len()) {
+        for (v, b) in row.iter_mut().zip(bias) {
+            *v += b;
+        }
+    }
+}
+
+/// The column sums of `m` (rows × width): a bias's gradient.
+fn column_sums(m: &[f32], width: usize) -> Vec<f32> {
+    let mut out = vec![0f32; width];
+    for row in m.chunks_exact(width) {
+        for (o, v) in out.iter_mut().zip(row) {
+            *o += v;
+        }
+    }
+    out
+}
+
+impl CustomOp3 for Fused {
+    fn name(&self) -> &'static str {
+        "fused-feedforward"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let (rows, d) = l1.shape().dims2()?;
+        let (d1, hidden) = l2.shape().dims2()?;
+        let (h1, d2) = l3.shape().dims2()?;
+        if d1 != d + 1 || h1 != hidden + 1 || d2 != d {
+            bail!(
+                "fused feed-forward: input width {d}, weights {d1}×{hidden} and {h1}×{d2} do not fit"
+            )
+        }
+        let (x, w1, w2) = (
+            contiguous(s1, l1)?,
+            contiguous(s2, l2)?,
+            contiguous(s3, l3)?,
+        );
+        let mut pre = vec![0f32; rows * hidden];
+        gemm(
+            &mut pre,
+            hidden,
+            x,
+            false,
+            w1,
+            false,
+            (rows, d, hidden),
+            false,
+        );
+        add_rows(&mut pre, &w1[d * hidden..]);
+        let act: Vec<f32> = pre.iter().map(|&z| z * sigmoid(z)).collect();
+        let mut out = vec![0f32; rows * d];
+        gemm(
+            &mut out,
+            d,
+            &act,
+            false,
+            w2,
+            false,
+            (rows, hidden, d),
+            false,
+        );
+        add_rows(&mut out, &w2[hidden * d..]);
+        *self.saved.lock().expect("not poisoned") = Some(Saved { pre, act });
+        Ok((CpuStorage::F32(out), Shape::from((rows, d))))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        first: &Tensor,
+        second: &Tensor,
+        _res: &Tensor,
+        grad_res: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (rows, d) = x.dims2()?;
+        let hidden = first.dim(1)?;
+        let saved = self.saved.lock().expect("not poisoned").take();
+        let Some(Saved { pre, act }) = saved else {
+            bail!("fused feed-forward: backward without its forward pass")
+        };
+        let flat = |t: &Tensor| t.contiguous()?.flatten_all()?.to_vec1::<f32>();
+        let (xs, w1, w2, dy) = (flat(x)?, flat(first)?, flat(second)?, flat(grad_res)?);
+
+        // The second layer: its weights' and bias's gradients, and the hidden layer's.
+        let mut dw2 = vec![0f32; (hidden + 1) * d];
+        gemm(
+            &mut dw2,
+            d,
+            &act,
+            true,
+            &dy,
+            false,
+            (hidden, rows, d),
+            false,
+        );
+        dw2[hidden * d..].copy_from_slice(&column_sums(&dy, d));
+        let mut dz = vec![0f32; rows * hidden];
+        gemm(
+            &mut dz,
+            hidden,
+            &dy,
+            false,
+            &w2[..hidden * d],
+            true,
+            (rows, d, hidden),
+            false,
+        );
+        // Through the swish: d/dz z·σ(z) = σ(z)·(1 + z·(1 − σ(z))).
+        for (g, &z) in dz.iter_mut().zip(&pre) {
+            let s = sigmoid(z);
+            *g *= s * (1.0 + z * (1.0 - s));
+        }
+
+        // The first layer.
+        let mut dw1 = vec![0f32; (d + 1) * hidden];
+        gemm(
+            &mut dw1,
+            hidden,
+            &xs,
+            true,
+            &dz,
+            false,
+            (d, rows, hidden),
+            false,
+        );
+        dw1[d * hidden..].copy_from_slice(&column_sums(&dz, hidden));
+        let mut dx = vec![0f32; rows * d];
+        gemm(
+            &mut dx,
+            d,
+            &dz,
+            false,
+            &w1[..d * hidden],
+            true,
+            (rows, hidden, d),
+            false,
+        );
+        let dev = x.device();
+        Ok((
+            Some(Tensor::from_vec(dx, (rows, d), dev)?),
+            Some(Tensor::from_vec(dw1, (d + 1, hidden), dev)?),
+            Some(Tensor::from_vec(dw2, (hidden + 1, d), dev)?),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+
+    type Layer = fn(&Tensor, &Tensor, &Tensor, &Tensor, &Tensor) -> Result<Tensor>;
+
+    struct Case {
+        vars: [Var; 5],
+        /// A fixed random weighting of the outputs, so the loss sees every one.
+        r: Tensor,
+    }
+
+    fn case(rows: usize, d: usize, hidden: usize) -> Case {
+        let dev = Device::Cpu;
+        let var = |shape: &[usize], scale: f64| {
+            Var::from_tensor(&(Tensor::randn(0f32, 1.0, shape, &dev).unwrap() * scale).unwrap())
+                .unwrap()
+        };
+        Case {
+            vars: [
+                var(&[rows, d], 1.0),
+                var(&[d, hidden], 0.5),
+                var(&[hidden], 0.3),
+                var(&[hidden, d], 0.5),
+                var(&[d], 0.3),
+            ],
+            r: Tensor::randn(0f32, 1.0, (rows, d), &dev).unwrap(),
+        }
+    }
+
+    impl Case {
+        fn out(&self, layer: Layer) -> Tensor {
+            let v = &self.vars;
+            layer(&v[0], &v[1], &v[2], &v[3], &v[4]).unwrap()
+        }
+
+        fn loss(&self, layer: Layer) -> f32 {
+            self.out(layer)
+                .mul(&self.r)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar()
+                .unwrap()
+        }
+
+        fn grads(&self, layer: Layer) -> Vec<Vec<f32>> {
+            let loss = self.out(layer).mul(&self.r).unwrap().sum_all().unwrap();
+            let grads = loss.backward().unwrap();
+            self.vars
+                .iter()
+                .map(|v| {
+                    values(
+                        grads
+                            .get(v.as_tensor())
+                            .expect("a gradient for every input"),
+                    )
+                })
+                .collect()
+        }
+    }
+
+    fn values(t: &Tensor) -> Vec<f32> {
+        t.flatten_all().unwrap().to_vec1().unwrap()
+    }
+
+    #[test]
+    fn the_fused_sublayer_computes_what_the_stepwise_one_does() {
+        let c = case(7, 5, 16);
+        let (a, b) = (values(&c.out(fused)), values(&c.out(stepwise)));
+        assert_eq!(a.len(), 7 * 5);
+        for (p, q) in a.iter().zip(&b) {
+            assert!((p - q).abs() < 1e-5, "{p} vs {q}");
+        }
+    }
+
+    #[test]
+    fn its_gradients_match_the_stepwise_sublayer() {
+        let c = case(9, 6, 12);
+        for (name, (a, b)) in ["x", "w1", "b1", "w2", "b2"]
+            .iter()
+            .zip(c.grads(fused).iter().zip(&c.grads(stepwise)))
+        {
+            assert_eq!(a.len(), b.len());
+            let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1.0);
+            for (k, (p, q)) in a.iter().zip(b).enumerate() {
+                assert!((p - q).abs() < 1e-4 * scale, "d{name}[{k}]: {p} vs {q}");
+            }
+        }
+    }
+
+    #[test]
+    fn its_gradients_match_finite_differences() {
+        let c = case(4, 3, 8);
+        let grads = c.grads(fused);
+        let eps = 1e-2f32;
+        for (which, var) in c.vars.iter().enumerate() {
+            let base = values(var.as_tensor());
+            for k in [0, base.len() / 3, base.len() / 2, base.len() - 1] {
+                let at = |delta: f32| {
+                    let mut v = base.clone();
+                    v[k] += delta;
+                    var.set(&Tensor::from_vec(v, var.shape(), &Device::Cpu).unwrap())
+                        .unwrap();
+                    c.loss(fused)
+                };
+                let numeric = (at(eps) - at(-eps)) / (2.0 * eps);
+                var.set(&Tensor::from_vec(base.clone(), var.shape(), &Device::Cpu).unwrap())
+                    .unwrap();
+                let analytic = grads[which][k];
+                assert!(
+                    (numeric - analytic).abs() < 2e-3 + 2e-2 * analytic.abs(),
+                    "input {which}[{k}]: finite difference {numeric}, backward {analytic}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn impossible_shapes_are_refused() {
+        let c = case(2, 3, 4);
+        let v = &c.vars;
+        let wrong = Tensor::zeros((5, 3), candle_core::DType::F32, &Device::Cpu).unwrap();
+        assert!(fused(&v[0], &v[1], &v[2], &wrong, &v[4]).is_err());
+    }
+}
