@@ -623,6 +623,25 @@ pub(super) fn figure(title: String, runs: &[&RunResult]) -> Figure {
     }
 }
 
+/// One Figure 6 panel per dataset, in the order the runs first name them, with a line for
+/// every run on it.
+pub(super) fn per_dataset(runs: &[&RunResult]) -> Vec<Figure> {
+    let mut seen = Vec::new();
+    let mut figures = Vec::new();
+    for r in runs {
+        if !seen.contains(&r.dataset_id) {
+            seen.push(r.dataset_id);
+            let same: Vec<&RunResult> = runs
+                .iter()
+                .copied()
+                .filter(|o| o.dataset_id == r.dataset_id)
+                .collect();
+            figures.push(figure(r.dataset.clone(), &same));
+        }
+    }
+    figures
+}
+
 #[derive(Template)]
 #[template(path = "jobs/show.html")]
 struct ShowPage {
@@ -655,19 +674,7 @@ async fn show_page(
     let job = jobs::get(&state.store.db, JobId(access.target)).await?;
     let datasets = datasets::list(&state.store.db, access.study.id).await?;
     let runs = runs_of(&job);
-    let mut figures = Vec::new();
-    let mut seen = Vec::new();
-    for r in &runs {
-        if seen.contains(&r.dataset_id) {
-            continue;
-        }
-        seen.push(r.dataset_id);
-        let same: Vec<&RunResult> = runs
-            .iter()
-            .filter(|o| o.dataset_id == r.dataset_id)
-            .collect();
-        figures.push(figure(r.dataset.clone(), &same));
-    }
+    let figures = per_dataset(&runs.iter().collect::<Vec<_>>());
     let cv = match runs.as_slice() {
         [one] => Some(one.cv.clone()),
         _ => None,

@@ -13,7 +13,7 @@ use utoipa_axum::routes;
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
-use super::jobs::{Figure, figure};
+use super::jobs::{Figure, figure, per_dataset};
 use super::render::{PageCtx, redirect};
 use super::{AppState, download};
 use crate::gaze::labels::LabelSet;
@@ -300,6 +300,8 @@ struct ListPage {
     ctx: PageCtx,
     study: Study,
     models: Vec<(Model, Option<RunResult>)>,
+    /// Figure 6 per dataset, one line per model trained on it.
+    figures: Vec<Figure>,
 }
 
 /// The registry: every model with its headline accuracy, and a form comparing two.
@@ -309,17 +311,21 @@ async fn list_page(
     access: StudyAccess<Manage>,
     ctx: PageCtx,
 ) -> HttpResult<Response> {
-    let models = models::list(&state.store.db, access.study.id).await?;
+    let models: Vec<(Model, Option<RunResult>)> = models::list(&state.store.db, access.study.id)
+        .await?
+        .into_iter()
+        .map(|m| {
+            let run = run_of(&m);
+            (m, run)
+        })
+        .collect();
+    let runs: Vec<&RunResult> = models.iter().filter_map(|(_, r)| r.as_ref()).collect();
+    let figures = per_dataset(&runs);
     Ok(ctx.ok(&ListPage {
         ctx: ctx.clone(),
         study: access.study,
-        models: models
-            .into_iter()
-            .map(|m| {
-                let run = run_of(&m);
-                (m, run)
-            })
-            .collect(),
+        models,
+        figures,
     }))
 }
 
