@@ -364,15 +364,20 @@ fn row(job: Job, datasets: &[Dataset]) -> JobRow {
                 )
             });
             let c = &first.config;
-            let models = if runs.len() == 1 {
-                c.architecture.title()
-            } else {
-                "LSTM and Transformer"
+            let mut models: Vec<&str> = Vec::new();
+            for r in &runs {
+                if !models.contains(&r.config.architecture.title()) {
+                    models.push(r.config.architecture.title());
+                }
+            }
+            let every = match c.window_step {
+                1 => "every window".to_owned(),
+                n => format!("one window in {n}"),
             };
             format!(
-                "{models}, {} epochs at most, every {} window(s){}{estimate}",
+                "{}, {} epochs at most, {every}{}{estimate}",
+                models.join(" and "),
                 c.max_epochs,
-                c.window_step,
                 if c.validation == crate::learn::train::Validation::Paper {
                     ", paper mode (monitors the test fold)"
                 } else {

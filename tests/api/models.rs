@@ -122,8 +122,16 @@ async fn trained_models_are_registered_downloadable_and_comparable() {
     assert_eq!(page.matches(r#"<a href="/models/"#).count(), 3, "{page}");
     assert!(page.contains(r#"id="compare-form""#));
     // Figure 6 per dataset: the L5 children's with both models, the L13 one with its LSTM.
-    assert_eq!(page.matches(r#"class="boxplot attempts""#).count(), 2, "{page}");
-    assert_eq!(page.matches(r#"<path d=""#).count(), 3, "one line per model");
+    assert_eq!(
+        page.matches(r#"class="boxplot attempts""#).count(),
+        2,
+        "{page}"
+    );
+    assert_eq!(
+        page.matches(r#"<path d=""#).count(),
+        3,
+        "one line per model"
+    );
     let page = api.text(&format!("/models/{lstm}")).await;
     assert!(
         page.contains(r#"<strong id="parameters">57157</strong>"#),
