@@ -62,3 +62,37 @@ pub fn contiguous<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
         None => bail!("the fused ops need contiguous inputs"),
     }
 }
+
+/// The fused ops' gradient check.
+#[cfg(test)]
+pub mod check {
+    use candle_core::{Device, Tensor, Var};
+
+    /// Compares `grads` (per var, flattened) with central finite differences of `loss` at a
+    /// spread of coordinates of every var, first and last included.
+    pub fn finite_differences(vars: &[&Var], grads: &[Vec<f32>], loss: impl Fn() -> f32) {
+        let eps = 1e-2f32;
+        for (which, var) in vars.iter().enumerate() {
+            let base: Vec<f32> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+            let set = |v: Vec<f32>| {
+                var.set(&Tensor::from_vec(v, var.shape(), &Device::Cpu).unwrap())
+                    .unwrap()
+            };
+            for k in [0, base.len() / 3, base.len() / 2, base.len() - 1] {
+                let at = |delta: f32| {
+                    let mut v = base.clone();
+                    v[k] += delta;
+                    set(v);
+                    loss()
+                };
+                let numeric = (at(eps) - at(-eps)) / (2.0 * eps);
+                set(base.clone());
+                let analytic = grads[which][k];
+                assert!(
+                    (numeric - analytic).abs() < 2e-3 + 2e-2 * analytic.abs(),
+                    "input {which}[{k}]: finite difference {numeric}, backward {analytic}"
+                );
+            }
+        }
+    }
+}

@@ -295,27 +295,8 @@ mod tests {
     fn its_gradients_match_finite_differences() {
         let c = case(4, 3, 8);
         let grads = c.grads(fused);
-        let eps = 1e-2f32;
-        for (which, var) in c.vars.iter().enumerate() {
-            let base = values(var.as_tensor());
-            for k in [0, base.len() / 3, base.len() / 2, base.len() - 1] {
-                let at = |delta: f32| {
-                    let mut v = base.clone();
-                    v[k] += delta;
-                    var.set(&Tensor::from_vec(v, var.shape(), &Device::Cpu).unwrap())
-                        .unwrap();
-                    c.loss(fused)
-                };
-                let numeric = (at(eps) - at(-eps)) / (2.0 * eps);
-                var.set(&Tensor::from_vec(base.clone(), var.shape(), &Device::Cpu).unwrap())
-                    .unwrap();
-                let analytic = grads[which][k];
-                assert!(
-                    (numeric - analytic).abs() < 2e-3 + 2e-2 * analytic.abs(),
-                    "input {which}[{k}]: finite difference {numeric}, backward {analytic}"
-                );
-            }
-        }
+        let vars: Vec<&Var> = c.vars.iter().collect();
+        crate::learn::cpu::check::finite_differences(&vars, &grads, || c.loss(fused));
     }
 
     #[test]

@@ -382,30 +382,9 @@ mod tests {
     fn its_gradients_match_finite_differences() {
         let c = case(2, 6, 3, 4);
         let grads = c.grads(fused);
-        let eps = 1e-2f32;
-        for (which, var) in c.vars().into_iter().enumerate() {
-            let base = values(var.as_tensor());
-            // A spread of coordinates of every input, first and last included.
-            let picks = [0, base.len() / 3, base.len() / 2, base.len() - 1];
-            for &k in &picks {
-                let at = |delta: f32| {
-                    let mut v = base.clone();
-                    v[k] += delta;
-                    var.set(&Tensor::from_vec(v, var.shape(), &Device::Cpu).unwrap())
-                        .unwrap();
-                    let l: f32 = c.loss(fused).to_scalar().unwrap();
-                    l
-                };
-                let numeric = (at(eps) - at(-eps)) / (2.0 * eps);
-                var.set(&Tensor::from_vec(base.clone(), var.shape(), &Device::Cpu).unwrap())
-                    .unwrap();
-                let analytic = grads[which][k];
-                assert!(
-                    (numeric - analytic).abs() < 2e-3 + 2e-2 * analytic.abs(),
-                    "input {which}[{k}]: finite difference {numeric}, backward {analytic}"
-                );
-            }
-        }
+        crate::learn::cpu::check::finite_differences(&c.vars(), &grads, || {
+            c.loss(fused).to_scalar().unwrap()
+        });
     }
 
     #[test]

@@ -90,6 +90,15 @@ async fn click(c: &Client, css: &str) {
     element(c, css).await.click().await.unwrap();
 }
 
+/// Logs in through the form as the demo's admin, as a newcomer to the demo does.
+async fn log_in_as_demo_admin(c: &Client, app: &crate::helpers::TestApp) {
+    c.goto(&app.url("/login")).await.unwrap();
+    fill(c, "#email", gazelab::demo::DEMO_EMAIL).await;
+    fill(c, "#password", gazelab::demo::DEMO_PASSWORD).await;
+    click(c, "form[action='/login'] button").await;
+    element(c, "header .who").await;
+}
+
 async fn text_of(c: &Client, css: &str) -> String {
     element(c, css).await.text().await.unwrap()
 }
@@ -192,11 +201,7 @@ async fn an_experimenter_imports_eyelink_files_and_reads_the_quality_page() {
     )
     .unwrap();
 
-    c.goto(&app.url("/login")).await.unwrap();
-    fill(&c, "#email", gazelab::demo::DEMO_EMAIL).await;
-    fill(&c, "#password", gazelab::demo::DEMO_PASSWORD).await;
-    click(&c, "form[action='/login'] button").await;
-    element(&c, "header .who").await;
+    log_in_as_demo_admin(&c, &app).await;
     c.goto(&app.url("/studies/1/recordings/new")).await.unwrap();
     fill(&c, "#files", &path.display().to_string()).await;
     // The row guesses the participant from the file name and imports at once.
@@ -334,11 +339,7 @@ async fn the_timeline_shows_everyone_and_a_chosen_participants_gaze_over_the_vid
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
     let c = browser(port, profile.path()).await;
-    c.goto(&app.url("/login")).await.unwrap();
-    fill(&c, "#email", gazelab::demo::DEMO_EMAIL).await;
-    fill(&c, "#password", gazelab::demo::DEMO_PASSWORD).await;
-    click(&c, "form[action='/login'] button").await;
-    element(&c, "header .who").await;
+    log_in_as_demo_admin(&c, &app).await;
     c.goto(&app.url("/videos/1/timeline")).await.unwrap();
     element(&c, "#timeline").await;
     let rows = c.find_all(Locator::Css("#timeline .row")).await.unwrap();
@@ -698,11 +699,7 @@ async fn a_training_jobs_page_draws_its_curves_live() {
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
     let c = browser(port, profile.path()).await;
-    c.goto(&app.url("/login")).await.unwrap();
-    fill(&c, "#email", gazelab::demo::DEMO_EMAIL).await;
-    fill(&c, "#password", gazelab::demo::DEMO_PASSWORD).await;
-    click(&c, "form[action='/login'] button").await;
-    element(&c, "header .who").await;
+    log_in_as_demo_admin(&c, &app).await;
 
     let (_, job) = api
         .post(
