@@ -68,6 +68,18 @@ pub fn contiguous<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
 pub mod check {
     use candle_core::{Device, Tensor, Var};
 
+    /// Compares two sets of gradients (per named input, flattened), relative to the largest
+    /// of the reference's.
+    pub fn same_gradients(names: &[&str], fused: &[Vec<f32>], reference: &[Vec<f32>]) {
+        for (name, (a, b)) in names.iter().zip(fused.iter().zip(reference)) {
+            assert_eq!(a.len(), b.len());
+            let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1.0);
+            for (k, (p, q)) in a.iter().zip(b).enumerate() {
+                assert!((p - q).abs() < 1e-4 * scale, "d{name}[{k}]: {p} vs {q}");
+            }
+        }
+    }
+
     /// Compares `grads` (per var, flattened) with central finite differences of `loss` at a
     /// spread of coordinates of every var, first and last included.
     pub fn finite_differences(vars: &[&Var], grads: &[Vec<f32>], loss: impl Fn() -> f32) {

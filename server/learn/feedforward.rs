@@ -279,16 +279,11 @@ mod tests {
     #[test]
     fn its_gradients_match_the_stepwise_sublayer() {
         let c = case(9, 6, 12);
-        for (name, (a, b)) in ["x", "w1", "b1", "w2", "b2"]
-            .iter()
-            .zip(c.grads(fused).iter().zip(&c.grads(stepwise)))
-        {
-            assert_eq!(a.len(), b.len());
-            let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1.0);
-            for (k, (p, q)) in a.iter().zip(b).enumerate() {
-                assert!((p - q).abs() < 1e-4 * scale, "d{name}[{k}]: {p} vs {q}");
-            }
-        }
+        crate::learn::cpu::check::same_gradients(
+            &["x", "w1", "b1", "w2", "b2"],
+            &c.grads(fused),
+            &c.grads(stepwise),
+        );
     }
 
     #[test]

@@ -364,18 +364,11 @@ mod tests {
     #[test]
     fn its_gradients_match_the_stepwise_layer() {
         let c = case(4, 9, 6, 5);
-        let fused_grads = c.grads(fused);
-        let step_grads = c.grads(stepwise);
-        for (name, (a, b)) in ["x", "kernel", "recurrent", "bias"]
-            .iter()
-            .zip(fused_grads.iter().zip(&step_grads))
-        {
-            assert_eq!(a.len(), b.len());
-            let scale = b.iter().fold(0f32, |m, v| m.max(v.abs())).max(1.0);
-            for (k, (p, q)) in a.iter().zip(b).enumerate() {
-                assert!((p - q).abs() < 1e-4 * scale, "d{name}[{k}]: {p} vs {q}");
-            }
-        }
+        crate::learn::cpu::check::same_gradients(
+            &["x", "kernel", "recurrent", "bias"],
+            &c.grads(fused),
+            &c.grads(stepwise),
+        );
     }
 
     #[test]
