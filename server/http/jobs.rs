@@ -702,31 +702,24 @@ async fn results_csv(
     access: StudyAccess<Manage>,
 ) -> HttpResult<Response> {
     let job = jobs::get(&state.store.db, JobId(access.target)).await?;
-    let mut w = csv::Writer::from_writer(Vec::new());
-    let write = |w: &mut csv::Writer<Vec<u8>>, row: &[String]| {
-        w.write_record(row)
-            .map_err(|e| super::error::HttpError::internal(e.to_string()))
-    };
-    write(
-        &mut w,
-        &[
-            "dataset",
-            "label_set",
-            "model",
-            "model_id",
-            "windows",
-            "top1_mean",
-            "top1_sd",
-            "top2_mean",
-            "top2_sd",
-            "top3_mean",
-            "top3_sd",
-            "ceiling",
-            "lookup_baseline",
-        ]
-        .map(String::from),
-    )?;
-    for r in runs_of(&job) {
+    let header = [
+        "dataset",
+        "label_set",
+        "model",
+        "model_id",
+        "windows",
+        "top1_mean",
+        "top1_sd",
+        "top2_mean",
+        "top2_sd",
+        "top3_mean",
+        "top3_sd",
+        "ceiling",
+        "lookup_baseline",
+    ]
+    .map(String::from)
+    .to_vec();
+    let records = runs_of(&job).into_iter().map(|r| {
         let c = &r.cv;
         let mut row = vec![
             r.dataset.clone(),
@@ -741,11 +734,9 @@ async fn results_csv(
         }
         row.push(format!("{:.4}", c.ceiling_mean));
         row.push(format!("{:.4}", c.baseline_mean));
-        write(&mut w, &row)?;
-    }
-    let body = w
-        .into_inner()
-        .map_err(|e| super::error::HttpError::internal(e.to_string()))?;
+        row
+    });
+    let body = crate::scene::table::csv_bytes(header, records);
     Ok(super::download::csv(
         body,
         &format!("job-{}-results.csv", job.id),

@@ -10,7 +10,8 @@ pub fn feature_names() -> Vec<String> {
         .collect()
 }
 
-fn csv_bytes(header: Vec<String>, records: impl Iterator<Item = Vec<String>>) -> Vec<u8> {
+/// A header and records as CSV text in memory.
+pub fn csv_bytes(header: Vec<String>, records: impl Iterator<Item = Vec<String>>) -> Vec<u8> {
     let mut out = csv::Writer::from_writer(Vec::new());
     // Writing to memory cannot fail.
     out.write_record(header).expect("in memory");
