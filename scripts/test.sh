@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole test suite, on a fresh machine: installs what the tests need (Debian's Chromium
-# and chromedriver for the browser tests, ffmpeg for the synthetic study's encoder), then checks formatting and lints, then runs
-# every test against the real server, a real SQLite file and real Chromium.
+# and chromedriver for the browser tests, ffmpeg for the synthetic study's encoder, ONNX
+# Runtime's library for inference), then checks formatting and lints, then runs every test
+# against the real server, a real SQLite file, real Chromium and the real ONNX Runtime.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -16,6 +17,10 @@ if [ ${#missing[@]} -gt 0 ]; then
     $sudo apt-get update -qq
     DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
+
+# ONNX Runtime's library for the inference tests (from the onnxruntime wheel, no build-time download).
+ORT_DYLIB_PATH="$(scripts/onnxruntime.sh)"
+export ORT_DYLIB_PATH
 
 # rustfmt and clippy come with the toolchain's default profile; add them where they are missing.
 if ! cargo fmt --version >/dev/null 2>&1 || ! cargo clippy --version >/dev/null 2>&1; then

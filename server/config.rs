@@ -45,6 +45,10 @@ pub struct Config {
     /// Job workers inside the server (training runs); 0 leaves jobs to `gazelab worker`.
     #[arg(long, env = "GAZELAB_WORKERS", default_value_t = 1)]
     pub workers: usize,
+    /// The ONNX Runtime library (libonnxruntime.so.1.31.1) for the inference endpoints;
+    /// without it, ORT_DYLIB_PATH, beside the executable, then .onnxruntime/.
+    #[arg(long, env = "GAZELAB_ONNXRUNTIME")]
+    pub onnxruntime: Option<PathBuf>,
 }
 
 impl Config {
@@ -69,6 +73,7 @@ impl Config {
             quality_max_validation_deg: 1.0,
             survey_posts_per_minute: 600,
             workers: 1,
+            onnxruntime: None,
         }
     }
 }

@@ -11,6 +11,7 @@ pub mod eyelink;
 pub mod gaze;
 pub mod http;
 pub mod ids;
+pub mod infer;
 pub mod ingest;
 pub mod jobs;
 pub mod learn;

@@ -8,6 +8,7 @@ pub mod feedforward;
 pub mod lstm;
 pub mod model;
 pub mod network;
+pub mod onnx;
 pub mod similarity;
 pub mod train;
 

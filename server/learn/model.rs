@@ -70,7 +70,7 @@ impl Params {
         self.vars.iter().map(|(_, v)| v.clone()).collect()
     }
 
-    fn get(&self, name: &str) -> &Tensor {
+    pub fn get(&self, name: &str) -> &Tensor {
         self.vars
             .iter()
             .find(|(n, _)| n == name)

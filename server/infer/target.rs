@@ -1,0 +1,95 @@
+//! What a robot does with a window's probabilities: look at the most probable label, and
+//! turn its head to that person's angle in the window's last frame (the box stands at 0°).
+
+use serde::Serialize;
+
+use crate::scene::FEATURES;
+
+/// Where a person's angle sits among their 7 features (DESIGN.md's feature order).
+const ANGLE: usize = 5;
+const PER_PERSON: usize = 7;
+
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct Decision {
+    /// The label to look at: the most probable one.
+    pub target: String,
+    /// The head yaw to turn to, in degrees (negative: left of the viewer's axis).
+    pub yaw_deg: f32,
+    /// Every label, most probable first.
+    pub ranking: Vec<String>,
+    /// The probability of each label, in the model's label order.
+    pub probabilities: Vec<f32>,
+}
+
+/// The person a label belongs to (`person3`, `person3_right_hand` → 3); none for the box.
+pub fn person_of(label: &str) -> Option<usize> {
+    let rest = label.strip_prefix("person")?;
+    let digits: String = rest.chars().take_while(char::is_ascii_digit).collect();
+    digits
+        .parse()
+        .ok()
+        .filter(|p| (1..=FEATURES / PER_PERSON).contains(p))
+}
+
+/// The decision for one window's `probabilities` over `labels`, with `last` the window's
+/// last frame of 28 raw features.
+pub fn decide(labels: &[String], probabilities: &[f32], last: &[f32]) -> Decision {
+    let mut order: Vec<usize> = (0..probabilities.len()).collect();
+    // Most probable first; ties go to the earlier label, as in training's top-1.
+    order.sort_by(|a, b| {
+        probabilities[*b]
+            .total_cmp(&probabilities[*a])
+            .then(a.cmp(b))
+    });
+    let name = |k: usize| {
+        labels
+            .get(k)
+            .cloned()
+            .unwrap_or_else(|| format!("label{k}"))
+    };
+    let target = name(order[0]);
+    let yaw_deg = person_of(&target)
+        .map(|p| last[(p - 1) * PER_PERSON + ANGLE])
+        .unwrap_or(0.0);
+    Decision {
+        yaw_deg,
+        ranking: order.iter().map(|k| name(*k)).collect(),
+        probabilities: probabilities.to_vec(),
+        target,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame() -> Vec<f32> {
+        let mut f = vec![0.0; FEATURES];
+        for (p, angle) in [-60.0, -30.0, 30.0, 60.0].into_iter().enumerate() {
+            f[p * PER_PERSON] = 1.0;
+            f[p * PER_PERSON + ANGLE] = angle;
+        }
+        f
+    }
+
+    #[test]
+    fn the_robot_turns_to_the_chosen_persons_angle_and_to_0_for_the_box() {
+        let labels: Vec<String> = ["person1", "person2", "person3", "person4", "box"]
+            .map(String::from)
+            .to_vec();
+        let d = decide(&labels, &[0.1, 0.2, 0.5, 0.1, 0.1], &frame());
+        assert_eq!(d.target, "person3");
+        assert_eq!(d.yaw_deg, 30.0);
+        assert_eq!(d.ranking[..2], ["person3", "person2"]);
+        let d = decide(&labels, &[0.1, 0.1, 0.1, 0.1, 0.6], &frame());
+        assert_eq!((d.target.as_str(), d.yaw_deg), ("box", 0.0));
+    }
+
+    #[test]
+    fn a_hand_belongs_to_its_person() {
+        assert_eq!(person_of("person4_left_hand"), Some(4));
+        assert_eq!(person_of("person1"), Some(1));
+        assert_eq!(person_of("box"), None);
+        assert_eq!(person_of("person9"), None);
+    }
+}
