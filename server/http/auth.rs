@@ -279,7 +279,21 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
             _ => Ok(StudyId(target)),
         }
         .map_err(|e| not_found_as(e, what))?;
-        let study = studies::get(db, study_id)
+        StudyAccess::check(state, user, study_id, target, what).await
+    }
+}
+
+impl<P: Permission> StudyAccess<P> {
+    /// `user`'s access to the study, for a route that names it outside its path (a form
+    /// field); `what` is the noun a refusal speaks of.
+    pub async fn check(
+        state: &AppState,
+        user: User,
+        study_id: StudyId,
+        target: i64,
+        what: &'static str,
+    ) -> Result<Self, HttpError> {
+        let study = studies::get(&state.store.db, study_id)
             .await
             .map_err(|e| not_found_as(e, what))?;
         if !may_see(state, &user, study_id).await? {

@@ -6,6 +6,7 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 
+use crate::infer::InferError;
 use crate::media::MediaError;
 use crate::store::StoreError;
 use crate::study::Invalid;
@@ -30,6 +31,9 @@ pub enum HttpError {
     TooLarge(String),
     #[error("{0}")]
     TooManyRequests(String),
+    /// A part of the service is not installed here (ONNX Runtime): what to install.
+    #[error("{0}")]
+    Unavailable(String),
     #[error("internal error")]
     Internal(String),
 }
@@ -62,6 +66,7 @@ impl HttpError {
             HttpError::Conflict(_) => StatusCode::CONFLICT,
             HttpError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             HttpError::TooManyRequests(_) => StatusCode::TOO_MANY_REQUESTS,
+            HttpError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             HttpError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -77,6 +82,7 @@ impl HttpError {
             HttpError::Conflict(_) => "conflict",
             HttpError::TooLarge(_) => "too_large",
             HttpError::TooManyRequests(_) => "too_many_requests",
+            HttpError::Unavailable(_) => "unavailable",
             HttpError::Internal(_) => "internal",
         }
     }
@@ -133,6 +139,16 @@ impl From<MediaError> for HttpError {
         match err {
             MediaError::Io(io) => HttpError::internal(io),
             other => HttpError::Invalid(Invalid::new("file", other.to_string())),
+        }
+    }
+}
+
+impl From<InferError> for HttpError {
+    fn from(err: InferError) -> Self {
+        match err {
+            InferError::Unavailable(why) => HttpError::Unavailable(why),
+            InferError::Model(why) => HttpError::Invalid(Invalid::new("model", why)),
+            InferError::Run(why) => HttpError::Internal(why),
         }
     }
 }

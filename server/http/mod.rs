@@ -7,6 +7,7 @@ mod download;
 pub mod error;
 pub mod extract;
 mod health;
+mod inference;
 mod jobs;
 mod labels;
 pub mod limit;
@@ -123,6 +124,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(datasets::routes())
         .merge(jobs::routes())
         .merge(models::routes())
+        .merge(inference::routes())
         .merge(respond::routes())
         .merge(questionnaires::routes())
         .merge(tokens::routes())

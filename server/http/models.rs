@@ -41,7 +41,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
 
 /// A registry entry with what its row alone does not say.
 #[derive(Serialize, utoipa::ToSchema)]
-struct ModelView {
+pub(super) struct ModelView {
     #[serde(flatten)]
     model: Model,
     /// Label names, in the order of the network's outputs.
@@ -58,11 +58,11 @@ fn architecture_of(model: &Model) -> Option<Architecture> {
         .and_then(|a| Architecture::parse(a).ok())
 }
 
-fn set_of(model: &Model) -> HttpResult<LabelSet> {
+pub(super) fn set_of(model: &Model) -> HttpResult<LabelSet> {
     LabelSet::parse(&model.label_set).map_err(HttpError::internal)
 }
 
-fn view(model: Model) -> HttpResult<ModelView> {
+pub(super) fn view(model: Model) -> HttpResult<ModelView> {
     let set = set_of(&model)?;
     let parameters = match architecture_of(&model) {
         Some(a) => Some(
@@ -89,7 +89,11 @@ fn run_of(model: &Model) -> Option<RunResult> {
 
 /// The model's cross-validation fold networks (`all` = false) or every network, the one
 /// trained on everybody last.
-async fn networks(state: &AppState, model: &Model, all: bool) -> HttpResult<Vec<Network>> {
+pub(super) async fn networks(
+    state: &AppState,
+    model: &Model,
+    all: bool,
+) -> HttpResult<Vec<Network>> {
     let architecture = architecture_of(model).ok_or_else(|| {
         Invalid::new(
             "model",
@@ -144,8 +148,16 @@ async fn delete_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
 ) -> HttpResult<StatusCode> {
-    models::delete(&state.store, ModelId(access.target)).await?;
+    remove(&state, ModelId(access.target)).await?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+/// Deletes the model and drops its ONNX Runtime sessions.
+async fn remove(state: &AppState, id: ModelId) -> HttpResult<()> {
+    let model = models::get(&state.store.db, id).await?;
+    models::delete(&state.store, model.id).await?;
+    state.pools.remove(&model.blob_sha256);
+    Ok(())
 }
 
 /// The networks as safetensors: `fold1` … `foldN` and `all`, each with its
@@ -417,7 +429,7 @@ async fn delete_page(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
 ) -> HttpResult<Response> {
-    models::delete(&state.store, ModelId(access.target)).await?;
+    remove(&state, ModelId(access.target)).await?;
     Ok(redirect(
         &format!("/studies/{}/models", access.study.id),
         Some("Model deleted."),

@@ -210,6 +210,7 @@ impl Browser {
 pub struct Api {
     client: Client,
     base: String,
+    token: String,
 }
 
 impl Api {
@@ -224,7 +225,13 @@ impl Api {
         Api {
             client,
             base: base.to_owned(),
+            token: token.to_owned(),
         }
+    }
+
+    /// The API token, for clients other than reqwest (a WebSocket).
+    pub fn token(&self) -> &str {
+        &self.token
     }
 
     pub fn request(&self, method: reqwest::Method, path: &str) -> reqwest::RequestBuilder {

@@ -7,6 +7,7 @@ mod datasets;
 mod eyelink;
 mod health;
 mod helpers;
+mod inference;
 mod jobs;
 mod labels;
 mod models;

@@ -7,7 +7,7 @@ use serde_json::{Value, json};
 use crate::jobs::{demo, small, wait_for};
 
 /// Trains `config` on `dataset` and returns the registered model's id.
-async fn trained(api: &crate::helpers::Api, study: i64, dataset: i64, config: Value) -> i64 {
+pub async fn trained(api: &crate::helpers::Api, study: i64, dataset: i64, config: Value) -> i64 {
     let (status, job) = api
         .post(
             &format!("/api/v1/studies/{study}/jobs"),

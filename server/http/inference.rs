@@ -1,0 +1,410 @@
+//! Robots asking a registered model where to look: ONNX download, `predict` on windows,
+//! a WebSocket stream of frames, and external ONNX models registered by upload. Models run
+//! in ONNX Runtime ([`crate::infer`]); without its library these answer 503 with what to
+//! install.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::http::StatusCode;
+use axum::response::Response;
+use serde::{Deserialize, Serialize};
+use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
+use utoipa_axum::routes;
+
+use super::auth::{CurrentUser, Manage, StudyAccess, View};
+use super::error::{HttpError, HttpResult};
+use super::extract::Json;
+use super::models::{ModelView, networks, set_of, view};
+use super::{AppState, download, upload};
+use crate::gaze::labels::LabelSet;
+use crate::ids::{ModelId, StudyId};
+use crate::infer::stream::Stream;
+use crate::infer::target::{Decision, decide};
+use crate::infer::{InferError, Loaded};
+use crate::learn::WINDOW;
+use crate::learn::onnx::{self, Description};
+use crate::scene::FEATURES;
+use crate::store::models::{self, Model, NewModel};
+use crate::study::Invalid;
+
+/// Windows one `predict` call may carry (a robot sends one; a lab's script, a video's worth
+/// in a few calls).
+const MAX_WINDOWS: usize = 1024;
+/// An ONNX gaze model is a few hundred kilobytes; anything this big is not one.
+const MAX_MODEL_BYTES: u64 = 256 << 20;
+
+pub fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(onnx_api))
+        .routes(routes!(predict_api).layer(DefaultBodyLimit::max(32 << 20)))
+        .routes(routes!(stream_api))
+        .routes(routes!(register_api).layer(DefaultBodyLimit::max(MAX_MODEL_BYTES as usize)))
+}
+
+/// The model as an ONNX file: a trained model's network trained on everybody, exported with
+/// its standardisation inside; an external model's file as uploaded.
+pub(super) async fn onnx_bytes(state: &AppState, model: &Model) -> HttpResult<Vec<u8>> {
+    if model.source == "external" {
+        return Ok(models::weights(&state.store, model).await?);
+    }
+    let mut nets = networks(state, model, true).await?;
+    let network = nets
+        .pop()
+        .ok_or_else(|| HttpError::internal("a model without networks"))?;
+    let labels = set_of(model)?.names();
+    let label_set = model.label_set.clone();
+    let provenance = serde_json::json!({
+        "gazelab_model": model.id,
+        "name": model.name,
+        "study": model.study_id,
+        "job": model.job_id,
+        "run": model.run,
+        "dataset": model.dataset_id,
+        "dataset_spec": model.spec.as_ref().map(|j| &j.0),
+        "config": model.config.as_ref().map(|j| &j.0),
+        "trained_at": model.created_at,
+        "network": "trained on every participant of the dataset (the cross-validation's folds are in the weights download)",
+    });
+    tokio::task::spawn_blocking(move || {
+        onnx::export(
+            &network,
+            &Description {
+                labels: &labels,
+                label_set: &label_set,
+                provenance: &provenance,
+            },
+        )
+    })
+    .await
+    .map_err(HttpError::internal)?
+    .map_err(HttpError::internal)
+}
+
+/// The model's sessions, loaded on first use and kept.
+pub(super) async fn loaded(state: &AppState, model: &Model) -> HttpResult<Arc<Loaded>> {
+    // Say what to install before doing any work.
+    state.runtime.environment()?;
+    if let Some(l) = state.pools.get(&model.blob_sha256) {
+        return Ok(l);
+    }
+    let bytes = onnx_bytes(state, model).await?;
+    let runtime = state.runtime;
+    let loaded = tokio::task::spawn_blocking(move || Loaded::new(runtime, bytes))
+        .await
+        .map_err(HttpError::internal)??;
+    Ok(state.pools.insert(&model.blob_sha256, loaded))
+}
+
+#[utoipa::path(get, path = "/api/v1/models/{model_id}/onnx", tag = "inference",
+    params(("model_id" = i64, Path)),
+    responses((status = 200, content_type = "application/octet-stream", description = "ONNX (opset 17): input `features` [batch, 30, 28] raw, output `probabilities` [batch, labels]; labels, label set, window, feature order and provenance in metadata_props")))]
+async fn onnx_api(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+) -> HttpResult<Response> {
+    let model = models::get(&state.store.db, ModelId(access.target)).await?;
+    let bytes = onnx_bytes(&state, &model).await?;
+    Ok(download::file(
+        bytes,
+        "application/octet-stream",
+        &format!("gaze-model-{}.onnx", model.id),
+    ))
+}
+
+/// Windows of raw scene features: each 30 frames of the 28 features in DESIGN.md's order,
+/// the last frame the newest.
+#[derive(Deserialize, utoipa::ToSchema)]
+struct PredictRequest {
+    windows: Vec<Vec<Vec<f32>>>,
+}
+
+/// What the model decides for one window.
+#[derive(Serialize, utoipa::ToSchema)]
+struct Prediction {
+    /// The label to look at (the most probable).
+    target: String,
+    /// The head yaw to turn to: the target person's angle in the window's last frame, 0° for
+    /// the box.
+    yaw_deg: f32,
+    /// Every label, most probable first.
+    ranking: Vec<String>,
+    probabilities: BTreeMap<String, f32>,
+}
+
+impl Prediction {
+    fn new(d: Decision, labels: &[String]) -> Prediction {
+        Prediction {
+            probabilities: labels.iter().cloned().zip(d.probabilities).collect(),
+            target: d.target,
+            yaw_deg: d.yaw_deg,
+            ranking: d.ranking,
+        }
+    }
+}
+
+#[derive(Serialize, utoipa::ToSchema)]
+struct PredictResponse {
+    model_id: ModelId,
+    labels: Vec<String>,
+    predictions: Vec<Prediction>,
+}
+
+fn flatten(windows: &[Vec<Vec<f32>>]) -> Result<Vec<f32>, Invalid> {
+    let field = "windows";
+    if windows.is_empty() || windows.len() > MAX_WINDOWS {
+        return Err(Invalid::new(
+            field,
+            format!("send 1 to {MAX_WINDOWS} windows, not {}", windows.len()),
+        ));
+    }
+    let mut x = Vec::with_capacity(windows.len() * WINDOW * FEATURES);
+    for (w, window) in windows.iter().enumerate() {
+        if window.len() != WINDOW {
+            return Err(Invalid::new(
+                field,
+                format!(
+                    "window {w} has {} frames; a window is {WINDOW} frames of {FEATURES} features",
+                    window.len()
+                ),
+            ));
+        }
+        for (f, frame) in window.iter().enumerate() {
+            frame_features(frame)
+                .map_err(|why| Invalid::new(field, format!("window {w}, frame {f}: {why}")))?;
+            x.extend_from_slice(frame);
+        }
+    }
+    Ok(x)
+}
+
+/// Why a frame is not 28 finite features.
+fn frame_features(frame: &[f32]) -> Result<[f32; FEATURES], String> {
+    let values: [f32; FEATURES] = frame
+        .try_into()
+        .map_err(|_| format!("has {} features, not {FEATURES}", frame.len()))?;
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(k) => Err(format!("feature {k} is not a finite number")),
+        None => Ok(values),
+    }
+}
+
+fn decisions(loaded: &Loaded, labels: &[String], x: &[f32]) -> HttpResult<Vec<Decision>> {
+    let probabilities = loaded.probabilities(x)?;
+    Ok(probabilities
+        .iter()
+        .zip(x.chunks(WINDOW * FEATURES))
+        .map(|(p, w)| decide(labels, p, &w[(WINDOW - 1) * FEATURES..]))
+        .collect())
+}
+
+/// Where to look, per window: probabilities by label, the ranking, and the head yaw.
+#[utoipa::path(post, path = "/api/v1/models/{model_id}/predict", tag = "inference",
+    params(("model_id" = i64, Path)), request_body = PredictRequest,
+    responses((status = 200, body = PredictResponse), (status = 422), (status = 503, description = "ONNX Runtime is not installed")))]
+async fn predict_api(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+    Json(body): Json<PredictRequest>,
+) -> HttpResult<Json<PredictResponse>> {
+    let model = models::get(&state.store.db, ModelId(access.target)).await?;
+    let x = flatten(&body.windows)?;
+    let loaded = loaded(&state, &model).await?;
+    let labels = set_of(&model)?.names();
+    // A robot's window takes a fraction of a millisecond; a batch goes off the async threads.
+    let found = if body.windows.len() <= 8 {
+        decisions(&loaded, &labels, &x)?
+    } else {
+        let labels = labels.clone();
+        tokio::task::spawn_blocking(move || decisions(&loaded, &labels, &x))
+            .await
+            .map_err(HttpError::internal)??
+    };
+    Ok(Json(PredictResponse {
+        model_id: model.id,
+        predictions: found
+            .into_iter()
+            .map(|d| Prediction::new(d, &labels))
+            .collect(),
+        labels,
+    }))
+}
+
+/// One frame from a robot: its 28 features, and any number to echo back (`seq`).
+#[derive(Deserialize)]
+struct StreamFrame {
+    features: Vec<f32>,
+    #[serde(default)]
+    seq: Option<serde_json::Value>,
+}
+
+/// A robot's stream (WebSocket): send `{"features": [28 numbers], "seq": …}` per frame; each
+/// frame is answered, in order, with `{"status": "warming_up", "needed": n}` until 30 frames
+/// exist, then `{"status": "ok", "target", "yaw_deg", "ranking", "probabilities"}` for the
+/// last 30. A malformed frame is answered `{"status": "error", "message"}` and not kept.
+#[utoipa::path(get, path = "/api/v1/models/{model_id}/stream", tag = "inference",
+    params(("model_id" = i64, Path)),
+    responses((status = 101, description = "WebSocket"), (status = 503, description = "ONNX Runtime is not installed")))]
+async fn stream_api(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+    upgrade: WebSocketUpgrade,
+) -> HttpResult<Response> {
+    let model = models::get(&state.store.db, ModelId(access.target)).await?;
+    // Load before upgrading, so a missing runtime or a broken model is an HTTP answer.
+    let loaded = loaded(&state, &model).await?;
+    let labels = set_of(&model)?.names();
+    Ok(upgrade.on_upgrade(move |socket| stream(socket, loaded, labels)))
+}
+
+async fn stream(mut socket: WebSocket, loaded: Arc<Loaded>, labels: Vec<String>) {
+    let mut frames = Stream::default();
+    while let Some(Ok(message)) = socket.recv().await {
+        let text = match message {
+            Message::Text(t) => t,
+            Message::Close(_) => break,
+            // Pings are answered by axum; binary frames are not part of the protocol.
+            Message::Binary(_) => "binary".into(),
+            _ => continue,
+        };
+        let answer = answer(&mut frames, &loaded, &labels, text.as_str());
+        if socket
+            .send(Message::Text(answer.to_string().into()))
+            .await
+            .is_err()
+        {
+            break;
+        }
+    }
+}
+
+fn answer(
+    frames: &mut Stream,
+    loaded: &Loaded,
+    labels: &[String],
+    text: &str,
+) -> serde_json::Value {
+    let error = |message: String| serde_json::json!({"status": "error", "message": message});
+    let frame: StreamFrame = match serde_json::from_str(text) {
+        Ok(f) => f,
+        Err(e) => {
+            return error(format!(
+                "send one frame as {{\"features\": [{FEATURES} numbers]}}: {e}"
+            ));
+        }
+    };
+    let features = match frame_features(&frame.features) {
+        Ok(f) => f,
+        Err(why) => return error(format!("the frame {why}")),
+    };
+    let Some(window) = frames.push(features) else {
+        return serde_json::json!({
+            "status": "warming_up", "seq": frame.seq, "frame": frames.received,
+            "needed": frames.missing(),
+        });
+    };
+    match decisions(loaded, labels, &window) {
+        Ok(mut d) => {
+            let p = Prediction::new(d.remove(0), labels);
+            serde_json::json!({
+                "status": "ok", "seq": frame.seq, "frame": frames.received,
+                "target": p.target, "yaw_deg": p.yaw_deg, "ranking": p.ranking,
+                "probabilities": p.probabilities,
+            })
+        }
+        Err(e) => error(e.to_string()),
+    }
+}
+
+/// Registers an external ONNX model (a Keras model converted with tf2onnx, say) in a study:
+/// a form with `study_id`, `label_set` (L5 or L13), `name` and the `file`. The model must
+/// take raw windows [batch, 30, 28] and give one probability per label of the set; it is
+/// checked by running it on one window before anything is stored.
+#[utoipa::path(post, path = "/api/v1/models", tag = "inference",
+    request_body(content_type = "multipart/form-data", description = "study_id, label_set, name, file"),
+    responses((status = 201, body = ModelView), (status = 422), (status = 503)))]
+async fn register_api(
+    State(state): State<AppState>,
+    CurrentUser(user): CurrentUser,
+    request: Request,
+) -> HttpResult<(StatusCode, Json<ModelView>)> {
+    state.runtime.environment()?;
+    let upload = upload::receive(&state, request, "an ONNX model file").await?;
+    let study: i64 = upload
+        .field("study_id")
+        .parse()
+        .map_err(|_| Invalid::new("study_id", "must be the id of a study"))?;
+    let access = StudyAccess::<Manage>::check(&state, user, StudyId(study), study, "study").await?;
+    let set = LabelSet::parse(upload.field("label_set"))?;
+    if upload.file.size > MAX_MODEL_BYTES {
+        return Err(HttpError::TooLarge(format!(
+            "{} bytes is not a gaze model (at most 256 MiB)",
+            upload.file.size
+        )));
+    }
+    let bytes = tokio::fs::read(upload.file.path())
+        .await
+        .map_err(HttpError::internal)?;
+    let declared = onnx::metadata(&bytes).map_err(|why| Invalid::new("file", why))?;
+    if let Some((_, theirs)) = declared.iter().find(|(k, _)| k == "label_set")
+        && theirs != set.name()
+    {
+        return Err(Invalid::new(
+            "label_set",
+            format!(
+                "the file says it was trained on {theirs}, not {}",
+                set.name()
+            ),
+        )
+        .into());
+    }
+    let runtime = state.runtime;
+    let checked = bytes.clone();
+    let loaded = tokio::task::spawn_blocking(move || Loaded::new(runtime, checked))
+        .await
+        .map_err(HttpError::internal)?
+        .map_err(|e| match e {
+            InferError::Model(why) => HttpError::Invalid(Invalid::new("file", why)),
+            other => other.into(),
+        })?;
+    if loaded.labels != set.count() {
+        return Err(Invalid::new(
+            "file",
+            format!(
+                "the model gives {} probabilities per window; {} has {} labels ({})",
+                loaded.labels,
+                set.name(),
+                set.count(),
+                set.names().join(", ")
+            ),
+        )
+        .into());
+    }
+    let name = match upload.field("name") {
+        "" => upload.file_name.trim_end_matches(".onnx").to_owned(),
+        n => n.to_owned(),
+    };
+    let new = NewModel {
+        study: access.study.id,
+        name: if name.is_empty() {
+            "external model".into()
+        } else {
+            name
+        },
+        source: "external",
+        architecture: None,
+        label_set: set.name().to_owned(),
+        job: None,
+        dataset: None,
+        config: None,
+        result: None,
+        spec: None,
+        folds: 0,
+        by: Some(access.user.id),
+    };
+    let model = models::create(&state.store, &new, &bytes).await?;
+    state.pools.insert(&model.blob_sha256, loaded);
+    Ok((StatusCode::CREATED, Json(view(model)?)))
+}
