@@ -69,6 +69,15 @@ impl LabelSet {
         }
     }
 
+    /// The region a label of this set is drawn as: a person's body for L5's persons.
+    pub fn slot(self, index: usize) -> Option<Slot> {
+        match self {
+            LabelSet::L13 => Slot::ALL.get(index).copied(),
+            LabelSet::L5 if index < 4 => Some(Slot::Body(index as u8 + 1)),
+            LabelSet::L5 => (index == 4).then_some(Slot::Box),
+        }
+    }
+
     /// How many labels the set has.
     pub fn count(self) -> usize {
         match self {
@@ -300,6 +309,18 @@ mod tests {
         assert_eq!(name(ls[0], LabelSet::L5).as_deref(), Some("person1"));
         assert_eq!(name(ls[1], LabelSet::L5), None);
         assert_eq!(name(ls[2], LabelSet::L13).as_deref(), Some("none"));
+    }
+
+    #[test]
+    fn every_label_is_drawn_as_the_region_it_names() {
+        for set in [LabelSet::L5, LabelSet::L13] {
+            for k in 0..set.count() {
+                let slot = set.slot(k).unwrap();
+                assert_eq!(set.index(slot), k);
+                assert_eq!(set.label(slot), set.names()[k]);
+            }
+            assert_eq!(set.slot(set.count()), None);
+        }
     }
 
     #[test]

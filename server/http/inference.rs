@@ -337,6 +337,17 @@ async fn register_api(
         .parse()
         .map_err(|_| Invalid::new("study_id", "must be the id of a study"))?;
     let access = StudyAccess::<Manage>::check(&state, user, StudyId(study), study, "study").await?;
+    let model = register(&state, &access, &upload).await?;
+    Ok((StatusCode::CREATED, Json(view(model)?)))
+}
+
+/// Checks an uploaded ONNX file against its label set and registers it in the study.
+pub(super) async fn register(
+    state: &AppState,
+    access: &StudyAccess<Manage>,
+    upload: &upload::Upload,
+) -> HttpResult<Model> {
+    state.runtime.environment()?;
     let set = LabelSet::parse(upload.field("label_set"))?;
     if upload.file.size > MAX_MODEL_BYTES {
         return Err(HttpError::TooLarge(format!(
@@ -406,5 +417,5 @@ async fn register_api(
     };
     let model = models::create(&state.store, &new, &bytes).await?;
     state.pools.insert(&model.blob_sha256, loaded);
-    Ok((StatusCode::CREATED, Json(view(model)?)))
+    Ok(model)
 }

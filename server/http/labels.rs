@@ -188,14 +188,67 @@ struct TimelinePage {
     study: Study,
     video: Video,
     set: LabelSet,
-    legend: Vec<(String, &'static str)>,
-    groups: Vec<(String, f32, Vec<TimelineRow>)>,
-    height: f32,
+    timeline: Timeline,
     rule: String,
 }
 
 const ROW_H: f32 = 14.0;
 const GROUP_GAP: f32 = 22.0;
+
+/// The rows of a timeline (`web/templates/videos/rows.html`): children's, then adults',
+/// starting at `top`, with the label colours' legend and the height they take.
+pub struct Timeline {
+    pub legend: Vec<(String, &'static str)>,
+    pub groups: Vec<(String, f32, Vec<TimelineRow>)>,
+    pub height: f32,
+}
+
+/// A row's coloured runs of labels over the video's width (0–1000).
+pub fn runs(indices: &[Option<usize>], set: LabelSet) -> Vec<(f32, f32, &'static str, String)> {
+    let names = set.names();
+    crate::plot::label_runs(indices)
+        .into_iter()
+        .map(|(x, w, i)| (x, w, crate::plot::label_colour(set, i), names[i].clone()))
+        .collect()
+}
+
+pub fn timeline(labelled: &[analysis::Labelled], set: LabelSet, top: f32) -> Timeline {
+    let mut groups: Vec<(String, f32, Vec<TimelineRow>)> = Vec::new();
+    let mut y = top;
+    for (group, title) in [("child", "Children"), ("adult", "Adults")] {
+        let mut rows = Vec::new();
+        let start = y;
+        y += GROUP_GAP;
+        for l in labelled
+            .iter()
+            .filter(|l| l.recording.participant_group == group)
+        {
+            rows.push(TimelineRow {
+                recording_id: l.recording.id,
+                code: l.recording.participant_code.clone(),
+                y,
+                runs: runs(&labels::indices(&l.labels, set), set),
+            });
+            y += ROW_H;
+        }
+        if rows.is_empty() {
+            y = start;
+        } else {
+            groups.push((title.to_owned(), start, rows));
+        }
+    }
+    let legend = set
+        .names()
+        .into_iter()
+        .enumerate()
+        .map(|(i, n)| (n, crate::plot::label_colour(set, i)))
+        .collect();
+    Timeline {
+        legend,
+        groups,
+        height: y.max(top + ROW_H),
+    }
+}
 
 /// Where everyone looked over the video: one row of labels per participant, children and
 /// adults apart, under the playing video with a cursor; a row's gaze dot on click.
@@ -211,48 +264,13 @@ async fn timeline_page(
     let video = videos::get(&state.store.db, VideoId(access.target)).await?;
     let (rule, labelled) =
         analysis::study_labels(&state.store, access.study.id, Some(video.id)).await?;
-    let names = set.names();
-    let mut groups: Vec<(String, f32, Vec<TimelineRow>)> = Vec::new();
-    let mut y = 0.0;
-    for (group, title) in [("child", "Children"), ("adult", "Adults")] {
-        let mut rows = Vec::new();
-        let start = y;
-        y += GROUP_GAP;
-        for l in labelled
-            .iter()
-            .filter(|l| l.recording.participant_group == group)
-        {
-            let runs = crate::plot::label_runs(&labels::indices(&l.labels, set))
-                .into_iter()
-                .map(|(x, w, i)| (x, w, crate::plot::label_colour(set, i), names[i].clone()))
-                .collect();
-            rows.push(TimelineRow {
-                recording_id: l.recording.id,
-                code: l.recording.participant_code.clone(),
-                y,
-                runs,
-            });
-            y += ROW_H;
-        }
-        if rows.is_empty() {
-            y = start;
-        } else {
-            groups.push((title.to_owned(), start, rows));
-        }
-    }
-    let legend = names
-        .iter()
-        .enumerate()
-        .map(|(i, n)| (n.clone(), crate::plot::label_colour(set, i)))
-        .collect();
+    let timeline = timeline(&labelled, set, 0.0);
     Ok(ctx.ok(&TimelinePage {
         ctx: ctx.clone(),
         study: access.study,
         video,
         set,
-        legend,
-        groups,
-        height: y.max(ROW_H),
+        timeline,
         rule: describe_rule(&rule),
     }))
 }

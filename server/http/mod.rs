@@ -18,6 +18,7 @@ mod participants;
 mod questionnaires;
 mod recordings;
 pub mod render;
+mod replay;
 mod respond;
 mod scenes;
 mod session;
@@ -125,6 +126,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(jobs::routes())
         .merge(models::routes())
         .merge(inference::routes())
+        .merge(replay::routes())
         .merge(respond::routes())
         .merge(questionnaires::routes())
         .merge(tokens::routes())

@@ -7,7 +7,7 @@ use axum::extract::{Query, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
-use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
@@ -37,6 +37,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(show_page))
         .routes(routes!(compare_page))
         .routes(routes!(delete_page))
+        .routes(routes!(external_page).layer(axum::extract::DefaultBodyLimit::max(256 << 20)))
 }
 
 /// A registry entry with what its row alone does not say.
@@ -314,16 +315,31 @@ struct ListPage {
     models: Vec<(Model, Option<RunResult>)>,
     /// Figure 6 per dataset, one line per model trained on it.
     figures: Vec<Figure>,
+    /// Why ONNX Runtime is missing, when it is.
+    runtime: Option<String>,
+    /// Why an external model was refused.
+    error: Option<String>,
 }
 
-/// The registry: every model with its headline accuracy, and a form comparing two.
+/// The registry: every model with its headline accuracy, a form comparing two, and one
+/// registering an external ONNX model.
 #[utoipa::path(get, path = "/studies/{study_id}/models", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
 async fn list_page(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
     ctx: PageCtx,
 ) -> HttpResult<Response> {
-    let models: Vec<(Model, Option<RunResult>)> = models::list(&state.store.db, access.study.id)
+    let page = list(&state, ctx.clone(), access.study, None).await?;
+    Ok(ctx.ok(&page))
+}
+
+async fn list(
+    state: &AppState,
+    ctx: PageCtx,
+    study: Study,
+    error: Option<String>,
+) -> HttpResult<ListPage> {
+    let models: Vec<(Model, Option<RunResult>)> = models::list(&state.store.db, study.id)
         .await?
         .into_iter()
         .map(|m| {
@@ -333,12 +349,39 @@ async fn list_page(
         .collect();
     let runs: Vec<&RunResult> = models.iter().filter_map(|(_, r)| r.as_ref()).collect();
     let figures = per_dataset(&runs);
-    Ok(ctx.ok(&ListPage {
-        ctx: ctx.clone(),
-        study: access.study,
+    Ok(ListPage {
+        ctx,
+        study,
         models,
         figures,
-    }))
+        runtime: state.runtime.environment().err().map(|e| e.to_string()),
+        error,
+    })
+}
+
+/// The page form of `POST /api/v1/models`: registers an external ONNX model in the study.
+#[utoipa::path(post, path = "/studies/{study_id}/models/external", tag = "pages", params(("study_id" = i64, Path)), responses((status = 303), (status = 422)))]
+async fn external_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+    request: axum::extract::Request,
+) -> HttpResult<Response> {
+    let registered = match super::upload::receive(&state, request, "an ONNX model file").await {
+        Ok(upload) => super::inference::register(&state, &access, &upload).await,
+        Err(e) => Err(e),
+    };
+    match registered {
+        Ok(model) => Ok(redirect(
+            &format!("/models/{}", model.id),
+            Some("Model registered: it ran on a window of the declared shape."),
+        )),
+        Err(err) => {
+            let status = err.status();
+            let page = list(&state, ctx.clone(), access.study, Some(err.to_string())).await?;
+            Ok(ctx.render(status, &page))
+        }
+    }
 }
 
 #[derive(Template)]
@@ -366,7 +409,7 @@ async fn show_page(
     let others = models::list(&state.store.db, access.study.id)
         .await?
         .into_iter()
-        .filter(|m| m.id != model.id && m.label_set == model.label_set)
+        .filter(|m| m.id != model.id && m.label_set == model.label_set && m.source == "trained")
         .collect();
     Ok(ctx.ok(&ShowPage {
         ctx: ctx.clone(),

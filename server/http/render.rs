@@ -192,6 +192,11 @@ const ASSETS: &[(&str, &str, &[u8])] = &[
         include_bytes!("../../web/static/js/timeline.js"),
     ),
     (
+        "replay.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("../../web/static/js/replay.js"),
+    ),
+    (
         "recordings.js",
         "text/javascript; charset=utf-8",
         include_bytes!("../../web/static/js/recordings.js"),

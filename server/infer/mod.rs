@@ -3,6 +3,7 @@
 //! window (the gaze target and the head yaw to turn to). Knows nothing of HTTP or SQL.
 
 pub mod pool;
+pub mod replay;
 pub mod runtime;
 pub mod stream;
 pub mod target;

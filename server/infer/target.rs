@@ -13,6 +13,9 @@ const PER_PERSON: usize = 7;
 pub struct Decision {
     /// The label to look at: the most probable one.
     pub target: String,
+    /// … and its index in the label set.
+    #[serde(skip)]
+    pub index: usize,
     /// The head yaw to turn to, in degrees (negative: left of the viewer's axis).
     pub yaw_deg: f32,
     /// Every label, most probable first.
@@ -52,6 +55,7 @@ pub fn decide(labels: &[String], probabilities: &[f32], last: &[f32]) -> Decisio
         .map(|p| last[(p - 1) * PER_PERSON + ANGLE])
         .unwrap_or(0.0);
     Decision {
+        index: order[0],
         yaw_deg,
         ranking: order.iter().map(|k| name(*k)).collect(),
         probabilities: probabilities.to_vec(),

@@ -744,3 +744,109 @@ async fn a_training_jobs_page_draws_its_curves_live() {
         .expect("the page shows the job's end");
     c.close().await.unwrap();
 }
+
+#[tokio::test]
+async fn the_replay_page_plays_the_video_with_the_models_target_beside_the_participants() {
+    let (app, api, study, dataset) = crate::jobs::demo(1).await;
+    let model = crate::models::trained(&api, study, dataset, crate::jobs::small(1, 40)).await;
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    log_in_as_demo_admin(&c, &app).await;
+
+    // From the model's page to the replay of the first video.
+    c.goto(&app.url(&format!("/models/{model}"))).await.unwrap();
+    click(&c, "a[href$='/replay']").await;
+    click(&c, "#replay-form button").await;
+    element(&c, "#stage[data-ready='true']").await;
+    assert!(text_of(&c, "#agreement").await.contains("%"));
+    assert!(
+        !c.find_all(Locator::Css("#model-row rect"))
+            .await
+            .unwrap()
+            .is_empty()
+    );
+    assert!(
+        c.find_all(Locator::Css("#timeline .row"))
+            .await
+            .unwrap()
+            .len()
+            > 1
+    );
+    let points = element(&c, "#agreement-curve")
+        .await
+        .attr("points")
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(points.split(' ').count() > 100, "{points}");
+
+    // The first frame from 10 s on whose target region is in view: the page names the
+    // model's target there and outlines its region in the model's yellow.
+    let video = api.get(&format!("/api/v1/studies/{study}/videos")).await.1[0]["id"].clone();
+    let replay = api
+        .get(&format!("/api/v1/models/{model}/replay?video={video}"))
+        .await
+        .1;
+    let regions = api.get(&format!("/api/v1/videos/{video}/regions")).await.1;
+    let slots = regions["slots"].as_array().unwrap();
+    let (k, r) = (300..replay["frames"].as_array().unwrap().len())
+        .find_map(|k| {
+            let slot = slots
+                .iter()
+                .position(|s| *s == replay["frames"][k]["region"])?;
+            let r = &regions["frames"][k][slot];
+            (!r.is_null()).then(|| (k, r.clone()))
+        })
+        .expect("a frame whose target is in view");
+    let expected = &replay["frames"][k];
+    let fps = replay["fps"].as_f64().unwrap();
+    let shown: Value = c
+        .execute_async(
+            r#"const done = arguments[arguments.length - 1];
+               const v = document.getElementById('stimulus');
+               const canvas = document.getElementById('gaze');
+               v.addEventListener('seeked', () => setTimeout(() => {
+                 const g = canvas.getContext('2d');
+                 done({frame: canvas.dataset.frame, target: canvas.dataset.target,
+                       now: document.getElementById('now').textContent,
+                       pixel: Array.from(g.getImageData(arguments[1], arguments[2], 1, 1).data)});
+               }, 50), {once: true});
+               v.currentTime = arguments[0];"#,
+            vec![
+                json!((k as f64 + 0.5) / fps),
+                json!(r["x"].as_f64().unwrap().floor()),
+                json!((r["y"].as_f64().unwrap() + r["h"].as_f64().unwrap() / 2.0).round()),
+            ],
+        )
+        .await
+        .unwrap();
+    assert_eq!(shown["frame"], k.to_string(), "{shown}");
+    assert_eq!(shown["target"], expected["target"], "{shown}");
+    assert!(
+        shown["now"]
+            .as_str()
+            .unwrap()
+            .contains(expected["target"].as_str().unwrap()),
+        "{shown}"
+    );
+    assert_eq!(shown["pixel"], json!([255, 221, 0, 255]), "{shown} {r}");
+
+    let moved: Value = c
+        .execute_async(
+            r#"const done = arguments[arguments.length - 1];
+               const v = document.getElementById('stimulus');
+               const cursor = document.getElementById('cursor');
+               const before = parseFloat(cursor.getAttribute('x1'));
+               v.play().then(() => setTimeout(() => { v.pause(); done({before, after: parseFloat(cursor.getAttribute('x1'))}); }, 800))
+                 .catch((e) => done({error: String(e)}));"#,
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert!(
+        moved["after"].as_f64().unwrap() > moved["before"].as_f64().unwrap(),
+        "the cursor follows the video: {moved}"
+    );
+    c.close().await.unwrap();
+}

@@ -47,6 +47,17 @@ fn probabilities(prediction: &Value, labels: &[&str]) -> Vec<f32> {
         .collect()
 }
 
+async fn predictions_of(api: &Api, model: i64, window: &[Vec<f32>]) -> Value {
+    let (status, answer) = api
+        .post(
+            &format!("/api/v1/models/{model}/predict"),
+            json!({ "windows": [window] }),
+        )
+        .await;
+    assert_eq!(status, StatusCode::OK, "{answer}");
+    answer["predictions"][0].clone()
+}
+
 const L5: [&str; 5] = ["person1", "person2", "person3", "person4", "box"];
 
 #[tokio::test]
@@ -114,6 +125,51 @@ async fn a_trained_model_downloads_as_onnx_and_answers_predict_and_the_stream() 
         message(&refused).contains("window 0 has 29 frames"),
         "{refused}"
     );
+
+    // The replay over the video: no decision for the first 30 frames, then the window of
+    // the 30 before each frame; the agreement is the share of labels on the target.
+    let videos = api.get(&format!("/api/v1/studies/{study}/videos")).await.1;
+    let video = videos[0]["id"].as_i64().unwrap();
+    let (status, replay) = api
+        .get(&format!("/api/v1/models/{model}/replay?video={video}"))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{replay}");
+    let rows = replay["frames"].as_array().unwrap();
+    assert_eq!(rows.len(), frames.len());
+    assert_eq!(rows[29]["target"], Value::Null);
+    let first = &predictions_of(&api, model, &frames[500..530]).await;
+    assert_eq!(rows[530]["target"], first["target"], "{}", rows[530]);
+    assert_eq!(rows[530]["yaw_deg"], first["yaw_deg"]);
+    let (agreeing, labelled) = rows.iter().fold((0, 0), |(a, l), r| {
+        (
+            a + r["agreeing"].as_i64().unwrap(),
+            l + r["labelled"].as_i64().unwrap(),
+        )
+    });
+    assert!(labelled > 0);
+    let share = replay["agreement"].as_f64().unwrap();
+    assert!(
+        (share - agreeing as f64 / labelled as f64).abs() < 1e-9,
+        "{share}"
+    );
+    assert!(replay["participants"].as_array().unwrap().len() > 1);
+    let csv = api
+        .text(&format!(
+            "/api/v1/models/{model}/replay?video={video}&format=csv"
+        ))
+        .await;
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    assert!(
+        header.starts_with("frame,time_s,model_target,yaw_deg,p_person1,"),
+        "{header}"
+    );
+    assert_eq!(lines.count(), frames.len());
+    let (status, refused) = api
+        .get(&format!("/api/v1/models/{model}/replay?video=999"))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&refused).contains("not in this study"), "{refused}");
 
     // The stream: warming up for 29 frames, then a decision per frame on the last 30.
     let url = app
@@ -260,6 +316,44 @@ async fn an_external_onnx_model_is_checked_registered_and_used() {
     );
     let (_, listed) = api.get(&format!("/api/v1/studies/{study}/models")).await;
     assert_eq!(listed[0]["source"], "external");
+
+    // The models page's form: a refusal re-renders the page with the reason; a fitting
+    // file lands on its model page.
+    let browser = app
+        .try_login(gazelab::demo::DEMO_EMAIL, gazelab::demo::DEMO_PASSWORD)
+        .await
+        .ok()
+        .unwrap();
+    let page_upload = |set: &str, file: Vec<u8>| {
+        let form = reqwest::multipart::Form::new()
+            .text("label_set", set.to_owned())
+            .text("name", "from the page")
+            .part(
+                "file",
+                reqwest::multipart::Part::bytes(file).file_name("m.onnx"),
+            );
+        browser
+            .client
+            .post(app.url(&format!(
+                "/studies/{study}/models/external?_csrf={}",
+                browser.csrf
+            )))
+            .multipart(form)
+            .send()
+    };
+    let refused = page_upload("L13", foreign(5, 4).0).await.unwrap();
+    assert_eq!(refused.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    let html = refused.text().await.unwrap();
+    assert!(html.contains("id=\"external-error\"") && html.contains("L13 has 13 labels"));
+    let done = page_upload("L5", foreign(5, 4).0).await.unwrap();
+    assert_eq!(done.status(), StatusCode::SEE_OTHER);
+    let location = done.headers()["location"].to_str().unwrap().to_owned();
+    let page = browser.get(&location).await.text().await.unwrap();
+    assert!(
+        page.contains("from the page") && page.contains("Download ONNX"),
+        "{page}"
+    );
+    assert_eq!(app.count("models").await, 2);
 }
 
 #[tokio::test]

@@ -1,0 +1,379 @@
+//! A model replayed over a video: its gaze target on every frame beside where the
+//! participants looked, the agreement between the two, as a page that plays the video with
+//! the model's target outlined, as JSON and as CSV.
+
+use askama::Template;
+use axum::extract::{Query, State};
+use axum::response::{IntoResponse, Response};
+use serde::{Deserialize, Serialize};
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::auth::{Manage, StudyAccess};
+use super::error::{HttpError, HttpResult};
+use super::inference::loaded;
+use super::labels::{Timeline, runs, timeline};
+use super::models::set_of;
+use super::render::PageCtx;
+use super::{AppState, download};
+use crate::analysis::{self, Labelled};
+use crate::gaze::labels::{self, LabelSet};
+use crate::ids::{ModelId, RecordingId, VideoId};
+use crate::infer::replay::{Agreement, ReplayFrame, replay};
+use crate::infer::target::{Decision, decide};
+use crate::learn::WINDOW;
+use crate::store::models::{self, Model};
+use crate::store::studies::Study;
+use crate::store::{scenes, videos};
+use crate::study::Invalid;
+
+pub fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(replay_api))
+        .routes(routes!(replay_page))
+}
+
+#[derive(Deserialize, utoipa::IntoParams)]
+struct ReplayQuery {
+    /// The video to replay the model over (one of the model's study); the page offers a
+    /// choice when it is left out.
+    video: Option<i64>,
+    /// `json` (default) or `csv`.
+    format: Option<String>,
+}
+
+/// A model's decisions over a video and the participants' labels.
+struct Run {
+    model: Model,
+    video: videos::Video,
+    set: LabelSet,
+    /// The decision for frame 30 + k at k.
+    decisions: Vec<Decision>,
+    people: Vec<Labelled>,
+    frames: Vec<ReplayFrame>,
+    agreement: Agreement,
+}
+
+async fn run(state: &AppState, study: &Study, model: ModelId, video: i64) -> HttpResult<Run> {
+    let model = models::get(&state.store.db, model).await?;
+    let video = match videos::get(&state.store.db, VideoId(video)).await {
+        Ok(v) if v.study_id == study.id => v,
+        Ok(_) | Err(crate::store::StoreError::NotFound) => {
+            return Err(
+                Invalid::new("video", format!("video {video} is not in this study")).into(),
+            );
+        }
+        Err(e) => return Err(e.into()),
+    };
+    let set = set_of(&model)?;
+    let (_, scene) = scenes::get(&state.store.db, video.id).await?;
+    let features = crate::scene::features(&scene, video.frame_count as u32);
+    if features.len() <= WINDOW {
+        return Err(Invalid::new(
+            "video",
+            format!(
+                "a replay needs more than {WINDOW} frames; this video has {}",
+                features.len()
+            ),
+        )
+        .into());
+    }
+    let loaded = loaded(state, &model).await?;
+    let names = set.names();
+    let decisions = tokio::task::spawn_blocking(move || -> HttpResult<Vec<Decision>> {
+        let mut out = Vec::with_capacity(features.len() - WINDOW);
+        // In batches of 256 windows, the batch ONNX Runtime runs fastest at.
+        let starts: Vec<usize> = (0..features.len() - WINDOW).collect();
+        for batch in starts.chunks(256) {
+            let x: Vec<f32> = batch
+                .iter()
+                .flat_map(|s| features[*s..s + WINDOW].iter().flatten().copied())
+                .collect();
+            let p = loaded.probabilities(&x)?;
+            for (s, p) in batch.iter().zip(&p) {
+                out.push(decide(&names, p, &features[s + WINDOW - 1]));
+            }
+        }
+        Ok(out)
+    })
+    .await
+    .map_err(HttpError::internal)??;
+    let (_, people) = analysis::study_labels(&state.store, study.id, Some(video.id)).await?;
+    let indices: Vec<Vec<Option<usize>>> = people
+        .iter()
+        .map(|l| labels::indices(&l.labels, set))
+        .collect();
+    let targets: Vec<usize> = decisions.iter().map(|d| d.index).collect();
+    let (frames, agreement) = replay(&targets, &indices, video.frame_count as usize);
+    Ok(Run {
+        model,
+        video,
+        set,
+        decisions,
+        people,
+        frames,
+        agreement,
+    })
+}
+
+#[derive(Serialize, utoipa::ToSchema)]
+struct FrameView {
+    frame: usize,
+    /// The model's target; none before the first full window.
+    target: Option<String>,
+    /// The region the target is drawn as (`person2.body`, `box`, …), as in the video's
+    /// regions.
+    region: Option<String>,
+    yaw_deg: Option<f32>,
+    labelled: usize,
+    agreeing: usize,
+}
+
+#[derive(Serialize, utoipa::ToSchema)]
+struct ParticipantAgreement {
+    recording_id: RecordingId,
+    code: String,
+    group: String,
+    /// The share of this participant's labelled frames on the model's target.
+    agreement: f64,
+}
+
+#[derive(Serialize, utoipa::ToSchema)]
+struct ReplayView {
+    model_id: ModelId,
+    video_id: VideoId,
+    label_set: LabelSet,
+    labels: Vec<String>,
+    fps: f64,
+    /// Share of all participants' labels on the model's target.
+    agreement: f64,
+    /// How often two participants look at the same label, on the same frames.
+    people_agreement: f64,
+    participants: Vec<ParticipantAgreement>,
+    frames: Vec<FrameView>,
+}
+
+impl Run {
+    fn decision(&self, frame: usize) -> Option<&Decision> {
+        frame
+            .checked_sub(WINDOW)
+            .and_then(|k| self.decisions.get(k))
+    }
+
+    fn view(&self) -> ReplayView {
+        let names = self.set.names();
+        ReplayView {
+            model_id: self.model.id,
+            video_id: self.video.id,
+            label_set: self.set,
+            fps: self.video.fps,
+            agreement: self.agreement.model,
+            people_agreement: self.agreement.people,
+            participants: self
+                .people
+                .iter()
+                .zip(&self.agreement.participants)
+                .map(|(l, a)| ParticipantAgreement {
+                    recording_id: l.recording.id,
+                    code: l.recording.participant_code.clone(),
+                    group: l.recording.participant_group.clone(),
+                    agreement: *a,
+                })
+                .collect(),
+            frames: self
+                .frames
+                .iter()
+                .map(|f| FrameView {
+                    frame: f.frame,
+                    target: f.target.map(|t| names[t].clone()),
+                    region: f.target.and_then(|t| self.set.slot(t)).map(|s| s.name()),
+                    yaw_deg: self.decision(f.frame).map(|d| d.yaw_deg),
+                    labelled: f.labelled,
+                    agreeing: f.agreeing,
+                })
+                .collect(),
+            labels: names,
+        }
+    }
+
+    /// One row per frame: the model's target, yaw and probabilities, the participants'
+    /// agreement, and each participant's label.
+    fn csv(&self) -> Vec<u8> {
+        let names = self.set.names();
+        let header = ["frame", "time_s", "model_target", "yaw_deg"]
+            .map(String::from)
+            .into_iter()
+            .chain(names.iter().map(|n| format!("p_{n}")))
+            .chain(["labelled", "agreeing"].map(String::from))
+            .chain(
+                self.people
+                    .iter()
+                    .map(|l| l.recording.participant_code.clone()),
+            )
+            .collect();
+        let people: Vec<Vec<Option<String>>> = self
+            .people
+            .iter()
+            .map(|l| {
+                l.labels
+                    .iter()
+                    .map(|x| labels::name(*x, self.set))
+                    .collect()
+            })
+            .collect();
+        let records = self.frames.iter().map(|f| {
+            let d = self.decision(f.frame);
+            let mut row = vec![
+                f.frame.to_string(),
+                format!("{:.3}", f.frame as f64 / self.video.fps),
+                d.map(|d| d.target.clone()).unwrap_or_default(),
+                d.map(|d| d.yaw_deg.to_string()).unwrap_or_default(),
+            ];
+            row.extend((0..names.len()).map(|k| {
+                d.map(|d| format!("{:.6}", d.probabilities[k]))
+                    .unwrap_or_default()
+            }));
+            row.push(f.labelled.to_string());
+            row.push(f.agreeing.to_string());
+            row.extend(
+                people
+                    .iter()
+                    .map(|p| p.get(f.frame).cloned().flatten().unwrap_or_default()),
+            );
+            row
+        });
+        crate::scene::table::csv_bytes(header, records)
+    }
+}
+
+fn video_of(q: &ReplayQuery) -> HttpResult<i64> {
+    q.video
+        .ok_or_else(|| Invalid::new("video", "choose the video to replay the model over").into())
+}
+
+/// The model's target, yaw and the participants' agreement on every frame of a video.
+#[utoipa::path(get, path = "/api/v1/models/{model_id}/replay", tag = "inference",
+    params(("model_id" = i64, Path), ReplayQuery),
+    responses((status = 200, body = ReplayView, description = "JSON, or CSV with format=csv"), (status = 422), (status = 503)))]
+async fn replay_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Query(q): Query<ReplayQuery>,
+) -> HttpResult<Response> {
+    let run = run(&state, &access.study, ModelId(access.target), video_of(&q)?).await?;
+    match q.format.as_deref() {
+        None | Some("json") => Ok(axum::Json(run.view()).into_response()),
+        Some("csv") => Ok(download::csv(
+            run.csv(),
+            &format!("replay-model-{}-video-{}.csv", run.model.id, run.video.id),
+        )),
+        Some(other) => Err(download::unknown_format(other, "json or csv")),
+    }
+}
+
+#[derive(Template)]
+#[template(path = "models/replay.html")]
+struct ReplayPage {
+    ctx: PageCtx,
+    study: Study,
+    model: Model,
+    videos: Vec<videos::Video>,
+    chosen: Option<Chosen>,
+}
+
+/// What the page shows once a video is chosen.
+struct Chosen {
+    video: videos::Video,
+    agreement: Agreement,
+    /// The model's row of the timeline.
+    model_runs: Vec<(f32, f32, &'static str, String)>,
+    /// The agreement per frame, smoothed over a second, as an SVG polyline in the band
+    /// under the model's row.
+    curve: String,
+    timeline: Timeline,
+    participants: Vec<(String, String, f64)>,
+}
+
+/// Top of the agreement band and its height, in the timeline's units.
+const CURVE_TOP: f32 = 20.0;
+const CURVE_H: f32 = 50.0;
+
+fn curve(frames: &[ReplayFrame], fps: f64) -> String {
+    let n = frames.len().max(1) as f32;
+    let half = (fps / 2.0).round().max(1.0) as usize;
+    let mut points = Vec::new();
+    for (k, f) in frames.iter().enumerate() {
+        if f.target.is_none() || k % 3 != 0 {
+            continue;
+        }
+        let around = &frames[k.saturating_sub(half)..(k + half).min(frames.len())];
+        let (a, l) = around
+            .iter()
+            .filter(|f| f.target.is_some())
+            .fold((0, 0), |(a, l), f| (a + f.agreeing, l + f.labelled));
+        if l > 0 {
+            let share = a as f32 / l as f32;
+            points.push(format!(
+                "{:.1},{:.1}",
+                k as f32 / n * 1000.0,
+                CURVE_TOP + CURVE_H * (1.0 - share)
+            ));
+        }
+    }
+    points.join(" ")
+}
+
+/// Replays the model over a video: the video plays with the model's target outlined,
+/// above the model's timeline row, its agreement with the participants, and their rows.
+#[utoipa::path(get, path = "/models/{model_id}/replay", tag = "pages",
+    params(("model_id" = i64, Path), ReplayQuery), responses((status = 200), (status = 422), (status = 503)))]
+async fn replay_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Query(q): Query<ReplayQuery>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
+    let model = models::get(&state.store.db, ModelId(access.target)).await?;
+    let all = videos::list(&state.store.db, access.study.id).await?;
+    let chosen = match q.video {
+        None => None,
+        Some(v) => {
+            let run = run(&state, &access.study, model.id, v).await?;
+            let targets: Vec<Option<usize>> = run.frames.iter().map(|f| f.target).collect();
+            let timeline = timeline(&run.people, run.set, CURVE_TOP + CURVE_H + 10.0);
+            Some(Chosen {
+                model_runs: runs(&targets, run.set),
+                curve: curve(&run.frames, run.video.fps),
+                participants: run
+                    .people
+                    .iter()
+                    .zip(&run.agreement.participants)
+                    .map(|(l, a)| {
+                        let p = &l.recording;
+                        (p.participant_code.clone(), p.participant_group.clone(), *a)
+                    })
+                    .collect(),
+                timeline,
+                agreement: run.agreement,
+                video: run.video,
+            })
+        }
+    };
+    Ok(ctx.ok(&ReplayPage {
+        ctx: ctx.clone(),
+        study: access.study,
+        model,
+        videos: all,
+        chosen,
+    }))
+}
+
+impl ReplayPage {
+    fn curve_top(&self) -> f32 {
+        CURVE_TOP
+    }
+
+    fn curve_bottom(&self) -> f32 {
+        CURVE_TOP + CURVE_H
+    }
+}
