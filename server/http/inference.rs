@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
-use super::auth::{CurrentUser, Manage, StudyAccess, View};
+use super::auth::{Manage, Staff, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
 use super::models::{ModelView, networks, set_of, view};
@@ -103,7 +103,7 @@ pub(super) async fn loaded(state: &AppState, model: &Model) -> HttpResult<Arc<Lo
     responses((status = 200, content_type = "application/octet-stream", description = "ONNX (opset 17): input `features` [batch, 30, 28] raw, output `probabilities` [batch, labels]; labels, label set, window, feature order and provenance in metadata_props")))]
 async fn onnx_api(
     State(state): State<AppState>,
-    access: StudyAccess<View>,
+    access: StudyAccess<Manage>,
 ) -> HttpResult<Response> {
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
     let bytes = onnx_bytes(&state, &model).await?;
@@ -206,7 +206,7 @@ fn decisions(loaded: &Loaded, labels: &[String], x: &[f32]) -> HttpResult<Vec<De
     responses((status = 200, body = PredictResponse), (status = 422), (status = 503, description = "ONNX Runtime is not installed")))]
 async fn predict_api(
     State(state): State<AppState>,
-    access: StudyAccess<View>,
+    access: StudyAccess<Manage>,
     Json(body): Json<PredictRequest>,
 ) -> HttpResult<Json<PredictResponse>> {
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
@@ -249,7 +249,7 @@ struct StreamFrame {
     responses((status = 101, description = "WebSocket"), (status = 503, description = "ONNX Runtime is not installed")))]
 async fn stream_api(
     State(state): State<AppState>,
-    access: StudyAccess<View>,
+    access: StudyAccess<Manage>,
     upgrade: WebSocketUpgrade,
 ) -> HttpResult<Response> {
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
@@ -327,7 +327,7 @@ fn answer(
     responses((status = 201, body = ModelView), (status = 422), (status = 503)))]
 async fn register_api(
     State(state): State<AppState>,
-    CurrentUser(user): CurrentUser,
+    Staff(user): Staff,
     request: Request,
 ) -> HttpResult<(StatusCode, Json<ModelView>)> {
     state.runtime.environment()?;

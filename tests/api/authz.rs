@@ -61,6 +61,10 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
     if path == "/api/v1/recordings" {
         return staff;
     }
+    // So do external models: the study is a form field.
+    if path == "/api/v1/models" {
+        return staff;
+    }
     if study_scoped {
         return match who {
             Who::Admin | Who::Experimenter => true,
