@@ -182,8 +182,7 @@ async fn server() -> Server {
             .text("name", architecture.slug())
             .part(
                 "file",
-                reqwest::multipart::Part::bytes(export(&network(architecture)))
-                    .file_name("m.onnx"),
+                reqwest::multipart::Part::bytes(export(&network(architecture))).file_name("m.onnx"),
             );
         let made: Value = client
             .post(format!("{base}/api/v1/models"))
