@@ -197,6 +197,11 @@ const ASSETS: &[(&str, &str, &[u8])] = &[
         include_bytes!("../../web/static/js/replay.js"),
     ),
     (
+        "stage.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("../../web/static/js/stage.js"),
+    ),
+    (
         "recordings.js",
         "text/javascript; charset=utf-8",
         include_bytes!("../../web/static/js/recordings.js"),

@@ -387,6 +387,12 @@ async fn the_timeline_shows_everyone_and_a_chosen_participants_gaze_over_the_vid
     };
     assert_eq!(shown["dot"], expected.as_str());
 
+    the_cursor_follows_the_video(&c).await;
+    c.close().await.unwrap();
+}
+
+/// Plays the stage's video for a moment: the timeline's cursor must move with it.
+async fn the_cursor_follows_the_video(c: &Client) {
     let moved: Value = c
         .execute_async(
             r#"const done = arguments[arguments.length - 1];
@@ -403,7 +409,6 @@ async fn the_timeline_shows_everyone_and_a_chosen_participants_gaze_over_the_vid
         moved["after"].as_f64().unwrap() > moved["before"].as_f64().unwrap(),
         "the cursor follows the video: {moved}"
     );
-    c.close().await.unwrap();
 }
 
 /// Reads the frame number the synthetic video burns into its top-left corner (a 3×5 pixel
@@ -832,21 +837,6 @@ async fn the_replay_page_plays_the_video_with_the_models_target_beside_the_parti
     );
     assert_eq!(shown["pixel"], json!([255, 221, 0, 255]), "{shown} {r}");
 
-    let moved: Value = c
-        .execute_async(
-            r#"const done = arguments[arguments.length - 1];
-               const v = document.getElementById('stimulus');
-               const cursor = document.getElementById('cursor');
-               const before = parseFloat(cursor.getAttribute('x1'));
-               v.play().then(() => setTimeout(() => { v.pause(); done({before, after: parseFloat(cursor.getAttribute('x1'))}); }, 800))
-                 .catch((e) => done({error: String(e)}));"#,
-            vec![],
-        )
-        .await
-        .unwrap();
-    assert!(
-        moved["after"].as_f64().unwrap() > moved["before"].as_f64().unwrap(),
-        "the cursor follows the video: {moved}"
-    );
+    the_cursor_follows_the_video(&c).await;
     c.close().await.unwrap();
 }

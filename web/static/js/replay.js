@@ -1,29 +1,18 @@
 // The replay page: the model's target outlined over the playing video (the region it
-// names in the current frame), its yaw and the participants' agreement under it, and a
-// cursor on the timeline (frame = floor(time × fps), as the import counts).
+// names in the current frame), its yaw and the participants' agreement under it (the
+// stage, stage.js, moves the timeline's cursor and says the frame).
 (function () {
   "use strict";
   var video = document.getElementById("stimulus");
   var stage = document.getElementById("stage");
   var canvas = document.getElementById("gaze");
-  var cursor = document.getElementById("cursor");
   var now = document.getElementById("now");
   if (!video || !stage || !canvas) return;
   var fps = parseFloat(stage.dataset.fps);
   var ctx = canvas.getContext("2d");
   var replay = null, regions = null;
 
-  function frame() {
-    return Math.floor(video.currentTime * fps + 1e-6);
-  }
-
-  function draw() {
-    var k = frame();
-    if (cursor && video.duration) {
-      var x = Math.min(1000, (video.currentTime / video.duration) * 1000);
-      cursor.setAttribute("x1", x);
-      cursor.setAttribute("x2", x);
-    }
+  function paint(k) {
     ctx.clearRect(0, 0, canvas.width, canvas.height);
     if (!replay || !regions) return;
     var f = replay.frames[Math.min(k, replay.frames.length - 1)];
@@ -48,11 +37,6 @@
     ctx.fillText("model: " + f.target, r.x, Math.max(20, r.y - 8));
   }
 
-  function loop() {
-    draw();
-    if (!video.paused && !video.ended) requestAnimationFrame(loop);
-  }
-
   function load(url) {
     return fetch(url, { credentials: "same-origin" }).then(function (r) {
       if (!r.ok) throw new Error("HTTP " + r.status);
@@ -60,9 +44,7 @@
     });
   }
 
-  video.addEventListener("play", loop);
-  video.addEventListener("seeked", draw);
-  video.addEventListener("timeupdate", draw);
+  var draw = window.gazelabStage(video, fps, paint);
   Promise.all([load(stage.dataset.replay), load(stage.dataset.regions)])
     .then(function (got) {
       replay = got[0];

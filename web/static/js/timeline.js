@@ -1,28 +1,17 @@
-// The timeline page: a cursor that follows the video, and the chosen participant's gaze
-// drawn over the video frame by frame (frame = floor(time × fps), as the import counts).
+// The timeline page: the chosen participant's gaze drawn over the video frame by frame
+// (the stage, stage.js, moves the cursor and says the frame).
 (function () {
   "use strict";
   var video = document.getElementById("stimulus");
   var stage = document.getElementById("stage");
   var canvas = document.getElementById("gaze");
-  var cursor = document.getElementById("cursor");
   var showing = document.getElementById("showing");
   if (!video || !stage || !canvas) return;
   var fps = parseFloat(stage.dataset.fps);
   var ctx = canvas.getContext("2d");
   var gaze = null;
 
-  function frame() {
-    return Math.floor(video.currentTime * fps + 1e-6);
-  }
-
-  function draw() {
-    var k = frame();
-    if (cursor && video.duration) {
-      var x = Math.min(1000, (video.currentTime / video.duration) * 1000);
-      cursor.setAttribute("x1", x);
-      cursor.setAttribute("x2", x);
-    }
+  function paint(k) {
     ctx.clearRect(0, 0, canvas.width, canvas.height);
     if (!gaze) return;
     var gx = gaze.x[k], gy = gaze.y[k];
@@ -41,14 +30,7 @@
     ctx.stroke();
   }
 
-  function loop() {
-    draw();
-    if (!video.paused && !video.ended) requestAnimationFrame(loop);
-  }
-
-  video.addEventListener("play", loop);
-  video.addEventListener("seeked", draw);
-  video.addEventListener("timeupdate", draw);
+  var draw = window.gazelabStage(video, fps, paint);
 
   function choose(row) {
     document.querySelectorAll("#timeline .row.chosen").forEach(function (r) {
