@@ -8,7 +8,8 @@ use std::sync::Arc;
 
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{DefaultBodyLimit, Request, State};
-use axum::http::StatusCode;
+use axum::http::header::{HOST, ORIGIN};
+use axum::http::{HeaderMap, StatusCode};
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
@@ -118,7 +119,41 @@ async fn onnx_api(
 /// the last frame the newest.
 #[derive(Deserialize, utoipa::ToSchema)]
 struct PredictRequest {
-    windows: Vec<Vec<Vec<f32>>>,
+    #[schema(value_type = Vec<Vec<Vec<f32>>>)]
+    windows: Bounded<Bounded<Bounded<f32, { FEATURES + 1 }>, { WINDOW + 1 }>, MAX_WINDOWS>,
+}
+
+/// A JSON array read only up to `N` elements: the body's size alone would let a request of
+/// ten million empty windows take gigabytes before it could be refused. One element more
+/// than a window's frames or a frame's features is kept, so the refusal can say which.
+struct Bounded<T, const N: usize>(Vec<T>);
+
+impl<'de, T: Deserialize<'de>, const N: usize> Deserialize<'de> for Bounded<T, N> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Visit<T, const N: usize>(std::marker::PhantomData<T>);
+        impl<'de, T: Deserialize<'de>, const N: usize> serde::de::Visitor<'de> for Visit<T, N> {
+            type Value = Bounded<T, N>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(f, "an array of at most {N} elements")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Self::Value, A::Error> {
+                let mut out = Vec::new();
+                while let Some(item) = seq.next_element()? {
+                    if out.len() == N {
+                        return Err(serde::de::Error::custom(format!(
+                            "more than {N} elements in an array"
+                        )));
+                    }
+                    out.push(item);
+                }
+                Ok(Bounded(out))
+            }
+        }
+        d.deserialize_seq(Visit::<T, N>(std::marker::PhantomData))
+    }
 }
 
 /// What the model decides for one window.
@@ -126,9 +161,9 @@ struct PredictRequest {
 struct Prediction {
     /// The label to look at (the most probable).
     target: String,
-    /// The head yaw to turn to: the target person's angle in the window's last frame, 0° for
-    /// the box.
-    yaw_deg: f32,
+    /// The head yaw to turn to: the target person's angle in the latest frame of the window
+    /// that has them (none when no frame has them), 0° for the box.
+    yaw_deg: Option<f32>,
     /// Every label, most probable first.
     ranking: Vec<String>,
     probabilities: BTreeMap<String, f32>,
@@ -152,7 +187,9 @@ struct PredictResponse {
     predictions: Vec<Prediction>,
 }
 
-fn flatten(windows: &[Vec<Vec<f32>>]) -> Result<Vec<f32>, Invalid> {
+fn flatten(
+    windows: &[Bounded<Bounded<f32, { FEATURES + 1 }>, { WINDOW + 1 }>],
+) -> Result<Vec<f32>, Invalid> {
     let field = "windows";
     if windows.is_empty() || windows.len() > MAX_WINDOWS {
         return Err(Invalid::new(
@@ -162,16 +199,16 @@ fn flatten(windows: &[Vec<Vec<f32>>]) -> Result<Vec<f32>, Invalid> {
     }
     let mut x = Vec::with_capacity(windows.len() * WINDOW * FEATURES);
     for (w, window) in windows.iter().enumerate() {
-        if window.len() != WINDOW {
+        if window.0.len() != WINDOW {
             return Err(Invalid::new(
                 field,
                 format!(
                     "window {w} has {} frames; a window is {WINDOW} frames of {FEATURES} features",
-                    window.len()
+                    window.0.len()
                 ),
             ));
         }
-        for (f, frame) in window.iter().enumerate() {
+        for (f, Bounded(frame)) in window.0.iter().enumerate() {
             frame_features(frame)
                 .map_err(|why| Invalid::new(field, format!("window {w}, frame {f}: {why}")))?;
             x.extend_from_slice(frame);
@@ -191,13 +228,38 @@ fn frame_features(frame: &[f32]) -> Result<[f32; FEATURES], String> {
     }
 }
 
-fn decisions(loaded: &Loaded, labels: &[String], x: &[f32]) -> HttpResult<Vec<Decision>> {
-    let probabilities = loaded.probabilities(x)?;
-    Ok(probabilities
+pub(super) fn decide_all(
+    labels: &[String],
+    probabilities: &[Vec<f32>],
+    x: &[f32],
+) -> Vec<Decision> {
+    probabilities
         .iter()
         .zip(x.chunks(WINDOW * FEATURES))
-        .map(|(p, w)| decide(labels, p, &w[(WINDOW - 1) * FEATURES..]))
-        .collect())
+        .map(|(p, w)| decide(labels, p, w))
+        .collect()
+}
+
+/// The decisions for windows `x`. A robot's few windows take a fraction of a millisecond and
+/// run here when a session is idle; a batch, or a session to make or wait for, goes to the
+/// blocking threads.
+pub(super) async fn decisions(
+    loaded: &Arc<Loaded>,
+    labels: &[String],
+    x: Vec<f32>,
+) -> HttpResult<Vec<Decision>> {
+    if x.len() <= 8 * WINDOW * FEATURES
+        && let Some(p) = loaded.probabilities_now(&x)
+    {
+        return Ok(decide_all(labels, &p?, &x));
+    }
+    let (loaded, labels) = (loaded.clone(), labels.to_vec());
+    tokio::task::spawn_blocking(move || {
+        let p = loaded.probabilities(&x)?;
+        Ok(decide_all(&labels, &p, &x))
+    })
+    .await
+    .map_err(HttpError::internal)?
 }
 
 /// Where to look, per window: probabilities by label, the ranking, and the head yaw.
@@ -210,18 +272,10 @@ async fn predict_api(
     Json(body): Json<PredictRequest>,
 ) -> HttpResult<Json<PredictResponse>> {
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
-    let x = flatten(&body.windows)?;
+    let x = flatten(&body.windows.0)?;
     let loaded = loaded(&state, &model).await?;
     let labels = set_of(&model)?.names();
-    // A robot's window takes a fraction of a millisecond; a batch goes off the async threads.
-    let found = if body.windows.len() <= 8 {
-        decisions(&loaded, &labels, &x)?
-    } else {
-        let labels = labels.clone();
-        tokio::task::spawn_blocking(move || decisions(&loaded, &labels, &x))
-            .await
-            .map_err(HttpError::internal)??
-    };
+    let found = decisions(&loaded, &labels, x).await?;
     Ok(Json(PredictResponse {
         model_id: model.id,
         predictions: found
@@ -250,8 +304,27 @@ struct StreamFrame {
 async fn stream_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
+    headers: HeaderMap,
     upgrade: WebSocketUpgrade,
 ) -> HttpResult<Response> {
+    // The upgrade is a GET, which the CSRF check leaves alone: a page of another site must
+    // not open a stream with a logged-in user's cookie. Robots send no Origin.
+    if let Some(origin) = headers.get(ORIGIN) {
+        let host = headers
+            .get(HOST)
+            .and_then(|h| h.to_str().ok())
+            .unwrap_or("");
+        let same = origin
+            .to_str()
+            .ok()
+            .and_then(|o| o.split_once("://"))
+            .is_some_and(|(_, rest)| rest == host);
+        if !same {
+            return Err(HttpError::Forbidden(
+                "a stream may only be opened from gazelab's own pages or by a robot",
+            ));
+        }
+    }
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
     // Load before upgrading, so a missing runtime or a broken model is an HTTP answer.
     let loaded = loaded(&state, &model).await?;
@@ -269,7 +342,7 @@ async fn stream(mut socket: WebSocket, loaded: Arc<Loaded>, labels: Vec<String>)
             Message::Binary(_) => "binary".into(),
             _ => continue,
         };
-        let answer = answer(&mut frames, &loaded, &labels, text.as_str());
+        let answer = answer(&mut frames, &loaded, &labels, text.as_str()).await;
         if socket
             .send(Message::Text(answer.to_string().into()))
             .await
@@ -280,9 +353,9 @@ async fn stream(mut socket: WebSocket, loaded: Arc<Loaded>, labels: Vec<String>)
     }
 }
 
-fn answer(
+async fn answer(
     frames: &mut Stream,
-    loaded: &Loaded,
+    loaded: &Arc<Loaded>,
     labels: &[String],
     text: &str,
 ) -> serde_json::Value {
@@ -305,7 +378,7 @@ fn answer(
             "needed": frames.missing(),
         });
     };
-    match decisions(loaded, labels, &window) {
+    match decisions(loaded, labels, window).await {
         Ok(mut d) => {
             let p = Prediction::new(d.remove(0), labels);
             serde_json::json!({
@@ -372,8 +445,8 @@ pub(super) async fn register(
         .into());
     }
     let runtime = state.runtime;
-    let checked = bytes.clone();
-    let loaded = tokio::task::spawn_blocking(move || Loaded::new(runtime, checked))
+    // The session keeps the bytes to make more sessions; the row stores the same bytes.
+    let loaded = tokio::task::spawn_blocking(move || Loaded::new(runtime, bytes))
         .await
         .map_err(HttpError::internal)?
         .map_err(|e| match e {
@@ -415,7 +488,7 @@ pub(super) async fn register(
         folds: 0,
         by: Some(access.user.id),
     };
-    let model = models::create(&state.store, &new, &bytes).await?;
+    let model = models::create(&state.store, &new, loaded.bytes()).await?;
     state.pools.insert(&model.blob_sha256, loaded);
     Ok(model)
 }

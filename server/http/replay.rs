@@ -11,7 +11,7 @@ use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
-use super::inference::loaded;
+use super::inference::{decide_all, loaded};
 use super::labels::{Timeline, runs, timeline};
 use super::models::set_of;
 use super::render::PageCtx;
@@ -20,7 +20,7 @@ use crate::analysis::{self, Labelled};
 use crate::gaze::labels::{self, LabelSet};
 use crate::ids::{ModelId, RecordingId, VideoId};
 use crate::infer::replay::{Agreement, ReplayFrame, replay};
-use crate::infer::target::{Decision, decide};
+use crate::infer::target::Decision;
 use crate::learn::WINDOW;
 use crate::store::models::{self, Model};
 use crate::store::studies::Study;
@@ -89,10 +89,7 @@ async fn run(state: &AppState, study: &Study, model: ModelId, video: i64) -> Htt
                 .iter()
                 .flat_map(|s| features[*s..s + WINDOW].iter().flatten().copied())
                 .collect();
-            let p = loaded.probabilities(&x)?;
-            for (s, p) in batch.iter().zip(&p) {
-                out.push(decide(&names, p, &features[s + WINDOW - 1]));
-            }
+            out.extend(decide_all(&names, &loaded.probabilities(&x)?, &x));
         }
         Ok(out)
     })
@@ -187,7 +184,7 @@ impl Run {
                     frame: f.frame,
                     target: f.target.map(|t| names[t].clone()),
                     region: f.target.and_then(|t| self.set.slot(t)).map(|s| s.name()),
-                    yaw_deg: self.decision(f.frame).map(|d| d.yaw_deg),
+                    yaw_deg: self.decision(f.frame).and_then(|d| d.yaw_deg),
                     labelled: f.labelled,
                     agreeing: f.agreeing,
                 })
@@ -227,7 +224,9 @@ impl Run {
                 f.frame.to_string(),
                 format!("{:.3}", f.frame as f64 / self.video.fps),
                 d.map(|d| d.target.clone()).unwrap_or_default(),
-                d.map(|d| d.yaw_deg.to_string()).unwrap_or_default(),
+                d.and_then(|d| d.yaw_deg)
+                    .map(|y| y.to_string())
+                    .unwrap_or_default(),
             ];
             row.extend((0..names.len()).map(|k| {
                 d.map(|d| format!("{:.6}", d.probabilities[k]))
@@ -279,11 +278,17 @@ struct ReplayPage {
     model: Model,
     videos: Vec<videos::Video>,
     chosen: Option<Chosen>,
+    /// Why the chosen video could not be replayed.
+    error: Option<String>,
+    /// The video asked for, chosen in the form even when it failed.
+    asked: Option<i64>,
 }
 
 /// What the page shows once a video is chosen.
 struct Chosen {
     video: videos::Video,
+    /// The replay as the API gives it, for the page's script (no second computation).
+    json: String,
     agreement: Agreement,
     /// The model's row of the timeline.
     model_runs: Vec<(f32, f32, &'static str, String)>,
@@ -335,37 +340,56 @@ async fn replay_page(
 ) -> HttpResult<Response> {
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
     let all = videos::list(&state.store.db, access.study.id).await?;
-    let chosen = match q.video {
-        None => None,
-        Some(v) => {
-            let run = run(&state, &access.study, model.id, v).await?;
-            let targets: Vec<Option<usize>> = run.frames.iter().map(|f| f.target).collect();
-            let timeline = timeline(&run.people, run.set, CURVE_TOP + CURVE_H + 10.0);
-            Some(Chosen {
-                model_runs: runs(&targets, run.set),
-                curve: curve(&run.frames, run.video.fps),
-                participants: run
-                    .people
-                    .iter()
-                    .zip(&run.agreement.participants)
-                    .map(|(l, a)| {
-                        let p = &l.recording;
-                        (p.participant_code.clone(), p.participant_group.clone(), *a)
-                    })
-                    .collect(),
-                timeline,
-                agreement: run.agreement,
-                video: run.video,
-            })
-        }
+    let (chosen, error) = match q.video {
+        None => (None, None),
+        Some(v) => match run(&state, &access.study, model.id, v).await {
+            Ok(run) => (Some(chosen(run)?), None),
+            // A refusal (another study's video, too short, no ONNX Runtime) is said on the
+            // page, with the form to choose again.
+            Err(e) if !matches!(e, HttpError::Internal(_)) => {
+                (None, Some((e.status(), e.to_string())))
+            }
+            Err(e) => return Err(e),
+        },
     };
-    Ok(ctx.ok(&ReplayPage {
+    let page = ReplayPage {
         ctx: ctx.clone(),
         study: access.study,
         model,
         videos: all,
         chosen,
-    }))
+        error: error.as_ref().map(|(_, m)| m.clone()),
+        asked: q.video,
+    };
+    Ok(match error {
+        Some((status, _)) => ctx.render(status, &page),
+        None => ctx.ok(&page),
+    })
+}
+
+fn chosen(run: Run) -> HttpResult<Chosen> {
+    let targets: Vec<Option<usize>> = run.frames.iter().map(|f| f.target).collect();
+    // Inside a <script> element: no "</script>" may appear, so every '<' is escaped.
+    let json = serde_json::to_string(&run.view())
+        .map_err(HttpError::internal)?
+        .replace('<', "\\u003c");
+    Ok(Chosen {
+        json,
+        model_runs: runs(&targets, run.set),
+        curve: curve(&run.frames, run.video.fps),
+        participants: run
+            .people
+            .iter()
+            .zip(&run.agreement.participants)
+            .map(|(l, a)| {
+                let p = &l.recording;
+                (p.participant_code.clone(), p.participant_group.clone(), *a)
+            })
+            .collect(),
+        timeline: timeline(&run.people, run.set, CURVE_TOP + CURVE_H + 10.0),
+        agreement: run.agreement,
+        video: run.video,
+    })
 }
 
 impl ReplayPage {

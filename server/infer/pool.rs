@@ -1,10 +1,11 @@
 //! Sessions per model, made once and reused: creating an ONNX Runtime session parses and
 //! optimises the graph (milliseconds), running one window takes about a hundred
 //! microseconds. `Session::run` needs the session to itself, so each model keeps a small
-//! pool that grows to the number of requests running it at once.
+//! pool that grows with the requests running it at once, up to [`MAX_SESSIONS`]; beyond
+//! that a request waits for a session to come back.
 
 use std::collections::HashMap;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Condvar, Mutex};
 
 use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
@@ -14,11 +15,22 @@ use super::{InferError, InferResult, Runtime};
 use crate::learn::WINDOW;
 use crate::scene::FEATURES;
 
+/// Sessions one model may have: each holds its own copy of the weights, and more than a few
+/// per core only queue inside ONNX Runtime.
+pub const MAX_SESSIONS: usize = 8;
+
+struct Sessions {
+    idle: Vec<Session>,
+    /// Sessions made, idle or running.
+    made: usize,
+}
+
 /// A model file ready to run, with the names and size of what it takes and gives.
 pub struct Loaded {
     runtime: Runtime,
     bytes: Vec<u8>,
-    idle: Mutex<Vec<Session>>,
+    sessions: Mutex<Sessions>,
+    returned: Condvar,
     input: String,
     output: String,
     /// The number of probabilities per window.
@@ -26,8 +38,9 @@ pub struct Loaded {
 }
 
 impl Loaded {
-    /// Checks the file by running it on one window of zeros: a model must take one float
-    /// input [batch, 30, 28] and give one output [batch, labels] of probabilities.
+    /// Checks the file by running it on windows of zeros: a model must take one float input
+    /// [batch, 30, 28] of any batch size and give one output [batch, labels] of
+    /// probabilities.
     pub fn new(runtime: Runtime, bytes: Vec<u8>) -> InferResult<Loaded> {
         let session = session(runtime, &bytes)
             .map_err(|e| InferError::Model(format!("ONNX Runtime cannot load it: {e}")))?;
@@ -48,14 +61,19 @@ impl Loaded {
             runtime,
             input: input.name().to_owned(),
             output: output.name().to_owned(),
-            idle: Mutex::new(vec![session]),
+            sessions: Mutex::new(Sessions {
+                idle: vec![session],
+                made: 1,
+            }),
+            returned: Condvar::new(),
             bytes,
             labels: 0,
         };
-        let zeros = vec![0.0; WINDOW * FEATURES];
+        let zeros = vec![0.0; 2 * WINDOW * FEATURES];
+        // Two windows: a model fixed to batches of one would fail robots' batches later.
         let probabilities = loaded.probabilities(&zeros).map_err(|e| {
             InferError::Model(format!(
-                "it does not run on a [1, {WINDOW}, {FEATURES}] float window: {e}"
+                "it does not run on a batch of [2, {WINDOW}, {FEATURES}] float windows: {e}"
             ))
         })?;
         let row = &probabilities[0];
@@ -69,23 +87,71 @@ impl Loaded {
         Ok(loaded)
     }
 
-    /// The probabilities of each window (`windows` holds n × 30 × 28 raw features).
+    /// The probabilities of each window (`windows` holds n × 30 × 28 raw features). May
+    /// make a session or wait for one: call it off the async threads.
     pub fn probabilities(&self, windows: &[f32]) -> InferResult<Vec<Vec<f32>>> {
-        let n = windows.len() / (WINDOW * FEATURES);
-        if n == 0 || windows.len() % (WINDOW * FEATURES) != 0 {
-            return Err(InferError::Model(format!(
-                "{} values are not whole windows of {WINDOW}×{FEATURES}",
-                windows.len()
-            )));
-        }
-        let mut session = match self.idle.lock().expect("pool lock").pop() {
+        let n = whole_windows(windows)?;
+        // Take an idle session, or the right to make one, or wait; the lock is let go
+        // before the run.
+        let idle = {
+            let mut sessions = self.sessions.lock().expect("pool lock");
+            loop {
+                if let Some(s) = sessions.idle.pop() {
+                    break Some(s);
+                }
+                if sessions.made < MAX_SESSIONS {
+                    sessions.made += 1;
+                    break None;
+                }
+                sessions = self.returned.wait(sessions).expect("pool lock");
+            }
+        };
+        let mut session = match idle {
             Some(s) => s,
-            None => session(self.runtime, &self.bytes).map_err(InferError::Run)?,
+            None => session(self.runtime, &self.bytes).map_err(|e| {
+                self.sessions.lock().expect("pool lock").made -= 1;
+                InferError::Run(e)
+            })?,
         };
         let result = run(&mut session, &self.input, &self.output, windows, n);
-        self.idle.lock().expect("pool lock").push(session);
+        self.give_back(session);
         result
     }
+
+    /// The same when an idle session is at hand; none when one would have to be made or
+    /// waited for. A window takes a fraction of a millisecond, so the async threads may run
+    /// it this way.
+    pub fn probabilities_now(&self, windows: &[f32]) -> Option<InferResult<Vec<Vec<f32>>>> {
+        let n = match whole_windows(windows) {
+            Ok(n) => n,
+            Err(e) => return Some(Err(e)),
+        };
+        let mut session = self.sessions.lock().expect("pool lock").idle.pop()?;
+        let result = run(&mut session, &self.input, &self.output, windows, n);
+        self.give_back(session);
+        Some(result)
+    }
+
+    /// The model file.
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+
+    fn give_back(&self, session: Session) {
+        self.sessions.lock().expect("pool lock").idle.push(session);
+        self.returned.notify_one();
+    }
+}
+
+fn whole_windows(windows: &[f32]) -> InferResult<usize> {
+    let n = windows.len() / (WINDOW * FEATURES);
+    if n == 0 || windows.len() % (WINDOW * FEATURES) != 0 {
+        return Err(InferError::Model(format!(
+            "{} values are not whole windows of {WINDOW}×{FEATURES}",
+            windows.len()
+        )));
+    }
+    Ok(n)
 }
 
 fn session(runtime: Runtime, bytes: &[u8]) -> Result<Session, String> {
@@ -243,6 +309,39 @@ mod tests {
         }
     }
 
+    #[test]
+    fn concurrent_callers_share_a_bounded_pool_and_get_the_same_answers() {
+        let network = Network {
+            model: Model::new(Architecture::Lstm, 5, 3, &Device::Cpu).unwrap(),
+            mean: [0.0; FEATURES],
+            sd: [1.0; FEATURES],
+        };
+        let names: Vec<String> = (0..5).map(|k| format!("l{k}")).collect();
+        let file = onnx::export(
+            &network,
+            &Description {
+                labels: &names,
+                label_set: "L5",
+                provenance: &serde_json::json!({}),
+            },
+        )
+        .unwrap();
+        let loaded = Arc::new(Loaded::new(runtime(), file).unwrap());
+        let raw = windows(2);
+        let alone = loaded.probabilities(&raw).unwrap();
+        // More callers than sessions: some wait for a session to come back.
+        let same: Vec<bool> = std::thread::scope(|s| {
+            let calls: Vec<_> = (0..2 * MAX_SESSIONS)
+                .map(|_| s.spawn(|| (0..20).all(|_| loaded.probabilities(&raw).unwrap() == alone)))
+                .collect();
+            calls.into_iter().map(|c| c.join().unwrap()).collect()
+        });
+        assert!(same.iter().all(|s| *s));
+        let sessions = loaded.sessions.lock().unwrap();
+        assert!(sessions.made <= MAX_SESSIONS);
+        assert_eq!(sessions.idle.len(), sessions.made);
+    }
+
     /// An ONNX file of one node from `features` to `probabilities`.
     fn one_node(op: &str, output_rank: usize) -> Vec<u8> {
         let value = |name: &str, rank: usize| proto::ValueInfoProto {
@@ -291,6 +390,31 @@ mod tests {
             Err(e) => panic!("{e}"),
         };
         assert!(refused(b"not a model".to_vec()).contains("cannot load"));
+        // A model fixed to batches of one would fail robots' batches later.
+        let network = Network {
+            model: Model::new(Architecture::Lstm, 5, 1, &Device::Cpu).unwrap(),
+            mean: [0.0; FEATURES],
+            sd: [1.0; FEATURES],
+        };
+        let names: Vec<String> = (0..5).map(|k| format!("l{k}")).collect();
+        let file = onnx::export(
+            &network,
+            &Description {
+                labels: &names,
+                label_set: "L5",
+                provenance: &serde_json::json!({}),
+            },
+        )
+        .unwrap();
+        let mut fixed = proto::ModelProto::decode(&file[..]).unwrap();
+        let graph = fixed.graph.as_mut().unwrap();
+        if let Some(proto::TypeProto {
+            value: Some(proto::Value::TensorType(t)),
+        }) = &mut graph.input[0].r#type
+        {
+            t.shape.as_mut().unwrap().dim[0].value = Some(proto::DimensionValue::DimValue(1));
+        }
+        assert!(refused(fixed.encode_to_vec()).contains("batch of [2, 30, 28]"));
         // [batch, 30, 28] out: not a probability per label.
         assert!(refused(one_node("Identity", 3)).contains("output has shape"));
     }

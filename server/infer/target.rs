@@ -1,5 +1,6 @@
 //! What a robot does with a window's probabilities: look at the most probable label, and
-//! turn its head to that person's angle in the window's last frame (the box stands at 0°).
+//! turn its head to that person's angle in the latest frame of the window that has them
+//! (the box stands at 0°).
 
 use serde::Serialize;
 
@@ -7,6 +8,7 @@ use crate::scene::FEATURES;
 
 /// Where a person's angle sits among their 7 features (DESIGN.md's feature order).
 const ANGLE: usize = 5;
+const PRESENT: usize = 0;
 const PER_PERSON: usize = 7;
 
 #[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
@@ -16,8 +18,9 @@ pub struct Decision {
     /// … and its index in the label set.
     #[serde(skip)]
     pub index: usize,
-    /// The head yaw to turn to, in degrees (negative: left of the viewer's axis).
-    pub yaw_deg: f32,
+    /// The head yaw to turn to, in degrees (negative: left of the viewer's axis); none when
+    /// the chosen person is in none of the window's frames.
+    pub yaw_deg: Option<f32>,
     /// Every label, most probable first.
     pub ranking: Vec<String>,
     /// The probability of each label, in the model's label order.
@@ -34,9 +37,9 @@ pub fn person_of(label: &str) -> Option<usize> {
         .filter(|p| (1..=FEATURES / PER_PERSON).contains(p))
 }
 
-/// The decision for one window's `probabilities` over `labels`, with `last` the window's
-/// last frame of 28 raw features.
-pub fn decide(labels: &[String], probabilities: &[f32], last: &[f32]) -> Decision {
+/// The decision for one window's `probabilities` over `labels`, with `window` its frames of
+/// 28 raw features, oldest first.
+pub fn decide(labels: &[String], probabilities: &[f32], window: &[f32]) -> Decision {
     let mut order: Vec<usize> = (0..probabilities.len()).collect();
     // Most probable first; ties go to the earlier label, as in training's top-1.
     order.sort_by(|a, b| {
@@ -51,9 +54,15 @@ pub fn decide(labels: &[String], probabilities: &[f32], last: &[f32]) -> Decisio
             .unwrap_or_else(|| format!("label{k}"))
     };
     let target = name(order[0]);
-    let yaw_deg = person_of(&target)
-        .map(|p| last[(p - 1) * PER_PERSON + ANGLE])
-        .unwrap_or(0.0);
+    // An absent person's features are all 0, their angle too: the box's direction.
+    let yaw_deg = match person_of(&target) {
+        None => Some(0.0),
+        Some(p) => window
+            .chunks(FEATURES)
+            .rev()
+            .find(|frame| frame[(p - 1) * PER_PERSON + PRESENT] > 0.5)
+            .map(|frame| frame[(p - 1) * PER_PERSON + ANGLE]),
+    };
     Decision {
         index: order[0],
         yaw_deg,
@@ -83,10 +92,21 @@ mod tests {
             .to_vec();
         let d = decide(&labels, &[0.1, 0.2, 0.5, 0.1, 0.1], &frame());
         assert_eq!(d.target, "person3");
-        assert_eq!(d.yaw_deg, 30.0);
+        assert_eq!(d.yaw_deg, Some(30.0));
         assert_eq!(d.ranking[..2], ["person3", "person2"]);
         let d = decide(&labels, &[0.1, 0.1, 0.1, 0.1, 0.6], &frame());
-        assert_eq!((d.target.as_str(), d.yaw_deg), ("box", 0.0));
+        assert_eq!((d.target.as_str(), d.yaw_deg), ("box", Some(0.0)));
+        // Person 4 left in the last frame: turn to where they were last seen; a person
+        // never seen has no angle.
+        let mut gone = frame();
+        gone[3 * PER_PERSON..4 * PER_PERSON].fill(0.0);
+        let mut seen_then = frame();
+        seen_then[3 * PER_PERSON + ANGLE] = 55.0;
+        let window = [seen_then, gone.clone()].concat();
+        let d = decide(&labels, &[0.1, 0.1, 0.1, 0.6, 0.1], &window);
+        assert_eq!(d.yaw_deg, Some(55.0));
+        let d = decide(&labels, &[0.1, 0.1, 0.1, 0.6, 0.1], &gone);
+        assert_eq!(d.yaw_deg, None);
     }
 
     #[test]

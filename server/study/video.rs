@@ -34,6 +34,9 @@ pub struct VideoDraft {
     pub frame_count: i64,
 }
 
+/// The most frames a study video may have (9 hours at 30 fps).
+pub const MAX_FRAMES: i64 = 1_000_000;
+
 impl VideoDraft {
     pub fn validate(self) -> Result<VideoDraft, Invalid> {
         let title = required_text("title", &self.title, 200)?;
@@ -49,8 +52,13 @@ impl VideoDraft {
                 "must be a frame rate above 0 and at most 1000",
             ));
         }
-        if self.frame_count < 1 {
-            return Err(Invalid::new("frame_count", "must be at least 1"));
+        // A stimulus runs minutes; every per-frame view (features, labels, replays) is held
+        // in memory, so a frame count beyond this is a mistake, not a video.
+        if !(1..=MAX_FRAMES).contains(&self.frame_count) {
+            return Err(Invalid::new(
+                "frame_count",
+                format!("must be between 1 and {MAX_FRAMES}"),
+            ));
         }
         Ok(VideoDraft { title, ..self })
     }

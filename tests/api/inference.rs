@@ -106,12 +106,16 @@ async fn a_trained_model_downloads_as_onnx_and_answers_predict_and_the_stream() 
             .unwrap();
         assert_eq!(p["target"], L5[best]);
         assert_eq!(p["ranking"][0], L5[best]);
-        let yaw = if best == 4 {
-            0.0
-        } else {
-            window[29][best * 7 + 5]
+        // The person's angle where last seen in the window; the box straight ahead.
+        let yaw = match best {
+            4 => Some(0.0),
+            p => window
+                .iter()
+                .rev()
+                .find(|f| f[p * 7] > 0.5)
+                .map(|f| f[p * 7 + 5]),
         };
-        assert_eq!(p["yaw_deg"].as_f64().unwrap() as f32, yaw);
+        assert_eq!(p["yaw_deg"].as_f64().map(|y| y as f32), yaw, "{p}");
     }
     // A window of the wrong length is named.
     let (status, refused) = api
@@ -125,6 +129,15 @@ async fn a_trained_model_downloads_as_onnx_and_answers_predict_and_the_stream() 
         message(&refused).contains("window 0 has 29 frames"),
         "{refused}"
     );
+    // So is a request of more windows than one call may carry, before it is read whole.
+    let (status, refused) = api
+        .post(
+            &format!("/api/v1/models/{model}/predict"),
+            json!({ "windows": vec![Vec::<Vec<f32>>::new(); 1025] }),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(message(&refused).contains("more than 1024"), "{refused}");
 
     // The replay over the video: no decision for the first 30 frames, then the window of
     // the 30 before each frame; the agreement is the share of labels on the target.
@@ -216,6 +229,25 @@ async fn a_trained_model_downloads_as_onnx_and_answers_predict_and_the_stream() 
     assert_eq!(reply["status"], "error");
     assert!(reply["message"].as_str().unwrap().contains("28"), "{reply}");
     socket.close(None).await.unwrap();
+
+    // A page of another site cannot open a stream with the user's credentials.
+    let mut foreign = app
+        .url(&format!("/api/v1/models/{model}/stream"))
+        .replacen("http", "ws", 1)
+        .into_client_request()
+        .unwrap();
+    foreign
+        .headers_mut()
+        .insert("authorization", format!("Bearer {token}").parse().unwrap());
+    foreign
+        .headers_mut()
+        .insert("origin", "https://elsewhere.example".parse().unwrap());
+    match tokio_tungstenite::connect_async(foreign).await {
+        Err(tokio_tungstenite::tungstenite::Error::Http(r)) => {
+            assert_eq!(r.status(), StatusCode::FORBIDDEN)
+        }
+        other => panic!("a foreign origin was let in: {:?}", other.map(|_| ())),
+    }
 }
 
 /// An ONNX file as another tool would write it: a network of `labels` outputs without

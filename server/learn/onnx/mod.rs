@@ -114,6 +114,7 @@ pub fn export(network: &Network, description: &Description) -> Result<Vec<u8>> {
             node: g.nodes,
             name: "gaze".into(),
             initializer: g.initializers,
+            sparse_initializer: Vec::new(),
             doc_string: String::new(),
             input: vec![value(
                 INPUT,
@@ -130,6 +131,7 @@ pub fn export(network: &Network, description: &Description) -> Result<Vec<u8>> {
                 })
             })
             .collect::<Result<_>>()?,
+        functions: Vec::new(),
     };
     Ok(model.encode_to_vec())
 }
@@ -304,6 +306,7 @@ impl Graph {
             data_type,
             name: name.into(),
             raw_data: raw,
+            ..Default::default()
         });
         name.to_owned()
     }
@@ -359,15 +362,108 @@ fn ints(name: &str, values: &[i64]) -> AttributeProto {
     }
 }
 
-/// The `metadata_props` of an ONNX file, or why it is not one.
+/// The `metadata_props` of an ONNX file, or why it is not one (or not one to run here).
 pub fn metadata(bytes: &[u8]) -> std::result::Result<Vec<(String, String)>, String> {
     let model = ModelProto::decode(bytes).map_err(|e| format!("not an ONNX model: {e}"))?;
-    if model.graph.is_none() {
+    let Some(graph) = &model.graph else {
         return Err("not an ONNX model: it has no graph".into());
+    };
+    // A tensor stored "outside" the file names a path ONNX Runtime would read on the
+    // server: an uploaded model must carry all its values.
+    let functions = model.functions.iter().flat_map(|f| &f.node);
+    if external(graph) || functions.flat_map(|n| &n.attribute).any(attribute_external) {
+        return Err(
+            "the model keeps tensors in external files: save it with all its weights inside".into(),
+        );
     }
     Ok(model
         .metadata_props
         .into_iter()
         .map(|e| (e.key, e.value))
         .collect())
+}
+
+fn tensor_external(t: &TensorProto) -> bool {
+    !t.external_data.is_empty() || t.data_location != 0
+}
+
+fn sparse_external(s: &SparseTensorProto) -> bool {
+    s.values.iter().chain(&s.indices).any(tensor_external)
+}
+
+fn attribute_external(a: &AttributeProto) -> bool {
+    a.t.iter().chain(&a.tensors).any(tensor_external)
+        || a.sparse_tensor
+            .iter()
+            .chain(&a.sparse_tensors)
+            .any(sparse_external)
+        || a.g.iter().chain(&a.graphs).any(external)
+}
+
+/// Whether any tensor of the graph, its nodes' attributes or its subgraphs is external.
+fn external(g: &GraphProto) -> bool {
+    g.initializer.iter().any(tensor_external)
+        || g.sparse_initializer.iter().any(sparse_external)
+        || g.node
+            .iter()
+            .flat_map(|n| &n.attribute)
+            .any(attribute_external)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_with_tensors_outside_it_is_refused() {
+        let tensor = |external: bool| TensorProto {
+            name: "w".into(),
+            data_type: FLOAT,
+            external_data: if external {
+                vec![StringStringEntryProto {
+                    key: "location".into(),
+                    value: "data/gazelab.db".into(),
+                }]
+            } else {
+                vec![]
+            },
+            data_location: external as i32,
+            ..Default::default()
+        };
+        let inside_a_subgraph = |external: bool| GraphProto {
+            node: vec![NodeProto {
+                op_type: "If".into(),
+                attribute: vec![AttributeProto {
+                    name: "then_branch".into(),
+                    g: Some(GraphProto {
+                        initializer: vec![tensor(external)],
+                        ..Default::default()
+                    }),
+                    ..Default::default()
+                }],
+                ..Default::default()
+            }],
+            ..Default::default()
+        };
+        let file = |graph: GraphProto| {
+            ModelProto {
+                graph: Some(graph),
+                ..Default::default()
+            }
+            .encode_to_vec()
+        };
+        assert!(metadata(&file(inside_a_subgraph(false))).is_ok());
+        let refused = metadata(&file(inside_a_subgraph(true))).unwrap_err();
+        assert!(refused.contains("external files"), "{refused}");
+        let top = GraphProto {
+            initializer: vec![tensor(true)],
+            ..Default::default()
+        };
+        assert!(metadata(&file(top)).is_err());
+        assert!(
+            metadata(b"not a model")
+                .unwrap_err()
+                .contains("not an ONNX model")
+        );
+    }
 }

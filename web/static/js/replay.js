@@ -24,7 +24,8 @@
     }
     canvas.dataset.target = f.target;
     var people = f.labelled ? f.agreeing + " of " + f.labelled + " participants look there too" : "no participant's gaze on a region";
-    now.textContent = "Frame " + k + ": the model looks at " + f.target + " (turn to " + f.yaw_deg.toFixed(0) + "°); " + people + ".";
+    var turn = f.yaw_deg === null ? "not in view" : "turn to " + f.yaw_deg.toFixed(0) + "°";
+    now.textContent = "Frame " + k + ": the model looks at " + f.target + " (" + turn + "); " + people + ".";
     var slot = regions.slots.indexOf(f.region);
     var row = regions.frames[Math.min(k, regions.frames.length - 1)];
     var r = row && slot >= 0 ? row[slot] : null;
@@ -45,10 +46,11 @@
   }
 
   var draw = window.gazelabStage(video, fps, paint);
-  Promise.all([load(stage.dataset.replay), load(stage.dataset.regions)])
+  // The replay comes with the page; the regions, per frame, from the scene's API.
+  replay = JSON.parse(document.getElementById("replay-data").textContent);
+  load(stage.dataset.regions)
     .then(function (got) {
-      replay = got[0];
-      regions = got[1];
+      regions = got;
       stage.dataset.ready = "true";
       draw();
     })
