@@ -237,6 +237,22 @@ mod tests {
         r
     }
 
+    /// The ONNX file of a seeded, untrained 5-label LSTM without standardisation.
+    fn lstm_file(seed: u64) -> Vec<u8> {
+        let network = Network {
+            model: Model::new(Architecture::Lstm, 5, seed, &Device::Cpu).unwrap(),
+            mean: [0.0; FEATURES],
+            sd: [1.0; FEATURES],
+        };
+        let names: Vec<String> = (0..5).map(|k| format!("l{k}")).collect();
+        let description = Description {
+            labels: &names,
+            label_set: "L5",
+            provenance: &serde_json::json!({}),
+        };
+        onnx::export(&network, &description).unwrap()
+    }
+
     /// Raw windows in the features' ranges: presence 0/1, distances, flags, angles ±60°.
     fn windows(n: usize) -> Vec<f32> {
         (0..n * WINDOW * FEATURES)
@@ -311,22 +327,7 @@ mod tests {
 
     #[test]
     fn concurrent_callers_share_a_bounded_pool_and_get_the_same_answers() {
-        let network = Network {
-            model: Model::new(Architecture::Lstm, 5, 3, &Device::Cpu).unwrap(),
-            mean: [0.0; FEATURES],
-            sd: [1.0; FEATURES],
-        };
-        let names: Vec<String> = (0..5).map(|k| format!("l{k}")).collect();
-        let file = onnx::export(
-            &network,
-            &Description {
-                labels: &names,
-                label_set: "L5",
-                provenance: &serde_json::json!({}),
-            },
-        )
-        .unwrap();
-        let loaded = Arc::new(Loaded::new(runtime(), file).unwrap());
+        let loaded = Arc::new(Loaded::new(runtime(), lstm_file(3)).unwrap());
         let raw = windows(2);
         let alone = loaded.probabilities(&raw).unwrap();
         // More callers than sessions: some wait for a session to come back.
@@ -391,22 +392,7 @@ mod tests {
         };
         assert!(refused(b"not a model".to_vec()).contains("cannot load"));
         // A model fixed to batches of one would fail robots' batches later.
-        let network = Network {
-            model: Model::new(Architecture::Lstm, 5, 1, &Device::Cpu).unwrap(),
-            mean: [0.0; FEATURES],
-            sd: [1.0; FEATURES],
-        };
-        let names: Vec<String> = (0..5).map(|k| format!("l{k}")).collect();
-        let file = onnx::export(
-            &network,
-            &Description {
-                labels: &names,
-                label_set: "L5",
-                provenance: &serde_json::json!({}),
-            },
-        )
-        .unwrap();
-        let mut fixed = proto::ModelProto::decode(&file[..]).unwrap();
+        let mut fixed = proto::ModelProto::decode(&lstm_file(1)[..]).unwrap();
         let graph = fixed.graph.as_mut().unwrap();
         if let Some(proto::TypeProto {
             value: Some(proto::Value::TensorType(t)),
