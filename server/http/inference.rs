@@ -18,7 +18,7 @@ use utoipa_axum::routes;
 use super::auth::{Manage, Staff, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
-use super::models::{ModelView, networks, set_of, view};
+use super::models::{ModelView, Networks, networks, set_of, view};
 use super::{AppState, download, upload};
 use crate::gaze::labels::LabelSet;
 use crate::ids::{ModelId, StudyId};
@@ -51,7 +51,7 @@ pub(super) async fn onnx_bytes(state: &AppState, model: &Model) -> HttpResult<Ve
     if model.source == "external" {
         return Ok(models::weights(&state.store, model).await?);
     }
-    let mut nets = networks(state, model, true).await?;
+    let mut nets = networks(state, model, Networks::Everybody).await?;
     let network = nets
         .pop()
         .ok_or_else(|| HttpError::internal("a model without networks"))?;
@@ -191,10 +191,11 @@ fn flatten(
     windows: &[Bounded<Bounded<f32, { FEATURES + 1 }>, { WINDOW + 1 }>],
 ) -> Result<Vec<f32>, Invalid> {
     let field = "windows";
-    if windows.is_empty() || windows.len() > MAX_WINDOWS {
+    // More than MAX_WINDOWS were refused while the body was read.
+    if windows.is_empty() {
         return Err(Invalid::new(
             field,
-            format!("send 1 to {MAX_WINDOWS} windows, not {}", windows.len()),
+            format!("send 1 to {MAX_WINDOWS} windows, not none"),
         ));
     }
     let mut x = Vec::with_capacity(windows.len() * WINDOW * FEATURES);

@@ -88,12 +88,19 @@ fn run_of(model: &Model) -> Option<RunResult> {
     Some(run)
 }
 
-/// The model's cross-validation fold networks (`all` = false) or every network, the one
-/// trained on everybody last.
+/// Which of a model's networks to load.
+pub(super) enum Networks {
+    /// The cross-validation's, one per fold (comparisons).
+    Folds,
+    /// The one trained on everybody (ONNX export, robots).
+    Everybody,
+}
+
+/// The model's networks of one kind, read from its weights file.
 pub(super) async fn networks(
     state: &AppState,
     model: &Model,
-    all: bool,
+    which: Networks,
 ) -> HttpResult<Vec<Network>> {
     let architecture = architecture_of(model).ok_or_else(|| {
         Invalid::new(
@@ -106,9 +113,12 @@ pub(super) async fn networks(
     })?;
     let bytes = models::weights(&state.store, model).await?;
     let mut names = network::names(model.folds as usize);
-    if !all {
-        names.pop();
-    }
+    // The names are the folds', then the one trained on everybody.
+    let everybody = names.split_off(model.folds as usize);
+    let names = match which {
+        Networks::Folds => names,
+        Networks::Everybody => everybody,
+    };
     let labels = set_of(model)?.count();
     tokio::task::spawn_blocking(move || network::load(&bytes, architecture, labels, &names))
         .await
@@ -230,8 +240,8 @@ async fn compare(
     )
     .await?;
     let (a, b) = (
-        networks(state, &model, false).await?,
-        networks(state, &other, false).await?,
+        networks(state, &model, Networks::Folds).await?,
+        networks(state, &other, Networks::Folds).await?,
     );
     let similarity = tokio::task::spawn_blocking(move || similarity(&a, &b, &x))
         .await
