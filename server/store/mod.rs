@@ -6,6 +6,7 @@ pub mod datasets;
 pub mod jobs;
 pub mod labels;
 pub mod members;
+pub mod migrations;
 pub mod models;
 pub mod participants;
 pub mod questionnaires;
@@ -106,7 +107,7 @@ impl Store {
     pub async fn open(data_dir: &Path) -> StoreResult<Store> {
         std::fs::create_dir_all(data_dir)?;
         let db = connect(&data_dir.join("gazelab.db")).await?;
-        sqlx::migrate!("./migrations").run(&db).await?;
+        migrations::run(&db).await?;
         let blobs = Blobs::open(data_dir.join("blobs"))?;
         Ok(Store { db, blobs })
     }

@@ -1,0 +1,133 @@
+//! Migrations only move forward: a landed one keeps its text, and a database migrated with
+//! an earlier text of the one that was edited (0003) still opens, its data kept.
+
+use std::collections::BTreeMap;
+
+use gazelab::store::Store;
+use gazelab::store::migrations::MIGRATOR;
+use sqlx::migrate::{Migration, MigrationType, Migrator};
+use sqlx::sqlite::{SqliteConnectOptions, SqlitePool};
+use sqlx::{AssertSqlSafe, SqlSafeStr};
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[test]
+fn every_landed_migration_keeps_the_text_it_landed_with() {
+    let listed: BTreeMap<String, String> =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/migrations/CHECKSUMS"))
+            .unwrap()
+            .lines()
+            .filter_map(|line| {
+                let (sum, file) = line.split_once("  ")?;
+                Some((file.trim().to_owned(), sum.to_owned()))
+            })
+            .collect();
+    assert!(listed.len() >= 8, "{listed:?}");
+    for m in MIGRATOR.iter() {
+        let file = format!("{:04}_{}.sql", m.version, m.description.replace(' ', "_"));
+        let sum = listed.get(&file).unwrap_or_else(|| {
+            panic!("migrations/{file} is not in migrations/CHECKSUMS: add its SHA-384 line when it lands")
+        });
+        assert_eq!(
+            &hex(&m.checksum),
+            sum,
+            "migrations/{file} changed after it landed; databases migrated with its old text \
+             would refuse to start. Put it back and add a new migration instead."
+        );
+    }
+    assert_eq!(
+        listed.len(),
+        MIGRATOR.iter().count(),
+        "every listed migration still exists"
+    );
+}
+
+async fn columns(db: &SqlitePool) -> BTreeMap<String, Vec<String>> {
+    let tables: Vec<String> = sqlx::query_scalar(
+        "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' AND name <> '_sqlx_migrations' ORDER BY name",
+    )
+    .fetch_all(db)
+    .await
+    .unwrap();
+    let mut out = BTreeMap::new();
+    for table in tables {
+        let mut names: Vec<String> = sqlx::query_scalar("SELECT name FROM pragma_table_info(?)")
+            .bind(&table)
+            .fetch_all(db)
+            .await
+            .unwrap();
+        names.sort();
+        out.insert(table, names);
+    }
+    out
+}
+
+async fn pool(path: &std::path::Path) -> SqlitePool {
+    SqlitePool::connect_with(
+        SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .foreign_keys(true),
+    )
+    .await
+    .unwrap()
+}
+
+#[tokio::test]
+async fn a_database_migrated_with_the_first_text_of_0003_opens_with_its_responses() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    // The database as the first release of questionnaires left it: 0001, 0002 and the
+    // first text of 0003, recorded by sqlx with that text's checksum.
+    let old = pool(&data.join("gazelab.db")).await;
+    let mut first: Vec<Migration> = MIGRATOR.iter().take(2).cloned().collect();
+    first.push(Migration::new(
+        3,
+        "questionnaires".into(),
+        MigrationType::Simple,
+        AssertSqlSafe(
+            include_str!("../../fixtures/migrations/0003_questionnaires.first.sql").to_owned(),
+        )
+        .into_sql_str(),
+        false,
+    ));
+    Migrator::with_migrations(first).run(&old).await.unwrap();
+    sqlx::raw_sql(
+        "INSERT INTO studies (id, name, created_at) VALUES (1, 'Gaze', 0);
+         INSERT INTO questionnaires (id, study_id, slug, title, created_at) VALUES (1, 1, 'q', 'Robots', 0);
+         INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders,
+             stage, stage_since, started_at, last_active_at)
+             VALUES (1, 'h', 0, '[0,1]', '[[0],[0]]', 'video:0', 1700000000, 1700000000, 1700000000);",
+    )
+    .execute(&old)
+    .await
+    .unwrap();
+    old.close().await;
+
+    let store = Store::open(&data)
+        .await
+        .expect("a database migrated with the first text of 0003 opens");
+    let since: i64 = sqlx::query_scalar("SELECT stage_since_ms FROM responses")
+        .fetch_one(&store.db)
+        .await
+        .unwrap();
+    assert_eq!(since, 1_700_000_000_000, "seconds became milliseconds");
+    let fresh_dir = tempfile::tempdir().unwrap();
+    let fresh = Store::open(fresh_dir.path()).await.unwrap();
+    assert_eq!(
+        columns(&store.db).await,
+        columns(&fresh.db).await,
+        "the repaired schema has every table and column of a fresh one"
+    );
+    let applied: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM _sqlx_migrations")
+        .fetch_one(&store.db)
+        .await
+        .unwrap();
+    assert_eq!(applied as usize, MIGRATOR.iter().count());
+    drop(store);
+    // And it opens again, as a database that was never repaired does.
+    Store::open(&data).await.unwrap();
+}
