@@ -2,11 +2,12 @@
 //! out like the paper's Table 4 and exported in long format for R, JASP or SPSS.
 
 use askama::Template;
-use axum::extract::State;
+use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 use serde::Deserialize;
-use utoipa_axum::{router::OpenApiRouter, routes};
+use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
+use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
@@ -14,6 +15,7 @@ use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
 use super::{AppState, download};
 use crate::ids::{QuestionnaireId, VideoId};
+use crate::store::blobs::Pending;
 use crate::store::questionnaires::{self, ConditionDraft, Questionnaire, QuestionnaireDraft};
 use crate::store::studies::Study;
 use crate::store::videos::{self, Video};
@@ -35,8 +37,9 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(close_page))
         .routes(routes!(invitations_api))
         .routes(routes!(invitations_page))
-        .routes(routes!(import_api))
-        .routes(routes!(import_page))
+        // Imports stream the file under the upload limit themselves.
+        .routes(routes!(import_api).layer(DefaultBodyLimit::disable()))
+        .routes(routes!(import_page).layer(DefaultBodyLimit::disable()))
 }
 
 #[derive(serde::Serialize, utoipa::ToSchema)]
@@ -44,24 +47,34 @@ struct ImportResult {
     imported: usize,
 }
 
-/// Checks an import file and stores its responses, or names every problem row.
-async fn import_csv(state: &AppState, id: QuestionnaireId, text: &str) -> HttpResult<usize> {
+/// Checks an uploaded import file and stores its responses, or names every problem row.
+async fn import_csv(state: &AppState, id: QuestionnaireId, file: Pending) -> HttpResult<usize> {
     let q = questionnaires::get(&state.store.db, id).await?;
     let labels: Vec<String> = q.conditions.iter().map(|c| c.label.clone()).collect();
-    let imported =
-        crate::survey::parse_import(text, &labels, q.statements.len()).map_err(|problems| {
-            let shown: Vec<&str> = problems.iter().take(20).map(String::as_str).collect();
-            let more = problems.len().saturating_sub(shown.len());
-            let tail = if more > 0 {
-                format!(" (and {more} more)")
-            } else {
-                String::new()
-            };
-            Invalid::new(
-                "file",
-                format!("was not imported: {}{tail}", shown.join("; ")),
-            )
-        })?;
+    let statements = q.statements.len();
+    let path = file.path().to_owned();
+    // Read as a stream, off the async threads: an export of many respondents is large.
+    let parsed = tokio::task::spawn_blocking(move || {
+        let input = std::io::BufReader::new(std::fs::File::open(path)?);
+        Ok::<_, std::io::Error>(crate::survey::parse_import(input, &labels, statements))
+    })
+    .await
+    .map_err(HttpError::internal)?
+    .map_err(HttpError::internal)?;
+    drop(file);
+    let imported = parsed.map_err(|problems| {
+        let shown: Vec<&str> = problems.iter().take(20).map(String::as_str).collect();
+        let more = problems.len().saturating_sub(shown.len());
+        let tail = if more > 0 {
+            format!(" (and {more} more)")
+        } else {
+            String::new()
+        };
+        Invalid::new(
+            "file",
+            format!("was not imported: {}{tail}", shown.join("; ")),
+        )
+    })?;
     Ok(questionnaires::import_responses(&state.store.db, &q, &imported).await?)
 }
 
@@ -69,15 +82,14 @@ async fn import_csv(state: &AppState, id: QuestionnaireId, text: &str) -> HttpRe
 /// collected on paper or in another tool). A file with any bad row is refused whole.
 #[utoipa::path(post, path = "/api/v1/questionnaires/{questionnaire_id}/import", tag = "questionnaires",
     request_body(content = String, content_type = "text/csv"),
-    params(("questionnaire_id" = i64, Path)), responses((status = 201, body = ImportResult), (status = 422)))]
+    params(("questionnaire_id" = i64, Path)), responses((status = 201, body = ImportResult), (status = 413), (status = 422)))]
 async fn import_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
-    body: axum::body::Bytes,
+    request: Request,
 ) -> HttpResult<(StatusCode, Json<ImportResult>)> {
-    let text =
-        std::str::from_utf8(&body).map_err(|_| Invalid::new("file", "must be UTF-8 text"))?;
-    let imported = import_csv(&state, QuestionnaireId(access.target), text).await?;
+    let file = super::upload::receive_body(&state, request, "the CSV").await?;
+    let imported = import_csv(&state, QuestionnaireId(access.target), file).await?;
     Ok((StatusCode::CREATED, Json(ImportResult { imported })))
 }
 
@@ -86,12 +98,11 @@ async fn import_page(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
     ctx: PageCtx,
-    multipart: axum::extract::Multipart,
+    request: Request,
 ) -> HttpResult<Response> {
     let id = QuestionnaireId(access.target);
-    let text = super::upload::text_field(multipart, "file").await?;
-    let text = text.ok_or_else(|| Invalid::new("file", "is required: choose a CSV file"))?;
-    match import_csv(&state, id, &text).await {
+    let upload = super::upload::receive(&state, request, "a CSV file").await?;
+    match import_csv(&state, id, upload.file).await {
         Ok(n) => Ok(redirect(
             &format!("/questionnaires/{id}"),
             Some(&format!("{n} responses imported.")),

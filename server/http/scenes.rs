@@ -1,7 +1,9 @@
 //! A video's annotation: the scene document (versioned), and its dense regions and
 //! features as JSON, CSV or NumPy `.npy`.
 
-use axum::extract::{Query, State};
+use std::path::PathBuf;
+
+use axum::extract::{DefaultBodyLimit, Query, Request, State};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
@@ -10,8 +12,9 @@ use utoipa_axum::routes;
 use super::auth::{Annotate, StudyAccess, View};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
-use super::{AppState, download};
+use super::{AppState, download, upload};
 use crate::ids::VideoId;
+use crate::scene::cvat::CvatTrack;
 use crate::scene::{Edit, FEATURES, Scene, Slot, features, regions};
 use crate::store::{scenes, videos};
 use crate::study::Invalid;
@@ -19,15 +22,13 @@ use crate::study::Invalid;
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(annotate_page))
-        .routes(
-            routes!(cvat_page, cvat_preview_page)
-                .layer(axum::extract::DefaultBodyLimit::max(CVAT_LIMIT)),
-        )
-        .routes(routes!(cvat_import_page).layer(axum::extract::DefaultBodyLimit::max(CVAT_LIMIT)))
+        // The CVAT routes stream the file under the upload limit themselves.
+        .routes(routes!(cvat_page, cvat_preview_page).layer(DefaultBodyLimit::disable()))
+        .routes(routes!(cvat_import_page))
         .routes(routes!(get_scene, put_scene, patch_scene))
         .routes(routes!(get_regions))
         .routes(routes!(get_features))
-        .routes(routes!(export_cvat, import_cvat))
+        .routes(routes!(export_cvat, import_cvat).layer(DefaultBodyLimit::disable()))
 }
 
 /// The scene's tracks as CVAT for video 1.1 XML.
@@ -54,6 +55,7 @@ async fn export_cvat(
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct CvatImport {
     /// The scene version the import replaces (409 when someone saved since).
     version: i64,
@@ -68,25 +70,41 @@ struct CvatImported {
     report: crate::scene::cvat::ImportReport,
 }
 
-/// Replaces the scene's tracks with those of a CVAT for video 1.1 export, and the states of
-/// the persons whose body boxes carry state attributes (`waving`, `distance_m`, …).
+/// Reads a CVAT export from an uploaded file as a stream, off the async threads.
+async fn read_cvat(path: PathBuf) -> HttpResult<Vec<CvatTrack>> {
+    let read = tokio::task::spawn_blocking(move || {
+        let file = std::fs::File::open(path)?;
+        Ok::<_, std::io::Error>(crate::scene::cvat::parse_reader(std::io::BufReader::new(
+            file,
+        )))
+    })
+    .await
+    .map_err(HttpError::internal)?
+    .map_err(HttpError::internal)?;
+    read.map_err(|e| Invalid::new("file", e.to_string()).into())
+}
+
+/// Replaces the scene's tracks with those of a CVAT for video 1.1 export (the request body,
+/// up to the upload limit), and the states of the persons whose body boxes carry state
+/// attributes (`waving`, `distance_m`, …).
 #[utoipa::path(post, path = "/api/v1/videos/{video_id}/scene/cvat", tag = "scenes",
     request_body(content = String, content_type = "application/xml"),
-    params(("video_id" = i64, Path), CvatImport), responses((status = 200, body = CvatImported), (status = 409), (status = 422)))]
+    params(("video_id" = i64, Path), CvatImport), responses((status = 200, body = CvatImported), (status = 409), (status = 413), (status = 422)))]
 async fn import_cvat(
     State(state): State<AppState>,
     access: StudyAccess<Annotate>,
     Query(q): Query<CvatImport>,
-    body: axum::body::Bytes,
+    request: Request,
 ) -> HttpResult<Json<CvatImported>> {
-    let xml = std::str::from_utf8(&body).map_err(|_| Invalid::new("file", "must be UTF-8 XML"))?;
+    let file = upload::receive_body(&state, request, "the CVAT XML").await?;
     let mapping: std::collections::BTreeMap<String, String> = match q.mapping.as_deref() {
         None | Some("") => Default::default(),
         Some(json) => {
             serde_json::from_str(json).map_err(|e| Invalid::new("mapping", e.to_string()))?
         }
     };
-    let tracks = crate::scene::cvat::parse(xml).map_err(|e| Invalid::new("file", e.to_string()))?;
+    let tracks = read_cvat(file.path().to_owned()).await?;
+    drop(file);
     let (_, current) = scenes::get(&state.store.db, VideoId(access.target)).await?;
     let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(current);
     let saved = save(&state, &access, q.version, scene).await?;
@@ -174,6 +192,7 @@ async fn patch_scene(
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct Format {
     /// `json` (default), `csv` or `npy`.
     format: Option<String>,
@@ -293,9 +312,6 @@ async fn annotate_page(
     }))
 }
 
-/// CVAT exports of long videos run to tens of megabytes.
-const CVAT_LIMIT: usize = 256 * 1024 * 1024;
-
 /// One CVAT track on the mapping form.
 struct CvatRow {
     id: String,
@@ -314,23 +330,28 @@ struct CvatPage {
     version: i64,
     slots: Vec<String>,
     rows: Vec<CvatRow>,
-    xml: String,
+    /// The name the file read in step 2 is kept under until step 3 imports it.
+    upload: String,
     error: Option<String>,
 }
+
+/// What step 2 made of the chosen file: its tracks and where it is kept, or why it is not
+/// a CVAT for video export.
+type CvatRead = Result<(Vec<CvatTrack>, String), String>;
 
 async fn cvat_form(
     state: &AppState,
     access: StudyAccess<Annotate>,
     ctx: crate::http::render::PageCtx,
-    xml: Option<String>,
+    read: Option<CvatRead>,
 ) -> HttpResult<Response> {
     let id = VideoId(access.target);
     let video = videos::get(&state.store.db, id).await?;
     let (version, _) = scenes::get(&state.store.db, id).await?;
-    let (rows, error, xml) = match xml {
+    let (rows, error, upload) = match read {
         None => (Vec::new(), None, String::new()),
-        Some(xml) => match crate::scene::cvat::parse(&xml) {
-            Ok(tracks) => {
+        Some(read) => match read {
+            Ok((tracks, upload)) => {
                 let rows = tracks
                     .iter()
                     .map(|t| {
@@ -351,9 +372,9 @@ async fn cvat_form(
                         }
                     })
                     .collect();
-                (rows, None, xml)
+                (rows, None, upload)
             }
-            Err(e) => (Vec::new(), Some(e.to_string()), String::new()),
+            Err(e) => (Vec::new(), Some(e), String::new()),
         },
     };
     let page = CvatPage {
@@ -363,7 +384,7 @@ async fn cvat_form(
         version,
         slots: Slot::ALL.iter().map(|s| s.name()).collect(),
         rows,
-        xml,
+        upload,
         error,
     };
     Ok(ctx.form(&page.error.clone(), &page))
@@ -387,12 +408,15 @@ async fn cvat_preview_page(
     State(state): State<AppState>,
     access: StudyAccess<Annotate>,
     ctx: crate::http::render::PageCtx,
-    multipart: axum::extract::Multipart,
+    request: Request,
 ) -> HttpResult<Response> {
-    let xml = super::upload::text_field(multipart, "file")
-        .await?
-        .ok_or_else(|| Invalid::new("file", "is required: choose a CVAT XML file"))?;
-    cvat_form(&state, access, ctx, Some(xml)).await
+    let upload = upload::receive(&state, request, "a CVAT XML file").await?;
+    let read = match read_cvat(upload.file.path().to_owned()).await {
+        Ok(tracks) => Ok((tracks, state.store.blobs.keep(upload.file))),
+        Err(HttpError::Invalid(invalid)) => Err(invalid.message),
+        Err(e) => return Err(e),
+    };
+    cvat_form(&state, access, ctx, Some(read)).await
 }
 
 /// Step 3: import with the chosen mapping, then back to the annotator.
@@ -407,17 +431,25 @@ async fn cvat_import_page(
         .get("version")
         .and_then(|v| v.parse().ok())
         .ok_or_else(|| Invalid::new("version", "is missing"))?;
-    let xml = form
-        .get("xml")
-        .ok_or_else(|| Invalid::new("xml", "is missing"))?;
+    let kept = form
+        .get("upload")
+        .and_then(|name| state.store.blobs.kept(name))
+        .ok_or_else(|| {
+            Invalid::new(
+                "file",
+                "read in the previous step is no longer here: choose it again",
+            )
+        })?;
     let mapping = form
         .iter()
         .filter_map(|(k, v)| Some((k.strip_prefix("map.")?.to_owned(), v.clone())))
         .collect();
-    let tracks = crate::scene::cvat::parse(xml).map_err(|e| Invalid::new("file", e.to_string()))?;
+    let tracks = read_cvat(kept.clone()).await?;
     let (_, current) = scenes::get(&state.store.db, VideoId(access.target)).await?;
     let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(current);
     save(&state, &access, version, scene).await?;
+    // Imported: the kept file has served its purpose (a failed save keeps it for a retry).
+    let _ = tokio::fs::remove_file(&kept).await;
     let mut message = format!("Imported {} track(s) from CVAT.", report.imported_tracks);
     if !report.skipped.is_empty() {
         message.push_str(&format!(" Left out: {}.", report.skipped.join("; ")));

@@ -1,6 +1,7 @@
-//! Receiving a multipart upload: the `file` part streams to a temporary file (hashed as it
-//! goes, never held in memory) under the configured size limit; the other parts are small
-//! text fields. Whatever fails, the temporary file is removed.
+//! Receiving an upload, as a multipart form or as a raw request body: the file streams to a
+//! temporary file (hashed as it goes, never held in memory) under the configured size limit
+//! (`--max-upload-bytes`); a form's other parts are small text fields. Whatever fails, the
+//! temporary file is removed.
 
 use std::collections::HashMap;
 
@@ -48,9 +49,9 @@ impl Upload {
     }
 }
 
-fn multipart_error(err: MultipartError) -> HttpError {
+fn multipart_error(err: MultipartError, limit: u64) -> HttpError {
     if err.status() == StatusCode::PAYLOAD_TOO_LARGE {
-        HttpError::TooLarge(err.body_text())
+        too_large(limit)
     } else {
         HttpError::BadRequest(format!(
             "the upload was cut off or is not a valid form: {}",
@@ -59,25 +60,63 @@ fn multipart_error(err: MultipartError) -> HttpError {
     }
 }
 
-fn too_large(limit: u64) -> HttpError {
+/// The answer to a file over `limit`: it names the limit and the setting that raises it.
+pub fn too_large(limit: u64) -> HttpError {
     HttpError::TooLarge(format!(
-        "the file is larger than the upload limit of {}",
+        "the file is larger than the upload limit of {} ({limit} bytes); the server's \
+         operator can raise it with --max-upload-bytes (GAZELAB_MAX_UPLOAD_BYTES)",
         human_bytes(limit)
     ))
 }
 
-/// Reads a `multipart/form-data` request whose file part is named `file`.
-pub async fn receive(state: &AppState, request: Request, what: &str) -> HttpResult<Upload> {
-    let limit = state.config.max_upload_bytes;
+/// Refuses a request whose declared length is already over `limit` (plus `slack` for a
+/// form's other fields and boundaries), before reading any of it.
+fn check_declared(request: &Request, limit: u64, slack: u64) -> HttpResult<()> {
     let declared = request
         .headers()
         .get(CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.parse::<u64>().ok());
-    // A little room for the form's other fields and boundaries.
-    if declared.is_some_and(|len| len > limit.saturating_add(64 * 1024)) {
+    if declared.is_some_and(|len| len > limit.saturating_add(slack)) {
         return Err(too_large(limit));
     }
+    Ok(())
+}
+
+/// Reads a raw request body (an XML or CSV file sent as the body) into a temporary file.
+pub async fn receive_body(state: &AppState, request: Request, what: &str) -> HttpResult<Pending> {
+    use http_body_util::BodyExt;
+    let limit = state.config.max_upload_bytes;
+    check_declared(&request, limit, 0)?;
+    let mut body = request.into_body();
+    let mut writer = state
+        .store
+        .blobs
+        .writer()
+        .await
+        .map_err(HttpError::internal)?;
+    while let Some(frame) = body.frame().await {
+        let frame =
+            frame.map_err(|e| HttpError::BadRequest(format!("the upload was cut off: {e}")))?;
+        let Ok(chunk) = frame.into_data() else {
+            continue;
+        };
+        if writer.size() + chunk.len() as u64 > limit {
+            return Err(too_large(limit));
+        }
+        writer.write(&chunk).await.map_err(HttpError::internal)?;
+    }
+    let file = writer.finish().await.map_err(HttpError::internal)?;
+    if file.size == 0 {
+        return Err(Invalid::new("file", format!("is required: send {what} as the body")).into());
+    }
+    Ok(file)
+}
+
+/// Reads a `multipart/form-data` request whose file part is named `file`.
+pub async fn receive(state: &AppState, request: Request, what: &str) -> HttpResult<Upload> {
+    let limit = state.config.max_upload_bytes;
+    check_declared(&request, limit, 64 * 1024)?;
     let mut multipart = Multipart::from_request(request, state).await.map_err(|e| {
         HttpError::BadRequest(format!(
             "expected a multipart/form-data upload: {}",
@@ -85,7 +124,11 @@ pub async fn receive(state: &AppState, request: Request, what: &str) -> HttpResu
         ))
     })?;
     let (mut file, mut fields) = (None, HashMap::<String, Vec<String>>::new());
-    while let Some(mut field) = multipart.next_field().await.map_err(multipart_error)? {
+    while let Some(mut field) = multipart
+        .next_field()
+        .await
+        .map_err(|e| multipart_error(e, limit))?
+    {
         let name = field.name().unwrap_or_default().to_owned();
         if name == "file" {
             let file_name = field.file_name().unwrap_or_default().to_owned();
@@ -95,7 +138,7 @@ pub async fn receive(state: &AppState, request: Request, what: &str) -> HttpResu
                 .writer()
                 .await
                 .map_err(HttpError::internal)?;
-            while let Some(chunk) = field.chunk().await.map_err(multipart_error)? {
+            while let Some(chunk) = field.chunk().await.map_err(|e| multipart_error(e, limit))? {
                 if writer.size() + chunk.len() as u64 > limit {
                     return Err(too_large(limit));
                 }
@@ -107,7 +150,7 @@ pub async fn receive(state: &AppState, request: Request, what: &str) -> HttpResu
             ));
         } else {
             let mut text = Vec::new();
-            while let Some(chunk) = field.chunk().await.map_err(multipart_error)? {
+            while let Some(chunk) = field.chunk().await.map_err(|e| multipart_error(e, limit))? {
                 text.extend_from_slice(&chunk);
                 if text.len() > MAX_FIELD {
                     return Err(HttpError::TooLarge(format!(
@@ -131,27 +174,4 @@ pub async fn receive(state: &AppState, request: Request, what: &str) -> HttpResu
         file_name,
         fields,
     })
-}
-
-/// The text of the multipart form's field `name` (a small uploaded file: a CSV, an XML).
-pub async fn text_field(
-    mut multipart: axum::extract::Multipart,
-    name: &str,
-) -> HttpResult<Option<String>> {
-    let mut text = None;
-    while let Some(field) = multipart
-        .next_field()
-        .await
-        .map_err(|e| HttpError::BadRequest(e.body_text()))?
-    {
-        if field.name() == Some(name) {
-            text = Some(
-                field
-                    .text()
-                    .await
-                    .map_err(|e| HttpError::BadRequest(e.body_text()))?,
-            );
-        }
-    }
-    Ok(text)
 }

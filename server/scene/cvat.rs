@@ -1,7 +1,7 @@
 //! CVAT "for video 1.1" XML, so labs can bring annotation done in CVAT and take ours back.
 //! Import keeps each box track's `keyframe="1"` boxes (CVAT's own importer does the same and
 //! re-interpolates), honours `outside`, maps CVAT's free label names to our slots, and
-//! reports what it skipped. Notes on the format: `../shared/cvat-samples/FORMAT.md`.
+//! reports what it skipped. Notes on the format: `docs/formats/cvat-video.md`.
 
 use std::collections::BTreeMap;
 
@@ -52,7 +52,14 @@ fn attr(e: &BytesStart, name: &str) -> Option<String> {
 
 /// Reads the tracks of a CVAT for video export.
 pub fn parse(xml: &str) -> Result<Vec<CvatTrack>, CvatError> {
-    let mut reader = Reader::from_str(xml);
+    parse_reader(xml.as_bytes())
+}
+
+/// Reads the tracks of a CVAT for video export as a stream: only the tracks read so far are
+/// held, never the document (exports of long videos run to hundreds of megabytes).
+pub fn parse_reader(input: impl std::io::BufRead) -> Result<Vec<CvatTrack>, CvatError> {
+    let mut reader = Reader::from_reader(input);
+    let mut buf = Vec::new();
     let mut tracks: Vec<CvatTrack> = Vec::new();
     let mut depth_in_track = 0usize;
     let mut saw_annotations = false;
@@ -60,7 +67,8 @@ pub fn parse(xml: &str) -> Result<Vec<CvatTrack>, CvatError> {
     let mut attribute: Option<String> = None;
     let mut in_keyframe = false;
     loop {
-        let event = reader.read_event().map_err(|e| {
+        buf.clear();
+        let event = reader.read_event_into(&mut buf).map_err(|e| {
             CvatError::NotCvat(format!("at byte {}: {e}", reader.buffer_position()))
         })?;
         let (e, empty) = match &event {
@@ -442,9 +450,10 @@ pub fn export(scene: &Scene, width: u32, height: u32, frame_count: u32) -> Strin
 mod tests {
     use super::*;
 
+    /// A generated fixture (`fixtures/PROVENANCE.md`).
     fn sample(name: &str) -> String {
         std::fs::read_to_string(format!(
-            "{}/../shared/cvat-samples/{name}",
+            "{}/fixtures/cvat/generated/{name}",
             env!("CARGO_MANIFEST_DIR")
         ))
         .unwrap()
@@ -452,7 +461,7 @@ mod tests {
 
     #[test]
     fn real_exports_read_their_keyframes_and_outside() {
-        let tracks = parse(&sample("mmaaz60-cvat_id_switch_solution__annotations.xml")).unwrap();
+        let tracks = parse(&sample("head_tracks_elementtree.xml")).unwrap();
         assert_eq!(tracks.len(), 2);
         assert!(
             tracks
@@ -463,13 +472,19 @@ mod tests {
             tracks.iter().any(|t| t.keyframes.iter().any(|k| k.outside)),
             "an outside keyframe"
         );
-        let datumaro = parse(&sample(
-            "openvinotoolkit-datumaro__for_video__annotations.xml",
-        ))
-        .unwrap();
-        assert!(!datumaro.is_empty());
         assert_eq!(
-            parse(&sample("AmnyamNyam-CVAT_Visualisation__annotations.xml")).unwrap_err(),
+            tracks[0]
+                .keyframes
+                .iter()
+                .map(|k| k.frame)
+                .collect::<Vec<_>>(),
+            [8, 18, 28, 38, 48, 58, 68, 74, 75, 80],
+            "keyframe=\"0\" boxes are CVAT's interpolation, not read"
+        );
+        let ours = parse(&sample("scene_with_states.xml")).unwrap();
+        assert_eq!(ours.len(), 2);
+        assert_eq!(
+            parse(&sample("for_images.xml")).unwrap_err(),
             CvatError::ForImages
         );
         assert!(matches!(
@@ -485,7 +500,7 @@ mod tests {
         assert_eq!(guess_slot("person1-body"), Some(Slot::Body(1)));
         assert_eq!(guess_slot("Box"), Some(Slot::Box));
         assert_eq!(guess_slot("head"), None);
-        let tracks = parse(&sample("mmaaz60-cvat_id_switch_solution__annotations.xml")).unwrap();
+        let tracks = parse(&sample("head_tracks_elementtree.xml")).unwrap();
         let none = import(&tracks, &BTreeMap::new());
         assert!(
             none.tracks.is_empty() && none.report.skipped.len() == 2,

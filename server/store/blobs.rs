@@ -12,6 +12,9 @@ use tokio::io::AsyncWriteExt;
 
 use super::{StoreResult, now};
 
+/// Every upload in `tmp/` is named this and 32 random hex digits.
+const UPLOAD_PREFIX: &str = "upload-";
+
 #[derive(Clone, Debug)]
 pub struct Blobs {
     root: PathBuf,
@@ -23,6 +26,7 @@ impl Blobs {
         let tmp = root.parent().unwrap_or(&root).join("tmp");
         std::fs::create_dir_all(&root)?;
         std::fs::create_dir_all(&tmp)?;
+        sweep_stale_uploads(&tmp);
         Ok(Blobs { root, tmp })
     }
 
@@ -40,7 +44,7 @@ impl Blobs {
         let mut name = [0u8; 16];
         getrandom::fill(&mut name).map_err(|e| io::Error::other(e.to_string()))?;
         let name: String = name.iter().map(|b| format!("{b:02x}")).collect();
-        let path = self.tmp.join(format!("upload-{name}"));
+        let path = self.tmp.join(format!("{UPLOAD_PREFIX}{name}"));
         let file = File::create_new(&path).await?;
         Ok(BlobWriter {
             file,
@@ -55,6 +59,26 @@ impl Blobs {
         let mut writer = self.writer().await?;
         writer.write(bytes).await?;
         writer.finish().await
+    }
+
+    /// Keeps a finished upload in `tmp/` for a later request (a file shown for confirmation
+    /// before it is imported) and returns the name to ask for it by, unguessable.
+    pub fn keep(&self, mut pending: Pending) -> String {
+        let path = pending.guard.0.take().expect("a pending blob has its file");
+        let name = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default();
+        name.strip_prefix(UPLOAD_PREFIX)
+            .unwrap_or_default()
+            .to_owned()
+    }
+
+    /// The upload kept under `name` by [`Blobs::keep`], if it is still there.
+    pub fn kept(&self, name: &str) -> Option<PathBuf> {
+        let valid = name.len() == 32 && name.bytes().all(|b| b.is_ascii_hexdigit());
+        let path = self.tmp.join(format!("{UPLOAD_PREFIX}{name}"));
+        (valid && path.is_file()).then_some(path)
     }
 
     /// Moves a finished upload to its content address. `true` when the content is new.
@@ -103,6 +127,30 @@ impl Blobs {
             }
         }
         Ok(gone.len())
+    }
+}
+
+/// An upload in `tmp/` older than this was cut off by a crash, or kept for a confirmation
+/// that never came: no request runs for a day.
+const STALE_UPLOAD: std::time::Duration = std::time::Duration::from_secs(24 * 3600);
+
+/// Removes stale uploads, so that killed uploads and abandoned confirmations do not pile up.
+fn sweep_stale_uploads(tmp: &Path) {
+    let Ok(entries) = std::fs::read_dir(tmp) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let stale = entry
+            .metadata()
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t.elapsed().is_ok_and(|age| age > STALE_UPLOAD));
+        let ours = entry
+            .file_name()
+            .to_string_lossy()
+            .starts_with(UPLOAD_PREFIX);
+        if ours && stale {
+            let _ = std::fs::remove_file(entry.path());
+        }
     }
 }
 

@@ -41,13 +41,11 @@ const REQUIRED: [&str; 6] = [
 /// Reads the long CSV against the questionnaire's condition labels ("Video A", …) and its
 /// number of statements. `Err` lists the problems, each naming its row (the header is row 1).
 pub fn parse_import(
-    text: &str,
+    input: impl std::io::Read,
     labels: &[String],
     statements: usize,
 ) -> Result<Vec<ImportedResponse>, Vec<String>> {
-    let mut reader = csv::ReaderBuilder::new()
-        .flexible(false)
-        .from_reader(text.as_bytes());
+    let mut reader = csv::ReaderBuilder::new().flexible(false).from_reader(input);
     let header: Vec<String> = match reader.headers() {
         Ok(h) => h.iter().map(|s| s.trim().to_lowercase()).collect(),
         Err(e) => return Err(vec![format!("row 1: {e}")]),
@@ -250,7 +248,7 @@ mod tests {
 
     #[test]
     fn our_own_export_format_reads_back() {
-        let r = parse_import(GOOD, &labels(), 2).unwrap();
+        let r = parse_import(GOOD.as_bytes(), &labels(), 2).unwrap();
         assert_eq!(r.len(), 1);
         assert_eq!(r[0].order, vec![1, 0]);
         assert_eq!(r[0].values, vec![vec![4, 5], vec![3, 2]]);
@@ -266,7 +264,7 @@ mod tests {
         let bad = GOOD
             .replace("Video B,2,Second,2,2", "Video C,2,Second,2,2")
             .replace("Video A,2,Second,1,5", "Video A,2,Second,1,7");
-        let problems = parse_import(&bad, &labels(), 2).unwrap_err();
+        let problems = parse_import(bad.as_bytes(), &labels(), 2).unwrap_err();
         assert!(
             problems
                 .iter()
@@ -280,13 +278,13 @@ mod tests {
             "{problems:?}"
         );
         let incomplete: String = GOOD.lines().take(4).collect::<Vec<_>>().join("\n");
-        let problems = parse_import(&incomplete, &labels(), 2).unwrap_err();
+        let problems = parse_import(incomplete.as_bytes(), &labels(), 2).unwrap_err();
         assert!(
             problems[0].contains("does not answer every statement"),
             "{problems:?}"
         );
         assert_eq!(
-            parse_import("a,b\n1,2\n", &labels(), 2).unwrap_err()[0],
+            parse_import("a,b\n1,2\n".as_bytes(), &labels(), 2).unwrap_err()[0],
             "row 1: missing column(s) respondent, order, condition_label, statement, position_shown, answer"
         );
     }

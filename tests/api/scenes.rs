@@ -246,11 +246,7 @@ async fn cvat_xml_round_trips_and_a_cvat_for_images_file_is_refused_with_advice(
         "states travel as attributes of the body's boxes"
     );
 
-    let images = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/cvat-samples/AmnyamNyam-CVAT_Visualisation__annotations.xml"
-    ))
-    .unwrap();
+    let images = crate::fixtures::cvat_for_images();
     let (status, body) = crate::helpers::json(import(2, images).await.unwrap()).await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
     assert!(message(&body).contains("CVAT for video 1.1"), "{body}");
@@ -263,11 +259,10 @@ async fn the_cvat_form_maps_free_labels_to_slots() {
     let app = spawn_app().await;
     let (api, _study, _participant, video) = crate::recordings::paper_setup(&app).await;
     let browser = app.login("ada@lab.example").await;
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/cvat-samples/mmaaz60-cvat_id_switch_solution__annotations.xml"
-    );
-    let xml = std::fs::read_to_string(path).unwrap();
+    let xml = String::from_utf8(crate::fixtures::fixture(
+        "cvat/generated/head_tracks_elementtree.xml",
+    ))
+    .unwrap();
     let form = reqwest::multipart::Form::new().part(
         "file",
         reqwest::multipart::Part::text(xml.clone()).file_name("annotations.xml"),
@@ -294,6 +289,12 @@ async fn the_cvat_form_maps_free_labels_to_slots() {
         "'head' has no slot to guess"
     );
 
+    // The file read in step 2 is kept on the server; step 3 names it, not its text.
+    let upload = crate::helpers::between(&page, r#"name="upload" value=""#, "\"").to_owned();
+    assert!(
+        !page.contains("<textarea"),
+        "the XML does not travel through the page"
+    );
     let version = "0".to_owned();
     let (a, b) = (
         format!("map.{}", tracks[0].id),
@@ -304,7 +305,7 @@ async fn the_cvat_form_maps_free_labels_to_slots() {
             &format!("/videos/{video}/cvat/import"),
             &[
                 ("version", &version),
-                ("xml", &xml),
+                ("upload", &upload),
                 (&a, "person1.body"),
                 (&b, "skip"),
             ],
@@ -324,11 +325,131 @@ async fn the_cvat_form_maps_free_labels_to_slots() {
         .collect();
     assert_eq!(slots, ["person1.body"]);
 
-    let wrong = browser
+    // Imported, the kept file is gone: the same step 3 again is told to choose it again.
+    let again = browser
         .submit(
             &format!("/videos/{video}/cvat/import"),
-            &[("version", "1"), ("xml", "<html/>")],
+            &[("version", "1"), ("upload", &upload)],
         )
         .await;
-    assert_eq!(wrong.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(again.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(again.text().await.unwrap().contains("choose it again"));
+    let forged = browser
+        .submit(
+            &format!("/videos/{video}/cvat/import"),
+            &[("version", "1"), ("upload", "../gazelab.db")],
+        )
+        .await;
+    assert_eq!(forged.status(), StatusCode::UNPROCESSABLE_ENTITY);
+}
+
+/// A long video annotated densely in CVAT: 200 tracks × 1,400 frames, every box with an
+/// attribute, about 40 MB of XML. It imports through the API and through the form; past
+/// the configured limit the answer is a 413 that names the limit and the setting.
+#[tokio::test]
+async fn a_40_mb_cvat_export_imports_through_the_api_and_the_form() {
+    let xml = crate::fixtures::cvat_dense(200, 1400);
+    assert!(xml.len() > 40_000_000, "{} bytes", xml.len());
+    let app = spawn_app().await;
+    let (api, _study, _participant, video) = crate::recordings::paper_setup(&app).await;
+    let response = api
+        .request(
+            reqwest::Method::POST,
+            &format!(
+                "/api/v1/videos/{video}/scene/cvat?version=0&mapping=%7B%224%22%3A%22box%22%7D"
+            ),
+        )
+        .header("content-type", "application/xml")
+        .body(xml.clone())
+        .send()
+        .await
+        .unwrap();
+    let (status, body) = crate::helpers::json(response).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    assert_eq!(
+        body["report"]["imported_tracks"], 5,
+        "four bodies by their labels, track 4 as the box by the mapping: {body}"
+    );
+    let (_, saved) = api.get(&format!("/api/v1/videos/{video}/scene")).await;
+    let tracks = saved["scene"]["tracks"].as_array().unwrap();
+    assert_eq!(tracks.len(), 5);
+    assert_eq!(
+        tracks[0]["keyframes"].as_array().unwrap().len(),
+        140,
+        "every tenth of the 1,400 frames is a keyframe"
+    );
+
+    let browser = app.login("ada@lab.example").await;
+    let form = reqwest::multipart::Form::new().part(
+        "file",
+        reqwest::multipart::Part::text(xml).file_name("annotations.xml"),
+    );
+    let page = browser
+        .client
+        .post(app.url(&format!("/videos/{video}/cvat?_csrf={}", browser.csrf)))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(page.status(), StatusCode::OK);
+    let page = page.text().await.unwrap();
+    assert!(
+        page.contains(r#"name="map.199""#),
+        "all 200 tracks are listed"
+    );
+    let upload = crate::helpers::between(&page, r#"name="upload" value=""#, "\"").to_owned();
+    let done = browser
+        .submit(
+            &format!("/videos/{video}/cvat/import"),
+            &[("version", "1"), ("upload", &upload), ("map.0", "skip")],
+        )
+        .await;
+    assert_eq!(done.status(), StatusCode::SEE_OTHER);
+    let (_, saved) = api.get(&format!("/api/v1/videos/{video}/scene")).await;
+    assert_eq!(saved["version"], 2);
+    assert_eq!(saved["scene"]["tracks"].as_array().unwrap().len(), 3);
+    assert!(
+        app.stored_files().iter().all(|f| !f.contains("/data/tmp/")),
+        "nothing of the uploads is left in tmp/: {:?}",
+        app.stored_files()
+    );
+}
+
+#[tokio::test]
+async fn a_cvat_export_over_the_upload_limit_is_refused_with_the_limit_and_its_setting() {
+    let app = crate::helpers::spawn_app_with(|c| c.max_upload_bytes = 1 << 20).await;
+    let (api, _study, _participant, video) = crate::recordings::paper_setup(&app).await;
+    let xml = crate::fixtures::cvat_dense(20, 1000);
+    assert!(xml.len() > 2 << 20);
+    for chunked in [false, true] {
+        let request = api
+            .request(
+                reqwest::Method::POST,
+                &format!("/api/v1/videos/{video}/scene/cvat?version=0"),
+            )
+            .header("content-type", "application/xml");
+        // Declared up front, and streamed without a length, which is counted as it comes.
+        let request = if chunked {
+            let chunks: Vec<Result<Vec<u8>, std::io::Error>> = xml
+                .as_bytes()
+                .chunks(64 * 1024)
+                .map(|c| Ok(c.to_vec()))
+                .collect();
+            request.body(reqwest::Body::wrap_stream(futures_util::stream::iter(
+                chunks,
+            )))
+        } else {
+            request.body(xml.clone())
+        };
+        let (status, body) = crate::helpers::json(request.send().await.unwrap()).await;
+        assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{body}");
+        let text = message(&body);
+        assert!(
+            text.contains("1.0 MiB") && text.contains("--max-upload-bytes"),
+            "{text}"
+        );
+    }
+    let (_, saved) = api.get(&format!("/api/v1/videos/{video}/scene")).await;
+    assert_eq!(saved["version"], 0, "nothing was imported");
+    assert!(app.stored_files().iter().all(|f| !f.contains("/data/tmp/")));
 }
