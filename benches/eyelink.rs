@@ -78,9 +78,12 @@ fn pymovements(files: &[PathBuf]) -> Vec<Py> {
 }
 
 fn main() {
-    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/eyelink-samples");
-    let mut files: Vec<PathBuf> = std::fs::read_dir(&shared)
-        .expect("../shared/eyelink-samples")
+    // The real files: the fixtures every clone has, and the corpus where one is named.
+    let mut folders = vec![Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/eyelink")];
+    folders.extend(std::env::var_os("GAZELAB_EYELINK_CORPUS").map(PathBuf::from));
+    let mut files: Vec<PathBuf> = folders
+        .iter()
+        .flat_map(|dir| std::fs::read_dir(dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())))
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.to_string_lossy().contains(".asc"))
         .collect();

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs ONNX Runtime's shared library, which the inference endpoints load at run time
-# (DESIGN.md, "Inference"): the library of the `onnxruntime` PyPI wheel, the one download
+# (docs/ARCHITECTURE.md, "Inference"): the library of the `onnxruntime` PyPI wheel, the one download
 # source reachable from the lab's machines. Prints the library's path, for ORT_DYLIB_PATH.
 #   scripts/onnxruntime.sh [folder]      (default: .onnxruntime in the repository)
 set -euo pipefail

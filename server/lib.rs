@@ -1,6 +1,6 @@
 //! gazelab: a web service for eye-tracking studies of social gaze, from EyeLink files and
 //! stimulus videos to gaze statistics, gaze-control models and questionnaires.
-//! See `DESIGN.md` for the architecture.
+//! See `docs/ARCHITECTURE.md` for the architecture.
 
 pub mod account;
 pub mod admin;

@@ -392,7 +392,7 @@ mod tests {
 
     #[test]
     fn remote_mode_target_fields_follow_the_flags() {
-        // ASC_FORMAT.md §5.5: HTARGET adds target x, y and "distance flags" after the flags.
+        // docs/formats/eyelink-asc.md §5.5: HTARGET adds target x, y and "distance flags" after the flags.
         let text = format!(
             "{BLOCK}SAMPLES\tGAZE\tRIGHT\tHTARGET\tRATE\t 250.00\tTRACKING\tCR\tFILTER\t2\n\
              100\t  513.2\t  402.0\t  228.0\t... \t 4717.0\t 2908.0\t  611.2 .............\n\
@@ -405,7 +405,7 @@ mod tests {
 
     #[test]
     fn velocity_resolution_and_input_columns_sit_after_the_positions() {
-        // §5.11: binocular + VEL + RES + INPUT, 15 fields.
+        // docs/formats/eyelink-asc.md §5.11: binocular + VEL + RES + INPUT, 15 fields.
         let text = "START\t114409 \tLEFT\tRIGHT\tSAMPLES\tEVENTS\n\
             SAMPLES\tGAZE\tLEFT\tRIGHT\tVEL\tRES\tRATE\t 500.00\tTRACKING\tCR\tFILTER\t2\tINPUT\n\
             114409\t 1920.8\t 1091.8\t  296.0\t 1924.5\t 1090.0\t  410.0\t    8.4\t   17.0\t   -1.5\t   -0.3\t  48.50\t  48.75\t  127.0\t.....\n";

@@ -1,6 +1,6 @@
 //! EyeLink exports: ASC files (edf2asc output, optionally gzipped) and Data Viewer sample
 //! reports, parsed from bytes into blocks of samples, events and messages. Pure: no I/O.
-//! The format notes behind every rule here are `../shared/eyelink-samples/ASC_FORMAT.md`.
+//! The format notes behind every rule here are `docs/formats/eyelink-asc.md`.
 
 mod asc;
 mod num;

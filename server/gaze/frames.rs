@@ -1,4 +1,4 @@
-//! Samples to video frames on the sample clock (DESIGN.md, "Gaze"): with i the sample's
+//! Samples to video frames on the sample clock (docs/ARCHITECTURE.md, "Gaze"): with i the sample's
 //! index counted from the onset, sample i belongs to frame k when
 //! ⌊k·rate/fps⌋ ≤ i < ⌊(k+1)·rate/fps⌋ — at 1000 Hz and 30 fps the paper's 33/33/34
 //! samples per three frames. A frame's gaze is the mean of its valid samples.

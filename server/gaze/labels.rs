@@ -1,4 +1,4 @@
-//! Gaze labels (DESIGN.md, "Labelling"): each frame's gaze point is given the region it
+//! Gaze labels (docs/ARCHITECTURE.md, "Labelling"): each frame's gaze point is given the region it
 //! falls in. A hand beats its body (the smaller region wins where regions overlap); within
 //! a tolerance margin the nearest region wins; otherwise the frame is `none`. Missing gaze
 //! stays missing. Pure.

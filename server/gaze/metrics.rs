@@ -1,4 +1,4 @@
-//! Gaze-behaviour metrics of one label sequence (DESIGN.md, "Gaze metrics"): with missing
+//! Gaze-behaviour metrics of one label sequence (docs/ARCHITECTURE.md, "Gaze metrics"): with missing
 //! and `none` frames dropped, the longest run of one label (Max Label Frame), the number of
 //! label changes (Total Label Shifts) and the mean run length (Mean Label Frame); also each
 //! label's share of the kept frames and the label-to-label transition counts.

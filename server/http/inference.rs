@@ -115,7 +115,7 @@ async fn onnx_api(
     ))
 }
 
-/// Windows of raw scene features: each 30 frames of the 28 features in DESIGN.md's order,
+/// Windows of raw scene features: each 30 frames of the 28 features in docs/ARCHITECTURE.md's order,
 /// the last frame the newest.
 #[derive(Deserialize, utoipa::ToSchema)]
 struct PredictRequest {

@@ -1,4 +1,4 @@
-//! Inference with ONNX Runtime (DESIGN.md, "Inference"): the runtime library found at start
+//! Inference with ONNX Runtime (docs/ARCHITECTURE.md, "Inference"): the runtime library found at start
 //! (or why not), a pool of sessions per registered model, and what a robot is told per
 //! window (the gaze target and the head yaw to turn to). Knows nothing of HTTP or SQL.
 

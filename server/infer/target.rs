@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use crate::scene::FEATURES;
 
-/// Where a person's angle sits among their 7 features (DESIGN.md's feature order).
+/// Where a person's angle sits among their 7 features (docs/ARCHITECTURE.md's feature order).
 const ANGLE: usize = 5;
 const PRESENT: usize = 0;
 const PER_PERSON: usize = 7;

@@ -1,4 +1,4 @@
-//! Training sets (DESIGN.md, "Training sets"): windows of 30 consecutive frames of scene
+//! Training sets (docs/ARCHITECTURE.md, "Training sets"): windows of 30 consecutive frames of scene
 //! features, the target being the label of the frame right after the window; a window
 //! whose target is missing or `none` is dropped. One sample per (participant, window). Pure.
 

@@ -1,4 +1,4 @@
-//! The LSTM layer as one fused candle op (DESIGN.md, "Engines"): op by op, each of the 30
+//! The LSTM layer as one fused candle op (docs/ARCHITECTURE.md, "Engines"): op by op, each of the 30
 //! steps launches a dozen tiny tensor ops and their backward nodes, and that overhead, not
 //! arithmetic, is what made candle slower than Keras. Here the forward pass is one GEMM for
 //! the input projection of every step, one recurrent GEMM per step and the gates in one

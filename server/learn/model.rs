@@ -1,4 +1,4 @@
-//! The paper's two models (DESIGN.md, "Models"), in candle, with Keras's conventions so the
+//! The paper's two models (docs/ARCHITECTURE.md, "Models"), in candle, with Keras's conventions so the
 //! parameter counts are a fidelity check:
 //! - LSTM(64, tanh, return sequences) → LSTM(64, tanh) → Dense(n, softmax), one bias
 //!   vector per LSTM layer (Keras's), gates in Keras's order i, f, c, o;

@@ -1,4 +1,4 @@
-//! How alike two sets of models decide (DESIGN.md, "Similarity"): the share of identical
+//! How alike two sets of models decide (docs/ARCHITECTURE.md, "Similarity"): the share of identical
 //! top-1 predictions on the same inputs, for every pair of one set's fold networks with the
 //! other's (6 × 6 pairs for 6 folds), and its mean ± SD. The paper found 73–78 % between
 //! the children's and the adults' models. Pure.

@@ -1,4 +1,4 @@
-//! Training and participant-grouped cross-validation (DESIGN.md, "Models"): Adam (lr 1e-3),
+//! Training and participant-grouped cross-validation (docs/ARCHITECTURE.md, "Models"): Adam (lr 1e-3),
 //! categorical cross-entropy, batches of 20, at most 100 epochs, early stopping with
 //! patience 10 on validation accuracy restoring the best weights; 6 folds by participant
 //! (nobody in two folds); features standardised with the training folds' mean and SD.

@@ -1,5 +1,5 @@
 //! Dense per-frame views of a scene: the regions of all 13 slots, and the 28 features
-//! (7 per person, person-major, DESIGN.md's order).
+//! (7 per person, person-major, docs/ARCHITECTURE.md's order).
 
 use super::{Rect, Scene, Slot};
 

@@ -1,7 +1,7 @@
 //! The annotation of a video: tracks of boxes for each person's body, right hand and left
 //! hand and for the box, with keyframes between which boxes move linearly, and each person's
 //! social state over time. From it come the dense per-frame regions and the 28 scene
-//! features per frame (DESIGN.md, "Scene features"). Pure.
+//! features per frame (docs/ARCHITECTURE.md, "Scene features"). Pure.
 
 pub mod cvat;
 mod dense;
@@ -118,7 +118,7 @@ impl Track {
     }
 }
 
-/// The 7 state values of a person, in the features' order (DESIGN.md).
+/// The 7 state values of a person, in the features' order (docs/ARCHITECTURE.md).
 pub const STATE_NAMES: [&str; 7] = [
     "present",
     "distance_m",
@@ -129,7 +129,7 @@ pub const STATE_NAMES: [&str; 7] = [
     "movement",
 ];
 
-/// A person's social state from `frame` until the next state keyframe (DESIGN.md's 7
+/// A person's social state from `frame` until the next state keyframe (docs/ARCHITECTURE.md's 7
 /// features). `present` left out means "the body track is visible".
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct StateKeyframe {

@@ -2,7 +2,7 @@
 //! paired t-test, Wilcoxon's signed-rank test (Pratt's treatment of zeros), Mann–Whitney U,
 //! effect sizes and Holm's adjustment. Pure; distributions come from `statrs`.
 //!
-//! The paper's two-sample p-values match Welch's test (DESIGN.md, "Statistics"), so that is
+//! The paper's two-sample p-values match Welch's test (docs/ARCHITECTURE.md, "Statistics"), so that is
 //! the default two-sample test.
 
 mod rank;

@@ -11,7 +11,7 @@ use crate::scene::{Keyframe, PersonStates, Rect, Scene, Slot, StateKeyframe, Tra
 /// The reference frame the geometry below is laid out in.
 pub const REF_W: f32 = 1920.0;
 pub const REF_H: f32 = 1080.0;
-/// The persons' standing angles (DESIGN.md); the box stands at 0°.
+/// The persons' standing angles (docs/ARCHITECTURE.md); the box stands at 0°.
 pub const ANGLES: [f32; 4] = [-60.0, -30.0, 30.0, 60.0];
 pub const NEAR_M: f32 = 1.5;
 pub const FAR_M: f32 = 3.0;

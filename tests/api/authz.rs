@@ -208,7 +208,7 @@ impl World {
             ("video", video.to_string()),
             ("settings", settings),
         ];
-        let file = crate::recordings::shared("pymovements__eyelink_binocular_example.asc");
+        let file = crate::fixtures::fixture("eyelink/pymovements__eyelink_binocular_example.asc");
         let (status, imported) =
             crate::recordings::import(&self.owner, file, "P.asc", &fields).await;
         assert_eq!(status, StatusCode::CREATED, "{imported}");

@@ -207,10 +207,9 @@ async fn import_reads_a_folder_and_refuses_the_same_files_twice() {
 /// `gazelab inspect --json` is an interface scripts depend on: its field names are checked.
 #[test]
 fn inspect_prints_the_documented_json_summary() {
-    let file = format!(
-        "{}/../shared/eyelink-samples/syelink__left_eye.asc",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let path = crate::fixtures::fixture_path("eyelink/generated/right_500hz_two_blocks_crlf.asc");
+    let file = path.to_str().unwrap().to_owned();
+    let written = crate::fixtures::two_block_session();
     let out = Command::new(BIN)
         .args(["inspect", "--json", &file])
         .output()
@@ -219,17 +218,23 @@ fn inspect_prints_the_documented_json_summary() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["format"], "asc");
     assert!(v["tracker"].as_str().unwrap().contains("EyeLink 1000 Plus"));
+    let blinks: usize = written.blocks.iter().map(|b| b.blinks.len()).sum();
+    let samples: usize = written.blocks.iter().map(|b| b.samples()).sum();
     assert_eq!(
         (
             v["samples"].as_u64(),
             v["messages"].as_u64(),
             v["blinks"].as_u64()
         ),
-        (Some(70291), Some(194), Some(13))
+        (
+            Some(samples as u64),
+            Some(written.messages.len() as u64),
+            Some(blinks as u64)
+        )
     );
     assert_eq!(
         v["display_coords"],
-        serde_json::json!([0.0, 0.0, 1279.0, 1023.0])
+        serde_json::json!([0.0, 0.0, 1919.0, 1079.0])
     );
     let block = &v["blocks"][0];
     for key in [
@@ -245,7 +250,7 @@ fn inspect_prints_the_documented_json_summary() {
     ] {
         assert!(!block[key].is_null(), "blocks[0].{key}");
     }
-    assert_eq!(block["eyes"], "L");
+    assert_eq!(block["eyes"], "R");
     let validation = &v["validation"][0];
     assert!(
         validation["eye"].is_string()
@@ -254,7 +259,7 @@ fn inspect_prints_the_documented_json_summary() {
     );
 
     let text = Command::new(BIN).args(["inspect", &file]).output().unwrap();
-    assert!(String::from_utf8_lossy(&text.stdout).contains("blocks:     4"));
+    assert!(String::from_utf8_lossy(&text.stdout).contains("blocks:     2"));
     let bad = Command::new(BIN)
         .args(["inspect", "Cargo.toml"])
         .output()

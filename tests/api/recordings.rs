@@ -5,15 +5,8 @@ use gazelab::eyelink::writer::{example_gaze, example_session, write_asc};
 use reqwest::StatusCode;
 use serde_json::{Value, json};
 
+use crate::fixtures::{fixture, two_block_session};
 use crate::helpers::{Api, TestApp, fixture_video, message, spawn_app};
-
-pub fn shared(name: &str) -> Vec<u8> {
-    std::fs::read(format!(
-        "{}/../shared/eyelink-samples/{name}",
-        env!("CARGO_MANIFEST_DIR")
-    ))
-    .unwrap()
-}
 
 /// A study with one participant and a video described as the paper's stimulus
 /// (1920×1080, 30 fps, 3,600 frames).
@@ -256,7 +249,8 @@ async fn a_file_with_two_blocks_maps_each_block_to_its_video() {
         ("video", format!("{first},{second}")),
         ("settings", settings),
     ];
-    let (status, body) = import(&api, shared("chen-a__0001.asc"), "0001.asc", &fields).await;
+    let two = fixture("eyelink/generated/right_500hz_two_blocks_crlf.asc");
+    let (status, body) = import(&api, two, "0001.asc", &fields).await;
     assert_eq!(status, StatusCode::CREATED, "{body}");
     let ids: Vec<i64> = body["recordings"]
         .as_array()
@@ -275,9 +269,13 @@ async fn a_file_with_two_blocks_maps_each_block_to_its_video() {
         (b["video_id"].as_i64(), b["block_index"].as_i64()),
         (Some(second), Some(1))
     );
+    let blocks = two_block_session().blocks;
     assert_eq!(
         (a["samples"].as_i64(), b["samples"].as_i64()),
-        (Some(2134), Some(683))
+        (
+            Some(blocks[0].samples() as i64),
+            Some(blocks[1].samples() as i64)
+        )
     );
 }
 
@@ -286,7 +284,7 @@ async fn participants_are_found_by_code_and_other_studies_stay_closed() {
     let app = spawn_app().await;
     let (api, _, _, video) = paper_setup(&app).await;
     let settings =
-        json!({"onset": {"patterns": ["SYNCTIME"], "fallback_offset_ms": 0.0}}).to_string();
+        json!({"onset": {"patterns": ["VIDEO_START"], "fallback_offset_ms": 0.0}}).to_string();
     let fields = [
         ("participant_code", "C01".to_owned()),
         ("video", video.to_string()),
@@ -294,8 +292,8 @@ async fn participants_are_found_by_code_and_other_studies_stay_closed() {
     ];
     let (status, body) = import(
         &api,
-        shared("mne-testing-data__test_eyelink.asc"),
-        "mne.asc",
+        fixture("eyelink/generated/binocular_1000hz.asc"),
+        "C01.asc",
         &fields,
     )
     .await;
@@ -304,7 +302,7 @@ async fn participants_are_found_by_code_and_other_studies_stay_closed() {
     let rec = api.get(&format!("/api/v1/recordings/{id}")).await.1;
     assert_eq!(
         (rec["rate_hz"].as_f64(), rec["eyes"].as_str()),
-        (Some(500.0), Some("LR"))
+        (Some(1000.0), Some("LR"))
     );
 
     let outsider = app
@@ -320,7 +318,8 @@ async fn participants_are_found_by_code_and_other_studies_stay_closed() {
         ("video", video.to_string()),
         ("settings", settings),
     ];
-    let (status, _) = import(&outsider, shared("chen-a__0001.asc"), "x.asc", &fields).await;
+    let two = fixture("eyelink/generated/right_500hz_two_blocks_crlf.asc");
+    let (status, _) = import(&outsider, two, "x.asc", &fields).await;
     assert_eq!(
         status,
         StatusCode::NOT_FOUND,

@@ -1,4 +1,4 @@
-//! A trained network as an ONNX model (DESIGN.md, "ONNX export"), for ONNX Runtime and for
+//! A trained network as an ONNX model (docs/ARCHITECTURE.md, "ONNX export"), for ONNX Runtime and for
 //! robots: input `features` [batch, 30, 28] of raw scene features, output `probabilities`
 //! [batch, labels]. The training set's standardisation is the graph's first two nodes, so a
 //! robot sends what its sensors measure. The LSTM runs through ONNX's own `LSTM` operator;
