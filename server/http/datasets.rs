@@ -118,6 +118,7 @@ async fn create_api(
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct SetQuery {
     /// `L5` (default) or `L13`.
     set: Option<String>,
@@ -193,6 +194,7 @@ async fn delete_api(
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct ExportQuery {
     /// `x` (X.npy, float32 n×30×28), `y` (y.npy, int64 n), `groups` (groups.npy, participant
     /// codes), `start` (start.npy, each window's first frame, int64 n) or `csv` (one row per

@@ -125,6 +125,7 @@ async fn run_compare(
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct FormatQuery {
     /// `json` (default) or `csv`.
     format: Option<String>,

@@ -189,6 +189,7 @@ async fn weights_api(
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct CompareQuery {
     /// The model to compare with, of the same study and label set.
     other: i64,
@@ -446,6 +447,7 @@ struct ComparePage {
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct PairQuery {
     /// The first model.
     model: i64,

@@ -186,6 +186,7 @@ async fn delete_api(
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 struct FramesQuery {
     /// `json` (default) or `csv`.
     format: Option<String>,

@@ -79,3 +79,162 @@ async fn every_documented_route_is_answered_by_its_handler_not_the_fallback() {
         }
     }
 }
+
+/// One handler as its source declares it: the `#[utoipa::path]` attribute and the
+/// function's arguments and return type.
+struct Handler {
+    file: String,
+    method: String,
+    path: String,
+    attribute: String,
+    arguments: String,
+    returns: String,
+}
+
+/// Every `#[utoipa::path(…)] async fn …` of `server/http/`.
+fn handlers() -> Vec<Handler> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("server/http");
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap().flatten() {
+        let file = entry.file_name().to_string_lossy().into_owned();
+        let source = std::fs::read_to_string(entry.path()).unwrap();
+        let mut rest = source.as_str();
+        while let Some(at) = rest.find("#[utoipa::path(") {
+            rest = &rest[at..];
+            let fn_at = rest
+                .find("async fn ")
+                .expect("a handler follows its attribute");
+            let attribute = rest[..fn_at].to_owned();
+            let signature = &rest[fn_at..];
+            let open = signature.find('(').unwrap();
+            let body = signature.find(" {\n").unwrap();
+            let close = signature[..body].rfind(')').unwrap();
+            let (arguments, returns) = match signature[..body].rfind(") ->") {
+                Some(arrow) => (
+                    signature[open + 1..arrow].to_owned(),
+                    signature[arrow + 4..body].trim().to_owned(),
+                ),
+                None => (signature[open + 1..close].to_owned(), String::new()),
+            };
+            let head = &attribute["#[utoipa::path(".len()..];
+            let method = head.split(',').next().unwrap().trim().to_owned();
+            let path = head
+                .split("path = \"")
+                .nth(1)
+                .and_then(|p| p.split('"').next())
+                .unwrap()
+                .to_owned();
+            out.push(Handler {
+                file: file.clone(),
+                method,
+                path,
+                attribute,
+                arguments,
+                returns,
+            });
+            rest = &rest[fn_at..];
+        }
+    }
+    out
+}
+
+/// What a client generated from the document sends is what the handler reads: every query
+/// struct a handler extracts is declared, as query parameters; every JSON body and JSON
+/// answer has its schema; every `{param}` of a path is declared once, as a path parameter.
+#[tokio::test]
+async fn the_document_declares_what_each_handler_extracts() {
+    let app = spawn_app().await;
+    let doc: serde_json::Value = reqwest::get(app.url("/api/openapi.json"))
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let sources: String =
+        std::fs::read_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("server/http"))
+            .unwrap()
+            .flatten()
+            .map(|e| std::fs::read_to_string(e.path()).unwrap())
+            .collect();
+    let mut problems = Vec::new();
+    let handlers = handlers();
+    assert!(handlers.len() > 100, "{} handlers found", handlers.len());
+    for h in handlers.iter().filter(|h| h.path.starts_with("/api/")) {
+        let name = format!("{} {} ({})", h.method, h.path, h.file);
+        let op = &doc["paths"][&h.path][&h.method];
+        assert!(op.is_object(), "{name} is documented");
+        let params = op["parameters"].as_array().cloned().unwrap_or_default();
+        // Path parameters: each placeholder once, nothing else in the path.
+        let placeholders: Vec<&str> = h
+            .path
+            .split('{')
+            .skip(1)
+            .map(|p| p.split('}').next().unwrap())
+            .collect();
+        let in_path: Vec<&str> = params
+            .iter()
+            .filter(|p| p["in"] == "path")
+            .map(|p| p["name"].as_str().unwrap())
+            .collect();
+        let mut sorted = in_path.clone();
+        sorted.sort();
+        let mut expected = placeholders.clone();
+        expected.sort();
+        if sorted != expected {
+            problems.push(format!(
+                "{name}: path parameters {in_path:?}, path has {placeholders:?}"
+            ));
+        }
+        // Query parameters: the handler's `Query<T>` is declared, and only then.
+        let query_type = h
+            .arguments
+            .split("Query<")
+            .nth(1)
+            .map(|t| t.split('>').next().unwrap().trim().to_owned());
+        let in_query = params.iter().any(|p| p["in"] == "query");
+        match &query_type {
+            Some(t) => {
+                let listed = h.attribute.contains(&format!(", {t})"))
+                    || h.attribute.contains(&format!(", {t},"))
+                    || h.attribute.contains(&format!("({t}"));
+                if !listed || !in_query {
+                    problems.push(format!(
+                        "{name}: extracts Query<{t}> but does not declare it as query parameters"
+                    ));
+                }
+                let declaration = sources.split(&format!("struct {t} {{")).next().unwrap();
+                let attrs = &declaration[declaration.len().saturating_sub(200)..];
+                if !attrs.contains("parameter_in = Query") {
+                    problems.push(format!(
+                        "{name}: {t} is not declared `parameter_in = Query`"
+                    ));
+                }
+            }
+            None if in_query => problems.push(format!(
+                "{name}: declares query parameters it does not read"
+            )),
+            None => {}
+        }
+        // Bodies and answers in JSON have schemas.
+        if h.arguments.contains("Json(") || h.arguments.contains("Json<") {
+            let schema = &op["requestBody"]["content"]["application/json"]["schema"];
+            if schema.is_null() {
+                problems.push(format!(
+                    "{name}: reads a JSON body without a request schema"
+                ));
+            }
+        }
+        if h.returns.contains("Json<") {
+            let answered = op["responses"]
+                .as_object()
+                .unwrap()
+                .iter()
+                .filter(|(code, _)| code.starts_with('2'))
+                .any(|(_, r)| !r["content"]["application/json"]["schema"].is_null());
+            if !answered {
+                problems.push(format!("{name}: answers JSON without a response schema"));
+            }
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
