@@ -6,13 +6,9 @@ use std::path::PathBuf;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct Config {
-    /// Folder for the database and uploaded files [default: data, or demo-data for `demo`].
-    #[arg(
-        long,
-        env = "GAZELAB_DATA_DIR",
-        default_value = "",
-        hide_default_value = true
-    )]
+    /// Folder for the database and uploaded files. Each command declares its own flag for
+    /// it, since `serve` and `demo` default to different folders.
+    #[arg(skip)]
     pub data_dir: PathBuf,
     /// Address to listen on.
     #[arg(long, env = "GAZELAB_BIND", default_value = "127.0.0.1:8080")]
@@ -52,11 +48,9 @@ pub struct Config {
 }
 
 impl Config {
-    /// Fills in the data folder when none was given.
-    pub fn with_default_data_dir(mut self, default: &str) -> Config {
-        if self.data_dir.as_os_str().is_empty() {
-            self.data_dir = PathBuf::from(default);
-        }
+    /// The same settings over another data folder.
+    pub fn in_dir(mut self, data_dir: PathBuf) -> Config {
+        self.data_dir = data_dir;
         self
     }
 

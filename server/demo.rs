@@ -12,7 +12,7 @@ use crate::ingest::{self, ImportSettings, IngestError};
 use crate::store::StoreError;
 use crate::store::blobs::Stored;
 use crate::store::videos::Video;
-use crate::store::{Store, participants, scenes, studies, users, videos};
+use crate::store::{Store, datasets, participants, scenes, studies, users, videos};
 use crate::study::Invalid;
 use crate::study::{Group, ParticipantDraft, Sex, StudyDraft, VideoDraft, VideoKind};
 use crate::synth;
@@ -135,6 +135,44 @@ pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
     .await?;
     questionnaire(store, study.id, &a, &b).await?;
     Ok(study.id)
+}
+
+/// Name of the dataset the demo's first model learns from.
+const FIRST_MODEL_DATASET: &str = "children, animation (L5)";
+
+/// For `gazelab demo`, once: the paper's eight L5 datasets and a training job on the
+/// children's gaze on the animation, which the server's worker takes up at once (the quick
+/// protocol with three folds), so that the robots' pages (predict, stream, replay) have a
+/// model to run a minute or two after the first start, and the jobs page shows a training in
+/// progress. A demo study that has datasets already is left as it is.
+pub async fn queue_first_model(store: &Store, study: StudyId) -> Result<(), DemoError> {
+    use crate::learn::model::Architecture;
+    use crate::learn::train::TrainConfig;
+    if !datasets::list(&store.db, study).await?.is_empty() {
+        return Ok(());
+    }
+    let admin = users::find_by_email(&store.db, DEMO_EMAIL)
+        .await?
+        .map(|u| u.id);
+    let mut first = None;
+    for (name, spec) in crate::learn::DatasetSpec::paper(crate::gaze::labels::LabelSet::L5) {
+        let dataset = datasets::create(&store.db, study, &name, &spec).await?;
+        if name == FIRST_MODEL_DATASET {
+            first = Some(dataset.id);
+        }
+    }
+    let run = crate::jobs::Run {
+        dataset_id: first.expect("the paper's datasets include the first model's"),
+        config: TrainConfig {
+            folds: 3,
+            ..TrainConfig::quick(Architecture::Lstm)
+        },
+    };
+    let estimate = crate::jobs::estimate(store, study, std::slice::from_ref(&run)).await?;
+    let params = serde_json::to_value(crate::jobs::TrainParams::single(run, Some(estimate)))
+        .expect("training parameters are plain data");
+    crate::store::jobs::enqueue(&store.db, study, "train", &params, admin).await?;
+    Ok(())
 }
 
 async fn add_video(

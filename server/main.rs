@@ -24,9 +24,21 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Serve the web app and API.
-    Serve(Config),
+    Serve {
+        /// Folder for the database and uploaded files.
+        #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
+        data_dir: PathBuf,
+        #[command(flatten)]
+        config: Config,
+    },
     /// Create (or reuse) a demo data folder with a demo study and an admin, and serve it.
-    Demo(Config),
+    Demo {
+        /// Folder for the demo's database and files.
+        #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "demo-data")]
+        data_dir: PathBuf,
+        #[command(flatten)]
+        config: Config,
+    },
     /// Summarise an EyeLink ASC file (or .asc.gz, or Data Viewer sample report).
     Inspect {
         file: PathBuf,
@@ -156,13 +168,16 @@ async fn start() -> ExitCode {
 
 async fn run(command: Command) -> Result<(), String> {
     match command {
-        Command::Serve(config) => serve(config.with_default_data_dir("data"), None).await,
-        Command::Demo(config) => {
-            let config = config.with_default_data_dir("demo-data");
+        Command::Serve { data_dir, config } => serve(config.in_dir(data_dir), None).await,
+        Command::Demo { data_dir, config } => {
+            let config = config.in_dir(data_dir);
             let store = Store::open(&config.data_dir)
                 .await
                 .map_err(|e| e.to_string())?;
-            gazelab::demo::seed(&store)
+            let study = gazelab::demo::seed(&store)
+                .await
+                .map_err(|e| e.to_string())?;
+            gazelab::demo::queue_first_model(&store, study)
                 .await
                 .map_err(|e| e.to_string())?;
             let login = format!(

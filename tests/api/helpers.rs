@@ -81,31 +81,7 @@ impl TestApp {
     }
 
     pub async fn try_login(&self, email: &str, password: &str) -> Result<Browser, Response> {
-        let client = browser_client();
-        let response = client
-            .post(self.url("/login"))
-            .form(&[("email", email), ("password", password)])
-            .send()
-            .await
-            .unwrap();
-        if response.status() != StatusCode::SEE_OTHER {
-            return Err(response);
-        }
-        let home = client
-            .get(self.url("/"))
-            .send()
-            .await
-            .unwrap()
-            .text()
-            .await
-            .unwrap();
-        let csrf = between(&home, r#"<meta name="csrf-token" content=""#, "\"").to_owned();
-        assert_eq!(csrf.len(), 64, "the page carries the session's CSRF token");
-        Ok(Browser {
-            client,
-            csrf,
-            base: self.base.clone(),
-        })
+        login_at(&self.base, email, password).await
     }
 
     /// Seeds the demo (the synthetic study) and answers it with an API client of its admin.
@@ -156,6 +132,35 @@ fn walk(dir: &Path, found: &mut Vec<String>) {
             found.push(path.display().to_string());
         }
     }
+}
+
+/// Logs in to the server at `base` through the login form, as a browser would.
+pub async fn login_at(base: &str, email: &str, password: &str) -> Result<Browser, Response> {
+    let client = browser_client();
+    let response = client
+        .post(format!("{base}/login"))
+        .form(&[("email", email), ("password", password)])
+        .send()
+        .await
+        .unwrap();
+    if response.status() != StatusCode::SEE_OTHER {
+        return Err(response);
+    }
+    let home = client
+        .get(format!("{base}/"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let csrf = between(&home, r#"<meta name="csrf-token" content=""#, "\"").to_owned();
+    assert_eq!(csrf.len(), 64, "the page carries the session's CSRF token");
+    Ok(Browser {
+        client,
+        csrf,
+        base: base.to_owned(),
+    })
 }
 
 /// A client that keeps cookies and does not follow redirects, as the tests read them.
