@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The whole test suite, on a fresh machine: installs what the tests need (Debian's Chromium
 # and chromedriver for the browser tests, ffmpeg for the synthetic study's encoder, ONNX
-# Runtime's library for inference), then checks formatting and lints, then runs every test
-# against the real server, a real SQLite file, real Chromium and the real ONNX Runtime.
+# Runtime's library for inference, an OpenAPI validator and client generator), then checks
+# formatting and lints, then runs every test against the real server, a real SQLite file,
+# real Chromium and the real ONNX Runtime.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -21,6 +22,10 @@ fi
 # ONNX Runtime's library for the inference tests (from the onnxruntime wheel, no build-time download).
 ORT_DYLIB_PATH="$(scripts/onnxruntime.sh)"
 export ORT_DYLIB_PATH
+
+# openapi-spec-validator and openapi-python-client for the OpenAPI document's tests.
+GAZELAB_OPENAPI_TOOLS="$(scripts/openapi-tools.sh)"
+export GAZELAB_OPENAPI_TOOLS
 
 # rustfmt and clippy come with the toolchain's default profile; add them where they are missing.
 if ! cargo fmt --version >/dev/null 2>&1 || ! cargo clippy --version >/dev/null 2>&1; then

@@ -392,13 +392,26 @@ async fn answer(
     }
 }
 
+/// The multipart form of an external model, for the OpenAPI document.
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+struct ModelForm {
+    study_id: i64,
+    /// `L5` or `L13`.
+    label_set: String,
+    name: String,
+    /// The ONNX file (at most 256 MiB).
+    #[schema(format = Binary, content_media_type = "application/octet-stream")]
+    file: String,
+}
+
 /// Registers an external ONNX model (a Keras model converted with tf2onnx, say) in a study:
 /// a form with `study_id`, `label_set` (L5 or L13), `name` and the `file`. The model must
 /// take raw windows [batch, 30, 28] and give one probability per label of the set; it is
 /// checked by running it on one window before anything is stored.
 #[utoipa::path(post, path = "/api/v1/models", tag = "inference",
-    request_body(content_type = "multipart/form-data", description = "study_id, label_set, name, file"),
-    responses((status = 201, body = ModelView), (status = 422), (status = 503)))]
+    request_body(content = ModelForm, content_type = "multipart/form-data"),
+    responses((status = 201, body = ModelView), (status = 413), (status = 422), (status = 503)))]
 async fn register_api(
     State(state): State<AppState>,
     Staff(user): Staff,

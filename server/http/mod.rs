@@ -137,10 +137,95 @@ fn routes() -> OpenApiRouter<AppState> {
 pub fn openapi() -> OpenApiDoc {
     let mut doc = routes().into_openapi();
     doc.paths.paths.retain(|path, _| !is_page(path));
+    describe_responses(&mut doc);
+    unique_operation_ids(&mut doc);
     doc.tags = doc
         .tags
         .map(|tags| tags.into_iter().filter(|t| t.name != "pages").collect());
     doc
+}
+
+/// The document as `/api/openapi.json` serves it. A tuple's schema (`prefixItems`) keeps
+/// its `items: false` out: OpenAPI 3.1 allows it, but client generators read `items` only
+/// as a schema and stop at a boolean.
+fn served_openapi() -> serde_json::Value {
+    fn open_tuples(value: &mut serde_json::Value) {
+        match value {
+            serde_json::Value::Object(map) => {
+                if map.contains_key("prefixItems") && map.get("items") == Some(&false.into()) {
+                    map.remove("items");
+                }
+                map.values_mut().for_each(open_tuples);
+            }
+            serde_json::Value::Array(items) => items.iter_mut().for_each(open_tuples),
+            _ => {}
+        }
+    }
+    let mut doc = serde_json::to_value(openapi()).expect("the document is plain data");
+    open_tuples(&mut doc);
+    doc
+}
+
+/// The operations of every path item, for the passes over the document below.
+fn operations(
+    item: &mut utoipa::openapi::PathItem,
+) -> impl Iterator<Item = &mut utoipa::openapi::path::Operation> {
+    [
+        &mut item.get,
+        &mut item.put,
+        &mut item.post,
+        &mut item.delete,
+        &mut item.patch,
+    ]
+    .into_iter()
+    .flatten()
+}
+
+/// Operation ids come from the handlers' names, which repeat across resources (`get_api`);
+/// a repeated one is prefixed with its tag (`models_get_api`), so that every id is unique
+/// as OpenAPI requires and generated clients get one function per operation.
+fn unique_operation_ids(doc: &mut OpenApiDoc) {
+    let mut seen = std::collections::HashMap::<String, usize>::new();
+    for item in doc.paths.paths.values_mut() {
+        for op in operations(item) {
+            if let Some(id) = &op.operation_id {
+                *seen.entry(id.clone()).or_default() += 1;
+            }
+        }
+    }
+    for item in doc.paths.paths.values_mut() {
+        for op in operations(item) {
+            let tag = op.tags.as_ref().and_then(|t| t.first()).cloned();
+            if let (Some(id), Some(tag)) = (&mut op.operation_id, tag)
+                && seen.get(id.as_str()).is_some_and(|n| *n > 1)
+            {
+                *id = format!("{tag}_{id}");
+            }
+        }
+    }
+}
+
+/// OpenAPI requires a description of every response; where a route's annotation gives none,
+/// the status's reason phrase ("Conflict", "Unprocessable Entity") says what it is.
+fn describe_responses(doc: &mut OpenApiDoc) {
+    use utoipa::openapi::RefOr;
+    for item in doc.paths.paths.values_mut() {
+        for op in operations(item) {
+            for (status, response) in op.responses.responses.iter_mut() {
+                if let RefOr::T(response) = response
+                    && response.description.is_empty()
+                {
+                    response.description = status
+                        .parse::<u16>()
+                        .ok()
+                        .and_then(|code| axum::http::StatusCode::from_u16(code).ok())
+                        .and_then(|code| code.canonical_reason())
+                        .unwrap_or("Response")
+                        .to_owned();
+                }
+            }
+        }
+    }
 }
 
 /// Every (method, path template) the service routes, API and pages: the authorisation
@@ -173,7 +258,7 @@ fn is_page(path: &str) -> bool {
 pub fn app(state: AppState) -> Router {
     let (router, _) = routes().split_for_parts();
     router
-        .route("/api/openapi.json", get(|| async { axum::Json(openapi()) }))
+        .route("/api/openapi.json", get(|| async { axum::Json(served_openapi()) }))
         .route("/static/{name}", get(render::asset))
         .fallback(|| async { HttpError::NotFound("page") })
         .layer(middleware::from_fn(render::pages))

@@ -81,7 +81,7 @@ async fn import_csv(state: &AppState, id: QuestionnaireId, file: Pending) -> Htt
 /// Imports complete responses from CSV in the long format of the export (responses
 /// collected on paper or in another tool). A file with any bad row is refused whole.
 #[utoipa::path(post, path = "/api/v1/questionnaires/{questionnaire_id}/import", tag = "questionnaires",
-    request_body(content = String, content_type = "text/csv"),
+    request_body(content = super::upload::FileBody, content_type = "text/csv", description = "responses in the long format of the export"),
     params(("questionnaire_id" = i64, Path)), responses((status = 201, body = ImportResult), (status = 413), (status = 422)))]
 async fn import_api(
     State(state): State<AppState>,

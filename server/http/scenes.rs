@@ -88,7 +88,7 @@ async fn read_cvat(path: PathBuf) -> HttpResult<Vec<CvatTrack>> {
 /// up to the upload limit), and the states of the persons whose body boxes carry state
 /// attributes (`waving`, `distance_m`, …).
 #[utoipa::path(post, path = "/api/v1/videos/{video_id}/scene/cvat", tag = "scenes",
-    request_body(content = String, content_type = "application/xml"),
+    request_body(content = upload::FileBody, content_type = "application/xml", description = "the CVAT for video 1.1 export"),
     params(("video_id" = i64, Path), CvatImport), responses((status = 200, body = CvatImported), (status = 409), (status = 413), (status = 422)))]
 async fn import_cvat(
     State(state): State<AppState>,

@@ -19,6 +19,22 @@ use crate::study::Invalid;
 /// A text field longer than this is not a form value but a mistake.
 const MAX_FIELD: usize = 64 * 1024;
 
+/// A file sent as the whole request body (a CVAT XML, a response CSV), for the OpenAPI
+/// document: a binary string, so that generated clients send the file's bytes.
+pub struct FileBody;
+
+impl utoipa::PartialSchema for FileBody {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{KnownFormat, ObjectBuilder, SchemaFormat, Type};
+        ObjectBuilder::new()
+            .schema_type(Type::String)
+            .format(Some(SchemaFormat::KnownFormat(KnownFormat::Binary)))
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for FileBody {}
+
 pub struct Upload {
     pub file: Pending,
     /// The name on the uploader's machine, for display only.

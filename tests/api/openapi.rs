@@ -238,3 +238,123 @@ async fn the_document_declares_what_each_handler_extracts() {
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
 }
+
+/// The Python tools of `scripts/openapi-tools.sh` (the test script installs them).
+fn openapi_tools() -> std::path::PathBuf {
+    let dir = std::env::var_os("GAZELAB_OPENAPI_TOOLS")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".openapi-tools/bin")
+        });
+    assert!(
+        dir.join("python").exists(),
+        "{} has no OpenAPI tools: run scripts/openapi-tools.sh (scripts/test.sh does)",
+        dir.display()
+    );
+    dir
+}
+
+async fn served_document(app: &crate::helpers::TestApp) -> std::path::PathBuf {
+    let text = reqwest::get(app.url("/api/openapi.json"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let path = app.dir.path().join("openapi.json");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[tokio::test]
+async fn the_document_passes_an_openapi_3_1_validator() {
+    let app = spawn_app().await;
+    let path = served_document(&app).await;
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    assert!(doc["openapi"].as_str().unwrap().starts_with("3.1"));
+    let out = std::process::Command::new(openapi_tools().join("python"))
+        .args(["-m", "openapi_spec_validator"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "openapi-spec-validator: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// A client generated from the document by openapi-python-client imports a CVAT export with
+/// `version` and `mapping`, as a lab's script would.
+#[tokio::test]
+async fn a_generated_client_imports_cvat_with_version_and_mapping() {
+    let app = spawn_app().await;
+    let (api, _study, _participant, video) = crate::recordings::paper_setup(&app).await;
+    let doc = served_document(&app).await;
+    let out_dir = app.dir.path().join("gazelab_api_client");
+    // XML and CSV bodies are sent as the file's bytes.
+    let config = app.dir.path().join("generator.yaml");
+    std::fs::write(
+        &config,
+        "content_type_overrides:\n  application/xml: application/octet-stream\n  text/csv: application/octet-stream\n",
+    )
+    .unwrap();
+    let tools = openapi_tools();
+    let generated = std::process::Command::new(tools.join("openapi-python-client"))
+        .args(["generate", "--meta", "none", "--path"])
+        .arg(&doc)
+        .arg("--output-path")
+        .arg(&out_dir)
+        .arg("--config")
+        .arg(&config)
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&generated.stdout).into_owned()
+        + &String::from_utf8_lossy(&generated.stderr);
+    assert!(generated.status.success(), "{log}");
+    assert!(
+        !log.contains("/scene/cvat"),
+        "the generator takes the CVAT routes as they are: {log}"
+    );
+    let xml = app.dir.path().join("annotations.xml");
+    std::fs::write(&xml, crate::fixtures::cvat_head_tracks()).unwrap();
+    // Run beside the server, which serves on this test's runtime.
+    let ran = tokio::process::Command::new(tools.join("python"))
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/api/openapi_client.py"
+        ))
+        .arg(&app.base)
+        .arg(api.token())
+        .arg(video.to_string())
+        .arg(&xml)
+        .arg(r#"{"0": "person1.body", "1": "person2.body"}"#)
+        .env("PYTHONPATH", app.dir.path())
+        .output()
+        .await
+        .unwrap();
+    assert!(
+        ran.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&ran.stdout),
+        String::from_utf8_lossy(&ran.stderr)
+    );
+    let answer: serde_json::Value = serde_json::from_slice(&ran.stdout).unwrap();
+    assert_eq!(
+        answer,
+        serde_json::json!({"status": 200, "version": 1, "imported_tracks": 2})
+    );
+    let (_, saved) = api.get(&format!("/api/v1/videos/{video}/scene")).await;
+    let slots: Vec<&str> = saved["scene"]["tracks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["slot"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        slots,
+        ["person1.body", "person2.body"],
+        "the mapping was sent"
+    );
+}
