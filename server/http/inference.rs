@@ -37,12 +37,22 @@ const MAX_WINDOWS: usize = 1024;
 /// An ONNX gaze model is a few hundred kilobytes; anything this big is not one.
 const MAX_MODEL_BYTES: u64 = 256 << 20;
 
+/// The upload limit of an ONNX model file.
+pub(super) fn model_limit(state: &AppState) -> upload::Limit {
+    upload::Limit::at_most(
+        state,
+        MAX_MODEL_BYTES,
+        "a gaze model is a few hundred kilobytes, and no model file may be larger",
+    )
+}
+
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(onnx_api))
         .routes(routes!(predict_api).layer(DefaultBodyLimit::max(32 << 20)))
         .routes(routes!(stream_api))
-        .routes(routes!(register_api).layer(DefaultBodyLimit::max(MAX_MODEL_BYTES as usize)))
+        // The upload streams under its own limit.
+        .routes(routes!(register_api).layer(DefaultBodyLimit::disable()))
 }
 
 /// The model as an ONNX file: a trained model's network trained on everybody, exported with
@@ -418,7 +428,8 @@ async fn register_api(
     request: Request,
 ) -> HttpResult<(StatusCode, Json<ModelView>)> {
     state.runtime.environment()?;
-    let upload = upload::receive(&state, request, "an ONNX model file").await?;
+    let upload =
+        upload::receive_within(&state, request, "an ONNX model file", model_limit(&state)).await?;
     let study: i64 = upload
         .field("study_id")
         .parse()
@@ -436,12 +447,6 @@ pub(super) async fn register(
 ) -> HttpResult<Model> {
     state.runtime.environment()?;
     let set = LabelSet::parse(upload.field("label_set"))?;
-    if upload.file.size > MAX_MODEL_BYTES {
-        return Err(HttpError::TooLarge(format!(
-            "{} bytes is not a gaze model (at most 256 MiB)",
-            upload.file.size
-        )));
-    }
     let bytes = tokio::fs::read(upload.file.path())
         .await
         .map_err(HttpError::internal)?;

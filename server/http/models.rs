@@ -37,7 +37,8 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(show_page))
         .routes(routes!(compare_page))
         .routes(routes!(delete_page))
-        .routes(routes!(external_page).layer(axum::extract::DefaultBodyLimit::max(256 << 20)))
+        // The upload streams under the model file's own limit.
+        .routes(routes!(external_page).layer(axum::extract::DefaultBodyLimit::disable()))
 }
 
 /// A registry entry with what its row alone does not say.
@@ -378,10 +379,12 @@ async fn external_page(
     ctx: PageCtx,
     request: axum::extract::Request,
 ) -> HttpResult<Response> {
-    let registered = match super::upload::receive(&state, request, "an ONNX model file").await {
-        Ok(upload) => super::inference::register(&state, &access, &upload).await,
-        Err(e) => Err(e),
-    };
+    let limit = super::inference::model_limit(&state);
+    let registered =
+        match super::upload::receive_within(&state, request, "an ONNX model file", limit).await {
+            Ok(upload) => super::inference::register(&state, &access, &upload).await,
+            Err(e) => Err(e),
+        };
     match registered {
         Ok(model) => Ok(redirect(
             &format!("/models/{}", model.id),

@@ -65,7 +65,37 @@ impl Upload {
     }
 }
 
-fn multipart_error(err: MultipartError, limit: u64) -> HttpError {
+/// How large a file an upload route takes, and how a file over it is answered.
+#[derive(Clone, Copy)]
+pub struct Limit {
+    bytes: u64,
+    /// Why the limit is what it is, or how to raise it.
+    reason: &'static str,
+}
+
+impl Limit {
+    /// The configured limit, which the operator can raise.
+    pub fn configured(state: &AppState) -> Limit {
+        Limit {
+            bytes: state.config.max_upload_bytes,
+            reason: "the server's operator can raise it with --max-upload-bytes \
+                     (GAZELAB_MAX_UPLOAD_BYTES)",
+        }
+    }
+
+    /// A kind of file's own ceiling (`reason` says why), or the configured limit where
+    /// that is lower.
+    pub fn at_most(state: &AppState, bytes: u64, reason: &'static str) -> Limit {
+        let configured = Limit::configured(state);
+        if configured.bytes < bytes {
+            configured
+        } else {
+            Limit { bytes, reason }
+        }
+    }
+}
+
+fn multipart_error(err: MultipartError, limit: Limit) -> HttpError {
     if err.status() == StatusCode::PAYLOAD_TOO_LARGE {
         too_large(limit)
     } else {
@@ -76,24 +106,25 @@ fn multipart_error(err: MultipartError, limit: u64) -> HttpError {
     }
 }
 
-/// The answer to a file over `limit`: it names the limit and the setting that raises it.
-pub fn too_large(limit: u64) -> HttpError {
+/// The answer to a file over `limit`: it names the limit and what raises it, or why not.
+fn too_large(limit: Limit) -> HttpError {
     HttpError::TooLarge(format!(
-        "the file is larger than the upload limit of {} ({limit} bytes); the server's \
-         operator can raise it with --max-upload-bytes (GAZELAB_MAX_UPLOAD_BYTES)",
-        human_bytes(limit)
+        "the file is larger than the upload limit of {} ({} bytes); {}",
+        human_bytes(limit.bytes),
+        limit.bytes,
+        limit.reason
     ))
 }
 
 /// Refuses a request whose declared length is already over `limit` (plus `slack` for a
 /// form's other fields and boundaries), before reading any of it.
-fn check_declared(request: &Request, limit: u64, slack: u64) -> HttpResult<()> {
+fn check_declared(request: &Request, limit: Limit, slack: u64) -> HttpResult<()> {
     let declared = request
         .headers()
         .get(CONTENT_LENGTH)
         .and_then(|v| v.to_str().ok())
         .and_then(|v| v.parse::<u64>().ok());
-    if declared.is_some_and(|len| len > limit.saturating_add(slack)) {
+    if declared.is_some_and(|len| len > limit.bytes.saturating_add(slack)) {
         return Err(too_large(limit));
     }
     Ok(())
@@ -102,7 +133,7 @@ fn check_declared(request: &Request, limit: u64, slack: u64) -> HttpResult<()> {
 /// Reads a raw request body (an XML or CSV file sent as the body) into a temporary file.
 pub async fn receive_body(state: &AppState, request: Request, what: &str) -> HttpResult<Pending> {
     use http_body_util::BodyExt;
-    let limit = state.config.max_upload_bytes;
+    let limit = Limit::configured(state);
     check_declared(&request, limit, 0)?;
     let mut body = request.into_body();
     let mut writer = state
@@ -117,7 +148,7 @@ pub async fn receive_body(state: &AppState, request: Request, what: &str) -> Htt
         let Ok(chunk) = frame.into_data() else {
             continue;
         };
-        if writer.size() + chunk.len() as u64 > limit {
+        if writer.size() + chunk.len() as u64 > limit.bytes {
             return Err(too_large(limit));
         }
         writer.write(&chunk).await.map_err(HttpError::internal)?;
@@ -129,9 +160,19 @@ pub async fn receive_body(state: &AppState, request: Request, what: &str) -> Htt
     Ok(file)
 }
 
-/// Reads a `multipart/form-data` request whose file part is named `file`.
+/// Reads a `multipart/form-data` request whose file part is named `file`, up to the
+/// configured limit.
 pub async fn receive(state: &AppState, request: Request, what: &str) -> HttpResult<Upload> {
-    let limit = state.config.max_upload_bytes;
+    receive_within(state, request, what, Limit::configured(state)).await
+}
+
+/// [`receive`] up to `limit`.
+pub async fn receive_within(
+    state: &AppState,
+    request: Request,
+    what: &str,
+    limit: Limit,
+) -> HttpResult<Upload> {
     check_declared(&request, limit, 64 * 1024)?;
     let mut multipart = Multipart::from_request(request, state).await.map_err(|e| {
         HttpError::BadRequest(format!(
@@ -155,7 +196,7 @@ pub async fn receive(state: &AppState, request: Request, what: &str) -> HttpResu
                 .await
                 .map_err(HttpError::internal)?;
             while let Some(chunk) = field.chunk().await.map_err(|e| multipart_error(e, limit))? {
-                if writer.size() + chunk.len() as u64 > limit {
+                if writer.size() + chunk.len() as u64 > limit.bytes {
                     return Err(too_large(limit));
                 }
                 writer.write(&chunk).await.map_err(HttpError::internal)?;
