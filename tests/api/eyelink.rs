@@ -27,6 +27,15 @@ fn read(source: Source, name: &str, test: &str) -> Option<Vec<u8>> {
     }
 }
 
+/// A file's text, decompressed where its name ends in `.gz`.
+fn plain_text(name: &str, bytes: &[u8]) -> Vec<u8> {
+    if name.ends_with(".gz") {
+        crate::fixtures::gunzip(bytes)
+    } else {
+        bytes.to_vec()
+    }
+}
+
 /// The counts of [`Expected`] by the awk rules above, on the text alone.
 fn count_lines(bytes: &[u8]) -> [usize; 8] {
     let text = String::from_utf8_lossy(bytes).replace('\r', "");
@@ -168,14 +177,7 @@ fn every_real_file_parses_with_the_independently_counted_totals() {
         let Some(bytes) = read(e.source, e.file, "every_real_file") else {
             continue;
         };
-        let text = if e.file.ends_with(".gz") {
-            let mut out = Vec::new();
-            std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&bytes[..]), &mut out)
-                .unwrap();
-            out
-        } else {
-            bytes.clone()
-        };
+        let text = plain_text(e.file, &bytes);
         assert_eq!(
             count_lines(&text),
             [
@@ -240,14 +242,7 @@ fn generated_files_read_back_with_the_counts_of_their_text() {
         let s = parse(&bytes)
             .unwrap_or_else(|e| panic!("{name}: {e}"))
             .summary();
-        let plain = if name.ends_with(".gz") {
-            let mut out = Vec::new();
-            std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&bytes[..]), &mut out)
-                .unwrap();
-            out
-        } else {
-            bytes
-        };
+        let plain = plain_text(name, &bytes);
         assert_eq!(
             [
                 s.blocks.len(),

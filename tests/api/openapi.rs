@@ -1,16 +1,21 @@
 //! The published OpenAPI document matches what the server routes.
 
-use crate::helpers::spawn_app;
+use crate::helpers::{TestApp, spawn_app};
 
-#[tokio::test]
-async fn the_openapi_document_lists_every_api_route_and_no_page() {
-    let app = spawn_app().await;
-    let doc: serde_json::Value = reqwest::get(app.url("/api/openapi.json"))
+/// The document as the server serves it.
+async fn document(app: &TestApp) -> serde_json::Value {
+    reqwest::get(app.url("/api/openapi.json"))
         .await
         .unwrap()
         .json()
         .await
-        .unwrap();
+        .unwrap()
+}
+
+#[tokio::test]
+async fn the_openapi_document_lists_every_api_route_and_no_page() {
+    let app = spawn_app().await;
+    let doc = document(&app).await;
     assert!(doc["openapi"].as_str().unwrap().starts_with("3."));
     assert_eq!(
         doc["components"]["securitySchemes"]["bearer"]["scheme"],
@@ -144,12 +149,7 @@ fn handlers() -> Vec<Handler> {
 #[tokio::test]
 async fn the_document_declares_what_each_handler_extracts() {
     let app = spawn_app().await;
-    let doc: serde_json::Value = reqwest::get(app.url("/api/openapi.json"))
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let doc = document(&app).await;
     let sources: String =
         std::fs::read_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("server/http"))
             .unwrap()
@@ -254,15 +254,10 @@ fn openapi_tools() -> std::path::PathBuf {
     dir
 }
 
-async fn served_document(app: &crate::helpers::TestApp) -> std::path::PathBuf {
-    let text = reqwest::get(app.url("/api/openapi.json"))
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+/// The served document in a file of the app's folder, for the Python tools.
+async fn served_document(app: &TestApp) -> std::path::PathBuf {
     let path = app.dir.path().join("openapi.json");
-    std::fs::write(&path, text).unwrap();
+    std::fs::write(&path, serde_json::to_vec(&document(app).await).unwrap()).unwrap();
     path
 }
 

@@ -252,6 +252,23 @@ async fn cvat_xml_round_trips_and_a_cvat_for_images_file_is_refused_with_advice(
     assert!(message(&body).contains("CVAT for video 1.1"), "{body}");
 }
 
+/// Step 2 of the CVAT import form: the chosen file read, its tracks listed for mapping.
+async fn cvat_mapping_page(browser: &crate::helpers::Browser, video: i64, xml: String) -> String {
+    let form = reqwest::multipart::Form::new().part(
+        "file",
+        reqwest::multipart::Part::text(xml).file_name("annotations.xml"),
+    );
+    let page = browser
+        .client
+        .post(browser.url(&format!("/videos/{video}/cvat?_csrf={}", browser.csrf)))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(page.status(), StatusCode::OK);
+    page.text().await.unwrap()
+}
+
 /// The CVAT import form: a file's tracks are listed with slots guessed from their labels
 /// (none for "head"), and the import takes the slots the annotator chose.
 #[tokio::test]
@@ -263,19 +280,7 @@ async fn the_cvat_form_maps_free_labels_to_slots() {
         "cvat/generated/head_tracks_elementtree.xml",
     ))
     .unwrap();
-    let form = reqwest::multipart::Form::new().part(
-        "file",
-        reqwest::multipart::Part::text(xml.clone()).file_name("annotations.xml"),
-    );
-    let page = browser
-        .client
-        .post(app.url(&format!("/videos/{video}/cvat?_csrf={}", browser.csrf)))
-        .multipart(form)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(page.status(), StatusCode::OK);
-    let page = page.text().await.unwrap();
+    let page = cvat_mapping_page(&browser, video, xml.clone()).await;
     let tracks = gazelab::scene::cvat::parse(&xml).unwrap();
     for t in &tracks {
         assert!(
@@ -380,19 +385,7 @@ async fn a_40_mb_cvat_export_imports_through_the_api_and_the_form() {
     );
 
     let browser = app.login("ada@lab.example").await;
-    let form = reqwest::multipart::Form::new().part(
-        "file",
-        reqwest::multipart::Part::text(xml).file_name("annotations.xml"),
-    );
-    let page = browser
-        .client
-        .post(app.url(&format!("/videos/{video}/cvat?_csrf={}", browser.csrf)))
-        .multipart(form)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(page.status(), StatusCode::OK);
-    let page = page.text().await.unwrap();
+    let page = cvat_mapping_page(&browser, video, xml).await;
     assert!(
         page.contains(r#"name="map.199""#),
         "all 200 tracks are listed"
