@@ -399,7 +399,7 @@ pub fn compare(
 
 /// The comparison as CSV: one row per metric, the paper's columns and the extra ones.
 pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
-    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut w = crate::sheet::Sheet::default();
     let header = [
         "metric",
         "group_a",
@@ -420,11 +420,11 @@ pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
         "ci95_high",
         "effect_size",
     ];
-    w.write_record(header).expect("in memory");
+    w.row(header);
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
     for m in &c.rows {
         let [ga, gb] = m.result.groups;
-        w.write_record([
+        w.row([
             m.title.to_owned(),
             c.a_label.clone(),
             ga.n.to_string(),
@@ -443,10 +443,9 @@ pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
             opt(m.result.ci95.map(|c| c[0])),
             opt(m.result.ci95.map(|c| c[1])),
             opt(m.result.effect_size),
-        ])
-        .expect("in memory");
+        ]);
     }
-    w.into_inner().expect("in memory")
+    w.finish()
 }
 
 /// Whether the dataset takes this labelled recording.

@@ -18,6 +18,7 @@ pub mod learn;
 pub mod media;
 pub mod plot;
 pub mod scene;
+pub mod sheet;
 pub mod startup;
 pub mod stats;
 pub mod store;

@@ -736,7 +736,7 @@ async fn results_csv(
         row.push(format!("{:.4}", c.baseline_mean));
         row
     });
-    let body = crate::scene::table::csv_bytes(header, records);
+    let body = crate::sheet::csv_bytes(header, records);
     Ok(super::download::csv(
         body,
         &format!("job-{}-results.csv", job.id),

@@ -46,7 +46,7 @@ impl From<AnalysisError> for HttpError {
 }
 
 fn metrics_csv(m: &StudyMetrics) -> Vec<u8> {
-    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut w = crate::sheet::Sheet::default();
     let mut header: Vec<String> = [
         "recording_id",
         "participant",
@@ -62,7 +62,7 @@ fn metrics_csv(m: &StudyMetrics) -> Vec<u8> {
     .map(String::from)
     .to_vec();
     header.extend(m.labels.iter().map(|l| format!("share_{l}")));
-    w.write_record(&header).expect("in memory");
+    w.row(&header);
     for r in &m.rows {
         let mut rec = vec![
             r.recording_id.to_string(),
@@ -77,9 +77,9 @@ fn metrics_csv(m: &StudyMetrics) -> Vec<u8> {
             r.metrics.mean_label_frame.to_string(),
         ];
         rec.extend(r.metrics.dwell_share.iter().map(|s| s.to_string()));
-        w.write_record(&rec).expect("in memory");
+        w.row(&rec);
     }
-    w.into_inner().expect("in memory")
+    w.finish()
 }
 
 /// Per participant × video, on the label sequence with missing and `none` frames dropped:

@@ -335,7 +335,7 @@ async fn export_csv(
 ) -> HttpResult<Response> {
     let q = questionnaires::get(&state.store.db, QuestionnaireId(access.target)).await?;
     let rows = questionnaires::answer_rows(&state.store.db, q.id).await?;
-    let mut out = csv::Writer::from_writer(Vec::new());
+    let mut out = crate::sheet::Sheet::default();
     let header = [
         "respondent",
         "order",
@@ -358,7 +358,7 @@ async fn export_csv(
         .map(|h| (*h).to_owned())
         .chain(q.questions.iter().map(|x| x.label.clone()))
         .collect();
-    out.write_record(&header).map_err(HttpError::internal)?;
+    out.row(&header);
     let stamp = |t: i64| {
         time::OffsetDateTime::from_unix_timestamp(t)
             .ok()
@@ -382,7 +382,7 @@ async fn export_csv(
             })
             .collect::<Vec<_>>()
             .join("");
-        out.write_record(
+        out.row(
             [
                 r.response_id.to_string(),
                 order,
@@ -406,10 +406,9 @@ async fn export_csv(
                     .map(|(_, _, v)| v.clone())
                     .unwrap_or_default()
             })),
-        )
-        .map_err(HttpError::internal)?;
+        );
     }
-    let body = out.into_inner().map_err(HttpError::internal)?;
+    let body = out.finish();
     Ok(download::csv(
         body,
         &format!("questionnaire-{}-responses.csv", q.id),

@@ -242,7 +242,7 @@ impl Run {
             );
             row
         });
-        crate::scene::table::csv_bytes(header, records)
+        crate::sheet::csv_bytes(header, records)
     }
 }
 

@@ -67,7 +67,7 @@ pub fn groups_npy(s: &Samples) -> Vec<u8> {
 /// One row per window and step: `window,participant,video_id,frame,step,target,` then the
 /// 28 features of that frame.
 pub fn csv(s: &Samples) -> Vec<u8> {
-    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut w = crate::sheet::Sheet::default();
     let mut header: Vec<String> = [
         "window",
         "participant",
@@ -79,7 +79,7 @@ pub fn csv(s: &Samples) -> Vec<u8> {
     .map(String::from)
     .to_vec();
     header.extend(crate::scene::table::feature_names());
-    w.write_record(&header).expect("in memory");
+    w.row(&header);
     for i in 0..s.len() {
         for t in 0..WINDOW {
             let mut row = vec![
@@ -92,10 +92,10 @@ pub fn csv(s: &Samples) -> Vec<u8> {
             ];
             let at = (i * WINDOW + t) * FEATURES;
             row.extend(s.x[at..at + FEATURES].iter().map(|v| v.to_string()));
-            w.write_record(&row).expect("in memory");
+            w.row(&row);
         }
     }
-    w.into_inner().expect("in memory")
+    w.finish()
 }
 
 #[cfg(test)]

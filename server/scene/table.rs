@@ -10,16 +10,7 @@ pub fn feature_names() -> Vec<String> {
         .collect()
 }
 
-/// A header and records as CSV text in memory.
-pub fn csv_bytes(header: Vec<String>, records: impl Iterator<Item = Vec<String>>) -> Vec<u8> {
-    let mut out = csv::Writer::from_writer(Vec::new());
-    // Writing to memory cannot fail.
-    out.write_record(header).expect("in memory");
-    for record in records {
-        out.write_record(record).expect("in memory");
-    }
-    out.into_inner().expect("in memory")
-}
+use crate::sheet::csv_bytes;
 
 pub fn regions_csv(rows: &[[Option<Rect>; REGIONS]]) -> Vec<u8> {
     let header = ["frame", "slot", "x", "y", "w", "h"]

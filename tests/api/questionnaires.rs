@@ -828,16 +828,17 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
         .as_i64()
         .unwrap();
     let draft = json!({"title": "Q", "statements": ["One."],
-        "questions": [{"kind": "choice", "label": "Handedness", "options": "left\nright"}, {"kind": "number", "label": "Years with robots"}],
+        "questions": [{"kind": "choice", "label": "Handedness", "options": "left\nright"}, {"kind": "number", "label": "Years with robots"}, {"kind": "text", "label": "Remarks"}],
         "conditions": [{"name": "a", "label": "", "video_id": v}, {"name": "b", "label": "", "video_id": v}]});
     let (status, q) = api
         .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
         .await;
     assert_eq!(status, StatusCode::CREATED, "{q}");
     let qid = q["id"].as_i64().unwrap();
-    let (hand, years) = (
+    let (hand, years, remarks) = (
         q["questions"][0]["id"].as_i64().unwrap(),
         q["questions"][1]["id"].as_i64().unwrap(),
+        q["questions"][2]["id"].as_i64().unwrap(),
     );
     let slug = api
         .post(&format!("/api/v1/questionnaires/{qid}/publish"), json!({}))
@@ -861,14 +862,21 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
         .await
         .unwrap();
     assert!(page.contains("Handedness") && page.contains(&format!("name=\"question_{years}\"")));
-    let (h, y) = (format!("question_{hand}"), format!("question_{years}"));
+    let (h, y, rm) = (
+        format!("question_{hand}"),
+        format!("question_{years}"),
+        format!("question_{remarks}"),
+    );
+    // An anonymous respondent's free text that a spreadsheet would run as a formula.
+    let formula = "=HYPERLINK(\"http://evil.example\",\"see\")";
     let bad = [
         ("age", "30"),
         ("gender", "male"),
         (h.as_str(), "both"),
         (y.as_str(), "2"),
+        (rm.as_str(), formula),
     ];
-    let demographics = |form: [(&str, &str); 4]| {
+    let demographics = |form: [(&str, &str); 5]| {
         c.post(app.url(&format!("/q/{slug}/demographics")))
             .form(&form)
             .send()
@@ -886,6 +894,7 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
         ("gender", "male"),
         (h.as_str(), "left"),
         (y.as_str(), "many"),
+        (rm.as_str(), formula),
     ];
     assert_eq!(
         demographics(nan).await.unwrap().status(),
@@ -896,6 +905,7 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
         ("gender", "male"),
         (h.as_str(), "left"),
         (y.as_str(), "2.5"),
+        (rm.as_str(), formula),
     ];
     assert_eq!(
         demographics(good).await.unwrap().status(),
@@ -917,11 +927,15 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
         .unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert!(
-        lines[0].ends_with(",answered_at,Handedness,Years with robots"),
+        lines[0].ends_with(",answered_at,Handedness,Years with robots,Remarks"),
         "{}",
         lines[0]
     );
-    assert!(lines[1].ends_with(",left,2.5"), "{}", lines[1]);
+    assert!(
+        lines[1].ends_with(",left,2.5,\"'=HYPERLINK(\"\"http://evil.example\"\",\"\"see\"\")\""),
+        "the formula is kept as text, not run: {}",
+        lines[1]
+    );
 }
 
 #[tokio::test]
