@@ -42,9 +42,20 @@ struct NextQuery {
 /// Only a path on this site: never an open redirect to another host.
 fn safe_next(next: Option<&str>) -> String {
     match next {
-        Some(n) if n.starts_with('/') && !n.starts_with("//") && !n.contains('\\') => n.to_owned(),
+        Some(n) if is_local_path(n) => n.to_owned(),
         _ => "/".to_owned(),
     }
+}
+
+/// A path on this site, as a browser would read it. Browsers drop tabs and line breaks
+/// anywhere in a URL, trim spaces and control characters around it and read `\` as `/`, so
+/// `/\t/evil.example` would lead to another site: such characters are refused outright
+/// (the service's own links never contain them raw), then the path must start with one `/`.
+fn is_local_path(next: &str) -> bool {
+    let plain = !next
+        .chars()
+        .any(|c| c.is_control() || c.is_whitespace() || c == '\\');
+    plain && next.starts_with('/') && !next.starts_with("//")
 }
 
 #[utoipa::path(get, path = "/login", tag = "pages", security(()), responses((status = 200, description = "login form")))]

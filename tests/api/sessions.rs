@@ -107,8 +107,15 @@ async fn after_login_the_user_returns_to_the_page_they_asked_for_but_never_to_an
         .unwrap();
     for (next, expected) in [
         ("/tokens", "/tokens"),
+        ("/studies/1?tab=videos#top", "/studies/1?tab=videos#top"),
         ("//evil.example/", "/"),
         ("https://evil.example/", "/"),
+        // Browsers drop the tab (or line break) and read `\` as `/`: `//evil.example`.
+        ("/\t/evil.example", "/"),
+        ("/\n/evil.example", "/"),
+        ("/\\evil.example", "/"),
+        (" //evil.example", "/"),
+        ("\u{0}//evil.example", "/"),
     ] {
         let response = client
             .post(app.url("/login"))
@@ -120,8 +127,12 @@ async fn after_login_the_user_returns_to_the_page_they_asked_for_but_never_to_an
             .send()
             .await
             .unwrap();
-        assert_eq!(response.headers()["location"], expected, "next={next}");
+        assert_eq!(response.headers()["location"], expected, "next={next:?}");
     }
+    // The login page of a signed-in user redirects by the same rule.
+    let browser = app.login("ada@lab.example").await;
+    let page = browser.get("/login?next=/%09/evil.example").await;
+    assert_eq!(page.headers()["location"], "/");
 }
 
 #[tokio::test]
@@ -251,4 +262,29 @@ async fn the_demo_seed_makes_a_login_and_a_study_and_is_idempotent() {
         study.contains("(12 children, 12 adults)"),
         "the participant table counts both groups"
     );
+}
+
+/// Every answer carries the browser protections; HSTS only where the operator serves https.
+#[tokio::test]
+async fn answers_carry_the_security_headers_and_hsts_only_over_https() {
+    let plain = spawn_app().await;
+    let https = crate::helpers::spawn_app_with(|c| c.secure_cookies = true).await;
+    for (app, hsts) in [(&plain, false), (&https, true)] {
+        for path in ["/login", "/healthz", "/no/such/page"] {
+            let response = reqwest::get(app.url(path)).await.unwrap();
+            let h = response.headers();
+            let csp = h["content-security-policy"].to_str().unwrap();
+            assert!(
+                csp.contains("base-uri 'none'") && csp.contains("frame-ancestors 'none'"),
+                "{path}: {csp}"
+            );
+            assert_eq!(h["referrer-policy"], "same-origin", "{path}");
+            assert_eq!(h["x-content-type-options"], "nosniff", "{path}");
+            assert_eq!(
+                h.get("strict-transport-security").is_some(),
+                hsts,
+                "{path}: HSTS exactly when cookies are secure"
+            );
+        }
+    }
 }
