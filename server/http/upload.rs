@@ -18,6 +18,10 @@ use crate::study::Invalid;
 
 /// A text field longer than this is not a form value but a mistake.
 const MAX_FIELD: usize = 64 * 1024;
+/// Our forms have a handful of fields; a form with more, or with more text in all, is not
+/// one of ours (and each would cost memory).
+const MAX_FIELDS: usize = 100;
+const MAX_FORM_TEXT: usize = 256 * 1024;
 
 /// A file sent as the whole request body (a CVAT XML, a response CSV), for the OpenAPI
 /// document: a binary string, so that generated clients send the file's bytes.
@@ -181,13 +185,25 @@ pub async fn receive_within(
         ))
     })?;
     let (mut file, mut fields) = (None, HashMap::<String, Vec<String>>::new());
+    let (mut count, mut text_bytes) = (0usize, 0usize);
     while let Some(mut field) = multipart
         .next_field()
         .await
         .map_err(|e| multipart_error(e, limit))?
     {
         let name = field.name().unwrap_or_default().to_owned();
+        count += 1;
+        if count > MAX_FIELDS {
+            return Err(HttpError::TooLarge(format!(
+                "the form has more than {MAX_FIELDS} fields"
+            )));
+        }
         if name == "file" {
+            if file.is_some() {
+                return Err(
+                    Invalid::new("file", "is given twice: send one file per upload").into(),
+                );
+            }
             let file_name = field.file_name().unwrap_or_default().to_owned();
             let mut writer = state
                 .store
@@ -209,10 +225,16 @@ pub async fn receive_within(
             let mut text = Vec::new();
             while let Some(chunk) = field.chunk().await.map_err(|e| multipart_error(e, limit))? {
                 text.extend_from_slice(&chunk);
+                text_bytes += chunk.len();
                 if text.len() > MAX_FIELD {
                     return Err(HttpError::TooLarge(format!(
                         "the form field '{name}' is longer than 64 KiB"
                     )));
+                }
+                if text_bytes > MAX_FORM_TEXT {
+                    return Err(HttpError::TooLarge(
+                        "the form's fields besides the file are longer than 256 KiB in all".into(),
+                    ));
                 }
             }
             fields

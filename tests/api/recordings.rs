@@ -390,3 +390,50 @@ async fn the_quality_page_plots_gaze_and_the_study_list_flags_poor_recordings() 
     );
     assert_eq!(list.matches("<span class=\"ok\">good</span>").count(), 2);
 }
+
+/// Forms that are not ours: thousands of small fields, megabytes of text besides the file,
+/// two files in one upload. Each is refused as it arrives, chunked or not, with nothing kept.
+#[tokio::test]
+async fn hostile_multipart_forms_are_refused_and_leave_nothing_behind() {
+    let app = spawn_app().await;
+    let (api, _, participant, video) = paper_setup(&app).await;
+    let files_before = app.stored_files();
+    let asc = write_asc(&example_session(1.0, 1000.0, 30.0));
+    let base = || {
+        reqwest::multipart::Form::new()
+            .text("participant", participant.to_string())
+            .text("video", video.to_string())
+    };
+    let many = (0..5000).fold(base(), |f, i| f.text(format!("x{i}"), "y"));
+    let wordy = (0..8).fold(base(), |f, i| {
+        f.text(format!("note{i}"), "z".repeat(60 * 1024))
+    });
+    let twice = base()
+        .part(
+            "file",
+            reqwest::multipart::Part::bytes(asc.clone()).file_name("C01.asc"),
+        )
+        .part(
+            "file",
+            reqwest::multipart::Part::bytes(asc.clone()).file_name("C02.asc"),
+        );
+    for (form, status, says) in [
+        (many, StatusCode::PAYLOAD_TOO_LARGE, "more than 100 fields"),
+        (wordy, StatusCode::PAYLOAD_TOO_LARGE, "256 KiB in all"),
+        (twice, StatusCode::UNPROCESSABLE_ENTITY, "given twice"),
+    ] {
+        let response = api
+            .request(reqwest::Method::POST, "/api/v1/recordings")
+            .multipart(form)
+            .send()
+            .await
+            .unwrap();
+        let (got, body) = crate::helpers::json(response).await;
+        assert_eq!(got, status, "{body}");
+        assert!(message(&body).contains(says), "{body}");
+    }
+    assert_eq!(app.count("recordings").await, 0);
+    assert_eq!(app.stored_files(), files_before, "no file was kept");
+    let health = reqwest::get(app.url("/healthz")).await.unwrap();
+    assert_eq!(health.status(), StatusCode::OK);
+}
