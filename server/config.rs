@@ -16,6 +16,10 @@ pub struct Config {
     /// Largest accepted upload, in bytes (default 4 GiB).
     #[arg(long, env = "GAZELAB_MAX_UPLOAD_BYTES", default_value_t = 4 << 30)]
     pub max_upload_bytes: u64,
+    /// How much text an uploaded `.gz` EyeLink file may inflate to, in bytes (default 4 GiB,
+    /// about nine times a two-hour 1000 Hz binocular session); past it the upload is refused.
+    #[arg(long, env = "GAZELAB_MAX_DECOMPRESSED_BYTES", default_value_t = crate::eyelink::DEFAULT_MAX_TEXT_BYTES)]
+    pub max_decompressed_bytes: u64,
     /// Mark cookies `Secure`; set when gazelab is served over https (behind a proxy).
     #[arg(long, env = "GAZELAB_SECURE_COOKIES", default_value_t = false)]
     pub secure_cookies: bool,
@@ -60,6 +64,7 @@ impl Config {
             data_dir,
             bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
             max_upload_bytes: 4 << 30,
+            max_decompressed_bytes: crate::eyelink::DEFAULT_MAX_TEXT_BYTES,
             secure_cookies: false,
             session_hours: 24 * 14,
             login_attempts: 5,

@@ -27,6 +27,10 @@ pub struct ImportSettings {
     pub screen: Option<Screen>,
     /// Where the video was shown on the screen (default: the whole screen).
     pub video_rect: Option<Screen>,
+    /// How much text a `.gz` file may inflate to: the server's `--max-decompressed-bytes`,
+    /// never the request's.
+    #[serde(skip)]
+    pub max_text_bytes: u64,
 }
 
 impl Default for ImportSettings {
@@ -37,6 +41,7 @@ impl Default for ImportSettings {
             min_valid: 0.5,
             screen: None,
             video_rect: None,
+            max_text_bytes: eyelink::DEFAULT_MAX_TEXT_BYTES,
         }
     }
 }
@@ -88,7 +93,7 @@ pub fn plan(
             Invalid::new("video", "is required: name the video(s) the file recorded").into(),
         );
     }
-    let rec = eyelink::parse(bytes)?;
+    let rec = eyelink::parse_within(bytes, settings.max_text_bytes)?;
     let coords = settings
         .screen
         .or_else(|| rec.display_coords.or(rec.gaze_coords).map(Screen::from_coords))
@@ -207,7 +212,11 @@ pub async fn import(
     let path = file.path().to_owned();
     let name = original_name.to_owned();
     let (planned, blocks_ignored) = tokio::task::spawn_blocking(move || {
-        let bytes = std::fs::read(path).map_err(StoreError::Io)?;
+        // Mapped, not read: the parser reads the upload where it lies, with no copy of it
+        // in memory.
+        let file = std::fs::File::open(path).map_err(StoreError::Io)?;
+        // SAFETY: the file is this upload's own in tmp/, which nothing else writes.
+        let bytes = unsafe { memmap2::Mmap::map(&file) }.map_err(StoreError::Io)?;
         plan(&bytes, participant, &videos, &settings, &name)
     })
     .await

@@ -187,6 +187,10 @@ pub enum ParseError {
     Line { line: usize, message: String },
     #[error("the file has no recording block (no START line and no samples)")]
     NoData,
+    /// A `.gz` file that inflates past the ceiling (a decompression bomb, or a session far
+    /// larger than any eye tracker records).
+    #[error("the .gz file decompresses to more than {limit} bytes")]
+    TooLarge { limit: u64 },
 }
 
 impl ParseError {
@@ -198,9 +202,19 @@ impl ParseError {
     }
 }
 
+/// How much text a `.gz` file may inflate to unless told otherwise: about nine times a
+/// two-hour 1000 Hz binocular session (some 450 MB of ASC text, at the 7.45 MB per two
+/// minutes that `benches/README.md` measured).
+pub const DEFAULT_MAX_TEXT_BYTES: u64 = 4 << 30;
+
 /// Parses an ASC file, a gzipped ASC file or a sample report; the kind is told by content.
 pub fn parse(bytes: &[u8]) -> Result<Recording, ParseError> {
-    let text = decompress(bytes)?;
+    parse_within(bytes, DEFAULT_MAX_TEXT_BYTES)
+}
+
+/// [`parse`], with a `.gz` file inflated to at most `max_text` bytes.
+pub fn parse_within(bytes: &[u8], max_text: u64) -> Result<Recording, ParseError> {
+    let text = decompress(bytes, max_text)?;
     let text: &[u8] = &text;
     if text.iter().all(|b| b.is_ascii_whitespace()) {
         return Err(ParseError::Empty);
@@ -218,14 +232,21 @@ pub fn parse(bytes: &[u8]) -> Result<Recording, ParseError> {
     }
 }
 
-fn decompress(bytes: &[u8]) -> Result<Cow<'_, [u8]>, ParseError> {
+/// Inflates a `.gz` file as a stream, never past `max_text` bytes (plus the one that tells).
+fn decompress(bytes: &[u8], max_text: u64) -> Result<Cow<'_, [u8]>, ParseError> {
     if !bytes.starts_with(&[0x1f, 0x8b]) {
         return Ok(Cow::Borrowed(bytes));
     }
-    let mut out = Vec::with_capacity(bytes.len() * 6);
+    // ASC text compresses about sixfold; the guess is only where the buffer starts.
+    let guess = (bytes.len() as u64).saturating_mul(6).min(max_text) as usize;
+    let mut out = Vec::with_capacity(guess);
     flate2::read::MultiGzDecoder::new(bytes)
+        .take(max_text.saturating_add(1))
         .read_to_end(&mut out)
         .map_err(|e| ParseError::Gzip(e.to_string()))?;
+    if out.len() as u64 > max_text {
+        return Err(ParseError::TooLarge { limit: max_text });
+    }
     Ok(Cow::Owned(out))
 }
 

@@ -39,6 +39,12 @@ pub fn routes() -> OpenApiRouter<AppState> {
 impl From<IngestError> for HttpError {
     fn from(err: IngestError) -> Self {
         match err {
+            IngestError::Parse(e @ crate::eyelink::ParseError::TooLarge { .. }) => {
+                HttpError::TooLarge(format!(
+                    "{e}; the server's operator can raise the limit with \
+                     --max-decompressed-bytes (GAZELAB_MAX_DECOMPRESSED_BYTES)"
+                ))
+            }
             IngestError::Parse(e) => {
                 HttpError::Invalid(Invalid::new("file", format!("cannot be read: {e}")))
             }
@@ -135,10 +141,11 @@ async fn upload_api(
         }
         chosen.push(video);
     }
-    let settings: ImportSettings = match upload.field("settings") {
+    let mut settings: ImportSettings = match upload.field("settings") {
         "" => ImportSettings::default(),
         json => serde_json::from_str(json).map_err(|e| Invalid::new("settings", e.to_string()))?,
     };
+    settings.max_text_bytes = state.config.max_decompressed_bytes;
     let name = upload.file_name.clone();
     let imported = import(
         &state.store,

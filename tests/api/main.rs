@@ -1,5 +1,6 @@
 //! Integration tests: the real server on a random port, a real SQLite file, real HTTP.
 
+mod abuse;
 mod authz;
 mod browser;
 mod cli;
