@@ -353,48 +353,72 @@ impl<S: Send + Sync> FromRequestParts<S> for ClientIp {
     }
 }
 
-/// Failed logins per account and per address in a sliding window. Keyed by account as well
-/// as address so that neither guessing one password from many addresses nor many accounts
-/// from one address goes unchecked.
+/// Login attempts per account and per address in a sliding window, and the Argon2
+/// verifications running at once. Keyed by account as well as address so that neither
+/// guessing one password from many addresses nor many accounts from one address goes
+/// unchecked. An attempt is counted before its password is verified, in one step with the
+/// check, so parallel guesses cannot all pass; and since each verification costs 19 MiB and
+/// a core's time, no more run at once than there are cores.
 pub struct LoginLimiter {
     per_account: u32,
-    failures: SlidingWindow,
+    attempts: SlidingWindow,
+    verifications: tokio::sync::Semaphore,
 }
+
+/// How long a login waits for a free verifier before it is told the server is busy.
+const VERIFY_WAIT: Duration = Duration::from_secs(2);
 
 impl LoginLimiter {
     pub fn new(per_account: u32) -> Self {
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         LoginLimiter {
             per_account,
-            failures: SlidingWindow::new(Duration::from_secs(15 * 60)),
+            attempts: SlidingWindow::new(Duration::from_secs(15 * 60)),
+            verifications: tokio::sync::Semaphore::new(cores),
         }
     }
 
-    fn keys(email: &str, ip: Option<IpAddr>) -> [(String, u32); 2] {
-        [
-            (format!("account:{email}"), 1),
-            (
-                format!("ip:{}", ip.map_or_else(String::new, |ip| ip.to_string())),
-                5,
-            ),
-        ]
+    fn keys(email: &str, ip: Option<IpAddr>) -> (String, String) {
+        (
+            format!("account:{email}"),
+            format!("ip:{}", ip.map_or_else(String::new, |ip| ip.to_string())),
+        )
     }
 
-    /// `Err(wait)` when a limit is reached.
-    pub fn check(&self, email: &str, ip: Option<IpAddr>) -> Result<(), Duration> {
-        for (key, factor) in Self::keys(email, ip) {
-            self.failures.check(&key, self.per_account * factor)?;
+    /// Counts an attempt unless a limit is reached (`Err(wait)`); a successful one is taken
+    /// back with [`LoginLimiter::succeeded`].
+    pub fn reserve(&self, email: &str, ip: Option<IpAddr>) -> Result<(), Duration> {
+        let (account, address) = Self::keys(email, ip);
+        self.attempts.hit_all(&[
+            (&account, self.per_account),
+            (&address, self.per_account * 5),
+        ])
+    }
+
+    /// A turn to verify a password, or `None` when all verifiers stayed busy for a while;
+    /// the attempt reserved for it is then taken back.
+    pub async fn verifier(
+        &self,
+        email: &str,
+        ip: Option<IpAddr>,
+    ) -> Option<tokio::sync::SemaphorePermit<'_>> {
+        match tokio::time::timeout(VERIFY_WAIT, self.verifications.acquire()).await {
+            Ok(Ok(permit)) => Some(permit),
+            _ => {
+                let (account, address) = Self::keys(email, ip);
+                self.attempts.forget_latest(&account);
+                self.attempts.forget_latest(&address);
+                None
+            }
         }
-        Ok(())
     }
 
-    pub fn failed(&self, email: &str, ip: Option<IpAddr>) {
-        for (key, _) in Self::keys(email, ip) {
-            self.failures.record(&key);
-        }
-    }
-
-    pub fn succeeded(&self, email: &str) {
-        self.failures.clear(&format!("account:{email}"));
+    /// The password was right: the account's failures are forgiven, and this attempt does
+    /// not count against the address.
+    pub fn succeeded(&self, email: &str, ip: Option<IpAddr>) {
+        let (account, address) = Self::keys(email, ip);
+        self.attempts.clear(&account);
+        self.attempts.forget_latest(&address);
     }
 }
 
@@ -407,17 +431,16 @@ mod tests {
         let limiter = LoginLimiter::new(3);
         let ip = Some(IpAddr::from([127, 0, 0, 1]));
         for _ in 0..3 {
-            assert!(limiter.check("a@x.org", ip).is_ok());
-            limiter.failed("a@x.org", ip);
+            assert!(limiter.reserve("a@x.org", ip).is_ok());
         }
-        let wait = limiter.check("a@x.org", ip).unwrap_err();
+        let wait = limiter.reserve("a@x.org", ip).unwrap_err();
         assert!(wait > Duration::from_secs(14 * 60));
         assert!(
-            limiter.check("b@x.org", ip).is_ok(),
+            limiter.reserve("b@x.org", ip).is_ok(),
             "another account from the same address"
         );
-        limiter.succeeded("a@x.org");
-        assert!(limiter.check("a@x.org", ip).is_ok());
+        limiter.succeeded("a@x.org", ip);
+        assert!(limiter.reserve("a@x.org", ip).is_ok());
     }
 
     #[test]
@@ -425,12 +448,12 @@ mod tests {
         let limiter = LoginLimiter::new(2);
         let ip = Some(IpAddr::from([10, 0, 0, 9]));
         for i in 0..10 {
-            limiter.failed(&format!("u{i}@x.org"), ip);
+            assert!(limiter.reserve(&format!("u{i}@x.org"), ip).is_ok());
         }
-        assert!(limiter.check("fresh@x.org", ip).is_err());
+        assert!(limiter.reserve("fresh@x.org", ip).is_err());
         assert!(
             limiter
-                .check("fresh@x.org", Some(IpAddr::from([10, 0, 0, 10])))
+                .reserve("fresh@x.org", Some(IpAddr::from([10, 0, 0, 10])))
                 .is_ok()
         );
     }

@@ -102,7 +102,7 @@ async fn login(
             },
         )
     };
-    if let Err(wait) = state.logins.check(&email, ip) {
+    if let Err(wait) = state.logins.reserve(&email, ip) {
         let minutes = wait.as_secs().div_ceil(60).max(1);
         return Ok(again(
             StatusCode::TOO_MANY_REQUESTS,
@@ -116,17 +116,22 @@ async fn login(
         // Verify against a dummy hash so an unknown address takes as long as a known one.
         None => (None, dummy_hash().to_owned()),
     };
+    let Some(_turn) = state.logins.verifier(&email, ip).await else {
+        return Ok(again(
+            StatusCode::TOO_MANY_REQUESTS,
+            "The server is busy checking other logins. Try again in a moment.".into(),
+        ));
+    };
     let verified = tokio::task::spawn_blocking(move || password.verify(&hash))
         .await
         .map_err(HttpError::internal)?;
     let Some(user) = user.filter(|_| verified) else {
-        state.logins.failed(&email, ip);
         return Ok(again(
             StatusCode::UNAUTHORIZED,
             "Wrong e-mail address or password.".into(),
         ));
     };
-    state.logins.succeeded(&email);
+    state.logins.succeeded(&email, ip);
     let ttl_s = state.config.session_hours * 3600;
     let session = sessions::create(&state.store.db, user.id, ttl_s).await?;
     let cookie = Cookie::build((SESSION_COOKIE, session.cookie_value))

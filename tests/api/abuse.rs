@@ -192,3 +192,94 @@ async fn a_gzip_bomb_is_refused_within_the_decompression_ceiling() {
         "nothing was kept"
     );
 }
+
+/// Posts the login form with a wrong password from `from`; the answer's status.
+async fn wrong_login(base: &str, email: &str, from: std::net::IpAddr) -> StatusCode {
+    reqwest::Client::builder()
+        .local_address(from)
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap()
+        .post(format!("{base}/login"))
+        .form(&[("email", email), ("password", "not the password")])
+        .send()
+        .await
+        .unwrap()
+        .status()
+}
+
+/// 200 wrong logins at once. For one account from one address, exactly the allowed five
+/// are verified (the others are counted before verifying, so they cannot all slip past the
+/// check). For 200 accounts from 200 addresses, the Argon2 verifications run no more than
+/// the cores at a time, so memory stays bounded and `/healthz` answers meanwhile.
+#[tokio::test]
+async fn two_hundred_parallel_wrong_logins_are_limited_and_bounded() {
+    let server = Server::start(&[]).await;
+    let base = server.base.clone();
+    let local = std::net::IpAddr::from([127, 0, 0, 1]);
+    let one_account: Vec<_> = (0..200)
+        .map(|_| {
+            let base = base.clone();
+            tokio::spawn(async move { wrong_login(&base, "admin@lab.example", local).await })
+        })
+        .collect();
+    let mut statuses = Vec::new();
+    for h in one_account {
+        statuses.push(h.await.unwrap());
+    }
+    let verified = statuses
+        .iter()
+        .filter(|s| **s == StatusCode::UNAUTHORIZED)
+        .count();
+    assert_eq!(
+        verified, 5,
+        "exactly the allowed attempts were verified: {statuses:?}"
+    );
+    assert!(
+        statuses
+            .iter()
+            .all(|s| matches!(*s, StatusCode::UNAUTHORIZED | StatusCode::TOO_MANY_REQUESTS))
+    );
+
+    let (before, _) = server.memory();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let health = server.watch_health(stop.clone());
+    let many: Vec<_> = (0..200u8)
+        .map(|i| {
+            let base = base.clone();
+            let from = std::net::IpAddr::from([127, 0, 1, i]);
+            tokio::spawn(
+                async move { wrong_login(&base, &format!("guess{i}@lab.example"), from).await },
+            )
+        })
+        .collect();
+    let mut statuses = Vec::new();
+    for h in many {
+        statuses.push(h.await.unwrap());
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let slowest = health.await.unwrap();
+    let (_, peak) = server.memory();
+    let grew = peak.saturating_sub(before);
+    let busy = statuses
+        .iter()
+        .filter(|s| **s == StatusCode::TOO_MANY_REQUESTS)
+        .count();
+    eprintln!(
+        "200 parallel wrong logins from 200 addresses: peak resident memory {} MiB ({} MiB above idle), {busy} told the server is busy, slowest /healthz {slowest:?}",
+        peak >> 20,
+        grew >> 20
+    );
+    assert!(
+        statuses
+            .iter()
+            .all(|s| matches!(*s, StatusCode::UNAUTHORIZED | StatusCode::TOO_MANY_REQUESTS)),
+        "{statuses:?}"
+    );
+    // Unbounded, 200 Argon2 verifications of 19 MiB each would take about 3.8 GiB.
+    assert!(grew < 400 << 20, "the server grew by {} MiB", grew >> 20);
+    assert!(
+        slowest < Duration::from_secs(2),
+        "/healthz took {slowest:?}"
+    );
+}
