@@ -1,8 +1,9 @@
 //! Service configuration: defaults, then `GAZELAB_*` environment variables, then flags
 //! (clap resolves the last two in that order).
 
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
+use std::str::FromStr;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct Config {
@@ -45,6 +46,11 @@ pub struct Config {
     /// Job workers inside the server (training runs); 0 leaves jobs to `gazelab worker`.
     #[arg(long, env = "GAZELAB_WORKERS", default_value_t = 1)]
     pub workers: usize,
+    /// Proxies whose `X-Forwarded-For` or `Forwarded` header names the client (CIDRs,
+    /// comma-separated, e.g. `127.0.0.1/32,10.0.0.0/8`); from any other peer the headers
+    /// are ignored, so that nobody can choose the address the limits count them under.
+    #[arg(long, env = "GAZELAB_TRUSTED_PROXIES", value_delimiter = ',')]
+    pub trusted_proxies: Vec<Cidr>,
     /// The ONNX Runtime library (libonnxruntime.so.1.31.1) for the inference endpoints;
     /// without it, ORT_DYLIB_PATH, beside the executable, then .onnxruntime/.
     #[arg(long, env = "GAZELAB_ONNXRUNTIME")]
@@ -72,7 +78,79 @@ impl Config {
             quality_max_validation_deg: 1.0,
             survey_posts_per_minute: 600,
             workers: 1,
+            trusted_proxies: Vec::new(),
             onnxruntime: None,
         }
+    }
+}
+
+/// A block of addresses, `10.0.0.0/8` or `::1/128` (a bare address is the block of one).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Cidr {
+    network: IpAddr,
+    prefix: u8,
+}
+
+impl Cidr {
+    pub fn contains(&self, ip: IpAddr) -> bool {
+        let ip = match ip {
+            IpAddr::V6(v6) => v6.to_ipv4_mapped().map_or(ip, IpAddr::V4),
+            v4 => v4,
+        };
+        match (self.network, ip) {
+            (IpAddr::V4(net), IpAddr::V4(ip)) => {
+                let mask = u32::MAX
+                    .checked_shl(32 - u32::from(self.prefix))
+                    .unwrap_or(0);
+                u32::from(net) & mask == u32::from(ip) & mask
+            }
+            (IpAddr::V6(net), IpAddr::V6(ip)) => {
+                let mask = u128::MAX
+                    .checked_shl(128 - u32::from(self.prefix))
+                    .unwrap_or(0);
+                u128::from(net) & mask == u128::from(ip) & mask
+            }
+            _ => false,
+        }
+    }
+}
+
+impl FromStr for Cidr {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Cidr, String> {
+        let bad = || format!("'{text}' is not an address or a CIDR block such as 10.0.0.0/8");
+        let (address, prefix) = text.trim().split_once('/').unwrap_or((text.trim(), ""));
+        let network: IpAddr = address.parse().map_err(|_| bad())?;
+        let bits = if network.is_ipv4() { 32 } else { 128 };
+        let prefix = if prefix.is_empty() {
+            bits
+        } else {
+            prefix.parse().ok().filter(|p| *p <= bits).ok_or_else(bad)?
+        };
+        Ok(Cidr { network, prefix })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blocks_hold_their_addresses_and_no_others() {
+        let ten: Cidr = "10.0.0.0/8".parse().unwrap();
+        assert!(ten.contains("10.200.3.4".parse().unwrap()));
+        assert!(!ten.contains("11.0.0.1".parse().unwrap()));
+        assert!(
+            ten.contains("::ffff:10.1.1.1".parse().unwrap()),
+            "IPv4 mapped into IPv6"
+        );
+        let one: Cidr = "127.0.0.1".parse().unwrap();
+        assert!(
+            one.contains("127.0.0.1".parse().unwrap())
+                && !one.contains("127.0.0.2".parse().unwrap())
+        );
+        let all: Cidr = "::/0".parse().unwrap();
+        assert!(all.contains("2001:db8::1".parse().unwrap()));
+        assert!("10.0.0.0/33".parse::<Cidr>().is_err() && "proxy".parse::<Cidr>().is_err());
     }
 }

@@ -337,20 +337,86 @@ fn not_found_as(err: StoreError, what: &'static str) -> HttpError {
     }
 }
 
-/// The client's address, when the server was started with connection info (it is not in
-/// router tests that call the app without a socket).
+/// The client's address: the peer's, or, when the peer is one of the configured trusted
+/// proxies, the nearest address in its `X-Forwarded-For` (or `Forwarded`) header that is not
+/// a trusted proxy itself. `None` when the app runs without a socket (router tests).
 pub struct ClientIp(pub Option<IpAddr>);
 
-impl<S: Send + Sync> FromRequestParts<S> for ClientIp {
+impl FromRequestParts<AppState> for ClientIp {
     type Rejection = std::convert::Infallible;
-    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, Self::Rejection> {
-        Ok(ClientIp(
-            parts
-                .extensions
-                .get::<ConnectInfo<SocketAddr>>()
-                .map(|ci| ci.0.ip()),
-        ))
+    async fn from_request_parts(
+        parts: &mut Parts,
+        state: &AppState,
+    ) -> Result<Self, Self::Rejection> {
+        let peer = parts
+            .extensions
+            .get::<ConnectInfo<SocketAddr>>()
+            .map(|ci| ci.0.ip());
+        Ok(ClientIp(peer.map(|peer| {
+            client_address(peer, &parts.headers, &state.config.trusted_proxies)
+        })))
     }
+}
+
+/// The client behind a chain of proxies: the hops are read from the right, the one nearest
+/// the server first, and the first hop that is not a trusted proxy is the client. A header
+/// from an untrusted peer is ignored whole.
+fn client_address(
+    peer: IpAddr,
+    headers: &axum::http::HeaderMap,
+    trusted: &[crate::config::Cidr],
+) -> IpAddr {
+    let is_trusted = |ip: IpAddr| trusted.iter().any(|c| c.contains(ip));
+    if !is_trusted(peer) {
+        return peer;
+    }
+    let forwarded_for = headers
+        .get_all("x-forwarded-for")
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .flat_map(|v| v.split(','))
+        .map(|hop| hop.trim().to_owned())
+        .collect::<Vec<_>>();
+    let hops = if forwarded_for.is_empty() {
+        // RFC 7239: `Forwarded: for=192.0.2.1;proto=https, for="[2001:db8::1]:443"`.
+        headers
+            .get_all("forwarded")
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .flat_map(|v| v.split(','))
+            .filter_map(|element| {
+                element.split(';').find_map(|pair| {
+                    let (k, v) = pair.split_once('=')?;
+                    k.trim().eq_ignore_ascii_case("for").then(|| {
+                        let v = v.trim().trim_matches('"');
+                        let v = v
+                            .strip_prefix('[')
+                            .map_or(v, |v| v.split(']').next().unwrap_or(v));
+                        v.to_owned()
+                    })
+                })
+            })
+            .collect()
+    } else {
+        forwarded_for
+    };
+    let mut client = peer;
+    for hop in hops.iter().rev() {
+        // An address with a port (`192.0.2.1:1234`) is read without it.
+        let Some(ip) = hop
+            .parse::<IpAddr>()
+            .ok()
+            .or_else(|| hop.parse::<SocketAddr>().ok().map(|s| s.ip()))
+        else {
+            // Not an address (`unknown`, a typo): nothing further left can be believed.
+            break;
+        };
+        client = ip;
+        if !is_trusted(ip) {
+            break;
+        }
+    }
+    client
 }
 
 /// Login attempts per account and per address in a sliding window, and the Argon2
@@ -455,6 +521,47 @@ mod tests {
             limiter
                 .reserve("fresh@x.org", Some(IpAddr::from([10, 0, 0, 10])))
                 .is_ok()
+        );
+    }
+
+    #[test]
+    fn the_client_is_the_first_untrusted_hop_from_the_right() {
+        let trusted: Vec<crate::config::Cidr> =
+            vec!["10.0.0.0/8".parse().unwrap(), "127.0.0.1".parse().unwrap()];
+        let peer = IpAddr::from([127, 0, 0, 1]);
+        let with = |name: &str, value: &str| {
+            let mut h = axum::http::HeaderMap::new();
+            h.insert(
+                axum::http::HeaderName::from_bytes(name.as_bytes()).unwrap(),
+                value.parse().unwrap(),
+            );
+            h
+        };
+        let ip = |s: &str| s.parse::<IpAddr>().unwrap();
+        // The client may send its own X-Forwarded-For; only the hops our proxies added count.
+        let chain = with("x-forwarded-for", "6.6.6.6, 203.0.113.7, 10.1.2.3");
+        assert_eq!(client_address(peer, &chain, &trusted), ip("203.0.113.7"));
+        let forwarded = with(
+            "forwarded",
+            "for=192.0.2.60;proto=https, for=\"[2001:db8::1]:443\"",
+        );
+        assert_eq!(
+            client_address(peer, &forwarded, &trusted),
+            ip("2001:db8::1")
+        );
+        let stranger = IpAddr::from([198, 51, 100, 1]);
+        assert_eq!(
+            client_address(stranger, &chain, &trusted),
+            stranger,
+            "an untrusted peer's header is ignored"
+        );
+        assert_eq!(
+            client_address(peer, &with("x-forwarded-for", "unknown"), &trusted),
+            peer
+        );
+        assert_eq!(
+            client_address(peer, &axum::http::HeaderMap::new(), &trusted),
+            peer
         );
     }
 

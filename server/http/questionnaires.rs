@@ -201,6 +201,16 @@ async fn validate(
     if d.conditions.len() < 2 {
         return Err(Invalid::new("conditions", "need at least two videos to compare").into());
     }
+    if d.conditions.len() > crate::survey::MAX_CONDITIONS {
+        return Err(Invalid::new(
+            "conditions",
+            format!(
+                "can be at most {} videos: every respondent watches each of them",
+                crate::survey::MAX_CONDITIONS
+            ),
+        )
+        .into());
+    }
     for (i, c) in d.conditions.iter_mut().enumerate() {
         let video = videos::get(&state.store.db, c.video_id)
             .await

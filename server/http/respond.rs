@@ -208,7 +208,7 @@ async fn start(
     }
     let (codes, _) = questionnaires::invitation_counts(&state.store.db, q.id).await?;
     let invitation = if codes > 0 {
-        let code = invite.code.trim().to_uppercase();
+        let code = crate::survey::invitation::normalise(&invite.code);
         let hash = secret_hash(&code);
         if code.is_empty() || !questionnaires::invitation_open(&state.store.db, q.id, &hash).await?
         {

@@ -566,12 +566,14 @@ pub async fn create_invitations(
     let mut tx = db.begin().await?;
     let mut codes = Vec::with_capacity(n);
     for _ in 0..n {
-        let code = crate::account::new_secret()[..8].to_uppercase();
+        let code = crate::survey::invitation::new_code();
         sqlx::query(
             "INSERT INTO invitations (questionnaire_id, code_hash, created_at) VALUES (?, ?, ?)",
         )
         .bind(q)
-        .bind(crate::account::secret_hash(&code))
+        .bind(crate::account::secret_hash(
+            &crate::survey::invitation::normalise(&code),
+        ))
         .bind(now())
         .execute(&mut *tx)
         .await?;

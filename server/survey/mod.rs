@@ -2,6 +2,7 @@
 //! shuffling, the respondent's progress, and the results (paper Table 4). Pure.
 
 mod import;
+pub mod invitation;
 mod results;
 
 pub use import::{ImportedResponse, parse_import};
@@ -32,6 +33,10 @@ pub const LIKERT: [&str; 5] = [
     "Agree",
     "Totally agree",
 ];
+
+/// The most videos one questionnaire compares: every respondent watches each of them, and a
+/// Latin square of eight is already sixteen orders at most. Neutral names run Video A–H.
+pub const MAX_CONDITIONS: usize = 8;
 
 /// The rows of a balanced Latin square (Williams design) for `m` conditions: each condition
 /// appears once in each position and follows every other equally often. An odd `m` needs the

@@ -283,3 +283,46 @@ async fn two_hundred_parallel_wrong_logins_are_limited_and_bounded() {
         "/healthz took {slowest:?}"
     );
 }
+
+/// Behind a TLS proxy every request comes from the proxy's address. With the proxy
+/// trusted, each client is counted under the address the proxy names; without, that header
+/// is only a claim, ignored, so nobody can pick the address they are counted under.
+#[tokio::test]
+async fn behind_a_trusted_proxy_each_client_is_counted_under_its_own_address() {
+    for (flags, trusted) in [
+        (&["--trusted-proxies", "127.0.0.1/32"][..], true),
+        (&[][..], false),
+    ] {
+        let server = Server::start(flags).await;
+        let client = reqwest::Client::builder()
+            .redirect(reqwest::redirect::Policy::none())
+            .build()
+            .unwrap();
+        let mut refused = 0;
+        // Thirty wrong logins for thirty accounts, each from another client: more than
+        // the 25 failures one address is allowed.
+        for i in 0..30 {
+            let status = client
+                .post(format!("{}/login", server.base))
+                .header("x-forwarded-for", format!("198.51.100.{i}, 127.0.0.1"))
+                .form(&[
+                    ("email", format!("user{i}@lab.example").as_str()),
+                    ("password", "wrong"),
+                ])
+                .send()
+                .await
+                .unwrap()
+                .status();
+            assert!(matches!(
+                status,
+                StatusCode::UNAUTHORIZED | StatusCode::TOO_MANY_REQUESTS
+            ));
+            refused += usize::from(status == StatusCode::TOO_MANY_REQUESTS);
+        }
+        if trusted {
+            assert_eq!(refused, 0, "thirty clients, one failure each");
+        } else {
+            assert_eq!(refused, 5, "one address: the header was not believed");
+        }
+    }
+}

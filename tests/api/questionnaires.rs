@@ -4,7 +4,7 @@
 use reqwest::{Client, StatusCode};
 use serde_json::{Value, json};
 
-use crate::helpers::{Api, TestApp, fixture_video, spawn_app};
+use crate::helpers::{Api, TestApp, fixture_video, message, spawn_app};
 
 /// A published questionnaire comparing two videos, with the paper's statements.
 async fn published(app: &TestApp) -> (Api, i64, String) {
@@ -533,6 +533,17 @@ async fn invitation_codes_admit_one_complete_response_each() {
         .map(|c| c.as_str().unwrap().to_owned())
         .collect();
     assert_eq!(codes.len(), 2);
+    for code in &codes {
+        // 13 characters of Crockford base32 (65 bits) in groups: 7KQ4-MZ2D-X9TB-A.
+        let plain = code.replace('-', "");
+        assert_eq!((plain.len(), code.len()), (13, 16), "{code}");
+        assert!(
+            plain
+                .bytes()
+                .all(|b| b"0123456789ABCDEFGHJKMNPQRSTVWXYZ".contains(&b)),
+            "{code}"
+        );
+    }
     let stored: Vec<String> = sqlx::query_scalar("SELECT code_hash FROM invitations")
         .fetch_all(&app.store.db)
         .await
@@ -567,7 +578,8 @@ async fn invitation_codes_admit_one_complete_response_each() {
 
     // Opening the link does not use the code up: a second person may start with it too...
     let second = respondent();
-    let lower = codes[0].to_lowercase();
+    // Typed by hand: lower case, spaces for dashes.
+    let lower = codes[0].to_lowercase().replace('-', " ");
     assert_eq!(
         second
             .post(app.url(&format!("/q/{slug}/start")))
@@ -990,4 +1002,40 @@ async fn a_started_response_idle_too_long_stops_counting_for_the_balance() {
         .await
         .unwrap();
     assert_eq!(last, 1, "an active response still counts");
+}
+
+/// A questionnaire compares at most eight videos (Video A–H), so a draft cannot make every
+/// respondent's start compute a huge Latin square or run its neutral names past `Z`.
+#[tokio::test]
+async fn a_questionnaire_compares_at_most_eight_videos() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let v = api.upload(study, fixture_video(), &[]).await.1["id"]
+        .as_i64()
+        .unwrap();
+    let draft = |n: usize| {
+        let conditions: Vec<_> = (0..n)
+            .map(|i| json!({"name": format!("c{i}"), "label": "", "video_id": v}))
+            .collect();
+        json!({"title": "Many", "statements": ["One."], "conditions": conditions})
+    };
+    let (status, body) = api
+        .post(
+            &format!("/api/v1/studies/{study}/questionnaires"),
+            draft(30),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert!(message(&body).contains("at most 8 videos"), "{body}");
+    let (status, q) = api
+        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft(8))
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{q}");
+    let labels: Vec<&str> = q["conditions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["label"].as_str().unwrap())
+        .collect();
+    assert_eq!(labels.last(), Some(&"Video H"));
 }
