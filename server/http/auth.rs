@@ -62,16 +62,24 @@ async fn resolve(state: &AppState, mut request: Request) -> Result<Request, Http
             .insert(Identity { user, csrf: None });
         return Ok(request);
     }
+    let safe = matches!(
+        *request.method(),
+        Method::GET | Method::HEAD | Method::OPTIONS
+    );
+    // Without a session there is no token to check, but a browser still says where a
+    // write comes from: a foreign page must not sign a user into an account of its choosing
+    // (login CSRF) nor post a respondent's answers.
+    if !safe && cross_site(headers) {
+        return Err(HttpError::Forbidden(
+            "this form was sent from another site; open gazelab's own page and send it from there",
+        ));
+    }
     let Some(cookie) = session_cookie(headers) else {
         return Ok(request);
     };
     let Some((user, csrf)) = sessions::resolve(&state.store.db, &cookie).await? else {
         return Ok(request);
     };
-    let safe = matches!(
-        *request.method(),
-        Method::GET | Method::HEAD | Method::OPTIONS
-    );
     let request = if safe {
         request
     } else {
@@ -140,6 +148,23 @@ async fn check_csrf(request: Request, expected: &str) -> Result<Request, HttpErr
     match given {
         Some(given) if matches(&given) => Ok(Request::from_parts(parts, Body::from(bytes))),
         _ => Err(csrf_refused()),
+    }
+}
+
+/// Whether the browser says the request comes from another site: `Sec-Fetch-Site` where it
+/// is sent (every current browser), else an `Origin` whose host is not the one asked.
+/// Clients that are not browsers send neither and are not affected.
+fn cross_site(headers: &axum::http::HeaderMap) -> bool {
+    let header = |name: &str| headers.get(name).and_then(|v| v.to_str().ok());
+    if let Some(site) = header("sec-fetch-site") {
+        return matches!(site, "cross-site" | "same-site");
+    }
+    match (header("origin"), header("host")) {
+        (Some("null"), _) => true,
+        (Some(origin), Some(host)) => origin
+            .split_once("://")
+            .is_none_or(|(_, authority)| !authority.eq_ignore_ascii_case(host)),
+        _ => false,
     }
 }
 

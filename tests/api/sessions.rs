@@ -288,3 +288,49 @@ async fn answers_carry_the_security_headers_and_hsts_only_over_https() {
         }
     }
 }
+
+/// A foreign page cannot sign a visitor into an account of its choosing (login CSRF) or
+/// post to any form: the browser's `Sec-Fetch-Site` or `Origin` gives it away.
+#[tokio::test]
+async fn a_login_posted_from_another_site_is_refused() {
+    let app = spawn_app().await;
+    app.add_user("ada@lab.example", Role::Admin).await;
+    let host = app.base.trim_start_matches("http://").to_owned();
+    let client = reqwest::Client::builder()
+        .redirect(reqwest::redirect::Policy::none())
+        .build()
+        .unwrap();
+    let login = |headers: &[(&str, String)]| {
+        let mut request = client
+            .post(app.url("/login"))
+            .form(&[("email", "ada@lab.example"), ("password", PASSWORD)]);
+        for (k, v) in headers {
+            request = request.header(*k, v);
+        }
+        request.send()
+    };
+    for foreign in [
+        vec![("origin", "https://evil.example".to_owned())],
+        vec![("origin", "null".to_owned())],
+        vec![("sec-fetch-site", "cross-site".to_owned())],
+        vec![
+            ("sec-fetch-site", "same-site".to_owned()),
+            ("origin", format!("http://{host}")),
+        ],
+    ] {
+        let response = login(&foreign).await.unwrap();
+        assert_eq!(response.status(), StatusCode::FORBIDDEN, "{foreign:?}");
+        assert!(
+            response.headers().get("set-cookie").is_none(),
+            "{foreign:?}"
+        );
+    }
+    for own in [
+        vec![("origin", format!("http://{host}"))],
+        vec![("sec-fetch-site", "same-origin".to_owned())],
+        vec![],
+    ] {
+        let response = login(&own).await.unwrap();
+        assert_eq!(response.status(), StatusCode::SEE_OTHER, "{own:?}");
+    }
+}
