@@ -194,7 +194,6 @@ async fn import_into_sqlite(bytes: &[u8]) -> Duration {
         .await
         .unwrap();
     let video_file = store
-        .blobs
         .persist(
             store
                 .blobs

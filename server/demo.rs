@@ -190,11 +190,7 @@ async fn add_video(
         .pending_from(bytes)
         .await
         .map_err(StoreError::from)?;
-    let stored: Stored = store
-        .blobs
-        .persist(pending)
-        .await
-        .map_err(StoreError::from)?;
+    let stored: Stored = store.persist(pending).await?;
     let draft = VideoDraft {
         title: title.into(),
         kind,
@@ -203,7 +199,13 @@ async fn add_video(
         fps: probe.fps,
         frame_count: probe.frame_count,
     };
-    Ok(videos::create(&store.db, study, &draft, &stored, probe.content_type, name).await?)
+    match videos::create(&store.db, study, &draft, &stored, probe.content_type, name).await {
+        Ok(video) => Ok(video),
+        Err(err) => {
+            store.release(&stored).await;
+            Err(err.into())
+        }
+    }
 }
 
 /// The paper's Table 4 means (children model, adult model) per statement, which the demo's

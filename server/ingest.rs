@@ -221,14 +221,14 @@ pub async fn import(
     })
     .await
     .map_err(|e| StoreError::Io(std::io::Error::other(e.to_string())))??;
-    let stored = store.blobs.persist(file).await.map_err(StoreError::Io)?;
+    let stored = store.persist(file).await?;
     match recordings::create(&store.db, study, &stored, &planned).await {
         Ok(ids) => Ok(Imported {
             recordings: ids,
             blocks_ignored,
         }),
         Err(err) => {
-            store.blobs.discard(&stored).await;
+            store.release(&stored).await;
             Err(err.into())
         }
     }

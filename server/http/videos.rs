@@ -101,12 +101,7 @@ async fn receive(state: &AppState, study: StudyId, request: Request) -> HttpResu
         frame_count: probe.frame_count,
     }
     .validate()?;
-    let stored = state
-        .store
-        .blobs
-        .persist(pending)
-        .await
-        .map_err(HttpError::internal)?;
+    let stored = state.store.persist(pending).await?;
     match videos::create(
         &state.store.db,
         study,
@@ -119,7 +114,7 @@ async fn receive(state: &AppState, study: StudyId, request: Request) -> HttpResu
     {
         Ok(video) => Ok(video),
         Err(err) => {
-            state.store.blobs.discard(&stored).await;
+            state.store.release(&stored).await;
             Err(err.into())
         }
     }

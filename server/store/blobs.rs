@@ -10,7 +10,7 @@ use sqlx::SqliteConnection;
 use tokio::fs::{self, File};
 use tokio::io::AsyncWriteExt;
 
-use super::{StoreResult, now};
+use super::{Store, StoreResult, now};
 
 /// Every upload in `tmp/` is named this and 32 random hex digits.
 const UPLOAD_PREFIX: &str = "upload-";
@@ -82,7 +82,8 @@ impl Blobs {
     }
 
     /// Moves a finished upload to its content address. `true` when the content is new.
-    pub async fn persist(&self, mut pending: Pending) -> io::Result<Stored> {
+    /// Uploads go through [`Store::persist`], which holds the file until its rows commit.
+    async fn place(&self, mut pending: Pending) -> io::Result<Stored> {
         let target = self.path_of(&pending.sha256);
         let tmp = pending.guard.0.take().expect("a pending blob has its file");
         if fs::try_exists(&target).await? {
@@ -91,6 +92,7 @@ impl Blobs {
                 sha256: pending.sha256,
                 size: pending.size,
                 is_new: false,
+                hold: None,
             });
         }
         fs::create_dir_all(target.parent().expect("blob paths have a parent")).await?;
@@ -102,31 +104,110 @@ impl Blobs {
             sha256: pending.sha256,
             size: pending.size,
             is_new: true,
+            hold: None,
         })
     }
 
-    /// Undoes [`Blobs::persist`] of new content whose database row could not be written.
-    pub async fn discard(&self, stored: &Stored) {
-        if stored.is_new {
-            let _ = fs::remove_file(self.path_of(&stored.sha256)).await;
+    /// Deletes the rows and files of blobs nothing refers to or holds any more. The rows go
+    /// and the files are removed inside one write transaction, so no upload can take up the
+    /// content in between.
+    pub async fn collect_garbage(&self, conn: &mut SqliteConnection) -> StoreResult<usize> {
+        use sqlx::Connection as _;
+        let mut tx = conn.begin().await?;
+        let gone: Vec<String> = sqlx::query_scalar(
+            "DELETE FROM blobs WHERE sha256 NOT IN (SELECT blob_sha256 FROM videos UNION SELECT blob_sha256 FROM recordings UNION SELECT blob_sha256 FROM models)
+                AND sha256 NOT IN (SELECT sha256 FROM blob_holds) RETURNING sha256",
+        )
+        .fetch_all(&mut *tx)
+        .await?;
+        for sha in &gone {
+            self.remove(sha).await;
+        }
+        tx.commit().await?;
+        Ok(gone.len())
+    }
+
+    async fn remove(&self, sha: &str) {
+        match fs::remove_file(self.path_of(sha)).await {
+            Ok(()) => {}
+            Err(err) if err.kind() == io::ErrorKind::NotFound => {}
+            Err(err) => tracing::warn!(%sha, %err, "could not remove an unreferenced blob"),
+        }
+    }
+}
+
+/// A hold older than this belongs to an upload whose process died before it committed.
+const STALE_HOLD_S: i64 = 24 * 3600;
+
+impl Store {
+    /// Moves a finished upload into `blobs/`, holding its content first: from then until
+    /// the rows that refer to it commit ([`register`] ends the hold in their transaction) or
+    /// the upload fails ([`Store::release`]), no failed request or garbage collection
+    /// removes the file, even when another upload of the same content fails meanwhile.
+    pub async fn persist(&self, pending: Pending) -> StoreResult<Stored> {
+        let hold: i64 = sqlx::query_scalar(
+            "INSERT INTO blob_holds (sha256, created_at) VALUES (?, ?) RETURNING id",
+        )
+        .bind(&pending.sha256)
+        .bind(now())
+        .fetch_one(&self.db)
+        .await?;
+        match self.blobs.place(pending).await {
+            Ok(stored) => Ok(Stored {
+                hold: Some(hold),
+                ..stored
+            }),
+            Err(err) => {
+                self.end_hold(hold).await;
+                Err(err.into())
+            }
         }
     }
 
-    /// Deletes the rows and files of blobs nothing refers to any more.
-    pub async fn collect_garbage(&self, conn: &mut SqliteConnection) -> StoreResult<usize> {
-        let gone: Vec<String> = sqlx::query_scalar(
-            "DELETE FROM blobs WHERE sha256 NOT IN (SELECT blob_sha256 FROM videos UNION SELECT blob_sha256 FROM recordings UNION SELECT blob_sha256 FROM models) RETURNING sha256",
-        )
-        .fetch_all(&mut *conn)
-        .await?;
-        for sha in &gone {
-            match fs::remove_file(self.path_of(sha)).await {
-                Ok(()) => {}
-                Err(err) if err.kind() == io::ErrorKind::NotFound => {}
-                Err(err) => tracing::warn!(%sha, %err, "could not remove an unreferenced blob"),
-            }
+    /// Gives up a stored upload whose rows could not be committed. Its file is removed only
+    /// when nothing refers to it and no other upload holds it, decided under the database's
+    /// write lock: an upload that holds the content later finds no file and puts its own.
+    pub async fn release(&self, stored: &Stored) {
+        if let Err(err) = self.try_release(stored).await {
+            tracing::warn!(sha = %stored.sha256, %err, "could not release an upload's file");
         }
-        Ok(gone.len())
+    }
+
+    async fn try_release(&self, stored: &Stored) -> StoreResult<()> {
+        let mut tx = self.db.begin().await?;
+        // The first write takes the write lock, whether or not it deletes a row.
+        sqlx::query("DELETE FROM blob_holds WHERE id = ?")
+            .bind(stored.hold.unwrap_or(-1))
+            .execute(&mut *tx)
+            .await?;
+        let needed: bool = sqlx::query_scalar(
+            "SELECT EXISTS (SELECT 1 FROM blobs WHERE sha256 = ?1)
+                 OR EXISTS (SELECT 1 FROM blob_holds WHERE sha256 = ?1)",
+        )
+        .bind(&stored.sha256)
+        .fetch_one(&mut *tx)
+        .await?;
+        if !needed {
+            self.blobs.remove(&stored.sha256).await;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    async fn end_hold(&self, hold: i64) {
+        let _ = sqlx::query("DELETE FROM blob_holds WHERE id = ?")
+            .bind(hold)
+            .execute(&self.db)
+            .await;
+    }
+
+    /// Forgets the holds of uploads whose process died a day ago or more.
+    pub(super) async fn sweep_stale_holds(&self) -> StoreResult<()> {
+        sqlx::query("DELETE FROM blob_holds WHERE created_at < ?")
+            .bind(now() - STALE_HOLD_S)
+            .execute(&self.db)
+            .await?;
+        Ok(())
     }
 }
 
@@ -154,14 +235,21 @@ fn sweep_stale_uploads(tmp: &Path) {
     }
 }
 
-/// Records a stored file so rows can refer to it.
+/// Records a stored file so rows can refer to it, and ends its upload's hold: call it in
+/// the transaction that writes those rows.
 pub async fn register(conn: &mut SqliteConnection, stored: &Stored) -> StoreResult<()> {
     sqlx::query("INSERT OR IGNORE INTO blobs (sha256, size_bytes, created_at) VALUES (?, ?, ?)")
         .bind(&stored.sha256)
         .bind(stored.size as i64)
         .bind(now())
-        .execute(conn)
+        .execute(&mut *conn)
         .await?;
+    if let Some(hold) = stored.hold {
+        sqlx::query("DELETE FROM blob_holds WHERE id = ?")
+            .bind(hold)
+            .execute(&mut *conn)
+            .await?;
+    }
     Ok(())
 }
 
@@ -229,6 +317,8 @@ pub struct Stored {
     pub sha256: String,
     pub size: u64,
     pub is_new: bool,
+    /// The upload's hold on the content, ended when its rows commit.
+    pub hold: Option<i64>,
 }
 
 #[cfg(test)]
@@ -256,7 +346,7 @@ mod tests {
         for _ in 0..2 {
             let mut w = blobs.writer().await.unwrap();
             w.write(b"abc").await.unwrap();
-            stored.push(blobs.persist(w.finish().await.unwrap()).await.unwrap());
+            stored.push(blobs.place(w.finish().await.unwrap()).await.unwrap());
         }
         let sha = "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
         assert_eq!(stored[0].sha256, sha);

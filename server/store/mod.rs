@@ -109,7 +109,9 @@ impl Store {
         let db = connect(&data_dir.join("gazelab.db")).await?;
         migrations::run(&db).await?;
         let blobs = Blobs::open(data_dir.join("blobs"))?;
-        Ok(Store { db, blobs })
+        let store = Store { db, blobs };
+        store.sweep_stale_holds().await?;
+        Ok(store)
     }
 }
 

@@ -58,7 +58,7 @@ pub struct NewModel {
 /// be written, so nothing half-registered stays behind.
 pub async fn create(store: &Store, new: &NewModel, weights: &[u8]) -> StoreResult<Model> {
     let pending = store.blobs.pending_from(weights).await?;
-    let stored = store.blobs.persist(pending).await?;
+    let stored = store.persist(pending).await?;
     let inserted = async {
         let mut tx = store.db.begin().await?;
         blobs::register(&mut tx, &stored).await?;
@@ -89,7 +89,7 @@ pub async fn create(store: &Store, new: &NewModel, weights: &[u8]) -> StoreResul
     }
     .await;
     if inserted.is_err() {
-        store.blobs.discard(&stored).await;
+        store.release(&stored).await;
     }
     inserted
 }

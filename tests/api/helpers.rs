@@ -216,6 +216,7 @@ impl Browser {
 }
 
 /// A script calling the JSON API with a bearer token.
+#[derive(Clone)]
 pub struct Api {
     client: Client,
     base: String,

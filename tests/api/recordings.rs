@@ -437,3 +437,85 @@ async fn hostile_multipart_forms_are_refused_and_leave_nothing_behind() {
     let health = reqwest::get(app.url("/healthz")).await.unwrap();
     assert_eq!(health.status(), StatusCode::OK);
 }
+
+/// The same content uploaded by four clients at once, fifty rounds, while the recordings of
+/// that content's earlier round are deleted (and their files collected): the uploads that
+/// lose (409, the file is in the study already) give their files back, and yet every
+/// committed row keeps its file, byte for byte.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn concurrent_identical_uploads_and_deletes_never_leave_a_row_without_its_file() {
+    let app = spawn_app().await;
+    let (api, study, participant, video) = paper_setup(&app).await;
+    let text = String::from_utf8(write_asc(&example_session(0.5, 1000.0, 30.0))).unwrap();
+    let fields = [
+        ("participant", participant.to_string()),
+        ("video", video.to_string()),
+    ];
+    let (mut created, mut refused) = (0, 0);
+    for round in 0..50 {
+        // Ten contents, each uploaded again every tenth round.
+        let content = text.replace(
+            "VIDEO_START example",
+            &format!("VIDEO_START take {}", round % 10),
+        );
+        let name = format!("take{}.asc", round % 10);
+        let (_, listed) = api
+            .get(&format!("/api/v1/studies/{study}/recordings"))
+            .await;
+        let earlier: Vec<i64> = listed
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|r| r["original_name"] == name.as_str())
+            .map(|r| r["id"].as_i64().unwrap())
+            .collect();
+        let mut tasks = Vec::new();
+        for _ in 0..4 {
+            let (api, content, name, fields) =
+                (api.clone(), content.clone(), name.clone(), fields.clone());
+            tasks.push(tokio::spawn(async move {
+                import(&api, content.into_bytes(), &name, &fields).await.0
+            }));
+        }
+        let deleter = {
+            let api = api.clone();
+            tokio::spawn(async move {
+                for id in earlier {
+                    api.request(reqwest::Method::DELETE, &format!("/api/v1/recordings/{id}"))
+                        .send()
+                        .await
+                        .unwrap();
+                }
+            })
+        };
+        for t in tasks {
+            match t.await.unwrap() {
+                StatusCode::CREATED => created += 1,
+                StatusCode::CONFLICT => refused += 1,
+                other => panic!("round {round}: {other}"),
+            }
+        }
+        deleter.await.unwrap();
+    }
+    // A round creates at most one recording, none when its content's earlier take was not
+    // deleted yet as its uploads looked; the other uploads are refused whole.
+    assert!(
+        created > 10 && created + refused == 200 && refused >= 150,
+        "{created} created, {refused} refused"
+    );
+    let rows: Vec<String> =
+        sqlx::query_scalar("SELECT blob_sha256 FROM recordings UNION SELECT sha256 FROM blobs")
+            .fetch_all(&app.store.db)
+            .await
+            .unwrap();
+    assert!(!rows.is_empty());
+    for sha in rows {
+        let bytes = std::fs::read(app.store.blobs.path_of(&sha))
+            .unwrap_or_else(|e| panic!("the file of committed blob {sha} is missing: {e}"));
+        assert_eq!(
+            format!("{:x}", <sha2::Sha256 as sha2::Digest>::digest(&bytes)),
+            sha
+        );
+    }
+    assert_eq!(app.count("blob_holds").await, 0, "every hold ended");
+}
