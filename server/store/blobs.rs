@@ -100,6 +100,12 @@ impl Blobs {
             let _ = fs::remove_file(&tmp).await;
             return Err(err);
         }
+        // The rename is durable only once its directory is: a crash must not lose a file
+        // whose row commits next.
+        File::open(target.parent().expect("blob paths have a parent"))
+            .await?
+            .sync_all()
+            .await?;
         Ok(Stored {
             sha256: pending.sha256,
             size: pending.size,
@@ -201,13 +207,41 @@ impl Store {
             .await;
     }
 
-    /// Forgets the holds of uploads whose process died a day ago or more.
-    pub(super) async fn sweep_stale_holds(&self) -> StoreResult<()> {
+    /// At start: forgets the holds of uploads whose process died a day ago or more, then
+    /// removes the files in `blobs/` that no row refers to, no upload holds and that are a
+    /// day old (an upload killed between its move into `blobs/` and its commit left them).
+    pub(super) async fn sweep_leftovers(&self) -> StoreResult<usize> {
         sqlx::query("DELETE FROM blob_holds WHERE created_at < ?")
             .bind(now() - STALE_HOLD_S)
             .execute(&self.db)
             .await?;
-        Ok(())
+        let known: std::collections::HashSet<String> =
+            sqlx::query_scalar("SELECT sha256 FROM blobs UNION SELECT sha256 FROM blob_holds")
+                .fetch_all(&self.db)
+                .await?
+                .into_iter()
+                .collect();
+        let mut removed = 0;
+        for shard in std::fs::read_dir(self.blobs.root())?.flatten() {
+            let Ok(files) = std::fs::read_dir(shard.path()) else {
+                continue;
+            };
+            for file in files.flatten() {
+                let name = file.file_name().to_string_lossy().into_owned();
+                let old = file.metadata().and_then(|m| m.modified()).is_ok_and(|t| {
+                    t.elapsed()
+                        .is_ok_and(|age| age.as_secs() as i64 > STALE_HOLD_S)
+                });
+                if old && !known.contains(&name) {
+                    std::fs::remove_file(file.path())?;
+                    removed += 1;
+                }
+            }
+        }
+        if removed > 0 {
+            tracing::info!(removed, "removed files of uploads that never committed");
+        }
+        Ok(removed)
     }
 }
 
@@ -336,6 +370,53 @@ mod tests {
             std::fs::read_dir(dir.path().join("tmp")).unwrap().count(),
             0
         );
+    }
+
+    #[tokio::test]
+    async fn files_no_row_refers_to_are_swept_at_start_once_a_day_old() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).await.unwrap();
+        let mut paths = Vec::new();
+        for content in [&b"orphan, old"[..], b"orphan, new", b"referenced, old"] {
+            let stored = store
+                .persist(store.blobs.pending_from(content).await.unwrap())
+                .await
+                .unwrap();
+            let mut tx = store.db.begin().await.unwrap();
+            if content.starts_with(b"referenced") {
+                register(&mut tx, &stored).await.unwrap();
+            } else {
+                // A killed upload: its hold went stale, its row never came.
+                sqlx::query("UPDATE blob_holds SET created_at = 0")
+                    .execute(&mut *tx)
+                    .await
+                    .unwrap();
+            }
+            tx.commit().await.unwrap();
+            paths.push(store.blobs.path_of(&stored.sha256));
+        }
+        let two_days_ago = std::time::SystemTime::now() - std::time::Duration::from_secs(2 * 86400);
+        for path in [&paths[0], &paths[2]] {
+            std::fs::File::options()
+                .write(true)
+                .open(path)
+                .unwrap()
+                .set_modified(two_days_ago)
+                .unwrap();
+        }
+        drop(store);
+        let store = Store::open(dir.path()).await.unwrap();
+        assert!(!paths[0].exists(), "an old orphan is removed");
+        assert!(
+            paths[1].exists(),
+            "a recent one may belong to an upload still running"
+        );
+        assert!(paths[2].exists(), "a referenced file stays");
+        let holds: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM blob_holds")
+            .fetch_one(&store.db)
+            .await
+            .unwrap();
+        assert_eq!(holds, 0, "stale holds are forgotten");
     }
 
     #[tokio::test]

@@ -110,7 +110,7 @@ impl Store {
         migrations::run(&db).await?;
         let blobs = Blobs::open(data_dir.join("blobs"))?;
         let store = Store { db, blobs };
-        store.sweep_stale_holds().await?;
+        store.sweep_leftovers().await?;
         Ok(store)
     }
 }
