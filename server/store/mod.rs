@@ -61,8 +61,9 @@ impl From<sqlx::Error> for StoreError {
     }
 }
 
-/// Says which rule a write broke. SQLite names the columns, not the constraint, in its
-/// message ("UNIQUE constraint failed: users.email").
+/// Says which rule a write broke, in the service's words. SQLite names the columns, not the
+/// constraint, in its message ("UNIQUE constraint failed: users.email"); that text names
+/// the schema's internals, so it goes to the log, never to the client.
 fn conflict_message(sqlite_message: &str) -> String {
     let known = [
         (
@@ -77,6 +78,18 @@ fn conflict_message(sqlite_message: &str) -> String {
             "users.email",
             "an account with this e-mail address already exists",
         ),
+        (
+            "recordings.study_id, recordings.blob_sha256, recordings.block_index",
+            "this file was already imported into the study",
+        ),
+        (
+            "questionnaires.slug",
+            "another questionnaire has this public link",
+        ),
+        (
+            "models.job_id, models.run",
+            "this run's model is registered already",
+        ),
         // Rows that others point to, such as a video a questionnaire shows.
         (
             "FOREIGN KEY constraint failed",
@@ -87,7 +100,13 @@ fn conflict_message(sqlite_message: &str) -> String {
         .iter()
         .find(|(columns, _)| sqlite_message.contains(columns))
         .map_or_else(
-            || format!("conflicts with existing data ({sqlite_message})"),
+            || {
+                tracing::warn!(
+                    sqlite_message,
+                    "a write broke a rule with no message of its own"
+                );
+                "it conflicts with something stored already; reload and try again".to_owned()
+            },
             |(_, msg)| (*msg).to_owned(),
         )
 }
@@ -161,4 +180,30 @@ pub fn now() -> i64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs() as i64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::conflict_message;
+
+    #[test]
+    fn conflicts_are_said_in_the_services_words_without_the_schemas() {
+        assert_eq!(
+            conflict_message("UNIQUE constraint failed: users.email"),
+            "an account with this e-mail address already exists"
+        );
+        assert_eq!(
+            conflict_message(
+                "UNIQUE constraint failed: recordings.study_id, recordings.blob_sha256, recordings.block_index"
+            ),
+            "this file was already imported into the study"
+        );
+        let unknown = conflict_message(
+            "UNIQUE constraint failed: invitations.questionnaire_id, invitations.code_hash",
+        );
+        assert!(
+            !unknown.contains("invitations") && !unknown.contains("UNIQUE"),
+            "{unknown}"
+        );
+    }
 }
