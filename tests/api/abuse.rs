@@ -145,20 +145,11 @@ async fn a_gzip_bomb_is_refused_within_the_decompression_ceiling() {
 
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let health = server.watch_health(stop.clone());
-    let form = reqwest::multipart::Form::new()
-        .text("participant", participant["id"].to_string())
-        .text("video", video.to_string())
-        .part(
-            "file",
-            reqwest::multipart::Part::bytes(bomb).file_name("C01.asc.gz"),
-        );
-    let response = api
-        .request(reqwest::Method::POST, "/api/v1/recordings")
-        .multipart(form)
-        .send()
-        .await
-        .unwrap();
-    let (status, body) = crate::helpers::json(response).await;
+    let fields = [
+        ("participant", participant["id"].to_string()),
+        ("video", video.to_string()),
+    ];
+    let (status, body) = crate::recordings::import(api, bomb, "C01.asc.gz", &fields).await;
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let slowest = health.await.unwrap();
     assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{body}");

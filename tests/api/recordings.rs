@@ -47,6 +47,14 @@ pub(crate) async fn import(
         "file",
         reqwest::multipart::Part::bytes(file).file_name(name.to_owned()),
     );
+    post_recording(api, form).await
+}
+
+/// Posts an upload form to `POST /api/v1/recordings`.
+pub(crate) async fn post_recording(
+    api: &Api,
+    form: reqwest::multipart::Form,
+) -> (StatusCode, Value) {
     let response = api
         .request(reqwest::Method::POST, "/api/v1/recordings")
         .multipart(form)
@@ -422,13 +430,7 @@ async fn hostile_multipart_forms_are_refused_and_leave_nothing_behind() {
         (wordy, StatusCode::PAYLOAD_TOO_LARGE, "256 KiB in all"),
         (twice, StatusCode::UNPROCESSABLE_ENTITY, "given twice"),
     ] {
-        let response = api
-            .request(reqwest::Method::POST, "/api/v1/recordings")
-            .multipart(form)
-            .send()
-            .await
-            .unwrap();
-        let (got, body) = crate::helpers::json(response).await;
+        let (got, body) = post_recording(&api, form).await;
         assert_eq!(got, status, "{body}");
         assert!(message(&body).contains(says), "{body}");
     }

@@ -445,21 +445,12 @@ async fn a_cvat_export_over_the_upload_limit_is_refused_with_the_limit_and_its_s
     let (_, saved) = api.get(&format!("/api/v1/videos/{video}/scene")).await;
     assert_eq!(saved["version"], 0, "nothing was imported");
     // A multipart upload (an EyeLink file) is answered the same way.
+    let fields = [
+        ("participant_code", "C01".to_owned()),
+        ("video", video.to_string()),
+    ];
     let asc = vec![b'1'; 2 << 20];
-    let form = reqwest::multipart::Form::new()
-        .text("participant_code", "C01")
-        .text("video", video.to_string())
-        .part(
-            "file",
-            reqwest::multipart::Part::bytes(asc).file_name("C01.asc"),
-        );
-    let response = api
-        .request(reqwest::Method::POST, "/api/v1/recordings")
-        .multipart(form)
-        .send()
-        .await
-        .unwrap();
-    let (status, body) = crate::helpers::json(response).await;
+    let (status, body) = crate::recordings::import(&api, asc, "C01.asc", &fields).await;
     assert_eq!(status, StatusCode::PAYLOAD_TOO_LARGE, "{body}");
     assert!(message(&body).contains("--max-upload-bytes"), "{body}");
     assert!(app.stored_files().iter().all(|f| !f.contains("/data/tmp/")));
