@@ -32,10 +32,9 @@ impl Sheet {
         I: IntoIterator<Item = S>,
         S: AsRef<str>,
     {
-        let cells: Vec<S> = cells.into_iter().collect();
         // Writing to memory cannot fail.
         self.0
-            .write_record(cells.iter().map(|c| cell(c.as_ref()).into_owned()))
+            .write_record(cells.into_iter().map(|c| cell(c.as_ref()).into_owned()))
             .expect("in memory");
     }
 

@@ -105,15 +105,6 @@ impl SlidingWindow {
         self.lock().remove(&key_of(key));
     }
 
-    /// How many keys are kept.
-    pub fn len(&self) -> usize {
-        self.lock().len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
     /// Drops the keys whose events have expired, then, if still too many, those whose
     /// latest event is oldest.
     fn make_room(&self, events: &mut HashMap<Key, VecDeque<Instant>>, now: Instant) {
@@ -167,7 +158,8 @@ mod tests {
             let long = format!("{i}{}", "x".repeat(1000));
             let _ = w.hit(&long, 5);
         }
-        assert!(w.len() <= MAX_KEYS, "{} keys kept", w.len());
+        let kept = w.lock().len();
+        assert!(kept <= MAX_KEYS, "{kept} keys kept");
         for _ in 0..100 {
             let _ = w.hit("one", 1000);
         }

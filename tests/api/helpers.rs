@@ -339,6 +339,17 @@ pub async fn json(response: Response) -> (StatusCode, Value) {
 }
 
 /// The `message` of an API error body.
+/// The slots of a video's saved scene tracks, in order.
+pub async fn scene_slots(api: &Api, video: i64) -> Vec<String> {
+    let (_, saved) = api.get(&format!("/api/v1/videos/{video}/scene")).await;
+    saved["scene"]["tracks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["slot"].as_str().unwrap().to_owned())
+        .collect()
+}
+
 pub fn message(body: &Value) -> &str {
     body["error"]["message"]
         .as_str()

@@ -340,13 +340,7 @@ async fn a_generated_client_imports_cvat_with_version_and_mapping() {
         answer,
         serde_json::json!({"status": 200, "version": 1, "imported_tracks": 2})
     );
-    let (_, saved) = api.get(&format!("/api/v1/videos/{video}/scene")).await;
-    let slots: Vec<&str> = saved["scene"]["tracks"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|t| t["slot"].as_str().unwrap())
-        .collect();
+    let slots = crate::helpers::scene_slots(&api, video).await;
     assert_eq!(
         slots,
         ["person1.body", "person2.body"],

@@ -321,13 +321,7 @@ async fn the_cvat_form_maps_free_labels_to_slots() {
         done.headers()["location"],
         format!("/videos/{video}/annotate").as_str()
     );
-    let (_, saved) = api.get(&format!("/api/v1/videos/{video}/scene")).await;
-    let slots: Vec<&str> = saved["scene"]["tracks"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|t| t["slot"].as_str().unwrap())
-        .collect();
+    let slots = crate::helpers::scene_slots(&api, video).await;
     assert_eq!(slots, ["person1.body"]);
 
     // Imported, the kept file is gone: the same step 3 again is told to choose it again.
