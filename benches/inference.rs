@@ -85,7 +85,8 @@ fn micros(d: Duration) -> String {
 
 fn in_process(architecture: Architecture, calls: usize) {
     let net = network(architecture);
-    let loaded = Loaded::new(Runtime::load(None), export(&net)).unwrap();
+    let stop = ort::session::RunOptions::new().unwrap();
+    let loaded = Loaded::new(Runtime::load(None), export(&net), &stop).unwrap();
     let one = windows(64);
     let step = WINDOW * FEATURES;
     let mut latencies = Vec::with_capacity(calls);
@@ -93,7 +94,7 @@ fn in_process(architecture: Architecture, calls: usize) {
     for k in 0..calls {
         let w = &one[(k % 64) * step..(k % 64 + 1) * step];
         let t = Instant::now();
-        std::hint::black_box(loaded.probabilities(w).unwrap());
+        std::hint::black_box(loaded.probabilities(w, &stop).unwrap());
         latencies.push(t.elapsed());
         if k % 10 == 0 {
             let t = Instant::now();
@@ -114,7 +115,7 @@ fn in_process(architecture: Architecture, calls: usize) {
         (rounds * 256) as f64 / t.elapsed().as_secs_f64()
     };
     let ort = throughput(&|| {
-        std::hint::black_box(loaded.probabilities(&batch).unwrap());
+        std::hint::black_box(loaded.probabilities(&batch, &stop).unwrap());
     });
     let candle = throughput(&|| {
         std::hint::black_box(net.probabilities(&batch).unwrap());

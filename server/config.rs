@@ -51,6 +51,15 @@ pub struct Config {
     /// are ignored, so that nobody can choose the address the limits count them under.
     #[arg(long, env = "GAZELAB_TRUSTED_PROXIES", value_delimiter = ',')]
     pub trusted_proxies: Vec<Cidr>,
+    /// The longest one inference call may take, in milliseconds; past it the call is
+    /// stopped and refused (503), and a model stopped three times in a row is refused from
+    /// then on.
+    #[arg(long, env = "GAZELAB_INFERENCE_TIMEOUT_MS", default_value_t = 5000)]
+    pub inference_timeout_ms: u64,
+    /// Models whose ONNX Runtime sessions stay in memory; the least recently used beyond
+    /// this are dropped and loaded again when next asked.
+    #[arg(long, env = "GAZELAB_RESIDENT_MODELS", default_value_t = 16)]
+    pub resident_models: usize,
     /// The ONNX Runtime library (libonnxruntime.so.1.31.1) for the inference endpoints;
     /// without it, ORT_DYLIB_PATH, beside the executable, then .onnxruntime/.
     #[arg(long, env = "GAZELAB_ONNXRUNTIME")]
@@ -58,6 +67,15 @@ pub struct Config {
 }
 
 impl Config {
+    /// What the inference calls of this process are allowed.
+    pub fn inference_bounds(&self) -> crate::infer::Bounds {
+        crate::infer::Bounds {
+            call: std::time::Duration::from_millis(self.inference_timeout_ms.max(1)),
+            resident: self.resident_models.max(1),
+            ..Default::default()
+        }
+    }
+
     /// The same settings over another data folder.
     pub fn in_dir(mut self, data_dir: PathBuf) -> Config {
         self.data_dir = data_dir;
@@ -79,6 +97,8 @@ impl Config {
             survey_posts_per_minute: 600,
             workers: 1,
             trusted_proxies: Vec::new(),
+            inference_timeout_ms: 5000,
+            resident_models: 16,
             onnxruntime: None,
         }
     }

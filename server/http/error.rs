@@ -146,7 +146,10 @@ impl From<MediaError> for HttpError {
 impl From<InferError> for HttpError {
     fn from(err: InferError) -> Self {
         match err {
-            InferError::Unavailable(why) => HttpError::Unavailable(why),
+            InferError::Unavailable(why)
+            | InferError::TimedOut(why)
+            | InferError::Unhealthy(why)
+            | InferError::Busy(why) => HttpError::Unavailable(why),
             InferError::Model(why) => HttpError::Invalid(Invalid::new("model", why)),
             InferError::Run(why) => HttpError::Internal(why),
         }

@@ -94,19 +94,22 @@ pub(super) async fn onnx_bytes(state: &AppState, model: &Model) -> HttpResult<Ve
     .map_err(HttpError::internal)
 }
 
-/// The model's sessions, loaded on first use and kept.
+/// The model's sessions, loaded on first use and kept while the model is among the most
+/// recently used.
 pub(super) async fn loaded(state: &AppState, model: &Model) -> HttpResult<Arc<Loaded>> {
     // Say what to install before doing any work.
     state.runtime.environment()?;
-    if let Some(l) = state.pools.get(&model.blob_sha256) {
+    let key = &model.blob_sha256;
+    if let Some(l) = state.pools.get(key)? {
         return Ok(l);
     }
     let bytes = onnx_bytes(state, model).await?;
     let runtime = state.runtime;
-    let loaded = tokio::task::spawn_blocking(move || Loaded::new(runtime, bytes))
-        .await
-        .map_err(HttpError::internal)??;
-    Ok(state.pools.insert(&model.blob_sha256, loaded))
+    let loaded = state
+        .pools
+        .call(Some(key), move |stop| Loaded::new(runtime, bytes, stop))
+        .await?;
+    Ok(state.pools.insert(key, loaded))
 }
 
 #[utoipa::path(get, path = "/api/v1/models/{model_id}/onnx", tag = "inference",
@@ -251,26 +254,23 @@ pub(super) fn decide_all(
         .collect()
 }
 
-/// The decisions for windows `x`. A robot's few windows take a fraction of a millisecond and
-/// run here when a session is idle; a batch, or a session to make or wait for, goes to the
-/// blocking threads.
+/// The decisions for windows `x`, under the bounds of every inference call
+/// ([`crate::infer::Pools::call`]).
 pub(super) async fn decisions(
+    state: &AppState,
+    model: &Model,
     loaded: &Arc<Loaded>,
     labels: &[String],
     x: Vec<f32>,
 ) -> HttpResult<Vec<Decision>> {
-    if x.len() <= 8 * WINDOW * FEATURES
-        && let Some(p) = loaded.probabilities_now(&x)
-    {
-        return Ok(decide_all(labels, &p?, &x));
-    }
     let (loaded, labels) = (loaded.clone(), labels.to_vec());
-    tokio::task::spawn_blocking(move || {
-        let p = loaded.probabilities(&x)?;
-        Ok(decide_all(&labels, &p, &x))
-    })
-    .await
-    .map_err(HttpError::internal)?
+    Ok(state
+        .pools
+        .call(Some(&model.blob_sha256), move |stop| {
+            let p = loaded.probabilities(&x, stop)?;
+            Ok(decide_all(&labels, &p, &x))
+        })
+        .await?)
 }
 
 /// Where to look, per window: probabilities by label, the ranking, and the head yaw.
@@ -286,7 +286,7 @@ async fn predict_api(
     let x = flatten(&body.windows.0)?;
     let loaded = loaded(&state, &model).await?;
     let labels = set_of(&model)?.names();
-    let found = decisions(&loaded, &labels, x).await?;
+    let found = decisions(&state, &model, &loaded, &labels, x).await?;
     Ok(Json(PredictResponse {
         model_id: model.id,
         predictions: found
@@ -340,10 +340,16 @@ async fn stream_api(
     // Load before upgrading, so a missing runtime or a broken model is an HTTP answer.
     let loaded = loaded(&state, &model).await?;
     let labels = set_of(&model)?.names();
-    Ok(upgrade.on_upgrade(move |socket| stream(socket, loaded, labels)))
+    Ok(upgrade.on_upgrade(move |socket| stream(socket, state, model, loaded, labels)))
 }
 
-async fn stream(mut socket: WebSocket, loaded: Arc<Loaded>, labels: Vec<String>) {
+async fn stream(
+    mut socket: WebSocket,
+    state: AppState,
+    model: Model,
+    loaded: Arc<Loaded>,
+    labels: Vec<String>,
+) {
     let mut frames = Stream::default();
     while let Some(Ok(message)) = socket.recv().await {
         let text = match message {
@@ -353,7 +359,7 @@ async fn stream(mut socket: WebSocket, loaded: Arc<Loaded>, labels: Vec<String>)
             Message::Binary(_) => "binary".into(),
             _ => continue,
         };
-        let answer = answer(&mut frames, &loaded, &labels, text.as_str()).await;
+        let answer = answer(&state, &model, &mut frames, &loaded, &labels, text.as_str()).await;
         if socket
             .send(Message::Text(answer.to_string().into()))
             .await
@@ -365,6 +371,8 @@ async fn stream(mut socket: WebSocket, loaded: Arc<Loaded>, labels: Vec<String>)
 }
 
 async fn answer(
+    state: &AppState,
+    model: &Model,
     frames: &mut Stream,
     loaded: &Arc<Loaded>,
     labels: &[String],
@@ -389,7 +397,7 @@ async fn answer(
             "needed": frames.missing(),
         });
     };
-    match decisions(loaded, labels, window).await {
+    match decisions(state, model, loaded, labels, window).await {
         Ok(mut d) => {
             let p = Prediction::new(d.remove(0), labels);
             serde_json::json!({
@@ -464,12 +472,18 @@ pub(super) async fn register(
         .into());
     }
     let runtime = state.runtime;
+    let ms = state.pools.bounds().call.as_millis();
     // The session keeps the bytes to make more sessions; the row stores the same bytes.
-    let loaded = tokio::task::spawn_blocking(move || Loaded::new(runtime, bytes))
+    let loaded = state
+        .pools
+        .call(None, move |stop| Loaded::new(runtime, bytes, stop))
         .await
-        .map_err(HttpError::internal)?
         .map_err(|e| match e {
             InferError::Model(why) => HttpError::Invalid(Invalid::new("file", why)),
+            InferError::TimedOut(_) => HttpError::Invalid(Invalid::new(
+                "file",
+                format!("it did not answer two windows of zeros within {ms} ms"),
+            )),
             other => other.into(),
         })?;
     if loaded.labels != set.count() {

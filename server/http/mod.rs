@@ -72,13 +72,14 @@ impl AppState {
         let logins = LoginLimiter::new(config.login_attempts);
         let survey_posts = limit::SlidingWindow::new(std::time::Duration::from_secs(60));
         let runtime = crate::infer::Runtime::load(config.onnxruntime.as_deref());
+        let pools = crate::infer::Pools::new(config.inference_bounds());
         AppState(Arc::new(Inner {
             store,
             config,
             logins,
             survey_posts,
             runtime,
-            pools: Default::default(),
+            pools,
         }))
     }
 }

@@ -2,6 +2,8 @@
 //! participants looked, the agreement between the two, as a page that plays the video with
 //! the model's target outlined, as JSON and as CSV.
 
+use std::sync::Arc;
+
 use askama::Template;
 use axum::extract::{Query, State};
 use axum::response::{IntoResponse, Response};
@@ -81,21 +83,25 @@ async fn run(state: &AppState, study: &Study, model: ModelId, video: i64) -> Htt
     }
     let loaded = loaded(state, &model).await?;
     let names = set.names();
-    let decisions = tokio::task::spawn_blocking(move || -> HttpResult<Vec<Decision>> {
-        let mut out = Vec::with_capacity(features.len() - WINDOW);
-        // In batches of 256 windows, the batch ONNX Runtime runs fastest at.
-        let starts: Vec<usize> = (0..features.len() - WINDOW).collect();
-        for batch in starts.chunks(256) {
-            let x: Vec<f32> = batch
-                .iter()
-                .flat_map(|s| features[*s..s + WINDOW].iter().flatten().copied())
-                .collect();
-            out.extend(decide_all(&names, &loaded.probabilities(&x)?, &x));
-        }
-        Ok(out)
-    })
-    .await
-    .map_err(HttpError::internal)??;
+    // In batches of 256 windows, the batch ONNX Runtime runs fastest at, each one call
+    // under the inference bounds.
+    let features = Arc::new(features);
+    let mut decisions = Vec::with_capacity(features.len() - WINDOW);
+    for batch in (0..features.len() - WINDOW).collect::<Vec<_>>().chunks(256) {
+        let (loaded, names, features) = (loaded.clone(), names.clone(), features.clone());
+        let batch = batch.to_vec();
+        let found = state
+            .pools
+            .call(Some(&model.blob_sha256), move |stop| {
+                let x: Vec<f32> = batch
+                    .iter()
+                    .flat_map(|s| features[*s..s + WINDOW].iter().flatten().copied())
+                    .collect();
+                Ok(decide_all(&names, &loaded.probabilities(&x, stop)?, &x))
+            })
+            .await?;
+        decisions.extend(found);
+    }
     let (_, people) = analysis::study_labels(&state.store, study.id, Some(video.id)).await?;
     let indices: Vec<Vec<Option<usize>>> = people
         .iter()

@@ -4,11 +4,13 @@
 
 pub mod pool;
 pub mod replay;
+pub mod resident;
 pub mod runtime;
 pub mod stream;
 pub mod target;
 
-pub use pool::{Loaded, Pools};
+pub use pool::Loaded;
+pub use resident::{Bounds, Pools};
 pub use runtime::Runtime;
 
 /// Why a model could not be run.
@@ -20,6 +22,15 @@ pub enum InferError {
     /// The model file does not fit what gazelab sends or expects.
     #[error("{0}")]
     Model(String),
+    /// The call ran past its time bound and was stopped.
+    #[error("{0}")]
+    TimedOut(String),
+    /// The model was stopped too often and is no longer run.
+    #[error("{0}")]
+    Unhealthy(String),
+    /// Every inference slot stayed taken for the whole time bound.
+    #[error("{0}")]
+    Busy(String),
     /// ONNX Runtime failed while running a model that had loaded.
     #[error("ONNX Runtime: {0}")]
     Run(String),

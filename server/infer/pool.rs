@@ -4,11 +4,10 @@
 //! pool that grows with the requests running it at once, up to [`MAX_SESSIONS`]; beyond
 //! that a request waits for a session to come back.
 
-use std::collections::HashMap;
-use std::sync::{Arc, Condvar, Mutex};
+use std::sync::{Condvar, Mutex};
 
-use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
+use ort::session::{RunOptions, Session};
 use ort::value::TensorRef;
 
 use super::{InferError, InferResult, Runtime};
@@ -40,8 +39,8 @@ pub struct Loaded {
 impl Loaded {
     /// Checks the file by running it on windows of zeros: a model must take one float input
     /// [batch, 30, 28] of any batch size and give one output [batch, labels] of
-    /// probabilities.
-    pub fn new(runtime: Runtime, bytes: Vec<u8>) -> InferResult<Loaded> {
+    /// probabilities. `stop` ends the run when set (the caller's time bound).
+    pub fn new(runtime: Runtime, bytes: Vec<u8>, stop: &RunOptions) -> InferResult<Loaded> {
         let session = session(runtime, &bytes)
             .map_err(|e| InferError::Model(format!("ONNX Runtime cannot load it: {e}")))?;
         let (inputs, outputs) = (session.inputs(), session.outputs());
@@ -71,7 +70,7 @@ impl Loaded {
         };
         let zeros = vec![0.0; 2 * WINDOW * FEATURES];
         // Two windows: a model fixed to batches of one would fail robots' batches later.
-        let probabilities = loaded.probabilities(&zeros).map_err(|e| {
+        let probabilities = loaded.probabilities(&zeros, stop).map_err(|e| {
             InferError::Model(format!(
                 "it does not run on a batch of [2, {WINDOW}, {FEATURES}] float windows: {e}"
             ))
@@ -87,9 +86,10 @@ impl Loaded {
         Ok(loaded)
     }
 
-    /// The probabilities of each window (`windows` holds n × 30 × 28 raw features). May
-    /// make a session or wait for one: call it off the async threads.
-    pub fn probabilities(&self, windows: &[f32]) -> InferResult<Vec<Vec<f32>>> {
+    /// The probabilities of each window (`windows` holds n × 30 × 28 raw features), until
+    /// `stop` is set. May make a session or wait for one: call it off the async threads
+    /// ([`super::Pools::call`]).
+    pub fn probabilities(&self, windows: &[f32], stop: &RunOptions) -> InferResult<Vec<Vec<f32>>> {
         let n = whole_windows(windows)?;
         // Take an idle session, or the right to make one, or wait; the lock is let go
         // before the run.
@@ -113,23 +113,9 @@ impl Loaded {
                 InferError::Run(e)
             })?,
         };
-        let result = run(&mut session, &self.input, &self.output, windows, n);
+        let result = run(&mut session, &self.input, &self.output, windows, n, stop);
         self.give_back(session);
         result
-    }
-
-    /// The same when an idle session is at hand; none when one would have to be made or
-    /// waited for. A window takes a fraction of a millisecond, so the async threads may run
-    /// it this way.
-    pub fn probabilities_now(&self, windows: &[f32]) -> Option<InferResult<Vec<Vec<f32>>>> {
-        let n = match whole_windows(windows) {
-            Ok(n) => n,
-            Err(e) => return Some(Err(e)),
-        };
-        let mut session = self.sessions.lock().expect("pool lock").idle.pop()?;
-        let result = run(&mut session, &self.input, &self.output, windows, n);
-        self.give_back(session);
-        Some(result)
     }
 
     /// The model file.
@@ -172,11 +158,12 @@ fn run(
     output: &str,
     windows: &[f32],
     n: usize,
+    stop: &RunOptions,
 ) -> InferResult<Vec<Vec<f32>>> {
     let run_error = |e: ort::Error| InferError::Run(e.to_string());
     let tensor = TensorRef::from_array_view(([n, WINDOW, FEATURES], windows)).map_err(run_error)?;
     let outputs = session
-        .run(ort::inputs![input => tensor])
+        .run_with_options(ort::inputs![input => tensor], stop)
         .map_err(run_error)?;
     let (shape, values) = outputs[output]
         .try_extract_tensor::<f32>()
@@ -193,34 +180,10 @@ fn run(
     }
 }
 
-/// The loaded models, by the checksum of their file: a model's sessions are made on its
-/// first request and kept while the process runs (a deleted model's entry is dropped).
-#[derive(Default)]
-pub struct Pools {
-    loaded: Mutex<HashMap<String, Arc<Loaded>>>,
-}
-
-impl Pools {
-    pub fn get(&self, key: &str) -> Option<Arc<Loaded>> {
-        self.loaded.lock().expect("pools lock").get(key).cloned()
-    }
-
-    pub fn insert(&self, key: &str, loaded: Loaded) -> Arc<Loaded> {
-        let loaded = Arc::new(loaded);
-        self.loaded
-            .lock()
-            .expect("pools lock")
-            .insert(key.to_owned(), loaded.clone());
-        loaded
-    }
-
-    pub fn remove(&self, key: &str) {
-        self.loaded.lock().expect("pools lock").remove(key);
-    }
-}
-
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
+    use std::sync::Arc;
+
     use candle_core::Device;
     use prost::Message;
 
@@ -229,7 +192,7 @@ mod tests {
     use crate::learn::network::Network;
     use crate::learn::onnx::{self, Description, proto};
 
-    fn runtime() -> Runtime {
+    pub(crate) fn runtime() -> Runtime {
         let r = Runtime::load(None);
         if let Err(e) = r.environment() {
             panic!("these tests run the real ONNX Runtime: {e}");
@@ -238,7 +201,7 @@ mod tests {
     }
 
     /// The ONNX file of a seeded, untrained 5-label LSTM without standardisation.
-    fn lstm_file(seed: u64) -> Vec<u8> {
+    pub(crate) fn lstm_file(seed: u64) -> Vec<u8> {
         let network = Network {
             model: Model::new(Architecture::Lstm, 5, seed, &Device::Cpu).unwrap(),
             mean: [0.0; FEATURES],
@@ -253,8 +216,13 @@ mod tests {
         onnx::export(&network, &description).unwrap()
     }
 
+    /// Run options no one stops.
+    pub(crate) fn unbounded() -> RunOptions {
+        RunOptions::new().unwrap()
+    }
+
     /// Raw windows in the features' ranges: presence 0/1, distances, flags, angles ±60°.
-    fn windows(n: usize) -> Vec<f32> {
+    pub(crate) fn windows(n: usize) -> Vec<f32> {
         (0..n * WINDOW * FEATURES)
             .map(|k| {
                 let (f, step) = (k % FEATURES, k / FEATURES);
@@ -297,9 +265,9 @@ mod tests {
                     },
                 )
                 .unwrap();
-                let loaded = Loaded::new(runtime, bytes.clone()).unwrap();
+                let loaded = Loaded::new(runtime, bytes.clone(), &unbounded()).unwrap();
                 assert_eq!(loaded.labels, labels);
-                let theirs = loaded.probabilities(&raw).unwrap();
+                let theirs = loaded.probabilities(&raw, &unbounded()).unwrap();
                 let ours = network.probabilities(&raw).unwrap();
                 let worst = ours
                     .iter()
@@ -327,13 +295,17 @@ mod tests {
 
     #[test]
     fn concurrent_callers_share_a_bounded_pool_and_get_the_same_answers() {
-        let loaded = Arc::new(Loaded::new(runtime(), lstm_file(3)).unwrap());
+        let loaded = Arc::new(Loaded::new(runtime(), lstm_file(3), &unbounded()).unwrap());
         let raw = windows(2);
-        let alone = loaded.probabilities(&raw).unwrap();
+        let alone = loaded.probabilities(&raw, &unbounded()).unwrap();
         // More callers than sessions: some wait for a session to come back.
         let same: Vec<bool> = std::thread::scope(|s| {
             let calls: Vec<_> = (0..2 * MAX_SESSIONS)
-                .map(|_| s.spawn(|| (0..20).all(|_| loaded.probabilities(&raw).unwrap() == alone)))
+                .map(|_| {
+                    s.spawn(|| {
+                        (0..20).all(|_| loaded.probabilities(&raw, &unbounded()).unwrap() == alone)
+                    })
+                })
                 .collect();
             calls.into_iter().map(|c| c.join().unwrap()).collect()
         });
@@ -385,7 +357,7 @@ mod tests {
     #[test]
     fn a_file_that_is_not_a_gaze_model_is_refused_with_the_reason() {
         let runtime = runtime();
-        let refused = |bytes: Vec<u8>| match Loaded::new(runtime, bytes) {
+        let refused = |bytes: Vec<u8>| match Loaded::new(runtime, bytes, &unbounded()) {
             Err(InferError::Model(why)) => why,
             Ok(_) => panic!("accepted"),
             Err(e) => panic!("{e}"),

@@ -317,3 +317,214 @@ async fn behind_a_trusted_proxy_each_client_is_counted_under_its_own_address() {
         }
     }
 }
+
+/// An ONNX model that passes the check on windows of zeros and then loops for as long as
+/// its input says: a `Loop` whose trip count is the largest feature × 10⁹. Its output is
+/// a softmax over five labels, so it looks like a gaze model.
+fn looping_model() -> Vec<u8> {
+    use gazelab::learn::onnx::proto::*;
+    use prost::Message as _;
+    const BOOL: i32 = 9;
+    const ATTRIBUTE_GRAPH: i32 = 5;
+    let value = |name: &str, elem_type: i32, rank: usize| ValueInfoProto {
+        name: name.into(),
+        r#type: Some(TypeProto {
+            value: Some(Value::TensorType(TensorType {
+                elem_type,
+                shape: Some(TensorShapeProto {
+                    dim: (0..rank).map(|_| Dimension { value: None }).collect(),
+                }),
+            })),
+        }),
+    };
+    let floats = |name: &str, dims: Vec<i64>, values: &[f32]| TensorProto {
+        dims,
+        data_type: FLOAT,
+        name: name.into(),
+        raw_data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        ..Default::default()
+    };
+    let node = |op: &str, input: &[&str], output: &str, attribute: Vec<AttributeProto>| NodeProto {
+        input: input.iter().map(|s| s.to_string()).collect(),
+        output: vec![output.into()],
+        name: output.into(),
+        op_type: op.into(),
+        attribute,
+        ..Default::default()
+    };
+    let int = |name: &str, i: i64| AttributeProto {
+        name: name.into(),
+        r#type: ATTRIBUTE_INT,
+        i,
+        ..Default::default()
+    };
+    let body = GraphProto {
+        name: "spin".into(),
+        node: vec![
+            node("Identity", &["cond_in"], "cond_out", vec![]),
+            node("Add", &["v_in", "one"], "v_out", vec![]),
+        ],
+        initializer: vec![floats("one", vec![], &[1.0])],
+        input: vec![
+            value("i", INT64, 0),
+            value("cond_in", BOOL, 0),
+            value("v_in", FLOAT, 0),
+        ],
+        output: vec![value("cond_out", BOOL, 0), value("v_out", FLOAT, 0)],
+        ..Default::default()
+    };
+    let graph = GraphProto {
+        name: "looping".into(),
+        node: vec![
+            node(
+                "ReduceMax",
+                &["features"],
+                "largest",
+                vec![int("keepdims", 0)],
+            ),
+            node("Mul", &["largest", "billion"], "scaled", vec![]),
+            node("Cast", &["scaled"], "trips", vec![int("to", INT64 as i64)]),
+            node(
+                "Loop",
+                &["trips", "", "zero"],
+                "spun",
+                vec![AttributeProto {
+                    name: "body".into(),
+                    r#type: ATTRIBUTE_GRAPH,
+                    g: Some(body),
+                    ..Default::default()
+                }],
+            ),
+            node(
+                "ReduceMean",
+                &["features"],
+                "mean",
+                vec![
+                    AttributeProto {
+                        name: "axes".into(),
+                        r#type: ATTRIBUTE_INTS,
+                        ints: vec![1],
+                        ..Default::default()
+                    },
+                    int("keepdims", 0),
+                ],
+            ),
+            node("MatMul", &["mean", "weights"], "logits", vec![]),
+            node("Mul", &["spun", "zero"], "nothing", vec![]),
+            node("Add", &["logits", "nothing"], "shifted", vec![]),
+            node(
+                "Softmax",
+                &["shifted"],
+                "probabilities",
+                vec![int("axis", -1)],
+            ),
+        ],
+        initializer: vec![
+            floats("billion", vec![], &[1e9]),
+            floats("zero", vec![], &[0.0]),
+            floats(
+                "weights",
+                vec![28, 5],
+                &(0..140).map(|k| (k % 7) as f32 / 10.0).collect::<Vec<_>>(),
+            ),
+        ],
+        input: vec![value("features", FLOAT, 3)],
+        output: vec![value("probabilities", FLOAT, 2)],
+        ..Default::default()
+    };
+    ModelProto {
+        ir_version: 8,
+        opset_import: vec![OperatorSetIdProto {
+            domain: String::new(),
+            version: 17,
+        }],
+        producer_name: "attacker".into(),
+        graph: Some(graph),
+        ..Default::default()
+    }
+    .encode_to_vec()
+}
+
+/// CPU seconds the process has used (user and system), from /proc.
+fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+    // The fields after the command's closing parenthesis; utime and stime are 14 and 15.
+    let rest = &stat[stat.rfind(')').unwrap() + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
+    ticks / 100.0
+}
+
+/// An external model whose graph loops for as long as its input says. Each call is stopped
+/// at the time bound and refused with a 503 that says so (and the run really ends: the
+/// process is idle afterwards); after three such calls in a row the model is refused
+/// outright; meanwhile `/healthz` and another model keep answering.
+#[tokio::test]
+async fn a_model_that_loops_on_its_input_is_stopped_refused_and_harms_no_one_else() {
+    let server = Server::start(&["--inference-timeout-ms", "400"]).await;
+    let api = &server.api;
+    let (_, study) = api.post("/api/v1/studies", json!({"name": "Robots"})).await;
+    let study = study["id"].as_i64().unwrap();
+    let (status, bad) = crate::inference::register(api, study, "L5", looping_model()).await;
+    assert_eq!(status, StatusCode::CREATED, "zeros run at once: {bad}");
+    let (status, good) =
+        crate::inference::register(api, study, "L5", crate::inference::foreign(5, 2).0).await;
+    assert_eq!(status, StatusCode::CREATED, "{good}");
+    let window = json!({"windows": [vec![vec![1.0f32; 28]; 30]]});
+    let predict = |model: &serde_json::Value| {
+        let path = format!("/api/v1/models/{}/predict", model["id"]);
+        let body = window.clone();
+        async move {
+            let asked = Instant::now();
+            let (status, answer) = api.post(&path, body).await;
+            (status, answer, asked.elapsed())
+        }
+    };
+
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let health = server.watch_health(stop.clone());
+    // Two at once, then a third: each stopped near the bound.
+    let (first, second) = tokio::join!(predict(&bad), predict(&bad));
+    let third = predict(&bad).await;
+    for (status, answer, took) in [&first, &second, &third] {
+        assert_eq!(*status, StatusCode::SERVICE_UNAVAILABLE, "{answer}");
+        assert!(
+            message(answer).contains("did not answer within 400 ms"),
+            "{answer}"
+        );
+        assert!(*took < Duration::from_secs(3), "answered after {took:?}");
+    }
+    assert!(
+        message(&third.1).contains("refused from now on"),
+        "{}",
+        third.1
+    );
+    // The runs were stopped, not only abandoned: the process goes idle.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let pid = server.child.id().unwrap();
+    let before = cpu_seconds(pid);
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let busy = cpu_seconds(pid) - before;
+    assert!(
+        busy < 0.5,
+        "{busy:.2} CPU seconds in an idle second: a run goes on"
+    );
+    // Refused outright now, at once.
+    let (status, answer, took) = predict(&bad).await;
+    assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE, "{answer}");
+    assert!(
+        message(&answer).contains("stopped after 3 calls"),
+        "{answer}"
+    );
+    assert!(took < Duration::from_millis(400), "{took:?}");
+    // Another model of the same study still answers.
+    let (status, answer, _) = predict(&good).await;
+    assert_eq!(status, StatusCode::OK, "{answer}");
+    assert_eq!(answer["predictions"].as_array().map(Vec::len), Some(1));
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let slowest = health.await.unwrap();
+    assert!(
+        slowest < Duration::from_secs(1),
+        "/healthz took {slowest:?} while the model spun"
+    );
+}

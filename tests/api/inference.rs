@@ -77,8 +77,9 @@ async fn a_trained_model_downloads_as_onnx_and_answers_predict_and_the_stream() 
         .pop()
         .unwrap();
     let engine = all.probabilities(&flat).unwrap();
-    let runtime = Loaded::new(Runtime::load(None), file.clone()).unwrap();
-    let ort = runtime.probabilities(&flat).unwrap();
+    let stop = ort::session::RunOptions::new().unwrap();
+    let runtime = Loaded::new(Runtime::load(None), file.clone(), &stop).unwrap();
+    let ort = runtime.probabilities(&flat, &stop).unwrap();
     for (a, b) in engine.iter().zip(&ort) {
         assert!(closest(a, b) <= 1e-5, "{a:?} vs {b:?}");
     }
@@ -252,7 +253,7 @@ async fn a_trained_model_downloads_as_onnx_and_answers_predict_and_the_stream() 
 
 /// An ONNX file as another tool would write it: a network of `labels` outputs without
 /// gazelab's metadata.
-fn foreign(labels: usize, seed: u64) -> (Vec<u8>, Network) {
+pub(crate) fn foreign(labels: usize, seed: u64) -> (Vec<u8>, Network) {
     let network = Network {
         model: Model::new(
             Architecture::Transformer,
@@ -280,7 +281,12 @@ fn foreign(labels: usize, seed: u64) -> (Vec<u8>, Network) {
     (model.encode_to_vec(), network)
 }
 
-async fn register(api: &Api, study: i64, set: &str, file: Vec<u8>) -> (StatusCode, Value) {
+pub(crate) async fn register(
+    api: &Api,
+    study: i64,
+    set: &str,
+    file: Vec<u8>,
+) -> (StatusCode, Value) {
     let form = reqwest::multipart::Form::new()
         .text("study_id", study.to_string())
         .text("label_set", set.to_owned())
