@@ -54,6 +54,45 @@ impl FromStr for Role {
     }
 }
 
+/// What an API token may do.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Scope {
+    /// Whatever its owner may do, except make more tokens.
+    #[default]
+    Full,
+    /// Download, predict with and stream the models of the studies the token names, and
+    /// nothing else: what a robot needs.
+    Inference,
+}
+
+impl Scope {
+    pub const ALL: [Scope; 2] = [Scope::Full, Scope::Inference];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Scope::Full => "full",
+            Scope::Inference => "inference",
+        }
+    }
+}
+
+impl fmt::Display for Scope {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for Scope {
+    type Err = Invalid;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Scope::ALL
+            .into_iter()
+            .find(|r| r.as_str() == s.trim())
+            .ok_or_else(|| Invalid::new("scope", "must be full or inference"))
+    }
+}
+
 /// A password that must not end up in a log line.
 #[derive(Clone, Deserialize)]
 #[serde(transparent)]

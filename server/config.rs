@@ -27,6 +27,9 @@ pub struct Config {
     /// How long a login lasts, in hours.
     #[arg(long, env = "GAZELAB_SESSION_HOURS", default_value_t = 24 * 14)]
     pub session_hours: i64,
+    /// A login ends after this many minutes without a request, besides its lifetime.
+    #[arg(long, env = "GAZELAB_SESSION_IDLE_MINUTES", default_value_t = 120)]
+    pub session_idle_minutes: i64,
     /// Failed logins allowed per account (and five times that per address) in 15 minutes.
     #[arg(long, env = "GAZELAB_LOGIN_ATTEMPTS", default_value_t = 5)]
     pub login_attempts: u32,
@@ -91,6 +94,7 @@ impl Config {
             max_decompressed_bytes: crate::eyelink::DEFAULT_MAX_TEXT_BYTES,
             secure_cookies: false,
             session_hours: 24 * 14,
+            session_idle_minutes: 120,
             login_attempts: 5,
             quality_min_valid_frames: 0.75,
             quality_max_validation_deg: 1.0,

@@ -138,6 +138,47 @@ enum UserCommand {
         #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
         data_dir: PathBuf,
     },
+    /// Stop an account from signing in: its sessions end, its tokens stop working.
+    Disable(Account),
+    /// Let a disabled account sign in again.
+    Enable(Account),
+    /// Change an account's role.
+    Role {
+        #[command(flatten)]
+        account: Account,
+        /// admin, experimenter or annotator
+        #[arg(long)]
+        role: String,
+    },
+    /// Give an account a new generated password (printed) and end its sessions.
+    ResetPassword(Account),
+    /// End every session and delete every API token of an account.
+    Revoke(Account),
+}
+
+/// The account a `user` command changes.
+#[derive(clap::Args)]
+struct Account {
+    #[arg(long)]
+    email: String,
+    #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
+    data_dir: PathBuf,
+}
+
+impl Account {
+    /// The store and the account's id; its e-mail address as stored.
+    async fn open(&mut self) -> Result<(Store, gazelab::ids::UserId), String> {
+        let store = Store::open(&self.data_dir)
+            .await
+            .map_err(|e| e.to_string())?;
+        let email = gazelab::account::normalise_email(&self.email).map_err(|e| e.to_string())?;
+        let user = gazelab::store::users::find_by_email(&store.db, &email)
+            .await
+            .map_err(|e| e.to_string())?
+            .ok_or_else(|| format!("no account {email}"))?;
+        self.email = user.email;
+        Ok((store, user.id))
+    }
 }
 
 fn main() -> ExitCode {
@@ -285,7 +326,54 @@ async fn run(command: Command) -> Result<(), String> {
             }
             Ok(())
         }
+        Command::User { command } => account_command(command).await,
     }
+}
+
+/// The `user` commands that change an existing account. A server running on the same data
+/// folder notices within half a minute: its open streams check their credentials.
+async fn account_command(command: UserCommand) -> Result<(), String> {
+    use gazelab::admin;
+    let said = |e: admin::AdminError| e.to_string();
+    match command {
+        UserCommand::Add { .. } => unreachable!("handled with the other commands"),
+        UserCommand::Disable(mut account) => {
+            let (store, id) = account.open().await?;
+            admin::disable(&store, id).await.map_err(said)?;
+            println!(
+                "disabled {}: its sessions ended, its tokens stopped",
+                account.email
+            );
+        }
+        UserCommand::Enable(mut account) => {
+            let (store, id) = account.open().await?;
+            admin::enable(&store, id).await.map_err(said)?;
+            println!("enabled {}", account.email);
+        }
+        UserCommand::Role { mut account, role } => {
+            let role: Role = role
+                .parse()
+                .map_err(|e: gazelab::study::Invalid| e.to_string())?;
+            let (store, id) = account.open().await?;
+            admin::set_role(&store, id, role).await.map_err(said)?;
+            println!("{} is now {role}", account.email);
+        }
+        UserCommand::ResetPassword(mut account) => {
+            let (store, id) = account.open().await?;
+            let password = admin::reset_password(&store, id).await.map_err(said)?;
+            println!("new password of {}, its sessions ended", account.email);
+            println!("password: {}", password.expose());
+        }
+        UserCommand::Revoke(mut account) => {
+            let (store, id) = account.open().await?;
+            let r = admin::revoke(&store, id).await.map_err(said)?;
+            println!(
+                "{}: {} session(s) ended, {} token(s) deleted",
+                account.email, r.sessions, r.tokens
+            );
+        }
+    }
+    Ok(())
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -18,9 +18,10 @@ use axum_extra::extract::cookie::Cookie;
 use super::AppState;
 use super::error::HttpError;
 use super::limit::SlidingWindow;
-use crate::account::Role;
-use crate::ids::{ParticipantId, QuestionnaireId, RecordingId, StudyId, VideoId};
+use crate::account::{Role, Scope, secret_hash};
+use crate::ids::{ParticipantId, QuestionnaireId, RecordingId, StudyId, TokenId, VideoId};
 use crate::store::studies::Study;
+use crate::store::tokens::Resolved;
 use crate::store::users::User;
 use crate::store::{StoreError, members, sessions, studies, tokens};
 
@@ -34,6 +35,63 @@ pub struct Identity {
     pub user: User,
     /// The session's CSRF token; `None` for API-token callers, who are not browsers.
     pub csrf: Option<String>,
+    /// What the credential allows: a session's and a full token's is the user's.
+    pub scope: Scope,
+    /// The studies an inference token is for.
+    pub studies: Vec<StudyId>,
+    pub credential: Credential,
+}
+
+/// The credential a request came with, to tell later whether it still works (streams
+/// outlive the request that opened them).
+#[derive(Debug, Clone)]
+pub enum Credential {
+    /// A login session, by the hash of its cookie.
+    Session(String),
+    Token(TokenId),
+}
+
+impl Credential {
+    /// Whether the credential still works: not revoked, not expired, its user not disabled.
+    pub async fn is_live(&self, state: &AppState) -> bool {
+        let db = &state.store.db;
+        match self {
+            Credential::Session(hash) => sessions::is_live(db, hash).await,
+            Credential::Token(id) => tokens::is_live(db, *id).await,
+        }
+        // A database that cannot answer is no reason to cut a robot off.
+        .unwrap_or(true)
+    }
+
+    /// Resolves once the credential has stopped working: checked whenever this process
+    /// revokes anything, and every [`RECHECK`] for revocations made elsewhere (the shell,
+    /// another server over the same database).
+    pub async fn revoked(self, state: AppState) {
+        let mut changes = state.revocations.subscribe();
+        // Checked once at the start too: a revocation may come between the request and the
+        // stream's first poll.
+        while self.is_live(&state).await {
+            tokio::select! {
+                _ = changes.changed() => {}
+                _ = tokio::time::sleep(RECHECK) => {}
+            }
+        }
+    }
+}
+
+/// How often an open stream checks its credential without being told of a revocation.
+pub const RECHECK: Duration = Duration::from_secs(30);
+
+/// The credential of the request, for a stream to end when it is revoked.
+impl<S: Send + Sync> FromRequestParts<S> for Credential {
+    type Rejection = HttpError;
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, HttpError> {
+        parts
+            .extensions
+            .get::<Identity>()
+            .map(|id| id.credential.clone())
+            .ok_or(HttpError::Unauthenticated)
+    }
 }
 
 /// Resolves the caller and guards cookie-authenticated writes against CSRF.
@@ -54,12 +112,31 @@ async fn resolve(state: &AppState, mut request: Request) -> Result<Request, Http
             .ok_or_else(|| {
                 HttpError::BadRequest("the Authorization header must be 'Bearer <token>'".into())
             })?;
-        let user = tokens::resolve(&state.store.db, secret.trim())
-            .await?
-            .ok_or(HttpError::BadToken)?;
-        request
-            .extensions_mut()
-            .insert(Identity { user, csrf: None });
+        let grant = match tokens::resolve(&state.store.db, secret.trim()).await? {
+            Resolved::Valid(grant) => grant,
+            Resolved::Unknown => {
+                return Err(HttpError::BadToken(
+                    "the API token is not valid (revoked or mistyped)",
+                ));
+            }
+            Resolved::Expired => {
+                return Err(HttpError::BadToken(
+                    "the API token has expired; make a new one on the tokens page",
+                ));
+            }
+            Resolved::Disabled => {
+                return Err(HttpError::BadToken(
+                    "the account this API token belongs to is disabled",
+                ));
+            }
+        };
+        request.extensions_mut().insert(Identity {
+            user: grant.user,
+            csrf: None,
+            scope: grant.scope,
+            studies: grant.studies,
+            credential: Credential::Token(grant.token),
+        });
         return Ok(request);
     }
     let safe = matches!(
@@ -77,7 +154,8 @@ async fn resolve(state: &AppState, mut request: Request) -> Result<Request, Http
     let Some(cookie) = session_cookie(headers) else {
         return Ok(request);
     };
-    let Some((user, csrf)) = sessions::resolve(&state.store.db, &cookie).await? else {
+    let idle_s = state.config.session_idle_minutes * 60;
+    let Some((user, csrf)) = sessions::resolve(&state.store.db, &cookie, idle_s).await? else {
         return Ok(request);
     };
     let request = if safe {
@@ -89,6 +167,9 @@ async fn resolve(state: &AppState, mut request: Request) -> Result<Request, Http
     request.extensions_mut().insert(Identity {
         user,
         csrf: Some(csrf),
+        scope: Scope::Full,
+        studies: Vec::new(),
+        credential: Credential::Session(secret_hash(&cookie)),
     });
     Ok(request)
 }
@@ -104,8 +185,10 @@ pub fn session_cookie(headers: &axum::http::HeaderMap) -> Option<String> {
         .map(|c| c.value().to_owned())
 }
 
-/// The token may come as a header (JavaScript), a query parameter (multipart forms) or a
-/// form field (plain forms, whose small body is read here and handed on unchanged).
+/// The token may come as a header (JavaScript), or as a form field: in a plain form's small
+/// body, read here and handed on unchanged, or as the first part of a multipart form (the
+/// pages put the hidden field first), read here with the rest of the body left streaming.
+/// Never in the URL, where logs and the `Referer` header would keep it.
 async fn check_csrf(request: Request, expected: &str) -> Result<Request, HttpError> {
     let matches = |given: &str| constant_time_eq(given.as_bytes(), expected.as_bytes());
     if let Some(given) = request
@@ -119,23 +202,21 @@ async fn check_csrf(request: Request, expected: &str) -> Result<Request, HttpErr
             Err(csrf_refused())
         };
     }
-    if let Some(query) = request.uri().query() {
-        if let Some((_, given)) =
-            form_urlencoded::parse(query.as_bytes()).find(|(k, _)| k == CSRF_FIELD)
-        {
-            return if matches(&given) {
-                Ok(request)
-            } else {
-                Err(csrf_refused())
-            };
-        }
-    }
-    let is_form = request
+    let content_type = request
         .headers()
         .get(CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| v.starts_with("application/x-www-form-urlencoded"));
-    if !is_form {
+        .unwrap_or("")
+        .to_owned();
+    if let Some(boundary) = multipart_boundary(&content_type) {
+        let (parts, body) = request.into_parts();
+        let (given, body) = first_part(body, &boundary).await?;
+        return match given {
+            Some(given) if matches(&given) => Ok(Request::from_parts(parts, body)),
+            _ => Err(csrf_refused()),
+        };
+    }
+    if !content_type.starts_with("application/x-www-form-urlencoded") {
         return Err(csrf_refused());
     }
     let (parts, body) = request.into_parts();
@@ -149,6 +230,77 @@ async fn check_csrf(request: Request, expected: &str) -> Result<Request, HttpErr
         Some(given) if matches(&given) => Ok(Request::from_parts(parts, Body::from(bytes))),
         _ => Err(csrf_refused()),
     }
+}
+
+/// The boundary of a `multipart/form-data` content type.
+fn multipart_boundary(content_type: &str) -> Option<String> {
+    let (kind, params) = content_type.split_once(';')?;
+    if !kind.trim().eq_ignore_ascii_case("multipart/form-data") {
+        return None;
+    }
+    params.split(';').find_map(|p| {
+        let (k, v) = p.split_once('=')?;
+        k.trim()
+            .eq_ignore_ascii_case("boundary")
+            .then(|| v.trim().trim_matches('"').to_owned())
+    })
+}
+
+/// How far into a multipart body the CSRF field must have ended.
+const CSRF_PART_WITHIN: usize = 8 << 10;
+
+/// The value of the body's first part when that part is the `_csrf` field, and the body
+/// again, whole: what was read to find it, then the rest as it arrives.
+async fn first_part(body: Body, boundary: &str) -> Result<(Option<String>, Body), HttpError> {
+    use futures_util::StreamExt as _;
+    let mut stream = body.into_data_stream();
+    let mut read = Vec::new();
+    let value = loop {
+        if let Some(value) = csrf_part(&read, boundary) {
+            break value;
+        }
+        if read.len() > CSRF_PART_WITHIN {
+            break None;
+        }
+        match stream.next().await {
+            Some(Ok(chunk)) => read.extend_from_slice(&chunk),
+            Some(Err(_)) => return Err(HttpError::BadRequest("the form was cut off".into())),
+            None => break None,
+        }
+    };
+    let head = futures_util::stream::once(async move { Ok::<_, axum::Error>(Bytes::from(read)) });
+    Ok((value, Body::from_stream(head.chain(stream))))
+}
+
+/// `Some(Some(value))` once `read` holds a whole first part named `_csrf`, `Some(None)` once
+/// it is clear the first part is another, `None` while more must be read.
+fn csrf_part(read: &[u8], boundary: &str) -> Option<Option<String>> {
+    let opening = format!("--{boundary}\r\n");
+    if read.len() < opening.len() {
+        return None;
+    }
+    if !read.starts_with(opening.as_bytes()) {
+        return Some(None);
+    }
+    let rest = &read[opening.len()..];
+    let headers_end = find(rest, b"\r\n\r\n")?;
+    let headers = String::from_utf8_lossy(&rest[..headers_end]).to_ascii_lowercase();
+    let named = headers.lines().any(|line| {
+        line.starts_with("content-disposition:")
+            && line
+                .split(';')
+                .any(|p| p.trim() == format!("name=\"{CSRF_FIELD}\""))
+    });
+    if !named {
+        return Some(None);
+    }
+    let value = &rest[headers_end + 4..];
+    let end = find(value, format!("\r\n--{boundary}").as_bytes())?;
+    Some(std::str::from_utf8(&value[..end]).ok().map(str::to_owned))
+}
+
+fn find(haystack: &[u8], needle: &[u8]) -> Option<usize> {
+    haystack.windows(needle.len()).position(|w| w == needle)
 }
 
 /// Whether the browser says the request comes from another site: `Sec-Fetch-Site` where it
@@ -178,18 +330,46 @@ fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
-/// Any logged-in user.
+/// The caller's identity, whatever its scope.
+fn identity(parts: &Parts) -> Result<&Identity, HttpError> {
+    parts
+        .extensions
+        .get::<Identity>()
+        .ok_or(HttpError::Unauthenticated)
+}
+
+const INFERENCE_ONLY: &str = "this API token is for inference: it may download, predict with and stream the models of its studies, nothing else";
+
+/// Any logged-in user with a credential of full scope. Every route but the inference ones
+/// asks for this (or for more), so a robot's inference token reaches nothing else.
 #[derive(Debug, Clone)]
 pub struct CurrentUser(pub User);
 
 impl<S: Send + Sync> FromRequestParts<S> for CurrentUser {
     type Rejection = HttpError;
     async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, HttpError> {
-        parts
-            .extensions
-            .get::<Identity>()
-            .map(|id| CurrentUser(id.user.clone()))
-            .ok_or(HttpError::Unauthenticated)
+        let id = identity(parts)?;
+        match id.scope {
+            Scope::Full => Ok(CurrentUser(id.user.clone())),
+            Scope::Inference => Err(HttpError::Forbidden(INFERENCE_ONLY)),
+        }
+    }
+}
+
+/// A user signed in with a browser session, not a token: tokens are made this way only, so
+/// a leaked token cannot mint more.
+pub struct SessionUser(pub User);
+
+impl<S: Send + Sync> FromRequestParts<S> for SessionUser {
+    type Rejection = HttpError;
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, HttpError> {
+        let id = identity(parts)?;
+        match id.credential {
+            Credential::Session(_) => Ok(SessionUser(id.user.clone())),
+            Credential::Token(_) => Err(HttpError::Forbidden(
+                "API tokens are made on the tokens page of a signed-in browser, not with another token",
+            )),
+        }
     }
 }
 
@@ -228,6 +408,19 @@ impl<S: Send + Sync> FromRequestParts<S> for Admin {
 /// What a study member must be allowed to do for a route.
 pub trait Permission: Send + Sync {
     fn allows(role: Role) -> bool;
+    /// Whether an inference token may be used for it (for the studies it names).
+    const INFERENCE: bool = false;
+}
+
+/// Use a study's models: download one, predict, stream. What an experimenter may, and what
+/// an inference token is for.
+pub struct Infer;
+
+impl Permission for Infer {
+    fn allows(role: Role) -> bool {
+        role.runs_studies()
+    }
+    const INFERENCE: bool = true;
 }
 
 /// See the study and its videos (and, later, annotate them): every member.
@@ -270,7 +463,11 @@ pub struct StudyAccess<P> {
 impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
     type Rejection = HttpError;
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, HttpError> {
-        let CurrentUser(user) = CurrentUser::from_request_parts(parts, state).await?;
+        let id = identity(parts)?;
+        let (user, scope, granted) = (id.user.clone(), id.scope, id.studies.clone());
+        if scope == Scope::Inference && !P::INFERENCE {
+            return Err(HttpError::Forbidden(INFERENCE_ONLY));
+        }
         let params = RawPathParams::from_request_parts(parts, state)
             .await
             .map_err(|_| HttpError::internal("a study route without path parameters"))?;
@@ -304,6 +501,10 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
             _ => Ok(StudyId(target)),
         }
         .map_err(|e| not_found_as(e, what))?;
+        // An inference token knows nothing of the studies it does not name.
+        if scope == Scope::Inference && !granted.contains(&study_id) {
+            return Err(HttpError::NotFound(what));
+        }
         StudyAccess::check(state, user, study_id, target, what).await
     }
 }

@@ -15,8 +15,9 @@ use crate::study::Invalid;
 pub enum HttpError {
     #[error("log in first")]
     Unauthenticated,
-    #[error("the API token is not valid (revoked or mistyped)")]
-    BadToken,
+    /// An API token that grants nothing: why.
+    #[error("{0}")]
+    BadToken(&'static str),
     #[error("{0}")]
     Forbidden(&'static str),
     #[error("{0} not found")]
@@ -58,7 +59,7 @@ pub struct ErrorBody {
 impl HttpError {
     pub fn status(&self) -> StatusCode {
         match self {
-            HttpError::Unauthenticated | HttpError::BadToken => StatusCode::UNAUTHORIZED,
+            HttpError::Unauthenticated | HttpError::BadToken(_) => StatusCode::UNAUTHORIZED,
             HttpError::Forbidden(_) => StatusCode::FORBIDDEN,
             HttpError::NotFound(_) => StatusCode::NOT_FOUND,
             HttpError::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
@@ -74,7 +75,7 @@ impl HttpError {
     fn code(&self) -> &'static str {
         match self {
             HttpError::Unauthenticated => "unauthenticated",
-            HttpError::BadToken => "bad_token",
+            HttpError::BadToken(_) => "bad_token",
             HttpError::Forbidden(_) => "forbidden",
             HttpError::NotFound(_) => "not_found",
             HttpError::Invalid(_) => "invalid",

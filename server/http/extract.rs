@@ -14,6 +14,18 @@ pub struct Json<T>(pub T);
 #[from_request(via(axum::Form), rejection(HttpError))]
 pub struct Form<T>(pub T);
 
+/// A form whose fields may repeat (`study=1&study=2` into a `Vec`), which axum's `Form`
+/// cannot read.
+#[derive(Debug, Clone, Copy, Default, FromRequest)]
+#[from_request(via(axum_extra::extract::Form), rejection(HttpError))]
+pub struct ListForm<T>(pub T);
+
+impl From<axum_extra::extract::FormRejection> for HttpError {
+    fn from(rejection: axum_extra::extract::FormRejection) -> Self {
+        HttpError::BadRequest(rejection.body_text())
+    }
+}
+
 impl From<JsonRejection> for HttpError {
     fn from(rejection: JsonRejection) -> Self {
         match rejection {

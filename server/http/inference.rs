@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade, close_code};
 use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::header::{HOST, ORIGIN};
 use axum::http::{HeaderMap, StatusCode};
@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
-use super::auth::{Manage, Staff, StudyAccess};
+use super::auth::{Credential, Infer, Manage, Staff, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
 use super::models::{ModelView, Networks, networks, set_of, view};
@@ -117,7 +117,7 @@ pub(super) async fn loaded(state: &AppState, model: &Model) -> HttpResult<Arc<Lo
     responses((status = 200, content_type = "application/octet-stream", description = "ONNX (opset 17): input `features` [batch, 30, 28] raw, output `probabilities` [batch, labels]; labels, label set, window, feature order and provenance in metadata_props")))]
 async fn onnx_api(
     State(state): State<AppState>,
-    access: StudyAccess<Manage>,
+    access: StudyAccess<Infer>,
 ) -> HttpResult<Response> {
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
     let bytes = onnx_bytes(&state, &model).await?;
@@ -279,7 +279,7 @@ pub(super) async fn decisions(
     responses((status = 200, body = PredictResponse), (status = 422), (status = 503, description = "ONNX Runtime is not installed")))]
 async fn predict_api(
     State(state): State<AppState>,
-    access: StudyAccess<Manage>,
+    access: StudyAccess<Infer>,
     Json(body): Json<PredictRequest>,
 ) -> HttpResult<Json<PredictResponse>> {
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
@@ -309,12 +309,15 @@ struct StreamFrame {
 /// frame is answered, in order, with `{"status": "warming_up", "needed": n}` until 30 frames
 /// exist, then `{"status": "ok", "target", "yaw_deg", "ranking", "probabilities"}` for the
 /// last 30. A malformed frame is answered `{"status": "error", "message"}` and not kept.
+/// When the credential that opened the stream is revoked (or expires, or its account is
+/// disabled), the stream is closed with code 1008 and the reason.
 #[utoipa::path(get, path = "/api/v1/models/{model_id}/stream", tag = "inference",
     params(("model_id" = i64, Path)),
     responses((status = 101, description = "WebSocket"), (status = 503, description = "ONNX Runtime is not installed")))]
 async fn stream_api(
     State(state): State<AppState>,
-    access: StudyAccess<Manage>,
+    access: StudyAccess<Infer>,
+    credential: Credential,
     headers: HeaderMap,
     upgrade: WebSocketUpgrade,
 ) -> HttpResult<Response> {
@@ -340,7 +343,8 @@ async fn stream_api(
     // Load before upgrading, so a missing runtime or a broken model is an HTTP answer.
     let loaded = loaded(&state, &model).await?;
     let labels = set_of(&model)?.names();
-    Ok(upgrade.on_upgrade(move |socket| stream(socket, state, model, loaded, labels)))
+    let revoked = credential.revoked(state.clone());
+    Ok(upgrade.on_upgrade(move |socket| stream(socket, state, model, loaded, labels, revoked)))
 }
 
 async fn stream(
@@ -349,9 +353,23 @@ async fn stream(
     model: Model,
     loaded: Arc<Loaded>,
     labels: Vec<String>,
+    revoked: impl std::future::Future<Output = ()>,
 ) {
     let mut frames = Stream::default();
-    while let Some(Ok(message)) = socket.recv().await {
+    let mut revoked = std::pin::pin!(revoked);
+    loop {
+        let message = tokio::select! {
+            m = socket.recv() => m,
+            () = &mut revoked => {
+                let close = CloseFrame {
+                    code: close_code::POLICY,
+                    reason: "the credential that opened this stream was revoked".into(),
+                };
+                let _ = socket.send(Message::Close(Some(close))).await;
+                break;
+            }
+        };
+        let Some(Ok(message)) = message else { break };
         let text = match message {
             Message::Text(t) => t,
             Message::Close(_) => break,

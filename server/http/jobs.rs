@@ -14,7 +14,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::AppState;
-use super::auth::{Manage, StudyAccess};
+use super::auth::{Credential, Manage, StudyAccess};
 use super::error::HttpResult;
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
@@ -245,15 +245,18 @@ async fn get_api(
 
 /// The job as it changes, as Server-Sent Events: `job` events with the whole job (status,
 /// progress: fold, epoch, loss, accuracy, windows per second), the last one when it ends.
+/// The stream also ends when the credential that opened it is revoked.
 #[utoipa::path(get, path = "/api/v1/jobs/{job_id}/events", tag = "jobs",
     params(("job_id" = i64, Path)), responses((status = 200, content_type = "text/event-stream")))]
 async fn events_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
+    credential: Credential,
 ) -> Sse<impl futures_core::Stream<Item = Result<Event, Infallible>>> {
+    use futures_util::StreamExt as _;
     let id = JobId(access.target);
     let db = state.store.db.clone();
-    let stream = job_changes(db, id);
+    let stream = job_changes(db, id).take_until(Box::pin(credential.revoked(state.clone())));
     Sse::new(stream).keep_alive(KeepAlive::default())
 }
 

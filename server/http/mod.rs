@@ -65,6 +65,8 @@ pub struct Inner {
     pub runtime: crate::infer::Runtime,
     /// Sessions of the models robots have asked, by model file.
     pub pools: crate::infer::Pools,
+    /// Bumped whenever this process revokes a credential, so open streams check theirs.
+    pub revocations: tokio::sync::watch::Sender<u64>,
 }
 
 impl AppState {
@@ -80,7 +82,13 @@ impl AppState {
             survey_posts,
             runtime,
             pools,
+            revocations: tokio::sync::watch::Sender::new(0),
         }))
+    }
+
+    /// Tells open streams that a credential may have been revoked.
+    pub fn revoked(&self) {
+        self.revocations.send_modify(|n| *n += 1);
     }
 }
 

@@ -132,8 +132,19 @@ async fn login(
         ));
     };
     state.logins.succeeded(&email, ip);
+    // Said only to someone who knows the password.
+    if users::is_disabled(&state.store.db, user.id).await? {
+        return Ok(again(
+            StatusCode::FORBIDDEN,
+            "This account is disabled. Ask an admin of this installation to enable it.".into(),
+        ));
+    }
     let ttl_s = state.config.session_hours * 3600;
-    let session = sessions::create(&state.store.db, user.id, ttl_s).await?;
+    let life = sessions::Lifetime {
+        ttl_s,
+        idle_s: state.config.session_idle_minutes * 60,
+    };
+    let session = sessions::create(&state.store.db, user.id, life).await?;
     let cookie = Cookie::build((SESSION_COOKIE, session.cookie_value))
         .path("/")
         .http_only(true)
@@ -160,6 +171,7 @@ async fn logout(
 ) -> HttpResult<Response> {
     if let Some(value) = session_cookie(&headers) {
         sessions::delete(&state.store.db, &value).await?;
+        state.revoked();
     }
     let gone = Cookie::build((SESSION_COOKIE, ""))
         .path("/")

@@ -1,7 +1,8 @@
-//! Accounts: the caller's own (`/api/v1/me`) and, for admins, everyone's.
+//! Accounts: the caller's own (`/api/v1/me`) and, for admins, everyone's: create, disable
+//! or enable, change the role, reset the password, revoke sessions and tokens.
 
 use askama::Template;
-use axum::extract::State;
+use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
@@ -11,17 +12,23 @@ use super::AppState;
 use super::auth::{Admin, CurrentUser};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
-use super::render::PageCtx;
+use super::render::{PageCtx, redirect};
 use crate::account::{Password, Role};
-use crate::admin::{AdminError, add_user};
-use crate::store::users::{self, User};
+use crate::admin::{self, AdminError, add_user};
+use crate::ids::UserId;
+use crate::store::users::{self, Account, User};
 use crate::study::Invalid;
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(me))
         .routes(routes!(list_api, create_api))
+        .routes(routes!(change_api))
+        .routes(routes!(password_api))
+        .routes(routes!(revoke_api))
         .routes(routes!(list_page, create_page))
+        .routes(routes!(change_page))
+        .routes(routes!(password_page))
 }
 
 impl From<AdminError> for HttpError {
@@ -29,6 +36,7 @@ impl From<AdminError> for HttpError {
         match err {
             AdminError::Invalid(invalid) => HttpError::Invalid(invalid),
             AdminError::Store(store) => store.into(),
+            AdminError::Refused(why) => HttpError::Conflict(why.into()),
         }
     }
 }
@@ -39,9 +47,91 @@ async fn me(CurrentUser(user): CurrentUser) -> Json<User> {
     Json(user)
 }
 
-#[utoipa::path(get, path = "/api/v1/users", tag = "users", responses((status = 200, body = [User]), (status = 403)))]
-async fn list_api(State(state): State<AppState>, Admin(_): Admin) -> HttpResult<Json<Vec<User>>> {
-    Ok(Json(users::list(&state.store.db).await?))
+#[utoipa::path(get, path = "/api/v1/users", tag = "users", responses((status = 200, body = [Account]), (status = 403)))]
+async fn list_api(
+    State(state): State<AppState>,
+    Admin(_): Admin,
+) -> HttpResult<Json<Vec<Account>>> {
+    Ok(Json(users::accounts(&state.store.db).await?))
+}
+
+/// What an admin changes about an account; fields left out stay as they are.
+#[derive(Deserialize, utoipa::ToSchema)]
+struct AccountChange {
+    role: Option<Role>,
+    /// `true` stops the account from signing in and ends its sessions (its tokens stop
+    /// working while it is disabled); `false` lets it in again.
+    disabled: Option<bool>,
+}
+
+/// Applies a change to an account and tells open streams to check their credentials.
+async fn change(state: &AppState, id: UserId, change: &AccountChange) -> HttpResult<Account> {
+    if let Some(role) = change.role {
+        admin::set_role(&state.store, id, role).await?;
+    }
+    match change.disabled {
+        Some(true) => admin::disable(&state.store, id).await?,
+        Some(false) => admin::enable(&state.store, id).await?,
+        None => {}
+    }
+    state.revoked();
+    Ok(users::account(&state.store.db, id).await?)
+}
+
+/// Changes an account's role or disables it. The last admin who can sign in cannot be
+/// disabled or demoted (409).
+#[utoipa::path(patch, path = "/api/v1/users/{user_id}", tag = "users", params(("user_id" = i64, Path)),
+    request_body = AccountChange, responses((status = 200, body = Account), (status = 404), (status = 409)))]
+async fn change_api(
+    State(state): State<AppState>,
+    Admin(_): Admin,
+    Path(id): Path<i64>,
+    Json(body): Json<AccountChange>,
+) -> HttpResult<Json<Account>> {
+    Ok(Json(change(&state, UserId(id), &body).await?))
+}
+
+#[derive(Serialize, utoipa::ToSchema)]
+struct NewPassword {
+    /// The account's new password, shown this once; its sessions have ended.
+    password: String,
+}
+
+/// Gives the account a new generated password and ends its sessions.
+#[utoipa::path(post, path = "/api/v1/users/{user_id}/password", tag = "users", params(("user_id" = i64, Path)),
+    responses((status = 200, body = NewPassword), (status = 404)))]
+async fn password_api(
+    State(state): State<AppState>,
+    Admin(_): Admin,
+    Path(id): Path<i64>,
+) -> HttpResult<Json<NewPassword>> {
+    let password = admin::reset_password(&state.store, UserId(id)).await?;
+    state.revoked();
+    Ok(Json(NewPassword {
+        password: password.expose().to_owned(),
+    }))
+}
+
+#[derive(Serialize, utoipa::ToSchema)]
+struct RevokedCredentials {
+    sessions: u64,
+    tokens: u64,
+}
+
+/// Ends every session and deletes every token of the account; its open streams end.
+#[utoipa::path(post, path = "/api/v1/users/{user_id}/revoke", tag = "users", params(("user_id" = i64, Path)),
+    responses((status = 200, body = RevokedCredentials), (status = 404)))]
+async fn revoke_api(
+    State(state): State<AppState>,
+    Admin(_): Admin,
+    Path(id): Path<i64>,
+) -> HttpResult<Json<RevokedCredentials>> {
+    let r = admin::revoke(&state.store, UserId(id)).await?;
+    state.revoked();
+    Ok(Json(RevokedCredentials {
+        sessions: r.sessions,
+        tokens: r.tokens,
+    }))
 }
 
 #[derive(Deserialize, utoipa::ToSchema)]
@@ -82,12 +172,27 @@ async fn create_api(
 #[template(path = "users.html")]
 struct UsersPage {
     ctx: PageCtx,
-    users: Vec<User>,
+    users: Vec<Account>,
     roles: [Role; 3],
     email: String,
     role: String,
     error: Option<Invalid>,
+    /// An account and the password it was just given (made or reset), shown once.
     created: Option<(String, String)>,
+}
+
+impl UsersPage {
+    async fn new(state: &AppState, ctx: &PageCtx) -> HttpResult<UsersPage> {
+        Ok(UsersPage {
+            ctx: ctx.clone(),
+            users: users::accounts(&state.store.db).await?,
+            roles: Role::ALL,
+            email: String::new(),
+            role: "experimenter".into(),
+            error: None,
+            created: None,
+        })
+    }
 }
 
 #[utoipa::path(get, path = "/users", tag = "pages", responses((status = 200)))]
@@ -96,17 +201,7 @@ async fn list_page(
     Admin(_): Admin,
     ctx: PageCtx,
 ) -> HttpResult<Response> {
-    let users = users::list(&state.store.db).await?;
-    let page = UsersPage {
-        ctx: ctx.clone(),
-        users,
-        roles: Role::ALL,
-        email: String::new(),
-        role: "experimenter".into(),
-        error: None,
-        created: None,
-    };
-    Ok(ctx.ok(&page))
+    Ok(ctx.ok(&UsersPage::new(&state, &ctx).await?))
 }
 
 #[derive(Deserialize)]
@@ -148,22 +243,103 @@ async fn create_page(
         ),
         Err(other) => return Err(other),
     };
-    let users = users::list(&state.store.db).await?;
-    let (email, role) = if created.is_some() {
-        (String::new(), "experimenter".into())
+    let page = UsersPage::new(&state, &ctx).await?;
+    let page = if created.is_some() {
+        UsersPage { created, ..page }
     } else {
-        (form.email, form.role)
-    };
-    Ok(ctx.render(
-        status,
-        &UsersPage {
-            ctx: ctx.clone(),
-            users,
-            roles: Role::ALL,
-            email,
-            role,
+        UsersPage {
+            email: form.email,
+            role: form.role,
             error,
-            created,
-        },
-    ))
+            ..page
+        }
+    };
+    Ok(ctx.render(status, &page))
+}
+
+#[derive(Deserialize)]
+struct ChangeForm {
+    /// `role`, `disable`, `enable` or `revoke`.
+    #[serde(default)]
+    action: String,
+    #[serde(default)]
+    role: String,
+}
+
+/// One change to an account from its row on the accounts page.
+#[utoipa::path(post, path = "/users/{user_id}", tag = "pages", params(("user_id" = i64, Path)),
+    responses((status = 303), (status = 409), (status = 422)))]
+async fn change_page(
+    State(state): State<AppState>,
+    Admin(_): Admin,
+    ctx: PageCtx,
+    Path(id): Path<i64>,
+    Form(form): Form<ChangeForm>,
+) -> HttpResult<Response> {
+    let id = UserId(id);
+    let email = users::get(&state.store.db, id).await?.email;
+    let done = match form.action.as_str() {
+        "role" => {
+            let role: Role = form.role.parse()?;
+            let body = AccountChange {
+                role: Some(role),
+                disabled: None,
+            };
+            change(&state, id, &body)
+                .await
+                .map(|_| format!("{email} is now {role}."))
+        }
+        "disable" | "enable" => {
+            let disabled = form.action == "disable";
+            let body = AccountChange {
+                role: None,
+                disabled: Some(disabled),
+            };
+            change(&state, id, &body).await.map(|_| {
+                if disabled {
+                    format!("{email} is disabled: signed out everywhere, tokens stopped.")
+                } else {
+                    format!("{email} may sign in again.")
+                }
+            })
+        }
+        "revoke" => admin::revoke(&state.store, id)
+            .await
+            .map_err(HttpError::from)
+            .map(|r| {
+                state.revoked();
+                format!(
+                    "{email}: {} session(s) ended, {} token(s) deleted.",
+                    r.sessions, r.tokens
+                )
+            }),
+        _ => Err(Invalid::new("action", "must be role, disable, enable or revoke").into()),
+    };
+    match done {
+        Ok(flash) => Ok(redirect("/users", Some(&flash))),
+        Err(HttpError::Conflict(why)) => {
+            let page = UsersPage::new(&state, &ctx).await?;
+            let error = Some(Invalid::new("account", why));
+            Ok(ctx.render(StatusCode::CONFLICT, &UsersPage { error, ..page }))
+        }
+        Err(other) => Err(other),
+    }
+}
+
+/// Resets an account's password; the new one is shown on the answer page only.
+#[utoipa::path(post, path = "/users/{user_id}/password", tag = "pages", params(("user_id" = i64, Path)),
+    responses((status = 200), (status = 404)))]
+async fn password_page(
+    State(state): State<AppState>,
+    Admin(_): Admin,
+    ctx: PageCtx,
+    Path(id): Path<i64>,
+) -> HttpResult<Response> {
+    let id = UserId(id);
+    let email = users::get(&state.store.db, id).await?.email;
+    let password = admin::reset_password(&state.store, id).await?;
+    state.revoked();
+    let page = UsersPage::new(&state, &ctx).await?;
+    let created = Some((email, password.expose().to_owned()));
+    Ok(ctx.ok(&UsersPage { created, ..page }))
 }

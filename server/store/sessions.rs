@@ -1,5 +1,7 @@
 //! Server-side login sessions. The cookie holds a random secret; the row is keyed by its
-//! hash and carries the session's CSRF token.
+//! hash and carries the session's CSRF token. A session ends at its end of life, after a
+//! time without use, when its user logs out, or when an admin revokes it or disables the
+//! account.
 
 use sqlx::{FromRow, Row, SqlitePool};
 
@@ -8,27 +10,40 @@ use super::{StoreResult, now};
 use crate::account::{new_secret, secret_hash};
 use crate::ids::UserId;
 
+/// A session's last use is written at most this often (seconds): every page asks for the
+/// session, and a write per request would serialise them all on the database.
+const TOUCH_EVERY_S: i64 = 60;
+
 /// A fresh session: the cookie value (shown to the browser once) and its CSRF token.
 pub struct NewSession {
     pub cookie_value: String,
     pub csrf_token: String,
 }
 
-pub async fn create(db: &SqlitePool, user: UserId, ttl_s: i64) -> StoreResult<NewSession> {
+/// How long sessions last: from login, and since their last use.
+#[derive(Debug, Clone, Copy)]
+pub struct Lifetime {
+    pub ttl_s: i64,
+    pub idle_s: i64,
+}
+
+pub async fn create(db: &SqlitePool, user: UserId, life: Lifetime) -> StoreResult<NewSession> {
     let cookie_value = new_secret();
     let csrf_token = new_secret();
     let t = now();
-    // Expired sessions are swept here rather than by a timer: logins are rare and cheap.
-    sqlx::query("DELETE FROM sessions WHERE expires_at < ?")
+    // Ended sessions are swept here rather than by a timer: logins are rare and cheap.
+    sqlx::query("DELETE FROM sessions WHERE expires_at < ? OR last_seen_at < ?")
         .bind(t)
+        .bind(t - life.idle_s)
         .execute(db)
         .await?;
-    sqlx::query("INSERT INTO sessions (id_hash, user_id, csrf_token, created_at, expires_at) VALUES (?, ?, ?, ?, ?)")
+    sqlx::query("INSERT INTO sessions (id_hash, user_id, csrf_token, created_at, expires_at, last_seen_at) VALUES (?, ?, ?, ?, ?, ?)")
         .bind(secret_hash(&cookie_value))
         .bind(user)
         .bind(&csrf_token)
         .bind(t)
-        .bind(t + ttl_s)
+        .bind(t + life.ttl_s)
+        .bind(t)
         .execute(db)
         .await?;
     Ok(NewSession {
@@ -37,19 +52,49 @@ pub async fn create(db: &SqlitePool, user: UserId, ttl_s: i64) -> StoreResult<Ne
     })
 }
 
-/// The live session's user and CSRF token, if the cookie value names one.
-pub async fn resolve(db: &SqlitePool, cookie_value: &str) -> StoreResult<Option<(User, String)>> {
-    // Every page asks this, so user and token come in one query.
+/// The live session's user and CSRF token, if the cookie value names one; its use is noted.
+pub async fn resolve(
+    db: &SqlitePool,
+    cookie_value: &str,
+    idle_s: i64,
+) -> StoreResult<Option<(User, String)>> {
+    let hash = secret_hash(cookie_value);
+    let t = now();
+    // Every page asks this, so user, token and last use come in one query.
     let row = sqlx::query(
-        "SELECT u.id, u.email, u.role, u.created_at, s.csrf_token FROM sessions s JOIN users u ON u.id = s.user_id
-         WHERE s.id_hash = ? AND s.expires_at >= ?",
+        "SELECT u.id, u.email, u.role, u.created_at, s.csrf_token, s.last_seen_at
+         FROM sessions s JOIN users u ON u.id = s.user_id
+         WHERE s.id_hash = ? AND s.expires_at >= ? AND s.last_seen_at >= ? AND u.disabled_at IS NULL",
     )
-    .bind(secret_hash(cookie_value))
-    .bind(now())
+    .bind(&hash)
+    .bind(t)
+    .bind(t - idle_s)
     .fetch_optional(db)
     .await?;
-    row.map(|row| Ok((User::from_row(&row)?, row.try_get("csrf_token")?)))
-        .transpose()
+    let Some(row) = row else { return Ok(None) };
+    if t - row.try_get::<i64, _>("last_seen_at")? >= TOUCH_EVERY_S {
+        sqlx::query("UPDATE sessions SET last_seen_at = ? WHERE id_hash = ?")
+            .bind(t)
+            .bind(&hash)
+            .execute(db)
+            .await?;
+    }
+    Ok(Some((User::from_row(&row)?, row.try_get("csrf_token")?)))
+}
+
+/// Whether the session (by its hash) still works, for streams that outlive the request
+/// that opened them. An open stream is use, so the idle limit does not end it; revoking
+/// it, disabling its user or its end of life does.
+pub async fn is_live(db: &SqlitePool, id_hash: &str) -> StoreResult<bool> {
+    Ok(sqlx::query(
+        "SELECT 1 FROM sessions s JOIN users u ON u.id = s.user_id
+         WHERE s.id_hash = ? AND s.expires_at >= ? AND u.disabled_at IS NULL",
+    )
+    .bind(id_hash)
+    .bind(now())
+    .fetch_optional(db)
+    .await?
+    .is_some())
 }
 
 pub async fn delete(db: &SqlitePool, cookie_value: &str) -> StoreResult<()> {
@@ -58,4 +103,13 @@ pub async fn delete(db: &SqlitePool, cookie_value: &str) -> StoreResult<()> {
         .execute(db)
         .await?;
     Ok(())
+}
+
+/// Ends every session of the user; how many there were.
+pub async fn delete_all(db: &SqlitePool, user: UserId) -> StoreResult<u64> {
+    Ok(sqlx::query("DELETE FROM sessions WHERE user_id = ?")
+        .bind(user)
+        .execute(db)
+        .await?
+        .rows_affected())
 }

@@ -1,44 +1,118 @@
-//! API tokens for scripts and robots: shown once at creation, stored as a hash.
+//! API tokens for scripts and robots: shown once at creation, stored as a hash, with a
+//! scope, the studies an inference token is for, and an optional expiry.
 
 use serde::Serialize;
-use sqlx::SqlitePool;
+use sqlx::sqlite::SqliteRow;
+use sqlx::{FromRow, Row, SqlitePool};
 
-use super::users::User;
+use super::users::{User, decode};
 use super::{StoreError, StoreResult, now};
-use crate::account::{new_api_token, secret_hash};
-use crate::ids::{TokenId, UserId};
+use crate::account::{Scope, new_api_token, secret_hash};
+use crate::ids::{StudyId, TokenId, UserId};
 
-#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct ApiToken {
     pub id: TokenId,
     pub name: String,
     /// The first characters of the token, so its owner can tell tokens apart.
     pub prefix: String,
+    pub scope: Scope,
+    /// The studies whose models an inference token may use (empty for a full token).
+    pub studies: Vec<StudyId>,
+    /// When the token stops working (Unix seconds); none: when it is revoked.
+    pub expires_at: Option<i64>,
     pub created_at: i64,
     pub last_used_at: Option<i64>,
 }
 
-/// Creates a token and returns it with its one-time plain value.
+/// The columns of [`ApiToken`], over `api_tokens t`.
+const COLUMNS: &str = "t.id, t.name, t.prefix, t.scope, t.expires_at, t.created_at, t.last_used_at,
+     (SELECT group_concat(study_id) FROM api_token_studies WHERE token_id = t.id) AS studies";
+
+impl FromRow<'_, SqliteRow> for ApiToken {
+    fn from_row(row: &SqliteRow) -> Result<Self, sqlx::Error> {
+        let studies: Option<String> = row.try_get("studies")?;
+        let mut studies: Vec<StudyId> = studies
+            .unwrap_or_default()
+            .split(',')
+            .filter(|s| !s.is_empty())
+            .map(|s| decode(s.parse::<i64>()).map(StudyId))
+            .collect::<Result<_, _>>()?;
+        studies.sort();
+        Ok(ApiToken {
+            id: row.try_get("id")?,
+            name: row.try_get("name")?,
+            prefix: row.try_get("prefix")?,
+            scope: decode(row.try_get::<String, _>("scope")?.parse())?,
+            studies,
+            expires_at: row.try_get("expires_at")?,
+            created_at: row.try_get("created_at")?,
+            last_used_at: row.try_get("last_used_at")?,
+        })
+    }
+}
+
+/// What a new token is for; the studies are checked by the caller.
+pub struct NewToken<'a> {
+    pub name: &'a str,
+    pub scope: Scope,
+    pub studies: &'a [StudyId],
+    pub expires_at: Option<i64>,
+}
+
+/// A full token without expiry and its one-time plain value (the shell's and tests' way).
 pub async fn create(db: &SqlitePool, user: UserId, name: &str) -> StoreResult<(ApiToken, String)> {
+    let new = NewToken {
+        name,
+        scope: Scope::Full,
+        studies: &[],
+        expires_at: None,
+    };
+    create_scoped(db, user, &new).await
+}
+
+/// Creates a token and returns it with its one-time plain value.
+pub async fn create_scoped(
+    db: &SqlitePool,
+    user: UserId,
+    new: &NewToken<'_>,
+) -> StoreResult<(ApiToken, String)> {
     let secret = new_api_token();
-    let token = sqlx::query_as(
-        "INSERT INTO api_tokens (user_id, name, token_hash, prefix, created_at) VALUES (?, ?, ?, ?, ?)
-         RETURNING id, name, prefix, created_at, last_used_at",
+    let mut tx = db.begin().await?;
+    let (id,): (TokenId,) = sqlx::query_as(
+        "INSERT INTO api_tokens (user_id, name, token_hash, prefix, scope, expires_at, created_at)
+         VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id",
     )
     .bind(user)
-    .bind(name)
+    .bind(new.name)
     .bind(secret_hash(&secret))
     .bind(&secret[..12])
+    .bind(new.scope.as_str())
+    .bind(new.expires_at)
     .bind(now())
-    .fetch_one(db)
+    .fetch_one(&mut *tx)
     .await?;
+    for study in new.studies {
+        sqlx::query("INSERT OR IGNORE INTO api_token_studies (token_id, study_id) VALUES (?, ?)")
+            .bind(id)
+            .bind(study)
+            .execute(&mut *tx)
+            .await?;
+    }
+    let token = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM api_tokens t WHERE t.id = ?"
+    )))
+    .bind(id)
+    .fetch_one(&mut *tx)
+    .await?;
+    tx.commit().await?;
     Ok((token, secret))
 }
 
 pub async fn list(db: &SqlitePool, user: UserId) -> StoreResult<Vec<ApiToken>> {
-    Ok(sqlx::query_as(
-        "SELECT id, name, prefix, created_at, last_used_at FROM api_tokens WHERE user_id = ? ORDER BY id",
-    )
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM api_tokens t WHERE t.user_id = ? ORDER BY t.id"
+    )))
     .bind(user)
     .fetch_all(db)
     .await?)
@@ -57,28 +131,80 @@ pub async fn delete(db: &SqlitePool, user: UserId, id: TokenId) -> StoreResult<(
     Ok(())
 }
 
-/// The token's owner. The last use is noted at most once a minute: a robot asking 30 times
+/// Deletes every token of the user; how many there were.
+pub async fn delete_all(db: &SqlitePool, user: UserId) -> StoreResult<u64> {
+    Ok(sqlx::query("DELETE FROM api_tokens WHERE user_id = ?")
+        .bind(user)
+        .execute(db)
+        .await?
+        .rows_affected())
+}
+
+/// What a presented token grants.
+#[derive(Debug, Clone)]
+pub struct Grant {
+    pub user: User,
+    pub token: TokenId,
+    pub scope: Scope,
+    pub studies: Vec<StudyId>,
+}
+
+/// A presented token: what it grants, or why it grants nothing.
+pub enum Resolved {
+    Valid(Grant),
+    Unknown,
+    Expired,
+    Disabled,
+}
+
+/// The token's grant. The last use is noted at most once a minute: a robot asking 30 times
 /// a second must not turn every request into a database write.
-pub async fn resolve(db: &SqlitePool, secret: &str) -> StoreResult<Option<User>> {
+pub async fn resolve(db: &SqlitePool, secret: &str) -> StoreResult<Resolved> {
     let hash = secret_hash(secret);
-    let found: Option<(UserId, Option<i64>)> =
-        sqlx::query_as("SELECT user_id, last_used_at FROM api_tokens WHERE token_hash = ?")
-            .bind(&hash)
-            .fetch_optional(db)
-            .await?;
+    let Some(row) = sqlx::query(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS}, t.user_id, u.disabled_at FROM api_tokens t JOIN users u ON u.id = t.user_id
+         WHERE t.token_hash = ?"
+    )))
+    .bind(&hash)
+    .fetch_optional(db)
+    .await?
+    else {
+        return Ok(Resolved::Unknown);
+    };
+    let token = ApiToken::from_row(&row)?;
     let t = now();
-    if let Some((_, last)) = found {
-        if last.is_none_or(|last| t - last >= 60) {
-            sqlx::query("UPDATE api_tokens SET last_used_at = ? WHERE token_hash = ?")
-                .bind(t)
-                .bind(&hash)
-                .execute(db)
-                .await?;
-        }
+    if token.expires_at.is_some_and(|at| at <= t) {
+        return Ok(Resolved::Expired);
     }
-    let user_id = found.map(|(id, _)| id);
-    match user_id {
-        Some(id) => Ok(Some(super::users::get(db, id).await?)),
-        None => Ok(None),
+    if row.try_get::<Option<i64>, _>("disabled_at")?.is_some() {
+        return Ok(Resolved::Disabled);
     }
+    if token.last_used_at.is_none_or(|last| t - last >= 60) {
+        sqlx::query("UPDATE api_tokens SET last_used_at = ? WHERE id = ?")
+            .bind(t)
+            .bind(token.id)
+            .execute(db)
+            .await?;
+    }
+    let user = super::users::get(db, row.try_get("user_id")?).await?;
+    Ok(Resolved::Valid(Grant {
+        user,
+        token: token.id,
+        scope: token.scope,
+        studies: token.studies,
+    }))
+}
+
+/// Whether the token still works (not revoked, not expired, its owner not disabled), for
+/// streams that outlive the request that opened them.
+pub async fn is_live(db: &SqlitePool, id: TokenId) -> StoreResult<bool> {
+    Ok(sqlx::query(
+        "SELECT 1 FROM api_tokens t JOIN users u ON u.id = t.user_id
+         WHERE t.id = ? AND (t.expires_at IS NULL OR t.expires_at > ?) AND u.disabled_at IS NULL",
+    )
+    .bind(id)
+    .bind(now())
+    .fetch_optional(db)
+    .await?
+    .is_some())
 }

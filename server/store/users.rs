@@ -88,3 +88,107 @@ pub async fn list(db: &SqlitePool) -> StoreResult<Vec<User>> {
             .await?,
     )
 }
+
+/// An account as an admin sees it: whether it is disabled, and the credentials it holds.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct Account {
+    #[serde(flatten)]
+    pub user: User,
+    /// When the account was disabled; none while it may sign in.
+    pub disabled_at: Option<i64>,
+    /// Live login sessions.
+    pub sessions: i64,
+    pub tokens: i64,
+}
+
+impl FromRow<'_, SqliteRow> for Account {
+    fn from_row(row: &SqliteRow) -> Result<Self, sqlx::Error> {
+        Ok(Account {
+            user: User::from_row(row)?,
+            disabled_at: row.try_get("disabled_at")?,
+            sessions: row.try_get("sessions")?,
+            tokens: row.try_get("tokens")?,
+        })
+    }
+}
+
+const ACCOUNT: &str = "SELECT u.id, u.email, u.role, u.created_at, u.disabled_at,
+     (SELECT count(*) FROM sessions s WHERE s.user_id = u.id AND s.expires_at >= ?1) AS sessions,
+     (SELECT count(*) FROM api_tokens t WHERE t.user_id = u.id) AS tokens
+     FROM users u";
+
+pub async fn accounts(db: &SqlitePool) -> StoreResult<Vec<Account>> {
+    Ok(
+        sqlx::query_as(sqlx::AssertSqlSafe(format!("{ACCOUNT} ORDER BY u.email")))
+            .bind(now())
+            .fetch_all(db)
+            .await?,
+    )
+}
+
+pub async fn account(db: &SqlitePool, id: UserId) -> StoreResult<Account> {
+    Ok(
+        sqlx::query_as(sqlx::AssertSqlSafe(format!("{ACCOUNT} WHERE u.id = ?2")))
+            .bind(now())
+            .bind(id)
+            .fetch_one(db)
+            .await?,
+    )
+}
+
+/// Admins that may sign in, besides `except`.
+pub async fn other_active_admins(db: &SqlitePool, except: UserId) -> StoreResult<i64> {
+    Ok(sqlx::query_scalar(
+        "SELECT count(*) FROM users WHERE role = 'admin' AND disabled_at IS NULL AND id != ?",
+    )
+    .bind(except)
+    .fetch_one(db)
+    .await?)
+}
+
+/// Disables the account (now) or enables it again.
+pub async fn set_disabled(db: &SqlitePool, id: UserId, disabled: bool) -> StoreResult<()> {
+    let done = sqlx::query(
+        "UPDATE users SET disabled_at = CASE WHEN ? THEN coalesce(disabled_at, ?) END WHERE id = ?",
+    )
+    .bind(disabled)
+    .bind(now())
+    .bind(id)
+    .execute(db)
+    .await?;
+    found(done.rows_affected())
+}
+
+pub async fn set_role(db: &SqlitePool, id: UserId, role: Role) -> StoreResult<()> {
+    let done = sqlx::query("UPDATE users SET role = ? WHERE id = ?")
+        .bind(role.as_str())
+        .bind(id)
+        .execute(db)
+        .await?;
+    found(done.rows_affected())
+}
+
+pub async fn set_password_hash(db: &SqlitePool, id: UserId, hash: &str) -> StoreResult<()> {
+    let done = sqlx::query("UPDATE users SET password_hash = ? WHERE id = ?")
+        .bind(hash)
+        .bind(id)
+        .execute(db)
+        .await?;
+    found(done.rows_affected())
+}
+
+pub async fn is_disabled(db: &SqlitePool, id: UserId) -> StoreResult<bool> {
+    let at: Option<Option<i64>> = sqlx::query_scalar("SELECT disabled_at FROM users WHERE id = ?")
+        .bind(id)
+        .fetch_optional(db)
+        .await?;
+    Ok(at.ok_or(super::StoreError::NotFound)?.is_some())
+}
+
+fn found(rows: u64) -> StoreResult<()> {
+    if rows == 0 {
+        Err(super::StoreError::NotFound)
+    } else {
+        Ok(())
+    }
+}

@@ -40,6 +40,10 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
     if path.starts_with("/api/v1/users") || path.starts_with("/users") {
         return who == Who::Admin;
     }
+    // Tokens are made only in a browser session; this matrix's API callers use tokens.
+    if path == "/api/v1/tokens" && method == Method::POST {
+        return false;
+    }
     if path == "/"
         || path == "/api/v1/me"
         || path.starts_with("/api/v1/tokens")

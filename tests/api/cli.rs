@@ -270,3 +270,97 @@ fn inspect_prints_the_documented_json_summary() {
             .contains("line 1: cannot read a line starting with '[package]'")
     );
 }
+
+/// Runs `gazelab user …` over `data`; its standard output, or why it failed.
+fn user_command(data: &std::path::Path, args: &[&str]) -> Result<String, String> {
+    let out = Command::new(BIN)
+        .arg("user")
+        .args(args)
+        .arg("--data-dir")
+        .arg(data)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    if out.status.success() {
+        Ok(String::from_utf8(out.stdout).unwrap())
+    } else {
+        Err(String::from_utf8(out.stderr).unwrap())
+    }
+}
+
+#[tokio::test]
+async fn the_shell_disables_demotes_resets_and_revokes_an_account() {
+    use gazelab::account::{Password, Role};
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let store = gazelab::store::Store::open(&data).await.unwrap();
+    let (root, _) = gazelab::admin::add_user(&store, "root@lab.example", Role::Admin, None)
+        .await
+        .unwrap();
+    let (eve, _) = gazelab::admin::add_user(
+        &store,
+        "eve@lab.example",
+        Role::Experimenter,
+        Some(Password::new("the old password")),
+    )
+    .await
+    .unwrap();
+    gazelab::store::tokens::create(&store.db, eve.id, "robot")
+        .await
+        .unwrap();
+    let disabled = || async {
+        gazelab::store::users::is_disabled(&store.db, eve.id)
+            .await
+            .unwrap()
+    };
+
+    let said = user_command(&data, &["disable", "--email", "Eve@lab.example"]).unwrap();
+    assert!(said.contains("disabled eve@lab.example"), "{said}");
+    assert!(disabled().await);
+    user_command(&data, &["enable", "--email", "eve@lab.example"]).unwrap();
+    assert!(!disabled().await);
+
+    user_command(
+        &data,
+        &["role", "--email", "eve@lab.example", "--role", "annotator"],
+    )
+    .unwrap();
+    let role = gazelab::store::users::get(&store.db, eve.id)
+        .await
+        .unwrap()
+        .role;
+    assert_eq!(role, Role::Annotator);
+
+    let said = user_command(&data, &["reset-password", "--email", "eve@lab.example"]).unwrap();
+    let password = said
+        .lines()
+        .find_map(|l| l.strip_prefix("password: "))
+        .expect("the new password is printed");
+    let (_, hash) = gazelab::store::users::credentials(&store.db, "eve@lab.example")
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(Password::new(password).verify(&hash));
+    assert!(!Password::new("the old password").verify(&hash));
+
+    let said = user_command(&data, &["revoke", "--email", "eve@lab.example"]).unwrap();
+    assert!(said.contains("1 token(s) deleted"), "{said}");
+    let tokens = gazelab::store::tokens::list(&store.db, eve.id)
+        .await
+        .unwrap();
+    assert!(tokens.is_empty());
+
+    // The last admin stays one; an unknown address is named.
+    let refused = user_command(&data, &["disable", "--email", "root@lab.example"]).unwrap_err();
+    assert!(refused.contains("last admin"), "{refused}");
+    assert!(
+        !gazelab::store::users::is_disabled(&store.db, root.id)
+            .await
+            .unwrap()
+    );
+    let refused = user_command(&data, &["revoke", "--email", "nobody@lab.example"]).unwrap_err();
+    assert!(
+        refused.contains("no account nobody@lab.example"),
+        "{refused}"
+    );
+}

@@ -364,6 +364,7 @@ async fn an_external_onnx_model_is_checked_registered_and_used() {
         .unwrap();
     let page_upload = |set: &str, file: Vec<u8>| {
         let form = reqwest::multipart::Form::new()
+            .text("_csrf", browser.csrf.clone())
             .text("label_set", set.to_owned())
             .text("name", "from the page")
             .part(
@@ -372,10 +373,7 @@ async fn an_external_onnx_model_is_checked_registered_and_used() {
             );
         browser
             .client
-            .post(app.url(&format!(
-                "/studies/{study}/models/external?_csrf={}",
-                browser.csrf
-            )))
+            .post(app.url(&format!("/studies/{study}/models/external")))
             .multipart(form)
             .send()
     };

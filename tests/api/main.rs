@@ -5,6 +5,7 @@ mod authz;
 mod browser;
 mod cli;
 mod corpus;
+mod credentials;
 mod datasets;
 mod eyelink;
 mod fixtures;

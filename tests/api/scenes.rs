@@ -254,13 +254,15 @@ async fn cvat_xml_round_trips_and_a_cvat_for_images_file_is_refused_with_advice(
 
 /// Step 2 of the CVAT import form: the chosen file read, its tracks listed for mapping.
 async fn cvat_mapping_page(browser: &crate::helpers::Browser, video: i64, xml: String) -> String {
-    let form = reqwest::multipart::Form::new().part(
-        "file",
-        reqwest::multipart::Part::text(xml).file_name("annotations.xml"),
-    );
+    let form = reqwest::multipart::Form::new()
+        .text("_csrf", browser.csrf.clone())
+        .part(
+            "file",
+            reqwest::multipart::Part::text(xml).file_name("annotations.xml"),
+        );
     let page = browser
         .client
-        .post(browser.url(&format!("/videos/{video}/cvat?_csrf={}", browser.csrf)))
+        .post(browser.url(&format!("/videos/{video}/cvat")))
         .multipart(form)
         .send()
         .await

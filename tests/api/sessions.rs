@@ -176,6 +176,69 @@ async fn a_form_post_without_the_csrf_token_is_refused_and_changes_nothing() {
     assert_eq!(app.count("studies").await, 1);
 }
 
+/// A multipart form (a file upload) carries the token as its first field, never in the
+/// URL: in the query it is not accepted, as a later field it is not looked for, and a
+/// wrong one is refused; the page's own form works.
+#[tokio::test]
+async fn a_multipart_form_carries_its_csrf_token_first_and_never_in_the_url() {
+    let app = spawn_app().await;
+    let (_, study) = app.experimenter_study().await;
+    let browser = app.login("ada@lab.example").await;
+    let form_page = browser
+        .get(&format!("/studies/{study}/videos/new"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        !form_page.contains("_csrf="),
+        "no token in any URL of the page"
+    );
+    let form = |first: Option<&str>, last: Option<&str>| {
+        let mut form = reqwest::multipart::Form::new();
+        if let Some(token) = first {
+            form = form.text("_csrf", token.to_owned());
+        }
+        form = form.text("kind", "animation").part(
+            "file",
+            reqwest::multipart::Part::bytes(crate::helpers::fixture_video())
+                .file_name("a.mp4")
+                .mime_str("video/mp4")
+                .unwrap(),
+        );
+        if let Some(token) = last {
+            form = form.text("_csrf", token.to_owned());
+        }
+        form
+    };
+    let csrf = browser.csrf.clone();
+    let post = |path: String, form: reqwest::multipart::Form| {
+        browser
+            .client
+            .post(browser.url(&path))
+            .multipart(form)
+            .send()
+    };
+    let path = format!("/studies/{study}/videos");
+    for (what, path, form) in [
+        (
+            "in the URL",
+            format!("{path}?_csrf={csrf}"),
+            form(None, None),
+        ),
+        ("after the file", path.clone(), form(None, Some(&csrf))),
+        ("wrong", path.clone(), form(Some("0"), None)),
+    ] {
+        let refused = post(path, form).await.unwrap();
+        assert_eq!(refused.status(), StatusCode::FORBIDDEN, "{what}");
+        assert!(refused.text().await.unwrap().contains("security token"));
+    }
+    assert_eq!(app.count("videos").await, 0);
+    let taken = post(path, form(Some(&csrf), None)).await.unwrap();
+    assert_eq!(taken.status(), StatusCode::SEE_OTHER);
+    assert_eq!(app.count("videos").await, 1);
+}
+
 #[tokio::test]
 async fn an_api_token_is_shown_once_stored_hashed_and_stops_working_when_revoked() {
     let app = spawn_app().await;

@@ -252,11 +252,12 @@ async fn the_upload_form_without_javascript_lands_on_the_video_page() {
         .mime_str("video/mp4")
         .unwrap();
     let form = reqwest::multipart::Form::new()
+        .text("_csrf", browser.csrf.clone())
         .text("kind", "animation")
         .part("file", part);
     let response = browser
         .client
-        .post(app.url(&format!("/studies/{id}/videos?_csrf={}", browser.csrf)))
+        .post(app.url(&format!("/studies/{id}/videos")))
         .multipart(form)
         .send()
         .await
