@@ -556,7 +556,9 @@ fn noun(param: &str) -> &'static str {
     }
 }
 
-fn not_found_as(err: StoreError, what: &'static str) -> HttpError {
+/// A row the caller named that is missing, or in a study they cannot see, is "not found"
+/// by its noun; other store errors pass.
+pub(super) fn not_found_as(err: StoreError, what: &'static str) -> HttpError {
     match err {
         StoreError::NotFound => HttpError::NotFound(what),
         other => other.into(),

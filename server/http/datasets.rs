@@ -82,12 +82,13 @@ async fn create(
     }
     spec.validate()?;
     let known = videos::list(&state.store.db, study.id).await?;
-    if let Some(v) = spec
+    // Another study's video is, for this study, no video at all.
+    if spec
         .video_ids
         .iter()
-        .find(|v| !known.iter().any(|k| k.id == **v))
+        .any(|v| !known.iter().any(|k| k.id == *v))
     {
-        return Err(Invalid::new("video_ids", format!("video {v} is not in this study")).into());
+        return Err(HttpError::NotFound("video"));
     }
     Ok(datasets::create(&state.store.db, study.id, name, &spec).await?)
 }

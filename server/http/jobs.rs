@@ -14,7 +14,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::AppState;
-use super::auth::{Credential, Manage, StudyAccess};
+use super::auth::{Credential, Manage, StudyAccess, not_found_as};
 use super::error::HttpResult;
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
@@ -61,7 +61,7 @@ struct NewJob {
 async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> HttpResult<Job> {
     datasets::get(&state.store.db, access.study.id, new.dataset_id)
         .await
-        .map_err(|_| Invalid::new("dataset_id", "is not a dataset of this study"))?;
+        .map_err(|e| not_found_as(e, "dataset"))?;
     let architecture = new.architecture.unwrap_or(Architecture::Lstm);
     let config = match new.config {
         Some(c) => c,

@@ -8,7 +8,7 @@ use serde::Deserialize;
 use utoipa_axum::{router::OpenApiRouter, routes};
 
 use super::AppState;
-use super::auth::{Manage, StudyAccess};
+use super::auth::{Manage, StudyAccess, not_found_as};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::redirect;
@@ -67,7 +67,9 @@ async fn remove_api(
     access: StudyAccess<Manage>,
     Path((_, user_id)): Path<(i64, i64)>,
 ) -> HttpResult<StatusCode> {
-    members::remove(&state.store.db, access.study.id, UserId(user_id)).await?;
+    members::remove(&state.store.db, access.study.id, UserId(user_id))
+        .await
+        .map_err(|e| not_found_as(e, "member"))?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -97,7 +99,9 @@ async fn remove_page(
     access: StudyAccess<Manage>,
     Path((_, user_id)): Path<(i64, i64)>,
 ) -> HttpResult<Response> {
-    members::remove(&state.store.db, access.study.id, UserId(user_id)).await?;
+    members::remove(&state.store.db, access.study.id, UserId(user_id))
+        .await
+        .map_err(|e| not_found_as(e, "member"))?;
     Ok(redirect(
         &format!("/studies/{}#members", access.study.id),
         Some("Member removed."),

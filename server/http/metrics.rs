@@ -115,8 +115,9 @@ async fn run_compare(
         .into_iter()
         .flatten()
     {
+        // Another study's video is, for this study, no video at all.
         if !all.iter().any(|x| x.id == v) {
-            return Err(Invalid::new("video_id", format!("video {v} is not in this study")).into());
+            return Err(HttpError::NotFound("video"));
         }
     }
     let m = analysis::study_metrics(&state.store, study.id, request.set).await?;

@@ -213,9 +213,7 @@ async fn compare(
     q: &CompareQuery,
 ) -> HttpResult<Comparison> {
     let model = model_in(state, study, model).await?;
-    let other = model_in(state, study, ModelId(q.other))
-        .await
-        .map_err(|_| Invalid::new("other", format!("model {} is not in this study", q.other)))?;
+    let other = model_in(state, study, ModelId(q.other)).await?;
     if model.label_set != other.label_set {
         return Err(Invalid::new(
             "other",

@@ -9,7 +9,7 @@ use serde::Deserialize;
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
-use super::auth::{Manage, StudyAccess};
+use super::auth::{Manage, StudyAccess, not_found_as};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
@@ -214,9 +214,10 @@ async fn validate(
     for (i, c) in d.conditions.iter_mut().enumerate() {
         let video = videos::get(&state.store.db, c.video_id)
             .await
-            .map_err(|_| Invalid::new("conditions", "name a video of the study"))?;
+            .map_err(|e| not_found_as(e, "video"))?;
+        // Another study's video is, for this study, no video at all.
         if video.study_id != study.id {
-            return Err(Invalid::new("conditions", "name a video of the study").into());
+            return Err(HttpError::NotFound("video"));
         }
         c.label = if c.label.trim().is_empty() {
             format!("Video {}", (b'A' + i as u8) as char)

@@ -108,12 +108,9 @@ async fn upload_api(
                 .await?
                 .into_iter()
                 .find(|p| p.code == code)
-                .ok_or_else(|| {
-                    Invalid::new(
-                        "participant_code",
-                        format!("no participant '{code}' in the video's study"),
-                    )
-                })?
+                // Whether the code exists in a study the caller cannot see is not theirs
+                // to learn: the membership check below answers for both.
+                .ok_or(HttpError::NotFound("participant"))?
         }
         (id, _) => {
             let id: i64 = id
@@ -136,8 +133,9 @@ async fn upload_api(
         let video = videos::get(db, VideoId(id))
             .await
             .map_err(|_| HttpError::NotFound("video"))?;
+        // Another study's video is, for this participant, no video at all.
         if video.study_id != participant.study_id {
-            return Err(Invalid::new("video", "must belong to the participant's study").into());
+            return Err(HttpError::NotFound("video"));
         }
         chosen.push(video);
     }

@@ -61,10 +61,9 @@ async fn run(state: &AppState, study: &Study, model: ModelId, video: i64) -> Htt
     let model = models::get(&state.store.db, model).await?;
     let video = match videos::get(&state.store.db, VideoId(video)).await {
         Ok(v) if v.study_id == study.id => v,
+        // Another study's video is, for this study, no video at all.
         Ok(_) | Err(crate::store::StoreError::NotFound) => {
-            return Err(
-                Invalid::new("video", format!("video {video} is not in this study")).into(),
-            );
+            return Err(HttpError::NotFound("video"));
         }
         Err(e) => return Err(e.into()),
     };

@@ -535,10 +535,7 @@ async fn answers(
             continue;
         };
         let Some(position) = order.iter().position(|&i| q.statements[i].id.0 == id) else {
-            return Err(HttpError::Invalid(crate::study::Invalid::new(
-                "statement",
-                format!("{key} is not a statement of this questionnaire"),
-            )));
+            return Err(HttpError::NotFound("statement"));
         };
         let value = likert(value).ok_or_else(|| {
             crate::study::Invalid::new("answer", format!("answers are 1 to 5, not '{value}'"))

@@ -168,22 +168,25 @@ impl World {
 
     /// A study the experimenter and annotator belong to, with one of everything.
     async fn study(&self, n: usize) -> Ids {
-        let study = self
-            .owner
+        self.study_of(&self.owner, n).await
+    }
+
+    /// The same, made by `owner`.
+    async fn study_of(&self, owner: &Api, n: usize) -> Ids {
+        let study = owner
             .post("/api/v1/studies", json!({"name": format!("A{n}")}))
             .await
             .1["id"]
             .as_i64()
             .unwrap();
-        self.owner
+        owner
             .post(
                 &format!("/api/v1/studies/{study}/members"),
                 json!({"email": "ann@lab.example"}),
             )
             .await;
         let code = format!("P{n}");
-        let participant = self
-            .owner
+        let participant = owner
             .post(
                 &format!("/api/v1/studies/{study}/participants"),
                 json!({"code": code, "group": "child"}),
@@ -192,14 +195,14 @@ impl World {
             .1["id"]
             .as_i64()
             .unwrap();
-        let video = self.owner.upload(study, fixture_video(), &[]).await.1["id"]
+        let video = owner.upload(study, fixture_video(), &[]).await.1["id"]
             .as_i64()
             .unwrap();
         let member = self
             .app
             .add_user(&format!("member{n}@lab.example"), Role::Annotator)
             .await;
-        self.owner
+        owner
             .post(
                 &format!("/api/v1/studies/{study}/members"),
                 json!({"email": member.email}),
@@ -213,26 +216,22 @@ impl World {
             ("settings", settings),
         ];
         let file = crate::fixtures::fixture("eyelink/pymovements__eyelink_binocular_example.asc");
-        let (status, imported) =
-            crate::recordings::import(&self.owner, file, "P.asc", &fields).await;
+        let (status, imported) = crate::recordings::import(owner, file, "P.asc", &fields).await;
         assert_eq!(status, StatusCode::CREATED, "{imported}");
         let draft = json!({"title": "Q", "statements": [], "conditions": [
             {"name": "a", "label": "", "video_id": video}, {"name": "b", "label": "", "video_id": video}]});
-        let (status, q) = self
-            .owner
+        let (status, q) = owner
             .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
             .await;
         assert_eq!(status, StatusCode::CREATED, "{q}");
-        let (status, dataset) = self
-            .owner
+        let (status, dataset) = owner
             .post(
                 &format!("/api/v1/studies/{study}/datasets"),
                 json!({"name": "all", "spec": {}}),
             )
             .await;
         assert_eq!(status, StatusCode::CREATED, "{dataset}");
-        let (status, job) = self
-            .owner
+        let (status, job) = owner
             .post(
                 &format!("/api/v1/studies/{study}/jobs"),
                 json!({"dataset_id": dataset["id"]}),
@@ -423,4 +422,388 @@ fn email_of(who: Who) -> &'static str {
         Who::ForeignAnnotator => "ann-b@lab.example",
         Who::Anonymous => unreachable!("anonymous callers have no tokens"),
     }
+}
+
+/// Rows per table and the stored files: what a refused request must leave as it was.
+async fn snapshot(app: &TestApp) -> (Vec<(String, i64)>, Vec<String>) {
+    let tables: Vec<String> = sqlx::query_scalar(
+        "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' AND name NOT LIKE '_sqlx%' ORDER BY name",
+    )
+    .fetch_all(&app.store.db)
+    .await
+    .unwrap();
+    let mut counts = Vec::new();
+    for table in tables {
+        let n = app.count(&table).await;
+        counts.push((table, n));
+    }
+    let mut files = app.stored_files();
+    files.sort();
+    (counts, files)
+}
+
+/// A request as the experimenter makes it: with her token (API) or her browser (pages).
+enum Ask {
+    Json(Method, String, serde_json::Value),
+    Form(String, Vec<(&'static str, String)>),
+    Page(String),
+    Multipart(String, Vec<(&'static str, String)>),
+}
+
+/// Every route that takes a second id (in its path, query or body) is asked, by a member of
+/// the study in its path, with an id of a study she is not a member of: each answers 404,
+/// as if the row did not exist, and nothing changes anywhere.
+#[tokio::test]
+async fn a_second_id_from_another_study_is_not_found_and_changes_nothing() {
+    let world = World::new().await;
+    let mine = world.study(0).await;
+    let (api, browser) = world
+        .callers
+        .iter()
+        .find(|(w, _)| *w == Who::Experimenter)
+        .and_then(|(_, c)| c.as_ref())
+        .unwrap();
+    let (stranger, _) = world
+        .callers
+        .iter()
+        .find(|(w, _)| *w == Who::ForeignExperimenter)
+        .and_then(|(_, c)| c.as_ref())
+        .unwrap();
+    let theirs = world.study_of(stranger, 1000).await;
+    let (a, b) = (&mine, &theirs);
+    let stranger_id: i64 = sqlx::query_scalar("SELECT id FROM users WHERE email = ?")
+        .bind(email_of(Who::ForeignExperimenter))
+        .fetch_one(&world.app.store.db)
+        .await
+        .unwrap();
+    let two = |x: i64, y: i64| json!([{"name": "a", "label": "", "video_id": x}, {"name": "b", "label": "", "video_id": y}]);
+    let asks = vec![
+        Ask::Json(
+            Method::POST,
+            format!("/api/v1/studies/{}/datasets", a.study),
+            json!({"name": "t", "spec": {"video_ids": [b.video]}}),
+        ),
+        Ask::Form(
+            format!("/studies/{}/datasets", a.study),
+            vec![
+                ("name", "t".into()),
+                ("video", b.video.to_string()),
+                ("set", "L5".into()),
+                ("step", "1".into()),
+            ],
+        ),
+        Ask::Json(
+            Method::GET,
+            format!("/api/v1/studies/{}/datasets/{}", a.study, b.dataset),
+            json!(null),
+        ),
+        Ask::Json(
+            Method::DELETE,
+            format!("/api/v1/studies/{}/datasets/{}", a.study, b.dataset),
+            json!(null),
+        ),
+        Ask::Json(
+            Method::GET,
+            format!(
+                "/api/v1/studies/{}/datasets/{}/export?file=csv",
+                a.study, b.dataset
+            ),
+            json!(null),
+        ),
+        Ask::Page(format!("/studies/{}/datasets/{}", a.study, b.dataset)),
+        Ask::Json(
+            Method::POST,
+            format!("/api/v1/studies/{}/jobs", a.study),
+            json!({"dataset_id": b.dataset}),
+        ),
+        Ask::Form(
+            format!("/studies/{}/jobs", a.study),
+            vec![
+                ("dataset_id", b.dataset.to_string()),
+                ("architecture", "lstm".into()),
+                ("preset", "quick".into()),
+            ],
+        ),
+        Ask::Json(
+            Method::DELETE,
+            format!("/api/v1/studies/{}/members/{stranger_id}", a.study),
+            json!(null),
+        ),
+        Ask::Form(
+            format!("/studies/{}/members/{stranger_id}/delete", a.study),
+            vec![],
+        ),
+        Ask::Json(
+            Method::POST,
+            format!("/api/v1/studies/{}/compare", a.study),
+            json!({"a": {"video_id": b.video}}),
+        ),
+        Ask::Page(format!("/studies/{}/compare?a_video={}", a.study, b.video)),
+        Ask::Page(format!(
+            "/studies/{}/compare.csv?b_video={}",
+            a.study, b.video
+        )),
+        Ask::Json(
+            Method::GET,
+            format!("/api/v1/models/{}/similarity?other={}", a.model, b.model),
+            json!(null),
+        ),
+        Ask::Page(format!(
+            "/studies/{}/models/compare?model={}&other={}",
+            a.study, a.model, b.model
+        )),
+        Ask::Page(format!(
+            "/studies/{}/models/compare?model={}&other={}",
+            a.study, b.model, a.model
+        )),
+        Ask::Json(
+            Method::GET,
+            format!("/api/v1/models/{}/replay?video={}", a.model, b.video),
+            json!(null),
+        ),
+        Ask::Page(format!("/models/{}/replay?video={}", a.model, b.video)),
+        Ask::Json(
+            Method::POST,
+            format!("/api/v1/studies/{}/questionnaires", a.study),
+            json!({"title": "T", "statements": [], "conditions": two(a.video, b.video)}),
+        ),
+        Ask::Form(
+            format!("/studies/{}/questionnaires", a.study),
+            vec![
+                ("title", "T".into()),
+                ("video_a", a.video.to_string()),
+                ("video_b", b.video.to_string()),
+            ],
+        ),
+        Ask::Form(
+            format!("/questionnaires/{}/edit", a.questionnaire),
+            vec![
+                ("title", "T".into()),
+                ("video_a", b.video.to_string()),
+                ("video_b", a.video.to_string()),
+            ],
+        ),
+        Ask::Multipart(
+            "/api/v1/recordings".into(),
+            vec![
+                ("participant", a.participant.to_string()),
+                ("video", b.video.to_string()),
+            ],
+        ),
+        Ask::Multipart(
+            "/api/v1/recordings".into(),
+            vec![
+                ("participant", b.participant.to_string()),
+                ("video", a.video.to_string()),
+            ],
+        ),
+        Ask::Multipart(
+            "/api/v1/recordings".into(),
+            vec![
+                ("participant_code", "P1000".into()),
+                ("video", b.video.to_string()),
+            ],
+        ),
+        Ask::Multipart(
+            "/api/v1/recordings".into(),
+            vec![
+                ("participant_code", "P0".into()),
+                ("video", b.video.to_string()),
+            ],
+        ),
+        Ask::Multipart(
+            "/api/v1/models".into(),
+            vec![
+                ("study_id", b.study.to_string()),
+                ("label_set", "L5".into()),
+            ],
+        ),
+        Ask::Json(
+            Method::POST,
+            "/api/v1/tokens".into(),
+            json!({"name": "r", "scope": "inference", "studies": [b.study]}),
+        ),
+        Ask::Form(
+            "/tokens".into(),
+            vec![
+                ("name", "r".into()),
+                ("scope", "inference".into()),
+                ("study", b.study.to_string()),
+            ],
+        ),
+    ];
+    let before = snapshot(&world.app).await;
+    let mut failures = Vec::new();
+    for ask in asks {
+        let (what, response) = match ask {
+            Ask::Json(method, path, body) => {
+                let what = format!("{method} {path}");
+                // Tokens are made from the browser session.
+                let request = if path == "/api/v1/tokens" {
+                    browser
+                        .client
+                        .request(method.clone(), browser.url(&path))
+                        .header("x-csrf-token", &browser.csrf)
+                } else {
+                    api.request(method.clone(), &path)
+                };
+                let request = if body.is_null() {
+                    request
+                } else {
+                    request.json(&body)
+                };
+                (what, request.send().await.unwrap())
+            }
+            Ask::Form(path, fields) => {
+                let fields: Vec<(&str, &str)> =
+                    fields.iter().map(|(k, v)| (*k, v.as_str())).collect();
+                (
+                    format!("POST {path} (form)"),
+                    browser.submit(&path, &fields).await,
+                )
+            }
+            Ask::Page(path) => (format!("GET {path} (page)"), browser.get(&path).await),
+            Ask::Multipart(path, fields) => {
+                let mut form = reqwest::multipart::Form::new();
+                for (k, v) in &fields {
+                    form = form.text(*k, v.clone());
+                }
+                let form = form.part(
+                    "file",
+                    reqwest::multipart::Part::bytes(b"x".to_vec()).file_name("x.asc"),
+                );
+                let response = api
+                    .request(Method::POST, &path)
+                    .multipart(form)
+                    .send()
+                    .await
+                    .unwrap();
+                (format!("POST {path} {fields:?}"), response)
+            }
+        };
+        if response.status() != StatusCode::NOT_FOUND {
+            let status = response.status();
+            let body = response.text().await.unwrap_or_default();
+            failures.push(format!(
+                "{what}: {status} {}",
+                body.chars().take(200).collect::<String>()
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "not 404:\n{}", failures.join("\n"));
+    assert_eq!(
+        snapshot(&world.app).await,
+        before,
+        "a refused request changed something"
+    );
+}
+
+/// The routes anyone may call: the questionnaire's pages answer only for a published
+/// questionnaire and never with a server error, `/login` and `/logout` behave for anyone.
+#[tokio::test]
+async fn the_public_routes_answer_anyone_and_reveal_nothing_unpublished() {
+    let world = World::new().await;
+    let ids = world.study(0).await;
+    let anonymous = crate::helpers::browser_client();
+    let (_, browser) = world.callers[2].1.as_ref().unwrap();
+    let (_, draft) = world
+        .owner
+        .get(&format!("/api/v1/questionnaires/{}", ids.questionnaire))
+        .await;
+    let draft_slug = draft["slug"]
+        .as_str()
+        .unwrap_or("no-such-questionnaire")
+        .to_owned();
+    let q_routes: Vec<_> = route_table()
+        .into_iter()
+        .filter(|(_, t)| t.starts_with("/q/"))
+        .collect();
+    assert!(q_routes.len() >= 5, "{q_routes:?}");
+    for slug in [draft_slug.as_str(), "no-such-questionnaire"] {
+        for (method, template) in &q_routes {
+            let path = template.replace("{slug}", slug);
+            let anonymous = anonymous.request(method.clone(), world.app.url(&path));
+            let (as_anyone, as_member) = if *method == Method::GET {
+                (anonymous.send().await.unwrap(), browser.get(&path).await)
+            } else {
+                (
+                    anonymous.form(&[("x", "y")]).send().await.unwrap(),
+                    browser.submit(&path, &[("x", "y")]).await,
+                )
+            };
+            for response in [as_anyone, as_member] {
+                assert_eq!(
+                    response.status(),
+                    StatusCode::NOT_FOUND,
+                    "{method} {template} with {slug}"
+                );
+            }
+        }
+    }
+    // Published: its first page answers anyone; the steps want a respondent's cookie.
+    let (status, published) = world
+        .owner
+        .post(
+            &format!("/api/v1/questionnaires/{}/publish", ids.questionnaire),
+            json!({}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::OK, "{published}");
+    let slug = published["slug"].as_str().unwrap();
+    for (method, template) in &q_routes {
+        let url = world.app.url(&template.replace("{slug}", slug));
+        // A fresh client each time: starting makes a respondent, whose cookie would let
+        // the later steps in.
+        let request = crate::helpers::browser_client().request(method.clone(), &url);
+        let request = if *method == Method::GET {
+            request
+        } else {
+            request.form(&[("x", "y")])
+        };
+        let status = request.send().await.unwrap().status();
+        assert!(!status.is_server_error(), "{method} {template}: {status}");
+        if template == "/q/{slug}" {
+            assert_eq!(status, StatusCode::OK);
+        } else if template != "/q/{slug}/start" {
+            assert!(
+                !status.is_success(),
+                "{method} {template} without a respondent: {status}"
+            );
+        }
+    }
+
+    // /login answers anyone; a wrong password is a 401.
+    let login = anonymous.get(world.app.url("/login")).send().await.unwrap();
+    assert_eq!(login.status(), StatusCode::OK);
+    let wrong = anonymous
+        .post(world.app.url("/login"))
+        .form(&[("email", "exp@lab.example"), ("password", "wrong")])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(wrong.status(), StatusCode::UNAUTHORIZED);
+    // /logout: without a session it only sends to the login form; with one, it needs the
+    // form's token, then ends the session.
+    let out = anonymous
+        .post(world.app.url("/logout"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(out.status(), StatusCode::SEE_OTHER);
+    let forged = browser
+        .client
+        .post(browser.url("/logout"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(forged.status(), StatusCode::FORBIDDEN);
+    assert_eq!(browser.get("/api/v1/me").await.status(), StatusCode::OK);
+    assert_eq!(
+        browser.submit("/logout", &[]).await.status(),
+        StatusCode::SEE_OTHER
+    );
+    assert_eq!(
+        browser.get("/api/v1/me").await.status(),
+        StatusCode::UNAUTHORIZED
+    );
 }

@@ -182,8 +182,8 @@ async fn a_trained_model_downloads_as_onnx_and_answers_predict_and_the_stream() 
     let (status, refused) = api
         .get(&format!("/api/v1/models/{model}/replay?video=999"))
         .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
-    assert!(message(&refused).contains("not in this study"), "{refused}");
+    assert_eq!(status, StatusCode::NOT_FOUND);
+    assert_eq!(message(&refused), "video not found", "{refused}");
 
     // The stream: warming up for 29 frames, then a decision per frame on the last 30.
     let url = app

@@ -150,7 +150,7 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
             json!({"dataset_id": 999}),
         )
         .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(status, StatusCode::NOT_FOUND, "{body}");
     let (status, body) = api
         .post(
             &format!("/api/v1/studies/{study}/jobs"),

@@ -115,7 +115,7 @@ async fn trained_models_are_registered_downloadable_and_comparable() {
     let (status, body) = api
         .get(&format!("/api/v1/models/{lstm}/similarity?other=9999"))
         .await;
-    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(status, StatusCode::NOT_FOUND, "{body}");
 
     // The pages: the registry, a model with its parameter count and confusion, a comparison.
     let page = api.text(&format!("/studies/{study}/models")).await;

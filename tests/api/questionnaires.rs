@@ -293,6 +293,7 @@ async fn a_respondent_goes_from_consent_to_thanks_and_cannot_skip_replay_or_tamp
         .await
         .unwrap();
     assert_eq!(r.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    // A statement of another questionnaire is, for this one, no statement at all.
     let mut unknown = all.clone();
     unknown.push(("s999999".into(), "3".into()));
     assert_eq!(
@@ -302,7 +303,7 @@ async fn a_respondent_goes_from_consent_to_thanks_and_cannot_skip_replay_or_tamp
             .await
             .unwrap()
             .status(),
-        StatusCode::UNPROCESSABLE_ENTITY
+        StatusCode::NOT_FOUND
     );
     let missing = &all[..9];
     assert_eq!(
