@@ -81,7 +81,15 @@ pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
         };
         let name = format!("{}.mp4", video.style.name());
         let v = add_video(store, study.id, bytes, &name, title, kind).await?;
-        scenes::put(&store.db, v.id, 0, &video.scene, admin.id).await?;
+        scenes::put(
+            &store.db,
+            v.id,
+            0,
+            &video.scene,
+            admin.id,
+            scenes::SaveKind::Save,
+        )
+        .await?;
         stimuli.push(v);
     }
     for p in &synthetic.participants {

@@ -5,6 +5,7 @@
 pub mod account;
 pub mod admin;
 pub mod analysis;
+pub mod backup;
 pub mod config;
 pub mod demo;
 pub mod eyelink;

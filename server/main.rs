@@ -118,6 +118,23 @@ enum Command {
         #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
         data_dir: PathBuf,
     },
+    /// Write a backup of the data folder (while the server runs): the database and every
+    /// file it refers to, with their SHA-256 sums, into one archive.
+    Backup {
+        /// The archive to write (a zip).
+        #[arg(long)]
+        to: PathBuf,
+        #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
+        data_dir: PathBuf,
+    },
+    /// Restore a backup into a new data folder, checking every file's SHA-256 first.
+    Restore {
+        /// The archive `gazelab backup` wrote.
+        from: PathBuf,
+        /// The folder to restore into; it must not exist or be empty.
+        #[arg(long)]
+        data_dir: PathBuf,
+    },
     /// Manage accounts from the shell.
     User {
         #[command(subcommand)]
@@ -324,6 +341,38 @@ async fn run(command: Command) -> Result<(), String> {
             if let Some(password) = generated {
                 println!("password: {}", password.expose());
             }
+            Ok(())
+        }
+        Command::Backup { to, data_dir } => {
+            let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+            let done = gazelab::backup::backup(&store, &data_dir, &to)
+                .await
+                .map_err(|e| e.to_string())?;
+            println!(
+                "backed up {} files ({} bytes) to {}",
+                done.files,
+                done.bytes,
+                to.display()
+            );
+            Ok(())
+        }
+        Command::Restore { from, data_dir } => {
+            let done = gazelab::backup::restore(&from, &data_dir).map_err(|e| e.to_string())?;
+            // The restored database opens, migrates forward if it is older, and is whole.
+            let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+            let check: String = sqlx::query_scalar("PRAGMA integrity_check")
+                .fetch_one(&store.db)
+                .await
+                .map_err(|e| e.to_string())?;
+            if check != "ok" {
+                return Err(format!("the restored database is damaged: {check}"));
+            }
+            println!(
+                "restored {} files ({} bytes) into {}, every SHA-256 checked",
+                done.files,
+                done.bytes,
+                data_dir.display()
+            );
             Ok(())
         }
         Command::User { command } => account_command(command).await,

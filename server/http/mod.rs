@@ -3,6 +3,7 @@
 
 pub mod auth;
 mod datasets;
+mod deletion;
 mod download;
 pub mod error;
 pub mod extract;
@@ -26,6 +27,7 @@ mod studies;
 mod tokens;
 mod upload;
 mod users;
+mod versions;
 mod videos;
 
 use std::ops::Deref;
@@ -131,6 +133,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(participants::routes())
         .merge(videos::routes())
         .merge(scenes::routes())
+        .merge(versions::routes())
         .merge(recordings::routes())
         .merge(labels::routes())
         .merge(metrics::routes())

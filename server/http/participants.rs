@@ -1,7 +1,7 @@
 //! Participants: pseudonymous codes with group, age and sex.
 
 use askama::Template;
-use axum::extract::State;
+use axum::extract::{Query, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 use serde::Deserialize;
@@ -9,6 +9,7 @@ use utoipa_axum::{router::OpenApiRouter, routes};
 
 use super::AppState;
 use super::auth::{Manage, StudyAccess};
+use super::deletion::{self, Cascade};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
@@ -24,7 +25,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(new_page))
         .routes(routes!(create_page))
         .routes(routes!(edit_page, update_page))
-        .routes(routes!(delete_page))
+        .routes(routes!(confirm_delete_page, delete_page))
 }
 
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/participants", tag = "participants",
@@ -75,14 +76,28 @@ async fn update_api(
     ))
 }
 
+/// Deletes the participant; with recordings, only with `?cascade=true` (409 naming them
+/// otherwise).
 #[utoipa::path(delete, path = "/api/v1/participants/{participant_id}", tag = "participants",
-    params(("participant_id" = i64, Path)), responses((status = 204), (status = 404)))]
+    params(("participant_id" = i64, Path), Cascade), responses((status = 204), (status = 404), (status = 409)))]
 async fn delete_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
+    Query(agreed): Query<Cascade>,
 ) -> HttpResult<StatusCode> {
-    participants::delete(&state.store, ParticipantId(access.target)).await?;
+    delete(&state, &access, &agreed).await?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+async fn delete(
+    state: &AppState,
+    access: &StudyAccess<Manage>,
+    agreed: &Cascade,
+) -> HttpResult<()> {
+    let id = ParticipantId(access.target);
+    let dependents = participants::dependents(&state.store.db, id).await?;
+    deletion::check("the participant", &dependents, agreed)?;
+    Ok(participants::delete(&state.store, id).await?)
 }
 
 /// The form as typed: kept as text so it can be shown again with an error.
@@ -268,12 +283,30 @@ async fn update_page(
     save(&state, &ctx, access.study, Some(id), form).await
 }
 
-#[utoipa::path(post, path = "/participants/{participant_id}/delete", tag = "pages", params(("participant_id" = i64, Path)), responses((status = 303)))]
+/// What deleting the participant takes with it, and the button that does it.
+#[utoipa::path(get, path = "/participants/{participant_id}/delete", tag = "pages", params(("participant_id" = i64, Path)), responses((status = 200)))]
+async fn confirm_delete_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
+    let participant = participants::get(&state.store.db, ParticipantId(access.target)).await?;
+    Ok(ctx.ok(&deletion::ConfirmPage {
+        ctx: ctx.clone(),
+        what: format!("participant {}", participant.code),
+        dependents: participants::dependents(&state.store.db, participant.id).await?,
+        action: format!("/participants/{}/delete", participant.id),
+        back: format!("/studies/{}#participants", access.study.id),
+    }))
+}
+
+#[utoipa::path(post, path = "/participants/{participant_id}/delete", tag = "pages", params(("participant_id" = i64, Path)), responses((status = 303), (status = 409)))]
 async fn delete_page(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
+    Form(agreed): Form<Cascade>,
 ) -> HttpResult<Response> {
-    participants::delete(&state.store, ParticipantId(access.target)).await?;
+    delete(&state, &access, &agreed).await?;
     Ok(redirect(
         &format!("/studies/{}#participants", access.study.id),
         Some("Participant deleted."),

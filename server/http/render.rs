@@ -250,3 +250,12 @@ pub async fn asset(Path(name): Path<String>, Query(q): Query<AssetQuery>) -> Res
     )
         .into_response()
 }
+
+/// A moment (Unix seconds) as people read it: `2026-12-16 14:05 UTC`.
+pub fn utc_minute(t: i64) -> String {
+    let format = time::macros::format_description!("[year]-[month]-[day] [hour]:[minute] UTC");
+    time::OffsetDateTime::from_unix_timestamp(t)
+        .ok()
+        .and_then(|t| t.format(&format).ok())
+        .unwrap_or_default()
+}

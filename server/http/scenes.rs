@@ -9,13 +9,14 @@ use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
-use super::auth::{Annotate, StudyAccess, View};
+use super::auth::{Annotate, StudyAccess, View, not_found_as};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
 use super::{AppState, download, upload};
 use crate::ids::VideoId;
 use crate::scene::cvat::CvatTrack;
 use crate::scene::{Edit, FEATURES, Scene, Slot, features, regions};
+use crate::store::scenes::SaveKind;
 use crate::store::{scenes, videos};
 use crate::study::Invalid;
 
@@ -31,16 +32,29 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(export_cvat, import_cvat).layer(DefaultBodyLimit::disable()))
 }
 
-/// The scene's tracks as CVAT for video 1.1 XML.
+#[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+struct Which {
+    /// A kept version (the scene's history); the current one without it.
+    version: Option<i64>,
+}
+
+/// The scene's tracks as CVAT for video 1.1 XML: the current version, or a kept one.
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene/cvat", tag = "scenes",
-    params(("video_id" = i64, Path)), responses((status = 200, content_type = "application/xml")))]
+    params(("video_id" = i64, Path), Which), responses((status = 200, content_type = "application/xml"), (status = 404)))]
 async fn export_cvat(
     State(state): State<AppState>,
     access: StudyAccess<View>,
+    Query(which): Query<Which>,
 ) -> HttpResult<Response> {
     let id = VideoId(access.target);
     let video = videos::get(&state.store.db, id).await?;
-    let (_, scene) = scenes::get(&state.store.db, id).await?;
+    let scene = match which.version {
+        None => scenes::get(&state.store.db, id).await?.1,
+        Some(v) => scenes::version(&state.store.db, id, v)
+            .await
+            .map_err(|e| not_found_as(e, "version"))?,
+    };
     let xml = crate::scene::cvat::export(
         &scene,
         video.width as u32,
@@ -107,7 +121,7 @@ async fn import_cvat(
     drop(file);
     let (_, current) = scenes::get(&state.store.db, VideoId(access.target)).await?;
     let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(current);
-    let saved = save(&state, &access, q.version, scene).await?;
+    let saved = save(&state, &access, q.version, scene, SaveKind::Import).await?;
     Ok(Json(CvatImported {
         version: saved.0.version,
         report,
@@ -115,10 +129,10 @@ async fn import_cvat(
 }
 
 #[derive(Serialize, Deserialize, utoipa::ToSchema)]
-struct Versioned {
+pub(super) struct Versioned {
     /// The version this document is based on (0 for a video never annotated).
-    version: i64,
-    scene: Scene,
+    pub(super) version: i64,
+    pub(super) scene: Scene,
 }
 
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene", tag = "scenes",
@@ -140,7 +154,7 @@ async fn put_scene(
     access: StudyAccess<Annotate>,
     Json(body): Json<Versioned>,
 ) -> HttpResult<Json<Versioned>> {
-    save(&state, &access, body.version, body.scene).await
+    save(&state, &access, body.version, body.scene, SaveKind::Save).await
 }
 
 async fn save(
@@ -148,6 +162,7 @@ async fn save(
     access: &StudyAccess<Annotate>,
     version: i64,
     scene: Scene,
+    kind: SaveKind,
 ) -> HttpResult<Json<Versioned>> {
     let id = VideoId(access.target);
     let video = videos::get(&state.store.db, id).await?;
@@ -158,7 +173,7 @@ async fn save(
             video.frame_count as u32,
         )
         .map_err(|e| Invalid::new("scene", e.to_string()))?;
-    let version = scenes::put(&state.store.db, id, version, &scene, access.user.id).await?;
+    let version = scenes::put(&state.store.db, id, version, &scene, access.user.id, kind).await?;
     Ok(Json(Versioned { version, scene }))
 }
 
@@ -188,7 +203,7 @@ async fn patch_scene(
             .apply(edit)
             .map_err(|e| Invalid::new("edits", e.to_string()))?;
     }
-    save(&state, &access, body.version, scene).await
+    save(&state, &access, body.version, scene, SaveKind::Autosave).await
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
@@ -292,6 +307,8 @@ struct AnnotatePage {
     study: crate::store::studies::Study,
     video: crate::store::videos::Video,
     slots: Vec<String>,
+    /// The scene's kept versions, newest first (the history panel).
+    versions: Vec<super::versions::VersionRow>,
 }
 
 /// The annotator: the video with a drawing overlay, per-track timelines, the persons'
@@ -309,6 +326,7 @@ async fn annotate_page(
         study: access.study,
         video,
         slots: Slot::ALL.iter().map(|s| s.name()).collect(),
+        versions: super::versions::rows(&state, VideoId(access.target)).await?,
     }))
 }
 
@@ -447,7 +465,7 @@ async fn cvat_import_page(
     let tracks = read_cvat(kept.clone()).await?;
     let (_, current) = scenes::get(&state.store.db, VideoId(access.target)).await?;
     let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(current);
-    save(&state, &access, version, scene).await?;
+    save(&state, &access, version, scene, SaveKind::Import).await?;
     // Imported: the kept file has served its purpose (a failed save keeps it for a retry).
     let _ = tokio::fs::remove_file(&kept).await;
     let mut message = format!("Imported {} track(s) from CVAT.", report.imported_tracks);

@@ -179,6 +179,8 @@ struct UsersPage {
     error: Option<Invalid>,
     /// An account and the password it was just given (made or reset), shown once.
     created: Option<(String, String)>,
+    /// When the last `gazelab backup` finished, where to, and how much; none before one.
+    last_backup: Option<String>,
 }
 
 impl UsersPage {
@@ -191,6 +193,15 @@ impl UsersPage {
             role: "experimenter".into(),
             error: None,
             created: None,
+            last_backup: crate::backup::last(&state.store).await?.map(|b| {
+                format!(
+                    "{}, {} files ({:.1} MB) to {}",
+                    super::render::utc_minute(b.finished_at),
+                    b.files,
+                    b.bytes as f64 / 1e6,
+                    b.path
+                )
+            }),
         })
     }
 }

@@ -3,7 +3,7 @@
 
 use askama::Template;
 use axum::body::Body;
-use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::extract::{DefaultBodyLimit, Query, Request, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
@@ -14,6 +14,7 @@ use utoipa_axum::routes;
 
 use super::AppState;
 use super::auth::{Manage, StudyAccess, View};
+use super::deletion::{self, Cascade};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
@@ -34,7 +35,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(upload_page).layer(DefaultBodyLimit::disable()))
         .routes(routes!(show_page))
         .routes(routes!(update_page))
-        .routes(routes!(delete_page))
+        .routes(routes!(confirm_delete_page, delete_page))
 }
 
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/videos", tag = "videos",
@@ -169,14 +170,28 @@ async fn update_api(
     ))
 }
 
+/// Deletes the video; with recordings or an annotation, only with `?cascade=true` (409
+/// naming them otherwise).
 #[utoipa::path(delete, path = "/api/v1/videos/{video_id}", tag = "videos",
-    params(("video_id" = i64, Path)), responses((status = 204), (status = 404)))]
+    params(("video_id" = i64, Path), Cascade), responses((status = 204), (status = 404), (status = 409)))]
 async fn delete_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
+    Query(agreed): Query<Cascade>,
 ) -> HttpResult<StatusCode> {
-    videos::delete(&state.store, VideoId(access.target)).await?;
+    delete(&state, &access, &agreed).await?;
     Ok(StatusCode::NO_CONTENT)
+}
+
+async fn delete(
+    state: &AppState,
+    access: &StudyAccess<Manage>,
+    agreed: &Cascade,
+) -> HttpResult<()> {
+    let id = VideoId(access.target);
+    let dependents = videos::dependents(&state.store.db, id).await?;
+    deletion::check("the video", &dependents, agreed)?;
+    Ok(videos::delete(&state.store, id).await?)
 }
 
 /// The video file itself, with `Range` support so players can seek.
@@ -357,12 +372,30 @@ async fn update_page(
     }
 }
 
-#[utoipa::path(post, path = "/videos/{video_id}/delete", tag = "pages", params(("video_id" = i64, Path)), responses((status = 303)))]
+/// What deleting the video takes with it, and the button that does it.
+#[utoipa::path(get, path = "/videos/{video_id}/delete", tag = "pages", params(("video_id" = i64, Path)), responses((status = 200)))]
+async fn confirm_delete_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    ctx: PageCtx,
+) -> HttpResult<Response> {
+    let video = videos::get(&state.store.db, VideoId(access.target)).await?;
+    Ok(ctx.ok(&deletion::ConfirmPage {
+        ctx: ctx.clone(),
+        what: format!("the video “{}”", video.title),
+        dependents: videos::dependents(&state.store.db, video.id).await?,
+        action: format!("/videos/{}/delete", video.id),
+        back: format!("/videos/{}", video.id),
+    }))
+}
+
+#[utoipa::path(post, path = "/videos/{video_id}/delete", tag = "pages", params(("video_id" = i64, Path)), responses((status = 303), (status = 409)))]
 async fn delete_page(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
+    Form(agreed): Form<Cascade>,
 ) -> HttpResult<Response> {
-    videos::delete(&state.store, VideoId(access.target)).await?;
+    delete(&state, &access, &agreed).await?;
     Ok(redirect(
         &format!("/studies/{}#videos", access.study.id),
         Some("Video deleted."),

@@ -149,6 +149,38 @@ async fn connect(path: &Path) -> StoreResult<SqlitePool> {
         .await?)
 }
 
+/// What deleting a row would take with it: counted nouns, none when nothing depends on it.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
+pub struct Dependents(pub Vec<(String, i64)>);
+
+impl Dependents {
+    /// The counts that are not zero, each as `(n, singular, plural)`.
+    fn of(counts: &[(i64, &str, &str)]) -> Dependents {
+        Dependents(
+            counts
+                .iter()
+                .filter(|(n, _, _)| *n > 0)
+                .map(|(n, one, many)| (if *n == 1 { *one } else { *many }.to_owned(), *n))
+                .collect(),
+        )
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+}
+
+impl std::fmt::Display for Dependents {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let parts: Vec<String> = self
+            .0
+            .iter()
+            .map(|(what, n)| format!("{n} {what}"))
+            .collect();
+        f.write_str(&parts.join(", "))
+    }
+}
+
 /// Deletes one row by id with `sql` (`DELETE FROM … WHERE id = ?`), then the files that
 /// no row refers to any more: deleting a video, participant or recording frees its files.
 pub(crate) async fn delete_collecting<'q, Id>(

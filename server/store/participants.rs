@@ -96,6 +96,20 @@ pub async fn update(
 }
 
 /// Deletes the participant with their recordings, and files nothing else uses.
+/// What deleting the participant also deletes: their recordings (with gaze and labels).
+pub async fn dependents(db: &SqlitePool, id: ParticipantId) -> StoreResult<super::Dependents> {
+    let recordings: i64 =
+        sqlx::query_scalar("SELECT count(*) FROM recordings WHERE participant_id = ?")
+            .bind(id)
+            .fetch_one(db)
+            .await?;
+    Ok(super::Dependents::of(&[(
+        recordings,
+        "recording",
+        "recordings",
+    )]))
+}
+
 pub async fn delete(store: &Store, id: ParticipantId) -> StoreResult<()> {
     super::delete_collecting(store, "DELETE FROM participants WHERE id = ?", id).await
 }

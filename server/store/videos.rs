@@ -126,6 +126,28 @@ pub async fn update(db: &SqlitePool, id: VideoId, draft: &VideoDraft) -> StoreRe
 }
 
 /// Deletes the video, and its file when no other video uses the same content.
+/// What deleting the video also deletes: its recordings (with their gaze and labels) and
+/// its annotation's kept versions.
+pub async fn dependents(db: &SqlitePool, id: VideoId) -> StoreResult<super::Dependents> {
+    let (recordings, versions, keyframes): (i64, i64, i64) = sqlx::query_as(
+        "SELECT (SELECT count(*) FROM recordings WHERE video_id = ?1),
+                (SELECT count(*) FROM scene_versions WHERE video_id = ?1),
+                coalesce((SELECT keyframes FROM scene_versions WHERE video_id = ?1 ORDER BY version DESC LIMIT 1), 0)",
+    )
+    .bind(id)
+    .fetch_one(db)
+    .await?;
+    Ok(super::Dependents::of(&[
+        (recordings, "recording", "recordings"),
+        (keyframes, "annotated keyframe", "annotated keyframes"),
+        (
+            versions,
+            "saved annotation version",
+            "saved annotation versions",
+        ),
+    ]))
+}
+
 pub async fn delete(store: &Store, id: VideoId) -> StoreResult<()> {
     super::delete_collecting(store, "DELETE FROM videos WHERE id = ?", id).await
 }

@@ -11,41 +11,58 @@ use tokio::process::{Child, Command};
 
 use crate::helpers::{Api, fixture_video, message};
 
-/// A server process over a fresh data folder with an admin's API token.
-struct Server {
-    child: Child,
-    base: String,
-    api: Api,
-    _dir: tempfile::TempDir,
+/// A fresh data folder with the admin admin@lab.example (password [`PASSWORD`]); the
+/// folder, its `data` folder and the admin's API token.
+///
+/// [`PASSWORD`]: crate::helpers::PASSWORD
+pub(crate) async fn admin_folder() -> (tempfile::TempDir, std::path::PathBuf, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let store = gazelab::store::Store::open(&data).await.unwrap();
+    let (admin, _) = gazelab::admin::add_user(
+        &store,
+        "admin@lab.example",
+        gazelab::account::Role::Admin,
+        Some(gazelab::account::Password::new(crate::helpers::PASSWORD)),
+    )
+    .await
+    .unwrap();
+    let (_, token) = gazelab::store::tokens::create(&store.db, admin.id, "attack")
+        .await
+        .unwrap();
+    store.db.close().await;
+    (dir, data, token)
+}
+
+/// A server process (the built binary on a random port) with an API client.
+pub(crate) struct Server {
+    pub(crate) child: Child,
+    pub(crate) base: String,
+    pub(crate) api: Api,
+    _dir: Option<tempfile::TempDir>,
 }
 
 impl Server {
+    /// Over a fresh data folder, with an admin's API token.
     async fn start(flags: &[&str]) -> Server {
-        let dir = tempfile::tempdir().unwrap();
-        let data = dir.path().join("data");
-        let store = gazelab::store::Store::open(&data).await.unwrap();
-        let (admin, _) = gazelab::admin::add_user(
-            &store,
-            "admin@lab.example",
-            gazelab::account::Role::Admin,
-            Some(gazelab::account::Password::new(crate::helpers::PASSWORD)),
-        )
-        .await
-        .unwrap();
-        let (_, token) = gazelab::store::tokens::create(&store.db, admin.id, "attack")
-            .await
-            .unwrap();
-        store.db.close().await;
+        let (dir, data, token) = admin_folder().await;
+        let mut server = Server::spawn(&data, &token, flags).await;
+        server._dir = Some(dir);
+        server
+    }
+
+    /// `gazelab serve` over `data` (no workers unless `flags` say so), its API called with
+    /// `token`.
+    pub(crate) async fn spawn(data: &std::path::Path, token: &str, flags: &[&str]) -> Server {
+        let workers: &[&str] = if flags.contains(&"--workers") {
+            &[]
+        } else {
+            &["--workers", "0"]
+        };
         let mut child = Command::new(env!("CARGO_BIN_EXE_gazelab"))
-            .args([
-                "serve",
-                "--bind",
-                "127.0.0.1:0",
-                "--workers",
-                "0",
-                "--data-dir",
-            ])
-            .arg(&data)
+            .args(["serve", "--bind", "127.0.0.1:0", "--data-dir"])
+            .arg(data)
+            .args(workers)
             .args(flags)
             .stdout(Stdio::piped())
             .kill_on_drop(true)
@@ -64,12 +81,12 @@ impl Server {
                 .unwrap()
                 .trim_end_matches('/')
         );
-        let api = Api::with_token(&base, &token);
+        let api = Api::with_token(&base, token);
         Server {
             child,
             base,
             api,
-            _dir: dir,
+            _dir: None,
         }
     }
 

@@ -84,6 +84,7 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
             Who::Annotator => {
                 method == Method::GET
                     && !path.ends_with("/timeline")
+                    && !path.ends_with("/delete")
                     && ((path.contains("video") && !path.ends_with("/new"))
                         || path == "/api/v1/studies/{study_id}"
                         || path == "/studies/{study_id}")
@@ -198,6 +199,13 @@ impl World {
         let video = owner.upload(study, fixture_video(), &[]).await.1["id"]
             .as_i64()
             .unwrap();
+        // A saved annotation, so the scene's history has a version to read and restore.
+        owner
+            .put(
+                &format!("/api/v1/videos/{video}/scene"),
+                json!({"version": 0, "scene": {"tracks": []}}),
+            )
+            .await;
         let member = self
             .app
             .add_user(&format!("member{n}@lab.example"), Role::Annotator)
@@ -344,7 +352,8 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
                 .replace("{dataset_id}", &ids.dataset.to_string())
                 .replace("{job_id}", &ids.job.to_string())
                 .replace("{model_id}", &ids.model.to_string())
-                .replace("{token_id}", &token_id.to_string());
+                .replace("{token_id}", &token_id.to_string())
+                .replace("{version}", "1");
             let is_api = path.starts_with("/api/");
             let response = match (caller, is_api) {
                 (None, _) => {

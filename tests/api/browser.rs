@@ -92,9 +92,20 @@ async fn click(c: &Client, css: &str) {
 
 /// Logs in through the form as the demo's admin, as a newcomer to the demo does.
 async fn log_in_as_demo_admin(c: &Client, app: &crate::helpers::TestApp) {
+    log_in(
+        c,
+        app,
+        gazelab::demo::DEMO_EMAIL,
+        gazelab::demo::DEMO_PASSWORD,
+    )
+    .await;
+}
+
+/// Logs in through the form.
+async fn log_in(c: &Client, app: &crate::helpers::TestApp, email: &str, password: &str) {
     c.goto(&app.url("/login")).await.unwrap();
-    fill(c, "#email", gazelab::demo::DEMO_EMAIL).await;
-    fill(c, "#password", gazelab::demo::DEMO_PASSWORD).await;
+    fill(c, "#email", email).await;
+    fill(c, "#password", password).await;
     click(c, "form[action='/login'] button").await;
     element(c, "header .who").await;
 }
@@ -538,11 +549,7 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
     let c = browser(port, profile.path()).await;
-    c.goto(&app.url("/login")).await.unwrap();
-    fill(&c, "#email", "ann@lab.example").await;
-    fill(&c, "#password", PASSWORD).await;
-    click(&c, "form[action='/login'] button").await;
-    element(&c, "header .who").await;
+    log_in(&c, &app, "ann@lab.example", PASSWORD).await;
     c.goto(&app.url(&format!("/videos/{video}/annotate")))
         .await
         .unwrap();
@@ -838,5 +845,66 @@ async fn the_replay_page_plays_the_video_with_the_models_target_beside_the_parti
     assert_eq!(shown["pixel"], json!([255, 221, 0, 255]), "{shown} {r}");
 
     the_cursor_follows_the_video(&c).await;
+    c.close().await.unwrap();
+}
+
+/// A scene wiped by one request is brought back from the history panel: the annotator
+/// restores the version before the wipe and the boxes are there again, on the page and in
+/// the stored scene.
+#[tokio::test]
+async fn a_wiped_scene_is_restored_from_the_history_panel() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let video = api
+        .upload(study, crate::helpers::fixture_video(), &[])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+    let scene = format!("/api/v1/videos/{video}/scene");
+    let work = json!({"tracks": [{"slot": "person1.body", "keyframes": [
+        {"frame": 0, "x": 10, "y": 10, "w": 50, "h": 90},
+        {"frame": 30, "x": 60, "y": 10, "w": 50, "h": 90}]}]});
+    assert_eq!(
+        api.put(&scene, json!({"version": 0, "scene": work}))
+            .await
+            .0,
+        200
+    );
+    assert_eq!(
+        api.put(&scene, json!({"version": 1, "scene": {"tracks": []}}))
+            .await
+            .0,
+        200
+    );
+
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    log_in(&c, &app, "ada@lab.example", PASSWORD).await;
+    c.goto(&app.url(&format!("/videos/{video}/annotate")))
+        .await
+        .unwrap();
+    element(&c, "#annotator[data-ready='true']").await;
+    keyframes_listed(&c, "person1.body", 0).await;
+    let history = text_of(&c, "#history").await;
+    assert!(history.contains("ada@lab.example"), "{history}");
+    click(&c, "#history tr[data-version='1'] button").await;
+    element(&c, "#annotator[data-ready='true']").await;
+    keyframes_listed(&c, "person1.body", 2).await;
+    assert!(
+        text_of(&c, "#history tr[data-version='3']")
+            .await
+            .contains("restore")
+    );
+    let (_, now) = api.get(&scene).await;
+    assert_eq!(now["version"], 3);
+    assert_eq!(
+        now["scene"]["tracks"][0]["keyframes"]
+            .as_array()
+            .unwrap()
+            .len(),
+        2
+    );
     c.close().await.unwrap();
 }

@@ -2,9 +2,11 @@
 
 mod abuse;
 mod authz;
+mod backup;
 mod browser;
 mod cli;
 mod corpus;
+mod crash;
 mod credentials;
 mod datasets;
 mod eyelink;

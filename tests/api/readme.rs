@@ -261,7 +261,7 @@ async fn the_readme_commands_work_as_written() {
     drop(demo);
 
     let real = blocks(&readme, "Running it for real");
-    assert_eq!(real.len(), 1, "{real:?}");
+    assert_eq!(real.len(), 2, "serving, then backing up: {real:?}");
     let dir = working_folder();
     let (outputs, server, base) = run_block(&real[0], dir.path()).await;
     let created = outputs
@@ -279,5 +279,13 @@ async fn the_readme_commands_work_as_written() {
     login_at(&base, email, password)
         .await
         .unwrap_or_else(|r| panic!("the new admin cannot log in: {}", r.status()));
+    // The backup and its restore, while the server runs.
+    let mut said = Vec::new();
+    for line in &real[1] {
+        said.push(run(&as_run_here(line, dir.path()), dir.path()).await);
+    }
+    assert!(said[0].contains("backed up"), "{said:?}");
+    assert!(said[1].contains("every SHA-256 checked"), "{said:?}");
+    assert!(dir.path().join("srv/gazelab-restored/gazelab.db").is_file());
     drop(server);
 }

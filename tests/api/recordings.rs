@@ -521,3 +521,83 @@ async fn concurrent_identical_uploads_and_deletes_never_leave_a_row_without_its_
     }
     assert_eq!(app.count("blob_holds").await, 0, "every hold ended");
 }
+
+/// Deleting a video or participant that has recordings asks first: the API answers 409
+/// naming what would go unless `?cascade=true`; the page shows the counts and deletes only
+/// from its confirmation form. Nothing goes before that.
+#[tokio::test]
+async fn deleting_a_video_or_participant_with_recordings_says_what_goes_and_asks_first() {
+    let app = spawn_app().await;
+    let (api, study, participant, video) = paper_setup(&app).await;
+    import_example(&api, participant, video, 5.0).await;
+    let scene = format!("/api/v1/videos/{video}/scene");
+    let boxes = json!({"tracks": [{"slot": "box", "keyframes": [{"frame": 0, "x": 1, "y": 1, "w": 5, "h": 5}]}]});
+    api.put(&scene, json!({"version": 0, "scene": boxes})).await;
+
+    let (status, body) = crate::helpers::json(
+        api.request(reqwest::Method::DELETE, &format!("/api/v1/videos/{video}"))
+            .send()
+            .await
+            .unwrap(),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+    assert!(
+        message(&body).contains("1 recording, 1 annotated keyframe, 1 saved annotation version")
+            && message(&body).contains("?cascade=true"),
+        "{body}"
+    );
+    let (status, body) = crate::helpers::json(
+        api.request(
+            reqwest::Method::DELETE,
+            &format!("/api/v1/participants/{participant}"),
+        )
+        .send()
+        .await
+        .unwrap(),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT, "{body}");
+    assert!(message(&body).contains("1 recording"), "{body}");
+    assert_eq!(
+        (app.count("videos").await, app.count("recordings").await),
+        (1, 1)
+    );
+
+    // The page: the counts first, the delete only from the confirmation's form.
+    app.add_user("ada2@lab.example", gazelab::account::Role::Admin)
+        .await;
+    let browser = app.login("ada2@lab.example").await;
+    let page = browser.get(&format!("/videos/{video}/delete")).await;
+    assert_eq!(page.status(), StatusCode::OK);
+    let html = page.text().await.unwrap();
+    let listed = crate::helpers::between(&html, r#"<ul id="dependents">"#, "</ul>");
+    assert!(listed.contains("<strong>1</strong> recording"), "{listed}");
+    assert!(
+        listed.contains("<strong>1</strong> annotated keyframe"),
+        "{listed}"
+    );
+    let refused = browser
+        .submit(&format!("/videos/{video}/delete"), &[])
+        .await;
+    assert_eq!(refused.status(), StatusCode::CONFLICT);
+    assert_eq!(app.count("recordings").await, 1);
+    let done = browser
+        .submit(&format!("/videos/{video}/delete"), &[("cascade", "true")])
+        .await;
+    assert_eq!(done.status(), StatusCode::SEE_OTHER);
+    assert_eq!(
+        (app.count("videos").await, app.count("recordings").await),
+        (0, 0)
+    );
+    assert_eq!(app.count("scene_versions").await, 0);
+
+    // Without dependents now: the participant goes without asking; the study stays.
+    assert_eq!(
+        api.delete(&format!("/api/v1/participants/{participant}"))
+            .await,
+        StatusCode::NO_CONTENT
+    );
+    let (status, _) = api.get(&format!("/api/v1/studies/{study}")).await;
+    assert_eq!(status, StatusCode::OK);
+}

@@ -451,3 +451,125 @@ async fn a_cvat_export_over_the_upload_limit_is_refused_with_the_limit_and_its_s
     assert!(message(&body).contains("--max-upload-bytes"), "{body}");
     assert!(app.stored_files().iter().all(|f| !f.contains("/data/tmp/")));
 }
+
+/// Every save is kept: the autosave's edits of a minute as one version, each PUT, import
+/// and restore as its own. A PUT of an empty scene wipes nothing for good: the version
+/// before it reads back, exports as CVAT XML and is restored as a new version.
+#[tokio::test]
+async fn every_saved_version_is_kept_and_any_one_is_restored_as_a_new_version() {
+    let app = crate::helpers::spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let video = api
+        .upload(study, crate::helpers::fixture_video(), &[])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+    let scene = format!("/api/v1/videos/{video}/scene");
+    let first = json!({"tracks": [{"slot": "person1.body", "keyframes": [
+        {"frame": 0, "x": 10, "y": 10, "w": 50, "h": 90}]}]});
+    assert_eq!(
+        api.put(&scene, json!({"version": 0, "scene": first}))
+            .await
+            .0,
+        StatusCode::OK
+    );
+    // Two autosave edits within the minute: one version.
+    for (version, frame) in [(1, 20), (2, 40)] {
+        let edit = json!({"version": version, "edits": [{"op": "set_keyframe", "slot": "person1.body",
+            "keyframe": {"frame": frame, "x": 20, "y": 10, "w": 50, "h": 90}}]});
+        let (status, body) = crate::helpers::json(
+            api.request(reqwest::Method::PATCH, &scene)
+                .json(&edit)
+                .send()
+                .await
+                .unwrap(),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "{body}");
+    }
+    // One request wipes the scene.
+    let (status, _) = api
+        .put(&scene, json!({"version": 3, "scene": {"tracks": []}}))
+        .await;
+    assert_eq!(status, StatusCode::OK);
+    let (_, versions) = api.get(&format!("{scene}/versions")).await;
+    let listed: Vec<(i64, &str, i64)> = versions
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| {
+            (
+                v["version"].as_i64().unwrap(),
+                v["kind"].as_str().unwrap(),
+                v["keyframes"].as_i64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(listed, [(4, "save", 0), (3, "autosave", 3), (1, "save", 1)]);
+    assert_eq!(versions[0]["saved_by"], "ada@lab.example");
+
+    // The wiped work reads back and exports.
+    let (_, kept) = api.get(&format!("{scene}/versions/3")).await;
+    assert_eq!(
+        kept["scene"]["tracks"][0]["keyframes"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3
+    );
+    let xml = api.text(&format!("{scene}/cvat?version=3")).await;
+    assert!(
+        xml.contains("person1.body") && xml.matches("<box ").count() >= 3,
+        "{xml}"
+    );
+    let (status, _) = api.get(&format!("{scene}/versions/2")).await;
+    assert_eq!(status, StatusCode::NOT_FOUND, "absorbed into version 3");
+
+    // Restored as version 5; versions 1–4 stay.
+    let (status, restored) = api
+        .post(&format!("{scene}/versions/3/restore"), json!({}))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{restored}");
+    assert_eq!(restored["version"], 5);
+    let (_, now) = api.get(&scene).await;
+    assert_eq!(
+        (now["version"].clone(), now["scene"].clone()),
+        (json!(5), kept["scene"].clone())
+    );
+    let (_, versions) = api.get(&format!("{scene}/versions")).await;
+    assert_eq!(versions.as_array().unwrap().len(), 4);
+    assert_eq!(
+        (
+            versions[0]["kind"].as_str(),
+            versions[0]["keyframes"].as_i64()
+        ),
+        (Some("restore"), Some(3))
+    );
+
+    // An autosave after a minute, or by someone else, starts a version of its own.
+    sqlx::query("UPDATE scene_versions SET started_at = started_at - 61")
+        .execute(&app.store.db)
+        .await
+        .unwrap();
+    for version in [5, 6] {
+        let edit = json!({"version": version, "edits": [{"op": "delete_keyframe", "slot": "person1.body", "frame": 40 - 20 * (version - 5)}]});
+        let response = api
+            .request(reqwest::Method::PATCH, &scene)
+            .json(&edit)
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(response.status(), StatusCode::OK);
+        sqlx::query("UPDATE scene_versions SET started_at = started_at - 61")
+            .execute(&app.store.db)
+            .await
+            .unwrap();
+    }
+    let (_, versions) = api.get(&format!("{scene}/versions")).await;
+    assert_eq!(versions.as_array().unwrap().len(), 6);
+    let (status, _) = api
+        .post(&format!("{scene}/versions/99/restore"), json!({}))
+        .await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+}

@@ -1,0 +1,357 @@
+//! Backups of a data folder, taken while the server runs, and their restore. An archive is
+//! a zip (stored, not compressed: videos and gzipped recordings do not shrink) of a
+//! consistent copy of the database (SQLite's `VACUUM INTO`), every file it refers to, and
+//! a manifest with each file's size and SHA-256, written last. A restore checks every sum
+//! before the folder it makes is put in place, so a damaged archive restores nothing.
+
+use std::fs::File;
+use std::io::{self, BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::store::{Store, StoreError, now};
+
+/// The manifest's name in the archive, and its format.
+const MANIFEST: &str = "MANIFEST.json";
+const FORMAT: &str = "gazelab-backup/1";
+const DATABASE: &str = "gazelab.db";
+
+#[derive(Debug, thiserror::Error)]
+pub enum BackupError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("{0}")]
+    Io(#[from] io::Error),
+    #[error("the archive: {0}")]
+    Zip(#[from] zip::result::ZipError),
+    /// The archive is not one of ours, or it was damaged: what is wrong.
+    #[error("{0}")]
+    Damaged(String),
+    /// The place to restore into is taken.
+    #[error("{0}")]
+    Refused(String),
+}
+
+pub type BackupResult<T> = Result<T, BackupError>;
+
+/// One file of the archive as the manifest lists it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Entry {
+    path: String,
+    bytes: u64,
+    sha256: String,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct Manifest {
+    format: String,
+    created_at: i64,
+    files: Vec<Entry>,
+}
+
+/// What a backup or restore handled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Summary {
+    pub files: usize,
+    pub bytes: u64,
+}
+
+/// Writes a backup of the store (whose data folder is `data_dir`) to `to`. Uploads and
+/// deletes go on meanwhile: the files the copy of the database refers to are held (as an
+/// upload holds its file) until they are in the archive.
+pub async fn backup(store: &Store, data_dir: &Path, to: &Path) -> BackupResult<Summary> {
+    let holds: Vec<i64> = sqlx::query_scalar(
+        "INSERT INTO blob_holds (sha256, created_at) SELECT sha256, ? FROM blobs RETURNING id",
+    )
+    .bind(now())
+    .fetch_all(&store.db)
+    .await
+    .map_err(StoreError::from)?;
+    let result = write_archive(store, data_dir, to).await;
+    let released = release(store, &holds).await;
+    let summary = result?;
+    released?;
+    sqlx::query("INSERT INTO backups (finished_at, path, files, bytes) VALUES (?, ?, ?, ?)")
+        .bind(now())
+        .bind(to.display().to_string())
+        .bind(summary.files as i64)
+        .bind(summary.bytes as i64)
+        .execute(&store.db)
+        .await
+        .map_err(StoreError::from)?;
+    Ok(summary)
+}
+
+async fn release(store: &Store, holds: &[i64]) -> BackupResult<()> {
+    for chunk in holds.chunks(500) {
+        let list = chunk
+            .iter()
+            .map(i64::to_string)
+            .collect::<Vec<_>>()
+            .join(",");
+        sqlx::query(sqlx::AssertSqlSafe(format!(
+            "DELETE FROM blob_holds WHERE id IN ({list})"
+        )))
+        .execute(&store.db)
+        .await
+        .map_err(StoreError::from)?;
+    }
+    Ok(())
+}
+
+async fn write_archive(store: &Store, data_dir: &Path, to: &Path) -> BackupResult<Summary> {
+    let tmp = data_dir.join("tmp");
+    std::fs::create_dir_all(&tmp)?;
+    let snapshot = tmp.join(format!("backup-{}.db", crate::account::new_secret()));
+    let _remove = Removal(snapshot.clone());
+    sqlx::query("VACUUM INTO ?")
+        .bind(snapshot.display().to_string())
+        .execute(&store.db)
+        .await
+        .map_err(StoreError::from)?;
+    // The copy's holds are the live uploads' (and this backup's): a restored folder has no
+    // upload in flight.
+    let shas = tidy_snapshot(&snapshot).await?;
+    let blobs = store.blobs.clone();
+    let (data_dir, to) = (data_dir.to_owned(), to.to_owned());
+    tokio::task::spawn_blocking(move || {
+        let mut files = vec![(DATABASE.to_owned(), snapshot)];
+        for sha in shas {
+            let path = blobs.path_of(&sha);
+            let name = path
+                .strip_prefix(&data_dir)
+                .map_err(|_| {
+                    BackupError::Damaged(format!("{} is outside the data folder", path.display()))
+                })?
+                .to_string_lossy()
+                .into_owned();
+            files.push((name, path));
+        }
+        zip_files(&files, &to)
+    })
+    .await
+    .map_err(|e| BackupError::Io(io::Error::other(e.to_string())))?
+}
+
+/// Forgets the copy's upload holds; the files its rows refer to.
+async fn tidy_snapshot(snapshot: &Path) -> BackupResult<Vec<String>> {
+    use sqlx::Connection as _;
+    let options = sqlx::sqlite::SqliteConnectOptions::new().filename(snapshot);
+    let mut conn = sqlx::SqliteConnection::connect_with(&options)
+        .await
+        .map_err(StoreError::from)?;
+    sqlx::query("DELETE FROM blob_holds")
+        .execute(&mut conn)
+        .await
+        .map_err(StoreError::from)?;
+    let shas = sqlx::query_scalar("SELECT sha256 FROM blobs ORDER BY sha256")
+        .fetch_all(&mut conn)
+        .await
+        .map_err(StoreError::from)?;
+    conn.close().await.map_err(StoreError::from)?;
+    Ok(shas)
+}
+
+/// Writes `files` (archive name, path) and their manifest into a zip at `to`, through a
+/// temporary file renamed at the end, so a backup cut off leaves no archive that looks whole.
+fn zip_files(files: &[(String, PathBuf)], to: &Path) -> BackupResult<Summary> {
+    let partial = to.with_extension("partial");
+    let _remove = Removal(partial.clone());
+    let mut zip = zip::ZipWriter::new(BufWriter::new(File::create(&partial)?));
+    let options = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Stored)
+        .large_file(true);
+    let mut entries = Vec::with_capacity(files.len());
+    for (name, path) in files {
+        zip.start_file(name.as_str(), options)?;
+        let mut hashing = Hashing::new(&mut zip);
+        io::copy(&mut BufReader::new(File::open(path)?), &mut hashing)?;
+        let (bytes, sha256) = hashing.finish();
+        entries.push(Entry {
+            path: name.clone(),
+            bytes,
+            sha256,
+        });
+    }
+    let manifest = Manifest {
+        format: FORMAT.into(),
+        created_at: now(),
+        files: entries,
+    };
+    zip.start_file(MANIFEST, options)?;
+    serde_json::to_writer_pretty(&mut zip, &manifest).map_err(io::Error::other)?;
+    let file = zip.finish()?.into_inner().map_err(|e| e.into_error())?;
+    file.sync_all()?;
+    std::fs::rename(&partial, to)?;
+    Ok(Summary {
+        files: manifest.files.len(),
+        bytes: manifest.files.iter().map(|e| e.bytes).sum(),
+    })
+}
+
+/// Restores an archive into `data_dir`, which must not exist or be empty. Every file is
+/// checked against the manifest (and every stored file against its name) in a folder beside
+/// it, which becomes `data_dir` only when all of them are right.
+pub fn restore(from: &Path, data_dir: &Path) -> BackupResult<Summary> {
+    if data_dir.exists() && std::fs::read_dir(data_dir)?.next().is_some() {
+        return Err(BackupError::Refused(format!(
+            "{} is not empty; restore into a new folder, then point the server at it",
+            data_dir.display()
+        )));
+    }
+    let staging = data_dir.with_extension("restoring");
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging)?;
+    }
+    let mut cleanup = Removal(staging.clone());
+    let summary = unpack(from, &staging)?;
+    if data_dir.exists() {
+        std::fs::remove_dir(data_dir)?;
+    }
+    std::fs::rename(&staging, data_dir)?;
+    cleanup.0 = PathBuf::new();
+    Ok(summary)
+}
+
+fn unpack(from: &Path, into: &Path) -> BackupResult<Summary> {
+    let mut archive = zip::ZipArchive::new(BufReader::new(File::open(from)?))?;
+    let manifest: Manifest = {
+        let mut text = String::new();
+        archive
+            .by_name(MANIFEST)
+            .map_err(|_| {
+                BackupError::Damaged(
+                    "the archive has no manifest: it is not a gazelab backup, or it was cut off"
+                        .into(),
+                )
+            })?
+            .read_to_string(&mut text)?;
+        serde_json::from_str(&text)
+            .map_err(|e| BackupError::Damaged(format!("the manifest cannot be read: {e}")))?
+    };
+    if manifest.format != FORMAT {
+        return Err(BackupError::Damaged(format!(
+            "the archive is a {}, not a {FORMAT}",
+            manifest.format
+        )));
+    }
+    if !manifest.files.iter().any(|e| e.path == DATABASE) {
+        return Err(BackupError::Damaged("the archive holds no database".into()));
+    }
+    for entry in &manifest.files {
+        let relative = Path::new(&entry.path);
+        // Names come from the archive: only plain relative paths inside the folder.
+        if relative.is_absolute()
+            || relative
+                .components()
+                .any(|c| !matches!(c, std::path::Component::Normal(_)))
+        {
+            return Err(BackupError::Damaged(format!(
+                "{}: not a path inside the folder",
+                entry.path
+            )));
+        }
+        let target = into.join(relative);
+        std::fs::create_dir_all(target.parent().expect("a file's folder"))?;
+        let mut file = archive
+            .by_name(&entry.path)
+            .map_err(|_| BackupError::Damaged(format!("{} is listed but missing", entry.path)))?;
+        let mut out = BufWriter::new(File::create(&target)?);
+        let mut hashing = Hashing::new(&mut out);
+        // The zip's own checksum may catch the damage first.
+        io::copy(&mut file, &mut hashing)
+            .map_err(|e| BackupError::Damaged(format!("{} is damaged: {e}", entry.path)))?;
+        let (bytes, sha256) = hashing.finish();
+        if bytes != entry.bytes || sha256 != entry.sha256 {
+            return Err(BackupError::Damaged(format!(
+                "{} is damaged: {bytes} bytes with SHA-256 {sha256}, the manifest says {} bytes with {}",
+                entry.path, entry.bytes, entry.sha256
+            )));
+        }
+        // A stored file is named by its content.
+        if entry.path.starts_with("blobs/") && !entry.path.ends_with(&sha256) {
+            return Err(BackupError::Damaged(format!(
+                "{}: its content's SHA-256 is {sha256}",
+                entry.path
+            )));
+        }
+        out.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+    }
+    Ok(Summary {
+        files: manifest.files.len(),
+        bytes: manifest.files.iter().map(|e| e.bytes).sum(),
+    })
+}
+
+/// A writer that counts and hashes what passes through it.
+struct Hashing<W> {
+    inner: W,
+    sha: Sha256,
+    bytes: u64,
+}
+
+impl<W: Write> Hashing<W> {
+    fn new(inner: W) -> Self {
+        Hashing {
+            inner,
+            sha: Sha256::new(),
+            bytes: 0,
+        }
+    }
+
+    fn finish(self) -> (u64, String) {
+        (self.bytes, hex(&self.sha.finalize()))
+    }
+}
+
+impl<W: Write> Write for Hashing<W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.sha.update(&buf[..n]);
+        self.bytes += n as u64;
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Removes a file or folder when dropped, unless its path was emptied.
+struct Removal(PathBuf);
+
+impl Drop for Removal {
+    fn drop(&mut self) {
+        if self.0.as_os_str().is_empty() {
+            return;
+        }
+        if self.0.is_dir() {
+            let _ = std::fs::remove_dir_all(&self.0);
+        } else {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
+}
+
+/// The last backup: when it finished, where it went, how much it held.
+#[derive(Debug, Clone, sqlx::FromRow)]
+pub struct LastBackup {
+    pub finished_at: i64,
+    pub path: String,
+    pub files: i64,
+    pub bytes: i64,
+}
+
+pub async fn last(store: &Store) -> Result<Option<LastBackup>, StoreError> {
+    Ok(sqlx::query_as(
+        "SELECT finished_at, path, files, bytes FROM backups ORDER BY id DESC LIMIT 1",
+    )
+    .fetch_optional(&store.db)
+    .await?)
+}

@@ -1,0 +1,123 @@
+//! A scene's history: every kept version listed (who, when, how many keyframes), any one
+//! read back or exported, and any one restored, which saves it as a new version so that
+//! nothing is ever rewritten.
+
+use axum::extract::{Path, State};
+use axum::response::Response;
+use serde::Serialize;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+use super::AppState;
+use super::auth::{Annotate, StudyAccess, View, not_found_as};
+use super::error::HttpResult;
+use super::extract::Json;
+use super::render::{redirect, utc_minute};
+use super::scenes::Versioned;
+use crate::ids::VideoId;
+use crate::store::scenes::{self, SceneVersion};
+
+pub fn routes() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(list_api))
+        .routes(routes!(get_api))
+        .routes(routes!(restore_api))
+        .routes(routes!(restore_page))
+}
+
+/// The kept versions, newest first: explicit saves, imports and restores each, the
+/// autosave's edits one per minute of editing.
+#[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene/versions", tag = "scenes",
+    params(("video_id" = i64, Path)), responses((status = 200, body = [SceneVersion])))]
+async fn list_api(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+) -> HttpResult<Json<Vec<SceneVersion>>> {
+    Ok(Json(
+        scenes::versions(&state.store.db, VideoId(access.target)).await?,
+    ))
+}
+
+/// One kept version's scene (CVAT XML: `…/scene/cvat?version=`).
+#[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene/versions/{version}", tag = "scenes",
+    params(("video_id" = i64, Path), ("version" = i64, Path)), responses((status = 200, body = Versioned), (status = 404)))]
+async fn get_api(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+    Path((_, version)): Path<(i64, i64)>,
+) -> HttpResult<Json<Versioned>> {
+    let scene = scenes::version(&state.store.db, VideoId(access.target), version)
+        .await
+        .map_err(|e| not_found_as(e, "version"))?;
+    Ok(Json(Versioned { version, scene }))
+}
+
+/// Makes a kept version current again, saved as a new version; the answer is the scene as
+/// now stored.
+#[utoipa::path(post, path = "/api/v1/videos/{video_id}/scene/versions/{version}/restore", tag = "scenes",
+    params(("video_id" = i64, Path), ("version" = i64, Path)), responses((status = 200, body = Versioned), (status = 404)))]
+async fn restore_api(
+    State(state): State<AppState>,
+    access: StudyAccess<Annotate>,
+    Path((_, version)): Path<(i64, i64)>,
+) -> HttpResult<Json<Versioned>> {
+    let (version, scene) = restore(&state, &access, version).await?;
+    Ok(Json(Versioned { version, scene }))
+}
+
+async fn restore(
+    state: &AppState,
+    access: &StudyAccess<Annotate>,
+    version: i64,
+) -> HttpResult<(i64, crate::scene::Scene)> {
+    scenes::restore(
+        &state.store.db,
+        VideoId(access.target),
+        version,
+        access.user.id,
+    )
+    .await
+    .map_err(|e| not_found_as(e, "version"))
+}
+
+/// The history panel's restore button: back to the annotator with the restored scene.
+#[utoipa::path(post, path = "/videos/{video_id}/scene/versions/{version}/restore", tag = "pages",
+    params(("video_id" = i64, Path), ("version" = i64, Path)), responses((status = 303), (status = 404)))]
+async fn restore_page(
+    State(state): State<AppState>,
+    access: StudyAccess<Annotate>,
+    Path((_, version)): Path<(i64, i64)>,
+) -> HttpResult<Response> {
+    let (new, _) = restore(&state, &access, version).await?;
+    Ok(redirect(
+        &format!("/videos/{}/annotate", access.target),
+        Some(&format!(
+            "Version {version} restored as version {new}. The versions since are kept in the history."
+        )),
+    ))
+}
+
+/// A version as the history panel shows it.
+#[derive(Serialize)]
+pub(super) struct VersionRow {
+    pub version: i64,
+    pub kind: String,
+    pub keyframes: i64,
+    pub by: String,
+    pub when: String,
+}
+
+/// The history panel's rows, newest first (the first is the current scene).
+pub(super) async fn rows(state: &AppState, video: VideoId) -> HttpResult<Vec<VersionRow>> {
+    Ok(scenes::versions(&state.store.db, video)
+        .await?
+        .into_iter()
+        .map(|v| VersionRow {
+            version: v.version,
+            kind: v.kind,
+            keyframes: v.keyframes,
+            by: v.saved_by.unwrap_or_else(|| "a removed account".into()),
+            when: utc_minute(v.saved_at),
+        })
+        .collect())
+}
