@@ -198,7 +198,7 @@ async fn a_server_killed_during_video_uploads_keeps_every_acknowledged_video_and
         Some(StatusCode::CREATED)
     );
     let takes = timed.elapsed() * 2;
-    let mut acknowledged = 1;
+    let (mut acknowledged, mut cut) = (1, 0);
     for _ in 0..KILLS {
         // Two uploads at once, the same content as every round's.
         let api = server.api.clone();
@@ -214,6 +214,7 @@ async fn a_server_killed_during_video_uploads_keeps_every_acknowledged_video_and
         tokio::time::sleep(moments.next(takes)).await;
         kill(server).await;
         let (first, second) = uploads.await.unwrap();
+        cut += usize::from(first.is_none() || second.is_none());
         acknowledged += [first, second]
             .iter()
             .filter(|s| **s == Some(StatusCode::CREATED))
@@ -244,9 +245,286 @@ async fn a_server_killed_during_video_uploads_keeps_every_acknowledged_video_and
         }
         acknowledged = stored;
     }
+    // The kills fell inside uploads, not only between them.
+    eprintln!("{cut} of {KILLS} kills cut an upload off");
+    assert!(cut > 0, "seed {seed}: no kill fell inside an upload");
     // The same upload then succeeds.
     assert_eq!(
         upload_video(&server.api, study, video).await,
         Some(StatusCode::CREATED)
+    );
+}
+
+/// A study with participant C01 and a video of the paper's size; the study's, the
+/// participant's and the video's ids.
+async fn recording_setup(api: &Api) -> (i64, i64, i64) {
+    let (_, study) = api.post("/api/v1/studies", json!({"name": "Crash"})).await;
+    let study = study["id"].as_i64().unwrap();
+    let (_, p) = api
+        .post(
+            &format!("/api/v1/studies/{study}/participants"),
+            json!({"code": "C01", "group": "child"}),
+        )
+        .await;
+    let video = api
+        .upload(study, crate::helpers::fixture_video(), &[])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+    let paper = json!({"title": "Animation", "kind": "animation", "width": 1920, "height": 1080, "fps": 30.0, "frame_count": 3600});
+    assert_eq!(
+        api.put(&format!("/api/v1/videos/{video}"), paper).await.0,
+        StatusCode::OK
+    );
+    (study, p["id"].as_i64().unwrap(), video)
+}
+
+#[tokio::test]
+async fn a_server_killed_during_eyelink_imports_keeps_whole_recordings_or_none() {
+    use gazelab::eyelink::writer::{example_session, write_asc};
+    let (_dir, data, token) = crate::abuse::admin_folder().await;
+    let mut moments = Moments::new();
+    let seed = moments.seed;
+    let mut server = Server::spawn(&data, &token, &[]).await;
+    let (study, participant, video) = recording_setup(&server.api).await;
+    let fields = [
+        ("participant", participant.to_string()),
+        ("video", video.to_string()),
+    ];
+    // A minute at 1000 Hz; each round's file differs by its length, so each is new.
+    let file = |round: usize| write_asc(&example_session(60.0 + round as f64, 1000.0, 30.0));
+    let timed = Instant::now();
+    let (status, body) = crate::recordings::import(&server.api, file(0), "C01.asc", &fields).await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+    let takes = timed.elapsed() * 2;
+    let (mut acknowledged, mut cut) = (1, 0);
+    for round in 1..=KILLS {
+        let (api, bytes, sent) = (server.api.clone(), file(round), fields.clone());
+        let import = tokio::spawn(async move {
+            let form = sent
+                .iter()
+                .fold(reqwest::multipart::Form::new(), |f, (k, v)| {
+                    f.text(*k, v.clone())
+                })
+                .part(
+                    "file",
+                    reqwest::multipart::Part::bytes(bytes).file_name("C01.asc"),
+                );
+            api.request(reqwest::Method::POST, "/api/v1/recordings")
+                .multipart(form)
+                .send()
+                .await
+                .ok()
+                .map(|r| r.status())
+        });
+        tokio::time::sleep(moments.next(takes)).await;
+        kill(server).await;
+        let answer = import.await.unwrap();
+        cut += usize::from(answer.is_none());
+        acknowledged += usize::from(answer == Some(StatusCode::CREATED));
+        a_day_passes(&data).await;
+        server = Server::spawn(&data, &token, &[]).await;
+        check_folder(&data, seed).await;
+        let (_, recordings) = server
+            .api
+            .get(&format!("/api/v1/studies/{study}/recordings"))
+            .await;
+        let recordings = recordings.as_array().unwrap();
+        assert!(
+            recordings.len() >= acknowledged,
+            "seed {seed}: {} recordings, {acknowledged} acknowledged",
+            recordings.len()
+        );
+        // Every recording that is listed is whole: all its frames are there.
+        for r in recordings {
+            let (status, frames) = server
+                .api
+                .get(&format!("/api/v1/recordings/{}/frames", r["id"]))
+                .await;
+            assert_eq!(status, StatusCode::OK, "seed {seed}: {frames}");
+            assert_eq!(frames["frame_count"], 3600, "seed {seed}");
+        }
+        // The same file again: imported now, or, if it had committed, named a duplicate.
+        let (status, body) =
+            crate::recordings::import(&server.api, file(round), "C01.asc", &fields).await;
+        assert!(
+            status == StatusCode::CREATED
+                || (status == StatusCode::CONFLICT && recordings.len() > acknowledged - 1),
+            "seed {seed}: {status} {body}"
+        );
+        acknowledged = recordings.len() + usize::from(status == StatusCode::CREATED);
+    }
+    eprintln!("{cut} of {KILLS} kills cut an import off");
+    assert!(cut > 0, "seed {seed}: no kill fell inside an import");
+}
+
+#[tokio::test]
+async fn a_server_killed_during_a_scene_autosave_burst_keeps_every_acknowledged_edit() {
+    let (_dir, data, token) = crate::abuse::admin_folder().await;
+    let mut moments = Moments::new();
+    let seed = moments.seed;
+    let mut server = Server::spawn(&data, &token, &[]).await;
+    let (study, _, video) = recording_setup(&server.api).await;
+    let _ = study;
+    let scene = format!("/api/v1/videos/{video}/scene");
+    // The editor's queue: edits are sent one after another, each on the version the last
+    // answer gave; an edit not answered stays in the queue and is sent again.
+    let mut acked: Vec<u32> = Vec::new();
+    let mut queue: std::collections::VecDeque<u32> = (0..3600).step_by(7).collect();
+    let edit = |frame: u32, version: i64| {
+        json!({"version": version, "edits": [{"op": "set_keyframe", "slot": "box",
+            "keyframe": {"frame": frame, "x": 10 + frame % 500, "y": 20, "w": 40, "h": 30}}]})
+    };
+    for _ in 0..KILLS {
+        let api = server.api.clone();
+        let (mut version, burst): (i64, Vec<u32>) = (
+            server.api.get(&scene).await.1["version"].as_i64().unwrap(),
+            queue.iter().copied().collect(),
+        );
+        let sender = tokio::spawn({
+            let scene = scene.clone();
+            async move {
+                let mut answered = Vec::new();
+                for frame in burst {
+                    let response = api
+                        .request(reqwest::Method::PATCH, &scene)
+                        .json(&edit(frame, version))
+                        .send()
+                        .await;
+                    match response {
+                        Ok(r) if r.status() == StatusCode::OK => {
+                            version = r.json::<serde_json::Value>().await.unwrap()["version"]
+                                .as_i64()
+                                .unwrap();
+                            answered.push(frame);
+                        }
+                        _ => break,
+                    }
+                }
+                answered
+            }
+        });
+        tokio::time::sleep(moments.next(Duration::from_millis(400))).await;
+        kill(server).await;
+        let answered = sender.await.unwrap();
+        for frame in &answered {
+            queue.retain(|f| f != frame);
+        }
+        acked.extend(answered);
+        server = Server::spawn(&data, &token, &[]).await;
+        check_folder(&data, seed).await;
+        let (_, stored) = server.api.get(&scene).await;
+        let frames: std::collections::BTreeSet<u64> = stored["scene"]["tracks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|t| t["keyframes"].as_array().unwrap().clone())
+            .map(|k| k["frame"].as_u64().unwrap())
+            .collect();
+        for frame in &acked {
+            assert!(
+                frames.contains(&u64::from(*frame)),
+                "seed {seed}: acknowledged keyframe {frame} lost"
+            );
+        }
+        // An edit that landed but whose answer was lost is not sent again.
+        queue.retain(|f| !frames.contains(&u64::from(*f)));
+        // The history's newest version is the stored scene.
+        let (_, versions) = server.api.get(&format!("{scene}/versions")).await;
+        if let Some(newest) = versions.as_array().unwrap().first() {
+            assert_eq!(newest["version"], stored["version"], "seed {seed}");
+        }
+    }
+    // What is still queued lands once the server is back.
+    let mut version = server.api.get(&scene).await.1["version"].as_i64().unwrap();
+    for frame in queue.iter().take(20) {
+        let (status, body) = crate::helpers::json(
+            server
+                .api
+                .request(reqwest::Method::PATCH, &scene)
+                .json(&edit(*frame, version))
+                .send()
+                .await
+                .unwrap(),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "seed {seed}: {body}");
+        version = body["version"].as_i64().unwrap();
+    }
+}
+
+#[tokio::test]
+async fn a_server_killed_during_a_questionnaire_burst_stores_every_acknowledged_answer_once() {
+    let (_dir, data, token) = crate::abuse::admin_folder().await;
+    let mut moments = Moments::new();
+    let seed = moments.seed;
+    let mut server = Server::spawn(&data, &token, &[]).await;
+    let (study, _, video) = recording_setup(&server.api).await;
+    let draft = json!({"title": "Burst", "statements": [], "conditions": [
+        {"name": "a", "label": "", "video_id": video}, {"name": "b", "label": "", "video_id": video}]});
+    let (_, q) = server
+        .api
+        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
+        .await;
+    let id = q["id"].as_i64().unwrap();
+    let (_, q) = server
+        .api
+        .post(&format!("/api/v1/questionnaires/{id}/publish"), json!({}))
+        .await;
+    let slug = q["slug"].as_str().unwrap().to_owned();
+    // Each respondent answers with an age of their own, so every answer can be found.
+    let mut acknowledged = Vec::new();
+    let per_round = 5;
+    for round in 0..KILLS {
+        let base = server.base.clone();
+        let respondents: Vec<_> = (0..per_round)
+            .map(|k| {
+                let (base, slug) = (base.clone(), slug.clone());
+                let age = (round * per_round + k) as i64;
+                tokio::spawn(async move {
+                    let c = crate::helpers::browser_client();
+                    let started = c.post(format!("{base}/q/{slug}/start")).send().await.ok()?;
+                    (started.status() == StatusCode::SEE_OTHER).then_some(())?;
+                    let answered = c
+                        .post(format!("{base}/q/{slug}/demographics"))
+                        .form(&[("age", age.to_string()), ("gender", "female".into())])
+                        .send()
+                        .await
+                        .ok()?;
+                    (answered.status() == StatusCode::SEE_OTHER).then_some(age)
+                })
+            })
+            .collect();
+        tokio::time::sleep(moments.next(Duration::from_millis(150))).await;
+        kill(server).await;
+        for r in respondents {
+            acknowledged.extend(r.await.unwrap());
+        }
+        server = Server::spawn(&data, &token, &[]).await;
+        check_folder(&data, seed).await;
+        let store = gazelab::store::Store::open(&data).await.unwrap();
+        let ages: Vec<(i64, i64)> = sqlx::query_as(
+            "SELECT age, count(*) FROM responses WHERE questionnaire_id = ? AND age IS NOT NULL GROUP BY age",
+        )
+        .bind(id)
+        .fetch_all(&store.db)
+        .await
+        .unwrap();
+        store.db.close().await;
+        assert!(
+            ages.iter().all(|(_, n)| *n == 1),
+            "seed {seed}: an answer stored twice: {ages:?}"
+        );
+        for age in &acknowledged {
+            assert!(
+                ages.iter().any(|(a, _)| a == age),
+                "seed {seed}: acknowledged answer {age} lost"
+            );
+        }
+    }
+    assert!(
+        !acknowledged.is_empty(),
+        "seed {seed}: some answers were acknowledged"
     );
 }
