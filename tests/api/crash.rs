@@ -528,3 +528,112 @@ async fn a_server_killed_during_a_questionnaire_burst_stores_every_acknowledged_
         "seed {seed}: some answers were acknowledged"
     );
 }
+
+/// `gazelab worker` on the folder, to be killed.
+fn worker(data: &Path) -> tokio::process::Child {
+    tokio::process::Command::new(env!("CARGO_BIN_EXE_gazelab"))
+        .args(["worker", "--data-dir"])
+        .arg(data)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .kill_on_drop(true)
+        .spawn()
+        .unwrap()
+}
+
+/// A grid job's worker killed 20 times, at moments inside runs, between them and while a
+/// run's model is registered: the job is taken up again each time, finishes, and every run
+/// has exactly one model, whole.
+#[tokio::test]
+async fn a_worker_killed_during_a_training_grid_leaves_one_whole_model_per_run() {
+    let (_dir, data, token) = crate::abuse::admin_folder().await;
+    let mut moments = Moments::new();
+    let seed = moments.seed;
+    let store = gazelab::store::Store::open(&data).await.unwrap();
+    let study = gazelab::demo::seed(&store).await.unwrap().0;
+    store.db.close().await;
+    let server = Server::spawn(&data, &token, &[]).await;
+    let api = &server.api;
+    api.post(
+        &format!("/api/v1/studies/{study}/datasets/paper"),
+        json!({}),
+    )
+    .await;
+    let (status, job) = api
+        .post(
+            &format!("/api/v1/studies/{study}/jobs/grid"),
+            json!({"sets": ["L5"], "architectures": ["lstm"], "config": crate::jobs::small(1, 60)}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{job}");
+    let id = job["id"].as_i64().unwrap();
+    let store = gazelab::store::Store::open(&data).await.unwrap();
+    // The operator's patience: as many attempts as kills.
+    sqlx::query("UPDATE jobs SET max_attempts = 100 WHERE id = ?")
+        .bind(id)
+        .execute(&store.db)
+        .await
+        .unwrap();
+    let models_of = || async {
+        gazelab::store::models::of_job(&store.db, gazelab::ids::JobId(id))
+            .await
+            .unwrap()
+    };
+    // How long a run takes here: the first one, uninterrupted.
+    let mut child = worker(&data);
+    let timed = Instant::now();
+    while models_of().await.is_empty() {
+        assert!(
+            timed.elapsed() < Duration::from_secs(120),
+            "seed {seed}: no run finished"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let run = timed.elapsed();
+    for _ in 0..KILLS {
+        tokio::time::sleep(moments.next(run.mul_f64(1.5))).await;
+        child.start_kill().unwrap();
+        child.wait().await.unwrap();
+        // The dead worker's lease runs out (as it would within ten seconds).
+        sqlx::query("UPDATE jobs SET lease_until_ms = 0 WHERE id = ? AND status = 'running'")
+            .bind(id)
+            .execute(&store.db)
+            .await
+            .unwrap();
+        a_day_passes(&data).await;
+        check_folder(&data, seed).await;
+        let models = models_of().await;
+        let mut runs: Vec<_> = models.iter().map(|m| m.run).collect();
+        runs.sort();
+        runs.dedup();
+        assert_eq!(
+            runs.len(),
+            models.len(),
+            "seed {seed}: a run has two models: {runs:?}"
+        );
+        child = worker(&data);
+    }
+    let started = Instant::now();
+    let done = loop {
+        let (_, j) = api.get(&format!("/api/v1/jobs/{id}")).await;
+        if !matches!(j["status"].as_str(), Some("queued" | "running")) {
+            break j;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(600),
+            "seed {seed}: {j}"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    };
+    assert_eq!(done["status"], "succeeded", "seed {seed}: {done}");
+    let models = models_of().await;
+    let mut runs: Vec<_> = models.iter().map(|m| m.run).collect();
+    runs.sort();
+    assert_eq!(runs, (0..8).map(Some).collect::<Vec<_>>(), "seed {seed}");
+    for m in &models {
+        let (status, body) = api.get(&format!("/api/v1/models/{}", m.id)).await;
+        assert_eq!(status, StatusCode::OK, "seed {seed}: {body}");
+    }
+    store.db.close().await;
+    check_folder(&data, seed).await;
+}
