@@ -51,18 +51,20 @@ impl Server {
         server
     }
 
-    /// `gazelab serve` over `data` (no workers unless `flags` say so), its API called with
+    /// `gazelab serve` over `data` (on a random port with no workers unless `flags` say
+    /// otherwise), its API called with
     /// `token`.
     pub(crate) async fn spawn(data: &std::path::Path, token: &str, flags: &[&str]) -> Server {
-        let workers: &[&str] = if flags.contains(&"--workers") {
-            &[]
-        } else {
-            &["--workers", "0"]
-        };
+        // A random port and no workers, unless the flags say otherwise.
+        let defaults: Vec<&str> = [("--bind", "127.0.0.1:0"), ("--workers", "0")]
+            .into_iter()
+            .filter(|(flag, _)| !flags.contains(flag))
+            .flat_map(|(flag, value)| [flag, value])
+            .collect();
         let mut child = Command::new(env!("CARGO_BIN_EXE_gazelab"))
-            .args(["serve", "--bind", "127.0.0.1:0", "--data-dir"])
+            .args(["serve", "--data-dir"])
             .arg(data)
-            .args(workers)
+            .args(defaults)
             .args(flags)
             .stdout(Stdio::piped())
             .kill_on_drop(true)

@@ -94,16 +94,16 @@ async fn click(c: &Client, css: &str) {
 async fn log_in_as_demo_admin(c: &Client, app: &crate::helpers::TestApp) {
     log_in(
         c,
-        app,
+        &app.base,
         gazelab::demo::DEMO_EMAIL,
         gazelab::demo::DEMO_PASSWORD,
     )
     .await;
 }
 
-/// Logs in through the form.
-async fn log_in(c: &Client, app: &crate::helpers::TestApp, email: &str, password: &str) {
-    c.goto(&app.url("/login")).await.unwrap();
+/// Logs in through the form of the server at `base`.
+async fn log_in(c: &Client, base: &str, email: &str, password: &str) {
+    c.goto(&format!("{base}/login")).await.unwrap();
     fill(c, "#email", email).await;
     fill(c, "#password", password).await;
     click(c, "form[action='/login'] button").await;
@@ -549,7 +549,7 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
     let c = browser(port, profile.path()).await;
-    log_in(&c, &app, "ann@lab.example", PASSWORD).await;
+    log_in(&c, &app.base, "ann@lab.example", PASSWORD).await;
     c.goto(&app.url(&format!("/videos/{video}/annotate")))
         .await
         .unwrap();
@@ -881,7 +881,7 @@ async fn a_wiped_scene_is_restored_from_the_history_panel() {
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
     let c = browser(port, profile.path()).await;
-    log_in(&c, &app, "ada@lab.example", PASSWORD).await;
+    log_in(&c, &app.base, "ada@lab.example", PASSWORD).await;
     c.goto(&app.url(&format!("/videos/{video}/annotate")))
         .await
         .unwrap();
@@ -906,5 +906,80 @@ async fn a_wiped_scene_is_restored_from_the_history_panel() {
             .len(),
         2
     );
+    c.close().await.unwrap();
+}
+
+/// The annotator page keeps editing through a server killed with `kill -9`: what was saved
+/// before is there after the restart, and the edits made while the server was down are
+/// retried by the page's queue and land, with no reload.
+#[tokio::test]
+async fn edits_made_while_the_server_is_down_are_retried_and_land_after_a_restart() {
+    let (_dir, data, token) = crate::abuse::admin_folder().await;
+    // A fixed port, so the open page finds the restarted server where it left it.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let bind = format!("127.0.0.1:{port}");
+    let flags = ["--bind", bind.as_str()];
+    let server = crate::abuse::Server::spawn(&data, &token, &flags).await;
+    let api = server.api.clone();
+    let (_, study) = api.post("/api/v1/studies", json!({"name": "Crash"})).await;
+    let synthetic = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/synth/animation.mp4"
+    ))
+    .unwrap();
+    let video = api
+        .upload(study["id"].as_i64().unwrap(), synthetic, &[])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    log_in(&c, &server.base, "admin@lab.example", PASSWORD).await;
+    c.goto(&format!("{}/videos/{video}/annotate", server.base))
+        .await
+        .unwrap();
+    element(&c, "#annotator[data-ready='true']").await;
+    keys(&c, &['1']).await;
+    drag(&c, (100.0, 100.0), (200.0, 300.0)).await;
+    element(&c, "#save-status[data-state='saved']").await;
+
+    // The server dies; the annotator goes on: ten frames on, a box moved there.
+    let mut server = server;
+    server.child.start_kill().unwrap();
+    server.child.wait().await.unwrap();
+    use fantoccini::key::Key;
+    keys(
+        &c,
+        &[Key::Shift.into(), Key::Right.into(), Key::Null.into()],
+    )
+    .await;
+    drag(&c, (150.0, 200.0), (240.0, 200.0)).await;
+    keyframes_listed(&c, "person1.body", 2).await;
+    element(&c, "#save-status[data-state='unsaved']").await;
+
+    let server = crate::abuse::Server::spawn(&data, &token, &flags).await;
+    c.wait()
+        .at_most(Duration::from_secs(60))
+        .for_element(Locator::Css("#save-status[data-state='saved']"))
+        .await
+        .expect("the queued edit is retried and saved");
+    let (_, stored) = server
+        .api
+        .get(&format!("/api/v1/videos/{video}/scene"))
+        .await;
+    let frames: Vec<u64> = stored["scene"]["tracks"][0]["keyframes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|k| k["frame"].as_u64().unwrap())
+        .collect();
+    assert_eq!(frames, [0, 10], "{stored}");
     c.close().await.unwrap();
 }
