@@ -460,7 +460,15 @@ async fn a_server_killed_during_a_questionnaire_burst_stores_every_acknowledged_
     let mut moments = Moments::new();
     let seed = moments.seed;
     let mut server = Server::spawn(&data, &token, &[]).await;
-    let (study, _, video) = recording_setup(&server.api).await;
+    let (study, _, _) = recording_setup(&server.api).await;
+    // A video of two seconds: a respondent may go on two seconds after it was shown.
+    let video = server
+        .api
+        .upload(study, crate::helpers::fixture_video(), &[])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
     let draft = json!({"title": "Burst", "statements": [], "conditions": [
         {"name": "a", "label": "", "video_id": video}, {"name": "b", "label": "", "video_id": video}]});
     let (_, q) = server
@@ -473,8 +481,9 @@ async fn a_server_killed_during_a_questionnaire_burst_stores_every_acknowledged_
         .post(&format!("/api/v1/questionnaires/{id}/publish"), json!({}))
         .await;
     let slug = q["slug"].as_str().unwrap().to_owned();
-    // Each respondent answers with an age of their own, so every answer can be found.
-    let mut acknowledged = Vec::new();
+    // Each respondent answers with an age of their own, so every answer can be found: the
+    // demographics, then the first video's ten statements.
+    let (mut acknowledged, mut rated) = (Vec::new(), Vec::new());
     let per_round = 5;
     for round in 0..KILLS {
         let base = server.base.clone();
@@ -492,14 +501,50 @@ async fn a_server_killed_during_a_questionnaire_burst_stores_every_acknowledged_
                         .send()
                         .await
                         .ok()?;
-                    (answered.status() == StatusCode::SEE_OTHER).then_some(age)
+                    (answered.status() == StatusCode::SEE_OTHER).then_some(())?;
+                    let mut done = (Some(age), None);
+                    let step = |c: &reqwest::Client| c.get(format!("{base}/q/{slug}/step")).send();
+                    if step(&c).await.is_err() {
+                        return Some(done);
+                    }
+                    tokio::time::sleep(Duration::from_millis(2100)).await;
+                    let watched = c.post(format!("{base}/q/{slug}/watched")).send().await;
+                    let Ok(page) = (match watched {
+                        Ok(_) => step(&c).await,
+                        Err(e) => Err(e),
+                    }) else {
+                        return Some(done);
+                    };
+                    let page = page.text().await.unwrap_or_default();
+                    let form: Vec<(String, String)> = page
+                        .split("name=\"s")
+                        .skip(1)
+                        .filter_map(|s| s.split('"').next()?.parse::<i64>().ok())
+                        .collect::<std::collections::BTreeSet<_>>()
+                        .into_iter()
+                        .map(|id| (format!("s{id}"), "4".to_owned()))
+                        .collect();
+                    let answered = c
+                        .post(format!("{base}/q/{slug}/answers"))
+                        .form(&form)
+                        .send()
+                        .await;
+                    if form.len() == 10
+                        && answered.is_ok_and(|r| r.status() == StatusCode::SEE_OTHER)
+                    {
+                        done.1 = Some(age);
+                    }
+                    Some(done)
                 })
             })
             .collect();
-        tokio::time::sleep(moments.next(Duration::from_millis(150))).await;
+        tokio::time::sleep(moments.next(Duration::from_millis(3000))).await;
         kill(server).await;
         for r in respondents {
-            acknowledged.extend(r.await.unwrap());
+            if let Some((age, rated_age)) = r.await.unwrap() {
+                acknowledged.extend(age);
+                rated.extend(rated_age);
+            }
         }
         server = Server::spawn(&data, &token, &[]).await;
         check_folder(&data, seed).await;
@@ -511,7 +556,24 @@ async fn a_server_killed_during_a_questionnaire_burst_stores_every_acknowledged_
         .fetch_all(&store.db)
         .await
         .unwrap();
+        // Per respondent, the statements answered (at most one answer per statement).
+        let answers: Vec<(i64, i64, i64)> = sqlx::query_as(
+            "SELECT r.age, count(*), count(DISTINCT a.statement_id) FROM answers a JOIN responses r ON r.id = a.response_id
+             WHERE r.questionnaire_id = ? GROUP BY r.id",
+        )
+        .bind(id)
+        .fetch_all(&store.db)
+        .await
+        .unwrap();
         store.db.close().await;
+        for age in &rated {
+            assert!(
+                answers
+                    .iter()
+                    .any(|(a, n, distinct)| a == age && *n == 10 && *distinct == 10),
+                "seed {seed}: the acknowledged ratings of respondent {age} are not all there once: {answers:?}"
+            );
+        }
         assert!(
             ages.iter().all(|(_, n)| *n == 1),
             "seed {seed}: an answer stored twice: {ages:?}"
@@ -523,8 +585,13 @@ async fn a_server_killed_during_a_questionnaire_burst_stores_every_acknowledged_
             );
         }
     }
+    eprintln!(
+        "{} demographics and {} pages of ratings acknowledged over {KILLS} kills",
+        acknowledged.len(),
+        rated.len()
+    );
     assert!(
-        !acknowledged.is_empty(),
+        !acknowledged.is_empty() && !rated.is_empty(),
         "seed {seed}: some answers were acknowledged"
     );
 }
