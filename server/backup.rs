@@ -157,7 +157,7 @@ async fn tidy_snapshot(snapshot: &Path) -> BackupResult<Vec<String>> {
 /// Writes `files` (archive name, path) and their manifest into a zip at `to`, through a
 /// temporary file renamed at the end, so a backup cut off leaves no archive that looks whole.
 fn zip_files(files: &[(String, PathBuf)], to: &Path) -> BackupResult<Summary> {
-    let partial = to.with_extension("partial");
+    let partial = PathBuf::from(format!("{}.partial", to.display()));
     let _remove = Removal(partial.clone());
     let mut zip = zip::ZipWriter::new(BufWriter::new(File::create(&partial)?));
     let options = zip::write::SimpleFileOptions::default()
@@ -201,12 +201,18 @@ pub fn restore(from: &Path, data_dir: &Path) -> BackupResult<Summary> {
             data_dir.display()
         )));
     }
-    let staging = data_dir.with_extension("restoring");
-    if staging.exists() {
-        std::fs::remove_dir_all(&staging)?;
-    }
+    let staging = PathBuf::from(format!("{}.restoring", data_dir.display()));
+    // Made here, so the cleanup below only ever removes a folder of this restore's.
+    std::fs::create_dir(&staging).map_err(|e| {
+        BackupError::Refused(format!(
+            "{}: {e}; a restore into {} is running or was cut off: remove that folder first",
+            staging.display(),
+            data_dir.display()
+        ))
+    })?;
     let mut cleanup = Removal(staging.clone());
     let summary = unpack(from, &staging)?;
+    files_are_ours(&staging)?;
     if data_dir.exists() {
         std::fs::remove_dir(data_dir)?;
     }
@@ -227,6 +233,8 @@ fn unpack(from: &Path, into: &Path) -> BackupResult<Summary> {
                         .into(),
                 )
             })?
+            // A manifest lists files, a few hundred bytes each: 256 MiB is millions of them.
+            .take(256 << 20)
             .read_to_string(&mut text)?;
         serde_json::from_str(&text)
             .map_err(|e| BackupError::Damaged(format!("the manifest cannot be read: {e}")))?
@@ -255,9 +263,18 @@ fn unpack(from: &Path, into: &Path) -> BackupResult<Summary> {
         }
         let target = into.join(relative);
         std::fs::create_dir_all(target.parent().expect("a file's folder"))?;
-        let mut file = archive
+        let file = archive
             .by_name(&entry.path)
             .map_err(|_| BackupError::Damaged(format!("{} is listed but missing", entry.path)))?;
+        if file.size() != entry.bytes {
+            return Err(BackupError::Damaged(format!(
+                "{} is damaged: {} bytes, the manifest says {}",
+                entry.path,
+                file.size(),
+                entry.bytes
+            )));
+        }
+        let mut file = file.take(entry.bytes);
         let mut out = BufWriter::new(File::create(&target)?);
         let mut hashing = Hashing::new(&mut out);
         // The zip's own checksum may catch the damage first.
@@ -283,6 +300,74 @@ fn unpack(from: &Path, into: &Path) -> BackupResult<Summary> {
         files: manifest.files.len(),
         bytes: manifest.files.iter().map(|e| e.bytes).sum(),
     })
+}
+
+/// Refuses a restored database whose rows name stored files that are not plain SHA-256
+/// names in the archive: a file's row becomes a path under `blobs/`, and an archive from
+/// elsewhere must not make the server read or delete files outside its folder.
+fn files_are_ours(staging: &Path) -> BackupResult<()> {
+    let present: std::collections::HashSet<String> = files_under(&staging.join("blobs"))
+        .into_iter()
+        .filter_map(|p| Some(p.file_name()?.to_string_lossy().into_owned()))
+        .collect();
+    let named = stored_names(&staging.join(DATABASE))?;
+    match named
+        .into_iter()
+        .find(|sha| !is_sha256(sha) || !present.contains(sha))
+    {
+        Some(bad) => Err(BackupError::Damaged(format!(
+            "the database names a stored file {bad:?} that is not in the archive"
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// The stored files a database's rows name: every blob, video, recording and model. The
+/// restore is called from async and sync code alike, so the query runs on a thread of its
+/// own with a runtime of its own.
+fn stored_names(db: &Path) -> BackupResult<Vec<String>> {
+    let db = db.to_owned();
+    std::thread::spawn(move || {
+        tokio::runtime::Builder::new_current_thread()
+            .build()?
+            .block_on(async move {
+                use sqlx::Connection as _;
+                let options = sqlx::sqlite::SqliteConnectOptions::new()
+                    .filename(&db)
+                    .read_only(true);
+                let mut conn = sqlx::SqliteConnection::connect_with(&options)
+                    .await
+                    .map_err(StoreError::from)?;
+                let names: Vec<String> = sqlx::query_scalar(
+                    "SELECT sha256 FROM blobs UNION SELECT blob_sha256 FROM videos
+                     UNION SELECT blob_sha256 FROM recordings UNION SELECT blob_sha256 FROM models",
+                )
+                .fetch_all(&mut conn)
+                .await
+                .map_err(StoreError::from)?;
+                conn.close().await.map_err(StoreError::from)?;
+                Ok(names)
+            })
+    })
+    .join()
+    .map_err(|_| BackupError::Io(io::Error::other("the database check stopped")))?
+}
+
+fn is_sha256(s: &str) -> bool {
+    s.len() == 64 && s.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f'))
+}
+
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            found.extend(files_under(&path));
+        } else {
+            found.push(path);
+        }
+    }
+    found
 }
 
 /// A writer that counts and hashes what passes through it.
@@ -354,4 +439,44 @@ pub async fn last(store: &Store) -> Result<Option<LastBackup>, StoreError> {
     )
     .fetch_optional(&store.db)
     .await?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A folder as a restore unpacks it, its database naming `sha` as a stored file.
+    async fn unpacked(sha: &str, with_file: bool) -> tempfile::TempDir {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(dir.path()).await.unwrap();
+        sqlx::query("INSERT INTO blobs (sha256, size_bytes, created_at) VALUES (?, 1, 0)")
+            .bind(sha)
+            .execute(&store.db)
+            .await
+            .unwrap();
+        if with_file {
+            let path = store.blobs.path_of(sha);
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(path, b"x").unwrap();
+        }
+        store.db.close().await;
+        dir
+    }
+
+    #[tokio::test]
+    async fn a_restored_database_may_name_only_the_archives_own_files() {
+        let good = "ab".repeat(32);
+        assert!(files_are_ours(unpacked(&good, true).await.path()).is_ok());
+        for (sha, with_file) in [
+            (good.as_str(), false),
+            ("../../../../home/lab/.ssh/authorized_keys", false),
+            ("a", false),
+        ] {
+            let refused = files_are_ours(unpacked(sha, with_file).await.path());
+            assert!(
+                matches!(&refused, Err(BackupError::Damaged(why)) if why.contains("not in the archive")),
+                "{sha}: {refused:?}"
+            );
+        }
+    }
 }

@@ -7,7 +7,7 @@
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use ort::session::RunOptions;
 use tokio::sync::Semaphore;
@@ -142,15 +142,18 @@ impl Pools {
     /// Runs `work` on a blocking thread under the bounds. `work` gets the run options to
     /// pass to ONNX Runtime, which stop it once the time is up; the answer is then a
     /// refusal, and, when the call is for a registered model (`key`), one more strike
-    /// against it.
+    /// against it. The time a call waits for a slot is bounded apart and strikes no model:
+    /// a slow model must not get the models queued behind it refused.
     pub async fn call<T: Send + 'static>(
         &self,
         key: Option<&str>,
         work: impl FnOnce(&RunOptions) -> InferResult<T> + Send + 'static,
     ) -> InferResult<T> {
-        let started = Instant::now();
         let limit = self.bounds.call;
         let ms = limit.as_millis();
+        if let Some(key) = key {
+            self.refuse_unhealthy(&self.held.lock().expect("pools lock"), key)?;
+        }
         let permit = tokio::time::timeout(limit, self.calls.clone().acquire_owned())
             .await
             .map_err(|_| {
@@ -167,7 +170,7 @@ impl Pools {
             let _slot = permit;
             work(&for_work)
         });
-        match tokio::time::timeout(limit.saturating_sub(started.elapsed()), task).await {
+        match tokio::time::timeout(limit, task).await {
             Ok(joined) => {
                 let result = joined.map_err(|e| InferError::Run(e.to_string()))?;
                 if let Some(key) = key {
@@ -264,6 +267,33 @@ mod tests {
         assert!(timed_out(pools.call(None, slow).await));
         pools.remove("m");
         assert!(pools.get("m").unwrap().is_none());
+    }
+
+    #[tokio::test]
+    async fn a_call_kept_waiting_by_a_slow_model_is_told_busy_and_its_model_not_struck() {
+        let pools = Arc::new(Pools::new(Bounds {
+            call: Duration::from_millis(40),
+            resident: 4,
+            concurrent: 1,
+        }));
+        for _ in 0..UNHEALTHY_AFTER {
+            let slow = tokio::spawn({
+                let pools = pools.clone();
+                async move { pools.call(Some("bad"), slow).await }
+            });
+            tokio::time::sleep(Duration::from_millis(5)).await;
+            // Behind the slow call: refused as busy, not as the good model's fault.
+            let waited = pools.call(Some("good"), |_| Ok(())).await;
+            assert!(matches!(waited, Err(InferError::Busy(_))), "{waited:?}");
+            assert!(matches!(slow.await.unwrap(), Err(InferError::TimedOut(_))));
+            // The slow work ignores the stop signal: let it give its slot back.
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+        assert!(pools.get("good").is_ok());
+        assert!(matches!(pools.get("bad"), Err(InferError::Unhealthy(_))));
+        // And a refused model is refused at once, without a slot.
+        let refused = pools.call(Some("bad"), |_| Ok(())).await;
+        assert!(matches!(refused, Err(InferError::Unhealthy(_))));
     }
 
     #[tokio::test]
