@@ -260,24 +260,8 @@ async fn a_server_killed_during_video_uploads_keeps_every_acknowledged_video_and
 async fn recording_setup(api: &Api) -> (i64, i64, i64) {
     let (_, study) = api.post("/api/v1/studies", json!({"name": "Crash"})).await;
     let study = study["id"].as_i64().unwrap();
-    let (_, p) = api
-        .post(
-            &format!("/api/v1/studies/{study}/participants"),
-            json!({"code": "C01", "group": "child"}),
-        )
-        .await;
-    let video = api
-        .upload(study, crate::helpers::fixture_video(), &[])
-        .await
-        .1["id"]
-        .as_i64()
-        .unwrap();
-    let paper = json!({"title": "Animation", "kind": "animation", "width": 1920, "height": 1080, "fps": 30.0, "frame_count": 3600});
-    assert_eq!(
-        api.put(&format!("/api/v1/videos/{video}"), paper).await.0,
-        StatusCode::OK
-    );
-    (study, p["id"].as_i64().unwrap(), video)
+    let (participant, video) = crate::recordings::paper_participant_and_video(api, study).await;
+    (study, participant, video)
 }
 
 #[tokio::test]

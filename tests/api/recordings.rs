@@ -12,6 +12,12 @@ use crate::helpers::{Api, TestApp, fixture_video, message, spawn_app};
 /// (1920×1080, 30 fps, 3,600 frames).
 pub(crate) async fn paper_setup(app: &TestApp) -> (Api, i64, i64, i64) {
     let (api, study) = app.experimenter_study().await;
+    let (participant, video) = paper_participant_and_video(&api, study).await;
+    (api, study, participant, video)
+}
+
+/// Participant C01 and a video of the paper's size in `study`; their ids.
+pub(crate) async fn paper_participant_and_video(api: &Api, study: i64) -> (i64, i64) {
     let p = api
         .post(
             &format!("/api/v1/studies/{study}/participants"),
@@ -30,7 +36,7 @@ pub(crate) async fn paper_setup(app: &TestApp) -> (Api, i64, i64, i64) {
         api.put(&format!("/api/v1/videos/{video}"), paper).await.0,
         StatusCode::OK
     );
-    (api, study, p["id"].as_i64().unwrap(), video)
+    (p["id"].as_i64().unwrap(), video)
 }
 
 pub(crate) async fn import(
