@@ -367,7 +367,7 @@ impl<S: Send + Sync> FromRequestParts<S> for SessionUser {
         match id.credential {
             Credential::Session(_) => Ok(SessionUser(id.user.clone())),
             Credential::Token(_) => Err(HttpError::Forbidden(
-                "API tokens are made on the tokens page of a signed-in browser, not with another token",
+                "this is done in a signed-in browser, not with an API token: a token must not make more credentials",
             )),
         }
     }

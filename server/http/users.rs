@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use utoipa_axum::{router::OpenApiRouter, routes};
 
 use super::AppState;
-use super::auth::{Admin, CurrentUser};
+use super::auth::{Admin, CurrentUser, SessionUser};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
@@ -97,12 +97,15 @@ struct NewPassword {
     password: String,
 }
 
-/// Gives the account a new generated password and ends its sessions.
+/// Gives the account a new generated password and ends its sessions. From a signed-in
+/// admin's browser session only, like creating an account.
 #[utoipa::path(post, path = "/api/v1/users/{user_id}/password", tag = "users", params(("user_id" = i64, Path)),
-    responses((status = 200, body = NewPassword), (status = 404)))]
+    responses((status = 200, body = NewPassword), (status = 403), (status = 404)))]
 async fn password_api(
     State(state): State<AppState>,
     Admin(_): Admin,
+    // A new password the caller learns is a way in: not for a token.
+    SessionUser(_): SessionUser,
     Path(id): Path<i64>,
 ) -> HttpResult<Json<NewPassword>> {
     let password = admin::reset_password(&state.store, UserId(id)).await?;
@@ -150,11 +153,15 @@ struct CreatedUser {
     generated_password: Option<String>,
 }
 
+/// Creates an account. From a signed-in admin's browser session only: an account whose
+/// password the caller knows would let a token make more credentials.
 #[utoipa::path(post, path = "/api/v1/users", tag = "users", request_body = NewUser,
-    responses((status = 201, body = CreatedUser), (status = 409), (status = 422)))]
+    responses((status = 201, body = CreatedUser), (status = 403), (status = 409), (status = 422)))]
 async fn create_api(
     State(state): State<AppState>,
     Admin(_): Admin,
+    // An account with a password the caller knows is a way in: not for a token.
+    SessionUser(_): SessionUser,
     Json(new): Json<NewUser>,
 ) -> HttpResult<(StatusCode, Json<CreatedUser>)> {
     let (user, generated) = add_user(&state.store, &new.email, new.role, new.password).await?;
@@ -228,6 +235,7 @@ struct UserForm {
 async fn create_page(
     State(state): State<AppState>,
     Admin(_): Admin,
+    SessionUser(_): SessionUser,
     ctx: PageCtx,
     Form(form): Form<UserForm>,
 ) -> HttpResult<Response> {
@@ -343,6 +351,7 @@ async fn change_page(
 async fn password_page(
     State(state): State<AppState>,
     Admin(_): Admin,
+    SessionUser(_): SessionUser,
     ctx: PageCtx,
     Path(id): Path<i64>,
 ) -> HttpResult<Response> {

@@ -37,12 +37,18 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
     ]
     .iter()
     .any(|p| path.contains(p));
+    // Tokens, accounts and new passwords are made only in a browser session; this
+    // matrix's API callers use tokens.
+    if method == Method::POST
+        && matches!(
+            path,
+            "/api/v1/tokens" | "/api/v1/users" | "/api/v1/users/{user_id}/password"
+        )
+    {
+        return false;
+    }
     if path.starts_with("/api/v1/users") || path.starts_with("/users") {
         return who == Who::Admin;
-    }
-    // Tokens are made only in a browser session; this matrix's API callers use tokens.
-    if path == "/api/v1/tokens" && method == Method::POST {
-        return false;
     }
     if path == "/"
         || path == "/api/v1/me"

@@ -93,7 +93,7 @@ async fn an_inference_token_reaches_only_the_models_of_its_studies_and_nothing_e
     // A token cannot make another, whatever its scope.
     let (status, body) = full.post("/api/v1/tokens", json!({"name": "more"})).await;
     assert_eq!(status, StatusCode::FORBIDDEN, "{body}");
-    assert!(message(&body).contains("not with another token"), "{body}");
+    assert!(message(&body).contains("not with an API token"), "{body}");
 
     let (status, made) = token_of(
         &browser,
@@ -413,6 +413,31 @@ async fn an_admin_disables_an_account_and_its_sessions_tokens_and_streams_stop()
     )
     .await;
     assert_eq!(status, StatusCode::CONFLICT, "{body}");
+
+    // An admin's token cannot make a way in either: no account with a known password, no
+    // new password.
+    let (status, body) = admin
+        .post(
+            "/api/v1/users",
+            json!({"email": "mine@lab.example", "role": "admin", "password": "a password I know"}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::FORBIDDEN, "{body}");
+    let (status, body) = admin
+        .post(&format!("/api/v1/users/{}/password", me["id"]), json!({}))
+        .await;
+    assert_eq!(status, StatusCode::FORBIDDEN, "{body}");
+    // Nor through the pages' forms, which a token could post to as well.
+    for path in ["/users".to_owned(), format!("/users/{}/password", me["id"])] {
+        let response = admin
+            .request(reqwest::Method::POST, &path)
+            .form(&[("email", "page@lab.example"), ("role", "admin")])
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(response.status(), StatusCode::FORBIDDEN, "{path}");
+    }
+    assert_eq!(app.count("users").await, 2, "no account was made");
 }
 
 #[tokio::test]
