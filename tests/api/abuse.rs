@@ -9,7 +9,7 @@ use serde_json::json;
 use tokio::io::{AsyncBufReadExt, BufReader};
 use tokio::process::{Child, Command};
 
-use crate::helpers::{Api, fixture_video, message};
+use crate::helpers::{Api, message};
 
 /// A fresh data folder with the admin admin@lab.example (password [`PASSWORD`]); the
 /// folder, its `data` folder and the admin's API token.
@@ -155,9 +155,7 @@ async fn a_gzip_bomb_is_refused_within_the_decompression_ceiling() {
             json!({"code": "C01", "group": "child"}),
         )
         .await;
-    let video = api.upload(study, fixture_video(), &[]).await.1["id"]
-        .as_i64()
-        .unwrap();
+    let video = api.fixture_video_in(study).await;
     let bomb = gzip_bomb(2 << 30);
     assert!(bomb.len() < 4 << 20, "{} bytes on the wire", bomb.len());
     let (before, _) = server.memory();

@@ -7,7 +7,7 @@ use gazelab::http::route_table;
 use reqwest::{Method, StatusCode};
 use serde_json::json;
 
-use crate::helpers::{Api, Browser, TestApp, fixture_video, spawn_app};
+use crate::helpers::{Api, Browser, TestApp, spawn_app};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Who {
@@ -202,9 +202,7 @@ impl World {
             .1["id"]
             .as_i64()
             .unwrap();
-        let video = owner.upload(study, fixture_video(), &[]).await.1["id"]
-            .as_i64()
-            .unwrap();
+        let video = owner.fixture_video_in(study).await;
         // A saved annotation, so the scene's history has a version to read and restore.
         owner
             .put(

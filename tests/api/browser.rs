@@ -855,12 +855,7 @@ async fn the_replay_page_plays_the_video_with_the_models_target_beside_the_parti
 async fn a_wiped_scene_is_restored_from_the_history_panel() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let video = api
-        .upload(study, crate::helpers::fixture_video(), &[])
-        .await
-        .1["id"]
-        .as_i64()
-        .unwrap();
+    let video = api.fixture_video_in(study).await;
     let scene = format!("/api/v1/videos/{video}/scene");
     let work = json!({"tracks": [{"slot": "person1.body", "keyframes": [
         {"frame": 0, "x": 10, "y": 10, "w": 50, "h": 90},

@@ -66,7 +66,7 @@ async fn a_day_passes(data: &Path) {
     store.db.close().await;
     let then = SystemTime::now() - Duration::from_secs(2 * 86_400);
     for sub in ["blobs", "tmp"] {
-        for path in files_under(&data.join(sub)) {
+        for path in gazelab::backup::files_under(&data.join(sub)) {
             std::fs::File::options()
                 .write(true)
                 .open(&path)
@@ -74,22 +74,6 @@ async fn a_day_passes(data: &Path) {
                 .unwrap();
         }
     }
-}
-
-fn files_under(dir: &Path) -> Vec<std::path::PathBuf> {
-    let mut found = Vec::new();
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return found;
-    };
-    for entry in entries.flatten() {
-        let path = entry.path();
-        if path.is_dir() {
-            found.extend(files_under(&path));
-        } else {
-            found.push(path);
-        }
-    }
-    found
 }
 
 /// The database is whole; every stored file's row is there and every row's file, with the
@@ -133,7 +117,7 @@ pub(crate) async fn check_folder(data: &Path, seed: u64) {
         .await
         .unwrap();
     if holds == 0 {
-        for path in files_under(store.blobs.root()) {
+        for path in gazelab::backup::files_under(store.blobs.root()) {
             let name = path.file_name().unwrap().to_string_lossy().into_owned();
             assert!(
                 rows.contains(&name),
@@ -141,7 +125,7 @@ pub(crate) async fn check_folder(data: &Path, seed: u64) {
             );
         }
     }
-    let uploads: Vec<_> = files_under(&data.join("tmp"))
+    let uploads: Vec<_> = gazelab::backup::files_under(&data.join("tmp"))
         .into_iter()
         .filter(|p| {
             p.file_name()
@@ -446,13 +430,7 @@ async fn a_server_killed_during_a_questionnaire_burst_stores_every_acknowledged_
     let mut server = Server::spawn(&data, &token, &[]).await;
     let (study, _, _) = recording_setup(&server.api).await;
     // A video of two seconds: a respondent may go on two seconds after it was shown.
-    let video = server
-        .api
-        .upload(study, crate::helpers::fixture_video(), &[])
-        .await
-        .1["id"]
-        .as_i64()
-        .unwrap();
+    let video = server.api.fixture_video_in(study).await;
     let draft = json!({"title": "Burst", "statements": [], "conditions": [
         {"name": "a", "label": "", "video_id": video}, {"name": "b", "label": "", "video_id": video}]});
     let (_, q) = server

@@ -301,6 +301,13 @@ impl Api {
     }
 
     /// Uploads `bytes` as a video file with the given form fields.
+    /// Uploads the fixture video into `study`; its id.
+    pub async fn fixture_video_in(&self, study: i64) -> i64 {
+        let (status, video) = self.upload(study, fixture_video(), &[]).await;
+        assert_eq!(status, StatusCode::CREATED, "{video}");
+        video["id"].as_i64().unwrap()
+    }
+
     pub async fn upload(
         &self,
         study: i64,

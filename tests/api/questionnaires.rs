@@ -747,9 +747,7 @@ async fn an_export_imports_into_another_questionnaire_with_the_same_results_and_
 async fn respondents_who_fail_the_attention_check_are_left_out_of_the_results() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let v = api.upload(study, fixture_video(), &[]).await.1["id"]
-        .as_i64()
-        .unwrap();
+    let v = api.fixture_video_in(study).await;
     let draft = json!({"title": "Q", "statements": ["One.", "Two."], "attention": ["To show you are reading, choose 2 here.", 2],
         "conditions": [{"name": "a", "label": "", "video_id": v}, {"name": "b", "label": "", "video_id": v}]});
     let (status, q) = api
@@ -837,9 +835,7 @@ async fn respondents_who_fail_the_attention_check_are_left_out_of_the_results() 
 async fn extra_demographic_questions_are_asked_checked_and_exported() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let v = api.upload(study, fixture_video(), &[]).await.1["id"]
-        .as_i64()
-        .unwrap();
+    let v = api.fixture_video_in(study).await;
     let draft = json!({"title": "Q", "statements": ["One."],
         "questions": [{"kind": "choice", "label": "Handedness", "options": "left\nright"}, {"kind": "number", "label": "Years with robots"}, {"kind": "text", "label": "Remarks"}],
         "conditions": [{"name": "a", "label": "", "video_id": v}, {"name": "b", "label": "", "video_id": v}]});
@@ -1011,9 +1007,7 @@ async fn a_started_response_idle_too_long_stops_counting_for_the_balance() {
 async fn a_questionnaire_compares_at_most_eight_videos() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let v = api.upload(study, fixture_video(), &[]).await.1["id"]
-        .as_i64()
-        .unwrap();
+    let v = api.fixture_video_in(study).await;
     let draft = |n: usize| {
         let conditions: Vec<_> = (0..n)
             .map(|i| json!({"name": format!("c{i}"), "label": "", "video_id": v}))

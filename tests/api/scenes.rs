@@ -4,15 +4,13 @@ use gazelab::account::Role;
 use reqwest::StatusCode;
 use serde_json::json;
 
-use crate::helpers::{fixture_video, message, spawn_app};
+use crate::helpers::{message, spawn_app};
 
 #[tokio::test]
 async fn an_annotator_keys_a_box_at_frames_0_and_30_and_finds_it_halfway_at_15() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let video = api.upload(study, fixture_video(), &[]).await.1["id"]
-        .as_i64()
-        .unwrap();
+    let video = api.fixture_video_in(study).await;
     let ann = app.add_user("ann@lab.example", Role::Annotator).await;
     api.post(
         &format!("/api/v1/studies/{study}/members"),
@@ -94,9 +92,7 @@ async fn an_annotator_keys_a_box_at_frames_0_and_30_and_finds_it_halfway_at_15()
 async fn dense_views_download_as_csv_and_npy() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let video = api.upload(study, fixture_video(), &[]).await.1["id"]
-        .as_i64()
-        .unwrap();
+    let video = api.fixture_video_in(study).await;
     let scene = json!({"tracks": [{"slot": "box", "keyframes": [{"frame": 10, "x": 1, "y": 2, "w": 3, "h": 4}]}]});
     api.put(
         &format!("/api/v1/videos/{video}/scene"),
@@ -141,9 +137,7 @@ async fn dense_views_download_as_csv_and_npy() {
 async fn autosave_edits_are_small_and_refused_when_stale() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let video = api.upload(study, fixture_video(), &[]).await.1["id"]
-        .as_i64()
-        .unwrap();
+    let video = api.fixture_video_in(study).await;
     let path = format!("/api/v1/videos/{video}/scene");
     let patch = |body: serde_json::Value| {
         api.request(reqwest::Method::PATCH, &path)
@@ -183,9 +177,7 @@ async fn autosave_edits_are_small_and_refused_when_stale() {
 async fn cvat_xml_round_trips_and_a_cvat_for_images_file_is_refused_with_advice() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let video = api.upload(study, fixture_video(), &[]).await.1["id"]
-        .as_i64()
-        .unwrap();
+    let video = api.fixture_video_in(study).await;
     let scene = json!({"tracks": [{"slot": "person1.body", "keyframes": [
         {"frame": 0, "x": 10, "y": 20, "w": 40, "h": 100}, {"frame": 30, "x": 70, "y": 20, "w": 40, "h": 100}, {"frame": 45, "outside": true}]}],
         "states": [{"person": 1, "keyframes": [
@@ -459,12 +451,7 @@ async fn a_cvat_export_over_the_upload_limit_is_refused_with_the_limit_and_its_s
 async fn every_saved_version_is_kept_and_any_one_is_restored_as_a_new_version() {
     let app = crate::helpers::spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let video = api
-        .upload(study, crate::helpers::fixture_video(), &[])
-        .await
-        .1["id"]
-        .as_i64()
-        .unwrap();
+    let video = api.fixture_video_in(study).await;
     let scene = format!("/api/v1/videos/{video}/scene");
     let first = json!({"tracks": [{"slot": "person1.body", "keyframes": [
         {"frame": 0, "x": 10, "y": 10, "w": 50, "h": 90}]}]});
