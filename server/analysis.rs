@@ -237,6 +237,28 @@ impl TestKind {
     pub fn paired(self) -> bool {
         matches!(self, TestKind::Paired | TestKind::Wilcoxon)
     }
+
+    /// The name results carry (`TestResult::test`).
+    pub fn slug(self) -> &'static str {
+        match self {
+            TestKind::Welch => "welch_t",
+            TestKind::Student => "student_t",
+            TestKind::Paired => "paired_t",
+            TestKind::Wilcoxon => "wilcoxon",
+            TestKind::MannWhitney => "mann_whitney_u",
+        }
+    }
+
+    /// The name people read.
+    pub fn title(self) -> &'static str {
+        match self {
+            TestKind::Welch => "Welch's t-test",
+            TestKind::Student => "Student's t-test",
+            TestKind::Paired => "paired t-test",
+            TestKind::Wilcoxon => "Wilcoxon signed-rank test (Pratt's zeros)",
+            TestKind::MannWhitney => "Mann–Whitney U test",
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -303,9 +325,13 @@ pub struct MetricComparison {
     /// pair them by position).
     pub a: Vec<(String, f64)>,
     pub b: Vec<(String, f64)>,
-    pub result: TestResult,
-    /// Holm-adjusted over the metrics compared together.
-    pub p_holm: f64,
+    /// Each side's n, mean and SD (n − 1), whether or not the test could be made.
+    pub groups: [stats::Group; 2],
+    /// `None` when the metric cannot be tested (`not_testable` says why).
+    pub result: Option<TestResult>,
+    pub not_testable: Option<String>,
+    /// Holm-adjusted over the metrics that could be tested (`Comparison::holm_family`).
+    pub p_holm: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
@@ -315,6 +341,8 @@ pub struct Comparison {
     pub b_label: String,
     pub rule: LabelRule,
     pub rows: Vec<MetricComparison>,
+    /// How many metrics Holm's adjustment ran over: those that could be tested.
+    pub holm_family: usize,
 }
 
 /// Per participant, the mean of `metric` over the selected recordings (one value each:
@@ -374,19 +402,34 @@ pub fn compare(
             TestKind::Paired => stats::paired_t(&va, &vb),
             TestKind::Wilcoxon => stats::wilcoxon_signed_rank(&va, &vb),
             TestKind::MannWhitney => stats::mann_whitney_u(&va, &vb),
-        }?;
+        };
+        // A metric every participant shares (no shifts at all, say) cannot be tested; the
+        // other metrics still can, so it is reported as such instead of ending the request.
+        let (result, not_testable) = match result {
+            Ok(r) => (Some(r), None),
+            Err(e @ StatsError::NoVariance) => (None, Some(e.to_string())),
+            Err(e) => return Err(e.into()),
+        };
         out.push(MetricComparison {
             metric,
             title: metric.title(),
+            groups: [stats::Group::of(&va), stats::Group::of(&vb)],
             a,
             b,
             result,
-            p_holm: f64::NAN,
+            not_testable,
+            p_holm: None,
         });
     }
-    let adjusted = stats::holm(&out.iter().map(|m| m.result.p).collect::<Vec<_>>());
-    for (m, p) in out.iter_mut().zip(adjusted) {
-        m.p_holm = p;
+    let tested: Vec<usize> = (0..out.len())
+        .filter(|&i| out[i].result.is_some())
+        .collect();
+    let p: Vec<f64> = tested
+        .iter()
+        .filter_map(|&i| out[i].result.as_ref().map(|r| r.p))
+        .collect();
+    for (&i, adjusted) in tested.iter().zip(stats::holm(&p)) {
+        out[i].p_holm = Some(adjusted);
     }
     Ok(Comparison {
         request: request.clone(),
@@ -394,10 +437,13 @@ pub fn compare(
         b_label: request.b.describe(videos),
         rule,
         rows: out,
+        holm_family: tested.len(),
     })
 }
 
-/// The comparison as CSV: one row per metric, the paper's columns and the extra ones.
+/// The comparison as CSV: one row per metric, the paper's columns and the extra ones; the
+/// conventions (SD with n − 1, Holm's family, why a metric was not tested) in columns of
+/// their own, so the file says how it was made wherever it goes.
 pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
     let mut w = crate::sheet::Sheet::default();
     let header = [
@@ -410,20 +456,29 @@ pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
         "n_b",
         "mean_b",
         "sd_b",
+        "sd_convention",
         "test",
         "statistic",
         "df",
         "p",
         "p_holm",
+        "holm_family",
         "mean_difference",
         "ci95_low",
         "ci95_high",
         "effect_size",
+        "not_testable",
     ];
     w.row(header);
     let opt = |v: Option<f64>| v.map_or(String::new(), |v| v.to_string());
+    let family = format!(
+        "{} of {} metrics (those testable)",
+        c.holm_family,
+        c.rows.len()
+    );
     for m in &c.rows {
-        let [ga, gb] = m.result.groups;
+        let [ga, gb] = m.groups;
+        let r = m.result.as_ref();
         w.row([
             m.title.to_owned(),
             c.a_label.clone(),
@@ -434,15 +489,18 @@ pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
             gb.n.to_string(),
             gb.mean.to_string(),
             gb.sd.to_string(),
-            m.result.test.to_owned(),
-            m.result.statistic.to_string(),
-            opt(m.result.df),
-            m.result.p.to_string(),
-            m.p_holm.to_string(),
-            m.result.mean_difference.to_string(),
-            opt(m.result.ci95.map(|c| c[0])),
-            opt(m.result.ci95.map(|c| c[1])),
-            opt(m.result.effect_size),
+            "sample SD (n - 1)".to_owned(),
+            c.request.test.slug().to_owned(),
+            opt(r.map(|r| r.statistic)),
+            opt(r.and_then(|r| r.df)),
+            opt(r.map(|r| r.p)),
+            opt(m.p_holm),
+            family.clone(),
+            opt(r.map(|r| r.mean_difference)),
+            opt(r.and_then(|r| r.ci95.map(|c| c[0]))),
+            opt(r.and_then(|r| r.ci95.map(|c| c[1]))),
+            opt(r.and_then(|r| r.effect_size)),
+            m.not_testable.clone().unwrap_or_default(),
         ]);
     }
     w.finish()
@@ -546,4 +604,67 @@ pub async fn dataset_samples(
         );
     }
     Ok(samples)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A participant's metrics row on video 1: `longest` frames at most, `shifts` shifts.
+    fn row(code: &str, group: &str, longest: usize, shifts: usize) -> MetricsRow {
+        let mut labels = vec![Some(0); longest];
+        for k in 0..shifts {
+            labels.push(Some((k + 1) % 2));
+        }
+        MetricsRow {
+            recording_id: RecordingId(1),
+            participant_id: ParticipantId(1),
+            participant_code: code.into(),
+            group: group.into(),
+            video_id: VideoId(1),
+            video_title: "v".into(),
+            video_kind: VideoKind::Animation,
+            scene_version: 1,
+            metrics: metrics(&labels, 2),
+        }
+    }
+
+    #[test]
+    fn a_metric_everybody_shares_is_not_testable_and_the_others_are_still_tested() {
+        // Everybody's longest run is 40 frames; the shifts differ between the groups.
+        let rows = [
+            row("C1", "child", 40, 30),
+            row("C2", "child", 40, 34),
+            row("C3", "child", 40, 31),
+            row("A1", "adult", 40, 10),
+            row("A2", "adult", 40, 12),
+            row("A3", "adult", 40, 15),
+        ];
+        let request = CompareRequest {
+            a: Selection {
+                group: Some(Group::Child),
+                ..Selection::default()
+            },
+            b: Selection {
+                group: Some(Group::Adult),
+                ..Selection::default()
+            },
+            metrics: vec![Metric::MaxLabelFrame, Metric::TotalLabelShifts],
+            ..CompareRequest::default()
+        };
+        let c = compare(&rows, &request, &[], LabelRule::default()).unwrap();
+        let (max, shifts) = (&c.rows[0], &c.rows[1]);
+        assert!(max.result.is_none() && max.p_holm.is_none());
+        assert!(max.not_testable.as_deref().unwrap().contains("equal"));
+        assert_eq!((max.groups[0].mean, max.groups[0].sd), (40.0, 0.0));
+        let tested = shifts.result.as_ref().unwrap();
+        assert!(tested.p < 0.01, "{tested:?}");
+        assert_eq!(c.holm_family, 1);
+        assert_eq!(shifts.p_holm, Some(tested.p), "a family of one");
+        let csv = String::from_utf8(comparison_csv(&c)).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        assert!(lines[0].contains("sd_convention") && lines[0].contains("holm_family"));
+        assert!(lines[1].contains("not testable") || lines[1].ends_with("the test is not defined"));
+        assert!(lines[2].contains("1 of 2 metrics"));
+    }
 }

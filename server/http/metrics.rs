@@ -266,8 +266,10 @@ impl CompareQuery {
 /// A metric's row of the comparison page, with its plot.
 struct CompareRow {
     title: &'static str,
-    result: crate::stats::TestResult,
-    p_holm: f64,
+    groups: [crate::stats::Group; 2],
+    result: Option<crate::stats::TestResult>,
+    not_testable: Option<String>,
+    p_holm: Option<f64>,
     plot: BoxStrip,
 }
 
@@ -288,13 +290,12 @@ struct ComparePage {
 
 impl ComparePage {
     fn test_name(&self) -> &'static str {
-        match self.request.test {
-            TestKind::Welch => "Welch's t-test",
-            TestKind::Student => "Student's t-test",
-            TestKind::Paired => "paired t-test",
-            TestKind::Wilcoxon => "Wilcoxon signed-rank test",
-            TestKind::MannWhitney => "Mann–Whitney U test",
-        }
+        self.request.test.title()
+    }
+
+    /// The metrics Holm's adjustment ran over: those that could be tested.
+    fn holm_family(&self) -> usize {
+        self.rows.iter().filter(|r| r.result.is_some()).count()
     }
 
     fn selected_group(&self, side: &str, g: &str) -> bool {
@@ -362,7 +363,9 @@ async fn compare_page(
                 .iter()
                 .map(|m| CompareRow {
                     title: m.title,
+                    groups: m.groups,
                     result: m.result.clone(),
+                    not_testable: m.not_testable.clone(),
                     p_holm: m.p_holm,
                     plot: crate::plot::box_strip(&[
                         (c.a_label.clone(), m.a.clone()),

@@ -660,7 +660,11 @@ struct ShowPage {
 
 impl ShowPage {
     fn fmt(v: &Option<f64>, digits: usize) -> String {
-        v.map_or_else(|| "–".to_owned(), |v| format!("{v:.digits$}"))
+        match v {
+            None => "–".to_owned(),
+            Some(v) if v.is_infinite() => if *v > 0.0 { "∞" } else { "−∞" }.to_owned(),
+            Some(v) => format!("{v:.digits$}"),
+        }
     }
     fn p(v: &Option<f64>) -> String {
         v.map_or_else(

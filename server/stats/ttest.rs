@@ -67,7 +67,9 @@ pub fn student_t(a: &[f64], b: &[f64]) -> Result<TestResult, StatsError> {
     })
 }
 
-/// The paired t-test of `a − b`, with Cohen's d_z.
+/// The paired t-test of `a − b`, with Cohen's d_z. Differences that are all equal and not
+/// zero give t = ±∞ and p = 0, as `scipy.stats.ttest_rel` does (every respondent moved the
+/// same way); all zero, there is nothing to test.
 pub fn paired_t(a: &[f64], b: &[f64]) -> Result<TestResult, StatsError> {
     check(a, b)?;
     if a.len() != b.len() {
@@ -75,7 +77,7 @@ pub fn paired_t(a: &[f64], b: &[f64]) -> Result<TestResult, StatsError> {
     }
     let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
     let gd = Group::of(&d);
-    if gd.sd == 0.0 {
+    if gd.sd == 0.0 && gd.mean == 0.0 {
         return Err(StatsError::NoVariance);
     }
     let df = (gd.n - 1) as f64;
@@ -85,7 +87,7 @@ pub fn paired_t(a: &[f64], b: &[f64]) -> Result<TestResult, StatsError> {
         test: "paired_t",
         statistic: t,
         df: Some(df),
-        p: t_p(t, df),
+        p: if t.is_infinite() { 0.0 } else { t_p(t, df) },
         groups: [Group::of(a), Group::of(b)],
         mean_difference: gd.mean,
         ci95: Some(ci(gd.mean, se, df)),
@@ -179,6 +181,16 @@ mod tests {
     }
 
     #[test]
+    fn equal_non_zero_differences_are_an_infinite_t_as_in_scipy() {
+        // scipy.stats.ttest_rel([2, 3, 4], [1, 2, 3]): t = inf, p = 0.0, df = 2.
+        let r = paired_t(&[2.0, 3.0, 4.0], &[1.0, 2.0, 3.0]).unwrap();
+        assert_eq!((r.statistic, r.p, r.df), (f64::INFINITY, 0.0, Some(2.0)));
+        assert_eq!(r.mean_difference, 1.0);
+        let down = paired_t(&[1.0, 2.0], &[3.0, 4.0]).unwrap();
+        assert_eq!((down.statistic, down.p), (f64::NEG_INFINITY, 0.0));
+    }
+
+    #[test]
     fn degenerate_input_is_refused() {
         assert_eq!(
             welch_t(&[1.0], &[2.0, 3.0]).unwrap_err(),
@@ -189,7 +201,7 @@ mod tests {
             StatsError::Unpaired(2, 3)
         );
         assert_eq!(
-            paired_t(&[2.0, 3.0], &[1.0, 2.0]).unwrap_err(),
+            paired_t(&[2.0, 3.0], &[2.0, 3.0]).unwrap_err(),
             StatsError::NoVariance
         );
         assert_eq!(

@@ -35,8 +35,10 @@ pub struct StatementResult {
     pub ci95: Option<[f64; 2]>,
     pub dz: Option<f64>,
     pub wilcoxon_p: Option<f64>,
-    /// Holm-adjusted p over the statements.
+    /// Holm-adjusted p over the statements that could be tested (`Results::holm_family`).
     pub p_holm: Option<f64>,
+    /// Why there is no t-test (every difference zero, fewer than two respondents).
+    pub not_testable: Option<String>,
 }
 
 /// Does the order of the videos matter: the per-respondent mean difference (first condition
@@ -52,6 +54,8 @@ pub struct OrderCheck {
 pub struct Results {
     pub n_complete: usize,
     pub statements: Vec<StatementResult>,
+    /// How many statements Holm's adjustment ran over: those with a t-test.
+    pub holm_family: usize,
     pub order_check: OrderCheck,
 }
 
@@ -78,9 +82,12 @@ pub fn results(statements: usize, conditions: usize, responses: &[Answers]) -> R
     let mut rows: Vec<StatementResult> = (0..statements)
         .map(|s| {
             let per: Vec<Vec<f64>> = (0..conditions).map(|c| column(c, s)).collect();
-            let paired = (conditions >= 2)
-                .then(|| paired_t(&per[0], &per[1]).ok())
-                .flatten();
+            let paired = (conditions >= 2).then(|| paired_t(&per[0], &per[1]));
+            let not_testable = paired
+                .as_ref()
+                .and_then(|r| r.as_ref().err())
+                .map(ToString::to_string);
+            let paired = paired.and_then(Result::ok);
             let wilcoxon = (conditions >= 2)
                 .then(|| wilcoxon_signed_rank(&per[0], &per[1]).ok())
                 .flatten();
@@ -95,6 +102,7 @@ pub fn results(statements: usize, conditions: usize, responses: &[Answers]) -> R
                 dz: paired.as_ref().and_then(|r| r.effect_size),
                 wilcoxon_p: wilcoxon.map(|r| r.p),
                 p_holm: None,
+                not_testable,
             }
         })
         .collect();
@@ -110,6 +118,7 @@ pub fn results(statements: usize, conditions: usize, responses: &[Answers]) -> R
     Results {
         n_complete: responses.len(),
         statements: rows,
+        holm_family: tested.len(),
         order_check: order_check(statements, conditions, responses),
     }
 }
@@ -176,8 +185,34 @@ mod tests {
             r.statements[1].p.is_none(),
             "identical answers have no t-test"
         );
+        assert!(r.statements[1].not_testable.is_some());
         assert_eq!(s.p_holm, s.p, "a family of one is not adjusted");
+        assert_eq!(r.holm_family, 1);
         assert_eq!(r.order_check.n_per_order, vec![8, 8]);
         assert_eq!(r.n_complete, 16);
+    }
+
+    #[test]
+    fn a_statement_everyone_rates_one_point_higher_is_tested_and_stays_in_holms_family() {
+        // Statement 0: everybody rates A one above B (t = +∞, p = 0 in SciPy); statement 1:
+        // the X/Y answers above.
+        let x = [4, 3, 5, 4, 2, 4, 5, 3, 4, 4, 3, 5, 4, 2, 3, 4];
+        let y = [3, 3, 4, 2, 2, 3, 4, 3, 5, 3, 2, 4, 3, 2, 2, 3];
+        let responses: Vec<Answers> = x
+            .iter()
+            .zip(y)
+            .map(|(a, b)| Answers {
+                order: vec![0, 1],
+                values: vec![vec![4, *a], vec![3, b]],
+            })
+            .collect();
+        let r = results(2, 2, &responses);
+        let (same, varied) = (&r.statements[0], &r.statements[1]);
+        assert_eq!((same.t, same.p), (Some(f64::INFINITY), Some(0.0)));
+        assert_eq!(same.not_testable, None);
+        assert_eq!(r.holm_family, 2, "the family is not shrunk");
+        assert_eq!(same.p_holm, Some(0.0));
+        // Holm: the larger p is the second of two, so it is not multiplied.
+        assert_eq!(varied.p_holm, varied.p);
     }
 }
