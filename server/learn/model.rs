@@ -6,8 +6,11 @@
 //!   [LayerNorm → MultiHeadAttention(2 heads, key_dim 28) → add; LayerNorm → Dense(1024,
 //!   swish) → Dense(28) → add] → global max pooling over time → Dense(n, softmax).
 //!
-//! Weights are drawn from the crate's seeded generator (Glorot uniform, zero biases, the
-//! LSTM's forget bias 1 as Keras's `unit_forget_bias`), so a seed gives the same model.
+//! Weights are drawn from the crate's seeded generator with Keras 3's initialisers (Glorot
+//! uniform kernels, an orthogonal recurrent kernel, zero biases, the LSTM's forget bias 1
+//! as `unit_forget_bias`), so a seed gives the same model. The attention kernels take the
+//! fans of Keras 3's `EinsumDense` (input 28, output 2 × 28), which are those of the 2-D
+//! matrices here; `scripts/keras-initialisers.py` measured all of it (the tests below).
 //! The models output logits; the softmax is applied by the loss and by `probabilities`.
 
 use candle_core::{D, Device, Result, Tensor, Var};
@@ -117,6 +120,39 @@ impl Init<'_> {
         self.uniform(name, &[fan_in, fan_out], limit)
     }
 
+    /// Keras's `Orthogonal` (gain 1) for a `rows` × `cols` kernel with rows ≤ cols: a
+    /// Gaussian `cols` × `rows` matrix, its QR's Q sign-corrected by R's diagonal (what
+    /// Gram–Schmidt gives), transposed. The rows come out orthonormal over the whole kernel
+    /// (all four gates together), not per gate block: Keras draws one matrix.
+    fn orthogonal(&mut self, name: &str, rows: usize, cols: usize) -> Result<()> {
+        use rand_distr::{Distribution, StandardNormal};
+        let mut q: Vec<Vec<f64>> = (0..rows)
+            .map(|_| {
+                (0..cols)
+                    .map(|_| StandardNormal.sample(&mut *self.rng))
+                    .collect()
+            })
+            .collect();
+        for i in 0..rows {
+            // Modified Gram–Schmidt, twice: once leaves rounding of 1e-7 in float32's range.
+            for _ in 0..2 {
+                for j in 0..i {
+                    let dot: f64 = q[i].iter().zip(&q[j]).map(|(a, b)| a * b).sum();
+                    let (done, rest) = q.split_at_mut(i);
+                    for (a, b) in rest[0].iter_mut().zip(&done[j]) {
+                        *a -= dot * b;
+                    }
+                }
+            }
+            let norm = q[i].iter().map(|a| a * a).sum::<f64>().sqrt();
+            q[i].iter_mut().for_each(|a| *a /= norm);
+        }
+        let values: Vec<f32> = q.iter().flatten().map(|&v| v as f32).collect();
+        let t = Tensor::from_vec(values, (rows, cols), self.dev)?;
+        self.vars.push((name.to_owned(), Var::from_tensor(&t)?));
+        Ok(())
+    }
+
     fn constant(&mut self, name: &str, values: Vec<f32>) -> Result<()> {
         let n = values.len();
         let t = Tensor::from_vec(values, n, self.dev)?;
@@ -131,7 +167,7 @@ impl Init<'_> {
 
     fn lstm(&mut self, name: &str, input: usize) -> Result<()> {
         self.kernel(&format!("{name}.kernel"), input, 4 * HIDDEN)?;
-        self.kernel(&format!("{name}.recurrent"), HIDDEN, 4 * HIDDEN)?;
+        self.orthogonal(&format!("{name}.recurrent"), HIDDEN, 4 * HIDDEN)?;
         let mut bias = vec![0.0; 4 * HIDDEN];
         bias[HIDDEN..2 * HIDDEN].fill(1.0);
         self.constant(&format!("{name}.bias"), bias)
@@ -288,6 +324,116 @@ mod tests {
         assert_eq!(count(Architecture::Lstm, 5), 57_157);
         assert_eq!(count(Architecture::Transformer, 13), 66_193);
         assert_eq!(count(Architecture::Transformer, 5), 65_961);
+    }
+
+    use Architecture::{Lstm, Transformer};
+
+    /// Keras 3.16's figures for the paper's models (L5), from `scripts/keras-initialisers.py`
+    /// over 20 seeds: per weight, the largest |w| over the seeds and the mean SD.
+    const KERAS: [(Architecture, &str, f64, f64); 16] = [
+        (Lstm, "lstm1.kernel", 0.1454, 0.0838),
+        (Lstm, "lstm1.recurrent", 0.3001, 0.0625),
+        (Lstm, "lstm2.kernel", 0.1369, 0.0790),
+        (Lstm, "lstm2.recurrent", 0.2821, 0.0625),
+        (Lstm, "out.kernel", 0.2948, 0.1699),
+        (Lstm, "lstm1.bias", 1.0, 0.4330),
+        (Transformer, "position", 0.0500, 0.0288),
+        (Transformer, "attention.query.kernel", 0.2673, 0.1546),
+        (Transformer, "attention.key.kernel", 0.2672, 0.1540),
+        (Transformer, "attention.value.kernel", 0.2673, 0.1543),
+        (Transformer, "attention.output.kernel", 0.2673, 0.1539),
+        (Transformer, "ff1.kernel", 0.0755, 0.0436),
+        (Transformer, "ff2.kernel", 0.0755, 0.0436),
+        (Transformer, "out.kernel", 0.4263, 0.2454),
+        (Transformer, "ln1.gamma", 1.0, 0.0),
+        (Transformer, "attention.query.bias", 0.0, 0.0),
+    ];
+    /// The same script's mean largest |W·Wᵀ − I| of the recurrent kernels: over the whole
+    /// kernel (orthonormal rows) and over its worst gate block (the blocks alone are not
+    /// orthogonal).
+    const KERAS_GRAM_OFF: f64 = 6.3e-7;
+    const KERAS_BLOCK_GRAM_OFF: f64 = 0.85;
+
+    fn largest_gram_off(w: &[Vec<f32>]) -> f64 {
+        let mut worst = 0f64;
+        for (i, a) in w.iter().enumerate() {
+            for (j, b) in w.iter().enumerate() {
+                let dot: f64 = a.iter().zip(b).map(|(x, y)| f64::from(*x * *y)).sum();
+                worst = worst.max((dot - if i == j { 1.0 } else { 0.0 }).abs());
+            }
+        }
+        worst
+    }
+
+    /// Largest |w| and SD of one tensor.
+    fn spread(t: &Tensor) -> (f64, f64) {
+        let v: Vec<f64> = t
+            .flatten_all()
+            .unwrap()
+            .to_vec1::<f32>()
+            .unwrap()
+            .into_iter()
+            .map(f64::from)
+            .collect();
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        (v.iter().map(|x| x.abs()).fold(0.0, f64::max), sd)
+    }
+
+    #[test]
+    fn fresh_weights_are_distributed_as_keras_draws_them() {
+        let seeds = 20;
+        let mut figures = [(0f64, 0f64); KERAS.len()];
+        let (mut gram, mut block_gram) = (0.0, 0.0);
+        for seed in 0..seeds {
+            for a in [Lstm, Transformer] {
+                let m = Model::new(a, 5, seed, &Device::Cpu).unwrap();
+                for (k, (arch, name, ..)) in KERAS.iter().enumerate() {
+                    if *arch == a {
+                        let (largest, sd) = spread(m.params.get(name));
+                        figures[k].0 = figures[k].0.max(largest);
+                        figures[k].1 += sd / seeds as f64;
+                    }
+                }
+                if a == Lstm {
+                    let w: Vec<Vec<f32>> = m.params.get("lstm1.recurrent").to_vec2().unwrap();
+                    gram += largest_gram_off(&w) / seeds as f64;
+                    let worst_block = (0..4)
+                        .map(|g| {
+                            let block: Vec<Vec<f32>> = w
+                                .iter()
+                                .map(|r| r[g * HIDDEN..(g + 1) * HIDDEN].to_vec())
+                                .collect();
+                            largest_gram_off(&block)
+                        })
+                        .fold(0.0, f64::max);
+                    block_gram += worst_block / seeds as f64;
+                }
+            }
+        }
+        for ((arch, name, want_max, want_sd), (largest, sd)) in KERAS.iter().zip(figures) {
+            // A uniform's largest of 20 draws lies within 1 % of its limit; an orthogonal
+            // matrix's largest entry varies more (Keras's two kernels: 0.28 and 0.30).
+            let slack = if name.contains("recurrent") {
+                0.1
+            } else {
+                0.01
+            };
+            assert!(
+                (largest - want_max).abs() <= slack * want_max + 1e-4,
+                "{arch:?} {name}: largest |w| {largest:.4}, Keras {want_max}"
+            );
+            assert!(
+                (sd - want_sd).abs() <= 0.03 * want_sd + 1e-9,
+                "{arch:?} {name}: SD {sd:.4}, Keras {want_sd}"
+            );
+        }
+        assert!(gram < 10.0 * KERAS_GRAM_OFF, "W·Wᵀ − I up to {gram}");
+        assert!(
+            (block_gram - KERAS_BLOCK_GRAM_OFF).abs() < 0.1,
+            "gate blocks {block_gram}: Keras orthogonalises the whole kernel, not each gate"
+        );
     }
 
     #[test]
