@@ -102,7 +102,13 @@ fn main() {
     let mut samples = Samples::default();
     for p in study.participants.iter().filter(|p| p.child) {
         let labels = synth::output::truth_l5(&p.truth[0]);
-        samples.push_recording(&features, &labels, 1, &p.code, gazelab::ids::VideoId(1));
+        samples.push_recording(
+            &features,
+            &labels,
+            1,
+            (&p.code, gazelab::study::Group::Child),
+            gazelab::ids::VideoId(1),
+        );
     }
     let dir = tempfile::tempdir().expect("a temporary folder");
     for (name, bytes) in [

@@ -506,47 +506,63 @@ pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
     w.finish()
 }
 
-/// Whether the dataset takes this labelled recording.
-fn taken(spec: &crate::learn::DatasetSpec, l: &Labelled) -> bool {
+/// A labelled recording's participant group.
+fn group_of(l: &Labelled) -> Group {
     // The database's CHECK allows only these two.
-    let group = if l.recording.participant_group == "child" {
+    if l.recording.participant_group == "child" {
         Group::Child
     } else {
         Group::Adult
-    };
+    }
+}
+
+/// Whether the dataset takes this labelled recording.
+fn taken(spec: &crate::learn::DatasetSpec, l: &Labelled) -> bool {
     spec.takes(
-        group,
+        group_of(l),
         &l.recording.participant_code,
         l.video.id,
         l.video.kind,
     )
 }
 
-/// How many windows each dataset keeps at a run's window step, labelling the study once
-/// and cutting nothing: what a run-time estimate needs.
-pub async fn window_counts(
+/// What a run would train on, counted without cutting anything: its windows and the
+/// participants (with their groups) who have at least one.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct DatasetSize {
+    pub windows: usize,
+    pub people: Vec<(String, Group)>,
+}
+
+/// The size of each dataset at a run's window step, labelling the study once: what a
+/// run-time estimate and the queue's checks need.
+pub async fn dataset_sizes(
     store: &Store,
     study: StudyId,
     runs: &[(&crate::learn::DatasetSpec, usize)],
-) -> Result<Vec<usize>, StoreError> {
+) -> Result<Vec<DatasetSize>, StoreError> {
     let (_, labelled) = study_labels(store, study, None).await?;
     Ok(runs
         .iter()
         .map(|(spec, window_step)| {
-            labelled
+            let mut size = DatasetSize::default();
+            let mut people = BTreeMap::new();
+            for l in labelled.iter().filter(|l| taken(spec, l)) {
+                let windows = crate::learn::dataset::windows(
+                    &labels::indices(&l.labels, spec.set),
+                    l.video.frame_count as usize,
+                    spec.step,
+                )
                 .iter()
-                .filter(|l| taken(spec, l))
-                .map(|l| {
-                    crate::learn::dataset::windows(
-                        &labels::indices(&l.labels, spec.set),
-                        l.video.frame_count as usize,
-                        spec.step,
-                    )
-                    .iter()
-                    .filter(|(start, _)| start % window_step == 0)
-                    .count()
-                })
-                .sum()
+                .filter(|(start, _)| start % window_step == 0)
+                .count();
+                size.windows += windows;
+                if windows > 0 {
+                    people.insert(l.recording.participant_code.clone(), group_of(l));
+                }
+            }
+            size.people = people.into_iter().collect();
+            size
         })
         .collect())
 }
@@ -599,7 +615,7 @@ pub async fn dataset_samples(
             f,
             &labels::indices(&l.labels, spec.set),
             spec.step,
-            &l.recording.participant_code,
+            (&l.recording.participant_code, group_of(&l)),
             l.video.id,
         );
     }

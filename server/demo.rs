@@ -40,6 +40,8 @@ pub enum DemoError {
     Store(#[from] StoreError),
     #[error(transparent)]
     Invalid(#[from] Invalid),
+    #[error(transparent)]
+    Analysis(#[from] crate::analysis::AnalysisError),
 }
 
 pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {

@@ -446,7 +446,7 @@ async fn train(
     config.folds = folds;
     config.seed = seed;
     if paper_validation {
-        config.validation = Validation::Paper;
+        config = config.validated_on(Validation::Paper);
     }
     let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
     let d = gazelab::store::datasets::get(&store.db, StudyId(study), DatasetId(dataset))

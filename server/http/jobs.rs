@@ -22,7 +22,7 @@ use crate::gaze::labels::LabelSet;
 use crate::ids::{DatasetId, JobId};
 use crate::jobs::{Run, RunResult, TrainParams};
 use crate::learn::model::Architecture;
-use crate::learn::train::TrainConfig;
+use crate::learn::train::{TrainConfig, Validation};
 use crate::store::datasets::{self, Dataset};
 use crate::store::jobs::{self, Job};
 use crate::store::studies::Study;
@@ -53,9 +53,11 @@ struct NewJob {
     /// `quick` (default: every 10th window, at most 10 epochs) or `paper`.
     #[serde(default)]
     preset: Option<String>,
-    /// Replaces the preset's settings wholesale when given.
+    /// Replaces the preset's settings wholesale when given (fields left out: the paper
+    /// preset's; `restore_best` left out: the validation mode's default).
     #[serde(default)]
-    config: Option<TrainConfig>,
+    #[schema(value_type = Option<TrainConfig>)]
+    config: Option<serde_json::Value>,
 }
 
 async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> HttpResult<Job> {
@@ -64,7 +66,7 @@ async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> H
         .map_err(|e| not_found_as(e, "dataset"))?;
     let architecture = new.architecture.unwrap_or(Architecture::Lstm);
     let config = match new.config {
-        Some(c) => c,
+        Some(c) => TrainConfig::from_json(c).map_err(|e| Invalid::new("config", e))?,
         None => TrainConfig::preset(new.preset.as_deref().unwrap_or("quick"), architecture)
             .map_err(|e| Invalid::new("preset", e))?,
     };
@@ -114,9 +116,10 @@ struct NewGrid {
     #[serde(default)]
     sets: Option<Vec<String>>,
     /// A protocol of one's own instead of a preset, for every run (its architecture is
-    /// each run's).
+    /// each run's; `restore_best` left out: the validation mode's default).
     #[serde(default)]
-    config: Option<TrainConfig>,
+    #[schema(value_type = Option<TrainConfig>)]
+    config: Option<serde_json::Value>,
 }
 
 async fn start_grid(
@@ -140,11 +143,15 @@ async fn start_grid(
             Invalid::new("architectures", "name at least one model and one label set").into(),
         );
     }
+    let custom = match new.config {
+        Some(c) => Some(TrainConfig::from_json(c).map_err(|e| Invalid::new("config", e))?),
+        None => None,
+    };
     let mut runs = Vec::new();
     for set in sets {
         for dataset in super::datasets::create_paper(state, &access.study, set).await? {
             for &architecture in &architectures {
-                let config = match &new.config {
+                let config = match &custom {
                     Some(c) => TrainConfig {
                         architecture,
                         ..c.clone()
@@ -719,6 +726,10 @@ async fn results_csv(
         "top3_sd",
         "ceiling",
         "lookup_baseline",
+        "folds",
+        "validation",
+        "weights_kept",
+        "sd_convention",
     ]
     .map(String::from)
     .to_vec();
@@ -737,6 +748,26 @@ async fn results_csv(
         }
         row.push(format!("{:.4}", c.ceiling_mean));
         row.push(format!("{:.4}", c.baseline_mean));
+        row.push(format!(
+            "{} by participant, stratified by group",
+            c.config.folds
+        ));
+        row.push(
+            match c.config.validation {
+                Validation::Paper => "test fold (paper mode)",
+                Validation::HeldOut => "held-out training participants",
+            }
+            .to_owned(),
+        );
+        row.push(
+            if c.config.restore_best {
+                "best epoch"
+            } else {
+                "last epoch"
+            }
+            .to_owned(),
+        );
+        row.push("SD over folds (n - 1)".to_owned());
         row
     });
     let body = crate::sheet::csv_bytes(header, records);

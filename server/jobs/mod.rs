@@ -15,7 +15,7 @@ use crate::ids::{DatasetId, ModelId, StudyId};
 use crate::learn::model::Architecture;
 use crate::learn::network::{self, Network};
 use crate::learn::train::{self, CvResult, Progress, TrainConfig, TrainError};
-use crate::store::{Store, StoreResult, datasets, jobs, models};
+use crate::store::{Store, datasets, jobs, models};
 
 /// How long a claim lasts without a heartbeat.
 pub const LEASE_MS: i64 = 10_000;
@@ -134,17 +134,29 @@ impl Estimate {
 
 /// The run-time estimate of `runs` on the study: their windows, and the throughput the
 /// study's last finished run of each architecture measured (the benchmark's before any).
-pub async fn estimate(store: &Store, study: StudyId, runs: &[Run]) -> StoreResult<Estimate> {
-    let mut specs = Vec::with_capacity(runs.len());
+/// A run its dataset's participants cannot cross-validate is refused here, at queue time.
+pub async fn estimate(
+    store: &Store,
+    study: StudyId,
+    runs: &[Run],
+) -> Result<Estimate, crate::analysis::AnalysisError> {
+    let (mut specs, mut names) = (Vec::with_capacity(runs.len()), Vec::new());
     for run in runs {
-        specs.push(datasets::get(&store.db, study, run.dataset_id).await?.spec);
+        let dataset = datasets::get(&store.db, study, run.dataset_id).await?;
+        specs.push(dataset.spec);
+        names.push(dataset.name);
     }
     let pairs: Vec<(&crate::learn::DatasetSpec, usize)> = specs
         .iter()
         .zip(runs)
         .map(|(spec, run)| (spec, run.config.window_step))
         .collect();
-    let counts = crate::analysis::window_counts(store, study, &pairs).await?;
+    let sizes = crate::analysis::dataset_sizes(store, study, &pairs).await?;
+    for ((name, run), size) in names.iter().zip(runs).zip(&sizes) {
+        train::check_people(&run.config, &size.people)
+            .map_err(|why| crate::study::Invalid::new("dataset", format!("{name}: {why}")))?;
+    }
+    let counts = sizes.iter().map(|s| s.windows);
     let finished = jobs::list(&store.db, study).await?;
     let measured = |architecture: Architecture| {
         finished

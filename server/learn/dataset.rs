@@ -108,12 +108,13 @@ pub fn windows(labels: &[Option<usize>], frames: usize, step: usize) -> Vec<(usi
 }
 
 /// A materialised dataset: `x` is n × 30 × 28 (row-major), `y` the target labels, and per
-/// window its participant, video and first frame.
+/// window its participant (and their group), video and first frame.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Samples {
     pub x: Vec<f32>,
     pub y: Vec<u32>,
     pub participant: Vec<String>,
+    pub group: Vec<Group>,
     pub video: Vec<VideoId>,
     pub start: Vec<u32>,
 }
@@ -133,7 +134,7 @@ impl Samples {
         features: &[[f32; FEATURES]],
         labels: &[Option<usize>],
         step: usize,
-        participant: &str,
+        (participant, group): (&str, Group),
         video: VideoId,
     ) {
         for (start, target) in windows(labels, features.len(), step) {
@@ -142,6 +143,7 @@ impl Samples {
             }
             self.y.push(target as u32);
             self.participant.push(participant.to_owned());
+            self.group.push(group);
             self.video.push(video);
             self.start.push(start as u32);
         }
@@ -154,6 +156,15 @@ impl Samples {
             out[*y as usize] += 1;
         }
         out
+    }
+
+    /// Every participant with a window and their group, in code order.
+    pub fn people(&self) -> Vec<(String, Group)> {
+        let mut out: std::collections::BTreeMap<&str, Group> = Default::default();
+        for (p, g) in self.participant.iter().zip(&self.group) {
+            out.insert(p, *g);
+        }
+        out.into_iter().map(|(p, g)| (p.to_owned(), g)).collect()
     }
 
     /// Samples per participant, in code order.
@@ -182,7 +193,7 @@ mod tests {
         assert_eq!(windows(&labels, 40, 4), vec![(0, 0), (4, 4), (8, 3)]);
         let features: Vec<[f32; FEATURES]> = (0..40).map(|k| [k as f32; FEATURES]).collect();
         let mut s = Samples::default();
-        s.push_recording(&features, &labels, 10, "C01", VideoId(1));
+        s.push_recording(&features, &labels, 10, ("C01", Group::Child), VideoId(1));
         assert_eq!(s.len(), 1);
         assert_eq!(s.x.len(), WINDOW * FEATURES);
         assert_eq!((s.x[0], s.x[WINDOW * FEATURES - 1]), (0.0, 29.0));

@@ -1,9 +1,11 @@
 //! Training and participant-grouped cross-validation (docs/ARCHITECTURE.md, "Models"): Adam (lr 1e-3),
 //! categorical cross-entropy, batches of 20, at most 100 epochs, early stopping with
-//! patience 10 on validation accuracy restoring the best weights; 6 folds by participant
-//! (nobody in two folds); features standardised with the training folds' mean and SD.
-//! Validation is a held-out share of the training participants by default; `paper` mode
-//! monitors the test fold instead, as the paper did (a leak, labelled as such). Beside each
+//! patience 10 on validation accuracy; 6 folds by participant (nobody in two folds, each
+//! fold as balanced in groups as the counts allow); features standardised with the
+//! training folds' mean and SD. Validation is a held-out share of the training participants
+//! by default, and the best epoch's weights are restored; `paper` mode monitors the test
+//! fold instead, as the paper did (a leak, labelled as such), and keeps the last epoch's
+//! weights as Keras's `EarlyStopping` does by default. Beside each
 //! fold's top-1/2/3 accuracy: the ceiling (per frame, the share of test participants who
 //! looked at the most common label) and the per-frame lookup baseline (the training
 //! participants' most common label for that frame). Runs on the calling thread.
@@ -22,6 +24,7 @@ use super::network::Network;
 use super::{Samples, WINDOW};
 use crate::ids::VideoId;
 use crate::scene::FEATURES;
+use crate::study::Group;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -46,7 +49,24 @@ pub struct TrainConfig {
     pub validation: Validation,
     /// Share of the training participants held out for validation.
     pub validation_share: f64,
+    /// Whether a network ends with the weights of its best validation epoch (held-out
+    /// mode's default) or of its last (paper mode's: restoring the best test-fold epoch
+    /// would report the best test accuracy over the epochs). A stored configuration without
+    /// the field restored them: every run did before it existed.
+    #[serde(default = "restored_before_the_option")]
+    pub restore_best: bool,
     pub seed: u64,
+}
+
+fn restored_before_the_option() -> bool {
+    true
+}
+
+impl Validation {
+    /// Whether a network validated this way restores its best epoch unless told otherwise.
+    pub fn restores_best(self) -> bool {
+        self == Validation::HeldOut
+    }
 }
 
 impl Default for TrainConfig {
@@ -68,6 +88,7 @@ impl TrainConfig {
             window_step: 1,
             validation: Validation::HeldOut,
             validation_share: 0.15,
+            restore_best: true,
             seed: 1,
         }
     }
@@ -78,6 +99,27 @@ impl TrainConfig {
             "quick" => Ok(TrainConfig::quick(architecture)),
             "paper" => Ok(TrainConfig::paper(architecture)),
             other => Err(format!("must be quick or paper, not '{other}'")),
+        }
+    }
+
+    /// A configuration sent by a client: fields left out take the paper preset's values,
+    /// and `restore_best` the default of the validation mode given.
+    pub fn from_json(value: serde_json::Value) -> Result<TrainConfig, String> {
+        let explicit = value.get("restore_best").is_some();
+        let mut config: TrainConfig = serde_json::from_value(value)
+            .map_err(|e| format!("is not a training configuration: {e}"))?;
+        if !explicit {
+            config.restore_best = config.validation.restores_best();
+        }
+        Ok(config)
+    }
+
+    /// Monitors `validation`, restoring the best epoch as that mode does by default.
+    pub fn validated_on(self, validation: Validation) -> TrainConfig {
+        TrainConfig {
+            validation,
+            restore_best: validation.restores_best(),
+            ..self
         }
     }
 
@@ -138,6 +180,10 @@ pub struct Progress {
 pub struct FoldResult {
     pub fold: usize,
     pub test_participants: Vec<String>,
+    /// Test participants per group (`child`, `adult`); empty in results made before folds
+    /// were stratified by group.
+    #[serde(default)]
+    pub groups: BTreeMap<Group, usize>,
     pub epochs: usize,
     pub best_epoch: usize,
     /// Top-1, top-2 and top-3 accuracy on the test fold.
@@ -300,12 +346,62 @@ pub struct Trained {
     pub everyone: Network,
 }
 
-/// Holds out `share` of `people` (at least one, never all) for validation.
+/// Holds out `share` of `people` (at least one, never all) for validation; `people` has
+/// two or more (`check_people` refuses the configurations that would leave fewer).
 fn hold_out<'a>(people: &mut Vec<&'a str>, share: f64, rng: &mut ChaCha8Rng) -> Vec<&'a str> {
     people.sort_unstable();
     people.shuffle(rng);
-    let n = ((people.len() as f64 * share).round() as usize).clamp(1, people.len() - 1);
+    let n = ((people.len() as f64 * share).round() as usize).clamp(1, people.len().max(2) - 1);
     people[..n].to_vec()
+}
+
+/// Deals participants to `folds` folds, stratified by group: each group's participants,
+/// shuffled, are dealt round-robin, the next group going on where the last stopped, so every
+/// fold holds as even a share of each group as the counts allow and the folds' sizes
+/// differ by one at most. A participant's windows always stay together.
+pub fn deal_folds(
+    people: &[(String, Group)],
+    folds: usize,
+    rng: &mut ChaCha8Rng,
+) -> BTreeMap<String, usize> {
+    let mut by_group: BTreeMap<Group, Vec<&str>> = BTreeMap::new();
+    for (p, g) in people {
+        by_group.entry(*g).or_default().push(p);
+    }
+    let mut next = 0;
+    let mut out = BTreeMap::new();
+    for members in by_group.values_mut() {
+        members.sort_unstable();
+        members.shuffle(rng);
+        for p in members.iter() {
+            out.insert((*p).to_owned(), next % folds);
+            next += 1;
+        }
+    }
+    out
+}
+
+/// Whether `config` can be cross-validated on these participants: a fold each at least,
+/// and in held-out mode two training participants in every fold (one to train on, one to
+/// validate on). Said at queue time, before any work.
+pub fn check_people(config: &TrainConfig, people: &[(String, Group)]) -> Result<(), String> {
+    let n = people.len();
+    if n < config.folds {
+        return Err(format!(
+            "{} folds need at least {} participants; the dataset has {n}",
+            config.folds, config.folds
+        ));
+    }
+    // The largest fold is ⌈n / folds⌉; its complement trains.
+    let training = n - n.div_ceil(config.folds);
+    if config.validation == Validation::HeldOut && training < 2 {
+        return Err(format!(
+            "with {n} participants and {} folds a fold trains on {training} participant(s), \
+             and a held-out validation share needs two: use fewer folds or paper validation",
+            config.folds
+        ));
+    }
+    Ok(())
 }
 
 /// One training run with early stopping, as every fold and the final network have it.
@@ -322,8 +418,9 @@ struct Run<'a> {
 }
 
 impl Run<'_> {
-    /// Trains a network on `train`, keeping the weights of its best epoch on `validation`;
-    /// `fold` is reported in the progress (folds + 1 for the network on everybody).
+    /// Trains a network on `train`, stopping early on `validation` and keeping the weights of
+    /// its best epoch there when the configuration restores them (else of its last); `fold`
+    /// is reported in the progress (folds + 1 for the network on everybody).
     fn fit(
         &mut self,
         fold: usize,
@@ -410,7 +507,9 @@ impl Run<'_> {
                 break;
             }
         }
-        model.params.restore(&best_weights)?;
+        if config.restore_best {
+            model.params.restore(&best_weights)?;
+        }
         Ok((Network { model, mean, sd }, epochs, best_epoch))
     }
 
@@ -433,27 +532,20 @@ pub fn cross_validate(
     let kept: Vec<usize> = (0..samples.len())
         .filter(|&i| samples.start[i] as usize % config.window_step == 0)
         .collect();
-    let mut people: Vec<String> = kept
+    let with_windows: std::collections::HashSet<&str> = kept
         .iter()
-        .map(|&i| samples.participant[i].clone())
+        .map(|&i| samples.participant[i].as_str())
         .collect();
-    people.sort();
-    people.dedup();
-    if people.len() < config.folds {
-        return Err(TrainError::Invalid(format!(
-            "{} folds need at least {} participants; the dataset has {}",
-            config.folds,
-            config.folds,
-            people.len()
-        )));
-    }
+    let group_of: Vec<(String, Group)> = samples.people();
+    let people: Vec<(String, Group)> = group_of
+        .iter()
+        .filter(|(p, _)| with_windows.contains(p.as_str()))
+        .cloned()
+        .collect();
+    check_people(config, &people).map_err(TrainError::Invalid)?;
     let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-    people.shuffle(&mut rng);
-    let fold_of: BTreeMap<&str, usize> = people
-        .iter()
-        .enumerate()
-        .map(|(j, p)| (p.as_str(), j % config.folds))
-        .collect();
+    let fold_of = deal_folds(&people, config.folds, &mut rng);
+    let people: Vec<String> = people.into_iter().map(|(p, _)| p).collect();
     let mut run = Run {
         samples,
         labels,
@@ -472,7 +564,7 @@ pub fn cross_validate(
     let mut folds = Vec::new();
     let mut networks = Vec::new();
     for fold in 0..config.folds {
-        let in_fold = |i: &usize| fold_of[samples.participant[*i].as_str()] == fold;
+        let in_fold = |i: &usize| fold_of[&samples.participant[*i]] == fold;
         let test: Vec<usize> = kept.iter().copied().filter(in_fold).collect();
         let rest: Vec<usize> = kept.iter().copied().filter(|i| !in_fold(i)).collect();
         let (train, validation) = match config.validation {
@@ -481,7 +573,7 @@ pub fn cross_validate(
                 let mut others: Vec<&str> = people
                     .iter()
                     .map(String::as_str)
-                    .filter(|p| fold_of[p] != fold)
+                    .filter(|p| fold_of[*p] != fold)
                     .collect();
                 let held = hold_out(&mut others, config.validation_share, &mut rng);
                 held_out(&rest, &held)
@@ -503,9 +595,16 @@ pub fn cross_validate(
             .collect();
         test_participants.sort();
         test_participants.dedup();
+        let mut groups = BTreeMap::new();
+        for (p, g) in &group_of {
+            if test_participants.contains(p) {
+                *groups.entry(*g).or_default() += 1;
+            }
+        }
         folds.push(FoldResult {
             fold: fold + 1,
             test_participants,
+            groups,
             epochs,
             best_epoch,
             top: [hits[0] as f64 / n, hits[1] as f64 / n, hits[2] as f64 / n],
@@ -560,9 +659,159 @@ mod tests {
                 })
                 .collect();
             let labels: Vec<Option<usize>> = (0..frames).map(|k| Some((k / 10) % 3)).collect();
-            s.push_recording(&features, &labels, 4, &format!("P{p}"), VideoId(1));
+            let group = if p < 3 { Group::Child } else { Group::Adult };
+            s.push_recording(&features, &labels, 4, (&format!("P{p}"), group), VideoId(1));
         }
         s
+    }
+
+    fn cohort(children: usize, adults: usize) -> Vec<(String, Group)> {
+        (0..children)
+            .map(|i| (format!("C{i:02}"), Group::Child))
+            .chain((0..adults).map(|i| (format!("A{i:02}"), Group::Adult)))
+            .collect()
+    }
+
+    #[test]
+    fn folds_are_stratified_by_group_whatever_the_seed() {
+        for (children, adults, folds) in [(12, 12, 6), (13, 11, 6), (7, 5, 4), (12, 0, 6)] {
+            let people = cohort(children, adults);
+            for seed in 0..50 {
+                let fold_of = deal_folds(&people, folds, &mut ChaCha8Rng::seed_from_u64(seed));
+                assert_eq!(fold_of.len(), people.len(), "everyone in exactly one fold");
+                let count = |fold: usize, g: Group| {
+                    people
+                        .iter()
+                        .filter(|(p, pg)| *pg == g && fold_of[p] == fold)
+                        .count()
+                };
+                for f in 0..folds {
+                    for (g, n) in [(Group::Child, children), (Group::Adult, adults)] {
+                        let c = count(f, g);
+                        assert!(
+                            c == n / folds || c == n.div_ceil(folds),
+                            "seed {seed}: fold {f} has {c} of {n} {g:?}"
+                        );
+                    }
+                }
+                let sizes: Vec<usize> = (0..folds)
+                    .map(|f| fold_of.values().filter(|v| **v == f).count())
+                    .collect();
+                assert!(sizes.iter().max().unwrap() - sizes.iter().min().unwrap() <= 1);
+            }
+        }
+    }
+
+    #[test]
+    fn a_fold_left_with_one_training_participant_is_refused_before_training() {
+        let config = TrainConfig {
+            folds: 2,
+            ..TrainConfig::quick(Architecture::Lstm)
+        };
+        // Three participants, two folds: the larger fold leaves one to train on.
+        let why = check_people(&config, &cohort(2, 1)).unwrap_err();
+        assert!(why.contains("trains on 1 participant"), "{why}");
+        assert!(check_people(&config, &cohort(2, 2)).is_ok());
+        // Monitoring the test fold needs no held-out share.
+        let paper = config.clone().validated_on(Validation::Paper);
+        assert!(check_people(&paper, &cohort(2, 1)).is_ok());
+        assert!(
+            check_people(&config, &cohort(1, 0))
+                .unwrap_err()
+                .contains("at least 2")
+        );
+        // The same refusal from the trainer itself, not a panic.
+        let mut s = learnable();
+        let three: Vec<usize> = (0..s.len())
+            .filter(|&i| s.participant[i].as_str() < "P3")
+            .collect();
+        s = Samples {
+            x: three
+                .iter()
+                .flat_map(|&i| s.x[i * WINDOW * FEATURES..(i + 1) * WINDOW * FEATURES].to_vec())
+                .collect(),
+            y: three.iter().map(|&i| s.y[i]).collect(),
+            participant: three.iter().map(|&i| s.participant[i].clone()).collect(),
+            group: three.iter().map(|&i| s.group[i]).collect(),
+            video: three.iter().map(|&i| s.video[i]).collect(),
+            start: three.iter().map(|&i| s.start[i]).collect(),
+        };
+        let refused = cross_validate(&s, 3, &config, &Default::default(), &mut |_| true);
+        assert!(matches!(refused, Err(TrainError::Invalid(m)) if m.contains("trains on 1")));
+    }
+
+    #[test]
+    fn paper_mode_keeps_the_last_epoch_unless_told_to_restore_the_best() {
+        // Validation on the test fold: a fold's reported accuracy is then its validation
+        // accuracy of the epoch whose weights it kept.
+        let s = learnable();
+        let config = TrainConfig {
+            max_epochs: 5,
+            patience: 100,
+            folds: 3,
+            learning_rate: 3e-2,
+            window_step: 1,
+            ..TrainConfig::quick(Architecture::Lstm)
+        }
+        .validated_on(Validation::Paper);
+        assert!(!config.restore_best, "paper mode's default");
+        let run = |config: &TrainConfig| {
+            let mut curves: BTreeMap<usize, Vec<f64>> = BTreeMap::new();
+            let trained = cross_validate(&s, 3, config, &Default::default(), &mut |p| {
+                curves.insert(p.fold, p.history.iter().map(|h| h[2]).collect());
+                true
+            })
+            .unwrap();
+            (trained.result, curves)
+        };
+        let (last, curves) = run(&config);
+        let mut differs = false;
+        for f in &last.folds {
+            let curve = &curves[&f.fold];
+            assert!(
+                (f.top[0] - curve[curve.len() - 1]).abs() < 1e-9,
+                "fold {}: {curve:?}",
+                f.fold
+            );
+            let best = curve.iter().copied().fold(0.0, f64::max);
+            differs |= best > f.top[0];
+        }
+        assert!(
+            differs,
+            "some fold's last epoch is below its best: {curves:?}"
+        );
+        let restoring = TrainConfig {
+            restore_best: true,
+            ..config
+        };
+        let (best, curves) = run(&restoring);
+        for f in &best.folds {
+            let top = curves[&f.fold].iter().copied().fold(0.0, f64::max);
+            assert!((f.top[0] - top).abs() < 1e-9, "fold {}", f.fold);
+        }
+        assert!(
+            last.config.restore_best != best.config.restore_best,
+            "the result says which"
+        );
+    }
+
+    #[test]
+    fn a_clients_configuration_takes_its_modes_restore_default() {
+        let paper = TrainConfig::from_json(serde_json::json!({"validation": "paper"})).unwrap();
+        assert!(!paper.restore_best);
+        let held = TrainConfig::from_json(serde_json::json!({"batch": 32})).unwrap();
+        assert!(held.restore_best && held.batch == 32);
+        let asked = TrainConfig::from_json(
+            serde_json::json!({"validation": "paper", "restore_best": true}),
+        )
+        .unwrap();
+        assert!(asked.restore_best);
+        // A result stored before the option existed restored its best epoch.
+        let mut stored = serde_json::to_value(&paper).unwrap();
+        stored.as_object_mut().unwrap().remove("restore_best");
+        let old: TrainConfig = serde_json::from_value(stored).unwrap();
+        assert!(old.restore_best);
+        assert!(TrainConfig::from_json(serde_json::json!({"batch": "big"})).is_err());
     }
 
     #[test]
@@ -619,6 +868,14 @@ mod tests {
             (6, 6),
             "each participant tested exactly once"
         );
+        for f in &result.folds {
+            assert_eq!(
+                f.groups,
+                BTreeMap::from([(Group::Child, 1), (Group::Adult, 1)]),
+                "fold {} is one child and one adult",
+                f.fold
+            );
+        }
         // Everyone looks alike, so the ceiling and the lookup baseline are perfect, and the
         // model gets far above chance (1/3).
         assert!(

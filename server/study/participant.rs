@@ -5,7 +5,19 @@ use serde::{Deserialize, Serialize};
 
 use super::{Invalid, optional_text};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    utoipa::ToSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Group {
     Child,
@@ -40,6 +52,16 @@ macro_rules! text_enum {
 pub(crate) use text_enum;
 
 text_enum!(Group, "group", Child = "child", Adult = "adult");
+
+impl Group {
+    /// The word for several.
+    pub fn plural(self) -> &'static str {
+        match self {
+            Group::Child => "children",
+            Group::Adult => "adults",
+        }
+    }
+}
 text_enum!(
     Sex,
     "sex",

@@ -100,6 +100,12 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
     assert_eq!(last["status"], "succeeded", "{last}");
     let cv = &last["result"]["cv"];
     assert_eq!(cv["folds"].as_array().unwrap().len(), 2);
+    // Held-out validation restores the best epoch by default, and every fold says how many
+    // of each group it tested (the paper's first dataset: children only, 12 in 2 folds).
+    assert_eq!(cv["config"]["restore_best"], true);
+    for fold in cv["folds"].as_array().unwrap() {
+        assert_eq!(fold["groups"], json!({"child": 6}), "{fold}");
+    }
     assert!(
         cv["top_mean"][0].as_f64().unwrap() > 0.0 && cv["ceiling_mean"].as_f64().unwrap() > 0.0
     );
@@ -115,6 +121,45 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
         "{page}"
     );
     assert_eq!(page.matches("<tr><td>").count(), 2, "one row per fold");
+    assert!(
+        page.contains("<td class=\"groups\">6 children</td>"),
+        "{page}"
+    );
+    assert!(page.contains("weights restored"), "{page}");
+
+    // Paper validation keeps the last epoch unless asked otherwise; a dataset whose folds
+    // would leave one participant to train on and validate on is refused before queueing.
+    let (status, three) = api
+        .post(
+            &format!("/api/v1/studies/{study}/datasets"),
+            json!({"name": "three children", "spec": {"participants": ["C01", "C02", "C03"]}}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{three}");
+    let (status, body) = api
+        .post(
+            &format!("/api/v1/studies/{study}/jobs"),
+            json!({"dataset_id": three["id"], "config": small(2, 40)}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert!(
+        crate::helpers::message(&body)
+            .contains("three children: with 3 participants and 2 folds a fold trains on 1"),
+        "{body}"
+    );
+    let mut paper = small(2, 40);
+    paper["validation"] = json!("paper");
+    let (status, job) = api
+        .post(
+            &format!("/api/v1/studies/{study}/jobs"),
+            json!({"dataset_id": three["id"], "config": paper}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{job}");
+    assert_eq!(job["params"]["config"]["restore_best"], false, "{job}");
+    api.post(&format!("/api/v1/jobs/{}/cancel", job["id"]), json!({}))
+        .await;
 
     // A longer job, cancelled while it runs, stops within a couple of seconds.
     let id = api
