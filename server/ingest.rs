@@ -151,7 +151,7 @@ pub fn plan(
             video_width: video.width as f64,
             video_height: video.height as f64,
         };
-        let frames = gaze_frames(block, onset.sample, eye, &opts);
+        let placed = gaze_frames(block, onset.sample, eye, &opts);
         let wanted = match eye {
             EyeChoice::Left => Some(eyelink::Eye::Left),
             EyeChoice::Right => Some(eyelink::Eye::Right),
@@ -184,7 +184,8 @@ pub fn plan(
             validation: validation.map(|v| (v.avg_deg, v.max_deg)),
             screen_width_px: opts.screen.right - opts.screen.left + 1.0,
             shown_width_px: opts.video_rect.right - opts.video_rect.left + 1.0,
-            frames,
+            frames: placed.frames,
+            gaps: placed.gaps,
         });
     }
     let used = &with_onset[..videos.len()];

@@ -223,16 +223,17 @@ pub fn example_session(seconds: f64, rate_hz: f64, fps: f64) -> Recording {
     let period = 1000.0 / rate_hz;
     let lead = (0.5 * rate_hz) as usize;
     let n = lead * 2 + (seconds * rate_hz) as usize;
-    let per_frame = rate_hz / fps;
     // The frame of each sample, by the same boundaries the import uses.
-    let mut frame_of = vec![0usize; n];
-    let mut k = 0;
-    for (i, slot) in frame_of.iter_mut().enumerate().skip(lead) {
-        while ((k + 1) as f64 * per_frame).floor() as usize <= i - lead {
-            k += 1;
-        }
-        *slot = k;
-    }
+    let clock = crate::gaze::clock::Clock::new(rate_hz, fps);
+    let frame_of: Vec<usize> = (0..n)
+        .map(|i| {
+            if i < lead {
+                0
+            } else {
+                clock.frame_of(i - lead)
+            }
+        })
+        .collect();
     let mut left = EyeTrack {
         x: Vec::with_capacity(n),
         y: Vec::with_capacity(n),

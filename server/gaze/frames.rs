@@ -1,10 +1,12 @@
 //! Samples to video frames on the sample clock (docs/ARCHITECTURE.md, "Gaze"): with i the sample's
-//! index counted from the onset, sample i belongs to frame k when
-//! ⌊k·rate/fps⌋ ≤ i < ⌊(k+1)·rate/fps⌋ — at 1000 Hz and 30 fps the paper's 33/33/34
-//! samples per three frames. A frame's gaze is the mean of its valid samples.
+//! slot counted from the onset by its timestamp, sample i belongs to frame k when
+//! ⌊k·rate/fps⌋ ≤ i < ⌊(k+1)·rate/fps⌋ (`clock`, in exact arithmetic) — at 1000 Hz and
+//! 30 fps the paper's 33/33/34 samples per three frames. A frame's gaze is the mean of its
+//! valid samples; a frame's expected count includes samples the tracker dropped.
 
 use serde::{Deserialize, Serialize};
 
+use super::clock::Clock;
 use crate::eyelink::{Block, Eye, EyeTrack, Validation, latest_validation};
 
 /// Which eye's samples make a frame.
@@ -95,44 +97,84 @@ fn sample_at(track: Option<&EyeTrack>, i: usize, screen: &Screen) -> Option<(f32
     (t.valid(i) && screen.contains(t.x[i], t.y[i])).then(|| (t.x[i], t.y[i]))
 }
 
+/// A stretch inside the video with no sample lines: samples the tracker dropped (not
+/// samples without gaze, which the file still lists). Times from the video's onset.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct Gap {
+    pub at_ms: f64,
+    pub duration_ms: f64,
+    pub samples: usize,
+}
+
+/// A block's gaze per video frame and the gaps its samples' timestamps showed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Placed {
+    pub frames: Vec<GazeFrame>,
+    pub gaps: Vec<Gap>,
+}
+
 /// Gaze per video frame for `block`, whose video started at sample index `onset`.
-pub fn gaze_frames(
-    block: &Block,
-    onset: usize,
-    eye: EyeChoice,
-    opts: &FrameOptions,
-) -> Vec<GazeFrame> {
-    let per_sample = block.rate_hz / opts.fps;
+///
+/// Each sample is placed by its timestamp on the sample clock (slot = time since the onset
+/// sample × rate), so dropped sample lines leave their frames short of samples instead of
+/// shifting every later frame. A time equal to the previous one takes the next slot: old
+/// 2 kHz files stamp whole milliseconds, two samples each.
+pub fn gaze_frames(block: &Block, onset: usize, eye: EyeChoice, opts: &FrameOptions) -> Placed {
+    let clock = Clock::new(block.rate_hz, opts.fps);
+    let period_ms = 1000.0 / block.rate_hz;
     let r = &opts.video_rect;
     let (sx, sy) = (
         opts.video_width / (r.right - r.left + 1.0),
         opts.video_height / (r.bottom - r.top + 1.0),
     );
-    (0..opts.frame_count)
-        .map(|k| {
-            let from = onset + (k as f64 * per_sample).floor() as usize;
-            let to = onset + ((k + 1) as f64 * per_sample).floor() as usize;
-            let expected = to - from;
-            let (mut n, mut x, mut y) = (0usize, 0f64, 0f64);
-            for i in from..to.min(block.samples()) {
-                let (l, rr) = (
-                    sample_at(block.left.as_ref(), i, &opts.screen),
-                    sample_at(block.right.as_ref(), i, &opts.screen),
-                );
-                let point = match eye {
-                    EyeChoice::Left => l,
-                    EyeChoice::Right => rr,
-                    _ => match (l, rr) {
-                        (Some(a), Some(b)) => Some(((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0)),
-                        (a, b) => a.or(b),
-                    },
-                };
-                if let Some((px, py)) = point {
-                    n += 1;
-                    x += f64::from(px);
-                    y += f64::from(py);
-                }
+    let video_slots = clock.frame_start(opts.frame_count);
+    let mut sums = vec![(0usize, 0f64, 0f64); opts.frame_count];
+    let mut gaps = Vec::new();
+    let t0 = block.time.get(onset).copied().unwrap_or_default();
+    let mut previous: Option<usize> = None;
+    for i in onset..block.samples() {
+        let by_time = ((block.time[i] - t0) / period_ms).round().max(0.0) as usize;
+        let slot = match previous {
+            Some(p) if by_time <= p => p + 1,
+            Some(p) if by_time > p + 1 && p + 1 < video_slots => {
+                let missing = by_time.min(video_slots) - p - 1;
+                gaps.push(Gap {
+                    at_ms: (p + 1) as f64 * period_ms,
+                    duration_ms: missing as f64 * period_ms,
+                    samples: missing,
+                });
+                by_time
             }
+            _ => by_time,
+        };
+        previous = Some(slot);
+        if slot >= video_slots {
+            break;
+        }
+        let (l, rr) = (
+            sample_at(block.left.as_ref(), i, &opts.screen),
+            sample_at(block.right.as_ref(), i, &opts.screen),
+        );
+        let point = match eye {
+            EyeChoice::Left => l,
+            EyeChoice::Right => rr,
+            _ => match (l, rr) {
+                (Some(a), Some(b)) => Some(((a.0 + b.0) / 2.0, (a.1 + b.1) / 2.0)),
+                (a, b) => a.or(b),
+            },
+        };
+        if let Some((px, py)) = point {
+            let s = &mut sums[clock.frame_of(slot)];
+            s.0 += 1;
+            s.1 += f64::from(px);
+            s.2 += f64::from(py);
+        }
+    }
+    let frames = sums
+        .iter()
+        .enumerate()
+        .map(|(k, &(n, x, y))| {
+            let expected = clock.frame_start(k + 1) - clock.frame_start(k);
             let valid = if expected == 0 {
                 0.0
             } else {
@@ -152,15 +194,13 @@ pub fn gaze_frames(
                 valid: valid as f32,
             }
         })
-        .collect()
+        .collect();
+    Placed { frames, gaps }
 }
 
 /// Samples per frame for the first `frames` frames: the split the rule above gives.
 pub fn samples_per_frame(rate_hz: f64, fps: f64, frames: usize) -> Vec<usize> {
-    let per = rate_hz / fps;
-    (0..frames)
-        .map(|k| ((k + 1) as f64 * per).floor() as usize - (k as f64 * per).floor() as usize)
-        .collect()
+    Clock::new(rate_hz, fps).split(frames)
 }
 
 #[cfg(test)]
@@ -220,7 +260,7 @@ mod tests {
             .flat_map(|(k, &n)| std::iter::repeat_n((k % 1000) as f32 + 10.0, n))
             .collect();
         assert_eq!(xs.len(), 120_000);
-        let frames = gaze_frames(&block(1000.0, xs), 0, EyeChoice::Left, &opts(3600));
+        let frames = gaze_frames(&block(1000.0, xs), 0, EyeChoice::Left, &opts(3600)).frames;
         assert_eq!(frames.len(), 3600);
         for (k, f) in frames.iter().enumerate() {
             assert_eq!(
@@ -241,7 +281,7 @@ mod tests {
         for x in xs.iter_mut().skip(33).take(10) {
             *x = 5000.0; // off-screen in frame 1
         }
-        let frames = gaze_frames(&block(1000.0, xs), 0, EyeChoice::Left, &opts(3));
+        let frames = gaze_frames(&block(1000.0, xs), 0, EyeChoice::Left, &opts(3)).frames;
         assert_eq!(frames[0].x, None, "13 of 33 valid is under half");
         assert_eq!(frames[1].x, Some(100.0));
         assert!((frames[1].valid - 23.0 / 33.0).abs() < 1e-6);
@@ -251,9 +291,78 @@ mod tests {
     #[test]
     fn the_onset_shifts_frame_zero_and_frames_after_the_data_are_missing() {
         let xs: Vec<f32> = (0..200).map(|i| if i < 50 { 1.0 } else { 2.0 }).collect();
-        let frames = gaze_frames(&block(1000.0, xs), 50, EyeChoice::Left, &opts(6));
+        let frames = gaze_frames(&block(1000.0, xs), 50, EyeChoice::Left, &opts(6)).frames;
         assert_eq!(frames[0].x, Some(2.0));
         assert_eq!(frames[5].x, None, "samples end at 150 after the onset");
+    }
+
+    #[test]
+    fn samples_after_a_hole_in_the_timestamps_stay_in_their_own_frames() {
+        // Two seconds at 1000 Hz where sample i looks at x = its frame's number; then the
+        // lines of 500 ms (samples 600..1100) are dropped from the file.
+        let split = samples_per_frame(1000.0, 30.0, 60);
+        let xs: Vec<f32> = split
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &n)| std::iter::repeat_n(k as f32 + 10.0, n))
+            .collect();
+        let mut b = block(1000.0, xs);
+        let keep = |i: usize| !(600..1100).contains(&i);
+        b.time = b
+            .time
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| keep(*i))
+            .map(|(_, t)| *t)
+            .collect();
+        let track = b.left.as_mut().unwrap();
+        for v in [&mut track.x, &mut track.y, &mut track.pupil] {
+            *v = v
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| keep(*i))
+                .map(|(_, x)| *x)
+                .collect();
+        }
+        let placed = gaze_frames(&b, 0, EyeChoice::Left, &opts(60));
+        assert_eq!(
+            placed.gaps,
+            vec![Gap {
+                at_ms: 600.0,
+                duration_ms: 500.0,
+                samples: 500
+            }]
+        );
+        for (k, f) in placed.frames.iter().enumerate() {
+            // Frames 18 (samples 600–632, one sample before the hole: 599) to 32 lie in
+            // or touch the hole; every frame with gaze has its own number.
+            match f.x {
+                Some(x) => assert_eq!(x, k as f32 + 10.0, "frame {k} took another frame's samples"),
+                None => assert!((18..=33).contains(&k), "frame {k} lost"),
+            }
+        }
+        assert!(placed.frames[40].x.is_some() && placed.frames[17].x.is_some());
+        assert_eq!(
+            placed.frames[25].valid, 0.0,
+            "inside the hole nothing was recorded"
+        );
+    }
+
+    #[test]
+    fn two_samples_on_one_millisecond_at_2_khz_take_consecutive_slots() {
+        // Old 2 kHz files: each whole millisecond stamped on two samples.
+        let n = 2000;
+        let mut b = block(2000.0, (0..n).map(|i| (i / 67) as f32).collect());
+        b.time = (0..n).map(|i| (i / 2) as f64).collect();
+        let placed = gaze_frames(&b, 0, EyeChoice::Left, &opts(30));
+        assert!(placed.gaps.is_empty());
+        let split = samples_per_frame(2000.0, 30.0, 3);
+        assert_eq!(split, [66, 67, 67]);
+        assert!(
+            placed.frames.iter().all(|f| f.valid == 1.0),
+            "{:?}",
+            placed.frames[0]
+        );
     }
 
     #[test]
@@ -267,7 +376,7 @@ mod tests {
         };
         o.video_width = 640.0;
         o.video_height = 360.0;
-        let frames = gaze_frames(&block(1000.0, vec![960.0; 40]), 0, EyeChoice::Left, &o);
+        let frames = gaze_frames(&block(1000.0, vec![960.0; 40]), 0, EyeChoice::Left, &o).frames;
         assert_eq!(
             (frames[0].x, frames[0].y),
             (Some(320.0), Some((540.0 - 180.0) * 0.5))

@@ -5,7 +5,7 @@ use sqlx::{QueryBuilder, Sqlite, SqlitePool};
 
 use super::blobs::{self, Stored};
 use super::{Store, StoreResult, now};
-use crate::gaze::GazeFrame;
+use crate::gaze::{Gap, GazeFrame};
 use crate::ids::{ParticipantId, RecordingId, StudyId, VideoId};
 
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
@@ -47,9 +47,24 @@ pub struct Recording {
     /// for recordings imported before they were kept).
     pub screen_width_px: Option<f64>,
     pub shown_width_px: Option<f64>,
+    /// Dropped samples inside the video (`None`: imported before they were looked for).
+    #[sqlx(json(nullable))]
+    #[serde(rename = "gaps")]
+    pub gaps_json: Option<Vec<Gap>>,
 }
 
 impl Recording {
+    /// The gaps' count, dropped samples and longest duration (ms).
+    pub fn gap_summary(&self) -> Option<(usize, usize, f64)> {
+        self.gaps_json.as_ref().map(|g| {
+            (
+                g.len(),
+                g.iter().map(|g| g.samples).sum(),
+                g.iter().map(|g| g.duration_ms).fold(0.0, f64::max),
+            )
+        })
+    }
+
     pub fn valid_share(&self) -> f64 {
         self.valid_frames as f64 / self.frame_count.max(1) as f64
     }
@@ -81,13 +96,14 @@ pub struct NewRecording {
     pub screen_width_px: f64,
     pub shown_width_px: f64,
     pub frames: Vec<GazeFrame>,
+    pub gaps: Vec<Gap>,
 }
 
 const SELECT: &str = "SELECT r.id, r.study_id, r.participant_id, p.code AS participant_code, p.grp AS participant_group,
     r.video_id, v.title AS video_title, r.blob_sha256, r.original_name, r.format, r.block_index, r.tracker, r.rate_hz,
     r.eyes, r.eye_used, r.onset_time, r.onset_source, r.settings_json, r.samples, r.missing_samples, r.blinks,
     r.validation_avg_deg, r.validation_max_deg, r.frame_count, r.valid_frames, r.created_at,
-    r.screen_width_px, r.shown_width_px
+    r.screen_width_px, r.shown_width_px, r.gaps_json
     FROM recordings r JOIN participants p ON p.id = r.participant_id JOIN videos v ON v.id = r.video_id";
 
 pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Recording>> {
@@ -138,8 +154,9 @@ pub async fn create(
         let id: RecordingId = sqlx::query_scalar(
             "INSERT INTO recordings (study_id, participant_id, video_id, blob_sha256, original_name, format, block_index,
                 tracker, rate_hz, eyes, eye_used, onset_time, onset_source, settings_json, samples, missing_samples,
-                blinks, validation_avg_deg, validation_max_deg, frame_count, valid_frames, created_at, screen_width_px, shown_width_px)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                blinks, validation_avg_deg, validation_max_deg, frame_count, valid_frames, created_at, screen_width_px, shown_width_px,
+                gaps_json)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
         )
         .bind(study)
         .bind(r.participant_id)
@@ -165,6 +182,7 @@ pub async fn create(
         .bind(now())
         .bind(r.screen_width_px)
         .bind(r.shown_width_px)
+        .bind(sqlx::types::Json(&r.gaps))
         .fetch_one(&mut *tx)
         .await?;
         // SQLite allows 32,766 bound values; 5 per frame, so insert in chunks.

@@ -69,23 +69,14 @@ pub fn trace(
 ) -> Trace {
     let lead = LEAD_MS * rate_hz as usize / 1000;
     let frames = poses.len();
-    let per_frame = rate_hz / fps;
-    let video = (frames as f64 * per_frame).floor() as usize;
+    let clock = crate::gaze::clock::Clock::new(rate_hz, fps);
+    let video = clock.frame_start(frames);
     let n = lead * 2 + video;
-    let frame_start = |k: usize| lead + (k as f64 * per_frame).floor() as usize;
+    let frame_start = |k: usize| lead + clock.frame_start(k);
     let frame_of = |i: usize| -> Option<usize> {
-        if i < lead || i >= lead + video {
-            return None;
-        }
-        let k = ((i - lead) as f64 / per_frame).floor() as usize;
-        // The rule's floor can put a boundary one sample later than the division says.
-        Some(if k + 1 < frames && frame_start(k + 1) <= i {
-            k + 1
-        } else if frame_start(k) > i {
-            k - 1
-        } else {
-            k
-        })
+        (lead..lead + video)
+            .contains(&i)
+            .then(|| clock.frame_of(i - lead))
     };
     // The gaze target of every sample, without noise: the look of its frame; before and
     // after the video the fixation cross in the centre.

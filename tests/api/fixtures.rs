@@ -114,6 +114,40 @@ pub fn two_block_session() -> Recording {
     rec
 }
 
+/// [`example_session`] of 6 s at 1000 Hz whose sample lines from 2.0 s to 2.5 s into the
+/// video are gone, as when a tracker drops samples: the time stamps jump by 500 ms.
+pub fn dropped_samples_session() -> Recording {
+    let mut rec = example_session(6.0, 1000.0, 30.0);
+    let block = &mut rec.blocks[0];
+    // The video starts 500 ms (500 samples) into the block.
+    let hole = 500 + 2000..500 + 2500;
+    let keep = |i: &usize| !hole.contains(i);
+    let cut = |v: &mut Vec<f32>| {
+        *v = v
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| keep(i))
+            .map(|(_, x)| *x)
+            .collect();
+    };
+    for track in [block.left.as_mut(), block.right.as_mut()]
+        .into_iter()
+        .flatten()
+    {
+        cut(&mut track.x);
+        cut(&mut track.y);
+        cut(&mut track.pupil);
+    }
+    block.time = block
+        .time
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| keep(i))
+        .map(|(_, t)| *t)
+        .collect();
+    rec
+}
+
 /// Our CVAT export of a scene with a body track and its person's states.
 pub fn cvat_scene() -> gazelab::scene::Scene {
     serde_json::from_value(serde_json::json!({
@@ -220,6 +254,10 @@ pub fn generated() -> Vec<(&'static str, Vec<u8>)> {
         (
             "eyelink/generated/right_500hz_two_blocks_crlf.asc",
             crlf(write_asc(&two_block_session())),
+        ),
+        (
+            "eyelink/generated/binocular_1000hz_500ms_dropped.asc",
+            write_asc(&dropped_samples_session()),
         ),
         (
             "cvat/generated/scene_with_states.xml",

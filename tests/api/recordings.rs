@@ -87,6 +87,52 @@ pub(crate) async fn import_example(api: &Api, participant: i64, video: i64, seco
     body["recordings"][0].as_i64().unwrap()
 }
 
+/// A file whose timestamps jump 500 ms (dropped sample lines): the frames after the hole
+/// keep their own samples, the hole's frames are missing, and the quality page says so.
+#[tokio::test]
+async fn samples_after_dropped_lines_stay_on_their_frames_and_the_gap_is_reported() {
+    let app = spawn_app().await;
+    let (api, _, participant, video) = paper_setup(&app).await;
+    let (status, body) = import(
+        &api,
+        fixture("eyelink/generated/binocular_1000hz_500ms_dropped.asc"),
+        "C01.asc",
+        &[
+            ("participant", participant.to_string()),
+            ("video", video.to_string()),
+        ],
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+    let id = body["recordings"][0].as_i64().unwrap();
+    let (_, frames) = api.get(&format!("/api/v1/recordings/{id}/frames")).await;
+    let xs = frames["x"].as_array().unwrap();
+    // 2.0–2.5 s are frames 60–74; the data ends at 6 s (frame 180).
+    let mut after = 0;
+    for (k, x) in xs.iter().enumerate().take(180) {
+        match x.as_f64() {
+            Some(x) => {
+                assert!(!(60..75).contains(&k), "frame {k} inside the hole has gaze");
+                assert_eq!(x, f64::from(example_gaze(k).0), "frame {k}");
+                after += usize::from(k >= 75);
+            }
+            None => {}
+        }
+    }
+    assert!(after > 90, "{after} frames with gaze after the hole");
+    let (_, rec) = api.get(&format!("/api/v1/recordings/{id}")).await;
+    assert_eq!(
+        rec["gaps"],
+        json!([{"at_ms": 2000.0, "duration_ms": 500.0, "samples": 500}]),
+        "{rec}"
+    );
+    let page = api.text(&format!("/recordings/{id}")).await;
+    assert!(
+        page.contains("1 gap(s) in the timestamps, 500 samples missing, the longest 500 ms (at 2.0 s for 500 ms)"),
+        "{page}"
+    );
+}
+
 #[tokio::test]
 async fn a_two_minute_1000_hz_recording_becomes_3600_frames_on_the_sample_clock() {
     let app = spawn_app().await;
