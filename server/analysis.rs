@@ -170,7 +170,11 @@ pub async fn study_metrics(
             video_title: l.video.title,
             video_kind: l.video.kind,
             scene_version: l.scene_version,
-            metrics: metrics(&labels::indices(&l.labels, set), set.count()),
+            metrics: metrics(
+                &labels::indices(&l.labels, set),
+                set.count(),
+                rule.split_after_frames(l.video.fps),
+            ),
         })
         .collect();
     Ok(StudyMetrics {
@@ -641,7 +645,7 @@ mod tests {
             video_title: "v".into(),
             video_kind: VideoKind::Animation,
             scene_version: 1,
-            metrics: metrics(&labels, 2),
+            metrics: metrics(&labels, 2, None),
         }
     }
 

@@ -116,6 +116,9 @@ pub struct LabelRule {
     pub screen_width_mm: f64,
     /// Eye to screen.
     pub viewing_distance_mm: f64,
+    /// Runs of one label end at a gap (missing or `none` frames) longer than this; `None`,
+    /// the paper's rule, bridges every gap.
+    pub split_runs_after_ms: Option<f64>,
 }
 
 impl Default for LabelRule {
@@ -125,6 +128,7 @@ impl Default for LabelRule {
             margin: Margin::Degrees(1.0),
             screen_width_mm: 531.0,
             viewing_distance_mm: 600.0,
+            split_runs_after_ms: None,
         }
     }
 }
@@ -141,6 +145,14 @@ impl LabelRule {
                 "must be 0 to 20 degrees or 0 to 500 pixels",
             ));
         }
+        if let Some(ms) = self.split_runs_after_ms
+            && !(ms.is_finite() && ms > 0.0 && ms <= 60_000.0)
+        {
+            return Err(Invalid::new(
+                "split_runs_after_ms",
+                "must be more than 0 and at most 60000 ms, or left empty",
+            ));
+        }
         for (field, v) in [
             ("screen_width_mm", self.screen_width_mm),
             ("viewing_distance_mm", self.viewing_distance_mm),
@@ -150,6 +162,11 @@ impl LabelRule {
             }
         }
         Ok(())
+    }
+
+    /// The gap, in frames of a `fps` video, beyond which a run ends (`None`: never).
+    pub fn split_after_frames(&self, fps: f64) -> Option<f64> {
+        self.split_runs_after_ms.map(|ms| ms * fps / 1000.0)
     }
 
     /// The margin in video pixels for a recording whose screen is `screen_width_px` wide

@@ -1,7 +1,11 @@
 //! Gaze-behaviour metrics of one label sequence (docs/ARCHITECTURE.md, "Gaze metrics"): with missing
 //! and `none` frames dropped, the longest run of one label (Max Label Frame), the number of
-//! label changes (Total Label Shifts) and the mean run length (Mean Label Frame); also each
+//! run changes (Total Label Shifts) and the mean run length (Mean Label Frame); also each
 //! label's share of the kept frames and the label-to-label transition counts.
+//!
+//! The paper's rule bridges every gap: A, two seconds of blink, A is one run. The labelling
+//! rule may instead split runs at gaps (missing or `none` frames) longer than some time; a
+//! run resumed after such a gap is a new run, and counts as a shift even on the same label.
 
 use serde::Serialize;
 
@@ -19,25 +23,36 @@ pub struct Metrics {
 }
 
 /// `labels` holds per frame the index of its label among `n_labels`, or `None` for
-/// missing and `none` frames.
-pub fn metrics(labels: &[Option<usize>], n_labels: usize) -> Metrics {
-    let kept: Vec<usize> = labels.iter().flatten().copied().collect();
+/// missing and `none` frames; a gap of more than `split_after` frames (`None`: never, the
+/// paper's rule) ends a run.
+pub fn metrics(labels: &[Option<usize>], n_labels: usize, split_after: Option<f64>) -> Metrics {
     let mut transitions = vec![vec![0; n_labels]; n_labels];
     let mut counts = vec![0usize; n_labels];
     let (mut runs, mut longest, mut current) = (0usize, 0usize, 0usize);
-    for (i, &l) in kept.iter().enumerate() {
+    let (mut previous, mut gap) = (None::<usize>, 0usize);
+    for &l in labels {
+        let Some(l) = l else {
+            gap += 1;
+            continue;
+        };
         counts[l] += 1;
-        if i > 0 && kept[i - 1] != l {
-            transitions[kept[i - 1]][l] += 1;
-            current = 0;
+        let split = split_after.is_some_and(|limit| gap as f64 > limit);
+        match previous {
+            Some(p) if p != l => {
+                transitions[p][l] += 1;
+                current = 0;
+            }
+            Some(_) if split => current = 0,
+            _ => {}
         }
         if current == 0 {
             runs += 1;
         }
         current += 1;
         longest = longest.max(current);
+        (previous, gap) = (Some(l), 0);
     }
-    let frames = kept.len();
+    let frames = counts.iter().sum();
     Metrics {
         frames,
         max_label_frame: longest,
@@ -81,7 +96,7 @@ mod tests {
             Some(2),
             Some(0),
         ];
-        let m = metrics(&seq, 3);
+        let m = metrics(&seq, 3, None);
         assert_eq!(m.frames, 8);
         assert_eq!(m.max_label_frame, 3);
         assert_eq!(m.total_label_shifts, 3);
@@ -93,8 +108,47 @@ mod tests {
     }
 
     #[test]
+    fn runs_split_at_gaps_longer_than_the_rules_limit_and_only_then() {
+        // A A, 60 missing frames (2 s at 30 fps), A A A, 3 missing, B.
+        let mut seq = vec![Some(0), Some(0)];
+        seq.extend([None; 60]);
+        seq.extend([Some(0); 3]);
+        seq.extend([None; 3]);
+        seq.push(Some(1));
+        let paper = metrics(&seq, 2, None);
+        assert_eq!(
+            (
+                paper.max_label_frame,
+                paper.total_label_shifts,
+                paper.mean_label_frame
+            ),
+            (5, 1, 3.0),
+            "the paper's rule bridges the blink"
+        );
+        // Split after 1 s (30 frames at 30 fps): the 2 s blink splits, the 100 ms one not.
+        let split = metrics(&seq, 2, Some(30.0));
+        assert_eq!(
+            (
+                split.max_label_frame,
+                split.total_label_shifts,
+                split.mean_label_frame
+            ),
+            (3, 2, 2.0)
+        );
+        assert_eq!(
+            split.transitions[0][1], 1,
+            "only label changes are transitions"
+        );
+        assert_eq!(
+            metrics(&seq, 2, Some(60.0)).total_label_shifts,
+            1,
+            "60 frames is not more than 60"
+        );
+    }
+
+    #[test]
     fn an_empty_sequence_has_no_runs() {
-        let m = metrics(&[None, None], 5);
+        let m = metrics(&[None, None], 5, None);
         assert_eq!(
             (m.frames, m.total_label_shifts, m.max_label_frame),
             (0, 0, 0)

@@ -136,6 +136,9 @@ struct RuleForm {
     margin_value: String,
     screen_width_mm: String,
     viewing_distance_mm: String,
+    /// Empty: the paper's rule.
+    #[serde(default)]
+    split_runs_after_ms: String,
 }
 
 fn number(field: &'static str, text: &str) -> Result<f64, Invalid> {
@@ -165,6 +168,10 @@ async fn rule_page(
         },
         screen_width_mm: number("screen_width_mm", &form.screen_width_mm)?,
         viewing_distance_mm: number("viewing_distance_mm", &form.viewing_distance_mm)?,
+        split_runs_after_ms: match form.split_runs_after_ms.trim() {
+            "" => None,
+            text => Some(number("split_runs_after_ms", text)?),
+        },
     };
     rule.validate()?;
     rules::set_rule(&state.store.db, access.study.id, &rule).await?;
@@ -278,11 +285,16 @@ async fn timeline_page(
 
 /// "1° (at 600 mm from a 531 mm wide screen)", for pages.
 pub fn describe_rule(rule: &LabelRule) -> String {
-    match rule.margin {
+    let margin = match rule.margin {
         Margin::Degrees(d) => format!(
             "margin {d}° of visual angle (screen {} mm wide at {} mm)",
             rule.screen_width_mm, rule.viewing_distance_mm
         ),
         Margin::Pixels(p) => format!("margin {p} screen pixels"),
-    }
+    };
+    let runs = match rule.split_runs_after_ms {
+        None => "runs bridge missing and none frames (the paper's rule)".to_owned(),
+        Some(ms) => format!("runs end at gaps over {ms} ms"),
+    };
+    format!("{margin}; {runs}")
 }

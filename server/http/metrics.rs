@@ -62,7 +62,9 @@ fn metrics_csv(m: &StudyMetrics) -> Vec<u8> {
     .map(String::from)
     .to_vec();
     header.extend(m.labels.iter().map(|l| format!("share_{l}")));
+    header.push("labelling_rule".into());
     w.row(&header);
+    let rule = super::labels::describe_rule(&m.rule);
     for r in &m.rows {
         let mut rec = vec![
             r.recording_id.to_string(),
@@ -77,6 +79,7 @@ fn metrics_csv(m: &StudyMetrics) -> Vec<u8> {
             r.metrics.mean_label_frame.to_string(),
         ];
         rec.extend(r.metrics.dwell_share.iter().map(|s| s.to_string()));
+        rec.push(rule.clone());
         w.row(&rec);
     }
     w.finish()

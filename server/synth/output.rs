@@ -215,7 +215,7 @@ fn truth_table(study: &Study) -> String {
                 .participants
                 .iter()
                 .filter(|p| p.child == child)
-                .map(|p| metrics(&truth_l5(&p.truth[v]), 5))
+                .map(|p| metrics(&truth_l5(&p.truth[v]), 5, None))
                 .collect();
             if m.len() < 2 {
                 continue;

@@ -11,7 +11,7 @@ fn the_truth_of_the_default_study_shows_the_papers_group_differences() {
                 .participants
                 .iter()
                 .filter(|p| p.child == child)
-                .map(|p| metrics(&output::truth_l5(&p.truth[v]), 5))
+                .map(|p| metrics(&output::truth_l5(&p.truth[v]), 5, None))
                 .collect()
         };
         let (children, adults) = (of(true), of(false));

@@ -246,3 +246,54 @@ async fn labels_change_with_the_rule_and_the_scene() {
     let (status, _) = api.get(&format!("{labels}?set=L7")).await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
 }
+
+/// The paper's runs bridge a blink; a study may end them at gaps over some time instead,
+/// and every metric answer says which rule made it.
+#[tokio::test]
+async fn runs_bridge_blinks_unless_the_rule_ends_them_at_long_gaps() {
+    let app = spawn_app().await;
+    let (api, study, participant, video) = crate::recordings::paper_setup(&app).await;
+    // Ten seconds of gaze on a full-frame box, with a 150 ms blink at 3.85 s and 7.85 s.
+    crate::recordings::import_example(&api, participant, video, 10.0).await;
+    let full = json!({"tracks": [{"slot": "box", "keyframes": [{"frame": 0, "x": 0, "y": 0, "w": 1920, "h": 1080}]}]});
+    let (status, _) = api
+        .put(
+            &format!("/api/v1/videos/{video}/scene"),
+            json!({"version": 0, "scene": full}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::OK);
+    let metrics = format!("/api/v1/studies/{study}/metrics");
+    let shifts = |m: &serde_json::Value| m["rows"][0]["total_label_shifts"].as_i64().unwrap();
+    let (_, paper) = api.get(&metrics).await;
+    assert_eq!(shifts(&paper), 0, "one run over the blinks: {paper}");
+    assert_eq!(
+        paper["rule"]["split_runs_after_ms"],
+        serde_json::Value::Null
+    );
+
+    let rule = format!("/api/v1/studies/{study}/labelling");
+    let (status, body) = api.put(&rule, json!({"split_runs_after_ms": 100.0})).await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let (_, split) = api.get(&metrics).await;
+    assert_eq!(
+        shifts(&split),
+        2,
+        "each blink (4–5 frames, over 100 ms) ends a run"
+    );
+    assert_eq!(split["rule"]["split_runs_after_ms"], 100.0);
+    let csv = api.text(&format!("{metrics}?format=csv")).await;
+    assert!(
+        csv.lines().next().unwrap().ends_with(",labelling_rule"),
+        "{csv}"
+    );
+    assert!(csv.contains("runs end at gaps over 100 ms"), "{csv}");
+    let (_, longer) = {
+        api.put(&rule, json!({"split_runs_after_ms": 200.0})).await;
+        api.get(&metrics).await
+    };
+    assert_eq!(shifts(&longer), 0, "a 150 ms blink is not over 200 ms");
+    let (status, body) = api.put(&rule, json!({"split_runs_after_ms": -5.0})).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(body["error"]["field"], "split_runs_after_ms");
+}
