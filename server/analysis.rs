@@ -574,7 +574,7 @@ pub async fn dataset_sizes(
 /// Raw windows of scene features of every study video one of `specs` takes, starts `step`
 /// frames apart (each window followed by a frame, as a training window is): the inputs on
 /// which two models' decisions are compared, whoever watched.
-pub async fn video_windows(
+async fn video_windows(
     store: &Store,
     study: StudyId,
     specs: &[&crate::learn::DatasetSpec],
@@ -591,6 +591,91 @@ pub async fn video_windows(
         for start in (0..features.len().saturating_sub(window)).step_by(step.max(1)) {
             for f in &features[start..start + window] {
                 x.extend_from_slice(f);
+            }
+        }
+    }
+    Ok(x)
+}
+
+/// Which windows two models' decisions are compared on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SimilarityInputs {
+    /// The paper's: the windows of both models' datasets that have a valid target, one per
+    /// participant who watched them (a scene moment counts as often as it was watched).
+    #[default]
+    Test,
+    /// Every window of the videos either model was trained on, once, whoever watched.
+    Video,
+}
+
+impl SimilarityInputs {
+    pub fn parse(text: &str) -> Result<SimilarityInputs, Invalid> {
+        match text {
+            "test" => Ok(SimilarityInputs::Test),
+            "video" => Ok(SimilarityInputs::Video),
+            other => Err(Invalid::new(
+                "inputs",
+                format!("must be test or video, not '{other}'"),
+            )),
+        }
+    }
+}
+
+/// The raw windows two models are compared on, starts `step` frames apart; refused when
+/// there are none (agreement over nothing is not 0 %).
+pub async fn similarity_windows(
+    store: &Store,
+    study: StudyId,
+    specs: &[&crate::learn::DatasetSpec],
+    step: usize,
+    inputs: SimilarityInputs,
+) -> Result<Vec<f32>, AnalysisError> {
+    let x = match inputs {
+        SimilarityInputs::Video => video_windows(store, study, specs, step).await?,
+        SimilarityInputs::Test => test_windows(store, study, specs, step).await?,
+    };
+    if x.is_empty() {
+        return Err(Invalid::new(
+            "inputs",
+            match inputs {
+                SimilarityInputs::Test => {
+                    "the models' datasets have no window with a valid target to compare on"
+                }
+                SimilarityInputs::Video => "the models' videos are shorter than one window",
+            },
+        )
+        .into());
+    }
+    Ok(x)
+}
+
+/// Every window with a valid target of the recordings either spec takes, `step` frames
+/// apart, once per recording: the test data of the paper's comparison.
+async fn test_windows(
+    store: &Store,
+    study: StudyId,
+    specs: &[&crate::learn::DatasetSpec],
+    step: usize,
+) -> Result<Vec<f32>, StoreError> {
+    let (_, labelled) = study_labels(store, study, None).await?;
+    let mut features: HashMap<VideoId, Vec<[f32; crate::scene::FEATURES]>> = HashMap::new();
+    let mut x = Vec::new();
+    for l in &labelled {
+        let Some(spec) = specs.iter().find(|s| taken(s, l)) else {
+            continue;
+        };
+        let f = match features.entry(l.video.id) {
+            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                let (_, scene) = scenes::get(&store.db, l.video.id).await?;
+                e.insert(crate::scene::features(&scene, l.video.frame_count as u32))
+            }
+        };
+        let indices = labels::indices(&l.labels, spec.set);
+        for (start, _) in crate::learn::dataset::windows(&indices, f.len(), step) {
+            for frame in &f[start..start + crate::learn::WINDOW] {
+                x.extend_from_slice(frame);
             }
         }
     }

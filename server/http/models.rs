@@ -16,6 +16,7 @@ use super::extract::Json;
 use super::jobs::{Figure, figure, per_dataset};
 use super::render::{PageCtx, redirect};
 use super::{AppState, download};
+use crate::analysis::SimilarityInputs;
 use crate::gaze::labels::LabelSet;
 use crate::ids::ModelId;
 use crate::jobs::RunResult;
@@ -194,8 +195,11 @@ async fn weights_api(
 struct CompareQuery {
     /// The model to compare with, of the same study and label set.
     other: i64,
-    /// Compare on every n-th window of the videos (default 5; 1 = every window).
+    /// Compare on every n-th window (default 5; 1 = every window).
     step: Option<usize>,
+    /// `test` (default, the paper's: the datasets' windows with a valid target, once per
+    /// participant who watched) or `video` (every window of the videos, once).
+    inputs: Option<String>,
 }
 
 /// Both models' results and their agreement.
@@ -203,6 +207,9 @@ struct CompareQuery {
 struct Comparison {
     model: Model,
     other: Model,
+    /// Which windows the agreement is over.
+    inputs: SimilarityInputs,
+    step: usize,
     similarity: Similarity,
 }
 
@@ -232,11 +239,16 @@ async fn compare(
         .iter()
         .filter_map(|m| serde_json::from_value(m.spec.as_ref()?.0.clone()).ok())
         .collect();
-    let x = crate::analysis::video_windows(
+    let inputs = q
+        .inputs
+        .as_deref()
+        .map_or(Ok(SimilarityInputs::Test), SimilarityInputs::parse)?;
+    let x = crate::analysis::similarity_windows(
         &state.store,
         study.id,
         &specs.iter().collect::<Vec<_>>(),
         step,
+        inputs,
     )
     .await?;
     let (a, b) = (
@@ -250,13 +262,15 @@ async fn compare(
     Ok(Comparison {
         model,
         other,
+        inputs,
+        step,
         similarity,
     })
 }
 
 /// How often two models make the same top-1 decision on the same scene: every fold network
-/// of one against every fold network of the other (6 × 6 pairs), on the windows of the
-/// videos either was trained on, and the pairs' mean ± SD.
+/// of one against every fold network of the other (6 × 6 pairs), on the test windows of
+/// their datasets (the paper's) or every window of their videos, and the pairs' mean ± SD.
 #[utoipa::path(get, path = "/api/v1/models/{model_id}/similarity", tag = "models",
     params(("model_id" = i64, Path), CompareQuery),
     responses((status = 200, body = Comparison), (status = 422)))]
@@ -444,7 +458,6 @@ struct ComparePage {
     study: Study,
     comparison: Comparison,
     matrix: Matrix,
-    step: usize,
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
@@ -454,8 +467,10 @@ struct PairQuery {
     model: i64,
     /// The model to compare with, of the same study and label set.
     other: i64,
-    /// Compare on every n-th window of the videos (default 5; 1 = every window).
+    /// Compare on every n-th window (default 5; 1 = every window).
     step: Option<usize>,
+    /// `test` (default) or `video`, as the similarity API.
+    inputs: Option<String>,
 }
 
 #[utoipa::path(get, path = "/studies/{study_id}/models/compare", tag = "pages",
@@ -469,13 +484,13 @@ async fn compare_page(
     let pair = CompareQuery {
         other: q.other,
         step: q.step,
+        inputs: q.inputs,
     };
     let comparison = compare(&state, &access.study, ModelId(q.model), &pair).await?;
     Ok(ctx.ok(&ComparePage {
         ctx: ctx.clone(),
         study: access.study,
         matrix: agreement(&comparison.similarity),
-        step: q.step.unwrap_or(5),
         comparison,
     }))
 }

@@ -20,6 +20,12 @@ pub struct Similarity {
 /// Compares every network of `a` with every network of `b` on the raw windows `x`
 /// (n × 30 × 28, flattened).
 pub fn similarity(a: &[Network], b: &[Network], x: &[f32]) -> candle_core::Result<Similarity> {
+    // Agreement over no windows is undefined, not 0 % (callers refuse it first).
+    if x.is_empty() || a.is_empty() || b.is_empty() {
+        return Err(candle_core::Error::Msg(
+            "no windows or networks to compare".into(),
+        ));
+    }
     let predict = |nets: &[Network]| -> candle_core::Result<Vec<Vec<usize>>> {
         nets.iter().map(|n| n.predictions(x)).collect()
     };
@@ -77,6 +83,10 @@ mod tests {
         let other = similarity(&a, &[net(3), net(4), net(5)], &x).unwrap();
         assert_eq!((other.pairs.len(), other.pairs[0].len()), (2, 3));
         assert!(other.mean < 1.0, "{other:?}");
+        assert!(
+            similarity(&a, &a, &[]).is_err(),
+            "nothing to compare is not 0 %"
+        );
         assert!(
             other
                 .pairs

@@ -90,6 +90,31 @@ async fn trained_models_are_registered_downloadable_and_comparable() {
         .await;
     let mean = other["similarity"]["mean"].as_f64().unwrap();
     assert!((0.0..1.0).contains(&mean), "{other}");
+    // By default on the paper's inputs: the datasets' windows with a valid target, one per
+    // child who watched; on request every window of the video, once.
+    assert_eq!(other["inputs"], "test");
+    let (status, video) = api
+        .get(&format!(
+            "/api/v1/models/{lstm}/similarity?other={transformer}&step=20&inputs=video"
+        ))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{video}");
+    assert_eq!(video["inputs"], "video");
+    let (per_child, once) = (
+        other["similarity"]["windows"].as_u64().unwrap(),
+        video["similarity"]["windows"].as_u64().unwrap(),
+    );
+    assert!(
+        per_child > 6 * once && per_child <= 12 * once,
+        "12 children's test windows {per_child} against the video's {once}"
+    );
+    let (status, body) = api
+        .get(&format!(
+            "/api/v1/models/{lstm}/similarity?other={transformer}&inputs=all"
+        ))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(body["error"]["field"], "inputs");
     assert_eq!(other["similarity"]["pairs"][0].as_array().unwrap().len(), 2);
 
     // A model of another label set decides between other labels: refused, named.
@@ -149,6 +174,10 @@ async fn trained_models_are_registered_downloadable_and_comparable() {
         "2 × 2 fold pairs: {page}"
     );
     assert!(page.contains(r#"id="similarity""#));
+    assert!(
+        page.contains("On the paper&#39;s inputs") || page.contains("On the paper's inputs"),
+        "{page}"
+    );
 
     // Deleting a model removes it and its file; the job's results stay.
     let files = app.stored_files().len();
