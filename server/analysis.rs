@@ -411,7 +411,9 @@ pub fn compare(
         // other metrics still can, so it is reported as such instead of ending the request.
         let (result, not_testable) = match result {
             Ok(r) => (Some(r), None),
-            Err(e @ StatsError::NoVariance) => (None, Some(e.to_string())),
+            Err(e @ (StatsError::NoVariance | StatsError::ConstantGroups)) => {
+                (None, Some(e.to_string()))
+            }
             Err(e) => return Err(e.into()),
         };
         out.push(MetricComparison {

@@ -151,7 +151,7 @@ pub fn plan(
             video_width: video.width as f64,
             video_height: video.height as f64,
         };
-        let placed = gaze_frames(block, onset.sample, eye, &opts);
+        let placed = gaze_frames(block, &onset, eye, &opts);
         let wanted = match eye {
             EyeChoice::Left => Some(eyelink::Eye::Left),
             EyeChoice::Right => Some(eyelink::Eye::Right),

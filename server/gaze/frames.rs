@@ -7,6 +7,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::clock::Clock;
+use super::sync::Onset;
 use crate::eyelink::{Block, Eye, EyeTrack, Validation, latest_validation};
 
 /// Which eye's samples make a frame.
@@ -98,12 +99,16 @@ fn sample_at(track: Option<&EyeTrack>, i: usize, screen: &Screen) -> Option<(f32
 }
 
 /// A stretch inside the video with no sample lines: samples the tracker dropped (not
-/// samples without gaze, which the file still lists). Times from the video's onset.
+/// samples without gaze, which the file still lists), or, with `end`, the rest of the
+/// video after the block's last sample. Times from the video's onset.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Gap {
     pub at_ms: f64,
     pub duration_ms: f64,
     pub samples: usize,
+    /// The samples stop here before the video does (the block ended or the file was cut).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub end: bool,
 }
 
 /// A block's gaze per video frame and the gaps its samples' timestamps showed.
@@ -113,13 +118,15 @@ pub struct Placed {
     pub gaps: Vec<Gap>,
 }
 
-/// Gaze per video frame for `block`, whose video started at sample index `onset`.
+/// Gaze per video frame for `block`, whose video started at `onset`.
 ///
 /// Each sample is placed by its timestamp on the sample clock (slot = time since the onset
 /// sample × rate), so dropped sample lines leave their frames short of samples instead of
 /// shifting every later frame. A time equal to the previous one takes the next slot: old
-/// 2 kHz files stamp whole milliseconds, two samples each.
-pub fn gaze_frames(block: &Block, onset: usize, eye: EyeChoice, opts: &FrameOptions) -> Placed {
+/// 2 kHz files stamp whole milliseconds, two samples each. When the onset sample comes a
+/// whole sample period or more after the onset itself, the samples across the onset were
+/// dropped: the slots before it are a gap, not a shift of every frame.
+pub fn gaze_frames(block: &Block, onset: &Onset, eye: EyeChoice, opts: &FrameOptions) -> Placed {
     let clock = Clock::new(block.rate_hz, opts.fps);
     let period_ms = 1000.0 / block.rate_hz;
     let r = &opts.video_rect;
@@ -130,10 +137,21 @@ pub fn gaze_frames(block: &Block, onset: usize, eye: EyeChoice, opts: &FrameOpti
     let video_slots = clock.frame_start(opts.frame_count);
     let mut sums = vec![(0usize, 0f64, 0f64); opts.frame_count];
     let mut gaps = Vec::new();
-    let t0 = block.time.get(onset).copied().unwrap_or_default();
-    let mut previous: Option<usize> = None;
-    for i in onset..block.samples() {
-        let by_time = ((block.time[i] - t0) / period_ms).round().max(0.0) as usize;
+    let t0 = block.time.get(onset.sample).copied().unwrap_or_default();
+    // Whole periods between the onset and its first sample: 0 unless samples were lost.
+    let lead = ((t0 - onset.time) / period_ms + 1e-6).floor().max(0.0) as usize;
+    if lead > 0 && onset.sample < block.samples() {
+        let missing = lead.min(video_slots);
+        gaps.push(Gap {
+            at_ms: 0.0,
+            duration_ms: missing as f64 * period_ms,
+            samples: missing,
+            end: false,
+        });
+    }
+    let mut previous: Option<usize> = lead.checked_sub(1);
+    for i in onset.sample..block.samples() {
+        let by_time = lead + ((block.time[i] - t0) / period_ms).round().max(0.0) as usize;
         let slot = match previous {
             Some(p) if by_time <= p => p + 1,
             Some(p) if by_time > p + 1 && p + 1 < video_slots => {
@@ -142,6 +160,7 @@ pub fn gaze_frames(block: &Block, onset: usize, eye: EyeChoice, opts: &FrameOpti
                     at_ms: (p + 1) as f64 * period_ms,
                     duration_ms: missing as f64 * period_ms,
                     samples: missing,
+                    end: false,
                 });
                 by_time
             }
@@ -169,6 +188,15 @@ pub fn gaze_frames(block: &Block, onset: usize, eye: EyeChoice, opts: &FrameOpti
             s.1 += f64::from(px);
             s.2 += f64::from(py);
         }
+    }
+    let next = previous.map_or(0, |p| p + 1);
+    if next < video_slots {
+        gaps.push(Gap {
+            at_ms: next as f64 * period_ms,
+            duration_ms: (video_slots - next) as f64 * period_ms,
+            samples: video_slots - next,
+            end: true,
+        });
     }
     let frames = sums
         .iter()
@@ -221,6 +249,15 @@ mod tests {
         }
     }
 
+    /// The onset at sample `i` of a [`block`] at 1000 Hz (sample i at i ms).
+    fn at(i: usize) -> Onset {
+        Onset {
+            time: i as f64,
+            sample: i,
+            source: "test".into(),
+        }
+    }
+
     fn opts(frames: usize) -> FrameOptions {
         let screen = Screen {
             left: 0.0,
@@ -260,7 +297,7 @@ mod tests {
             .flat_map(|(k, &n)| std::iter::repeat_n((k % 1000) as f32 + 10.0, n))
             .collect();
         assert_eq!(xs.len(), 120_000);
-        let frames = gaze_frames(&block(1000.0, xs), 0, EyeChoice::Left, &opts(3600)).frames;
+        let frames = gaze_frames(&block(1000.0, xs), &at(0), EyeChoice::Left, &opts(3600)).frames;
         assert_eq!(frames.len(), 3600);
         for (k, f) in frames.iter().enumerate() {
             assert_eq!(
@@ -281,7 +318,7 @@ mod tests {
         for x in xs.iter_mut().skip(33).take(10) {
             *x = 5000.0; // off-screen in frame 1
         }
-        let frames = gaze_frames(&block(1000.0, xs), 0, EyeChoice::Left, &opts(3)).frames;
+        let frames = gaze_frames(&block(1000.0, xs), &at(0), EyeChoice::Left, &opts(3)).frames;
         assert_eq!(frames[0].x, None, "13 of 33 valid is under half");
         assert_eq!(frames[1].x, Some(100.0));
         assert!((frames[1].valid - 23.0 / 33.0).abs() < 1e-6);
@@ -291,7 +328,7 @@ mod tests {
     #[test]
     fn the_onset_shifts_frame_zero_and_frames_after_the_data_are_missing() {
         let xs: Vec<f32> = (0..200).map(|i| if i < 50 { 1.0 } else { 2.0 }).collect();
-        let frames = gaze_frames(&block(1000.0, xs), 50, EyeChoice::Left, &opts(6)).frames;
+        let frames = gaze_frames(&block(1000.0, xs), &at(50), EyeChoice::Left, &opts(6)).frames;
         assert_eq!(frames[0].x, Some(2.0));
         assert_eq!(frames[5].x, None, "samples end at 150 after the onset");
     }
@@ -324,13 +361,14 @@ mod tests {
                 .map(|(_, x)| *x)
                 .collect();
         }
-        let placed = gaze_frames(&b, 0, EyeChoice::Left, &opts(60));
+        let placed = gaze_frames(&b, &at(0), EyeChoice::Left, &opts(60));
         assert_eq!(
             placed.gaps,
             vec![Gap {
                 at_ms: 600.0,
                 duration_ms: 500.0,
-                samples: 500
+                samples: 500,
+                end: false,
             }]
         );
         for (k, f) in placed.frames.iter().enumerate() {
@@ -349,13 +387,59 @@ mod tests {
     }
 
     #[test]
+    fn samples_lost_across_the_onset_and_at_the_end_are_gaps_not_shifts() {
+        // The onset at 0 ms, but the first 100 samples are gone: sample 0 of the block is
+        // stamped 100 ms. Sample at t looks at x = frame of t.
+        let clock = super::super::clock::Clock::new(1000.0, 30.0);
+        let xs: Vec<f32> = (100..1000)
+            .map(|t| clock.frame_of(t) as f32 + 10.0)
+            .collect();
+        let mut b = block(1000.0, xs);
+        b.time = (100..1000).map(f64::from).collect();
+        let onset = Onset {
+            time: 0.0,
+            sample: 0,
+            source: "test".into(),
+        };
+        let placed = gaze_frames(&b, &onset, EyeChoice::Left, &opts(40));
+        assert_eq!(
+            placed.gaps[0],
+            Gap {
+                at_ms: 0.0,
+                duration_ms: 100.0,
+                samples: 100,
+                end: false
+            }
+        );
+        // 40 frames are 1,333 samples; the block stops at 1000 ms.
+        assert_eq!(
+            placed.gaps[1],
+            Gap {
+                at_ms: 1000.0,
+                duration_ms: 333.0,
+                samples: 333,
+                end: true
+            }
+        );
+        for (k, f) in placed.frames.iter().enumerate() {
+            if let Some(x) = f.x {
+                assert_eq!(x, k as f32 + 10.0, "frame {k} shifted");
+            }
+        }
+        assert!(
+            placed.frames[2].x.is_none() && placed.frames[3].x.is_some(),
+            "frames 0–2 (samples 0–99) lost"
+        );
+    }
+
+    #[test]
     fn two_samples_on_one_millisecond_at_2_khz_take_consecutive_slots() {
         // Old 2 kHz files: each whole millisecond stamped on two samples.
         let n = 2000;
         let mut b = block(2000.0, (0..n).map(|i| (i / 67) as f32).collect());
         b.time = (0..n).map(|i| (i / 2) as f64).collect();
-        let placed = gaze_frames(&b, 0, EyeChoice::Left, &opts(30));
-        assert!(placed.gaps.is_empty());
+        let placed = gaze_frames(&b, &at(0), EyeChoice::Left, &opts(30));
+        assert!(placed.gaps.is_empty(), "{:?}", placed.gaps);
         let split = samples_per_frame(2000.0, 30.0, 3);
         assert_eq!(split, [66, 67, 67]);
         assert!(
@@ -376,7 +460,8 @@ mod tests {
         };
         o.video_width = 640.0;
         o.video_height = 360.0;
-        let frames = gaze_frames(&block(1000.0, vec![960.0; 40]), 0, EyeChoice::Left, &o).frames;
+        let frames =
+            gaze_frames(&block(1000.0, vec![960.0; 40]), &at(0), EyeChoice::Left, &o).frames;
         assert_eq!(
             (frames[0].x, frames[0].y),
             (Some(320.0), Some((540.0 - 180.0) * 0.5))

@@ -208,6 +208,13 @@ pub struct CvResult {
     pub windows_per_second: f64,
 }
 
+impl CvResult {
+    /// Whether the folds were dealt per group (results made before that have no counts).
+    pub fn stratified(&self) -> bool {
+        self.folds.iter().any(|f| !f.groups.is_empty())
+    }
+}
+
 fn mean_sd(values: &[f64]) -> (f64, f64) {
     let n = values.len() as f64;
     let mean = values.iter().sum::<f64>() / n;

@@ -40,6 +40,9 @@ impl Group {
 pub struct TestResult {
     /// `welch_t`, `student_t`, `paired_t`, `wilcoxon`, `mann_whitney_u`.
     pub test: &'static str,
+    /// A number, or `"inf"` / `"-inf"` when every difference was the same.
+    #[serde(serialize_with = "number_or_infinity")]
+    #[schema(value_type = Object)]
     pub statistic: f64,
     /// Degrees of freedom (t-tests only).
     pub df: Option<f64>,
@@ -49,8 +52,30 @@ pub struct TestResult {
     pub mean_difference: f64,
     /// 95 % confidence interval of the mean difference (t-tests only).
     pub ci95: Option<[f64; 2]>,
-    /// Cohen's d (two samples) or d_z (paired).
+    /// Cohen's d (two samples) or d_z (paired); may be `"inf"` / `"-inf"` as `statistic`.
+    #[serde(serialize_with = "optional_number_or_infinity")]
+    #[schema(value_type = Option<Object>)]
     pub effect_size: Option<f64>,
+}
+
+/// An infinite statistic as the text `inf` or `-inf`: JSON has no infinite numbers and
+/// serde_json would write `null`, losing the sign.
+pub fn number_or_infinity<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if v.is_infinite() {
+        s.serialize_str(if *v > 0.0 { "inf" } else { "-inf" })
+    } else {
+        s.serialize_f64(*v)
+    }
+}
+
+pub fn optional_number_or_infinity<S: serde::Serializer>(
+    v: &Option<f64>,
+    s: S,
+) -> Result<S::Ok, S::Error> {
+    match v {
+        Some(v) => number_or_infinity(v, s),
+        None => s.serialize_none(),
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -61,6 +86,11 @@ pub enum StatsError {
     Unpaired(usize, usize),
     #[error("all values are equal: the test is not defined")]
     NoVariance,
+    /// Both groups constant but different: Welch's df is 0/0 (SciPy gives p = nan).
+    #[error(
+        "every value within each group is the same (the groups differ): Welch's test is not defined; Student's gives t = ±∞"
+    )]
+    ConstantGroups,
     #[error("a value is not a finite number")]
     NotFinite,
 }

@@ -20,7 +20,11 @@ pub fn welch_t_from_summary(a: Group, b: Group) -> Result<TestResult, StatsError
     let (va, vb) = (a.sd.powi(2) / a.n as f64, b.sd.powi(2) / b.n as f64);
     let se = (va + vb).sqrt();
     if se == 0.0 {
-        return Err(StatsError::NoVariance);
+        return Err(if a.mean == b.mean {
+            StatsError::NoVariance
+        } else {
+            StatsError::ConstantGroups
+        });
     }
     let df = (va + vb).powi(2) / (va.powi(2) / (a.n - 1) as f64 + vb.powi(2) / (b.n - 1) as f64);
     let diff = a.mean - b.mean;
@@ -50,16 +54,17 @@ pub fn student_t(a: &[f64], b: &[f64]) -> Result<TestResult, StatsError> {
     let df = (ga.n + gb.n - 2) as f64;
     let pooled = ((ga.n - 1) as f64 * ga.sd.powi(2) + (gb.n - 1) as f64 * gb.sd.powi(2)) / df;
     let se = (pooled * (1.0 / ga.n as f64 + 1.0 / gb.n as f64)).sqrt();
-    if se == 0.0 {
+    let diff = ga.mean - gb.mean;
+    // Both groups constant and different: t = ±∞, p = 0, as `ttest_ind(equal_var=True)`.
+    if se == 0.0 && diff == 0.0 {
         return Err(StatsError::NoVariance);
     }
-    let diff = ga.mean - gb.mean;
     let t = diff / se;
     Ok(TestResult {
         test: "student_t",
         statistic: t,
         df: Some(df),
-        p: t_p(t, df),
+        p: if t.is_infinite() { 0.0 } else { t_p(t, df) },
         groups: [ga, gb],
         mean_difference: diff,
         ci95: Some(ci(diff, se, df)),
@@ -188,6 +193,31 @@ mod tests {
         assert_eq!(r.mean_difference, 1.0);
         let down = paired_t(&[1.0, 2.0], &[3.0, 4.0]).unwrap();
         assert_eq!((down.statistic, down.p), (f64::NEG_INFINITY, 0.0));
+    }
+
+    #[test]
+    fn two_constant_groups_that_differ_are_infinite_for_student_and_undefined_for_welch() {
+        // scipy.stats.ttest_ind([1, 1, 1], [2, 2, 2]): t = -inf, p = 0.0; with
+        // equal_var=False, df = nan and p = nan.
+        let r = student_t(&[1.0, 1.0, 1.0], &[2.0, 2.0, 2.0]).unwrap();
+        assert_eq!((r.statistic, r.p), (f64::NEG_INFINITY, 0.0));
+        assert_eq!(
+            welch_t(&[1.0, 1.0, 1.0], &[2.0, 2.0, 2.0]).unwrap_err(),
+            StatsError::ConstantGroups
+        );
+        assert_eq!(
+            welch_t(&[2.0, 2.0], &[2.0, 2.0]).unwrap_err(),
+            StatsError::NoVariance
+        );
+        // JSON has no infinity: the statistic is written as text, keeping its sign.
+        let json = serde_json::to_value(&r).unwrap();
+        assert_eq!(json["statistic"], "-inf");
+        assert_eq!(
+            serde_json::to_value(welch_t(&A, &B).unwrap()).unwrap()["statistic"]
+                .as_f64()
+                .map(|t| (t * 1e6).round()),
+            Some(-2549724.0)
+        );
     }
 
     #[test]

@@ -54,15 +54,36 @@ pub struct Recording {
 }
 
 impl Recording {
-    /// The gaps' count, dropped samples and longest duration (ms).
+    /// The dropped-sample gaps' count, samples and longest duration (ms); `None` when
+    /// the recording was imported before gaps were looked for.
     pub fn gap_summary(&self) -> Option<(usize, usize, f64)> {
-        self.gaps_json.as_ref().map(|g| {
+        self.gaps_json.as_ref().map(|gaps| {
+            let drops = gaps.iter().filter(|g| !g.end);
             (
-                g.len(),
-                g.iter().map(|g| g.samples).sum(),
-                g.iter().map(|g| g.duration_ms).fold(0.0, f64::max),
+                drops.clone().count(),
+                drops.clone().map(|g| g.samples).sum(),
+                drops.map(|g| g.duration_ms).fold(0.0, f64::max),
             )
         })
+    }
+
+    /// The dropped-sample gaps alone (not the end of the data).
+    pub fn drops(&self) -> Vec<Gap> {
+        self.gaps_json
+            .iter()
+            .flatten()
+            .filter(|g| !g.end)
+            .copied()
+            .collect()
+    }
+
+    /// Where the samples stop before the video does: (at, missing) in ms.
+    pub fn data_end(&self) -> Option<(f64, f64)> {
+        self.gaps_json
+            .iter()
+            .flatten()
+            .find(|g| g.end)
+            .map(|g| (g.at_ms, g.duration_ms))
     }
 
     pub fn valid_share(&self) -> f64 {

@@ -27,12 +27,17 @@ pub struct ConditionSummary {
 pub struct StatementResult {
     pub statement: usize,
     pub conditions: Vec<ConditionSummary>,
-    /// Paired t-test of the first condition against the second.
+    /// Paired t-test of the first condition against the second (`"inf"` / `"-inf"` when
+    /// every respondent's difference is the same).
+    #[serde(serialize_with = "crate::stats::optional_number_or_infinity")]
+    #[schema(value_type = Option<Object>)]
     pub t: Option<f64>,
     pub df: Option<f64>,
     pub p: Option<f64>,
     pub mean_difference: Option<f64>,
     pub ci95: Option<[f64; 2]>,
+    #[serde(serialize_with = "crate::stats::optional_number_or_infinity")]
+    #[schema(value_type = Option<Object>)]
     pub dz: Option<f64>,
     pub wilcoxon_p: Option<f64>,
     /// Holm-adjusted p over the statements that could be tested (`Results::holm_family`).

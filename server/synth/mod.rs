@@ -141,12 +141,12 @@ pub fn generate(settings: &Settings) -> Study {
 /// samples to count.
 fn truth(looks: &[policy::Look], trace: &eyes::Trace, settings: &Settings) -> Truth {
     let frames = settings.frames() as usize;
-    let per = settings.rate_hz / settings.fps;
+    let clock = crate::gaze::clock::Clock::new(settings.rate_hz, settings.fps);
     let valid = (0..frames)
         .map(|k| {
             let (a, b) = (
-                trace.onset + (k as f64 * per).floor() as usize,
-                trace.onset + ((k + 1) as f64 * per).floor() as usize,
+                trace.onset + clock.frame_start(k),
+                trace.onset + clock.frame_start(k + 1),
             );
             let ok = (a..b).filter(|i| !trace.track.x[*i].is_nan()).count();
             ok * 2 >= b - a

@@ -243,13 +243,20 @@ impl World {
             )
             .await;
         assert_eq!(status, StatusCode::CREATED, "{dataset}");
-        let (status, job) = owner
-            .post(
-                &format!("/api/v1/studies/{study}/jobs"),
-                json!({"dataset_id": dataset["id"]}),
-            )
-            .await;
-        assert_eq!(status, StatusCode::CREATED, "{job}");
+        // Queued in the store: the API refuses to queue a cross-validation of one
+        // participant, and these tests need a job of the study, whatever becomes of it.
+        let config =
+            gazelab::learn::train::TrainConfig::quick(gazelab::learn::model::Architecture::Lstm);
+        let job = gazelab::store::jobs::enqueue(
+            &self.app.store.db,
+            gazelab::ids::StudyId(study),
+            "train",
+            &json!({"dataset_id": dataset["id"], "config": config}),
+            None,
+        )
+        .await
+        .unwrap();
+        let job = json!({"id": job.id.0});
         Ids {
             model: self.model(study).await,
             job: job["id"].as_i64().unwrap(),

@@ -110,25 +110,24 @@ async fn samples_after_dropped_lines_stay_on_their_frames_and_the_gap_is_reporte
     // 2.0–2.5 s are frames 60–74; the data ends at 6 s (frame 180).
     let mut after = 0;
     for (k, x) in xs.iter().enumerate().take(180) {
-        match x.as_f64() {
-            Some(x) => {
-                assert!(!(60..75).contains(&k), "frame {k} inside the hole has gaze");
-                assert_eq!(x, f64::from(example_gaze(k).0), "frame {k}");
-                after += usize::from(k >= 75);
-            }
-            None => {}
+        if let Some(x) = x.as_f64() {
+            assert!(!(60..75).contains(&k), "frame {k} inside the hole has gaze");
+            assert_eq!(x, f64::from(example_gaze(k).0), "frame {k}");
+            after += usize::from(k >= 75);
         }
     }
     assert!(after > 90, "{after} frames with gaze after the hole");
     let (_, rec) = api.get(&format!("/api/v1/recordings/{id}")).await;
     assert_eq!(
         rec["gaps"],
-        json!([{"at_ms": 2000.0, "duration_ms": 500.0, "samples": 500}]),
+        json!([{"at_ms": 2000.0, "duration_ms": 500.0, "samples": 500},
+               {"at_ms": 6500.0, "duration_ms": 113500.0, "samples": 113500, "end": true}]),
         "{rec}"
     );
     let page = api.text(&format!("/recordings/{id}")).await;
     assert!(
-        page.contains("1 gap(s) in the timestamps, 500 samples missing, the longest 500 ms (at 2.0 s for 500 ms)"),
+        page.contains("1 gap(s) in the timestamps, 500 samples missing, the longest 500 ms (at 2.0 s for 500 ms)")
+            && page.contains("The samples end 6.5 s into the video, 113.5 s before its end"),
         "{page}"
     );
 }
