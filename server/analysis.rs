@@ -652,6 +652,23 @@ pub async fn similarity_windows(
     Ok(x)
 }
 
+/// Scene features per video, read once per use case however many recordings watched it.
+type FeatureCache = HashMap<VideoId, Vec<[f32; crate::scene::FEATURES]>>;
+
+async fn features_of<'a>(
+    store: &Store,
+    cache: &'a mut FeatureCache,
+    video: &Video,
+) -> Result<&'a [[f32; crate::scene::FEATURES]], StoreError> {
+    Ok(match cache.entry(video.id) {
+        std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+        std::collections::hash_map::Entry::Vacant(e) => {
+            let (_, scene) = scenes::get(&store.db, video.id).await?;
+            e.insert(crate::scene::features(&scene, video.frame_count as u32))
+        }
+    })
+}
+
 /// Every window with a valid target of the recordings either spec takes, `step` frames
 /// apart, once per recording: the test data of the paper's comparison.
 async fn test_windows(
@@ -661,19 +678,13 @@ async fn test_windows(
     step: usize,
 ) -> Result<Vec<f32>, StoreError> {
     let (_, labelled) = study_labels(store, study, None).await?;
-    let mut features: HashMap<VideoId, Vec<[f32; crate::scene::FEATURES]>> = HashMap::new();
+    let mut features = FeatureCache::new();
     let mut x = Vec::new();
     for l in &labelled {
         let Some(spec) = specs.iter().find(|s| taken(s, l)) else {
             continue;
         };
-        let f = match features.entry(l.video.id) {
-            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
-            std::collections::hash_map::Entry::Vacant(e) => {
-                let (_, scene) = scenes::get(&store.db, l.video.id).await?;
-                e.insert(crate::scene::features(&scene, l.video.frame_count as u32))
-            }
-        };
+        let f = features_of(store, &mut features, &l.video).await?;
         let indices = labels::indices(&l.labels, spec.set);
         for (start, _) in crate::learn::dataset::windows(&indices, f.len(), step) {
             for frame in &f[start..start + crate::learn::WINDOW] {
@@ -692,16 +703,10 @@ pub async fn dataset_samples(
     spec: &crate::learn::DatasetSpec,
 ) -> Result<crate::learn::Samples, StoreError> {
     let (_, labelled) = study_labels(store, study, None).await?;
-    let mut features: HashMap<VideoId, Vec<[f32; crate::scene::FEATURES]>> = HashMap::new();
+    let mut features = FeatureCache::new();
     let mut samples = crate::learn::Samples::default();
     for l in labelled.into_iter().filter(|l| taken(spec, l)) {
-        let f = match features.entry(l.video.id) {
-            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
-            std::collections::hash_map::Entry::Vacant(e) => {
-                let (_, scene) = scenes::get(&store.db, l.video.id).await?;
-                e.insert(crate::scene::features(&scene, l.video.frame_count as u32))
-            }
-        };
+        let f = features_of(store, &mut features, &l.video).await?;
         samples.push_recording(
             f,
             &labels::indices(&l.labels, spec.set),
