@@ -133,10 +133,10 @@ fn main() {
         duration_s: 120.0,
         created_at: 0,
     };
-    let settings = gazelab::ingest::ImportSettings::default();
+    let settings = gazelab::app::import::ImportSettings::default();
     let plan = best_of(Duration::from_secs(1), || {
         std::hint::black_box(
-            gazelab::ingest::plan(
+            gazelab::app::import::plan(
                 &bytes,
                 gazelab::ids::ParticipantId(1),
                 std::slice::from_ref(&video),
@@ -223,7 +223,7 @@ async fn import_into_sqlite(bytes: &[u8]) -> Duration {
     .unwrap();
     let t = Instant::now();
     let pending = store.blobs.pending_from(bytes).await.unwrap();
-    gazelab::ingest::import(
+    gazelab::app::import::import(
         &store,
         study.id,
         p.id,

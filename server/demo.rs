@@ -6,9 +6,10 @@ use crate::account::{Password, Role};
 use crate::admin::{AdminError, add_user};
 use std::io::Write as _;
 
+use crate::app::AppError;
+use crate::app::import::{self, ImportSettings};
 use crate::eyelink::writer::write_asc;
 use crate::ids::StudyId;
-use crate::ingest::{self, ImportSettings, IngestError};
 use crate::store::StoreError;
 use crate::store::blobs::Stored;
 use crate::store::videos::Video;
@@ -35,13 +36,11 @@ pub enum DemoError {
     #[error(transparent)]
     Admin(#[from] AdminError),
     #[error(transparent)]
-    Ingest(#[from] IngestError),
-    #[error(transparent)]
     Store(#[from] StoreError),
     #[error(transparent)]
     Invalid(#[from] Invalid),
     #[error(transparent)]
-    Analysis(#[from] crate::analysis::AnalysisError),
+    App(#[from] AppError),
 }
 
 pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
@@ -113,7 +112,7 @@ pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
             .pending_from(&bytes)
             .await
             .map_err(StoreError::from)?;
-        ingest::import(
+        import::import(
             store,
             study.id,
             created.id,
@@ -260,7 +259,7 @@ async fn questionnaire(
         questions: Vec::new(),
     };
     let id = qs::save(&store.db, study, None, &draft).await?;
-    qs::set_status(&store.db, id, "published").await?;
+    qs::set_status(&store.db, id, qs::QuestionnaireStatus::Published).await?;
     let q = qs::get(&store.db, id).await?;
     // A small deterministic generator: the demo looks the same on every machine.
     let mut state: u64 = 0x9E37_79B9_7F4A_7C15;

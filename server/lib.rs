@@ -4,7 +4,7 @@
 
 pub mod account;
 pub mod admin;
-pub mod analysis;
+pub mod app;
 pub mod backup;
 pub mod config;
 pub mod demo;
@@ -13,7 +13,6 @@ pub mod gaze;
 pub mod http;
 pub mod ids;
 pub mod infer;
-pub mod ingest;
 pub mod jobs;
 pub mod learn;
 pub mod media;

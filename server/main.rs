@@ -490,14 +490,14 @@ async fn train(
                 last = line;
             }
         }
-        if !matches!(now.status.as_str(), "queued" | "running") {
+        if !now.status.is_live() {
             break now;
         }
     };
     stop.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = worker.await;
-    match (job.status.as_str(), &job.result) {
-        ("succeeded", Some(result)) => {
+    match (job.status, &job.result) {
+        (gazelab::store::jobs::JobStatus::Succeeded, Some(result)) => {
             println!(
                 "{}",
                 serde_json::to_string_pretty(&result.0).map_err(|e| e.to_string())?
@@ -596,7 +596,7 @@ async fn import(
     }
     let eye = serde_json::from_value(serde_json::Value::String(eye))
         .map_err(|_| "--eye must be best, left, right or average".to_owned())?;
-    let mut settings = gazelab::ingest::ImportSettings {
+    let mut settings = gazelab::app::import::ImportSettings {
         eye,
         ..Default::default()
     };
@@ -604,25 +604,29 @@ async fn import(
         settings.onset.patterns = onset;
     }
     settings.onset.fallback_offset_ms = onset_offset_ms;
-    let outcomes =
-        gazelab::ingest::import_paths(&store, study.id, &videos, &settings, &paths, |i, n, o| {
-            match &o.result {
-                Ok((p, imported)) => println!(
-                    "[{i}/{n}] {} → {}: recording {}",
-                    o.path.display(),
-                    p.code,
-                    imported
-                        .recordings
-                        .iter()
-                        .map(ToString::to_string)
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-                Err(e) => println!("[{i}/{n}] {} failed: {e}", o.path.display()),
-            }
-        })
-        .await
-        .map_err(|e| e.to_string())?;
+    let outcomes = gazelab::app::import::import_paths(
+        &store,
+        study.id,
+        &videos,
+        &settings,
+        &paths,
+        |i, n, o| match &o.result {
+            Ok((p, imported)) => println!(
+                "[{i}/{n}] {} → {}: recording {}",
+                o.path.display(),
+                p.code,
+                imported
+                    .recordings
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            Err(e) => println!("[{i}/{n}] {} failed: {e}", o.path.display()),
+        },
+    )
+    .await
+    .map_err(|e| e.to_string())?;
     let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
     println!("{} imported, {failed} failed", outcomes.len() - failed);
     if failed > 0 {

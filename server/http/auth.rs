@@ -23,7 +23,7 @@ use crate::ids::{ParticipantId, QuestionnaireId, RecordingId, StudyId, TokenId, 
 use crate::store::studies::Study;
 use crate::store::tokens::Resolved;
 use crate::store::users::User;
-use crate::store::{StoreError, members, sessions, studies, tokens};
+use crate::store::{members, sessions, studies, tokens};
 
 pub const SESSION_COOKIE: &str = "gazelab_session";
 pub const CSRF_HEADER: &str = "x-csrf-token";
@@ -500,7 +500,7 @@ impl<P: Permission> FromRequestParts<AppState> for StudyAccess<P> {
             "model_id" => members::study_of_model(db, crate::ids::ModelId(target)).await,
             _ => Ok(StudyId(target)),
         }
-        .map_err(|e| not_found_as(e, what))?;
+        .map_err(HttpError::not_found(what))?;
         // An inference token knows nothing of the studies it does not name.
         if scope == Scope::Inference && !granted.contains(&study_id) {
             return Err(HttpError::NotFound(what));
@@ -521,7 +521,7 @@ impl<P: Permission> StudyAccess<P> {
     ) -> Result<Self, HttpError> {
         let study = studies::get(&state.store.db, study_id)
             .await
-            .map_err(|e| not_found_as(e, what))?;
+            .map_err(HttpError::not_found(what))?;
         if !may_see(state, &user, study_id).await? {
             return Err(HttpError::NotFound(what));
         }
@@ -553,15 +553,6 @@ fn noun(param: &str) -> &'static str {
         "job_id" => "job",
         "model_id" => "model",
         _ => "study",
-    }
-}
-
-/// A row the caller named that is missing, or in a study they cannot see, is "not found"
-/// by its noun; other store errors pass.
-pub(super) fn not_found_as(err: StoreError, what: &'static str) -> HttpError {
-    match err {
-        StoreError::NotFound => HttpError::NotFound(what),
-        other => other.into(),
     }
 }
 

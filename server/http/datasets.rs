@@ -3,7 +3,7 @@
 //! for training elsewhere on exactly the same data.
 
 use askama::Template;
-use axum::extract::{Path, Query, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
@@ -12,7 +12,7 @@ use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
-use super::extract::{Form, Json};
+use super::extract::{Form, Json, Path, Query};
 use super::render::{PageCtx, redirect};
 use super::{AppState, download};
 use crate::gaze::labels::LabelSet;
@@ -54,7 +54,7 @@ struct Summary {
 }
 
 async fn materialise(state: &AppState, d: &Dataset) -> HttpResult<Samples> {
-    Ok(crate::analysis::dataset_samples(&state.store, d.study_id, &d.spec).await?)
+    Ok(crate::app::datasets::dataset_samples(&state.store, d.study_id, &d.spec).await?)
 }
 
 fn summary(dataset: Dataset, s: &Samples) -> Summary {

@@ -6,6 +6,7 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 
+use crate::app::AppError;
 use crate::infer::InferError;
 use crate::media::MediaError;
 use crate::store::StoreError;
@@ -135,6 +136,33 @@ impl From<StoreError> for HttpError {
     }
 }
 
+impl From<AppError> for HttpError {
+    fn from(err: AppError) -> Self {
+        match err {
+            AppError::Store(e) => e.into(),
+            AppError::Invalid(e) => HttpError::Invalid(e),
+            // Too few participants, or unpaired: the groups chosen cannot be compared.
+            AppError::Stats(e) => HttpError::Invalid(Invalid::new("groups", e.to_string())),
+            AppError::Parse(e @ crate::eyelink::ParseError::TooLarge { .. }) => {
+                HttpError::TooLarge(format!(
+                    "{e}; the server's operator can raise the limit with \
+                     --max-decompressed-bytes (GAZELAB_MAX_DECOMPRESSED_BYTES)"
+                ))
+            }
+            AppError::Parse(e) => {
+                HttpError::Invalid(Invalid::new("file", format!("cannot be read: {e}")))
+            }
+            AppError::Duplicate(ids) => HttpError::Conflict(format!(
+                "this file was already imported: {}",
+                ids.iter()
+                    .map(|id| format!("/recordings/{id}"))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )),
+        }
+    }
+}
+
 impl From<MediaError> for HttpError {
     fn from(err: MediaError) -> Self {
         match err {
@@ -153,6 +181,17 @@ impl From<InferError> for HttpError {
             | InferError::Busy(why) => HttpError::Unavailable(why),
             InferError::Model(why) => HttpError::Invalid(Invalid::new("model", why)),
             InferError::Run(why) => HttpError::Internal(why),
+        }
+    }
+}
+
+impl HttpError {
+    /// For `map_err`: a store's "no such row" becomes "`what` not found"; any other store
+    /// failure stays what it is (a database error is never reported as a 404).
+    pub fn not_found(what: &'static str) -> impl FnOnce(StoreError) -> HttpError {
+        move |err| match err {
+            StoreError::NotFound => HttpError::NotFound(what),
+            other => other.into(),
         }
     }
 }

@@ -1,8 +1,9 @@
-//! Our wrappers around axum's body extractors, so a malformed body is answered in our error
-//! format with serde's explanation of what is wrong.
+//! Our wrappers around axum's extractors, so a malformed body, path or query is answered in
+//! our error format with serde's explanation of what is wrong. axum's own `Path` and `Query`
+//! are disallowed elsewhere (`clippy.toml`): their rejections are plain text.
 
 use axum::extract::FromRequest;
-use axum::extract::rejection::{FormRejection, JsonRejection};
+use axum::extract::rejection::{FormRejection, JsonRejection, PathRejection, QueryRejection};
 
 use super::error::HttpError;
 
@@ -19,6 +20,36 @@ pub struct Form<T>(pub T);
 #[derive(Debug, Clone, Copy, Default, FromRequest)]
 #[from_request(via(axum_extra::extract::Form), rejection(HttpError))]
 pub struct ListForm<T>(pub T);
+
+pub use parts::{Path, Query};
+
+/// The one place axum's `Path` and `Query` are named: the wrappers are built on them.
+#[allow(clippy::disallowed_types)]
+mod parts {
+    use axum::extract::FromRequestParts;
+
+    use super::HttpError;
+
+    #[derive(Debug, Clone, Copy, Default, FromRequestParts)]
+    #[from_request(via(axum::extract::Path), rejection(HttpError))]
+    pub struct Path<T>(pub T);
+
+    #[derive(Debug, Clone, Copy, Default, FromRequestParts)]
+    #[from_request(via(axum::extract::Query), rejection(HttpError))]
+    pub struct Query<T>(pub T);
+}
+
+impl From<PathRejection> for HttpError {
+    fn from(rejection: PathRejection) -> Self {
+        HttpError::BadRequest(rejection.body_text())
+    }
+}
+
+impl From<QueryRejection> for HttpError {
+    fn from(rejection: QueryRejection) -> Self {
+        HttpError::BadRequest(rejection.body_text())
+    }
+}
 
 impl From<axum_extra::extract::FormRejection> for HttpError {
     fn from(rejection: axum_extra::extract::FormRejection) -> Self {

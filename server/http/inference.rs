@@ -58,7 +58,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
 /// The model as an ONNX file: a trained model's network trained on everybody, exported with
 /// its standardisation inside; an external model's file as uploaded.
 pub(super) async fn onnx_bytes(state: &AppState, model: &Model) -> HttpResult<Vec<u8>> {
-    if model.source == "external" {
+    if model.source.is_external() {
         return Ok(models::weights(&state.store, model).await?);
     }
     let mut nets = networks(state, model, Networks::Everybody).await?;
@@ -528,7 +528,7 @@ pub(super) async fn register(
         } else {
             name
         },
-        source: "external",
+        source: models::ModelSource::External,
         architecture: None,
         label_set: set.name().to_owned(),
         job: None,

@@ -14,8 +14,8 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::AppState;
-use super::auth::{Credential, Manage, StudyAccess, not_found_as};
-use super::error::HttpResult;
+use super::auth::{Credential, Manage, StudyAccess};
+use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
 use crate::gaze::labels::LabelSet;
@@ -63,7 +63,7 @@ struct NewJob {
 async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> HttpResult<Job> {
     datasets::get(&state.store.db, access.study.id, new.dataset_id)
         .await
-        .map_err(|e| not_found_as(e, "dataset"))?;
+        .map_err(HttpError::not_found("dataset"))?;
     let architecture = new.architecture.unwrap_or(Architecture::Lstm);
     let config = match new.config {
         Some(c) => TrainConfig::from_json(c).map_err(|e| Invalid::new("config", e))?,
@@ -287,7 +287,7 @@ fn job_changes(
                     summary,
                 };
                 let text = serde_json::to_string(&event).expect("a job serialises");
-                let over = !matches!(job.status.as_str(), "queued" | "running");
+                let over = !job.status.is_live();
                 if last.as_deref() != Some(text.as_str()) {
                     let event = Event::default().event("job").data(text.clone());
                     return Some((Ok(event), (db, Some(text), over)));
@@ -431,7 +431,7 @@ fn progress_of(job: &Job) -> (f64, String) {
     let runs = num("runs").max(1.0);
     // Each run trains its folds and then the network on everybody.
     let steps = (num("folds") + 1.0) * num("max_epochs");
-    let done = if job.status == "succeeded" {
+    let done = if job.status == jobs::JobStatus::Succeeded {
         1.0
     } else if progress.is_some() {
         let run = ((num("fold") - 1.0) * num("max_epochs") + num("epoch")) / steps.max(1.0);

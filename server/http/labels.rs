@@ -2,7 +2,7 @@
 //! and a video's timeline page (one row of labels per participant under the video).
 
 use askama::Template;
-use axum::extract::{Query, State};
+use axum::extract::State;
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa_axum::router::OpenApiRouter;
@@ -10,16 +10,16 @@ use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
 use super::error::HttpResult;
-use super::extract::{Form, Json};
+use super::extract::{Form, Json, Query};
 use super::render::{PageCtx, redirect};
 use super::{AppState, download};
-use crate::analysis;
+use crate::app;
 use crate::gaze::labels::{self, LabelRule, LabelSet, Margin};
 use crate::ids::{RecordingId, VideoId};
 use crate::store::labels as rules;
 use crate::store::studies::Study;
 use crate::store::videos::{self, Video};
-use crate::study::Invalid;
+use crate::study::{Group, Invalid};
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -72,7 +72,7 @@ async fn labels_api(
 ) -> HttpResult<Response> {
     let set = q.set()?;
     let id = RecordingId(access.target);
-    let l = analysis::recording_labels(&state.store, id).await?;
+    let l = app::labels::recording_labels(&state.store, id).await?;
     let names: Vec<Option<String>> = l.labels.iter().map(|x| labels::name(*x, set)).collect();
     match q.format.as_deref() {
         None | Some("json") => Ok(Json(Labels {
@@ -220,10 +220,10 @@ pub fn runs(indices: &[Option<usize>], set: LabelSet) -> Vec<(f32, f32, &'static
         .collect()
 }
 
-pub fn timeline(labelled: &[analysis::Labelled], set: LabelSet, top: f32) -> Timeline {
+pub fn timeline(labelled: &[app::labels::Labelled], set: LabelSet, top: f32) -> Timeline {
     let mut groups: Vec<(String, f32, Vec<TimelineRow>)> = Vec::new();
     let mut y = top;
-    for (group, title) in [("child", "Children"), ("adult", "Adults")] {
+    for (group, title) in [(Group::Child, "Children"), (Group::Adult, "Adults")] {
         let mut rows = Vec::new();
         let start = y;
         y += GROUP_GAP;
@@ -271,7 +271,7 @@ async fn timeline_page(
     let set = q.set()?;
     let video = videos::get(&state.store.db, VideoId(access.target)).await?;
     let (rule, labelled) =
-        analysis::study_labels(&state.store, access.study.id, Some(video.id)).await?;
+        app::labels::study_labels(&state.store, access.study.id, Some(video.id)).await?;
     let timeline = timeline(&labelled, set, 0.0);
     Ok(ctx.ok(&TimelinePage {
         ctx: ctx.clone(),

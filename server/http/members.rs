@@ -1,16 +1,16 @@
 //! Who works on a study. Experimenters and annotators see only the studies they are members
 //! of; admins see all.
 
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::Response;
 use serde::Deserialize;
 use utoipa_axum::{router::OpenApiRouter, routes};
 
 use super::AppState;
-use super::auth::{Manage, StudyAccess, not_found_as};
+use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
-use super::extract::{Form, Json};
+use super::extract::{Form, Json, Path};
 use super::render::redirect;
 use crate::account::normalise_email;
 use crate::ids::UserId;
@@ -69,7 +69,7 @@ async fn remove_api(
 ) -> HttpResult<StatusCode> {
     members::remove(&state.store.db, access.study.id, UserId(user_id))
         .await
-        .map_err(|e| not_found_as(e, "member"))?;
+        .map_err(HttpError::not_found("member"))?;
     Ok(StatusCode::NO_CONTENT)
 }
 
@@ -101,7 +101,7 @@ async fn remove_page(
 ) -> HttpResult<Response> {
     members::remove(&state.store.db, access.study.id, UserId(user_id))
         .await
-        .map_err(|e| not_found_as(e, "member"))?;
+        .map_err(HttpError::not_found("member"))?;
     Ok(redirect(
         &format!("/studies/{}#members", access.study.id),
         Some("Member removed."),

@@ -2,7 +2,7 @@
 //! the paper's Tables 2 and 3 (with box and strip plots and CSV).
 
 use askama::Template;
-use axum::extract::{Query, State};
+use axum::extract::State;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use utoipa_axum::router::OpenApiRouter;
@@ -10,13 +10,12 @@ use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
-use super::extract::Json;
+use super::extract::{Json, Query};
 use super::labels::{SetQuery, describe_rule};
 use super::render::PageCtx;
 use super::{AppState, download};
-use crate::analysis::{
-    self, AnalysisError, CompareRequest, Comparison, Metric, Selection, StudyMetrics, TestKind,
-};
+use crate::app;
+use crate::app::compare::{CompareRequest, Comparison, Metric, Selection, TestKind};
 use crate::gaze::labels::{LabelRule, LabelSet, Margin};
 use crate::ids::VideoId;
 use crate::plot::BoxStrip;
@@ -34,18 +33,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(compare_csv_page))
 }
 
-impl From<AnalysisError> for HttpError {
-    fn from(err: AnalysisError) -> Self {
-        match err {
-            AnalysisError::Store(e) => e.into(),
-            AnalysisError::Invalid(e) => HttpError::Invalid(e),
-            // Too few participants, or no variance: the groups chosen cannot be compared.
-            AnalysisError::Stats(e) => HttpError::Invalid(Invalid::new("groups", e.to_string())),
-        }
-    }
-}
-
-fn metrics_csv(m: &StudyMetrics) -> Vec<u8> {
+fn metrics_csv(m: &app::metrics::StudyMetrics) -> Vec<u8> {
     let mut w = crate::sheet::Sheet::default();
     let mut header: Vec<String> = [
         "recording_id",
@@ -69,7 +57,7 @@ fn metrics_csv(m: &StudyMetrics) -> Vec<u8> {
         let mut rec = vec![
             r.recording_id.to_string(),
             r.participant_code.clone(),
-            r.group.clone(),
+            r.group.as_str().to_owned(),
             r.video_id.to_string(),
             r.video_title.clone(),
             r.video_kind.as_str().to_owned(),
@@ -90,14 +78,14 @@ fn metrics_csv(m: &StudyMetrics) -> Vec<u8> {
 /// transition counts (JSON only).
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/metrics", tag = "metrics",
     params(("study_id" = i64, Path), SetQuery),
-    responses((status = 200, body = StudyMetrics), (status = 200, description = "CSV", content_type = "text/csv")))]
+    responses((status = 200, body = app::metrics::StudyMetrics), (status = 200, description = "CSV", content_type = "text/csv")))]
 async fn metrics_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
     Query(q): Query<SetQuery>,
 ) -> HttpResult<Response> {
     let set = q.set()?;
-    let m = analysis::study_metrics(&state.store, access.study.id, set).await?;
+    let m = app::metrics::study_metrics(&state.store, access.study.id, set).await?;
     match q.format.as_deref() {
         None | Some("json") => Ok(Json(m).into_response()),
         Some("csv") => Ok(download::csv(
@@ -123,8 +111,8 @@ async fn run_compare(
             return Err(HttpError::NotFound("video"));
         }
     }
-    let m = analysis::study_metrics(&state.store, study.id, request.set).await?;
-    let c = analysis::compare(&m.rows, request, &all, m.rule)?;
+    let m = app::metrics::study_metrics(&state.store, study.id, request.set).await?;
+    let c = app::compare::compare(&m.rows, request, &all, m.rule)?;
     Ok((c, all))
 }
 
@@ -150,7 +138,7 @@ async fn compare_api(
     match q.format.as_deref() {
         None | Some("json") => Ok(Json(c).into_response()),
         Some("csv") => Ok(download::csv(
-            analysis::comparison_csv(&c),
+            app::compare::comparison_csv(&c),
             &format!("study-{}-comparison.csv", access.study.id),
         )),
         Some(other) => Err(download::unknown_format(other, "json or csv")),
@@ -163,7 +151,7 @@ struct MetricsPage {
     ctx: PageCtx,
     study: Study,
     set: LabelSet,
-    metrics: StudyMetrics,
+    metrics: app::metrics::StudyMetrics,
     videos: Vec<Video>,
     rule: LabelRule,
     rule_text: String,
@@ -180,7 +168,7 @@ async fn metrics_page(
     ctx: PageCtx,
 ) -> HttpResult<Response> {
     let set = q.set()?;
-    let metrics = analysis::study_metrics(&state.store, access.study.id, set).await?;
+    let metrics = app::metrics::study_metrics(&state.store, access.study.id, set).await?;
     let videos = videos::list(&state.store.db, access.study.id).await?;
     let rule = rules::rule(&state.store.db, access.study.id).await?;
     let (margin_value, degrees) = match rule.margin {
@@ -410,7 +398,7 @@ async fn compare_csv_page(
     let request = q.request()?;
     let (c, _) = run_compare(&state, &access.study, &request).await?;
     Ok(download::csv(
-        analysis::comparison_csv(&c),
+        app::compare::comparison_csv(&c),
         &format!("study-{}-comparison.csv", access.study.id),
     ))
 }

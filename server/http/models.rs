@@ -3,7 +3,7 @@
 //! decisions (the paper's similarity of top-1 predictions over all fold pairs).
 
 use askama::Template;
-use axum::extract::{Query, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
@@ -12,11 +12,11 @@ use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
-use super::extract::Json;
+use super::extract::{Json, Query};
 use super::jobs::{Figure, figure, per_dataset};
 use super::render::{PageCtx, redirect};
 use super::{AppState, download};
-use crate::analysis::SimilarityInputs;
+use crate::app::datasets::SimilarityInputs;
 use crate::gaze::labels::LabelSet;
 use crate::ids::ModelId;
 use crate::jobs::RunResult;
@@ -243,7 +243,7 @@ async fn compare(
         .inputs
         .as_deref()
         .map_or(Ok(SimilarityInputs::Test), SimilarityInputs::parse)?;
-    let x = crate::analysis::similarity_windows(
+    let x = crate::app::datasets::similarity_windows(
         &state.store,
         study.id,
         &specs.iter().collect::<Vec<_>>(),
@@ -435,7 +435,7 @@ async fn show_page(
     let others = models::list(&state.store.db, access.study.id)
         .await?
         .into_iter()
-        .filter(|m| m.id != model.id && m.label_set == model.label_set && m.source == "trained")
+        .filter(|m| m.id != model.id && m.label_set == model.label_set && !m.source.is_external())
         .collect();
     Ok(ctx.ok(&ShowPage {
         ctx: ctx.clone(),

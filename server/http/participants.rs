@@ -1,7 +1,7 @@
 //! Participants: pseudonymous codes with group, age and sex.
 
 use askama::Template;
-use axum::extract::{Query, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::Response;
 use serde::Deserialize;
@@ -11,7 +11,7 @@ use super::AppState;
 use super::auth::{Manage, StudyAccess};
 use super::deletion::{self, Cascade};
 use super::error::{HttpError, HttpResult};
-use super::extract::{Form, Json};
+use super::extract::{Form, Json, Query};
 use super::render::{PageCtx, redirect};
 use crate::ids::ParticipantId;
 use crate::store::participants::{self, Participant};

@@ -9,7 +9,7 @@ use serde::Deserialize;
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
-use super::auth::{Manage, StudyAccess, not_found_as};
+use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
@@ -214,7 +214,7 @@ async fn validate(
     for (i, c) in d.conditions.iter_mut().enumerate() {
         let video = videos::get(&state.store.db, c.video_id)
             .await
-            .map_err(|e| not_found_as(e, "video"))?;
+            .map_err(HttpError::not_found("video"))?;
         // Another study's video is, for this study, no video at all.
         if video.study_id != study.id {
             return Err(HttpError::NotFound("video"));
@@ -304,7 +304,12 @@ async fn publish_api(
     access: StudyAccess<Manage>,
 ) -> HttpResult<Json<Questionnaire>> {
     let id = QuestionnaireId(access.target);
-    questionnaires::set_status(&state.store.db, id, "published").await?;
+    questionnaires::set_status(
+        &state.store.db,
+        id,
+        questionnaires::QuestionnaireStatus::Published,
+    )
+    .await?;
     Ok(Json(questionnaires::get(&state.store.db, id).await?))
 }
 
@@ -315,7 +320,12 @@ async fn close_api(
     access: StudyAccess<Manage>,
 ) -> HttpResult<Json<Questionnaire>> {
     let id = QuestionnaireId(access.target);
-    questionnaires::set_status(&state.store.db, id, "closed").await?;
+    questionnaires::set_status(
+        &state.store.db,
+        id,
+        questionnaires::QuestionnaireStatus::Closed,
+    )
+    .await?;
     Ok(Json(questionnaires::get(&state.store.db, id).await?))
 }
 
@@ -812,7 +822,12 @@ async fn publish_page(
     access: StudyAccess<Manage>,
 ) -> HttpResult<Response> {
     let id = QuestionnaireId(access.target);
-    questionnaires::set_status(&state.store.db, id, "published").await?;
+    questionnaires::set_status(
+        &state.store.db,
+        id,
+        questionnaires::QuestionnaireStatus::Published,
+    )
+    .await?;
     Ok(redirect(
         &format!("/questionnaires/{id}"),
         Some("Published: share the public link."),
@@ -825,7 +840,12 @@ async fn close_page(
     access: StudyAccess<Manage>,
 ) -> HttpResult<Response> {
     let id = QuestionnaireId(access.target);
-    questionnaires::set_status(&state.store.db, id, "closed").await?;
+    questionnaires::set_status(
+        &state.store.db,
+        id,
+        questionnaires::QuestionnaireStatus::Closed,
+    )
+    .await?;
     Ok(redirect(
         &format!("/questionnaires/{id}"),
         Some("Closed: no new respondents can start."),

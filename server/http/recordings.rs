@@ -2,7 +2,7 @@
 //! per-frame gaze as JSON or CSV, and the quality page.
 
 use askama::Template;
-use axum::extract::{Query, Request, State};
+use axum::extract::{Request, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
@@ -11,13 +11,13 @@ use utoipa_axum::routes;
 
 use super::auth::{Manage, Staff, StudyAccess};
 use super::error::{HttpError, HttpResult};
-use super::extract::Json;
+use super::extract::{Json, Query};
 use super::render::{PageCtx, redirect};
 use super::upload;
 use super::{AppState, download};
+use crate::app::import::{ImportSettings, Imported, import};
 use crate::gaze::GazeFrame;
 use crate::ids::{ParticipantId, RecordingId, VideoId};
-use crate::ingest::{ImportSettings, Imported, IngestError, import};
 use crate::store::recordings::{self, Recording};
 use crate::store::studies::Study;
 use crate::store::videos::{self, Video};
@@ -34,31 +34,6 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(new_page))
         .routes(routes!(show_page))
         .routes(routes!(delete_page))
-}
-
-impl From<IngestError> for HttpError {
-    fn from(err: IngestError) -> Self {
-        match err {
-            IngestError::Parse(e @ crate::eyelink::ParseError::TooLarge { .. }) => {
-                HttpError::TooLarge(format!(
-                    "{e}; the server's operator can raise the limit with \
-                     --max-decompressed-bytes (GAZELAB_MAX_DECOMPRESSED_BYTES)"
-                ))
-            }
-            IngestError::Parse(e) => {
-                HttpError::Invalid(Invalid::new("file", format!("cannot be read: {e}")))
-            }
-            IngestError::Invalid(e) => HttpError::Invalid(e),
-            IngestError::Duplicate(ids) => HttpError::Conflict(format!(
-                "this file was already imported: {}",
-                ids.iter()
-                    .map(|id| format!("/recordings/{id}"))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )),
-            IngestError::Store(e) => e.into(),
-        }
-    }
 }
 
 /// The multipart form of an import, for the OpenAPI document.
@@ -103,7 +78,7 @@ async fn upload_api(
                 .ok_or_else(|| Invalid::new("video", "is required"))?;
             let study = members::study_of_video(db, VideoId(video))
                 .await
-                .map_err(|_| HttpError::NotFound("video"))?;
+                .map_err(HttpError::not_found("video"))?;
             participants::list(db, study)
                 .await?
                 .into_iter()
@@ -118,7 +93,7 @@ async fn upload_api(
                 .map_err(|_| Invalid::new("participant", "must be a participant id"))?;
             participants::get(db, ParticipantId(id))
                 .await
-                .map_err(|_| HttpError::NotFound("participant"))?
+                .map_err(HttpError::not_found("participant"))?
         }
     };
     // The same membership rule as every study route: a foreign study is "not found".
@@ -132,7 +107,7 @@ async fn upload_api(
             .map_err(|_| Invalid::new("video", format!("'{raw}' is not a video id")))?;
         let video = videos::get(db, VideoId(id))
             .await
-            .map_err(|_| HttpError::NotFound("video"))?;
+            .map_err(HttpError::not_found("video"))?;
         // Another study's video is, for this participant, no video at all.
         if video.study_id != participant.study_id {
             return Err(HttpError::NotFound("video"));

@@ -4,7 +4,7 @@
 use std::sync::OnceLock;
 
 use askama::Template;
-use axum::extract::{FromRequestParts, Path, Query, Request};
+use axum::extract::{FromRequestParts, Request};
 use axum::http::header::{CACHE_CONTROL, CONTENT_TYPE, LOCATION, SET_COOKIE};
 use axum::http::request::Parts;
 use axum::http::{HeaderValue, StatusCode};
@@ -16,6 +16,7 @@ use sha2::{Digest, Sha256};
 
 use super::auth::Identity;
 use super::error::{ErrorDetail, HttpError};
+use super::extract::{Path, Query};
 use crate::account::Role;
 use crate::store::users::User;
 

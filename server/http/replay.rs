@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use askama::Template;
-use axum::extract::{Query, State};
+use axum::extract::State;
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa_axum::router::OpenApiRouter;
@@ -13,12 +13,14 @@ use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
+use super::extract::Query;
 use super::inference::{decide_all, loaded};
 use super::labels::{Timeline, runs, timeline};
 use super::models::set_of;
 use super::render::PageCtx;
 use super::{AppState, download};
-use crate::analysis::{self, Labelled};
+use crate::app;
+use crate::app::labels::Labelled;
 use crate::gaze::labels::{self, LabelSet};
 use crate::ids::{ModelId, RecordingId, VideoId};
 use crate::infer::replay::{Agreement, ReplayFrame, replay};
@@ -27,6 +29,7 @@ use crate::learn::WINDOW;
 use crate::store::models::{self, Model};
 use crate::store::studies::Study;
 use crate::store::{scenes, videos};
+use crate::study::Group;
 use crate::study::Invalid;
 
 pub fn routes() -> OpenApiRouter<AppState> {
@@ -101,7 +104,7 @@ async fn run(state: &AppState, study: &Study, model: ModelId, video: i64) -> Htt
             .await?;
         decisions.extend(found);
     }
-    let (_, people) = analysis::study_labels(&state.store, study.id, Some(video.id)).await?;
+    let (_, people) = app::labels::study_labels(&state.store, study.id, Some(video.id)).await?;
     let indices: Vec<Vec<Option<usize>>> = people
         .iter()
         .map(|l| labels::indices(&l.labels, set))
@@ -136,7 +139,7 @@ struct FrameView {
 struct ParticipantAgreement {
     recording_id: RecordingId,
     code: String,
-    group: String,
+    group: Group,
     /// The share of this participant's labelled frames on the model's target.
     agreement: f64,
 }
@@ -179,7 +182,7 @@ impl Run {
                 .map(|(l, a)| ParticipantAgreement {
                     recording_id: l.recording.id,
                     code: l.recording.participant_code.clone(),
-                    group: l.recording.participant_group.clone(),
+                    group: l.recording.participant_group,
                     agreement: *a,
                 })
                 .collect(),
@@ -302,7 +305,7 @@ struct Chosen {
     /// under the model's row.
     curve: String,
     timeline: Timeline,
-    participants: Vec<(String, String, f64)>,
+    participants: Vec<(String, Group, f64)>,
 }
 
 /// Top of the agreement band and its height, in the timeline's units.
@@ -389,7 +392,7 @@ fn chosen(run: Run) -> HttpResult<Chosen> {
             .zip(&run.agreement.participants)
             .map(|(l, a)| {
                 let p = &l.recording;
-                (p.participant_code.clone(), p.participant_group.clone(), *a)
+                (p.participant_code.clone(), p.participant_group, *a)
             })
             .collect(),
         timeline: timeline(&run.people, run.set, CURVE_TOP + CURVE_H + 10.0),

@@ -3,7 +3,7 @@
 //! resumes the response after a reload; no IP address or user agent is kept.
 
 use askama::Template;
-use axum::extract::{Path, Query, Request, State};
+use axum::extract::{Request, State};
 use axum::http::header::SET_COOKIE;
 use axum::http::{HeaderMap, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
@@ -13,7 +13,7 @@ use utoipa_axum::{router::OpenApiRouter, routes};
 use super::AppState;
 use super::auth::ClientIp;
 use super::error::{HttpError, HttpResult};
-use super::extract::Form;
+use super::extract::{Form, Path, Query};
 use super::render::{asset_version, redirect};
 use crate::account::{new_secret, secret_hash};
 use crate::ids::{ConditionId, StatementId};
@@ -53,7 +53,7 @@ fn token(headers: &HeaderMap, slug: &str) -> Option<String> {
 
 /// Why a questionnaire takes no new respondents, if it does not.
 fn closed_reason(q: &Questionnaire) -> Option<&'static str> {
-    if q.status != "published" {
+    if !q.status.is_published() {
         return Some("This questionnaire is closed. Thank you for your interest.");
     }
     if q.closes_at.is_some_and(|t| t <= now()) {
@@ -69,7 +69,7 @@ fn closed_reason(q: &Questionnaire) -> Option<&'static str> {
 
 async fn questionnaire(state: &AppState, slug: &str) -> HttpResult<Questionnaire> {
     match questionnaires::by_slug(&state.store.db, slug).await {
-        Ok(q) if q.status != "draft" => Ok(q),
+        Ok(q) if !q.status.is_draft() => Ok(q),
         Ok(_) | Err(StoreError::NotFound) => Err(HttpError::NotFound("questionnaire")),
         Err(e) => Err(e.into()),
     }

@@ -3,15 +3,15 @@
 
 use std::path::PathBuf;
 
-use axum::extract::{DefaultBodyLimit, Query, Request, State};
+use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
-use super::auth::{Annotate, StudyAccess, View, not_found_as};
+use super::auth::{Annotate, StudyAccess, View};
 use super::error::{HttpError, HttpResult};
-use super::extract::Json;
+use super::extract::{Json, Query};
 use super::{AppState, download, upload};
 use crate::ids::VideoId;
 use crate::scene::cvat::CvatTrack;
@@ -53,7 +53,7 @@ async fn export_cvat(
         None => scenes::get(&state.store.db, id).await?.1,
         Some(v) => scenes::version(&state.store.db, id, v)
             .await
-            .map_err(|e| not_found_as(e, "version"))?,
+            .map_err(HttpError::not_found("version"))?,
     };
     let xml = crate::scene::cvat::export(
         &scene,

@@ -3,7 +3,7 @@
 use std::sync::OnceLock;
 
 use askama::Template;
-use axum::extract::{Query, State};
+use axum::extract::State;
 use axum::http::header::SET_COOKIE;
 use axum::http::{HeaderValue, StatusCode};
 use axum::response::Response;
@@ -14,7 +14,7 @@ use utoipa_axum::{router::OpenApiRouter, routes};
 use super::AppState;
 use super::auth::{ClientIp, SESSION_COOKIE, session_cookie};
 use super::error::{HttpError, HttpResult};
-use super::extract::Form;
+use super::extract::{Form, Query};
 use super::render::{PageCtx, redirect};
 use crate::account::{Password, normalise_email};
 use crate::store::{sessions, users};

@@ -4,7 +4,7 @@
 //! expire.
 
 use askama::Template;
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
@@ -13,7 +13,7 @@ use utoipa_axum::{router::OpenApiRouter, routes};
 use super::AppState;
 use super::auth::{CurrentUser, Infer, SessionUser, StudyAccess};
 use super::error::{HttpError, HttpResult};
-use super::extract::{Json, ListForm};
+use super::extract::{Json, ListForm, Path};
 use super::render::{PageCtx, redirect};
 use crate::account::Scope;
 use crate::ids::{StudyId, TokenId};

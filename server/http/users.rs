@@ -2,7 +2,7 @@
 //! or enable, change the role, reset the password, revoke sessions and tokens.
 
 use askama::Template;
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::http::StatusCode;
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
@@ -11,7 +11,7 @@ use utoipa_axum::{router::OpenApiRouter, routes};
 use super::AppState;
 use super::auth::{Admin, CurrentUser, SessionUser};
 use super::error::{HttpError, HttpResult};
-use super::extract::{Form, Json};
+use super::extract::{Form, Json, Path};
 use super::render::{PageCtx, redirect};
 use crate::account::{Password, Role};
 use crate::admin::{self, AdminError, add_user};

@@ -2,16 +2,16 @@
 //! read back or exported, and any one restored, which saves it as a new version so that
 //! nothing is ever rewritten.
 
-use axum::extract::{Path, State};
+use axum::extract::State;
 use axum::response::Response;
 use serde::Serialize;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::AppState;
-use super::auth::{Annotate, StudyAccess, View, not_found_as};
-use super::error::HttpResult;
-use super::extract::Json;
+use super::auth::{Annotate, StudyAccess, View};
+use super::error::{HttpError, HttpResult};
+use super::extract::{Json, Path};
 use super::render::{redirect, utc_minute};
 use super::scenes::Versioned;
 use crate::ids::VideoId;
@@ -48,7 +48,7 @@ async fn get_api(
 ) -> HttpResult<Json<Versioned>> {
     let scene = scenes::version(&state.store.db, VideoId(access.target), version)
         .await
-        .map_err(|e| not_found_as(e, "version"))?;
+        .map_err(HttpError::not_found("version"))?;
     Ok(Json(Versioned { version, scene }))
 }
 
@@ -77,7 +77,7 @@ async fn restore(
         access.user.id,
     )
     .await
-    .map_err(|e| not_found_as(e, "version"))
+    .map_err(HttpError::not_found("version"))
 }
 
 /// The history panel's restore button: back to the annotator with the restored scene.

@@ -3,7 +3,7 @@
 
 use askama::Template;
 use axum::body::Body;
-use axum::extract::{DefaultBodyLimit, Query, Request, State};
+use axum::extract::{DefaultBodyLimit, Request, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
@@ -16,7 +16,7 @@ use super::AppState;
 use super::auth::{Manage, StudyAccess, View};
 use super::deletion::{self, Cascade};
 use super::error::{HttpError, HttpResult};
-use super::extract::{Form, Json};
+use super::extract::{Form, Json, Query};
 use super::render::{PageCtx, redirect};
 use super::upload;
 use crate::ids::{StudyId, VideoId};

@@ -15,6 +15,7 @@ use crate::ids::{DatasetId, ModelId, StudyId};
 use crate::learn::model::Architecture;
 use crate::learn::network::{self, Network};
 use crate::learn::train::{self, CvResult, Progress, TrainConfig, TrainError};
+use crate::store::jobs::JobStatus;
 use crate::store::{Store, datasets, jobs, models};
 
 /// How long a claim lasts without a heartbeat.
@@ -139,7 +140,7 @@ pub async fn estimate(
     store: &Store,
     study: StudyId,
     runs: &[Run],
-) -> Result<Estimate, crate::analysis::AnalysisError> {
+) -> Result<Estimate, crate::app::AppError> {
     let (mut specs, mut names) = (Vec::with_capacity(runs.len()), Vec::new());
     for run in runs {
         let dataset = datasets::get(&store.db, study, run.dataset_id).await?;
@@ -151,7 +152,7 @@ pub async fn estimate(
         .zip(runs)
         .map(|(spec, run)| (spec, run.config.window_step))
         .collect();
-    let sizes = crate::analysis::dataset_sizes(store, study, &pairs).await?;
+    let sizes = crate::app::datasets::dataset_sizes(store, study, &pairs).await?;
     for ((name, run), size) in names.iter().zip(runs).zip(&sizes) {
         train::check_people(&run.config, &size.people)
             .map_err(|why| crate::study::Invalid::new("dataset", format!("{name}: {why}")))?;
@@ -161,7 +162,7 @@ pub async fn estimate(
     let measured = |architecture: Architecture| {
         finished
             .iter()
-            .filter(|j| j.status == "succeeded")
+            .filter(|j| j.status == JobStatus::Succeeded)
             .filter_map(|j| {
                 let runs: Vec<RunResult> =
                     serde_json::from_value(j.result.as_ref()?.0["runs"].clone()).ok()?;
@@ -210,9 +211,9 @@ async fn run(store: &Store, worker: &str, job: jobs::Job) {
     );
     let outcome = train_job(store, worker, &job).await;
     let (status, result, error) = match outcome {
-        Ok(result) => ("succeeded", Some(result), None),
-        Err(TrainError::Cancelled) => ("cancelled", None, Some("cancelled".to_owned())),
-        Err(e) => ("failed", None, Some(e.to_string())),
+        Ok(result) => (JobStatus::Succeeded, Some(result), None),
+        Err(TrainError::Cancelled) => (JobStatus::Cancelled, None, Some("cancelled".to_owned())),
+        Err(e) => (JobStatus::Failed, None, Some(e.to_string())),
     };
     if let Err(e) = jobs::finish(
         &store.db,
@@ -278,7 +279,7 @@ async fn train_run(
     let dataset = datasets::get(&store.db, job.study_id, run.dataset_id)
         .await
         .map_err(|e| TrainError::Invalid(format!("dataset {}: {e}", run.dataset_id)))?;
-    let samples = crate::analysis::dataset_samples(store, job.study_id, &dataset.spec)
+    let samples = crate::app::datasets::dataset_samples(store, job.study_id, &dataset.spec)
         .await
         .map_err(invalid)?;
     let set = dataset.spec.set;
@@ -332,7 +333,7 @@ async fn train_run(
     let new = models::NewModel {
         study: job.study_id,
         name: format!("{name} (job {})", job.id),
-        source: "trained",
+        source: models::ModelSource::Trained,
         architecture: Some(run.config.architecture.slug().to_owned()),
         label_set: set.name().to_owned(),
         job: Some((job.id, index as i64)),

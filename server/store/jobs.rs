@@ -6,6 +6,46 @@ use sqlx::SqlitePool;
 use super::{StoreResult, now, now_ms};
 use crate::ids::{JobId, StudyId, UserId};
 
+/// Where a job is; the column's CHECK allows exactly these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, sqlx::Type, utoipa::ToSchema)]
+#[sqlx(rename_all = "lowercase")]
+#[serde(rename_all = "lowercase")]
+pub enum JobStatus {
+    Queued,
+    Running,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+impl JobStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Queued => "queued",
+            JobStatus::Running => "running",
+            JobStatus::Succeeded => "succeeded",
+            JobStatus::Failed => "failed",
+            JobStatus::Cancelled => "cancelled",
+        }
+    }
+
+    /// Queued or running: its page and list row follow it live.
+    pub fn is_live(self) -> bool {
+        matches!(self, JobStatus::Queued | JobStatus::Running)
+    }
+
+    /// Failed or cancelled: it may be queued again.
+    pub fn may_retry(self) -> bool {
+        matches!(self, JobStatus::Failed | JobStatus::Cancelled)
+    }
+}
+
+impl std::fmt::Display for JobStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Job {
     pub id: JobId,
@@ -13,8 +53,7 @@ pub struct Job {
     pub kind: String,
     #[schema(value_type = Object)]
     pub params: sqlx::types::Json<serde_json::Value>,
-    /// queued, running, succeeded, failed or cancelled.
-    pub status: String,
+    pub status: JobStatus,
     #[schema(value_type = Option<Object>)]
     pub progress: Option<sqlx::types::Json<serde_json::Value>>,
     #[schema(value_type = Option<Object>)]
@@ -124,7 +163,7 @@ pub async fn finish(
     db: &SqlitePool,
     id: JobId,
     worker: &str,
-    status: &str,
+    status: JobStatus,
     result: Option<&serde_json::Value>,
     error: Option<&str>,
 ) -> StoreResult<bool> {

@@ -8,13 +8,42 @@ use sqlx::SqlitePool;
 use super::{Store, StoreError, StoreResult, blobs, now};
 use crate::ids::{DatasetId, JobId, ModelId, StudyId, UserId};
 
+/// Where a registered model came from; the column's CHECK allows exactly these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, sqlx::Type, utoipa::ToSchema)]
+#[sqlx(rename_all = "lowercase")]
+#[serde(rename_all = "lowercase")]
+pub enum ModelSource {
+    /// Trained here, with its folds' figures.
+    Trained,
+    /// An uploaded ONNX file.
+    External,
+}
+
+impl ModelSource {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ModelSource::Trained => "trained",
+            ModelSource::External => "external",
+        }
+    }
+
+    pub fn is_external(self) -> bool {
+        self == ModelSource::External
+    }
+}
+
+impl std::fmt::Display for ModelSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Model {
     pub id: ModelId,
     pub study_id: StudyId,
     pub name: String,
-    /// `trained` (here) or `external` (an uploaded ONNX file).
-    pub source: String,
+    pub source: ModelSource,
     /// `lstm` or `transformer`; none for external models.
     pub architecture: Option<String>,
     pub label_set: String,
@@ -42,7 +71,7 @@ const COLUMNS: &str =
 pub struct NewModel {
     pub study: StudyId,
     pub name: String,
-    pub source: &'static str,
+    pub source: ModelSource,
     pub architecture: Option<String>,
     pub label_set: String,
     pub job: Option<(JobId, i64)>,

@@ -78,6 +78,43 @@ pub struct Demographics {
     pub extra: Vec<(i64, String)>,
 }
 
+/// Where a questionnaire is in its life; the column's CHECK allows exactly these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, sqlx::Type, utoipa::ToSchema)]
+#[sqlx(rename_all = "lowercase")]
+#[serde(rename_all = "lowercase")]
+pub enum QuestionnaireStatus {
+    /// Being written: videos and statements may change; nobody can answer yet.
+    Draft,
+    /// Open to respondents at its public link.
+    Published,
+    /// No new respondents.
+    Closed,
+}
+
+impl QuestionnaireStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            QuestionnaireStatus::Draft => "draft",
+            QuestionnaireStatus::Published => "published",
+            QuestionnaireStatus::Closed => "closed",
+        }
+    }
+
+    pub fn is_draft(self) -> bool {
+        self == QuestionnaireStatus::Draft
+    }
+
+    pub fn is_published(self) -> bool {
+        self == QuestionnaireStatus::Published
+    }
+}
+
+impl std::fmt::Display for QuestionnaireStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Questionnaire {
     pub id: QuestionnaireId,
@@ -87,8 +124,7 @@ pub struct Questionnaire {
     pub title: String,
     pub introduction: String,
     pub consent: String,
-    /// draft, published or closed.
-    pub status: String,
+    pub status: QuestionnaireStatus,
     pub closes_at: Option<i64>,
     pub max_responses: Option<i64>,
     pub inactive_minutes: i64,
@@ -232,12 +268,12 @@ pub async fn save(
             .await?
         }
         Some(id) => {
-            let status: String =
+            let status: QuestionnaireStatus =
                 sqlx::query_scalar("SELECT status FROM questionnaires WHERE id = ?")
                     .bind(id)
                     .fetch_one(&mut *tx)
                     .await?;
-            if status != "draft" {
+            if !status.is_draft() {
                 return Err(StoreError::Conflict(
                     "a published questionnaire keeps its videos and statements, so its answers stay comparable; make a new one".into(),
                 ));
@@ -305,8 +341,12 @@ pub async fn save(
     Ok(id)
 }
 
-pub async fn set_status(db: &SqlitePool, id: QuestionnaireId, status: &str) -> StoreResult<()> {
-    let published = (status == "published").then(now);
+pub async fn set_status(
+    db: &SqlitePool,
+    id: QuestionnaireId,
+    status: QuestionnaireStatus,
+) -> StoreResult<()> {
+    let published = status.is_published().then(now);
     sqlx::query("UPDATE questionnaires SET status = ?, published_at = COALESCE(?, published_at) WHERE id = ?")
         .bind(status)
         .bind(published)

@@ -7,6 +7,7 @@ use super::blobs::{self, Stored};
 use super::{Store, StoreResult, now};
 use crate::gaze::{Gap, GazeFrame};
 use crate::ids::{ParticipantId, RecordingId, StudyId, VideoId};
+use crate::study::Group;
 
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Recording {
@@ -15,7 +16,8 @@ pub struct Recording {
     pub participant_id: ParticipantId,
     /// The participant's pseudonymous code.
     pub participant_code: String,
-    pub participant_group: String,
+    #[sqlx(try_from = "String")]
+    pub participant_group: Group,
     pub video_id: VideoId,
     pub video_title: String,
     #[sqlx(rename = "blob_sha256")]

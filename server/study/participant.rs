@@ -47,6 +47,20 @@ macro_rules! text_enum {
             }
             pub const ALL: &'static [Self] = &[$(Self::$variant),+];
         }
+
+        /// A stored column's text, for the store's row mapping.
+        impl TryFrom<String> for $ty {
+            type Error = Invalid;
+            fn try_from(raw: String) -> Result<Self, Invalid> {
+                Self::parse(&raw)
+            }
+        }
+
+        impl std::fmt::Display for $ty {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
     };
 }
 pub(crate) use text_enum;

@@ -288,7 +288,7 @@ impl World {
         let new = gazelab::store::models::NewModel {
             study: gazelab::ids::StudyId(study),
             name: "m".into(),
-            source: "trained",
+            source: gazelab::store::models::ModelSource::Trained,
             architecture: Some("lstm".into()),
             label_set: "L5".into(),
             job: None,

@@ -411,7 +411,7 @@ async fn without_onnx_runtime_the_server_runs_and_inference_says_what_to_install
         &gazelab::store::models::NewModel {
             study,
             name: "uploaded earlier".into(),
-            source: "external",
+            source: gazelab::store::models::ModelSource::External,
             architecture: None,
             label_set: "L5".into(),
             job: None,

@@ -238,7 +238,7 @@ async fn a_dead_workers_job_is_taken_up_again() {
         .unwrap();
     assert_eq!(
         jobs::get(&reopened.db, job.id).await.unwrap().status,
-        "queued"
+        jobs::JobStatus::Queued
     );
     // The "dead" worker claims with a lease that has already run out, and never beats.
     let taken = jobs::claim(&app.store.db, "dead-worker", -1)
@@ -268,7 +268,7 @@ async fn a_dead_workers_job_is_taken_up_again() {
             &app.store.db,
             job.id,
             "dead-worker",
-            "failed",
+            jobs::JobStatus::Failed,
             None,
             Some("late")
         )

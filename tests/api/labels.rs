@@ -1,6 +1,6 @@
 //! Gaze labels, metrics and comparisons on the demo's synthetic study, whose truth is known.
 
-use gazelab::analysis;
+use gazelab::app::labels;
 use gazelab::gaze::labels::{Label, LabelSet};
 use gazelab::synth;
 
@@ -22,7 +22,7 @@ async fn labels_recover_the_synthetic_truth() {
     assert_eq!(recordings.len(), 48);
     let (mut agree5, mut agree13, mut total) = (0usize, 0usize, 0usize);
     for r in &recordings {
-        let labelled = analysis::recording_labels(&app.store, r.id).await.unwrap();
+        let labelled = labels::recording_labels(&app.store, r.id).await.unwrap();
         let p = truth
             .participants
             .iter()

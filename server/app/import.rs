@@ -4,7 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::eyelink::{self, Format, ParseError};
+use super::AppError;
+use crate::eyelink::{self, Format};
 use crate::gaze::frames::resolve_eye;
 use crate::gaze::{EyeChoice, FrameOptions, OnsetRule, Screen, find_onset, gaze_frames};
 use crate::ids::{ParticipantId, RecordingId, StudyId};
@@ -58,18 +59,6 @@ impl ImportSettings {
     }
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum IngestError {
-    #[error("{0}")]
-    Parse(#[from] ParseError),
-    #[error(transparent)]
-    Invalid(#[from] Invalid),
-    #[error("this file was already imported into the study")]
-    Duplicate(Vec<RecordingId>),
-    #[error(transparent)]
-    Store(#[from] StoreError),
-}
-
 /// What an import made.
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct Imported {
@@ -86,7 +75,7 @@ pub fn plan(
     videos: &[Video],
     settings: &ImportSettings,
     original_name: &str,
-) -> Result<(Vec<NewRecording>, Vec<usize>), IngestError> {
+) -> Result<(Vec<NewRecording>, Vec<usize>), AppError> {
     settings.validate()?;
     if videos.is_empty() {
         return Err(
@@ -205,10 +194,10 @@ pub async fn import(
     file: Pending,
     original_name: &str,
     settings: ImportSettings,
-) -> Result<Imported, IngestError> {
+) -> Result<Imported, AppError> {
     let existing = recordings::from_file(&store.db, study, &file.sha256).await?;
     if !existing.is_empty() {
-        return Err(IngestError::Duplicate(existing));
+        return Err(AppError::Duplicate(existing));
     }
     let path = file.path().to_owned();
     let name = original_name.to_owned();
@@ -277,7 +266,7 @@ pub async fn import_paths(
     settings: &ImportSettings,
     paths: &[std::path::PathBuf],
     mut progress: impl FnMut(usize, usize, &FileOutcome),
-) -> Result<Vec<FileOutcome>, IngestError> {
+) -> Result<Vec<FileOutcome>, AppError> {
     let mut files = Vec::new();
     for path in paths {
         if path.is_dir() {
@@ -318,7 +307,7 @@ pub async fn import_paths(
                 .await
                 .map(|imported| (p.clone(), imported))
                 .map_err(|e| match e {
-                    IngestError::Duplicate(ids) => format!(
+                    AppError::Duplicate(ids) => format!(
                         "already imported as recording {}",
                         ids.iter()
                             .map(ToString::to_string)

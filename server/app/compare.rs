@@ -1,189 +1,18 @@
-//! Gaze labels, metrics and group comparisons of stored recordings: loads what the pure
-//! `gaze` and `stats` modules need from the store and puts their answers together. Labels
-//! are computed from the scene's current version and the study's current rule on every
-//! request, and every answer names both, so a result is never silently stale.
+//! Group comparisons of gaze metrics: two selections of recordings, one value per
+//! participant, a test per metric and Holm's adjustment over those that could be tested.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::gaze::labels::{self, Label, LabelRule, LabelSet};
-use crate::gaze::metrics::{Metrics, metrics};
-use crate::ids::{ParticipantId, RecordingId, StudyId, VideoId};
-use crate::scene::{REGIONS, Rect, regions};
+use super::AppError;
+use super::metrics::MetricsRow;
+use crate::gaze::labels::{LabelRule, LabelSet};
+use crate::gaze::metrics::Metrics;
+use crate::ids::VideoId;
 use crate::stats::{self, StatsError, TestResult};
-use crate::store::recordings::{self, Recording};
-use crate::store::videos::{self, Video};
-use crate::store::{Store, StoreError, labels as rules, scenes};
+use crate::store::videos::Video;
 use crate::study::{Group, Invalid, VideoKind};
-
-#[derive(Debug, thiserror::Error)]
-pub enum AnalysisError {
-    #[error(transparent)]
-    Store(#[from] StoreError),
-    #[error(transparent)]
-    Invalid(#[from] Invalid),
-    #[error("{0}")]
-    Stats(#[from] StatsError),
-}
-
-type Regions = Vec<[Option<Rect>; REGIONS]>;
-
-/// A video's dense regions under its current scene.
-struct VideoScene {
-    video: Video,
-    version: i64,
-    regions: Regions,
-}
-
-async fn video_scene(store: &Store, id: VideoId) -> Result<VideoScene, StoreError> {
-    let video = videos::get(&store.db, id).await?;
-    let (version, scene) = scenes::get(&store.db, id).await?;
-    let regions = regions(&scene, video.frame_count as u32);
-    Ok(VideoScene {
-        video,
-        version,
-        regions,
-    })
-}
-
-fn margin_px(rule: &LabelRule, r: &Recording, video: &Video) -> f64 {
-    let width = video.width as f64;
-    rule.margin_video_px(
-        r.screen_width_px.unwrap_or(width),
-        r.shown_width_px.unwrap_or(width),
-        width,
-    )
-}
-
-/// A recording's labels and what produced them.
-pub struct RecordingLabels {
-    pub recording: Recording,
-    pub video: Video,
-    pub rule: LabelRule,
-    /// The margin in video pixels for this recording.
-    pub margin_px: f64,
-    pub scene_version: i64,
-    pub labels: Vec<Label>,
-    pub frames: Vec<crate::gaze::GazeFrame>,
-}
-
-pub async fn recording_labels(
-    store: &Store,
-    id: RecordingId,
-) -> Result<RecordingLabels, StoreError> {
-    let recording = recordings::get(&store.db, id).await?;
-    let vs = video_scene(store, recording.video_id).await?;
-    let rule = rules::rule(&store.db, recording.study_id).await?;
-    let frames = recordings::frames(&store.db, id).await?;
-    let margin = margin_px(&rule, &recording, &vs.video);
-    let labels = labels::labels(&frames, &vs.regions, margin as f32);
-    Ok(RecordingLabels {
-        recording,
-        video: vs.video,
-        rule,
-        margin_px: margin,
-        scene_version: vs.version,
-        labels,
-        frames,
-    })
-}
-
-/// One participant × video's metrics.
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
-pub struct MetricsRow {
-    pub recording_id: RecordingId,
-    pub participant_id: ParticipantId,
-    pub participant_code: String,
-    pub group: String,
-    pub video_id: VideoId,
-    pub video_title: String,
-    pub video_kind: VideoKind,
-    pub scene_version: i64,
-    #[serde(flatten)]
-    pub metrics: Metrics,
-}
-
-#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
-pub struct StudyMetrics {
-    pub set: LabelSet,
-    pub labels: Vec<String>,
-    pub rule: LabelRule,
-    pub rows: Vec<MetricsRow>,
-}
-
-/// A stored recording with its labels.
-pub struct Labelled {
-    pub recording: Recording,
-    pub video: Video,
-    pub scene_version: i64,
-    pub labels: Vec<Label>,
-}
-
-/// The labels of every recording of the study (or of one of its videos), under the
-/// study's rule.
-pub async fn study_labels(
-    store: &Store,
-    study: StudyId,
-    only: Option<VideoId>,
-) -> Result<(LabelRule, Vec<Labelled>), StoreError> {
-    let rule = rules::rule(&store.db, study).await?;
-    let mut scenes: HashMap<VideoId, VideoScene> = HashMap::new();
-    let mut out = Vec::new();
-    for r in recordings::list(&store.db, study).await? {
-        if only.is_some_and(|v| v != r.video_id) {
-            continue;
-        }
-        let vs = match scenes.entry(r.video_id) {
-            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
-            std::collections::hash_map::Entry::Vacant(e) => {
-                e.insert(video_scene(store, r.video_id).await?)
-            }
-        };
-        let frames = recordings::frames(&store.db, r.id).await?;
-        let margin = margin_px(&rule, &r, &vs.video);
-        out.push(Labelled {
-            labels: labels::labels(&frames, &vs.regions, margin as f32),
-            video: vs.video.clone(),
-            scene_version: vs.version,
-            recording: r,
-        });
-    }
-    Ok((rule, out))
-}
-
-/// Metrics of every recording of the study under `set`.
-pub async fn study_metrics(
-    store: &Store,
-    study: StudyId,
-    set: LabelSet,
-) -> Result<StudyMetrics, StoreError> {
-    let (rule, labelled) = study_labels(store, study, None).await?;
-    let rows = labelled
-        .into_iter()
-        .map(|l| MetricsRow {
-            recording_id: l.recording.id,
-            participant_id: l.recording.participant_id,
-            participant_code: l.recording.participant_code,
-            group: l.recording.participant_group,
-            video_id: l.video.id,
-            video_title: l.video.title,
-            video_kind: l.video.kind,
-            scene_version: l.scene_version,
-            metrics: metrics(
-                &labels::indices(&l.labels, set),
-                set.count(),
-                rule.split_after_frames(l.video.fps),
-            ),
-        })
-        .collect();
-    Ok(StudyMetrics {
-        set,
-        labels: set.names(),
-        rule,
-        rows,
-    })
-}
 
 /// Which recordings form one side of a comparison; every field left out matches all.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -196,7 +25,7 @@ pub struct Selection {
 
 impl Selection {
     fn matches(&self, row: &MetricsRow) -> bool {
-        self.group.is_none_or(|g| g.as_str() == row.group)
+        self.group.is_none_or(|g| g == row.group)
             && self.video_id.is_none_or(|v| v == row.video_id)
             && self.video_kind.is_none_or(|k| k == row.video_kind)
     }
@@ -369,7 +198,7 @@ pub fn compare(
     request: &CompareRequest,
     videos: &[Video],
     rule: LabelRule,
-) -> Result<Comparison, AnalysisError> {
+) -> Result<Comparison, AppError> {
     if request.metrics.is_empty() {
         return Err(Invalid::new("metrics", "name at least one metric").into());
     }
@@ -512,215 +341,11 @@ pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
     w.finish()
 }
 
-/// A labelled recording's participant group.
-fn group_of(l: &Labelled) -> Group {
-    // The database's CHECK allows only these two.
-    if l.recording.participant_group == "child" {
-        Group::Child
-    } else {
-        Group::Adult
-    }
-}
-
-/// Whether the dataset takes this labelled recording.
-fn taken(spec: &crate::learn::DatasetSpec, l: &Labelled) -> bool {
-    spec.takes(
-        group_of(l),
-        &l.recording.participant_code,
-        l.video.id,
-        l.video.kind,
-    )
-}
-
-/// What a run would train on, counted without cutting anything: its windows and the
-/// participants (with their groups) who have at least one.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct DatasetSize {
-    pub windows: usize,
-    pub people: Vec<(String, Group)>,
-}
-
-/// The size of each dataset at a run's window step, labelling the study once: what a
-/// run-time estimate and the queue's checks need.
-pub async fn dataset_sizes(
-    store: &Store,
-    study: StudyId,
-    runs: &[(&crate::learn::DatasetSpec, usize)],
-) -> Result<Vec<DatasetSize>, StoreError> {
-    let (_, labelled) = study_labels(store, study, None).await?;
-    Ok(runs
-        .iter()
-        .map(|(spec, window_step)| {
-            let mut size = DatasetSize::default();
-            let mut people = BTreeMap::new();
-            for l in labelled.iter().filter(|l| taken(spec, l)) {
-                let windows = crate::learn::dataset::windows(
-                    &labels::indices(&l.labels, spec.set),
-                    l.video.frame_count as usize,
-                    spec.step,
-                )
-                .iter()
-                .filter(|(start, _)| start % window_step == 0)
-                .count();
-                size.windows += windows;
-                if windows > 0 {
-                    people.insert(l.recording.participant_code.clone(), group_of(l));
-                }
-            }
-            size.people = people.into_iter().collect();
-            size
-        })
-        .collect())
-}
-
-/// Raw windows of scene features of every study video one of `specs` takes, starts `step`
-/// frames apart (each window followed by a frame, as a training window is): the inputs on
-/// which two models' decisions are compared, whoever watched.
-async fn video_windows(
-    store: &Store,
-    study: StudyId,
-    specs: &[&crate::learn::DatasetSpec],
-    step: usize,
-) -> Result<Vec<f32>, StoreError> {
-    let mut x = Vec::new();
-    for video in videos::list(&store.db, study).await? {
-        if !specs.iter().any(|s| s.takes_video(video.id, video.kind)) {
-            continue;
-        }
-        let (_, scene) = scenes::get(&store.db, video.id).await?;
-        let features = crate::scene::features(&scene, video.frame_count as u32);
-        let window = crate::learn::WINDOW;
-        for start in (0..features.len().saturating_sub(window)).step_by(step.max(1)) {
-            for f in &features[start..start + window] {
-                x.extend_from_slice(f);
-            }
-        }
-    }
-    Ok(x)
-}
-
-/// Which windows two models' decisions are compared on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, utoipa::ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum SimilarityInputs {
-    /// The paper's: the windows of both models' datasets that have a valid target, one per
-    /// participant who watched them (a scene moment counts as often as it was watched).
-    #[default]
-    Test,
-    /// Every window of the videos either model was trained on, once, whoever watched.
-    Video,
-}
-
-impl SimilarityInputs {
-    pub fn parse(text: &str) -> Result<SimilarityInputs, Invalid> {
-        match text {
-            "test" => Ok(SimilarityInputs::Test),
-            "video" => Ok(SimilarityInputs::Video),
-            other => Err(Invalid::new(
-                "inputs",
-                format!("must be test or video, not '{other}'"),
-            )),
-        }
-    }
-}
-
-/// The raw windows two models are compared on, starts `step` frames apart; refused when
-/// there are none (agreement over nothing is not 0 %).
-pub async fn similarity_windows(
-    store: &Store,
-    study: StudyId,
-    specs: &[&crate::learn::DatasetSpec],
-    step: usize,
-    inputs: SimilarityInputs,
-) -> Result<Vec<f32>, AnalysisError> {
-    let x = match inputs {
-        SimilarityInputs::Video => video_windows(store, study, specs, step).await?,
-        SimilarityInputs::Test => test_windows(store, study, specs, step).await?,
-    };
-    if x.is_empty() {
-        return Err(Invalid::new(
-            "inputs",
-            match inputs {
-                SimilarityInputs::Test => {
-                    "the models' datasets have no window with a valid target to compare on"
-                }
-                SimilarityInputs::Video => "the models' videos are shorter than one window",
-            },
-        )
-        .into());
-    }
-    Ok(x)
-}
-
-/// Scene features per video, read once per use case however many recordings watched it.
-type FeatureCache = HashMap<VideoId, Vec<[f32; crate::scene::FEATURES]>>;
-
-async fn features_of<'a>(
-    store: &Store,
-    cache: &'a mut FeatureCache,
-    video: &Video,
-) -> Result<&'a [[f32; crate::scene::FEATURES]], StoreError> {
-    Ok(match cache.entry(video.id) {
-        std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
-        std::collections::hash_map::Entry::Vacant(e) => {
-            let (_, scene) = scenes::get(&store.db, video.id).await?;
-            e.insert(crate::scene::features(&scene, video.frame_count as u32))
-        }
-    })
-}
-
-/// Every window with a valid target of the recordings either spec takes, `step` frames
-/// apart, once per recording: the test data of the paper's comparison.
-async fn test_windows(
-    store: &Store,
-    study: StudyId,
-    specs: &[&crate::learn::DatasetSpec],
-    step: usize,
-) -> Result<Vec<f32>, StoreError> {
-    let (_, labelled) = study_labels(store, study, None).await?;
-    let mut features = FeatureCache::new();
-    let mut x = Vec::new();
-    for l in &labelled {
-        let Some(spec) = specs.iter().find(|s| taken(s, l)) else {
-            continue;
-        };
-        let f = features_of(store, &mut features, &l.video).await?;
-        let indices = labels::indices(&l.labels, spec.set);
-        for (start, _) in crate::learn::dataset::windows(&indices, f.len(), step) {
-            for frame in &f[start..start + crate::learn::WINDOW] {
-                x.extend_from_slice(frame);
-            }
-        }
-    }
-    Ok(x)
-}
-
-/// The windows of a dataset: every recording the spec takes, labelled under the study's
-/// rule, over its video's scene features.
-pub async fn dataset_samples(
-    store: &Store,
-    study: StudyId,
-    spec: &crate::learn::DatasetSpec,
-) -> Result<crate::learn::Samples, StoreError> {
-    let (_, labelled) = study_labels(store, study, None).await?;
-    let mut features = FeatureCache::new();
-    let mut samples = crate::learn::Samples::default();
-    for l in labelled.into_iter().filter(|l| taken(spec, l)) {
-        let f = features_of(store, &mut features, &l.video).await?;
-        samples.push_recording(
-            f,
-            &labels::indices(&l.labels, spec.set),
-            spec.step,
-            (&l.recording.participant_code, group_of(&l)),
-            l.video.id,
-        );
-    }
-    Ok(samples)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::gaze::metrics::metrics;
+    use crate::ids::{ParticipantId, RecordingId};
 
     /// A participant's metrics row on video 1: `longest` frames at most, `shifts` shifts.
     fn row(code: &str, group: &str, longest: usize, shifts: usize) -> MetricsRow {
@@ -732,7 +357,7 @@ mod tests {
             recording_id: RecordingId(1),
             participant_id: ParticipantId(1),
             participant_code: code.into(),
-            group: group.into(),
+            group: Group::parse(group).unwrap(),
             video_id: VideoId(1),
             video_title: "v".into(),
             video_kind: VideoKind::Animation,
