@@ -67,15 +67,7 @@ pub(super) fn set_of(model: &Model) -> HttpResult<LabelSet> {
 
 pub(super) fn view(model: Model) -> HttpResult<ModelView> {
     let set = set_of(&model)?;
-    let parameters = match architecture_of(&model) {
-        Some(a) => Some(
-            crate::learn::model::Model::new(a, set.count(), 0, &candle_core::Device::Cpu)
-                .map_err(HttpError::internal)?
-                .params
-                .count(),
-        ),
-        None => None,
-    };
+    let parameters = architecture_of(&model).map(|a| a.parameters(set.count()));
     Ok(ModelView {
         labels: set.names(),
         parameters,

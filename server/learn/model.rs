@@ -57,6 +57,29 @@ impl Architecture {
             Architecture::Transformer => "Transformer",
         }
     }
+
+    /// Trainable parameters for `labels` outputs, counted as Keras counts them, without
+    /// building the network (a test holds it to the built network's count).
+    pub fn parameters(self, labels: usize) -> usize {
+        let out = |width: usize| (width + 1) * labels;
+        match self {
+            // Kernel, recurrent kernel and one bias per gate, two layers.
+            Architecture::Lstm => {
+                4 * HIDDEN * (FEATURES + HIDDEN + 1) + 4 * HIDDEN * (2 * HIDDEN + 1) + out(HIDDEN)
+            }
+            Architecture::Transformer => {
+                let heads = HEADS * KEY_DIM;
+                let layer_norm = 2 * FEATURES;
+                WINDOW * FEATURES
+                    + 2 * layer_norm
+                    + 3 * (FEATURES * heads + heads)
+                    + (heads * FEATURES + FEATURES)
+                    + (FEATURES * FF + FF)
+                    + (FF * FEATURES + FEATURES)
+                    + out(FEATURES)
+            }
+        }
+    }
 }
 
 /// A model's trainable tensors by name, in a fixed order.
@@ -324,6 +347,11 @@ mod tests {
         assert_eq!(count(Architecture::Lstm, 5), 57_157);
         assert_eq!(count(Architecture::Transformer, 13), 66_193);
         assert_eq!(count(Architecture::Transformer, 5), 65_961);
+        for a in [Architecture::Lstm, Architecture::Transformer] {
+            for n in [2, 5, 13] {
+                assert_eq!(a.parameters(n), count(a, n), "{a:?} with {n} labels");
+            }
+        }
     }
 
     use Architecture::{Lstm, Transformer};
