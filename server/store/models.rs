@@ -20,23 +20,17 @@ pub enum ModelSource {
 }
 
 impl ModelSource {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            ModelSource::Trained => "trained",
-            ModelSource::External => "external",
-        }
-    }
-
     pub fn is_external(self) -> bool {
         self == ModelSource::External
     }
 }
 
-impl std::fmt::Display for ModelSource {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
+crate::study::text_enum!(
+    ModelSource,
+    "source",
+    Trained = "trained",
+    External = "external"
+);
 
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Model {

@@ -92,14 +92,6 @@ pub enum QuestionnaireStatus {
 }
 
 impl QuestionnaireStatus {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            QuestionnaireStatus::Draft => "draft",
-            QuestionnaireStatus::Published => "published",
-            QuestionnaireStatus::Closed => "closed",
-        }
-    }
-
     pub fn is_draft(self) -> bool {
         self == QuestionnaireStatus::Draft
     }
@@ -109,11 +101,13 @@ impl QuestionnaireStatus {
     }
 }
 
-impl std::fmt::Display for QuestionnaireStatus {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
+crate::study::text_enum!(
+    QuestionnaireStatus,
+    "status",
+    Draft = "draft",
+    Published = "published",
+    Closed = "closed"
+);
 
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Questionnaire {

@@ -4,6 +4,7 @@
 mod participant;
 mod video;
 
+pub(crate) use participant::text_enum;
 pub use participant::{Group, ParticipantDraft, Sex};
 pub use video::{VideoDraft, VideoKind};
 

@@ -33,16 +33,18 @@ pub enum Sex {
     Unknown,
 }
 
+/// `as_str`, `parse`, `ALL`, `TryFrom<String>` and `Display` for an enum stored and shown as
+/// text (domain enums and the store's column types alike).
 macro_rules! text_enum {
     ($ty:ty, $field:literal, $($variant:ident = $name:literal),+) => {
         impl $ty {
             pub fn as_str(self) -> &'static str {
                 match self { $(Self::$variant => $name),+ }
             }
-            pub fn parse(raw: &str) -> Result<Self, Invalid> {
+            pub fn parse(raw: &str) -> Result<Self, $crate::study::Invalid> {
                 match raw.trim() {
                     $($name => Ok(Self::$variant),)+
-                    _ => Err(Invalid::new($field, concat!("must be one of: ", $($name, " "),+).trim_end())),
+                    _ => Err($crate::study::Invalid::new($field, concat!("must be one of: ", $($name, " "),+).trim_end())),
                 }
             }
             pub const ALL: &'static [Self] = &[$(Self::$variant),+];
@@ -50,8 +52,8 @@ macro_rules! text_enum {
 
         /// A stored column's text, for the store's row mapping.
         impl TryFrom<String> for $ty {
-            type Error = Invalid;
-            fn try_from(raw: String) -> Result<Self, Invalid> {
+            type Error = $crate::study::Invalid;
+            fn try_from(raw: String) -> Result<Self, $crate::study::Invalid> {
                 Self::parse(&raw)
             }
         }
