@@ -19,7 +19,7 @@ use futures_util::{SinkExt, StreamExt};
 use gazelab::config::Config;
 use gazelab::infer::{Loaded, Runtime};
 use gazelab::learn::WINDOW;
-use gazelab::learn::model::{Architecture, Model};
+use gazelab::learn::model::{Architecture, Layers};
 use gazelab::learn::network::Network;
 use gazelab::learn::onnx::{self, Description};
 use gazelab::scene::FEATURES;
@@ -37,7 +37,7 @@ fn network(architecture: Architecture) -> Network {
         sd[f] = 0.5 + f as f32 / 10.0;
     }
     Network {
-        model: Model::new(architecture, 5, 7, &candle_core::Device::Cpu).unwrap(),
+        layers: Layers::new(architecture, 5, 7, &candle_core::Device::Cpu).unwrap(),
         mean,
         sd,
     }

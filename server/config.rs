@@ -85,26 +85,18 @@ impl Config {
         self
     }
 
-    /// Defaults for a data folder, as the flags would give them.
+    /// Defaults for a data folder: the flags' own defaults (stated once, in the attributes
+    /// above), with the environment ignored so that a test's configuration is its own.
     pub fn for_data_dir(data_dir: PathBuf) -> Config {
-        Config {
-            data_dir,
-            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
-            max_upload_bytes: 4 << 30,
-            max_decompressed_bytes: crate::eyelink::DEFAULT_MAX_TEXT_BYTES,
-            secure_cookies: false,
-            session_hours: 24 * 14,
-            session_idle_minutes: 120,
-            login_attempts: 5,
-            quality_min_valid_frames: 0.75,
-            quality_max_validation_deg: 1.0,
-            survey_posts_per_minute: 600,
-            workers: 1,
-            trusted_proxies: Vec::new(),
-            inference_timeout_ms: 5000,
-            resident_models: 16,
-            onnxruntime: None,
-        }
+        use clap::{Args, FromArgMatches};
+        let command =
+            Config::augment_args(clap::Command::new("gazelab")).mut_args(|arg| arg.env(None));
+        let matches = command
+            .try_get_matches_from(["gazelab"])
+            .expect("every setting has a default");
+        Config::from_arg_matches(&matches)
+            .expect("the defaults are valid settings")
+            .in_dir(data_dir)
     }
 }
 
@@ -158,6 +150,17 @@ impl FromStr for Cidr {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_defaults_are_the_flags_defaults() {
+        let c = Config::for_data_dir("here".into());
+        assert_eq!(c.data_dir, PathBuf::from("here"));
+        assert_eq!(c.workers, 1);
+        assert_eq!(c.bind, SocketAddr::from(([127, 0, 0, 1], 8080)));
+        assert_eq!(c.max_upload_bytes, 4 << 30);
+        assert_eq!(c.survey_posts_per_minute, 600);
+        assert!(c.trusted_proxies.is_empty() && c.onnxruntime.is_none());
+    }
 
     #[test]
     fn blocks_hold_their_addresses_and_no_others() {

@@ -177,10 +177,7 @@ pub async fn queue_first_model(store: &Store, study: StudyId) -> Result<(), Demo
             ..TrainConfig::quick(Architecture::Lstm)
         },
     };
-    let estimate = crate::jobs::estimate(store, study, std::slice::from_ref(&run)).await?;
-    let params = serde_json::to_value(crate::jobs::TrainParams::single(run, Some(estimate)))
-        .expect("training parameters are plain data");
-    crate::store::jobs::enqueue(&store.db, study, "train", &params, admin).await?;
+    crate::app::training::queue(store, study, admin, vec![run]).await?;
     Ok(())
 }
 
@@ -242,7 +239,8 @@ async fn questionnaire(
     a: &Video,
     b: &Video,
 ) -> Result<(), DemoError> {
-    use crate::store::questionnaires::{self as qs, ConditionDraft, QuestionnaireDraft};
+    use crate::store::questionnaires as qs;
+    use crate::survey::{ConditionDraft, QuestionnaireDraft};
     let draft = QuestionnaireDraft {
         title: "How does the robot behave?".into(),
         introduction: "You will watch two short videos of a robot among people and say how much you agree with ten statements after each.".into(),
@@ -285,7 +283,7 @@ async fn questionnaire(
             &r,
             stage,
             stage.next(2),
-            Some(&qs::Demographics {
+            Some(&crate::survey::respondent::Demographics {
                 age: Some(age),
                 gender: Some(gender.into()),
                 extra: Vec::new(),

@@ -14,6 +14,8 @@ pub mod http;
 pub mod ids;
 pub mod infer;
 pub mod jobs;
+#[cfg(test)]
+mod layers;
 pub mod learn;
 pub mod media;
 pub mod plot;

@@ -286,9 +286,19 @@ async fn run(command: Command) -> Result<(), String> {
         }
         Command::Worker { data_dir } => {
             let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
-            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            let stop = tokio_util::sync::CancellationToken::new();
             let name = format!("worker-{}", std::process::id());
             eprintln!("{name} is taking jobs from {}", data_dir.display());
+            // Ctrl-C stops an idle worker at once and a busy one after its job; a second
+            // Ctrl-C stops it now (the job's lease runs out for another worker).
+            let on_signal = stop.clone();
+            tokio::spawn(async move {
+                let _ = tokio::signal::ctrl_c().await;
+                eprintln!("stopping after the job in hand; Ctrl-C again to stop now");
+                on_signal.cancel();
+                let _ = tokio::signal::ctrl_c().await;
+                std::process::exit(130);
+            });
             gazelab::jobs::work(store, name, stop).await;
             Ok(())
         }
@@ -458,44 +468,51 @@ async fn train(
         dataset_id: d.id,
         config,
     };
-    let estimate = jobs::estimate(&store, d.study_id, std::slice::from_ref(&run))
+    let job = gazelab::app::training::queue(&store, d.study_id, None, vec![run])
         .await
         .map_err(|e| e.to_string())?;
-    eprintln!(
-        "{}: {} windows, at most about {:.0} s; {:?}",
-        d.name, estimate.windows, estimate.seconds, run.config
-    );
-    let params = serde_json::to_value(jobs::TrainParams::single(run, Some(estimate)))
-        .map_err(|e| e.to_string())?;
-    let job = gazelab::store::jobs::enqueue(&store.db, d.study_id, "train", &params, None)
-        .await
-        .map_err(|e| e.to_string())?;
+    let queued: jobs::TrainParams =
+        serde_json::from_value(job.params.0.clone()).map_err(|e| e.to_string())?;
+    if let Some(e) = queued.estimate {
+        eprintln!(
+            "{}: {} windows, at most about {:.0} s; {:?}",
+            d.name, e.windows, e.seconds, queued.config
+        );
+    }
     eprintln!("job {} queued; training here", job.id);
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let worker = tokio::spawn(jobs::work(
-        store.clone(),
-        format!("train-{}", std::process::id()),
-        stop.clone(),
-    ));
-    let mut last = String::new();
+    // Progress lines while this process trains it.
+    let printer = {
+        let (db, id) = (store.db.clone(), job.id);
+        tokio::spawn(async move {
+            let mut last = None;
+            loop {
+                tokio::time::sleep(std::time::Duration::from_secs(2)).await;
+                if let Ok(now) = gazelab::store::jobs::get(&db, id).await
+                    && let Some(p) = now.progress
+                    && last.as_ref() != Some(&p.0)
+                {
+                    eprintln!("{}", p.0);
+                    last = Some(p.0);
+                }
+            }
+        })
+    };
+    let worker = format!("train-{}", std::process::id());
+    // Older queued jobs are trained first, as a worker would.
     let job = loop {
-        tokio::time::sleep(std::time::Duration::from_secs(2)).await;
+        jobs::run_next(&store, &worker)
+            .await
+            .map_err(|e| e.to_string())?;
         let now = gazelab::store::jobs::get(&store.db, job.id)
             .await
             .map_err(|e| e.to_string())?;
-        if let Some(p) = &now.progress {
-            let line = p.0.to_string();
-            if line != last {
-                eprintln!("{line}");
-                last = line;
-            }
-        }
         if !now.status.is_live() {
             break now;
         }
+        // Held by another worker: wait for it (or for its lease to run out).
+        tokio::time::sleep(std::time::Duration::from_secs(1)).await;
     };
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-    let _ = worker.await;
+    printer.abort();
     match (job.status, &job.result) {
         (gazelab::store::jobs::JobStatus::Succeeded, Some(result)) => {
             println!(
@@ -584,17 +601,16 @@ async fn import(
     let study = gazelab::store::studies::get(&store.db, StudyId(study))
         .await
         .map_err(|_| format!("no study {study}"))?;
-    let mut videos = Vec::new();
-    for id in video_ids {
-        let v = gazelab::store::videos::get(&store.db, VideoId(id))
-            .await
-            .map_err(|_| format!("no video {id}"))?;
-        if v.study_id != study.id {
-            return Err(format!("video {id} is not in study {}", study.id));
-        }
-        videos.push(v);
-    }
-    let eye = serde_json::from_value(serde_json::Value::String(eye))
+    let ids: Vec<VideoId> = video_ids.into_iter().map(VideoId).collect();
+    let videos = gazelab::app::import::study_videos(&store, study.id, &ids)
+        .await
+        .map_err(|e| {
+            format!(
+                "{e}: --video {ids:?} must all be videos of study {}",
+                study.id
+            )
+        })?;
+    let eye = gazelab::gaze::EyeChoice::parse(&eye)
         .map_err(|_| "--eye must be best, left, right or average".to_owned())?;
     let mut settings = gazelab::app::import::ImportSettings {
         eye,

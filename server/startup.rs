@@ -52,13 +52,13 @@ impl Application {
     /// Serves until Ctrl-C or SIGTERM, finishing requests in flight; the job workers stop
     /// taking jobs then (a job they hold is taken up again once its lease runs out).
     pub async fn run(self) -> std::io::Result<()> {
-        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let stop = tokio_util::sync::CancellationToken::new();
         crate::jobs::spawn(&self.state.store, self.state.config.workers, &stop);
         let service = app(self.state).into_make_service_with_connect_info::<SocketAddr>();
         let served = axum::serve(self.listener, service)
             .with_graceful_shutdown(shutdown_signal())
             .await;
-        stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        stop.cancel();
         served
     }
 }

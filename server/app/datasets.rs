@@ -5,13 +5,59 @@ use std::collections::{BTreeMap, HashMap};
 
 use serde::{Deserialize, Serialize};
 
-use super::AppError;
 use super::labels::{group_of, study_labels, taken};
-use crate::gaze::labels::{self};
-use crate::ids::{StudyId, VideoId};
+use super::{AppError, AppResult};
+use crate::gaze::labels::{self, LabelSet};
+use crate::ids::{DatasetId, StudyId, VideoId};
+use crate::learn::DatasetSpec;
+use crate::store::datasets::{self, Dataset};
 use crate::store::videos::{self, Video};
 use crate::store::{Store, StoreError, scenes};
 use crate::study::{Group, Invalid};
+
+/// Saves a dataset of the study: its name and a filter whose videos are the study's.
+pub async fn create(
+    store: &Store,
+    study: StudyId,
+    name: &str,
+    spec: DatasetSpec,
+) -> AppResult<Dataset> {
+    let name = name.trim();
+    if name.is_empty() || name.chars().count() > 200 {
+        return Err(Invalid::new("name", "must be 1 to 200 characters").into());
+    }
+    spec.validate()?;
+    let known = videos::list(&store.db, study).await?;
+    // Another study's video is, for this study, no video at all.
+    if spec
+        .video_ids
+        .iter()
+        .any(|v| !known.iter().any(|k| k.id == *v))
+    {
+        return Err(AppError::NotFound("video"));
+    }
+    Ok(datasets::create(&store.db, study, name, &spec).await?)
+}
+
+/// The paper's eight datasets for a label set, made where missing.
+pub async fn create_paper(store: &Store, study: StudyId, set: LabelSet) -> AppResult<Vec<Dataset>> {
+    let existing = datasets::list(&store.db, study).await?;
+    let mut out = Vec::new();
+    for (name, spec) in DatasetSpec::paper(set) {
+        match existing.iter().find(|d| d.name == name) {
+            Some(d) => out.push(d.clone()),
+            None => out.push(create(store, study, &name, spec).await?),
+        }
+    }
+    Ok(out)
+}
+
+/// A dataset of the study; another study's is not found.
+pub async fn in_study(store: &Store, study: StudyId, id: DatasetId) -> AppResult<Dataset> {
+    datasets::get(&store.db, study, id)
+        .await
+        .map_err(AppError::not_found("dataset"))
+}
 
 /// What a run would train on, counted without cutting anything: its windows and the
 /// participants (with their groups) who have at least one.

@@ -4,16 +4,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::AppError;
-use crate::eyelink::{self, Format};
+use super::{AppError, AppResult};
+use crate::eyelink;
 use crate::gaze::frames::resolve_eye;
 use crate::gaze::{EyeChoice, FrameOptions, OnsetRule, Screen, find_onset, gaze_frames};
-use crate::ids::{ParticipantId, RecordingId, StudyId};
+use crate::ids::{ParticipantId, RecordingId, StudyId, VideoId};
 use crate::store::blobs::Pending;
 use crate::store::participants::Participant;
 use crate::store::recordings::{self, NewRecording};
-use crate::store::videos::Video;
-use crate::store::{Store, StoreError};
+use crate::store::videos::{self, Video};
+use crate::store::{Store, StoreError, members, participants};
 use crate::study::Invalid;
 
 /// How a file becomes frames; stored with every recording it produced.
@@ -151,18 +151,15 @@ pub fn plan(
             participant_id: participant,
             video_id: video.id,
             original_name: original_name.to_owned(),
-            format: match rec.format {
-                Format::Asc => "asc",
-                Format::SampleReport => "sample_report",
-            },
+            format: rec.format,
             block_index: *index as i64,
             tracker: rec.tracker.clone(),
             rate_hz: block.rate_hz,
             eyes: block.eyes(),
+            // `resolve_eye` leaves `best` only for a block with neither eye.
             eye_used: match eye {
-                EyeChoice::Left => "left",
-                EyeChoice::Right => "right",
-                _ => "average",
+                EyeChoice::Best => EyeChoice::Average,
+                chosen => chosen,
             },
             onset_time: onset.time,
             onset_source: onset.source,
@@ -182,6 +179,53 @@ pub fn plan(
         .filter(|i| !used.contains(i))
         .collect();
     Ok((planned, ignored))
+}
+
+/// Whose recording an import is: a participant by id, or by code in the study of the
+/// import's first video.
+pub enum Who {
+    Id(ParticipantId),
+    Code(String),
+}
+
+/// The participant an import is for. A code is looked up in the study of the first video;
+/// whether it exists in a study the caller cannot see is for the caller's membership check
+/// to answer, as for any study route.
+pub async fn participant(
+    store: &Store,
+    who: Who,
+    first_video: Option<VideoId>,
+) -> AppResult<Participant> {
+    match who {
+        Who::Id(id) => participants::get(&store.db, id)
+            .await
+            .map_err(AppError::not_found("participant")),
+        Who::Code(code) => {
+            let video = first_video.ok_or_else(|| Invalid::new("video", "is required"))?;
+            let study = members::study_of_video(&store.db, video)
+                .await
+                .map_err(AppError::not_found("video"))?;
+            participants::list(&store.db, study)
+                .await?
+                .into_iter()
+                .find(|p| p.code == code)
+                .ok_or(AppError::NotFound("participant"))
+        }
+    }
+}
+
+/// The study's videos by id, in the order given; another study's video is, for this study,
+/// no video at all.
+pub async fn study_videos(store: &Store, study: StudyId, ids: &[VideoId]) -> AppResult<Vec<Video>> {
+    let mut chosen = Vec::with_capacity(ids.len());
+    for &id in ids {
+        match videos::get(&store.db, id).await {
+            Ok(v) if v.study_id == study => chosen.push(v),
+            Ok(_) => return Err(AppError::NotFound("video")),
+            Err(e) => return Err(AppError::not_found("video")(e)),
+        }
+    }
+    Ok(chosen)
 }
 
 /// Imports an uploaded file (still in `tmp/`): refuses a file already in the study, parses

@@ -8,16 +8,27 @@
 //! - `labels`: per-frame gaze labels under the study's rule and the scene's version;
 //! - `metrics`: the paper's gaze metrics per recording;
 //! - `compare`: group comparisons of the metrics;
-//! - `datasets`: training windows, dataset sizes, the windows models are compared on.
+//! - `datasets`: training windows, dataset sizes, the windows models are compared on;
+//! - `models`: a registry entry's networks, comparisons of two models;
+//! - `inference`: a model's ONNX file and sessions, decisions, external models;
+//! - `replay`: a model's decisions over a video beside the participants' labels;
+//! - `questionnaires`: drafts checked and saved, responses imported, results, export;
+//! - `training`: training runs and the paper's grid, checked, estimated and queued.
 
 pub mod compare;
 pub mod datasets;
 pub mod import;
+pub mod inference;
 pub mod labels;
 pub mod metrics;
+pub mod models;
+pub mod questionnaires;
+pub mod replay;
+pub mod training;
 
 use crate::eyelink::ParseError;
 use crate::ids::RecordingId;
+use crate::infer::InferError;
 use crate::stats::StatsError;
 use crate::store::StoreError;
 use crate::study::Invalid;
@@ -37,4 +48,31 @@ pub enum AppError {
     Parse(#[from] ParseError),
     #[error("this file was already imported into the study")]
     Duplicate(Vec<RecordingId>),
+    /// A row of the study that is not there, or is another study's.
+    #[error("{0} not found")]
+    NotFound(&'static str),
+    /// ONNX Runtime missing, busy or refusing a model.
+    #[error(transparent)]
+    Infer(#[from] InferError),
+    /// A failure no input explains (a worker thread that panicked, a stored file that does
+    /// not read back).
+    #[error("{0}")]
+    Internal(String),
 }
+
+impl AppError {
+    pub fn internal(err: impl std::fmt::Display) -> AppError {
+        AppError::Internal(err.to_string())
+    }
+
+    /// For `map_err`: a store's "no such row" becomes "`what` not found"; any other store
+    /// failure stays what it is (a database error is never reported as a missing row).
+    pub fn not_found(what: &'static str) -> impl FnOnce(StoreError) -> AppError {
+        move |err| match err {
+            StoreError::NotFound => AppError::NotFound(what),
+            other => other.into(),
+        }
+    }
+}
+
+pub type AppResult<T> = Result<T, AppError>;

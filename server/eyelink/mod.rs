@@ -22,11 +22,39 @@ pub enum Eye {
     Right,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Format {
     Asc,
     SampleReport,
+}
+
+impl Format {
+    /// `asc` or `sample_report`, as stored and in the API.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Format::Asc => "asc",
+            Format::SampleReport => "sample_report",
+        }
+    }
+}
+
+impl std::fmt::Display for Format {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A stored column's text, for the store's row mapping.
+impl TryFrom<String> for Format {
+    type Error = String;
+    fn try_from(raw: String) -> Result<Format, String> {
+        match raw.as_str() {
+            "asc" => Ok(Format::Asc),
+            "sample_report" => Ok(Format::SampleReport),
+            other => Err(format!("not a file format: '{other}'")),
+        }
+    }
 }
 
 /// One eye's samples in a block; `NaN` marks a missing value.

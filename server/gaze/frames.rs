@@ -23,6 +23,15 @@ pub enum EyeChoice {
     Best,
 }
 
+crate::study::text_enum!(
+    EyeChoice,
+    "eye",
+    Left = "left",
+    Right = "right",
+    Average = "average",
+    Best = "best"
+);
+
 /// Where the video was shown, in screen pixels (inclusive corners, as `DISPLAY_COORDS`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Screen {

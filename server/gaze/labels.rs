@@ -16,6 +16,20 @@ pub enum LabelSet {
     L13,
 }
 
+impl std::fmt::Display for LabelSet {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A stored column's text, for the store's row mapping.
+impl TryFrom<String> for LabelSet {
+    type Error = Invalid;
+    fn try_from(raw: String) -> Result<LabelSet, Invalid> {
+        LabelSet::parse(&raw)
+    }
+}
+
 impl LabelSet {
     pub fn parse(text: &str) -> Result<LabelSet, Invalid> {
         match text {

@@ -11,10 +11,12 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
+use super::download::Format;
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json, Path, Query};
 use super::render::{PageCtx, redirect};
 use super::{AppState, download};
+use crate::app;
 use crate::gaze::labels::LabelSet;
 use crate::ids::{DatasetId, VideoId};
 use crate::learn::{DatasetSpec, Samples, export};
@@ -70,29 +72,6 @@ fn summary(dataset: Dataset, s: &Samples) -> Summary {
     }
 }
 
-async fn create(
-    state: &AppState,
-    study: &Study,
-    name: &str,
-    spec: DatasetSpec,
-) -> HttpResult<Dataset> {
-    let name = name.trim();
-    if name.is_empty() || name.chars().count() > 200 {
-        return Err(Invalid::new("name", "must be 1 to 200 characters").into());
-    }
-    spec.validate()?;
-    let known = videos::list(&state.store.db, study.id).await?;
-    // Another study's video is, for this study, no video at all.
-    if spec
-        .video_ids
-        .iter()
-        .any(|v| !known.iter().any(|k| k.id == *v))
-    {
-        return Err(HttpError::NotFound("video"));
-    }
-    Ok(datasets::create(&state.store.db, study.id, name, &spec).await?)
-}
-
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/datasets", tag = "datasets",
     params(("study_id" = i64, Path)), responses((status = 200, body = [Dataset])))]
 async fn list_api(
@@ -113,7 +92,7 @@ async fn create_api(
     access: StudyAccess<Manage>,
     Json(new): Json<NewDataset>,
 ) -> HttpResult<Response> {
-    let d = create(&state, &access.study, &new.name, new.spec).await?;
+    let d = app::datasets::create(&state.store, access.study.id, &new.name, new.spec).await?;
     let s = materialise(&state, &d).await?;
     Ok((StatusCode::CREATED, Json(summary(d, &s))).into_response())
 }
@@ -130,23 +109,6 @@ fn set_of(name: Option<&str>) -> Result<LabelSet, Invalid> {
     name.map_or(Ok(LabelSet::L5), LabelSet::parse)
 }
 
-/// The paper's eight datasets for a label set, made where missing.
-pub(crate) async fn create_paper(
-    state: &AppState,
-    study: &Study,
-    set: LabelSet,
-) -> HttpResult<Vec<Dataset>> {
-    let existing = datasets::list(&state.store.db, study.id).await?;
-    let mut out = Vec::new();
-    for (name, spec) in DatasetSpec::paper(set) {
-        match existing.iter().find(|d| d.name == name) {
-            Some(d) => out.push(d.clone()),
-            None => out.push(create(state, study, &name, spec).await?),
-        }
-    }
-    Ok(out)
-}
-
 /// The paper's eight configurations for a label set ({children, adults} × {animation, live
 /// action}, both groups per video kind, both kinds per group); existing ones are kept.
 #[utoipa::path(post, path = "/api/v1/studies/{study_id}/datasets/paper", tag = "datasets",
@@ -157,17 +119,13 @@ async fn paper_api(
     Query(q): Query<SetQuery>,
 ) -> HttpResult<Json<Vec<Dataset>>> {
     Ok(Json(
-        create_paper(&state, &access.study, set_of(q.set.as_deref())?).await?,
+        app::datasets::create_paper(&state.store, access.study.id, set_of(q.set.as_deref())?)
+            .await?,
     ))
 }
 
 async fn find(state: &AppState, access: &StudyAccess<Manage>, id: i64) -> HttpResult<Dataset> {
-    datasets::get(&state.store.db, access.study.id, DatasetId(id))
-        .await
-        .map_err(|e| match e {
-            crate::store::StoreError::NotFound => HttpError::NotFound("dataset"),
-            other => other.into(),
-        })
+    Ok(app::datasets::in_study(&state.store, access.study.id, DatasetId(id)).await?)
 }
 
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/datasets/{dataset_id}", tag = "datasets",
@@ -214,26 +172,17 @@ async fn export_api(
 ) -> HttpResult<Response> {
     let d = find(&state, &access, id).await?;
     let s = materialise(&state, &d).await?;
-    let npy = "application/octet-stream";
+    let npy = Format::Npy;
     Ok(match q.file.as_str() {
-        "x" => download::file(export::x_npy(&s), npy, &format!("dataset-{id}-X.npy")),
-        "y" => download::file(export::y_npy(&s), npy, &format!("dataset-{id}-y.npy")),
-        "groups" => download::file(
-            export::groups_npy(&s),
-            npy,
-            &format!("dataset-{id}-groups.npy"),
-        ),
-        "start" => download::file(
-            export::start_npy(&s),
-            npy,
-            &format!("dataset-{id}-start.npy"),
-        ),
+        "x" => npy.file(export::x_npy(&s), &format!("dataset-{id}-X.npy")),
+        "y" => npy.file(export::y_npy(&s), &format!("dataset-{id}-y.npy")),
+        "groups" => npy.file(export::groups_npy(&s), &format!("dataset-{id}-groups.npy")),
+        "start" => npy.file(export::start_npy(&s), &format!("dataset-{id}-start.npy")),
         "csv" => download::csv(export::csv(&s), &format!("dataset-{id}.csv")),
         other => {
-            return Err(download::unknown_format(
-                other,
-                "x, y, groups, start or csv",
-            ));
+            return Err(HttpError::BadRequest(format!(
+                "file must be x, y, groups, start or csv, not '{other}'"
+            )));
         }
     })
 }
@@ -324,7 +273,9 @@ async fn create_page(
     axum_extra::extract::Form(form): axum_extra::extract::Form<DatasetForm>,
 ) -> HttpResult<Response> {
     let made = match form.spec() {
-        Ok(spec) => create(&state, &access.study, &form.name, spec).await,
+        Ok(spec) => app::datasets::create(&state.store, access.study.id, &form.name, spec)
+            .await
+            .map_err(HttpError::from),
         Err(e) => Err(e.into()),
     };
     match made {
@@ -357,7 +308,8 @@ async fn paper_page(
     access: StudyAccess<Manage>,
     Form(form): Form<PaperForm>,
 ) -> HttpResult<Response> {
-    let made = create_paper(&state, &access.study, set_of(Some(&form.set))?).await?;
+    let made = app::datasets::create_paper(&state.store, access.study.id, set_of(Some(&form.set))?)
+        .await?;
     Ok(redirect(
         &format!("/studies/{}/datasets", access.study.id),
         Some(&format!(

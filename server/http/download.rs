@@ -1,10 +1,10 @@
-//! Files handed to the browser to save: CSV tables and binary arrays, named, and the one
-//! message for a `format` the endpoint does not offer.
+//! Files handed to the browser to save (CSV tables, binary arrays, XML), named, and the one
+//! way an endpoint answers in the `format` asked for.
 
 use axum::http::header::{CONTENT_DISPOSITION, CONTENT_TYPE};
 use axum::response::{IntoResponse, Response};
 
-use super::error::HttpError;
+use super::error::{HttpError, HttpResult};
 
 pub fn file(body: impl Into<Vec<u8>>, content_type: &str, name: &str) -> Response {
     (
@@ -21,10 +21,84 @@ pub fn file(body: impl Into<Vec<u8>>, content_type: &str, name: &str) -> Respons
 }
 
 pub fn csv(body: impl Into<Vec<u8>>, name: &str) -> Response {
-    file(body, "text/csv; charset=utf-8", name)
+    Format::Csv.file(body, name)
 }
 
-/// `formats` as the endpoint lists them ("json or csv").
-pub fn unknown_format(other: &str, formats: &str) -> HttpError {
-    HttpError::BadRequest(format!("format must be {formats}, not '{other}'"))
+/// The formats an endpoint can answer in (`?format=`); JSON when none is asked for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Json,
+    Csv,
+    Npy,
+    Xml,
+}
+
+impl Format {
+    fn name(self) -> &'static str {
+        match self {
+            Format::Json => "json",
+            Format::Csv => "csv",
+            Format::Npy => "npy",
+            Format::Xml => "xml",
+        }
+    }
+
+    fn content_type(self) -> &'static str {
+        match self {
+            Format::Json => "application/json",
+            Format::Csv => "text/csv; charset=utf-8",
+            Format::Npy => "application/octet-stream",
+            Format::Xml => "application/xml; charset=utf-8",
+        }
+    }
+
+    /// The format asked for among those `offered`, or a 400 that lists them.
+    pub fn negotiate(asked: Option<&str>, offered: &[Format]) -> HttpResult<Format> {
+        let asked = asked.unwrap_or("json");
+        offered
+            .iter()
+            .copied()
+            .find(|f| f.name() == asked)
+            .ok_or_else(|| {
+                let names: Vec<&str> = offered.iter().map(|f| f.name()).collect();
+                let list = match names.split_last() {
+                    Some((last, [])) => (*last).to_owned(),
+                    Some((last, rest)) => format!("{} or {last}", rest.join(", ")),
+                    None => String::new(),
+                };
+                HttpError::BadRequest(format!("format must be {list}, not '{asked}'"))
+            })
+    }
+
+    /// `body` as a download in this format, named `name`.
+    pub fn file(self, body: impl Into<Vec<u8>>, name: &str) -> Response {
+        file(body, self.content_type(), name)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Format::{self, *};
+
+    #[test]
+    fn a_format_is_one_offered_or_a_refusal_naming_them() {
+        assert_eq!(Format::negotiate(None, &[Json, Csv]).unwrap(), Json);
+        assert_eq!(
+            Format::negotiate(Some("npy"), &[Json, Csv, Npy]).unwrap(),
+            Npy
+        );
+        let refused = |asked, offered: &[Format]| {
+            Format::negotiate(Some(asked), offered)
+                .unwrap_err()
+                .to_string()
+        };
+        assert_eq!(
+            refused("xls", &[Json, Csv]),
+            "format must be json or csv, not 'xls'"
+        );
+        assert_eq!(
+            refused("npy", &[Json, Csv, Xml]),
+            "format must be json, csv or xml, not 'npy'"
+        );
+    }
 }

@@ -152,6 +152,9 @@ impl From<AppError> for HttpError {
             AppError::Parse(e) => {
                 HttpError::Invalid(Invalid::new("file", format!("cannot be read: {e}")))
             }
+            AppError::NotFound(what) => HttpError::NotFound(what),
+            AppError::Infer(e) => e.into(),
+            AppError::Internal(detail) => HttpError::Internal(detail),
             AppError::Duplicate(ids) => HttpError::Conflict(format!(
                 "this file was already imported: {}",
                 ids.iter()

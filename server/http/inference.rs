@@ -7,109 +7,35 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade, close_code};
-use axum::extract::{DefaultBodyLimit, Request, State};
+use axum::extract::{DefaultBodyLimit, State};
+use axum::http::HeaderMap;
 use axum::http::header::{HOST, ORIGIN};
-use axum::http::{HeaderMap, StatusCode};
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
-use super::auth::{Credential, Infer, Manage, Staff, StudyAccess};
+use super::auth::{Credential, Infer, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::Json;
-use super::models::{ModelView, Networks, networks, set_of, view};
-use super::{AppState, download, upload};
-use crate::gaze::labels::LabelSet;
-use crate::ids::{ModelId, StudyId};
+use super::{AppState, download};
+use crate::ids::ModelId;
+use crate::infer::Loaded;
 use crate::infer::stream::Stream;
-use crate::infer::target::{Decision, decide};
-use crate::infer::{InferError, Loaded};
+use crate::infer::target::Decision;
 use crate::learn::WINDOW;
-use crate::learn::onnx::{self, Description};
 use crate::scene::FEATURES;
-use crate::store::models::{self, Model, NewModel};
+use crate::store::models::{self, Model};
 use crate::study::Invalid;
 
 /// Windows one `predict` call may carry (a robot sends one; a lab's script, a video's worth
 /// in a few calls).
 const MAX_WINDOWS: usize = 1024;
-/// An ONNX gaze model is a few hundred kilobytes; anything this big is not one.
-const MAX_MODEL_BYTES: u64 = 256 << 20;
-
-/// The upload limit of an ONNX model file.
-pub(super) fn model_limit(state: &AppState) -> upload::Limit {
-    upload::Limit::at_most(
-        state,
-        MAX_MODEL_BYTES,
-        "a gaze model is a few hundred kilobytes, and no model file may be larger",
-    )
-}
-
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(onnx_api))
         .routes(routes!(predict_api).layer(DefaultBodyLimit::max(32 << 20)))
         .routes(routes!(stream_api))
-        // The upload streams under its own limit.
-        .routes(routes!(register_api).layer(DefaultBodyLimit::disable()))
-}
-
-/// The model as an ONNX file: a trained model's network trained on everybody, exported with
-/// its standardisation inside; an external model's file as uploaded.
-pub(super) async fn onnx_bytes(state: &AppState, model: &Model) -> HttpResult<Vec<u8>> {
-    if model.source.is_external() {
-        return Ok(models::weights(&state.store, model).await?);
-    }
-    let mut nets = networks(state, model, Networks::Everybody).await?;
-    let network = nets
-        .pop()
-        .ok_or_else(|| HttpError::internal("a model without networks"))?;
-    let labels = set_of(model)?.names();
-    let label_set = model.label_set.clone();
-    let provenance = serde_json::json!({
-        "gazelab_model": model.id,
-        "name": model.name,
-        "study": model.study_id,
-        "job": model.job_id,
-        "run": model.run,
-        "dataset": model.dataset_id,
-        "dataset_spec": model.spec.as_ref().map(|j| &j.0),
-        "config": model.config.as_ref().map(|j| &j.0),
-        "trained_at": model.created_at,
-        "network": "trained on every participant of the dataset (the cross-validation's folds are in the weights download)",
-    });
-    tokio::task::spawn_blocking(move || {
-        onnx::export(
-            &network,
-            &Description {
-                labels: &labels,
-                label_set: &label_set,
-                provenance: &provenance,
-            },
-        )
-    })
-    .await
-    .map_err(HttpError::internal)?
-    .map_err(HttpError::internal)
-}
-
-/// The model's sessions, loaded on first use and kept while the model is among the most
-/// recently used.
-pub(super) async fn loaded(state: &AppState, model: &Model) -> HttpResult<Arc<Loaded>> {
-    // Say what to install before doing any work.
-    state.runtime.environment()?;
-    let key = &model.blob_sha256;
-    if let Some(l) = state.pools.get(key)? {
-        return Ok(l);
-    }
-    let bytes = onnx_bytes(state, model).await?;
-    let runtime = state.runtime;
-    let loaded = state
-        .pools
-        .call(Some(key), move |stop| Loaded::new(runtime, bytes, stop))
-        .await?;
-    Ok(state.pools.insert(key, loaded))
 }
 
 #[utoipa::path(get, path = "/api/v1/models/{model_id}/onnx", tag = "inference",
@@ -120,7 +46,7 @@ async fn onnx_api(
     access: StudyAccess<Infer>,
 ) -> HttpResult<Response> {
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
-    let bytes = onnx_bytes(&state, &model).await?;
+    let bytes = state.inference().onnx(&model).await?;
     Ok(download::file(
         bytes,
         "application/octet-stream",
@@ -242,37 +168,6 @@ fn frame_features(frame: &[f32]) -> Result<[f32; FEATURES], String> {
     }
 }
 
-pub(super) fn decide_all(
-    labels: &[String],
-    probabilities: &[Vec<f32>],
-    x: &[f32],
-) -> Vec<Decision> {
-    probabilities
-        .iter()
-        .zip(x.chunks(WINDOW * FEATURES))
-        .map(|(p, w)| decide(labels, p, w))
-        .collect()
-}
-
-/// The decisions for windows `x`, under the bounds of every inference call
-/// ([`crate::infer::Pools::call`]).
-pub(super) async fn decisions(
-    state: &AppState,
-    model: &Model,
-    loaded: &Arc<Loaded>,
-    labels: &[String],
-    x: Vec<f32>,
-) -> HttpResult<Vec<Decision>> {
-    let (loaded, labels) = (loaded.clone(), labels.to_vec());
-    Ok(state
-        .pools
-        .call(Some(&model.blob_sha256), move |stop| {
-            let p = loaded.probabilities(&x, stop)?;
-            Ok(decide_all(&labels, &p, &x))
-        })
-        .await?)
-}
-
 /// Where to look, per window: probabilities by label, the ranking, and the head yaw.
 #[utoipa::path(post, path = "/api/v1/models/{model_id}/predict", tag = "inference",
     params(("model_id" = i64, Path)), request_body = PredictRequest,
@@ -284,9 +179,10 @@ async fn predict_api(
 ) -> HttpResult<Json<PredictResponse>> {
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
     let x = flatten(&body.windows.0)?;
-    let loaded = loaded(&state, &model).await?;
-    let labels = set_of(&model)?.names();
-    let found = decisions(&state, &model, &loaded, &labels, x).await?;
+    let inference = state.inference();
+    let loaded = inference.loaded(&model).await?;
+    let labels = model.label_set.names();
+    let found = inference.decisions(&model, &loaded, x).await?;
     Ok(Json(PredictResponse {
         model_id: model.id,
         predictions: found
@@ -341,8 +237,8 @@ async fn stream_api(
     }
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
     // Load before upgrading, so a missing runtime or a broken model is an HTTP answer.
-    let loaded = loaded(&state, &model).await?;
-    let labels = set_of(&model)?.names();
+    let loaded = state.inference().loaded(&model).await?;
+    let labels = model.label_set.names();
     let revoked = credential.revoked(state.clone());
     Ok(upgrade.on_upgrade(move |socket| stream(socket, state, model, loaded, labels, revoked)))
 }
@@ -415,7 +311,7 @@ async fn answer(
             "needed": frames.missing(),
         });
     };
-    match decisions(state, model, loaded, labels, window).await {
+    match state.inference().decisions(model, loaded, window).await {
         Ok(mut d) => {
             let p = Prediction::new(d.remove(0), labels);
             serde_json::json!({
@@ -426,120 +322,4 @@ async fn answer(
         }
         Err(e) => error(e.to_string()),
     }
-}
-
-/// The multipart form of an external model, for the OpenAPI document.
-#[derive(utoipa::ToSchema)]
-#[allow(dead_code)]
-struct ModelForm {
-    study_id: i64,
-    /// `L5` or `L13`.
-    label_set: String,
-    name: String,
-    /// The ONNX file (at most 256 MiB).
-    #[schema(format = Binary, content_media_type = "application/octet-stream")]
-    file: String,
-}
-
-/// Registers an external ONNX model (a Keras model converted with tf2onnx, say) in a study:
-/// a form with `study_id`, `label_set` (L5 or L13), `name` and the `file`. The model must
-/// take raw windows [batch, 30, 28] and give one probability per label of the set; it is
-/// checked by running it on one window before anything is stored.
-#[utoipa::path(post, path = "/api/v1/models", tag = "inference",
-    request_body(content = ModelForm, content_type = "multipart/form-data"),
-    responses((status = 201, body = ModelView), (status = 413), (status = 422), (status = 503)))]
-async fn register_api(
-    State(state): State<AppState>,
-    Staff(user): Staff,
-    request: Request,
-) -> HttpResult<(StatusCode, Json<ModelView>)> {
-    state.runtime.environment()?;
-    let upload =
-        upload::receive_within(&state, request, "an ONNX model file", model_limit(&state)).await?;
-    let study: i64 = upload
-        .field("study_id")
-        .parse()
-        .map_err(|_| Invalid::new("study_id", "must be the id of a study"))?;
-    let access = StudyAccess::<Manage>::check(&state, user, StudyId(study), study, "study").await?;
-    let model = register(&state, &access, &upload).await?;
-    Ok((StatusCode::CREATED, Json(view(model)?)))
-}
-
-/// Checks an uploaded ONNX file against its label set and registers it in the study.
-pub(super) async fn register(
-    state: &AppState,
-    access: &StudyAccess<Manage>,
-    upload: &upload::Upload,
-) -> HttpResult<Model> {
-    state.runtime.environment()?;
-    let set = LabelSet::parse(upload.field("label_set"))?;
-    let bytes = tokio::fs::read(upload.file.path())
-        .await
-        .map_err(HttpError::internal)?;
-    let declared = onnx::metadata(&bytes).map_err(|why| Invalid::new("file", why))?;
-    if let Some((_, theirs)) = declared.iter().find(|(k, _)| k == "label_set")
-        && theirs != set.name()
-    {
-        return Err(Invalid::new(
-            "label_set",
-            format!(
-                "the file says it was trained on {theirs}, not {}",
-                set.name()
-            ),
-        )
-        .into());
-    }
-    let runtime = state.runtime;
-    let ms = state.pools.bounds().call.as_millis();
-    // The session keeps the bytes to make more sessions; the row stores the same bytes.
-    let loaded = state
-        .pools
-        .call(None, move |stop| Loaded::new(runtime, bytes, stop))
-        .await
-        .map_err(|e| match e {
-            InferError::Model(why) => HttpError::Invalid(Invalid::new("file", why)),
-            InferError::TimedOut(_) => HttpError::Invalid(Invalid::new(
-                "file",
-                format!("it did not answer two windows of zeros within {ms} ms"),
-            )),
-            other => other.into(),
-        })?;
-    if loaded.labels != set.count() {
-        return Err(Invalid::new(
-            "file",
-            format!(
-                "the model gives {} probabilities per window; {} has {} labels ({})",
-                loaded.labels,
-                set.name(),
-                set.count(),
-                set.names().join(", ")
-            ),
-        )
-        .into());
-    }
-    let name = match upload.field("name") {
-        "" => upload.file_name.trim_end_matches(".onnx").to_owned(),
-        n => n.to_owned(),
-    };
-    let new = NewModel {
-        study: access.study.id,
-        name: if name.is_empty() {
-            "external model".into()
-        } else {
-            name
-        },
-        source: models::ModelSource::External,
-        architecture: None,
-        label_set: set.name().to_owned(),
-        job: None,
-        dataset: None,
-        config: None,
-        result: None,
-        spec: None,
-        folds: 0,
-        by: Some(access.user.id),
-    };
-    let model = models::create(&state.store, &new, loaded.bytes()).await?;
-    state.pools.insert(&model.blob_sha256, loaded);
-    Ok(model)
 }

@@ -15,14 +15,15 @@ use utoipa_axum::routes;
 
 use super::AppState;
 use super::auth::{Credential, Manage, StudyAccess};
-use super::error::{HttpError, HttpResult};
+use super::error::HttpResult;
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
+use crate::app::training::{self, NewRun, Protocol};
 use crate::gaze::labels::LabelSet;
 use crate::ids::{DatasetId, JobId};
-use crate::jobs::{Run, RunResult, TrainParams};
+use crate::jobs::{RunResult, TrainParams};
 use crate::learn::model::Architecture;
-use crate::learn::train::{TrainConfig, Validation};
+use crate::learn::train::TrainConfig;
 use crate::store::datasets::{self, Dataset};
 use crate::store::jobs::{self, Job};
 use crate::store::studies::Study;
@@ -47,7 +48,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
 #[derive(Debug, Deserialize, utoipa::ToSchema)]
 struct NewJob {
     dataset_id: DatasetId,
-    /// `lstm` (default) or `transformer`.
+    /// `lstm` or `transformer`; wins over the `config`'s. Default: the `config`'s, else `lstm`.
     #[serde(default)]
     architecture: Option<Architecture>,
     /// `quick` (default: every 10th window, at most 10 epochs) or `paper`.
@@ -60,47 +61,29 @@ struct NewJob {
     config: Option<serde_json::Value>,
 }
 
-async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> HttpResult<Job> {
-    datasets::get(&state.store.db, access.study.id, new.dataset_id)
-        .await
-        .map_err(HttpError::not_found("dataset"))?;
-    let architecture = new.architecture.unwrap_or(Architecture::Lstm);
-    let config = match new.config {
-        Some(c) => TrainConfig::from_json(c).map_err(|e| Invalid::new("config", e))?,
-        None => TrainConfig::preset(new.preset.as_deref().unwrap_or("quick"), architecture)
-            .map_err(|e| Invalid::new("preset", e))?,
-    };
-    config.validate().map_err(|e| Invalid::new("config", e))?;
-    let run = Run {
-        dataset_id: new.dataset_id,
-        config,
-    };
-    let estimate =
-        crate::jobs::estimate(&state.store, access.study.id, std::slice::from_ref(&run)).await?;
-    queue(
-        access,
-        state,
-        "train",
-        TrainParams::single(run, Some(estimate)),
-    )
-    .await
+impl NewJob {
+    fn parse(self) -> HttpResult<NewRun> {
+        Ok(NewRun {
+            dataset: self.dataset_id,
+            architecture: self.architecture,
+            protocol: protocol(self.preset, self.config)?,
+        })
+    }
 }
 
-async fn queue(
-    access: &StudyAccess<Manage>,
-    state: &AppState,
-    kind: &str,
-    params: TrainParams,
-) -> HttpResult<Job> {
-    let params = serde_json::to_value(params).expect("serialises");
-    Ok(jobs::enqueue(
-        &state.store.db,
-        access.study.id,
-        kind,
-        &params,
-        Some(access.user.id),
-    )
-    .await?)
+/// Settings of one's own win over a preset (default `quick`).
+fn protocol(preset: Option<String>, config: Option<serde_json::Value>) -> HttpResult<Protocol> {
+    Ok(match config {
+        Some(c) => {
+            Protocol::Custom(TrainConfig::from_json(c).map_err(|e| Invalid::new("config", e))?)
+        }
+        None => Protocol::Preset(preset.unwrap_or_else(|| "quick".into())),
+    })
+}
+
+async fn start(state: &AppState, access: &StudyAccess<Manage>, new: NewJob) -> HttpResult<Job> {
+    let new = new.parse()?;
+    Ok(training::queue_run(&state.store, access.study.id, Some(access.user.id), new).await?)
 }
 
 /// What the paper's grid runs: both models on the paper's eight datasets under each label set.
@@ -122,59 +105,30 @@ struct NewGrid {
     config: Option<serde_json::Value>,
 }
 
+impl NewGrid {
+    fn parse(self) -> HttpResult<training::NewGrid> {
+        let all = training::NewGrid::default();
+        Ok(training::NewGrid {
+            architectures: self.architectures.unwrap_or(all.architectures),
+            sets: match self.sets {
+                Some(names) => names
+                    .iter()
+                    .map(|n| LabelSet::parse(n))
+                    .collect::<Result<Vec<_>, _>>()?,
+                None => all.sets,
+            },
+            protocol: protocol(self.preset, self.config)?,
+        })
+    }
+}
+
 async fn start_grid(
     state: &AppState,
     access: &StudyAccess<Manage>,
     new: NewGrid,
 ) -> HttpResult<Job> {
-    let preset = new.preset.as_deref().unwrap_or("quick");
-    let architectures = new
-        .architectures
-        .unwrap_or_else(|| vec![Architecture::Lstm, Architecture::Transformer]);
-    let sets = match new.sets {
-        Some(names) => names
-            .iter()
-            .map(|n| LabelSet::parse(n))
-            .collect::<Result<Vec<_>, _>>()?,
-        None => vec![LabelSet::L5, LabelSet::L13],
-    };
-    if architectures.is_empty() || sets.is_empty() {
-        return Err(
-            Invalid::new("architectures", "name at least one model and one label set").into(),
-        );
-    }
-    let custom = match new.config {
-        Some(c) => Some(TrainConfig::from_json(c).map_err(|e| Invalid::new("config", e))?),
-        None => None,
-    };
-    let mut runs = Vec::new();
-    for set in sets {
-        for dataset in super::datasets::create_paper(state, &access.study, set).await? {
-            for &architecture in &architectures {
-                let config = match &custom {
-                    Some(c) => TrainConfig {
-                        architecture,
-                        ..c.clone()
-                    },
-                    None => TrainConfig::preset(preset, architecture)
-                        .map_err(|e| Invalid::new("preset", e))?,
-                };
-                config.validate().map_err(|e| Invalid::new("config", e))?;
-                runs.push(Run {
-                    dataset_id: dataset.id,
-                    config,
-                });
-            }
-        }
-    }
-    let estimate = crate::jobs::estimate(&state.store, access.study.id, &runs).await?;
-    queue(
-        access,
-        state,
-        "grid",
-        TrainParams::grid(runs, Some(estimate)),
-    )
-    .await
+    let new = new.parse()?;
+    Ok(training::queue_grid(&state.store, access.study.id, Some(access.user.id), new).await?)
 }
 
 /// Queues the paper's grid in one job: the eight datasets × L5 and L13 × LSTM and
@@ -415,14 +369,7 @@ fn remaining(elapsed_s: f64, done: f64) -> String {
         return String::new();
     }
     let left = elapsed_s * (1.0 - done) / done;
-    let words = if left < 90.0 {
-        format!("{left:.0} s")
-    } else if left < 5400.0 {
-        format!("{:.0} min", left / 60.0)
-    } else {
-        format!("{:.1} h", left / 3600.0)
-    };
-    format!(", at most about {words} left")
+    format!(", at most about {} left", duration(left))
 }
 
 fn progress_of(job: &Job) -> (f64, String) {
@@ -712,65 +659,7 @@ async fn results_csv(
     access: StudyAccess<Manage>,
 ) -> HttpResult<Response> {
     let job = jobs::get(&state.store.db, JobId(access.target)).await?;
-    let header = [
-        "dataset",
-        "label_set",
-        "model",
-        "model_id",
-        "windows",
-        "top1_mean",
-        "top1_sd",
-        "top2_mean",
-        "top2_sd",
-        "top3_mean",
-        "top3_sd",
-        "ceiling",
-        "lookup_baseline",
-        "folds",
-        "validation",
-        "weights_kept",
-        "sd_convention",
-    ]
-    .map(String::from)
-    .to_vec();
-    let records = runs_of(&job).into_iter().map(|r| {
-        let c = &r.cv;
-        let mut row = vec![
-            r.dataset.clone(),
-            r.label_set.name().to_owned(),
-            c.config.architecture.slug().to_owned(),
-            r.model_id.to_string(),
-            c.windows.to_string(),
-        ];
-        for k in 0..3 {
-            row.push(format!("{:.4}", c.top_mean[k]));
-            row.push(format!("{:.4}", c.top_sd[k]));
-        }
-        row.push(format!("{:.4}", c.ceiling_mean));
-        row.push(format!("{:.4}", c.baseline_mean));
-        row.push(format!(
-            "{} by participant, stratified by group",
-            c.config.folds
-        ));
-        row.push(
-            match c.config.validation {
-                Validation::Paper => "test fold (paper mode)",
-                Validation::HeldOut => "held-out training participants",
-            }
-            .to_owned(),
-        );
-        row.push(
-            if c.config.restore_best {
-                "best epoch"
-            } else {
-                "last epoch"
-            }
-            .to_owned(),
-        );
-        row.push("SD over folds (n - 1)".to_owned());
-        row
-    });
-    let body = crate::sheet::csv_bytes(header, records);
+    let body = crate::jobs::results_csv(&runs_of(&job));
     Ok(super::download::csv(
         body,
         &format!("job-{}-results.csv", job.id),

@@ -9,6 +9,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
+use super::download::Format;
 use super::error::HttpResult;
 use super::extract::{Form, Json, Query};
 use super::render::{PageCtx, redirect};
@@ -74,8 +75,8 @@ async fn labels_api(
     let id = RecordingId(access.target);
     let l = app::labels::recording_labels(&state.store, id).await?;
     let names: Vec<Option<String>> = l.labels.iter().map(|x| labels::name(*x, set)).collect();
-    match q.format.as_deref() {
-        None | Some("json") => Ok(Json(Labels {
+    match Format::negotiate(q.format.as_deref(), &[Format::Json, Format::Csv])? {
+        Format::Json => Ok(Json(Labels {
             recording_id: id,
             video_id: l.video.id,
             set,
@@ -86,7 +87,7 @@ async fn labels_api(
             frames: names,
         })
         .into_response()),
-        Some("csv") => {
+        _ => {
             let mut out = String::from("frame,label,x,y\n");
             for (k, (name, f)) in names.iter().zip(&l.frames).enumerate() {
                 let num = |v: Option<f32>| v.map(|v| format!("{v:.2}")).unwrap_or_default();
@@ -102,7 +103,6 @@ async fn labels_api(
                 &format!("recording-{id}-labels-{set:?}.csv"),
             ))
         }
-        Some(other) => Err(download::unknown_format(other, "json or csv")),
     }
 }
 

@@ -9,6 +9,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
+use super::download::Format;
 use super::error::{HttpError, HttpResult};
 use super::extract::{Json, Query};
 use super::labels::{SetQuery, describe_rule};
@@ -86,14 +87,15 @@ async fn metrics_api(
 ) -> HttpResult<Response> {
     let set = q.set()?;
     let m = app::metrics::study_metrics(&state.store, access.study.id, set).await?;
-    match q.format.as_deref() {
-        None | Some("json") => Ok(Json(m).into_response()),
-        Some("csv") => Ok(download::csv(
-            metrics_csv(&m),
-            &format!("study-{}-metrics-{set:?}.csv", access.study.id),
-        )),
-        Some(other) => Err(download::unknown_format(other, "json or csv")),
-    }
+    Ok(
+        match Format::negotiate(q.format.as_deref(), &[Format::Json, Format::Csv])? {
+            Format::Json => Json(m).into_response(),
+            _ => download::csv(
+                metrics_csv(&m),
+                &format!("study-{}-metrics-{set:?}.csv", access.study.id),
+            ),
+        },
+    )
 }
 
 async fn run_compare(
@@ -135,14 +137,15 @@ async fn compare_api(
     Json(request): Json<CompareRequest>,
 ) -> HttpResult<Response> {
     let (c, _) = run_compare(&state, &access.study, &request).await?;
-    match q.format.as_deref() {
-        None | Some("json") => Ok(Json(c).into_response()),
-        Some("csv") => Ok(download::csv(
-            app::compare::comparison_csv(&c),
-            &format!("study-{}-comparison.csv", access.study.id),
-        )),
-        Some(other) => Err(download::unknown_format(other, "json or csv")),
-    }
+    Ok(
+        match Format::negotiate(q.format.as_deref(), &[Format::Json, Format::Csv])? {
+            Format::Json => Json(c).into_response(),
+            _ => download::csv(
+                app::compare::comparison_csv(&c),
+                &format!("study-{}-comparison.csv", access.study.id),
+            ),
+        },
+    )
 }
 
 #[derive(Template)]
@@ -308,6 +311,39 @@ impl ComparePage {
     }
 }
 
+impl CompareQuery {
+    /// What the page proposes when nothing is chosen: children against adults on the
+    /// study's first video.
+    fn children_against_adults(videos: &[Video]) -> CompareQuery {
+        let first = videos.first().map(|v| v.id.to_string());
+        CompareQuery {
+            a_group: Some("child".into()),
+            b_group: Some("adult".into()),
+            a_video: first.clone(),
+            b_video: first,
+            ..CompareQuery::default()
+        }
+    }
+}
+
+/// The page's rows: each metric's test with a box and strip plot of both selections.
+fn compare_rows(c: &Comparison) -> Vec<CompareRow> {
+    c.rows
+        .iter()
+        .map(|m| CompareRow {
+            title: m.title,
+            groups: m.groups,
+            result: m.result.clone(),
+            not_testable: m.not_testable.clone(),
+            p_holm: m.p_holm,
+            plot: crate::plot::box_strip(&[
+                (c.a_label.clone(), m.a.clone()),
+                (c.b_label.clone(), m.b.clone()),
+            ]),
+        })
+        .collect()
+}
+
 fn query_string(q: &CompareQuery) -> String {
     let mut s = form_urlencoded::Serializer::new(String::new());
     for (k, v) in [
@@ -337,35 +373,11 @@ async fn compare_page(
 ) -> HttpResult<Response> {
     let videos = videos::list(&state.store.db, access.study.id).await?;
     if q.is_empty() {
-        let first = videos.first().map(|v| v.id.to_string());
-        q = CompareQuery {
-            a_group: Some("child".into()),
-            b_group: Some("adult".into()),
-            a_video: first.clone(),
-            b_video: first,
-            ..CompareQuery::default()
-        };
+        q = CompareQuery::children_against_adults(&videos);
     }
     let request = q.request()?;
     let (rows, labels, error) = match run_compare(&state, &access.study, &request).await {
-        Ok((c, _)) => {
-            let rows = c
-                .rows
-                .iter()
-                .map(|m| CompareRow {
-                    title: m.title,
-                    groups: m.groups,
-                    result: m.result.clone(),
-                    not_testable: m.not_testable.clone(),
-                    p_holm: m.p_holm,
-                    plot: crate::plot::box_strip(&[
-                        (c.a_label.clone(), m.a.clone()),
-                        (c.b_label.clone(), m.b.clone()),
-                    ]),
-                })
-                .collect();
-            (rows, (c.a_label, c.b_label), None)
-        }
+        Ok((c, _)) => (compare_rows(&c), (c.a_label, c.b_label), None),
         Err(HttpError::Invalid(e)) => (
             Vec::new(),
             (request.a.describe(&videos), request.b.describe(&videos)),

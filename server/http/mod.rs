@@ -88,6 +88,15 @@ impl AppState {
         }))
     }
 
+    /// The store, ONNX Runtime and the sessions, for the use cases that run models.
+    pub fn inference(&self) -> crate::app::inference::Inference<'_> {
+        crate::app::inference::Inference {
+            store: &self.store,
+            runtime: self.runtime,
+            pools: &self.pools,
+        }
+    }
+
     /// Tells open streams that a credential may have been revoked.
     pub fn revoked(&self) {
         self.revocations.send_modify(|n| *n += 1);

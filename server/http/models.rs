@@ -3,27 +3,26 @@
 //! decisions (the paper's similarity of top-1 predictions over all fold pairs).
 
 use askama::Template;
-use axum::extract::State;
+use axum::extract::{Request, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
-use super::auth::{Manage, StudyAccess};
+use super::auth::{Manage, Staff, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Json, Query};
 use super::jobs::{Figure, figure, per_dataset};
 use super::render::{PageCtx, redirect};
-use super::{AppState, download};
+use super::{AppState, download, upload};
 use crate::app::datasets::SimilarityInputs;
+use crate::app::inference::External;
+use crate::app::models::{Comparison, Pair, compare, run_of};
 use crate::gaze::labels::LabelSet;
-use crate::ids::ModelId;
+use crate::ids::{ModelId, StudyId};
 use crate::jobs::RunResult;
-use crate::learn::DatasetSpec;
-use crate::learn::model::Architecture;
-use crate::learn::network::{self, Network};
-use crate::learn::similarity::{Similarity, similarity};
+use crate::learn::similarity::Similarity;
 use crate::store::models::{self, Model};
 use crate::store::studies::Study;
 use crate::study::Invalid;
@@ -31,6 +30,8 @@ use crate::study::Invalid;
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(list_api))
+        // The upload streams under the model file's own limit.
+        .routes(routes!(register_api).layer(axum::extract::DefaultBodyLimit::disable()))
         .routes(routes!(get_api, delete_api))
         .routes(routes!(weights_api))
         .routes(routes!(similarity_api))
@@ -54,78 +55,83 @@ pub(super) struct ModelView {
     parameters: Option<usize>,
 }
 
-fn architecture_of(model: &Model) -> Option<Architecture> {
-    model
-        .architecture
-        .as_deref()
-        .and_then(|a| Architecture::parse(a).ok())
-}
-
-pub(super) fn set_of(model: &Model) -> HttpResult<LabelSet> {
-    LabelSet::parse(&model.label_set).map_err(HttpError::internal)
-}
-
-pub(super) fn view(model: Model) -> HttpResult<ModelView> {
-    let set = set_of(&model)?;
-    let parameters = architecture_of(&model).map(|a| a.parameters(set.count()));
-    Ok(ModelView {
+pub(super) fn view(model: Model) -> ModelView {
+    let set = model.label_set;
+    ModelView {
         labels: set.names(),
-        parameters,
+        parameters: model.architecture.map(|a| a.parameters(set.count())),
         model,
-    })
-}
-
-/// The run that trained the model, with the model's own id.
-fn run_of(model: &Model) -> Option<RunResult> {
-    let mut run: RunResult = serde_json::from_value(model.result.as_ref()?.0.clone()).ok()?;
-    run.model_id = model.id;
-    Some(run)
-}
-
-/// Which of a model's networks to load.
-pub(super) enum Networks {
-    /// The cross-validation's, one per fold (comparisons).
-    Folds,
-    /// The one trained on everybody (ONNX export, robots).
-    Everybody,
-}
-
-/// The model's networks of one kind, read from its weights file.
-pub(super) async fn networks(
-    state: &AppState,
-    model: &Model,
-    which: Networks,
-) -> HttpResult<Vec<Network>> {
-    let architecture = architecture_of(model).ok_or_else(|| {
-        Invalid::new(
-            "model",
-            format!(
-                "model {} was not trained here; it has no training-engine weights",
-                model.id
-            ),
-        )
-    })?;
-    let bytes = models::weights(&state.store, model).await?;
-    let mut names = network::names(model.folds as usize);
-    // The names are the folds', then the one trained on everybody.
-    let everybody = names.split_off(model.folds as usize);
-    let names = match which {
-        Networks::Folds => names,
-        Networks::Everybody => everybody,
-    };
-    let labels = set_of(model)?.count();
-    tokio::task::spawn_blocking(move || network::load(&bytes, architecture, labels, &names))
-        .await
-        .map_err(HttpError::internal)?
-        .map_err(HttpError::internal)
-}
-
-async fn model_in(state: &AppState, study: &Study, id: ModelId) -> HttpResult<Model> {
-    match models::get(&state.store.db, id).await {
-        Ok(m) if m.study_id == study.id => Ok(m),
-        Ok(_) | Err(crate::store::StoreError::NotFound) => Err(HttpError::NotFound("model")),
-        Err(e) => Err(e.into()),
     }
+}
+
+/// An ONNX gaze model is a few hundred kilobytes; anything this big is not one.
+const MAX_MODEL_BYTES: u64 = 256 << 20;
+
+/// The upload limit of an ONNX model file.
+pub(super) fn model_limit(state: &AppState) -> upload::Limit {
+    upload::Limit::at_most(
+        state,
+        MAX_MODEL_BYTES,
+        "a gaze model is a few hundred kilobytes, and no model file may be larger",
+    )
+}
+
+/// The multipart form of an external model, for the OpenAPI document.
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+struct ModelForm {
+    study_id: i64,
+    /// `L5` or `L13`.
+    label_set: String,
+    name: String,
+    /// The ONNX file (at most 256 MiB).
+    #[schema(format = Binary, content_media_type = "application/octet-stream")]
+    file: String,
+}
+
+/// Registers an external ONNX model (a Keras model converted with tf2onnx, say) in a study:
+/// a form with `study_id`, `label_set` (L5 or L13), `name` and the `file`. The model must
+/// take raw windows [batch, 30, 28] and give one probability per label of the set; it is
+/// checked by running it on one window before anything is stored.
+#[utoipa::path(post, path = "/api/v1/models", tag = "inference",
+    request_body(content = ModelForm, content_type = "multipart/form-data"),
+    responses((status = 201, body = ModelView), (status = 413), (status = 422), (status = 503)))]
+async fn register_api(
+    State(state): State<AppState>,
+    Staff(user): Staff,
+    request: Request,
+) -> HttpResult<(StatusCode, Json<ModelView>)> {
+    state.runtime.environment()?;
+    let upload =
+        upload::receive_within(&state, request, "an ONNX model file", model_limit(&state)).await?;
+    let study: i64 = upload
+        .field("study_id")
+        .parse()
+        .map_err(|_| Invalid::new("study_id", "must be the id of a study"))?;
+    let access = StudyAccess::<Manage>::check(&state, user, StudyId(study), study, "study").await?;
+    let model = register(&state, &access, &upload).await?;
+    Ok((StatusCode::CREATED, Json(view(model))))
+}
+
+/// Reads the uploaded file and registers it (checked by running it) in the study.
+async fn register(
+    state: &AppState,
+    access: &StudyAccess<Manage>,
+    upload: &upload::Upload,
+) -> HttpResult<Model> {
+    let set = LabelSet::parse(upload.field("label_set"))?;
+    let bytes = tokio::fs::read(upload.file.path())
+        .await
+        .map_err(HttpError::internal)?;
+    let external = External {
+        study: access.study.id,
+        by: access.user.id,
+        set,
+        name: upload.field("name"),
+        file_name: &upload.file_name,
+        bytes,
+    };
+    Ok(state.inference().register(external).await?)
 }
 
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/models", tag = "models",
@@ -144,7 +150,7 @@ async fn get_api(
     access: StudyAccess<Manage>,
 ) -> HttpResult<Json<ModelView>> {
     let model = models::get(&state.store.db, ModelId(access.target)).await?;
-    Ok(Json(view(model)?))
+    Ok(Json(view(model)))
 }
 
 #[utoipa::path(delete, path = "/api/v1/models/{model_id}", tag = "models",
@@ -153,16 +159,9 @@ async fn delete_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
 ) -> HttpResult<StatusCode> {
-    remove(&state, ModelId(access.target)).await?;
+    let model = models::get(&state.store.db, ModelId(access.target)).await?;
+    state.inference().remove(&model).await?;
     Ok(StatusCode::NO_CONTENT)
-}
-
-/// Deletes the model and drops its ONNX Runtime sessions.
-async fn remove(state: &AppState, id: ModelId) -> HttpResult<()> {
-    let model = models::get(&state.store.db, id).await?;
-    models::delete(&state.store, model.id).await?;
-    state.pools.remove(&model.blob_sha256);
-    Ok(())
 }
 
 /// The networks as safetensors: `fold1` … `foldN` and `all`, each with its
@@ -194,70 +193,19 @@ struct CompareQuery {
     inputs: Option<String>,
 }
 
-/// Both models' results and their agreement.
-#[derive(Serialize, utoipa::ToSchema)]
-struct Comparison {
-    model: Model,
-    other: Model,
-    /// Which windows the agreement is over.
-    inputs: SimilarityInputs,
-    step: usize,
-    similarity: Similarity,
-}
-
-async fn compare(
-    state: &AppState,
-    study: &Study,
-    model: ModelId,
-    q: &CompareQuery,
-) -> HttpResult<Comparison> {
-    let model = model_in(state, study, model).await?;
-    let other = model_in(state, study, ModelId(q.other)).await?;
-    if model.label_set != other.label_set {
-        return Err(Invalid::new(
-            "other",
-            format!(
-                "models of different label sets ({} and {}) do not decide between the same labels",
-                model.label_set, other.label_set
-            ),
-        )
-        .into());
+impl CompareQuery {
+    fn pair(self, model: ModelId) -> HttpResult<Pair> {
+        Ok(Pair {
+            model,
+            other: ModelId(self.other),
+            step: self.step,
+            inputs: self
+                .inputs
+                .as_deref()
+                .map(SimilarityInputs::parse)
+                .transpose()?,
+        })
     }
-    let step = q.step.unwrap_or(5);
-    if !(1..=1000).contains(&step) {
-        return Err(Invalid::new("step", "must be 1 to 1000").into());
-    }
-    let specs: Vec<DatasetSpec> = [&model, &other]
-        .iter()
-        .filter_map(|m| serde_json::from_value(m.spec.as_ref()?.0.clone()).ok())
-        .collect();
-    let inputs = q
-        .inputs
-        .as_deref()
-        .map_or(Ok(SimilarityInputs::Test), SimilarityInputs::parse)?;
-    let x = crate::app::datasets::similarity_windows(
-        &state.store,
-        study.id,
-        &specs.iter().collect::<Vec<_>>(),
-        step,
-        inputs,
-    )
-    .await?;
-    let (a, b) = (
-        networks(state, &model, Networks::Folds).await?,
-        networks(state, &other, Networks::Folds).await?,
-    );
-    let similarity = tokio::task::spawn_blocking(move || similarity(&a, &b, &x))
-        .await
-        .map_err(HttpError::internal)?
-        .map_err(HttpError::internal)?;
-    Ok(Comparison {
-        model,
-        other,
-        inputs,
-        step,
-        similarity,
-    })
 }
 
 /// How often two models make the same top-1 decision on the same scene: every fold network
@@ -271,8 +219,8 @@ async fn similarity_api(
     access: StudyAccess<Manage>,
     Query(q): Query<CompareQuery>,
 ) -> HttpResult<Json<Comparison>> {
-    let model = ModelId(access.target);
-    Ok(Json(compare(&state, &access.study, model, &q).await?))
+    let pair = q.pair(ModelId(access.target))?;
+    Ok(Json(compare(&state.store, access.study.id, pair).await?))
 }
 
 /// A table of shaded cells: a confusion matrix or the fold pairs' agreement.
@@ -383,10 +331,10 @@ async fn external_page(
     ctx: PageCtx,
     request: axum::extract::Request,
 ) -> HttpResult<Response> {
-    let limit = super::inference::model_limit(&state);
+    let limit = model_limit(&state);
     let registered =
-        match super::upload::receive_within(&state, request, "an ONNX model file", limit).await {
-            Ok(upload) => super::inference::register(&state, &access, &upload).await,
+        match upload::receive_within(&state, request, "an ONNX model file", limit).await {
+            Ok(upload) => register(&state, &access, &upload).await,
             Err(e) => Err(e),
         };
     match registered {
@@ -439,7 +387,7 @@ async fn show_page(
         confusion: run.as_ref().map(confusion),
         run,
         others,
-        view: view(model)?,
+        view: view(model),
     }))
 }
 
@@ -477,8 +425,9 @@ async fn compare_page(
         other: q.other,
         step: q.step,
         inputs: q.inputs,
-    };
-    let comparison = compare(&state, &access.study, ModelId(q.model), &pair).await?;
+    }
+    .pair(ModelId(q.model))?;
+    let comparison = compare(&state.store, access.study.id, pair).await?;
     Ok(ctx.ok(&ComparePage {
         ctx: ctx.clone(),
         study: access.study,
@@ -492,7 +441,8 @@ async fn delete_page(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
 ) -> HttpResult<Response> {
-    remove(&state, ModelId(access.target)).await?;
+    let model = models::get(&state.store.db, ModelId(access.target)).await?;
+    state.inference().remove(&model).await?;
     Ok(redirect(
         &format!("/studies/{}/models", access.study.id),
         Some("Model deleted."),

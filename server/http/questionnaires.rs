@@ -14,13 +14,15 @@ use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json};
 use super::render::{PageCtx, redirect};
 use super::{AppState, download};
+use crate::app;
 use crate::ids::{QuestionnaireId, VideoId};
 use crate::store::blobs::Pending;
-use crate::store::questionnaires::{self, ConditionDraft, Questionnaire, QuestionnaireDraft};
+use crate::store::questionnaires::{self, Questionnaire};
 use crate::store::studies::Study;
 use crate::store::videos::{self, Video};
-use crate::study::{Invalid, required_text};
-use crate::survey::{LIKERT, PAPER_STATEMENTS, Results, results};
+use crate::study::Invalid;
+use crate::survey::{ConditionDraft, Question, QuestionKind, QuestionnaireDraft};
+use crate::survey::{LIKERT, Results};
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -49,33 +51,10 @@ struct ImportResult {
 
 /// Checks an uploaded import file and stores its responses, or names every problem row.
 async fn import_csv(state: &AppState, id: QuestionnaireId, file: Pending) -> HttpResult<usize> {
-    let q = questionnaires::get(&state.store.db, id).await?;
-    let labels: Vec<String> = q.conditions.iter().map(|c| c.label.clone()).collect();
-    let statements = q.statements.len();
-    let path = file.path().to_owned();
-    // Read as a stream, off the async threads: an export of many respondents is large.
-    let parsed = tokio::task::spawn_blocking(move || {
-        let input = std::io::BufReader::new(std::fs::File::open(path)?);
-        Ok::<_, std::io::Error>(crate::survey::parse_import(input, &labels, statements))
-    })
-    .await
-    .map_err(HttpError::internal)?
-    .map_err(HttpError::internal)?;
+    let imported = app::questionnaires::import(&state.store, id, file.path().to_owned()).await;
+    // The upload's temporary file goes once the import is over, stored or refused.
     drop(file);
-    let imported = parsed.map_err(|problems| {
-        let shown: Vec<&str> = problems.iter().take(20).map(String::as_str).collect();
-        let more = problems.len().saturating_sub(shown.len());
-        let tail = if more > 0 {
-            format!(" (and {more} more)")
-        } else {
-            String::new()
-        };
-        Invalid::new(
-            "file",
-            format!("was not imported: {}{tail}", shown.join("; ")),
-        )
-    })?;
-    Ok(questionnaires::import_responses(&state.store.db, &q, &imported).await?)
+    Ok(imported?)
 }
 
 /// Imports complete responses from CSV in the long format of the export (responses
@@ -179,86 +158,6 @@ async fn invitations_page(
     }
 }
 
-/// Checks a draft against the study: two or more distinct videos of it, some statements.
-async fn validate(
-    state: &AppState,
-    study: &Study,
-    mut d: QuestionnaireDraft,
-) -> HttpResult<QuestionnaireDraft> {
-    d.title = required_text("title", &d.title, 200)?;
-    if d.statements.iter().all(|s| s.trim().is_empty()) {
-        d.statements = PAPER_STATEMENTS.iter().map(|s| (*s).to_owned()).collect();
-    }
-    d.statements = d
-        .statements
-        .iter()
-        .map(|s| s.trim().to_owned())
-        .filter(|s| !s.is_empty())
-        .collect();
-    if d.statements.iter().any(|s| s.chars().count() > 500) {
-        return Err(Invalid::new("statements", "must each be at most 500 characters").into());
-    }
-    if d.conditions.len() < 2 {
-        return Err(Invalid::new("conditions", "need at least two videos to compare").into());
-    }
-    if d.conditions.len() > crate::survey::MAX_CONDITIONS {
-        return Err(Invalid::new(
-            "conditions",
-            format!(
-                "can be at most {} videos: every respondent watches each of them",
-                crate::survey::MAX_CONDITIONS
-            ),
-        )
-        .into());
-    }
-    for (i, c) in d.conditions.iter_mut().enumerate() {
-        let video = videos::get(&state.store.db, c.video_id)
-            .await
-            .map_err(HttpError::not_found("video"))?;
-        // Another study's video is, for this study, no video at all.
-        if video.study_id != study.id {
-            return Err(HttpError::NotFound("video"));
-        }
-        c.label = if c.label.trim().is_empty() {
-            format!("Video {}", (b'A' + i as u8) as char)
-        } else {
-            c.label.trim().to_owned()
-        };
-        c.name = if c.name.trim().is_empty() {
-            video.title.clone()
-        } else {
-            c.name.trim().to_owned()
-        };
-    }
-    let mut labels: Vec<&str> = d.conditions.iter().map(|c| c.label.as_str()).collect();
-    labels.sort();
-    labels.dedup();
-    if labels.len() != d.conditions.len() {
-        return Err(Invalid::new(
-            "conditions",
-            "need distinct neutral names (Video A, Video B)",
-        )
-        .into());
-    }
-    for question in &mut d.questions {
-        question.label = required_text("questions", &question.label, 300)?;
-        if !matches!(question.kind.as_str(), "choice" | "number" | "text") {
-            return Err(Invalid::new("questions", "kinds are choice, number or text").into());
-        }
-        if question.kind == "choice" && question.choices().len() < 2 {
-            return Err(Invalid::new(
-                "questions",
-                format!("“{}” needs at least two options", question.label),
-            )
-            .into());
-        }
-    }
-    if d.max_responses.is_some_and(|m| m < 1) {
-        return Err(Invalid::new("max_responses", "must be at least 1").into());
-    }
-    Ok(d)
-}
-
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/questionnaires", tag = "questionnaires",
     params(("study_id" = i64, Path)), responses((status = 200, body = [Questionnaire])))]
 async fn list_api(
@@ -278,8 +177,7 @@ async fn create_api(
     access: StudyAccess<Manage>,
     Json(d): Json<QuestionnaireDraft>,
 ) -> HttpResult<(StatusCode, Json<Questionnaire>)> {
-    let d = validate(&state, &access.study, d).await?;
-    let id = questionnaires::save(&state.store.db, access.study.id, None, &d).await?;
+    let id = app::questionnaires::save(&state.store, access.study.id, None, d).await?;
     Ok((
         StatusCode::CREATED,
         Json(questionnaires::get(&state.store.db, id).await?),
@@ -329,12 +227,6 @@ async fn close_api(
     Ok(Json(questionnaires::get(&state.store.db, id).await?))
 }
 
-async fn compute(state: &AppState, q: &Questionnaire) -> HttpResult<Results> {
-    let rows = questionnaires::answer_rows(&state.store.db, q.id).await?;
-    let answers = questionnaires::complete_answers(&rows, q.conditions.len(), q.statements.len());
-    Ok(results(q.statements.len(), q.conditions.len(), &answers))
-}
-
 /// Per statement: mean (SD) per condition, paired t-test of the first two conditions, CI,
 /// d_z, Wilcoxon and Holm-adjusted p; the order check; n complete.
 #[utoipa::path(get, path = "/api/v1/questionnaires/{questionnaire_id}/results", tag = "questionnaires",
@@ -344,7 +236,7 @@ async fn results_api(
     access: StudyAccess<Manage>,
 ) -> HttpResult<Json<Results>> {
     let q = questionnaires::get(&state.store.db, QuestionnaireId(access.target)).await?;
-    Ok(Json(compute(&state, &q).await?))
+    Ok(Json(app::questionnaires::compute(&state.store, &q).await?))
 }
 
 /// Every answer of every complete response, one row each (long format).
@@ -355,81 +247,7 @@ async fn export_csv(
     access: StudyAccess<Manage>,
 ) -> HttpResult<Response> {
     let q = questionnaires::get(&state.store.db, QuestionnaireId(access.target)).await?;
-    let rows = questionnaires::answer_rows(&state.store.db, q.id).await?;
-    let mut out = crate::sheet::Sheet::default();
-    let header = [
-        "respondent",
-        "order",
-        "condition",
-        "condition_label",
-        "statement",
-        "statement_text",
-        "position_shown",
-        "answer",
-        "age",
-        "gender",
-        "started_at",
-        "completed_at",
-        "answered_at",
-    ];
-    // The extra questions' answers repeat on every row of their respondent, one column each.
-    let extra = questionnaires::question_answers(&state.store.db, q.id).await?;
-    let header: Vec<String> = header
-        .iter()
-        .map(|h| (*h).to_owned())
-        .chain(q.questions.iter().map(|x| x.label.clone()))
-        .collect();
-    out.row(&header);
-    let stamp = |t: i64| {
-        time::OffsetDateTime::from_unix_timestamp(t)
-            .ok()
-            .and_then(|d| {
-                d.format(&time::format_description::well_known::Rfc3339)
-                    .ok()
-            })
-            .unwrap_or_default()
-    };
-    for r in &rows {
-        let c = &q.conditions[r.condition_position as usize];
-        let order: String = r
-            .video_order
-            .0
-            .iter()
-            .map(|&i| {
-                q.conditions[i]
-                    .label
-                    .trim_start_matches("Video ")
-                    .to_owned()
-            })
-            .collect::<Vec<_>>()
-            .join("");
-        out.row(
-            [
-                r.response_id.to_string(),
-                order,
-                c.name.clone(),
-                c.label.clone(),
-                (r.statement_position + 1).to_string(),
-                q.statements[r.statement_position as usize].text.clone(),
-                (r.position + 1).to_string(),
-                r.value.to_string(),
-                r.age.map(|a| a.to_string()).unwrap_or_default(),
-                r.gender.clone().unwrap_or_default(),
-                stamp(r.started_at),
-                stamp(r.completed_at),
-                stamp(r.answered_at),
-            ]
-            .into_iter()
-            .chain(q.questions.iter().map(|x| {
-                extra
-                    .iter()
-                    .find(|(resp, qid, _)| *resp == r.response_id && *qid == x.id)
-                    .map(|(_, _, v)| v.clone())
-                    .unwrap_or_default()
-            })),
-        );
-    }
-    let body = out.finish();
+    let body = app::questionnaires::export(&state.store, &q).await?;
     Ok(download::csv(
         body,
         &format!("questionnaire-{}-responses.csv", q.id),
@@ -501,7 +319,7 @@ struct DraftForm {
 }
 
 /// `choice: Handedness | left, right` → a choice question with two options.
-fn parse_question(line: &str) -> Result<crate::store::questionnaires::Question, Invalid> {
+fn parse_question(line: &str) -> Result<Question, Invalid> {
     let (kind, rest) = line.split_once(':').ok_or_else(|| {
         Invalid::new(
             "questions",
@@ -509,9 +327,9 @@ fn parse_question(line: &str) -> Result<crate::store::questionnaires::Question, 
         )
     })?;
     let (label, options) = rest.split_once('|').unwrap_or((rest, ""));
-    Ok(crate::store::questionnaires::Question {
+    Ok(Question {
         id: 0,
-        kind: kind.trim().to_lowercase(),
+        kind: QuestionKind::parse(&kind.trim().to_lowercase())?,
         label: label.trim().to_owned(),
         options: options
             .split(',')
@@ -523,9 +341,9 @@ fn parse_question(line: &str) -> Result<crate::store::questionnaires::Question, 
 }
 
 /// The builder's text form of a question, the inverse of [`parse_question`].
-fn question_line(q: &crate::store::questionnaires::Question) -> String {
-    match q.kind.as_str() {
-        "choice" => format!("choice: {} | {}", q.label, q.choices().join(", ")),
+fn question_line(q: &Question) -> String {
+    match q.kind {
+        QuestionKind::Choice => format!("choice: {} | {}", q.label, q.choices().join(", ")),
         kind => format!("{kind}: {}", q.label),
     }
 }
@@ -612,18 +430,17 @@ async fn create_page(
     ctx: PageCtx,
     Form(form): Form<DraftForm>,
 ) -> HttpResult<Response> {
-    let checked = match form.draft() {
-        Ok(d) => validate(&state, &access.study, d).await,
+    let saved = match form.draft() {
+        Ok(d) => app::questionnaires::save(&state.store, access.study.id, None, d)
+            .await
+            .map_err(HttpError::from),
         Err(e) => Err(e.into()),
     };
-    match checked {
-        Ok(d) => {
-            let id = questionnaires::save(&state.store.db, access.study.id, None, &d).await?;
-            Ok(redirect(
-                &format!("/questionnaires/{id}"),
-                Some("Questionnaire created as a draft. Check it, then publish."),
-            ))
-        }
+    match saved {
+        Ok(id) => Ok(redirect(
+            &format!("/questionnaires/{id}"),
+            Some("Questionnaire created as a draft. Check it, then publish."),
+        )),
         Err(HttpError::Invalid(invalid)) => {
             let db = &state.store.db;
             let page = ListPage {
@@ -700,7 +517,7 @@ async fn show(
 ) -> HttpResult<Response> {
     let db = &state.store.db;
     let q = questionnaires::get(db, id).await?;
-    let results = compute(state, &q).await?;
+    let results = app::questionnaires::compute(&state.store, &q).await?;
     let rows = results
         .statements
         .iter()
@@ -797,18 +614,17 @@ async fn update_page(
     Form(form): Form<DraftForm>,
 ) -> HttpResult<Response> {
     let id = QuestionnaireId(access.target);
-    let checked = match form.draft() {
-        Ok(d) => validate(&state, &access.study, d).await,
+    let saved = match form.draft() {
+        Ok(d) => app::questionnaires::save(&state.store, access.study.id, Some(id), d)
+            .await
+            .map_err(HttpError::from),
         Err(e) => Err(e.into()),
     };
-    match checked {
-        Ok(d) => {
-            questionnaires::save(&state.store.db, access.study.id, Some(id), &d).await?;
-            Ok(redirect(
-                &format!("/questionnaires/{id}"),
-                Some("Questionnaire saved."),
-            ))
-        }
+    match saved {
+        Ok(_) => Ok(redirect(
+            &format!("/questionnaires/{id}"),
+            Some("Questionnaire saved."),
+        )),
         Err(HttpError::Invalid(invalid)) => {
             show(&state, &ctx, access.study, id, Some(invalid), Vec::new()).await
         }

@@ -10,18 +10,19 @@ use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
 use super::auth::{Manage, Staff, StudyAccess};
+use super::download::Format;
 use super::error::{HttpError, HttpResult};
 use super::extract::{Json, Query};
 use super::render::{PageCtx, redirect};
 use super::upload;
 use super::{AppState, download};
-use crate::app::import::{ImportSettings, Imported, import};
+use crate::app::import::{self, ImportSettings, Imported, Who};
 use crate::gaze::GazeFrame;
 use crate::ids::{ParticipantId, RecordingId, VideoId};
 use crate::store::recordings::{self, Recording};
 use crate::store::studies::Study;
 use crate::store::videos::{self, Video};
-use crate::store::{StoreError, members, participants};
+use crate::store::{StoreError, participants};
 use crate::study::Invalid;
 
 pub fn routes() -> OpenApiRouter<AppState> {
@@ -52,6 +53,37 @@ struct ImportForm {
     settings: Option<ImportSettings>,
 }
 
+/// The import's participant fields: an id, or a code.
+fn who(upload: &upload::Upload) -> HttpResult<Who> {
+    Ok(
+        match (
+            upload.field("participant"),
+            upload.field("participant_code"),
+        ) {
+            ("", "") => return Err(Invalid::new("participant", "is required").into()),
+            ("", code) => Who::Code(code.to_owned()),
+            (id, _) => Who::Id(
+                id.parse()
+                    .map(ParticipantId)
+                    .map_err(|_| Invalid::new("participant", "must be a participant id"))?,
+            ),
+        },
+    )
+}
+
+/// The import's videos, in the order of the file's blocks.
+fn video_ids(upload: &upload::Upload) -> HttpResult<Vec<VideoId>> {
+    upload
+        .list("video")
+        .iter()
+        .map(|raw| {
+            raw.parse().map(VideoId).map_err(|_| {
+                HttpError::from(Invalid::new("video", format!("'{raw}' is not a video id")))
+            })
+        })
+        .collect()
+}
+
 /// Imports an EyeLink file for a participant: each block with a video onset becomes a
 /// recording of the next listed video, with its gaze per video frame.
 #[utoipa::path(post, path = "/api/v1/recordings", tag = "recordings",
@@ -64,63 +96,20 @@ async fn upload_api(
     request: Request,
 ) -> HttpResult<(StatusCode, Json<Imported>)> {
     let upload = upload::receive(&state, request, "an EyeLink ASC file or sample report").await?;
-    let db = &state.store.db;
-    let participant = match (
-        upload.field("participant"),
-        upload.field("participant_code"),
-    ) {
-        ("", "") => return Err(Invalid::new("participant", "is required").into()),
-        ("", code) => {
-            let video: i64 = upload
-                .list("video")
-                .first()
-                .and_then(|v| v.parse().ok())
-                .ok_or_else(|| Invalid::new("video", "is required"))?;
-            let study = members::study_of_video(db, VideoId(video))
-                .await
-                .map_err(HttpError::not_found("video"))?;
-            participants::list(db, study)
-                .await?
-                .into_iter()
-                .find(|p| p.code == code)
-                // Whether the code exists in a study the caller cannot see is not theirs
-                // to learn: the membership check below answers for both.
-                .ok_or(HttpError::NotFound("participant"))?
-        }
-        (id, _) => {
-            let id: i64 = id
-                .parse()
-                .map_err(|_| Invalid::new("participant", "must be a participant id"))?;
-            participants::get(db, ParticipantId(id))
-                .await
-                .map_err(HttpError::not_found("participant"))?
-        }
-    };
+    let (who, videos) = (who(&upload)?, video_ids(&upload)?);
+    let participant = import::participant(&state.store, who, videos.first().copied()).await?;
     // The same membership rule as every study route: a foreign study is "not found".
     if !super::auth::may_see(&state, &user, participant.study_id).await? {
         return Err(HttpError::NotFound("participant"));
     }
-    let mut chosen = Vec::new();
-    for raw in upload.list("video") {
-        let id: i64 = raw
-            .parse()
-            .map_err(|_| Invalid::new("video", format!("'{raw}' is not a video id")))?;
-        let video = videos::get(db, VideoId(id))
-            .await
-            .map_err(HttpError::not_found("video"))?;
-        // Another study's video is, for this participant, no video at all.
-        if video.study_id != participant.study_id {
-            return Err(HttpError::NotFound("video"));
-        }
-        chosen.push(video);
-    }
+    let chosen = import::study_videos(&state.store, participant.study_id, &videos).await?;
     let mut settings: ImportSettings = match upload.field("settings") {
         "" => ImportSettings::default(),
         json => serde_json::from_str(json).map_err(|e| Invalid::new("settings", e.to_string()))?,
     };
     settings.max_text_bytes = state.config.max_decompressed_bytes;
     let name = upload.file_name.clone();
-    let imported = import(
+    let imported = import::import(
         &state.store,
         participant.study_id,
         participant.id,
@@ -197,8 +186,8 @@ async fn frames_api(
     let recording = recordings::get(&state.store.db, id).await?;
     let video = videos::get(&state.store.db, recording.video_id).await?;
     let frames = recordings::frames(&state.store.db, id).await?;
-    match q.format.as_deref() {
-        Some("csv") => {
+    match Format::negotiate(q.format.as_deref(), &[Format::Json, Format::Csv])? {
+        Format::Csv => {
             let mut out = String::from("frame,x,y,valid\n");
             for (k, f) in frames.iter().enumerate() {
                 let num = |v: Option<f32>| v.map(|v| format!("{v:.2}")).unwrap_or_default();
@@ -206,7 +195,7 @@ async fn frames_api(
             }
             Ok(download::csv(out, &format!("recording-{id}-frames.csv")))
         }
-        None | Some("json") => Ok(Json(Frames {
+        _ => Ok(Json(Frames {
             recording_id: id,
             fps: video.fps,
             frame_count: frames.len(),
@@ -215,9 +204,6 @@ async fn frames_api(
             valid: frames.iter().map(|f| f.valid).collect(),
         })
         .into_response()),
-        Some(other) => Err(HttpError::BadRequest(format!(
-            "format must be json or csv, not '{other}'"
-        ))),
     }
 }
 

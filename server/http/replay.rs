@@ -2,8 +2,6 @@
 //! participants looked, the agreement between the two, as a page that plays the video with
 //! the model's target outlined, as JSON and as CSV.
 
-use std::sync::Arc;
-
 use askama::Template;
 use axum::extract::State;
 use axum::response::{IntoResponse, Response};
@@ -12,23 +10,19 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
+use super::download::Format;
 use super::error::{HttpError, HttpResult};
 use super::extract::Query;
-use super::inference::{decide_all, loaded};
 use super::labels::{Timeline, runs, timeline};
-use super::models::set_of;
 use super::render::PageCtx;
 use super::{AppState, download};
-use crate::app;
-use crate::app::labels::Labelled;
+use crate::app::replay::{self, Replay};
 use crate::gaze::labels::{self, LabelSet};
 use crate::ids::{ModelId, RecordingId, VideoId};
-use crate::infer::replay::{Agreement, ReplayFrame, replay};
-use crate::infer::target::Decision;
-use crate::learn::WINDOW;
+use crate::infer::replay::{Agreement, ReplayFrame};
 use crate::store::models::{self, Model};
 use crate::store::studies::Study;
-use crate::store::{scenes, videos};
+use crate::store::videos;
 use crate::study::Group;
 use crate::study::Invalid;
 
@@ -46,80 +40,6 @@ struct ReplayQuery {
     video: Option<i64>,
     /// `json` (default) or `csv`.
     format: Option<String>,
-}
-
-/// A model's decisions over a video and the participants' labels.
-struct Run {
-    model: Model,
-    video: videos::Video,
-    set: LabelSet,
-    /// The decision for frame 30 + k at k.
-    decisions: Vec<Decision>,
-    people: Vec<Labelled>,
-    frames: Vec<ReplayFrame>,
-    agreement: Agreement,
-}
-
-async fn run(state: &AppState, study: &Study, model: ModelId, video: i64) -> HttpResult<Run> {
-    let model = models::get(&state.store.db, model).await?;
-    let video = match videos::get(&state.store.db, VideoId(video)).await {
-        Ok(v) if v.study_id == study.id => v,
-        // Another study's video is, for this study, no video at all.
-        Ok(_) | Err(crate::store::StoreError::NotFound) => {
-            return Err(HttpError::NotFound("video"));
-        }
-        Err(e) => return Err(e.into()),
-    };
-    let set = set_of(&model)?;
-    let (_, scene) = scenes::get(&state.store.db, video.id).await?;
-    let features = crate::scene::features(&scene, video.frame_count as u32);
-    if features.len() <= WINDOW {
-        return Err(Invalid::new(
-            "video",
-            format!(
-                "a replay needs more than {WINDOW} frames; this video has {}",
-                features.len()
-            ),
-        )
-        .into());
-    }
-    let loaded = loaded(state, &model).await?;
-    let names = set.names();
-    // In batches of 256 windows, the batch ONNX Runtime runs fastest at, each one call
-    // under the inference bounds.
-    let features = Arc::new(features);
-    let mut decisions = Vec::with_capacity(features.len() - WINDOW);
-    for batch in (0..features.len() - WINDOW).collect::<Vec<_>>().chunks(256) {
-        let (loaded, names, features) = (loaded.clone(), names.clone(), features.clone());
-        let batch = batch.to_vec();
-        let found = state
-            .pools
-            .call(Some(&model.blob_sha256), move |stop| {
-                let x: Vec<f32> = batch
-                    .iter()
-                    .flat_map(|s| features[*s..s + WINDOW].iter().flatten().copied())
-                    .collect();
-                Ok(decide_all(&names, &loaded.probabilities(&x, stop)?, &x))
-            })
-            .await?;
-        decisions.extend(found);
-    }
-    let (_, people) = app::labels::study_labels(&state.store, study.id, Some(video.id)).await?;
-    let indices: Vec<Vec<Option<usize>>> = people
-        .iter()
-        .map(|l| labels::indices(&l.labels, set))
-        .collect();
-    let targets: Vec<usize> = decisions.iter().map(|d| d.index).collect();
-    let (frames, agreement) = replay(&targets, &indices, video.frame_count as usize);
-    Ok(Run {
-        model,
-        video,
-        set,
-        decisions,
-        people,
-        frames,
-        agreement,
-    })
 }
 
 #[derive(Serialize, utoipa::ToSchema)]
@@ -159,103 +79,91 @@ struct ReplayView {
     frames: Vec<FrameView>,
 }
 
-impl Run {
-    fn decision(&self, frame: usize) -> Option<&Decision> {
-        frame
-            .checked_sub(WINDOW)
-            .and_then(|k| self.decisions.get(k))
-    }
-
-    fn view(&self) -> ReplayView {
-        let names = self.set.names();
-        ReplayView {
-            model_id: self.model.id,
-            video_id: self.video.id,
-            label_set: self.set,
-            fps: self.video.fps,
-            agreement: self.agreement.model,
-            people_agreement: self.agreement.people,
-            participants: self
-                .people
-                .iter()
-                .zip(&self.agreement.participants)
-                .map(|(l, a)| ParticipantAgreement {
-                    recording_id: l.recording.id,
-                    code: l.recording.participant_code.clone(),
-                    group: l.recording.participant_group,
-                    agreement: *a,
-                })
-                .collect(),
-            frames: self
-                .frames
-                .iter()
-                .map(|f| FrameView {
-                    frame: f.frame,
-                    target: f.target.map(|t| names[t].clone()),
-                    region: f.target.and_then(|t| self.set.slot(t)).map(|s| s.name()),
-                    yaw_deg: self.decision(f.frame).and_then(|d| d.yaw_deg),
-                    labelled: f.labelled,
-                    agreeing: f.agreeing,
-                })
-                .collect(),
-            labels: names,
-        }
-    }
-
-    /// One row per frame: the model's target, yaw and probabilities, the participants'
-    /// agreement, and each participant's label.
-    fn csv(&self) -> Vec<u8> {
-        let names = self.set.names();
-        let header = ["frame", "time_s", "model_target", "yaw_deg"]
-            .map(String::from)
-            .into_iter()
-            .chain(names.iter().map(|n| format!("p_{n}")))
-            .chain(["labelled", "agreeing"].map(String::from))
-            .chain(
-                self.people
-                    .iter()
-                    .map(|l| l.recording.participant_code.clone()),
-            )
-            .collect();
-        let people: Vec<Vec<Option<String>>> = self
+fn view(run: &Replay) -> ReplayView {
+    let names = run.set.names();
+    ReplayView {
+        model_id: run.model.id,
+        video_id: run.video.id,
+        label_set: run.set,
+        fps: run.video.fps,
+        agreement: run.agreement.model,
+        people_agreement: run.agreement.people,
+        participants: run
             .people
             .iter()
-            .map(|l| {
-                l.labels
-                    .iter()
-                    .map(|x| labels::name(*x, self.set))
-                    .collect()
+            .zip(&run.agreement.participants)
+            .map(|(l, a)| ParticipantAgreement {
+                recording_id: l.recording.id,
+                code: l.recording.participant_code.clone(),
+                group: l.recording.participant_group,
+                agreement: *a,
             })
-            .collect();
-        let records = self.frames.iter().map(|f| {
-            let d = self.decision(f.frame);
-            let mut row = vec![
-                f.frame.to_string(),
-                format!("{:.3}", f.frame as f64 / self.video.fps),
-                d.map(|d| d.target.clone()).unwrap_or_default(),
-                d.and_then(|d| d.yaw_deg)
-                    .map(|y| y.to_string())
-                    .unwrap_or_default(),
-            ];
-            row.extend((0..names.len()).map(|k| {
-                d.map(|d| format!("{:.6}", d.probabilities[k]))
-                    .unwrap_or_default()
-            }));
-            row.push(f.labelled.to_string());
-            row.push(f.agreeing.to_string());
-            row.extend(
-                people
-                    .iter()
-                    .map(|p| p.get(f.frame).cloned().flatten().unwrap_or_default()),
-            );
-            row
-        });
-        crate::sheet::csv_bytes(header, records)
+            .collect(),
+        frames: run
+            .frames
+            .iter()
+            .map(|f| FrameView {
+                frame: f.frame,
+                target: f.target.map(|t| names[t].clone()),
+                region: f.target.and_then(|t| run.set.slot(t)).map(|s| s.name()),
+                yaw_deg: run.decision(f.frame).and_then(|d| d.yaw_deg),
+                labelled: f.labelled,
+                agreeing: f.agreeing,
+            })
+            .collect(),
+        labels: names,
     }
 }
 
-fn video_of(q: &ReplayQuery) -> HttpResult<i64> {
+/// One row per frame: the model's target, yaw and probabilities, the participants'
+/// agreement, and each participant's label.
+fn csv(run: &Replay) -> Vec<u8> {
+    let names = run.set.names();
+    let header = ["frame", "time_s", "model_target", "yaw_deg"]
+        .map(String::from)
+        .into_iter()
+        .chain(names.iter().map(|n| format!("p_{n}")))
+        .chain(["labelled", "agreeing"].map(String::from))
+        .chain(
+            run.people
+                .iter()
+                .map(|l| l.recording.participant_code.clone()),
+        )
+        .collect();
+    let people: Vec<Vec<Option<String>>> = run
+        .people
+        .iter()
+        .map(|l| l.labels.iter().map(|x| labels::name(*x, run.set)).collect())
+        .collect();
+    let records = run.frames.iter().map(|f| {
+        let d = run.decision(f.frame);
+        let mut row = vec![
+            f.frame.to_string(),
+            format!("{:.3}", f.frame as f64 / run.video.fps),
+            d.map(|d| d.target.clone()).unwrap_or_default(),
+            d.and_then(|d| d.yaw_deg)
+                .map(|y| y.to_string())
+                .unwrap_or_default(),
+        ];
+        row.extend((0..names.len()).map(|k| {
+            d.map(|d| format!("{:.6}", d.probabilities[k]))
+                .unwrap_or_default()
+        }));
+        row.push(f.labelled.to_string());
+        row.push(f.agreeing.to_string());
+        row.extend(
+            people
+                .iter()
+                .map(|p| p.get(f.frame).cloned().flatten().unwrap_or_default()),
+        );
+        row
+    });
+    crate::sheet::csv_bytes(header, records)
+}
+
+fn video_of(q: &ReplayQuery) -> HttpResult<VideoId> {
     q.video
+        .map(VideoId)
         .ok_or_else(|| Invalid::new("video", "choose the video to replay the model over").into())
 }
 
@@ -268,15 +176,22 @@ async fn replay_api(
     access: StudyAccess<Manage>,
     Query(q): Query<ReplayQuery>,
 ) -> HttpResult<Response> {
-    let run = run(&state, &access.study, ModelId(access.target), video_of(&q)?).await?;
-    match q.format.as_deref() {
-        None | Some("json") => Ok(axum::Json(run.view()).into_response()),
-        Some("csv") => Ok(download::csv(
-            run.csv(),
-            &format!("replay-model-{}-video-{}.csv", run.model.id, run.video.id),
-        )),
-        Some(other) => Err(download::unknown_format(other, "json or csv")),
-    }
+    let run = replay::run(
+        state.inference(),
+        access.study.id,
+        ModelId(access.target),
+        video_of(&q)?,
+    )
+    .await?;
+    Ok(
+        match Format::negotiate(q.format.as_deref(), &[Format::Json, Format::Csv])? {
+            Format::Json => axum::Json(view(&run)).into_response(),
+            _ => download::csv(
+                csv(&run),
+                &format!("replay-model-{}-video-{}.csv", run.model.id, run.video.id),
+            ),
+        },
+    )
 }
 
 #[derive(Template)]
@@ -351,15 +266,17 @@ async fn replay_page(
     let all = videos::list(&state.store.db, access.study.id).await?;
     let (chosen, error) = match q.video {
         None => (None, None),
-        Some(v) => match run(&state, &access.study, model.id, v).await {
-            Ok(run) => (Some(chosen(run)?), None),
-            // A refusal (another study's video, too short, no ONNX Runtime) is said on the
-            // page, with the form to choose again.
-            Err(e) if !matches!(e, HttpError::Internal(_)) => {
-                (None, Some((e.status(), e.to_string())))
+        Some(v) => {
+            match replay::run(state.inference(), access.study.id, model.id, VideoId(v)).await {
+                Ok(run) => (Some(chosen(run)?), None),
+                // A refusal (another study's video, too short, no ONNX Runtime) is said on the
+                // page, with the form to choose again.
+                Err(e) => match HttpError::from(e) {
+                    e @ HttpError::Internal(_) => return Err(e),
+                    e => (None, Some((e.status(), e.to_string()))),
+                },
             }
-            Err(e) => return Err(e),
-        },
+        }
     };
     let page = ReplayPage {
         ctx: ctx.clone(),
@@ -376,10 +293,10 @@ async fn replay_page(
     })
 }
 
-fn chosen(run: Run) -> HttpResult<Chosen> {
+fn chosen(run: Replay) -> HttpResult<Chosen> {
     let targets: Vec<Option<usize>> = run.frames.iter().map(|f| f.target).collect();
     // Inside a <script> element: no "</script>" may appear, so every '<' is escaped.
-    let json = serde_json::to_string(&run.view())
+    let json = serde_json::to_string(&view(&run))
         .map_err(HttpError::internal)?
         .replace('<', "\\u003c");
     Ok(Chosen {

@@ -15,12 +15,14 @@ use super::auth::ClientIp;
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Path, Query};
 use super::render::{asset_version, redirect};
-use crate::account::{new_secret, secret_hash};
+use crate::account::secret_hash;
+use crate::app;
 use crate::ids::{ConditionId, StatementId};
 use crate::store::now;
-use crate::store::questionnaires::{self, Demographics, Questionnaire, Response as Resp};
+use crate::store::questionnaires::{self, Questionnaire, Response as Resp};
 use crate::store::{StoreError, videos};
-use crate::survey::{LIKERT, Stage, likert};
+use crate::survey::respondent::{self, AnswerError, Demographics, GENDERS};
+use crate::survey::{LIKERT, Stage};
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -32,8 +34,6 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(answers))
         .routes(routes!(video))
 }
-
-const GENDERS: [&str; 4] = ["female", "male", "diverse", "prefer not to say"];
 
 fn cookie_name(slug: &str) -> String {
     format!("gazelab_q_{slug}")
@@ -197,55 +197,46 @@ async fn start(
     throttle(&state, ip)?;
     // The form may be empty (no code field at all), so it is read leniently.
     let invite = CodeForm {
-        code: form_urlencoded::parse(&body)
-            .find(|(k, _)| k == "code")
-            .map(|(_, v)| v.into_owned())
-            .unwrap_or_default(),
+        code: respondent::field(
+            &form_urlencoded::parse(&body)
+                .into_owned()
+                .collect::<Vec<_>>(),
+            "code",
+        )
+        .to_owned(),
     };
     let q = questionnaire(&state, &slug).await?;
     if let Some(answer) = resume_or_closed(&state, &q, &headers).await? {
         return Ok(answer);
     }
-    let (codes, _) = questionnaires::invitation_counts(&state.store.db, q.id).await?;
-    let invitation = if codes > 0 {
-        let code = crate::survey::invitation::normalise(&invite.code);
-        let hash = secret_hash(&code);
-        if code.is_empty() || !questionnaires::invitation_open(&state.store.db, q.id, &hash).await?
-        {
-            let page = ConsentPage {
-                q: &q,
-                minutes: minutes(&state, &q).await?,
-                code: invite.code.clone(),
-                needs_code: true,
-                error: Some("This invitation code is not valid or has already been used.".into()),
-                asset_version: asset_version(),
-            };
-            return Ok(html(StatusCode::FORBIDDEN, &page));
-        }
-        Some(hash)
-    } else {
-        None
+    let Some(secret) = app::questionnaires::start_response(&state.store, &q, &invite.code).await?
+    else {
+        let page = ConsentPage {
+            q: &q,
+            minutes: minutes(&state, &q).await?,
+            code: invite.code.clone(),
+            needs_code: true,
+            error: Some("This invitation code is not valid or has already been used.".into()),
+            asset_version: asset_version(),
+        };
+        return Ok(html(StatusCode::FORBIDDEN, &page));
     };
-    let secret = new_secret();
-    questionnaires::start(
-        &state.store.db,
-        &q,
-        &secret_hash(&secret),
-        invitation.as_deref(),
-    )
-    .await?;
-    let cookie = Cookie::build((cookie_name(&slug), secret))
+    let mut response = redirect(&format!("/q/{slug}/step"), None);
+    response
+        .headers_mut()
+        .append(SET_COOKIE, respondent_cookie(&state, &slug, secret)?);
+    Ok(response)
+}
+
+/// The cookie that carries a respondent's secret, for this questionnaire's pages only.
+fn respondent_cookie(state: &AppState, slug: &str, secret: String) -> HttpResult<HeaderValue> {
+    let cookie = Cookie::build((cookie_name(slug), secret))
         .path(format!("/q/{slug}"))
         .http_only(true)
         .same_site(SameSite::Lax)
         .secure(state.config.secure_cookies)
         .max_age(time::Duration::days(30));
-    let mut response = redirect(&format!("/q/{slug}/step"), None);
-    response.headers_mut().append(
-        SET_COOKIE,
-        HeaderValue::from_str(&cookie.to_string()).map_err(HttpError::internal)?,
-    );
-    Ok(response)
+    HeaderValue::from_str(&cookie.to_string()).map_err(HttpError::internal)
 }
 
 enum View {
@@ -389,70 +380,27 @@ fn out_of_turn() -> HttpError {
     )
 }
 
-struct DemographicsForm {
-    age: String,
-    gender: String,
-}
-
 #[utoipa::path(post, path = "/q/{slug}/demographics", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303), (status = 422)))]
 async fn demographics(
     State(state): State<AppState>,
     ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
-    Form(fields): Form<Vec<(String, String)>>,
+    Form(form): Form<Vec<(String, String)>>,
 ) -> HttpResult<Response> {
     throttle(&state, ip)?;
-    let field = |name: &str| {
-        fields
-            .iter()
-            .find(|(k, _)| k == name)
-            .map_or("", |(_, v)| v.as_str())
-    };
-    let form = DemographicsForm {
-        age: field("age").to_owned(),
-        gender: field("gender").to_owned(),
-    };
     let q = questionnaire(&state, &slug).await?;
     let r = required(&state, &q, &headers).await?;
     if r.stage() != Stage::Demographics {
         return Err(out_of_turn());
     }
-    let age: Option<i64> = form
-        .age
-        .trim()
-        .parse()
-        .ok()
-        .filter(|a| (10..=120).contains(a));
-    let Some(age) = age else {
-        return ask_again(&state, &q, &r, "Please give your age in years (10–120).").await;
-    };
-    let Some(gender) = GENDERS.iter().find(|g| **g == form.gender.trim()) else {
-        return ask_again(&state, &q, &r, "Please choose one of the gender options.").await;
-    };
-    let mut extra = Vec::with_capacity(q.questions.len());
-    for question in &q.questions {
-        match question.check(field(&format!("question_{}", question.id))) {
-            Ok(value) => extra.push((question.id, value)),
-            Err(message) => {
-                return ask_again(&state, &q, &r, message).await;
-            }
+    match respondent::demographics(&form, &q.questions) {
+        Ok(given) => {
+            advance(&state, &q, &r, Some(&given), &[], None).await?;
+            Ok(redirect(&format!("/q/{slug}/step"), None))
         }
+        Err(message) => ask_again(&state, &q, &r, message).await,
     }
-    advance(
-        &state,
-        &q,
-        &r,
-        Some(&Demographics {
-            age: Some(age),
-            gender: Some((*gender).to_owned()),
-            extra,
-        }),
-        &[],
-        None,
-    )
-    .await?;
-    Ok(redirect(&format!("/q/{slug}/step"), None))
 }
 
 async fn advance(
@@ -528,47 +476,24 @@ async fn answers(
         return Err(out_of_turn());
     };
     let condition = &q.conditions[r.video_order.0[k]];
-    let order = &r.statement_orders.0[r.video_order.0[k]];
-    let mut chosen = Vec::with_capacity(q.statements.len());
-    for (key, value) in &form {
-        let Some(id) = key.strip_prefix('s').and_then(|id| id.parse::<i64>().ok()) else {
-            continue;
-        };
-        let Some(position) = order.iter().position(|&i| q.statements[i].id.0 == id) else {
-            return Err(HttpError::NotFound("statement"));
-        };
-        let value = likert(value).ok_or_else(|| {
-            crate::study::Invalid::new("answer", format!("answers are 1 to 5, not '{value}'"))
-        })?;
-        if chosen
-            .iter()
-            .any(|(_, s, _, _): &(ConditionId, StatementId, i64, u8)| s.0 == id)
-        {
-            return Err(crate::study::Invalid::new(
-                "statement",
-                format!("{key} is answered twice"),
-            )
-            .into());
-        }
-        chosen.push((condition.id, StatementId(id), position as i64, value));
-    }
-    if chosen.len() < q.statements.len() {
-        return ask_again(&state, &q, &r, "Please answer every statement.").await;
-    }
+    let shown: Vec<StatementId> = r.statement_orders.0[r.video_order.0[k]]
+        .iter()
+        .map(|&i| q.statements[i].id)
+        .collect();
     // The attention check sits among the first video's statements.
-    let attention_ok = match (&q.attention_text, q.attention_answer, k) {
-        (Some(_), Some(expected), 0) => {
-            let given = form
-                .iter()
-                .find(|(key, _)| key == "attention")
-                .and_then(|(_, v)| likert(v));
-            let Some(given) = given else {
-                return ask_again(&state, &q, &r, "Please answer every statement.").await;
-            };
-            Some(i64::from(given) == expected)
-        }
-        _ => None,
+    let attention = q
+        .attention_answer
+        .filter(|_| q.attention_text.is_some() && k == 0);
+    let (rated, attention_ok) = match respondent::ratings(&form, &shown, attention) {
+        Ok(rated) => rated,
+        Err(AnswerError::Unknown) => return Err(HttpError::NotFound("statement")),
+        Err(AnswerError::Invalid(e)) => return Err(e.into()),
+        Err(AnswerError::Incomplete(message)) => return ask_again(&state, &q, &r, message).await,
     };
+    let chosen: Vec<_> = rated
+        .into_iter()
+        .map(|(s, position, value)| (condition.id, s, position, value))
+        .collect();
     advance(&state, &q, &r, None, &chosen, attention_ok).await?;
     Ok(redirect(&format!("/q/{slug}/step"), None))
 }

@@ -10,8 +10,10 @@ use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
 
 use super::auth::{Annotate, StudyAccess, View};
+use super::download::Format;
 use super::error::{HttpError, HttpResult};
 use super::extract::{Json, Query};
+use super::versions::Versioned;
 use super::{AppState, download, upload};
 use crate::ids::VideoId;
 use crate::scene::cvat::CvatTrack;
@@ -61,11 +63,7 @@ async fn export_cvat(
         video.height as u32,
         video.frame_count as u32,
     );
-    Ok(download::file(
-        xml.into_bytes(),
-        "application/xml; charset=utf-8",
-        &format!("video-{id}-cvat.xml"),
-    ))
+    Ok(Format::Xml.file(xml.into_bytes(), &format!("video-{id}-cvat.xml")))
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
@@ -126,13 +124,6 @@ async fn import_cvat(
         version: saved.0.version,
         report,
     }))
-}
-
-#[derive(Serialize, Deserialize, utoipa::ToSchema)]
-pub(super) struct Versioned {
-    /// The version this document is based on (0 for a video never annotated).
-    pub(super) version: i64,
-    pub(super) scene: Scene,
 }
 
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene", tag = "scenes",
@@ -208,10 +199,13 @@ async fn patch_scene(
 
 #[derive(Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
-struct Format {
+struct FormatQuery {
     /// `json` (default), `csv` or `npy`.
     format: Option<String>,
 }
+
+/// What the dense per-frame tables are offered as.
+const DENSE: &[Format] = &[Format::Json, Format::Csv, Format::Npy];
 
 /// A float32 `.npy` file of `shape`.
 fn npy(shape: Vec<usize>, flat: Vec<f32>) -> HttpResult<Vec<u8>> {
@@ -231,72 +225,68 @@ async fn dense_inputs(state: &AppState, id: VideoId) -> HttpResult<(Scene, u32)>
 /// Every slot's box per frame (L13 order); `.npy` is float32 [frames, 13, 4] (x, y, w, h),
 /// NaN where not visible.
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/regions", tag = "scenes",
-    params(("video_id" = i64, Path), Format), responses((status = 200, description = "JSON, CSV or .npy")))]
+    params(("video_id" = i64, Path), FormatQuery), responses((status = 200, description = "JSON, CSV or .npy")))]
 async fn get_regions(
     State(state): State<AppState>,
     access: StudyAccess<View>,
-    Query(f): Query<Format>,
+    Query(f): Query<FormatQuery>,
 ) -> HttpResult<Response> {
     let id = VideoId(access.target);
     let (scene, frames) = dense_inputs(&state, id).await?;
     let rows = regions(&scene, frames);
-    match f.format.as_deref() {
-        None | Some("json") => {
+    match Format::negotiate(f.format.as_deref(), DENSE)? {
+        Format::Json => {
             let slots: Vec<String> = Slot::ALL.iter().map(|s| s.name()).collect();
             Ok(axum::Json(
                 serde_json::json!({"frame_count": frames, "slots": slots, "frames": rows}),
             )
             .into_response())
         }
-        Some("csv") => Ok(download::csv(
+        Format::Csv => Ok(download::csv(
             crate::scene::table::regions_csv(&rows),
             &format!("video-{id}-regions.csv"),
         )),
-        Some("npy") => {
+        _ => {
             let flat = rows
                 .iter()
                 .flatten()
                 .flat_map(|r| r.map_or([f32::NAN; 4], |r| [r.x, r.y, r.w, r.h]))
                 .collect();
-            Ok(download::file(
+            Ok(Format::Npy.file(
                 npy(vec![rows.len(), 13, 4], flat)?,
-                "application/octet-stream",
                 &format!("video-{id}-regions.npy"),
             ))
         }
-        Some(other) => Err(download::unknown_format(other, "json, csv or npy")),
     }
 }
 
 /// The 28 scene features per frame (person-major); `.npy` is float32 [frames, 28].
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/features", tag = "scenes",
-    params(("video_id" = i64, Path), Format), responses((status = 200, description = "JSON, CSV or .npy")))]
+    params(("video_id" = i64, Path), FormatQuery), responses((status = 200, description = "JSON, CSV or .npy")))]
 async fn get_features(
     State(state): State<AppState>,
     access: StudyAccess<View>,
-    Query(f): Query<Format>,
+    Query(f): Query<FormatQuery>,
 ) -> HttpResult<Response> {
     let id = VideoId(access.target);
     let (scene, frames) = dense_inputs(&state, id).await?;
     let rows = features(&scene, frames);
-    match f.format.as_deref() {
-        None | Some("json") => Ok(axum::Json(
+    match Format::negotiate(f.format.as_deref(), DENSE)? {
+        Format::Json => Ok(axum::Json(
             serde_json::json!({"frame_count": frames, "names": crate::scene::table::feature_names(), "frames": rows}),
         )
         .into_response()),
-        Some("csv") => Ok(download::csv(
+        Format::Csv => Ok(download::csv(
             crate::scene::table::features_csv(&rows),
             &format!("video-{id}-features.csv"),
         )),
-        Some("npy") => {
+        _ => {
             let flat = rows.iter().flatten().copied().collect();
-            Ok(download::file(
+            Ok(Format::Npy.file(
                 npy(vec![rows.len(), FEATURES], flat)?,
-                "application/octet-stream",
                 &format!("video-{id}-features.npy"),
             ))
         }
-        Some(other) => Err(download::unknown_format(other, "json, csv or npy")),
     }
 }
 

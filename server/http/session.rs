@@ -17,6 +17,8 @@ use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Query};
 use super::render::{PageCtx, redirect};
 use crate::account::{Password, normalise_email};
+use crate::ids::UserId;
+use crate::store::users::User;
 use crate::store::{sessions, users};
 
 pub fn routes() -> OpenApiRouter<AppState> {
@@ -102,61 +104,80 @@ async fn login(
             },
         )
     };
-    if let Err(wait) = state.logins.reserve(&email, ip) {
+    let user = match authenticate(&state, &email, ip, form.password).await? {
+        Ok(user) => user,
+        Err((status, why)) => return Ok(again(status, why)),
+    };
+    let mut response = redirect(&next, None);
+    response
+        .headers_mut()
+        .append(SET_COOKIE, new_session_cookie(&state, user.id).await?);
+    Ok(response)
+}
+
+/// Whether a login may go on and its password is right: the user, or the status and words
+/// of the refusal. Every attempt counts against the address and the account first.
+async fn authenticate(
+    state: &AppState,
+    email: &str,
+    ip: Option<std::net::IpAddr>,
+    password: String,
+) -> HttpResult<Result<User, (StatusCode, String)>> {
+    if let Err(wait) = state.logins.reserve(email, ip) {
         let minutes = wait.as_secs().div_ceil(60).max(1);
-        return Ok(again(
+        return Ok(Err((
             StatusCode::TOO_MANY_REQUESTS,
             format!("Too many failed logins. Try again in {minutes} minute(s)."),
-        ));
+        )));
     }
-    let found = users::credentials(&state.store.db, &email).await?;
-    let password = Password::new(form.password);
+    let found = users::credentials(&state.store.db, email).await?;
+    let password = Password::new(password);
     let (user, hash) = match found {
         Some((user, hash)) => (Some(user), hash),
         // Verify against a dummy hash so an unknown address takes as long as a known one.
         None => (None, dummy_hash().to_owned()),
     };
-    let Some(_turn) = state.logins.verifier(&email, ip).await else {
-        return Ok(again(
+    let Some(_turn) = state.logins.verifier(email, ip).await else {
+        return Ok(Err((
             StatusCode::TOO_MANY_REQUESTS,
             "The server is busy checking other logins. Try again in a moment.".into(),
-        ));
+        )));
     };
     let verified = tokio::task::spawn_blocking(move || password.verify(&hash))
         .await
         .map_err(HttpError::internal)?;
     let Some(user) = user.filter(|_| verified) else {
-        return Ok(again(
+        return Ok(Err((
             StatusCode::UNAUTHORIZED,
             "Wrong e-mail address or password.".into(),
-        ));
+        )));
     };
-    state.logins.succeeded(&email, ip);
+    state.logins.succeeded(email, ip);
     // Said only to someone who knows the password.
     if users::is_disabled(&state.store.db, user.id).await? {
-        return Ok(again(
+        return Ok(Err((
             StatusCode::FORBIDDEN,
             "This account is disabled. Ask an admin of this installation to enable it.".into(),
-        ));
+        )));
     }
+    Ok(Ok(user))
+}
+
+/// A new login session for the user, as its cookie.
+async fn new_session_cookie(state: &AppState, user: UserId) -> HttpResult<HeaderValue> {
     let ttl_s = state.config.session_hours * 3600;
     let life = sessions::Lifetime {
         ttl_s,
         idle_s: state.config.session_idle_minutes * 60,
     };
-    let session = sessions::create(&state.store.db, user.id, life).await?;
+    let session = sessions::create(&state.store.db, user, life).await?;
     let cookie = Cookie::build((SESSION_COOKIE, session.cookie_value))
         .path("/")
         .http_only(true)
         .same_site(SameSite::Lax)
         .secure(state.config.secure_cookies)
         .max_age(time::Duration::seconds(ttl_s));
-    let mut response = redirect(&next, None);
-    response.headers_mut().append(
-        SET_COOKIE,
-        HeaderValue::from_str(&cookie.to_string()).map_err(HttpError::internal)?,
-    );
-    Ok(response)
+    HeaderValue::from_str(&cookie.to_string()).map_err(HttpError::internal)
 }
 
 fn dummy_hash() -> &'static str {

@@ -12,7 +12,7 @@ use axum::http::header::CONTENT_LENGTH;
 
 use super::AppState;
 use super::error::{HttpError, HttpResult};
-use super::videos::human_bytes;
+use super::render::human_bytes;
 use crate::store::blobs::Pending;
 use crate::study::Invalid;
 

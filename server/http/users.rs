@@ -295,16 +295,30 @@ async fn change_page(
     Path(id): Path<i64>,
     Form(form): Form<ChangeForm>,
 ) -> HttpResult<Response> {
-    let id = UserId(id);
+    let done = apply(&state, UserId(id), &form).await;
+    match done {
+        Ok(flash) => Ok(redirect("/users", Some(&flash))),
+        Err(HttpError::Conflict(why)) => {
+            let page = UsersPage::new(&state, &ctx).await?;
+            let error = Some(Invalid::new("account", why));
+            Ok(ctx.render(StatusCode::CONFLICT, &UsersPage { error, ..page }))
+        }
+        Err(other) => Err(other),
+    }
+}
+
+/// Does what the account page's form asks (a role, disable or enable, revoke every
+/// credential) and says what was done.
+async fn apply(state: &AppState, id: UserId, form: &ChangeForm) -> HttpResult<String> {
     let email = users::get(&state.store.db, id).await?.email;
-    let done = match form.action.as_str() {
+    match form.action.as_str() {
         "role" => {
             let role: Role = form.role.parse()?;
             let body = AccountChange {
                 role: Some(role),
                 disabled: None,
             };
-            change(&state, id, &body)
+            change(state, id, &body)
                 .await
                 .map(|_| format!("{email} is now {role}."))
         }
@@ -314,7 +328,7 @@ async fn change_page(
                 role: None,
                 disabled: Some(disabled),
             };
-            change(&state, id, &body).await.map(|_| {
+            change(state, id, &body).await.map(|_| {
                 if disabled {
                     format!("{email} is disabled: signed out everywhere, tokens stopped.")
                 } else {
@@ -333,15 +347,6 @@ async fn change_page(
                 )
             }),
         _ => Err(Invalid::new("action", "must be role, disable, enable or revoke").into()),
-    };
-    match done {
-        Ok(flash) => Ok(redirect("/users", Some(&flash))),
-        Err(HttpError::Conflict(why)) => {
-            let page = UsersPage::new(&state, &ctx).await?;
-            let error = Some(Invalid::new("account", why));
-            Ok(ctx.render(StatusCode::CONFLICT, &UsersPage { error, ..page }))
-        }
-        Err(other) => Err(other),
     }
 }
 

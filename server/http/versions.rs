@@ -13,9 +13,16 @@ use super::auth::{Annotate, StudyAccess, View};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Json, Path};
 use super::render::{redirect, utc_minute};
-use super::scenes::Versioned;
 use crate::ids::VideoId;
 use crate::store::scenes::{self, SceneVersion};
+
+/// A scene document and the version it is (or is based on).
+#[derive(serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub(super) struct Versioned {
+    /// The version this document is based on (0 for a video never annotated).
+    pub(super) version: i64,
+    pub(super) scene: crate::scene::Scene,
+}
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()

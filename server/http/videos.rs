@@ -17,7 +17,7 @@ use super::auth::{Manage, StudyAccess, View};
 use super::deletion::{self, Cascade};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json, Query};
-use super::render::{PageCtx, redirect};
+use super::render::{PageCtx, human_bytes, redirect};
 use super::upload;
 use crate::ids::{StudyId, VideoId};
 use crate::media;
@@ -128,21 +128,6 @@ fn title_from_file_name(name: &str) -> String {
         "Untitled video".to_owned()
     } else {
         stem.to_owned()
-    }
-}
-
-pub fn human_bytes(n: u64) -> String {
-    const UNITS: [&str; 5] = ["bytes", "KiB", "MiB", "GiB", "TiB"];
-    let mut value = n as f64;
-    let mut unit = 0;
-    while value >= 1024.0 && unit < UNITS.len() - 1 {
-        value /= 1024.0;
-        unit += 1;
-    }
-    if unit == 0 {
-        format!("{n} bytes")
-    } else {
-        format!("{value:.1} {}", UNITS[unit])
     }
 }
 
@@ -414,11 +399,5 @@ mod tests {
         );
         assert_eq!(title_from_file_name("live.action.mp4"), "live.action");
         assert_eq!(title_from_file_name(""), "Untitled video");
-    }
-
-    #[test]
-    fn sizes_read_like_a_file_manager() {
-        assert_eq!(human_bytes(512), "512 bytes");
-        assert_eq!(human_bytes(4 << 30), "4.0 GiB");
     }
 }

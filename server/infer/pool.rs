@@ -188,7 +188,7 @@ pub(super) mod tests {
     use prost::Message;
 
     use super::*;
-    use crate::learn::model::{Architecture, Model};
+    use crate::learn::model::{Architecture, Layers};
     use crate::learn::network::Network;
     use crate::learn::onnx::{self, Description, proto};
 
@@ -203,7 +203,7 @@ pub(super) mod tests {
     /// The ONNX file of a seeded, untrained 5-label LSTM without standardisation.
     pub(crate) fn lstm_file(seed: u64) -> Vec<u8> {
         let network = Network {
-            model: Model::new(Architecture::Lstm, 5, seed, &Device::Cpu).unwrap(),
+            layers: Layers::new(Architecture::Lstm, 5, seed, &Device::Cpu).unwrap(),
             mean: [0.0; FEATURES],
             sd: [1.0; FEATURES],
         };
@@ -250,7 +250,7 @@ pub(super) mod tests {
                     sd[f] = 0.5 + f as f32 / 10.0;
                 }
                 let network = Network {
-                    model: Model::new(architecture, labels, 11, &Device::Cpu).unwrap(),
+                    layers: Layers::new(architecture, labels, 11, &Device::Cpu).unwrap(),
                     mean,
                     sd,
                 };

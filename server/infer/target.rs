@@ -37,6 +37,16 @@ pub fn person_of(label: &str) -> Option<usize> {
         .filter(|p| (1..=FEATURES / PER_PERSON).contains(p))
 }
 
+/// The decisions for windows `x` (each 30 frames of 28 raw features, one after the other)
+/// from their rows of `probabilities`.
+pub fn decide_all(labels: &[String], probabilities: &[Vec<f32>], x: &[f32]) -> Vec<Decision> {
+    probabilities
+        .iter()
+        .zip(x.chunks(crate::learn::WINDOW * FEATURES))
+        .map(|(p, w)| decide(labels, p, w))
+        .collect()
+}
+
 /// The decision for one window's `probabilities` over `labels`, with `window` its frames of
 /// 28 raw features, oldest first.
 pub fn decide(labels: &[String], probabilities: &[f32], window: &[f32]) -> Decision {

@@ -11,12 +11,14 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 
 use crate::gaze::labels::LabelSet;
-use crate::ids::{DatasetId, ModelId, StudyId};
+use tokio_util::sync::CancellationToken;
+
+use crate::ids::{DatasetId, JobId, ModelId, StudyId};
 use crate::learn::model::Architecture;
 use crate::learn::network::{self, Network};
 use crate::learn::train::{self, CvResult, Progress, TrainConfig, TrainError};
 use crate::store::jobs::JobStatus;
-use crate::store::{Store, datasets, jobs, models};
+use crate::store::{Store, StoreResult, datasets, jobs, models};
 
 /// How long a claim lasts without a heartbeat.
 pub const LEASE_MS: i64 = 10_000;
@@ -188,16 +190,34 @@ pub async fn estimate(
     })
 }
 
-/// Claims and runs jobs until `stop` is set.
-pub async fn work(store: Store, name: String, stop: Arc<AtomicBool>) {
-    while !stop.load(Ordering::Relaxed) {
-        match jobs::claim(&store.db, &name, LEASE_MS).await {
-            Ok(Some(job)) => run(&store, &name, job).await,
-            Ok(None) => tokio::time::sleep(IDLE).await,
+/// Claims the oldest claimable job and runs it to its end (succeeded, failed or
+/// cancelled): its id, or none when no job was waiting. What the worker loop does once, and
+/// what a test or `gazelab train` calls to train a queued job here and now.
+pub async fn run_next(store: &Store, worker: &str) -> StoreResult<Option<JobId>> {
+    let Some(job) = jobs::claim(&store.db, worker, LEASE_MS).await? else {
+        return Ok(None);
+    };
+    let id = job.id;
+    run(store, worker, job).await;
+    Ok(Some(id))
+}
+
+/// Claims and runs jobs until `stop` is cancelled. A job that has started is run to its end
+/// (a process that must stop sooner is killed, and the job's lease runs out for another
+/// worker); an idle worker stops at once.
+pub async fn work(store: Store, name: String, stop: CancellationToken) {
+    while !stop.is_cancelled() {
+        let idle = match run_next(&store, &name).await {
+            Ok(Some(_)) => continue,
+            Ok(None) => IDLE,
             Err(e) => {
                 tracing::warn!("worker {name}: cannot claim a job: {e}");
-                tokio::time::sleep(IDLE * 4).await;
+                IDLE * 4
             }
+        };
+        tokio::select! {
+            () = stop.cancelled() => break,
+            () = tokio::time::sleep(idle) => {}
         }
     }
 }
@@ -212,7 +232,9 @@ async fn run(store: &Store, worker: &str, job: jobs::Job) {
     let outcome = train_job(store, worker, &job).await;
     let (status, result, error) = match outcome {
         Ok(result) => (JobStatus::Succeeded, Some(result), None),
-        Err(TrainError::Cancelled) => (JobStatus::Cancelled, None, Some("cancelled".to_owned())),
+        Err(JobError::Train(TrainError::Cancelled)) => {
+            (JobStatus::Cancelled, None, Some("cancelled".to_owned()))
+        }
         Err(e) => (JobStatus::Failed, None, Some(e.to_string())),
     };
     if let Err(e) = jobs::finish(
@@ -233,11 +255,11 @@ async fn train_job(
     store: &Store,
     worker: &str,
     job: &jobs::Job,
-) -> Result<serde_json::Value, TrainError> {
+) -> Result<serde_json::Value, JobError> {
     let params: TrainParams = serde_json::from_value(job.params.0.clone())
-        .map_err(|e| TrainError::Invalid(format!("the job's parameters: {e}")))?;
+        .map_err(|e| JobError::Params(e.to_string()))?;
     let runs = params.all_runs();
-    let registered = models::of_job(&store.db, job.id).await.map_err(invalid)?;
+    let registered = models::of_job(&store.db, job.id).await?;
     let mut results = Vec::with_capacity(runs.len());
     for (index, run) in runs.iter().enumerate() {
         // A resumed job keeps the runs its earlier attempts finished.
@@ -264,8 +286,20 @@ async fn train_job(
     Ok(out)
 }
 
-fn invalid(e: impl std::fmt::Display) -> TrainError {
-    TrainError::Invalid(e.to_string())
+/// Why a job did not succeed: training's own reasons, or what the runner could not read
+/// or write, kept apart so a database failure is never reported as bad input.
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    #[error(transparent)]
+    Train(#[from] TrainError),
+    #[error("the job's parameters: {0}")]
+    Params(String),
+    #[error("the study's data: {0}")]
+    Store(#[from] crate::store::StoreError),
+    #[error(transparent)]
+    App(#[from] crate::app::AppError),
+    #[error("the training thread: {0}")]
+    Thread(String),
 }
 
 /// Trains one run on its own thread, heartbeating, and registers its model.
@@ -275,13 +309,16 @@ async fn train_run(
     job: &jobs::Job,
     (index, count): (usize, usize),
     run: &Run,
-) -> Result<RunResult, TrainError> {
+) -> Result<RunResult, JobError> {
     let dataset = datasets::get(&store.db, job.study_id, run.dataset_id)
         .await
-        .map_err(|e| TrainError::Invalid(format!("dataset {}: {e}", run.dataset_id)))?;
-    let samples = crate::app::datasets::dataset_samples(store, job.study_id, &dataset.spec)
-        .await
-        .map_err(invalid)?;
+        .map_err(|e| match e {
+            crate::store::StoreError::NotFound => {
+                JobError::Params(format!("dataset {} no longer exists", run.dataset_id))
+            }
+            other => other.into(),
+        })?;
+    let samples = crate::app::datasets::dataset_samples(store, job.study_id, &dataset.spec).await?;
     let set = dataset.spec.set;
     let name = format!("{} · {}", dataset.name, run.config.architecture.title());
     let cancel = Arc::new(AtomicBool::new(false));
@@ -303,7 +340,7 @@ async fn train_run(
     let (cv, weights) = loop {
         tokio::select! {
             done = &mut handle => {
-                break done.map_err(|e| TrainError::Invalid(format!("the training thread: {e}")))??;
+                break done.map_err(|e| JobError::Thread(e.to_string()))??;
             }
             _ = tokio::time::sleep(HEARTBEAT) => {
                 let training = latest.lock().expect("not poisoned").clone();
@@ -334,8 +371,8 @@ async fn train_run(
         study: job.study_id,
         name: format!("{name} (job {})", job.id),
         source: models::ModelSource::Trained,
-        architecture: Some(run.config.architecture.slug().to_owned()),
-        label_set: set.name().to_owned(),
+        architecture: Some(run.config.architecture),
+        label_set: set,
         job: Some((job.id, index as i64)),
         dataset: Some(dataset.id),
         config: Some(serde_json::to_value(&run.config).expect("serialises")),
@@ -344,15 +381,77 @@ async fn train_run(
         folds: result.cv.folds.len() as i64,
         by: None,
     };
-    let model = models::create(store, &new, &weights)
-        .await
-        .map_err(invalid)?;
+    let model = models::create(store, &new, &weights).await?;
     result.model_id = model.id;
     Ok(result)
 }
 
+/// A grid's (or a run's) results table: one row per run, with the conventions the
+/// figures follow (folds, validation, which epoch's weights, the SD's denominator).
+pub fn results_csv(runs: &[RunResult]) -> Vec<u8> {
+    let header = [
+        "dataset",
+        "label_set",
+        "model",
+        "model_id",
+        "windows",
+        "top1_mean",
+        "top1_sd",
+        "top2_mean",
+        "top2_sd",
+        "top3_mean",
+        "top3_sd",
+        "ceiling",
+        "lookup_baseline",
+        "folds",
+        "validation",
+        "weights_kept",
+        "sd_convention",
+    ]
+    .map(String::from)
+    .to_vec();
+    let records = runs.iter().map(|r| {
+        let c = &r.cv;
+        let mut row = vec![
+            r.dataset.clone(),
+            r.label_set.name().to_owned(),
+            c.config.architecture.slug().to_owned(),
+            r.model_id.to_string(),
+            c.windows.to_string(),
+        ];
+        for k in 0..3 {
+            row.push(format!("{:.4}", c.top_mean[k]));
+            row.push(format!("{:.4}", c.top_sd[k]));
+        }
+        row.push(format!("{:.4}", c.ceiling_mean));
+        row.push(format!("{:.4}", c.baseline_mean));
+        row.push(format!(
+            "{} by participant, stratified by group",
+            c.config.folds
+        ));
+        row.push(
+            match c.config.validation {
+                crate::learn::train::Validation::Paper => "test fold (paper mode)",
+                crate::learn::train::Validation::HeldOut => "held-out training participants",
+            }
+            .to_owned(),
+        );
+        row.push(
+            if c.config.restore_best {
+                "best epoch"
+            } else {
+                "last epoch"
+            }
+            .to_owned(),
+        );
+        row.push("SD over folds (n - 1)".to_owned());
+        row
+    });
+    crate::sheet::csv_bytes(header, records)
+}
+
 /// Starts `count` workers inside the server process.
-pub fn spawn(store: &Store, count: usize, stop: &Arc<AtomicBool>) {
+pub fn spawn(store: &Store, count: usize, stop: &CancellationToken) {
     for i in 0..count {
         let name = format!("serve-{}-{i}", std::process::id());
         tokio::spawn(work(store.clone(), name, stop.clone()));

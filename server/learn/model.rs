@@ -33,6 +33,14 @@ pub enum Architecture {
     Transformer,
 }
 
+/// A stored column's text, for the store's row mapping.
+impl TryFrom<String> for Architecture {
+    type Error = String;
+    fn try_from(raw: String) -> std::result::Result<Architecture, String> {
+        Architecture::parse(&raw)
+    }
+}
+
 impl Architecture {
     pub fn parse(text: &str) -> std::result::Result<Architecture, String> {
         match text {
@@ -202,8 +210,9 @@ impl Init<'_> {
     }
 }
 
-/// A model: its architecture, label count and weights.
-pub struct Model {
+/// A network's layers: its architecture, label count and weights (the standardisation
+/// that makes it take raw features is [`super::network::Network`]'s).
+pub struct Layers {
     pub architecture: Architecture,
     pub labels: usize,
     pub params: Params,
@@ -226,13 +235,13 @@ fn dense(p: &Params, name: &str, x: &Tensor) -> Result<Tensor> {
     }
 }
 
-impl Model {
+impl Layers {
     pub fn new(
         architecture: Architecture,
         labels: usize,
         seed: u64,
         dev: &Device,
-    ) -> Result<Model> {
+    ) -> Result<Layers> {
         use rand::SeedableRng;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut init = Init {
@@ -260,7 +269,7 @@ impl Model {
                 init.dense("out", FEATURES, labels)?;
             }
         }
-        Ok(Model {
+        Ok(Layers {
             architecture,
             labels,
             params: Params { vars: init.vars },
@@ -342,7 +351,7 @@ mod tests {
     #[test]
     fn parameter_counts_match_the_paper_and_keras() {
         let dev = Device::Cpu;
-        let count = |a, n| Model::new(a, n, 1, &dev).unwrap().params.count();
+        let count = |a, n| Layers::new(a, n, 1, &dev).unwrap().params.count();
         assert_eq!(count(Architecture::Lstm, 13), 57_677);
         assert_eq!(count(Architecture::Lstm, 5), 57_157);
         assert_eq!(count(Architecture::Transformer, 13), 66_193);
@@ -416,7 +425,7 @@ mod tests {
         let (mut gram, mut block_gram) = (0.0, 0.0);
         for seed in 0..seeds {
             for a in [Lstm, Transformer] {
-                let m = Model::new(a, 5, seed, &Device::Cpu).unwrap();
+                let m = Layers::new(a, 5, seed, &Device::Cpu).unwrap();
                 for (k, (arch, name, ..)) in KERAS.iter().enumerate() {
                     if *arch == a {
                         let (largest, sd) = spread(m.params.get(name));
@@ -469,13 +478,13 @@ mod tests {
         let dev = Device::Cpu;
         let x = Tensor::randn(0f32, 1.0, (3, WINDOW, FEATURES), &dev).unwrap();
         for a in [Architecture::Lstm, Architecture::Transformer] {
-            let m = Model::new(a, 5, 7, &dev).unwrap();
+            let m = Layers::new(a, 5, 7, &dev).unwrap();
             let p = m.probabilities(&x).unwrap();
             assert_eq!(p.dims(), &[3, 5]);
             let sums: Vec<f32> = p.sum(1).unwrap().to_vec1().unwrap();
             assert!(sums.iter().all(|s| (s - 1.0).abs() < 1e-5), "{sums:?}");
             // The same seed, the same model.
-            let again = Model::new(a, 5, 7, &dev)
+            let again = Layers::new(a, 5, 7, &dev)
                 .unwrap()
                 .probabilities(&x)
                 .unwrap();

@@ -8,11 +8,11 @@ use std::collections::HashMap;
 use candle_core::{Device, Result, Tensor};
 
 use super::WINDOW;
-use super::model::{Architecture, Model};
+use super::model::{Architecture, Layers};
 use crate::scene::FEATURES;
 
 pub struct Network {
-    pub model: Model,
+    pub layers: Layers,
     pub mean: [f32; FEATURES],
     pub sd: [f32; FEATURES],
 }
@@ -37,7 +37,7 @@ impl Network {
         let mut out = Vec::with_capacity(raw.len() / (WINDOW * FEATURES));
         for chunk in raw.chunks(256 * WINDOW * FEATURES) {
             let p = self
-                .model
+                .layers
                 .probabilities(&self.input(chunk, &dev)?)?
                 .detach();
             out.extend(p.to_vec2::<f32>()?);
@@ -60,7 +60,7 @@ impl Network {
 
     fn tensors(&self, prefix: &str, out: &mut Vec<(String, Tensor)>) -> Result<()> {
         let dev = Device::Cpu;
-        for (name, var) in &self.model.params.vars {
+        for (name, var) in &self.layers.params.vars {
             out.push((format!("{prefix}.{name}"), var.as_tensor().copy()?));
         }
         out.push((
@@ -115,7 +115,7 @@ pub fn load(
     let mut out = Vec::with_capacity(names.len());
     for prefix in names {
         // The architecture gives the names and shapes; the file gives the values.
-        let model = Model::new(architecture, labels, 0, &dev)?;
+        let model = Layers::new(architecture, labels, 0, &dev)?;
         for (name, var) in &model.params.vars {
             let t = take(format!("{prefix}.{name}"))?;
             if t.dims() != var.dims() {
@@ -128,7 +128,7 @@ pub fn load(
             var.set(&t)?;
         }
         out.push(Network {
-            model,
+            layers: model,
             mean: features(take(format!("{prefix}.normalisation.mean"))?)?,
             sd: features(take(format!("{prefix}.normalisation.sd"))?)?,
         });
@@ -149,7 +149,7 @@ mod tests {
         for architecture in [Architecture::Lstm, Architecture::Transformer] {
             let nets: Vec<Network> = (0..2)
                 .map(|seed| Network {
-                    model: Model::new(architecture, 5, seed, &dev).unwrap(),
+                    layers: Layers::new(architecture, 5, seed, &dev).unwrap(),
                     mean: [seed as f32; FEATURES],
                     sd: [2.0; FEATURES],
                 })

@@ -58,13 +58,13 @@ pub fn similarity(a: &[Network], b: &[Network], x: &[f32]) -> candle_core::Resul
 mod tests {
     use super::*;
     use crate::learn::WINDOW;
-    use crate::learn::model::{Architecture, Model};
+    use crate::learn::model::{Architecture, Layers};
     use crate::scene::FEATURES;
     use candle_core::Device;
 
     fn net(seed: u64) -> Network {
         Network {
-            model: Model::new(Architecture::Lstm, 5, seed, &Device::Cpu).unwrap(),
+            layers: Layers::new(Architecture::Lstm, 5, seed, &Device::Cpu).unwrap(),
             mean: [0.0; FEATURES],
             sd: [1.0; FEATURES],
         }

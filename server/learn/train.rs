@@ -19,7 +19,7 @@ use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::model::{Architecture, Model};
+use super::model::{Architecture, Layers};
 use super::network::Network;
 use super::{Samples, WINDOW};
 use crate::ids::VideoId;
@@ -273,7 +273,7 @@ impl Data<'_> {
 
 /// Top-k hits and the summed loss of `model` on `rows`, with the top-1 confusion matrix.
 fn evaluate(
-    model: &Model,
+    model: &Layers,
     data: &Data,
     rows: &[usize],
 ) -> candle_core::Result<([usize; 3], f64, Vec<Vec<usize>>)> {
@@ -301,7 +301,7 @@ fn evaluate(
     Ok((hits, loss, confusion))
 }
 
-fn accuracy(model: &Model, data: &Data, rows: &[usize]) -> candle_core::Result<f64> {
+fn accuracy(model: &Layers, data: &Data, rows: &[usize]) -> candle_core::Result<f64> {
     Ok(evaluate(model, data, rows)?.0[0] as f64 / rows.len().max(1) as f64)
 }
 
@@ -444,7 +444,7 @@ impl Run<'_> {
             sd,
             dev: &dev,
         };
-        let model = Model::new(
+        let model = Layers::new(
             config.architecture,
             self.labels,
             config.seed + fold as u64 - 1,
@@ -517,7 +517,15 @@ impl Run<'_> {
         if config.restore_best {
             model.params.restore(&best_weights)?;
         }
-        Ok((Network { model, mean, sd }, epochs, best_epoch))
+        Ok((
+            Network {
+                layers: model,
+                mean,
+                sd,
+            },
+            epochs,
+            best_epoch,
+        ))
     }
 
     fn throughput(&self) -> f64 {
@@ -593,7 +601,7 @@ pub fn cross_validate(
             sd: network.sd,
             dev: &Device::Cpu,
         };
-        let (hits, loss, confusion) = evaluate(&network.model, &data, &test)?;
+        let (hits, loss, confusion) = evaluate(&network.layers, &data, &test)?;
         let n = test.len().max(1) as f64;
         let (ceiling, baseline) = ceiling_and_baseline(samples, &rest, &test, labels);
         let mut test_participants: Vec<String> = test

@@ -40,11 +40,24 @@ crate::study::text_enum!(
     Cancelled = "cancelled"
 );
 
+/// What a job runs; the column's CHECK allows exactly these.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, sqlx::Type, utoipa::ToSchema)]
+#[sqlx(rename_all = "lowercase")]
+#[serde(rename_all = "lowercase")]
+pub enum JobKind {
+    /// One training run.
+    Train,
+    /// Several runs in one job (the paper's grid), one results table.
+    Grid,
+}
+
+crate::study::text_enum!(JobKind, "kind", Train = "train", Grid = "grid");
+
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Job {
     pub id: JobId,
     pub study_id: StudyId,
-    pub kind: String,
+    pub kind: JobKind,
     #[schema(value_type = Object)]
     pub params: sqlx::types::Json<serde_json::Value>,
     pub status: JobStatus,
@@ -68,7 +81,7 @@ const COLUMNS: &str =
 pub async fn enqueue(
     db: &SqlitePool,
     study: StudyId,
-    kind: &str,
+    kind: JobKind,
     params: &serde_json::Value,
     by: Option<UserId>,
 ) -> StoreResult<Job> {

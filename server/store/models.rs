@@ -6,7 +6,9 @@ use serde::Serialize;
 use sqlx::SqlitePool;
 
 use super::{Store, StoreError, StoreResult, blobs, now};
+use crate::gaze::labels::LabelSet;
 use crate::ids::{DatasetId, JobId, ModelId, StudyId, UserId};
+use crate::learn::model::Architecture;
 
 /// Where a registered model came from; the column's CHECK allows exactly these.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, sqlx::Type, utoipa::ToSchema)]
@@ -32,6 +34,18 @@ crate::study::text_enum!(
     External = "external"
 );
 
+/// The architecture column as stored: external models have none.
+#[derive(sqlx::Type)]
+#[sqlx(transparent)]
+struct StoredArchitecture(Option<String>);
+
+impl TryFrom<StoredArchitecture> for Option<Architecture> {
+    type Error = String;
+    fn try_from(stored: StoredArchitecture) -> Result<Self, String> {
+        stored.0.map(Architecture::try_from).transpose()
+    }
+}
+
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Model {
     pub id: ModelId,
@@ -39,8 +53,10 @@ pub struct Model {
     pub name: String,
     pub source: ModelSource,
     /// `lstm` or `transformer`; none for external models.
-    pub architecture: Option<String>,
-    pub label_set: String,
+    #[sqlx(try_from = "StoredArchitecture")]
+    pub architecture: Option<Architecture>,
+    #[sqlx(try_from = "String")]
+    pub label_set: LabelSet,
     pub job_id: Option<JobId>,
     pub run: Option<i64>,
     pub dataset_id: Option<DatasetId>,
@@ -66,8 +82,8 @@ pub struct NewModel {
     pub study: StudyId,
     pub name: String,
     pub source: ModelSource,
-    pub architecture: Option<String>,
-    pub label_set: String,
+    pub architecture: Option<Architecture>,
+    pub label_set: LabelSet,
     pub job: Option<(JobId, i64)>,
     pub dataset: Option<DatasetId>,
     pub config: Option<serde_json::Value>,
@@ -93,8 +109,8 @@ pub async fn create(store: &Store, new: &NewModel, weights: &[u8]) -> StoreResul
         .bind(new.study)
         .bind(&new.name)
         .bind(new.source)
-        .bind(&new.architecture)
-        .bind(&new.label_set)
+        .bind(new.architecture.map(Architecture::slug))
+        .bind(new.label_set.name())
         .bind(new.job.map(|j| j.0))
         .bind(new.job.map(|j| j.1))
         .bind(new.dataset)

@@ -5,7 +5,10 @@ use sqlx::SqlitePool;
 
 use super::{StoreError, StoreResult, now};
 use crate::ids::{ConditionId, QuestionnaireId, ResponseId, StatementId, StudyId, VideoId};
-use crate::survey::{Answers, Stage, latin_square, least_used, shuffled};
+use crate::survey::respondent::Demographics;
+use crate::survey::{
+    Answers, Question, QuestionKind, QuestionnaireDraft, Stage, latin_square, least_used, shuffled,
+};
 
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct Condition {
@@ -23,59 +26,6 @@ pub struct Statement {
     pub id: StatementId,
     pub position: i64,
     pub text: String,
-}
-
-/// An extra demographic question.
-#[derive(Debug, Clone, Serialize, serde::Deserialize, sqlx::FromRow, utoipa::ToSchema)]
-pub struct Question {
-    #[serde(default)]
-    pub id: i64,
-    /// choice, number or text.
-    pub kind: String,
-    pub label: String,
-    /// A choice's options, one per line.
-    #[serde(default)]
-    pub options: String,
-}
-
-impl Question {
-    pub fn choices(&self) -> Vec<&str> {
-        self.options
-            .lines()
-            .map(str::trim)
-            .filter(|o| !o.is_empty())
-            .collect()
-    }
-
-    /// The answer as stored, or why it is not acceptable.
-    pub fn check(&self, raw: &str) -> Result<String, String> {
-        let v = raw.trim();
-        if v.is_empty() {
-            return Err(format!("Please answer “{}”.", self.label));
-        }
-        match self.kind.as_str() {
-            "number" => v
-                .parse::<f64>()
-                .map(|_| v.to_owned())
-                .map_err(|_| format!("“{}” needs a number.", self.label)),
-            "choice" if !self.choices().contains(&v) => Err(format!(
-                "Please choose one of the options for “{}”.",
-                self.label
-            )),
-            _ if v.chars().count() > 500 => {
-                Err(format!("The answer to “{}” is too long.", self.label))
-            }
-            _ => Ok(v.to_owned()),
-        }
-    }
-}
-
-/// Age, gender and the answers to the extra questions (question id, value).
-#[derive(Debug, Clone, Default)]
-pub struct Demographics {
-    pub age: Option<i64>,
-    pub gender: Option<String>,
-    pub extra: Vec<(i64, String)>,
 }
 
 /// Where a questionnaire is in its life; the column's CHECK allows exactly these.
@@ -136,36 +86,6 @@ pub struct Questionnaire {
     pub complete: i64,
 }
 
-/// A questionnaire as the builder form or the API sends it.
-#[derive(Debug, Clone, Default, serde::Deserialize, utoipa::ToSchema)]
-pub struct QuestionnaireDraft {
-    pub title: String,
-    #[serde(default)]
-    pub introduction: String,
-    #[serde(default)]
-    pub consent: String,
-    /// (name, neutral label, video) per condition, in order.
-    pub conditions: Vec<ConditionDraft>,
-    pub statements: Vec<String>,
-    /// Unix time after which no new respondent may start.
-    pub closes_at: Option<i64>,
-    pub max_responses: Option<i64>,
-    /// A started response inactive this long no longer counts for balancing (default 60).
-    pub inactive_minutes: Option<i64>,
-    /// An attention-check item ("Please choose 'Disagree' here.") and its instructed answer.
-    pub attention: Option<(String, u8)>,
-    /// Extra demographic questions.
-    #[serde(default)]
-    pub questions: Vec<Question>,
-}
-
-#[derive(Debug, Clone, serde::Deserialize, utoipa::ToSchema)]
-pub struct ConditionDraft {
-    pub name: String,
-    pub label: String,
-    pub video_id: VideoId,
-}
-
 const COLUMNS: &str =
     "id, study_id, slug, title, introduction, consent, status, closes_at, max_responses,
     inactive_minutes, attention_text, attention_answer, created_at, published_at";
@@ -182,12 +102,25 @@ async fn fill(db: &SqlitePool, mut q: Questionnaire) -> StoreResult<Questionnair
             .bind(q.id)
             .fetch_all(db)
             .await?;
-    q.questions = sqlx::query_as(
+    // The kind column's CHECK allows exactly the kinds' names.
+    let questions: Vec<(i64, String, String, String)> = sqlx::query_as(
         "SELECT id, kind, label, options FROM questionnaire_questions WHERE questionnaire_id = ? ORDER BY position",
     )
     .bind(q.id)
     .fetch_all(db)
     .await?;
+    q.questions = questions
+        .into_iter()
+        .map(|(id, kind, label, options)| {
+            Ok(Question {
+                id,
+                kind: QuestionKind::parse(&kind)
+                    .map_err(|e| StoreError::Db(sqlx::Error::Decode(Box::new(e))))?,
+                label,
+                options,
+            })
+        })
+        .collect::<StoreResult<_>>()?;
     q.complete = sqlx::query_scalar(
         "SELECT COUNT(*) FROM responses WHERE questionnaire_id = ? AND completed_at IS NOT NULL",
     )
@@ -325,7 +258,7 @@ pub async fn save(
         sqlx::query("INSERT INTO questionnaire_questions (questionnaire_id, position, kind, label, options) VALUES (?, ?, ?, ?, ?)")
             .bind(id)
             .bind(i as i64)
-            .bind(&question.kind)
+            .bind(question.kind.as_str())
             .bind(&question.label)
             .bind(&question.options)
             .execute(&mut *tx)

@@ -5,6 +5,8 @@ use sqlx::{QueryBuilder, Sqlite, SqlitePool};
 
 use super::blobs::{self, Stored};
 use super::{Store, StoreResult, now};
+use crate::eyelink::Format;
+use crate::gaze::EyeChoice;
 use crate::gaze::{Gap, GazeFrame};
 use crate::ids::{ParticipantId, RecordingId, StudyId, VideoId};
 use crate::study::Group;
@@ -23,7 +25,8 @@ pub struct Recording {
     #[sqlx(rename = "blob_sha256")]
     pub sha256: String,
     pub original_name: String,
-    pub format: String,
+    #[sqlx(try_from = "String")]
+    pub format: Format,
     /// Which START … END block of the file (0-based).
     pub block_index: i64,
     pub tracker: Option<String>,
@@ -31,7 +34,8 @@ pub struct Recording {
     /// Eyes recorded: L, R or LR.
     pub eyes: String,
     /// left, right or average.
-    pub eye_used: String,
+    #[sqlx(try_from = "String")]
+    pub eye_used: EyeChoice,
     pub onset_time: f64,
     pub onset_source: String,
     /// The import settings, so a figure always says which rule produced it.
@@ -103,12 +107,12 @@ pub struct NewRecording {
     pub participant_id: ParticipantId,
     pub video_id: VideoId,
     pub original_name: String,
-    pub format: &'static str,
+    pub format: Format,
     pub block_index: i64,
     pub tracker: Option<String>,
     pub rate_hz: f64,
     pub eyes: &'static str,
-    pub eye_used: &'static str,
+    pub eye_used: EyeChoice,
     pub onset_time: f64,
     pub onset_source: String,
     pub settings_json: String,
@@ -186,12 +190,12 @@ pub async fn create(
         .bind(r.video_id)
         .bind(&file.sha256)
         .bind(&r.original_name)
-        .bind(r.format)
+        .bind(r.format.as_str())
         .bind(r.block_index)
         .bind(&r.tracker)
         .bind(r.rate_hz)
         .bind(r.eyes)
-        .bind(r.eye_used)
+        .bind(r.eye_used.as_str())
         .bind(r.onset_time)
         .bind(&r.onset_source)
         .bind(&r.settings_json)

@@ -1,10 +1,13 @@
 //! Questionnaires: the paper's statements, balanced assignment of video orders, statement
 //! shuffling, the respondent's progress, and the results (paper Table 4). Pure.
 
+mod draft;
 mod import;
 pub mod invitation;
+pub mod respondent;
 mod results;
 
+pub use draft::{ConditionDraft, DraftError, Question, QuestionKind, QuestionnaireDraft};
 pub use import::{ImportedResponse, parse_import};
 
 pub use results::{Answers, ConditionSummary, OrderCheck, Results, StatementResult, results};

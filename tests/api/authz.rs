@@ -250,7 +250,7 @@ impl World {
         let job = gazelab::store::jobs::enqueue(
             &self.app.store.db,
             gazelab::ids::StudyId(study),
-            "train",
+            gazelab::store::jobs::JobKind::Train,
             &json!({"dataset_id": dataset["id"], "config": config}),
             None,
         )
@@ -274,11 +274,12 @@ impl World {
 impl World {
     /// A registered model with real (untrained) networks: two folds and the one on everybody.
     async fn model(&self, study: i64) -> i64 {
-        use gazelab::learn::model::{Architecture, Model};
+        use gazelab::learn::model::{Architecture, Layers};
         use gazelab::learn::network::{self, Network};
         let nets: Vec<Network> = (0..3)
             .map(|seed| Network {
-                model: Model::new(Architecture::Lstm, 5, seed, &candle_core::Device::Cpu).unwrap(),
+                layers: Layers::new(Architecture::Lstm, 5, seed, &candle_core::Device::Cpu)
+                    .unwrap(),
                 mean: [0.0; 28],
                 sd: [1.0; 28],
             })
@@ -289,8 +290,8 @@ impl World {
             study: gazelab::ids::StudyId(study),
             name: "m".into(),
             source: gazelab::store::models::ModelSource::Trained,
-            architecture: Some("lstm".into()),
-            label_set: "L5".into(),
+            architecture: Some(gazelab::learn::model::Architecture::Lstm),
+            label_set: gazelab::gaze::labels::LabelSet::L5,
             job: None,
             dataset: None,
             config: None,

@@ -3,7 +3,7 @@
 
 use futures_util::{SinkExt, StreamExt};
 use gazelab::infer::{Loaded, Runtime};
-use gazelab::learn::model::{Architecture, Model};
+use gazelab::learn::model::{Architecture, Layers};
 use gazelab::learn::network::{self, Network};
 use gazelab::learn::onnx::{self, Description, proto};
 use prost::Message as _;
@@ -255,7 +255,7 @@ async fn a_trained_model_downloads_as_onnx_and_answers_predict_and_the_stream() 
 /// gazelab's metadata.
 pub(crate) fn foreign(labels: usize, seed: u64) -> (Vec<u8>, Network) {
     let network = Network {
-        model: Model::new(
+        layers: Layers::new(
             Architecture::Transformer,
             labels,
             seed,
@@ -413,7 +413,7 @@ async fn without_onnx_runtime_the_server_runs_and_inference_says_what_to_install
             name: "uploaded earlier".into(),
             source: gazelab::store::models::ModelSource::External,
             architecture: None,
-            label_set: "L5".into(),
+            label_set: gazelab::gaze::labels::LabelSet::L5,
             job: None,
             dataset: None,
             config: None,

@@ -226,7 +226,7 @@ async fn a_dead_workers_job_is_taken_up_again() {
     let job = jobs::enqueue(
         &app.store.db,
         gazelab::ids::StudyId(study),
-        "train",
+        jobs::JobKind::Train,
         &params,
         Some(admin.id),
     )
@@ -246,17 +246,12 @@ async fn a_dead_workers_job_is_taken_up_again() {
         .unwrap()
         .unwrap();
     assert_eq!((taken.id, taken.attempts), (job.id, 1));
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    tokio::spawn(gazelab::jobs::work(
-        app.store.clone(),
-        "live-worker".into(),
-        stop.clone(),
-    ));
-    let done = wait_for(&api, job.id.0, |j| {
-        j["status"] == "succeeded" || j["status"] == "failed"
-    })
-    .await;
-    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    // Another worker finds the run-out lease and trains the job to its end.
+    let ran = gazelab::jobs::run_next(&app.store, "live-worker")
+        .await
+        .unwrap();
+    assert_eq!(ran, Some(job.id));
+    let (_, done) = api.get(&format!("/api/v1/jobs/{}", job.id)).await;
     assert_eq!(done["status"], "succeeded", "{done}");
     assert_eq!(
         done["attempts"], 2,
@@ -299,7 +294,7 @@ async fn a_grid_fills_one_results_table_and_resumes_after_its_last_finished_run(
         tokio::spawn(gazelab::jobs::work(
             app.store.clone(),
             name.into(),
-            std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+            tokio_util::sync::CancellationToken::new(),
         ))
     };
     let first = worker("first");

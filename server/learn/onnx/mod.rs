@@ -37,7 +37,7 @@ pub struct Description<'a> {
 
 /// The ONNX file of `network`.
 pub fn export(network: &Network, description: &Description) -> Result<Vec<u8>> {
-    let labels = network.model.labels;
+    let labels = network.layers.labels;
     if description.labels.len() != labels {
         candle_core::bail!(
             "{} label names for a network of {labels} outputs",
@@ -49,8 +49,8 @@ pub fn export(network: &Network, description: &Description) -> Result<Vec<u8>> {
     let sd = g.floats("normalisation.sd", &[FEATURES], &network.sd);
     let centred = g.node("Sub", &[INPUT, &mean], vec![]);
     let x = g.node("Div", &[&centred, &sd], vec![]);
-    let p = &network.model.params;
-    let logits = match network.model.architecture {
+    let p = &network.layers.params;
+    let logits = match network.layers.architecture {
         Architecture::Lstm => lstm(&mut g, p, &x)?,
         Architecture::Transformer => transformer(&mut g, p, &x)?,
     };
@@ -92,7 +92,7 @@ pub fn export(network: &Network, description: &Description) -> Result<Vec<u8>> {
         ),
         (
             "architecture",
-            Ok(network.model.architecture.slug().to_owned()),
+            Ok(network.layers.architecture.slug().to_owned()),
         ),
         ("provenance", Ok(description.provenance.to_string())),
     ];
@@ -108,7 +108,7 @@ pub fn export(network: &Network, description: &Description) -> Result<Vec<u8>> {
         model_version: 1,
         doc_string: format!(
             "{} gaze model: where to look, from {WINDOW} frames of {FEATURES} scene features",
-            network.model.architecture.title()
+            network.layers.architecture.title()
         ),
         graph: Some(GraphProto {
             node: g.nodes,
@@ -194,7 +194,7 @@ fn lstm_layer(
     Ok((*used).to_owned())
 }
 
-/// The encoder block of `model::Model::transformer`, operator by operator.
+/// The encoder block of `model::Layers::transformer`, operator by operator.
 fn transformer(g: &mut Graph, p: &Params, x: &str) -> Result<String> {
     let position = g.weight(p, "position")?;
     let x = g.node("Add", &[x, &position], vec![]);
@@ -243,7 +243,7 @@ fn transformer(g: &mut Graph, p: &Params, x: &str) -> Result<String> {
 fn layer_norm(g: &mut Graph, p: &Params, name: &str, x: &str) -> Result<String> {
     let gamma = g.weight(p, &format!("{name}.gamma"))?;
     let beta = g.weight(p, &format!("{name}.beta"))?;
-    // The epsilon of `model::Model::transformer`.
+    // The epsilon of `model::Layers::transformer`.
     Ok(g.node(
         "LayerNormalization",
         &[x, &gamma, &beta],
