@@ -255,6 +255,10 @@ async fn questionnaire(
         inactive_minutes: None,
         attention: None,
         questions: Vec::new(),
+        contact: "gazelab demo, demo@gazelab.invalid".into(),
+        ethics_reference: String::new(),
+        completion_code: None,
+        completion_url: None,
     };
     let id = qs::save(&store.db, study, None, &draft).await?;
     qs::set_status(&store.db, id, qs::QuestionnaireStatus::Published).await?;
@@ -272,6 +276,7 @@ async fn questionnaire(
             &store.db,
             &q,
             &crate::account::secret_hash(&format!("demo respondent {respondent}")),
+            None,
             None,
         )
         .await?;

@@ -7,6 +7,26 @@ use crate::gaze::GazeFrame;
 pub const PLOT_W: f32 = 1000.0;
 pub const PLOT_H: f32 = 200.0;
 
+/// Ticks of a time axis over `seconds` of video drawn `PLOT_W` wide: (position, label in
+/// seconds), a round step giving at most a dozen.
+pub fn time_ticks(seconds: f64) -> Vec<(f32, String)> {
+    if seconds <= 0.0 {
+        return Vec::new();
+    }
+    let every = [1.0, 2.0, 5.0, 10.0, 15.0, 30.0, 60.0]
+        .into_iter()
+        .find(|e| seconds / e <= 12.0)
+        .unwrap_or(120.0);
+    (0..=(seconds / every) as usize)
+        .map(|i| {
+            (
+                (i as f64 * every / seconds) as f32 * PLOT_W,
+                format!("{}", i as f64 * every),
+            )
+        })
+        .collect()
+}
+
 /// Gaze x and y (as shares of the video's width and height) over video time.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TimePlot {
@@ -54,19 +74,7 @@ impl TimePlot {
         if let Some(s) = gap_start {
             gaps.push((at(s), PLOT_W - at(s)));
         }
-        let seconds = frames.len() as f64 / fps;
-        let every = [1.0, 2.0, 5.0, 10.0, 15.0, 30.0, 60.0]
-            .into_iter()
-            .find(|e| seconds / e <= 12.0)
-            .unwrap_or(120.0);
-        let ticks = (0..=(seconds / every) as usize)
-            .map(|i| {
-                (
-                    (i as f64 * every / seconds) as f32 * PLOT_W,
-                    format!("{}", i as f64 * every),
-                )
-            })
-            .collect();
+        let ticks = time_ticks(frames.len() as f64 / fps);
         TimePlot {
             x_path,
             y_path,
@@ -85,6 +93,8 @@ pub struct Heatmap {
     pub cell_h: f32,
     /// Non-empty cells: (x, y, opacity 0..1).
     pub cells: Vec<(f32, f32, f32)>,
+    /// The most frames one cell holds.
+    pub max_frames: u32,
 }
 
 impl Heatmap {
@@ -102,17 +112,17 @@ impl Heatmap {
                 }
             }
         }
-        let max = counts.iter().copied().max().unwrap_or(0).max(1) as f32;
+        let max_frames = counts.iter().copied().max().unwrap_or(0);
+        let max = max_frames.max(1) as f32;
         let cells = counts
             .iter()
             .enumerate()
             .filter(|(_, c)| **c > 0)
-            // Square root so brief glances stay visible beside long dwells.
             .map(|(i, c)| {
                 (
                     (i % cols) as f32 * cell_w,
                     (i / cols) as f32 * cell_h,
-                    0.15 + 0.7 * (*c as f32 / max).sqrt(),
+                    Self::opacity(*c as f32 / max),
                 )
             })
             .collect();
@@ -122,7 +132,29 @@ impl Heatmap {
             cell_w,
             cell_h,
             cells,
+            max_frames,
         }
+    }
+
+    /// A cell's opacity for its share of the fullest cell's frames. Square root so brief
+    /// glances stay visible beside long dwells.
+    fn opacity(share: f32) -> f32 {
+        0.15 + 0.7 * share.sqrt()
+    }
+
+    /// The colour scale under the map: (opacity, frames and seconds of gaze in a cell) for
+    /// five steps up to the fullest cell.
+    pub fn scale(&self, fps: f64) -> Vec<(f32, String)> {
+        [0.05f32, 0.25, 0.5, 0.75, 1.0]
+            .iter()
+            .map(|share| {
+                let frames = (share * self.max_frames as f32).round().max(1.0);
+                (
+                    Self::opacity(*share),
+                    format!("{frames:.0} frames ({:.1} s)", f64::from(frames) / fps),
+                )
+            })
+            .collect()
     }
 }
 

@@ -109,6 +109,14 @@ impl Metric {
         Metric::MeanLabelFrame,
     ];
 
+    /// What the metric counts, for a plot's axis.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Metric::MaxLabelFrame | Metric::MeanLabelFrame => "video frames",
+            Metric::TotalLabelShifts => "label changes",
+        }
+    }
+
     pub fn title(self) -> &'static str {
         match self {
             Metric::MaxLabelFrame => "Max Label Frame",
@@ -361,6 +369,7 @@ mod tests {
             video_id: VideoId(1),
             video_title: "v".into(),
             video_kind: VideoKind::Animation,
+            video_fps: 30.0,
             scene_version: 1,
             metrics: metrics(&labels, 2, None),
         }

@@ -48,6 +48,61 @@ impl Default for ImportSettings {
 }
 
 impl ImportSettings {
+    /// The settings in words, one (what, how) pair per rule, for people reading a
+    /// recording's page (the API and the CSVs keep the JSON).
+    pub fn describe(&self) -> Vec<(&'static str, String)> {
+        let quoted: Vec<String> = self
+            .onset
+            .patterns
+            .iter()
+            .map(|p| format!("“{}”", p.trim_end()))
+            .collect();
+        let mut onset = format!(
+            "the first message starting with {} (per-frame VFRAME messages first)",
+            quoted.join(", ")
+        );
+        if let Some(ms) = self.onset.fallback_offset_ms {
+            onset.push_str(&format!(
+                "; without one, {ms} ms after the block's first sample"
+            ));
+        }
+        let eye = match self.eye {
+            EyeChoice::Best => "the eye with the smaller validation error".to_owned(),
+            EyeChoice::Average => "the mean of both eyes".to_owned(),
+            one => format!("the {one} eye"),
+        };
+        let area = |s: &Option<Screen>, otherwise: &str| {
+            s.map_or_else(
+                || otherwise.to_owned(),
+                |s| {
+                    format!(
+                        "{} × {} px from ({}, {})",
+                        s.right - s.left + 1.0,
+                        s.bottom - s.top + 1.0,
+                        s.left,
+                        s.top
+                    )
+                },
+            )
+        };
+        vec![
+            ("Video onset", onset),
+            ("Eye", eye),
+            (
+                "A frame has gaze",
+                format!(
+                    "when at least {:.0} % of its samples are valid",
+                    self.min_valid * 100.0
+                ),
+            ),
+            (
+                "Screen",
+                area(&self.screen, "as the file says (DISPLAY_COORDS)"),
+            ),
+            ("Video shown in", area(&self.video_rect, "the whole screen")),
+        ]
+    }
+
     pub fn validate(&self) -> Result<(), Invalid> {
         if !(0.0..=1.0).contains(&self.min_valid) {
             return Err(Invalid::new("min_valid", "must be a share between 0 and 1"));

@@ -20,6 +20,8 @@ pub struct MetricsRow {
     pub video_id: VideoId,
     pub video_title: String,
     pub video_kind: VideoKind,
+    /// The video's frame rate: the metrics count frames, and frames / fps are seconds.
+    pub video_fps: f64,
     pub scene_version: i64,
     #[serde(flatten)]
     pub metrics: Metrics,
@@ -50,6 +52,7 @@ pub async fn study_metrics(
             video_id: l.video.id,
             video_title: l.video.title,
             video_kind: l.video.kind,
+            video_fps: l.video.fps,
             scene_version: l.scene_version,
             metrics: metrics(
                 &labels::indices(&l.labels, set),

@@ -38,6 +38,7 @@ pub async fn start_response(
     store: &Store,
     q: &Questionnaire,
     code: &str,
+    panel_id: Option<&str>,
 ) -> AppResult<Option<String>> {
     let (codes, _) = questionnaires::invitation_counts(&store.db, q.id).await?;
     let invitation = if codes > 0 {
@@ -51,7 +52,14 @@ pub async fn start_response(
         None
     };
     let secret = new_secret();
-    questionnaires::start(&store.db, q, &secret_hash(&secret), invitation.as_deref()).await?;
+    questionnaires::start(
+        &store.db,
+        q,
+        &secret_hash(&secret),
+        invitation.as_deref(),
+        panel_id,
+    )
+    .await?;
     Ok(Some(secret))
 }
 
@@ -110,6 +118,7 @@ pub async fn export(store: &Store, q: &Questionnaire) -> AppResult<Vec<u8>> {
         "started_at",
         "completed_at",
         "answered_at",
+        "panel_id",
     ];
     // The extra questions' answers repeat on every row of their respondent, one column each.
     let extra = questionnaires::question_answers(&store.db, q.id).await?;
@@ -157,6 +166,7 @@ pub async fn export(store: &Store, q: &Questionnaire) -> AppResult<Vec<u8>> {
                 stamp(r.started_at),
                 stamp(r.completed_at),
                 stamp(r.answered_at),
+                r.panel_id.clone().unwrap_or_default(),
             ]
             .into_iter()
             .chain(q.questions.iter().map(|x| {

@@ -307,6 +307,26 @@ fn duration(seconds: f64) -> String {
     }
 }
 
+/// The estimate made when the job was queued, said as what it is: once the job runs, the
+/// progress line's time left (measured) is the one to go by, and a finished job says how
+/// long it took.
+fn estimate(job: &Job, e: &crate::jobs::Estimate) -> String {
+    let before = format!(
+        "{} windows, at most about {} at {:.0} windows/s",
+        e.windows,
+        duration(e.seconds),
+        e.windows_per_second
+    );
+    match (job.status, job.started_at, job.finished_at) {
+        (jobs::JobStatus::Queued, ..) => format!("; {before}"),
+        (_, Some(start), Some(end)) => format!(
+            "; estimated when queued: {before}; took {}",
+            duration((end - start) as f64)
+        ),
+        _ => format!("; estimated when queued: {before}"),
+    }
+}
+
 fn row(job: Job, datasets: &[Dataset]) -> JobRow {
     let params: Option<TrainParams> = serde_json::from_value(job.params.0.clone()).ok();
     let runs = params.as_ref().map_or_else(Vec::new, TrainParams::all_runs);
@@ -319,14 +339,7 @@ fn row(job: Job, datasets: &[Dataset]) -> JobRow {
     };
     let what = match (runs.first(), &params) {
         (Some(first), Some(p)) => {
-            let estimate = p.estimate.map_or_else(String::new, |e| {
-                format!(
-                    "; {} windows, at most about {} at {:.0} windows/s",
-                    e.windows,
-                    duration(e.seconds),
-                    e.windows_per_second
-                )
-            });
+            let estimate = p.estimate.map_or_else(String::new, |e| estimate(&job, &e));
             let c = &first.config;
             let mut models: Vec<&str> = Vec::new();
             for r in &runs {

@@ -209,6 +209,8 @@ pub struct Timeline {
     pub legend: Vec<(String, &'static str)>,
     pub groups: Vec<(String, f32, Vec<TimelineRow>)>,
     pub height: f32,
+    /// The time axis under the rows: (position, seconds).
+    pub ticks: Vec<(f32, String)>,
 }
 
 /// A row's coloured runs of labels over the video's width (0–1000).
@@ -251,10 +253,14 @@ pub fn timeline(labelled: &[app::labels::Labelled], set: LabelSet, top: f32) -> 
         .enumerate()
         .map(|(i, n)| (n, crate::plot::label_colour(set, i)))
         .collect();
+    let seconds = labelled
+        .first()
+        .map_or(0.0, |l| l.video.frame_count as f64 / l.video.fps);
     Timeline {
         legend,
         groups,
         height: y.max(top + ROW_H),
+        ticks: crate::plot::time_ticks(seconds),
     }
 }
 

@@ -47,6 +47,8 @@ fn metrics_csv(m: &app::metrics::StudyMetrics) -> Vec<u8> {
         "max_label_frame",
         "total_label_shifts",
         "mean_label_frame",
+        "max_label_s",
+        "mean_label_s",
     ]
     .map(String::from)
     .to_vec();
@@ -66,6 +68,8 @@ fn metrics_csv(m: &app::metrics::StudyMetrics) -> Vec<u8> {
             r.metrics.max_label_frame.to_string(),
             r.metrics.total_label_shifts.to_string(),
             r.metrics.mean_label_frame.to_string(),
+            format!("{:.3}", r.metrics.max_label_frame as f64 / r.video_fps),
+            format!("{:.3}", r.metrics.mean_label_frame / r.video_fps),
         ];
         rec.extend(r.metrics.dwell_share.iter().map(|s| s.to_string()));
         rec.push(rule.clone());
@@ -260,6 +264,8 @@ impl CompareQuery {
 /// A metric's row of the comparison page, with its plot.
 struct CompareRow {
     title: &'static str,
+    /// The value axis's unit.
+    unit: &'static str,
     groups: [crate::stats::Group; 2],
     result: Option<crate::stats::TestResult>,
     not_testable: Option<String>,
@@ -332,6 +338,7 @@ fn compare_rows(c: &Comparison) -> Vec<CompareRow> {
         .iter()
         .map(|m| CompareRow {
             title: m.title,
+            unit: m.metric.unit(),
             groups: m.groups,
             result: m.result.clone(),
             not_testable: m.not_testable.clone(),

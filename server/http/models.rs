@@ -226,8 +226,13 @@ async fn similarity_api(
 /// A table of shaded cells: a confusion matrix or the fold pairs' agreement.
 struct Matrix {
     columns: Vec<String>,
-    /// (row name, cells of (text, shade 0–1)).
-    rows: Vec<(String, Vec<(String, f64)>)>,
+    /// (row name, cells of (text, shade in tenths, 0–10)).
+    rows: Vec<(String, Vec<(String, u8)>)>,
+}
+
+/// A share (0–1) as one of the stylesheet's eleven shades.
+fn shade(share: f64) -> u8 {
+    (share.clamp(0.0, 1.0) * 10.0).round() as u8
 }
 
 fn confusion(run: &RunResult) -> Matrix {
@@ -248,7 +253,9 @@ fn confusion(run: &RunResult) -> Matrix {
             .zip(&sum)
             .map(|(name, row)| {
                 let total = row.iter().sum::<usize>().max(1) as f64;
-                let cells = row.iter().map(|&v| (v.to_string(), v as f64 / total));
+                let cells = row
+                    .iter()
+                    .map(|&v| (v.to_string(), shade(v as f64 / total)));
                 (name, cells.collect())
             })
             .collect(),
@@ -264,7 +271,9 @@ fn agreement(s: &Similarity) -> Matrix {
             .iter()
             .enumerate()
             .map(|(i, row)| {
-                let cells = row.iter().map(|&v| (format!("{:.1} %", v * 100.0), v));
+                let cells = row
+                    .iter()
+                    .map(|&v| (format!("{:.1} %", v * 100.0), shade(v)));
                 (fold(i), cells.collect())
             })
             .collect(),

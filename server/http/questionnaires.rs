@@ -313,6 +313,14 @@ struct DraftForm {
     #[serde(default)]
     questions: String,
     #[serde(default)]
+    contact: String,
+    #[serde(default)]
+    ethics_reference: String,
+    #[serde(default)]
+    completion_code: String,
+    #[serde(default)]
+    completion_url: String,
+    #[serde(default)]
     attention_text: String,
     #[serde(default)]
     attention_answer: String,
@@ -419,6 +427,10 @@ impl DraftForm {
                     Invalid::new("inactive_minutes", "must be a whole number of minutes")
                 })?),
             },
+            contact: self.contact.clone(),
+            ethics_reference: self.ethics_reference.clone(),
+            completion_code: Some(self.completion_code.clone()),
+            completion_url: Some(self.completion_url.clone()),
         })
     }
 }
@@ -483,6 +495,8 @@ struct ShowPage {
     failed_attention: i64,
     questions_text: String,
     attention_options: Vec<(i64, &'static str, bool)>,
+    /// "30 watched A then B", per order of the balanced design.
+    order_words: Vec<String>,
 }
 
 impl ShowPage {
@@ -522,7 +536,8 @@ async fn show(
         .statements
         .iter()
         .map(|r| Row {
-            significant: r.p.is_some_and(|p| p < 0.05),
+            // What survives Holm's adjustment over the statements is what a paper reports.
+            significant: r.p_holm.is_some_and(|p| p < 0.05),
             number: r.statement + 1,
             text: q.statements[r.statement].text.clone(),
             r: r.clone(),
@@ -549,8 +564,23 @@ async fn show(
         .and_then(|t| time::OffsetDateTime::from_unix_timestamp(t - 1).ok())
         .map(|d| d.date().to_string())
         .unwrap_or_default();
+    let letter = |i: usize| {
+        q.conditions
+            .get(i)
+            .map_or("?", |c| c.label.trim_start_matches("Video "))
+            .to_owned()
+    };
+    let order_words = crate::survey::latin_square(q.conditions.len())
+        .iter()
+        .zip(&results.order_check.n_per_order)
+        .map(|(order, n)| {
+            let seen: Vec<String> = order.iter().map(|&i| letter(i)).collect();
+            format!("{n} watched {}", seen.join(" then "))
+        })
+        .collect();
     let page = ShowPage {
         ctx: ctx.clone(),
+        order_words,
         codes,
         failed_attention: questionnaires::failed_attention(db, id).await?,
         questions_text: q

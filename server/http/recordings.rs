@@ -17,7 +17,7 @@ use super::render::{PageCtx, redirect};
 use super::upload;
 use super::{AppState, download};
 use crate::app::import::{self, ImportSettings, Imported, Who};
-use crate::gaze::GazeFrame;
+use crate::gaze::{EyeChoice, GazeFrame};
 use crate::ids::{ParticipantId, RecordingId, VideoId};
 use crate::store::recordings::{self, Recording};
 use crate::store::studies::Study;
@@ -251,17 +251,112 @@ struct ListPage {
     ctx: PageCtx,
     study: Study,
     rows: Vec<Row>,
+    /// Recordings of the study before the filter.
+    total: usize,
     thresholds: Thresholds,
+    query: ListQuery,
+    videos: Vec<Video>,
 }
 
-#[utoipa::path(get, path = "/studies/{study_id}/recordings", tag = "pages", params(("study_id" = i64, Path)), responses((status = 200)))]
+/// How the recordings list is sorted and filtered, from its links and form.
+#[derive(Debug, Clone, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+struct ListQuery {
+    /// `participant` (default), `video`, `valid` (fewest valid frames first), `missing`,
+    /// `validation` (worst first) or `imported` (newest first).
+    sort: Option<String>,
+    /// `child` or `adult`.
+    group: Option<String>,
+    /// A video's id.
+    video: Option<String>,
+    /// `poor`: only the flagged ones.
+    quality: Option<String>,
+}
+
+impl ListQuery {
+    fn sort(&self) -> &str {
+        self.sort.as_deref().unwrap_or("participant")
+    }
+
+    fn keeps(&self, row: &Row) -> bool {
+        let r = &row.r;
+        self.group
+            .as_deref()
+            .is_none_or(|g| g.is_empty() || r.participant_group.as_str() == g)
+            && self
+                .video
+                .as_deref()
+                .is_none_or(|v| v.is_empty() || r.video_id.to_string() == v)
+            && (self.quality.as_deref() != Some("poor") || !row.problems.is_empty())
+    }
+
+    fn order(&self, rows: &mut [Row]) {
+        let by = |a: f64, b: f64| a.total_cmp(&b);
+        match self.sort() {
+            "video" => rows.sort_by(|a, b| a.r.video_title.cmp(&b.r.video_title)),
+            "valid" => rows.sort_by(|a, b| by(a.r.valid_share(), b.r.valid_share())),
+            "missing" => {
+                rows.sort_by(|a, b| by(b.r.missing_sample_share(), a.r.missing_sample_share()))
+            }
+            "validation" => rows.sort_by(|a, b| {
+                let worst = |r: &Recording| r.validation_avg_deg.unwrap_or(f64::NEG_INFINITY);
+                by(worst(&b.r), worst(&a.r))
+            }),
+            "imported" => rows.sort_by_key(|r| std::cmp::Reverse(r.r.created_at)),
+            _ => rows.sort_by(|a, b| {
+                (&a.r.participant_code, &a.r.video_title)
+                    .cmp(&(&b.r.participant_code, &b.r.video_title))
+            }),
+        }
+    }
+
+    /// This list sorted by `sort`, its filters kept.
+    fn sorted_by(&self, sort: &str) -> String {
+        let mut q = form_urlencoded::Serializer::new(String::new());
+        q.append_pair("sort", sort);
+        for (k, v) in [
+            ("group", &self.group),
+            ("video", &self.video),
+            ("quality", &self.quality),
+        ] {
+            if let Some(v) = v.as_deref().filter(|v| !v.is_empty()) {
+                q.append_pair(k, v);
+            }
+        }
+        format!("?{}", q.finish())
+    }
+}
+
+impl ListPage {
+    /// "24 recordings of 12 participants on 2 videos; 3 flagged; 91.2 % of frames with
+    /// gaze on average", over the rows shown.
+    fn summary(&self) -> String {
+        let people: std::collections::BTreeSet<_> =
+            self.rows.iter().map(|r| r.r.participant_id).collect();
+        let videos: std::collections::BTreeSet<_> =
+            self.rows.iter().map(|r| r.r.video_id).collect();
+        let flagged = self.rows.iter().filter(|r| !r.problems.is_empty()).count();
+        let mean = self.rows.iter().map(|r| r.r.valid_share()).sum::<f64>()
+            / self.rows.len().max(1) as f64;
+        format!(
+            "{} recording(s) of {} participant(s) on {} video(s); {flagged} flagged; {:.1}\u{a0}% of frames with gaze on average",
+            self.rows.len(),
+            people.len(),
+            videos.len(),
+            mean * 100.0
+        )
+    }
+}
+
+#[utoipa::path(get, path = "/studies/{study_id}/recordings", tag = "pages", params(("study_id" = i64, Path), ListQuery), responses((status = 200)))]
 async fn list_page(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
+    Query(query): Query<ListQuery>,
     ctx: PageCtx,
 ) -> HttpResult<Response> {
     let thresholds = Thresholds::of(&state.config);
-    let rows = recordings::list(&state.store.db, access.study.id)
+    let all: Vec<Row> = recordings::list(&state.store.db, access.study.id)
         .await?
         .into_iter()
         .map(|r| Row {
@@ -269,11 +364,17 @@ async fn list_page(
             r,
         })
         .collect();
+    let total = all.len();
+    let mut rows: Vec<Row> = all.into_iter().filter(|r| query.keeps(r)).collect();
+    query.order(&mut rows);
     Ok(ctx.ok(&ListPage {
         ctx: ctx.clone(),
+        videos: videos::list(&state.store.db, access.study.id).await?,
         study: access.study,
         rows,
+        total,
         thresholds,
+        query,
     }))
 }
 
@@ -313,6 +414,24 @@ struct ShowPage {
     problems: Vec<String>,
     plot: crate::plot::TimePlot,
     heatmap: crate::plot::Heatmap,
+    /// The import settings in words (none for settings this version cannot read).
+    settings: Vec<(&'static str, String)>,
+}
+
+impl ShowPage {
+    /// Which eyes the block has and which made the frames, in words.
+    fn eyes(&self) -> String {
+        let recorded = match self.r.eyes.as_str() {
+            "LR" => "both eyes recorded",
+            "L" => "the left eye recorded",
+            _ => "the right eye recorded",
+        };
+        let used = match self.r.eye_used {
+            EyeChoice::Average => "their average used".to_owned(),
+            eye => format!("the {eye} eye used"),
+        };
+        format!("{recorded}, {used}")
+    }
 }
 
 /// The quality page: figures, gaze x/y over video time, a heatmap over the video.
@@ -330,9 +449,13 @@ async fn show_page(
         crate::plot::TimePlot::of(&frames, video.fps, video.width as f32, video.height as f32);
     let heatmap = crate::plot::Heatmap::of(&frames, video.width as f32, video.height as f32);
     let problems = problems(&r, &Thresholds::of(&state.config));
+    let settings = serde_json::from_str::<ImportSettings>(&r.settings_json)
+        .map(|s| s.describe())
+        .unwrap_or_default();
     Ok(ctx.ok(&ShowPage {
         ctx: ctx.clone(),
         study: access.study,
+        settings,
         r,
         video,
         problems,

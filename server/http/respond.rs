@@ -21,6 +21,7 @@ use crate::ids::{ConditionId, StatementId};
 use crate::store::now;
 use crate::store::questionnaires::{self, Questionnaire, Response as Resp};
 use crate::store::{StoreError, videos};
+use crate::survey::PANEL_ID_PARAMETERS;
 use crate::survey::respondent::{self, AnswerError, Demographics, GENDERS};
 use crate::survey::{LIKERT, Stage};
 
@@ -33,6 +34,13 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(watched))
         .routes(routes!(answers))
         .routes(routes!(video))
+}
+
+/// The respondent's id at a recruitment panel, from the first parameter a panel uses.
+fn panel_id_of(fields: &[(String, String)]) -> Option<String> {
+    PANEL_ID_PARAMETERS
+        .iter()
+        .find_map(|name| crate::survey::panel_id(respondent::field(fields, name)))
 }
 
 fn cookie_name(slug: &str) -> String {
@@ -104,6 +112,8 @@ struct ConsentPage<'a> {
     minutes: u64,
     /// The invitation code from the link, carried into the start form.
     code: String,
+    /// A recruitment panel's id for the respondent, from the link, carried likewise.
+    panel_id: String,
     needs_code: bool,
     error: Option<String>,
     asset_version: &'static str,
@@ -166,10 +176,19 @@ async fn resume_or_closed(
 async fn landing(
     State(state): State<AppState>,
     Path(slug): Path<String>,
-    Query(invite): Query<CodeForm>,
+    Query(link): Query<Vec<(String, String)>>,
     headers: HeaderMap,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
+    if link.iter().any(|(k, _)| k == "declined") {
+        // "I do not agree": nothing was started, nothing is kept.
+        let page = ClosedPage {
+            q: &q,
+            reason: "You chose not to take part, and nothing was stored. Thank you for your time; you can close this page.",
+            asset_version: asset_version(),
+        };
+        return Ok(html(StatusCode::OK, &page));
+    }
     if let Some(answer) = resume_or_closed(&state, &q, &headers).await? {
         return Ok(answer);
     }
@@ -177,7 +196,8 @@ async fn landing(
     let page = ConsentPage {
         q: &q,
         minutes: minutes(&state, &q).await?,
-        code: invite.code.trim().to_owned(),
+        code: respondent::field(&link, "code").trim().to_owned(),
+        panel_id: panel_id_of(&link).unwrap_or_default(),
         needs_code: codes > 0,
         error: None,
         asset_version: asset_version(),
@@ -196,25 +216,24 @@ async fn start(
 ) -> HttpResult<Response> {
     throttle(&state, ip)?;
     // The form may be empty (no code field at all), so it is read leniently.
+    let fields: Vec<(String, String)> = form_urlencoded::parse(&body).into_owned().collect();
     let invite = CodeForm {
-        code: respondent::field(
-            &form_urlencoded::parse(&body)
-                .into_owned()
-                .collect::<Vec<_>>(),
-            "code",
-        )
-        .to_owned(),
+        code: respondent::field(&fields, "code").to_owned(),
     };
+    let panel = panel_id_of(&fields);
     let q = questionnaire(&state, &slug).await?;
     if let Some(answer) = resume_or_closed(&state, &q, &headers).await? {
         return Ok(answer);
     }
-    let Some(secret) = app::questionnaires::start_response(&state.store, &q, &invite.code).await?
-    else {
+    let started =
+        app::questionnaires::start_response(&state.store, &q, &invite.code, panel.as_deref())
+            .await?;
+    let Some(secret) = started else {
         let page = ConsentPage {
             q: &q,
             minutes: minutes(&state, &q).await?,
             code: invite.code.clone(),
+            panel_id: panel.unwrap_or_default(),
             needs_code: true,
             error: Some("This invitation code is not valid or has already been used.".into()),
             asset_version: asset_version(),
@@ -249,6 +268,8 @@ enum View {
         label: String,
         /// (form field, text) in the order shown, the attention check among them.
         items: Vec<(String, String)>,
+        /// The last video's statements: their button submits the questionnaire.
+        last: bool,
     },
     Thanks,
 }
@@ -263,7 +284,20 @@ struct StepPage<'a> {
     error: Option<String>,
     genders: [&'static str; 4],
     scale: Vec<(u8, &'static str)>,
+    /// The respondent's id at a recruitment panel, for the return link.
+    panel_id: Option<String>,
     asset_version: &'static str,
+}
+
+impl StepPage<'_> {
+    /// Where the end sends the respondent back to, their panel id filled in.
+    fn completion_link(&self) -> Option<String> {
+        let url = self.q.completion_url.as_deref()?;
+        Some(crate::survey::completion_link(
+            url,
+            self.panel_id.as_deref(),
+        ))
+    }
 }
 
 async fn render_step(
@@ -303,6 +337,7 @@ async fn render_step(
             View::Statements {
                 label: condition(k).label.clone(),
                 items,
+                last: k + 1 == q.conditions.len(),
             }
         }
         Stage::Done => View::Thanks,
@@ -321,6 +356,7 @@ async fn render_step(
         error,
         genders: GENDERS,
         scale,
+        panel_id: r.panel_id.clone(),
         asset_version: asset_version(),
     };
     Ok(html(status, &page))

@@ -296,7 +296,8 @@ struct AnnotatePage {
     ctx: crate::http::render::PageCtx,
     study: crate::store::studies::Study,
     video: crate::store::videos::Video,
-    slots: Vec<String>,
+    /// (code, words) per slot, in L13 order.
+    slots: Vec<(String, String)>,
     /// The scene's kept versions, newest first (the history panel).
     versions: Vec<super::versions::VersionRow>,
 }
@@ -315,7 +316,7 @@ async fn annotate_page(
         ctx: ctx.clone(),
         study: access.study,
         video,
-        slots: Slot::ALL.iter().map(|s| s.name()).collect(),
+        slots: Slot::ALL.iter().map(|s| (s.name(), s.title())).collect(),
         versions: super::versions::rows(&state, VideoId(access.target)).await?,
     }))
 }

@@ -142,6 +142,19 @@ struct TokenRow {
     expires: String,
 }
 
+impl TokenRow {
+    fn created(&self) -> String {
+        super::render::utc_minute(self.token.created_at)
+    }
+
+    /// When a request last came with it, or "never".
+    fn used(&self) -> String {
+        self.token
+            .last_used_at
+            .map_or_else(|| "never".into(), super::render::utc_minute)
+    }
+}
+
 /// "never", the day it expires (UTC), or "expired on" that day.
 fn expiry(at: Option<i64>) -> String {
     let Some(at) = at else {

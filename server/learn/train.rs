@@ -209,6 +209,12 @@ pub struct CvResult {
 }
 
 impl CvResult {
+    /// The network's first choice is right less often than the lookup baseline: it has not
+    /// learnt more than where people most often look at each moment.
+    pub fn below_baseline(&self) -> bool {
+        self.top_mean[0] < self.baseline_mean
+    }
+
     /// Whether the folds were dealt per group (results made before that have no counts).
     pub fn stratified(&self) -> bool {
         self.folds.iter().any(|f| !f.groups.is_empty())

@@ -72,6 +72,17 @@ impl Slot {
         Slot::ALL.into_iter().find(|s| s.name() == name)
     }
 
+    /// The slot as people read it ("person 1, right hand"); `name` is the code files and
+    /// the API use.
+    pub fn title(self) -> String {
+        match self {
+            Slot::Body(p) => format!("person {p}, body"),
+            Slot::RightHand(p) => format!("person {p}, right hand"),
+            Slot::LeftHand(p) => format!("person {p}, left hand"),
+            Slot::Box => "the box".into(),
+        }
+    }
+
     pub fn index(self) -> usize {
         Slot::ALL
             .iter()

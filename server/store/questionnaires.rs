@@ -74,6 +74,14 @@ pub struct Questionnaire {
     pub inactive_minutes: i64,
     pub attention_text: Option<String>,
     pub attention_answer: Option<i64>,
+    /// Who respondents may write to, shown with the consent.
+    pub contact: String,
+    /// The ethics committee's approval, shown with the consent.
+    pub ethics_reference: String,
+    /// Shown at the end, for a panel's records.
+    pub completion_code: Option<String>,
+    /// Where the end sends respondents back to (`{panel_id}` filled in).
+    pub completion_url: Option<String>,
     pub created_at: i64,
     pub published_at: Option<i64>,
     #[sqlx(skip)]
@@ -88,7 +96,8 @@ pub struct Questionnaire {
 
 const COLUMNS: &str =
     "id, study_id, slug, title, introduction, consent, status, closes_at, max_responses,
-    inactive_minutes, attention_text, attention_answer, created_at, published_at";
+    inactive_minutes, attention_text, attention_answer, contact, ethics_reference, completion_code,
+    completion_url, created_at, published_at";
 
 async fn fill(db: &SqlitePool, mut q: Questionnaire) -> StoreResult<Questionnaire> {
     q.conditions = sqlx::query_as(
@@ -177,8 +186,9 @@ pub async fn save(
             let slug = crate::account::new_secret()[..10].to_owned();
             sqlx::query_scalar(
                 "INSERT INTO questionnaires (study_id, slug, title, introduction, consent, closes_at, max_responses,
-                                            inactive_minutes, attention_text, attention_answer, created_at)
-                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                                            inactive_minutes, attention_text, attention_answer, contact,
+                                            ethics_reference, completion_code, completion_url, created_at)
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
             )
             .bind(study)
             .bind(slug)
@@ -190,6 +200,10 @@ pub async fn save(
             .bind(d.inactive_minutes.unwrap_or(60))
             .bind(d.attention.as_ref().map(|a| a.0.clone()))
             .bind(d.attention.as_ref().map(|a| i64::from(a.1)))
+            .bind(&d.contact)
+            .bind(&d.ethics_reference)
+            .bind(&d.completion_code)
+            .bind(&d.completion_url)
             .bind(now())
             .fetch_one(&mut *tx)
             .await?
@@ -207,7 +221,8 @@ pub async fn save(
             }
             sqlx::query(
                 "UPDATE questionnaires SET title = ?, introduction = ?, consent = ?, closes_at = ?, max_responses = ?,
-                    inactive_minutes = ?, attention_text = ?, attention_answer = ? WHERE id = ?",
+                    inactive_minutes = ?, attention_text = ?, attention_answer = ?, contact = ?,
+                    ethics_reference = ?, completion_code = ?, completion_url = ? WHERE id = ?",
             )
             .bind(&d.title)
             .bind(&d.introduction)
@@ -217,6 +232,10 @@ pub async fn save(
             .bind(d.inactive_minutes.unwrap_or(60))
             .bind(d.attention.as_ref().map(|a| a.0.clone()))
             .bind(d.attention.as_ref().map(|a| i64::from(a.1)))
+            .bind(&d.contact)
+            .bind(&d.ethics_reference)
+            .bind(&d.completion_code)
+            .bind(&d.completion_url)
             .bind(id)
                 .execute(&mut *tx)
                 .await?;
@@ -297,6 +316,8 @@ pub struct Response {
     pub started_at: i64,
     pub completed_at: Option<i64>,
     pub invitation_hash: Option<String>,
+    /// The recruitment panel's id for this respondent, when the link carried one.
+    pub panel_id: Option<String>,
 }
 
 impl Response {
@@ -307,7 +328,7 @@ impl Response {
 
 const RESPONSE_COLUMNS: &str =
     "id, questionnaire_id, order_row, video_order, statement_orders, stage, stage_since_ms, age,
-    gender, started_at, completed_at, invitation_hash";
+    gender, started_at, completed_at, invitation_hash, panel_id";
 
 /// Starts a response with the least-used video order. The count and the insert happen in
 /// one write transaction, so concurrent respondents cannot both take the same "least".
@@ -316,6 +337,7 @@ pub async fn start(
     q: &Questionnaire,
     token_hash: &str,
     invitation_hash: Option<&str>,
+    panel_id: Option<&str>,
 ) -> StoreResult<Response> {
     let rows = latin_square(q.conditions.len());
     let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
@@ -344,8 +366,8 @@ pub async fn start(
         .collect();
     let id: ResponseId = sqlx::query_scalar(
         "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since_ms,
-                                started_at, last_active_at, invitation_hash)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                                started_at, last_active_at, invitation_hash, panel_id)
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
     )
     .bind(q.id)
     .bind(token_hash)
@@ -357,6 +379,7 @@ pub async fn start(
     .bind(t)
     .bind(t)
     .bind(invitation_hash)
+    .bind(panel_id)
     .fetch_one(&mut *tx)
     .await?;
     tx.commit().await?;
@@ -480,6 +503,7 @@ pub async fn advance(
 pub struct AnswerRow {
     pub response_id: ResponseId,
     pub video_order: sqlx::types::Json<Vec<usize>>,
+    pub panel_id: Option<String>,
     pub age: Option<i64>,
     pub gender: Option<String>,
     pub started_at: i64,
@@ -493,7 +517,7 @@ pub struct AnswerRow {
 
 pub async fn answer_rows(db: &SqlitePool, q: QuestionnaireId) -> StoreResult<Vec<AnswerRow>> {
     Ok(sqlx::query_as(
-        "SELECT r.id AS response_id, r.video_order, r.age, r.gender, r.started_at, r.completed_at,
+        "SELECT r.id AS response_id, r.video_order, r.panel_id, r.age, r.gender, r.started_at, r.completed_at,
                 c.position AS condition_position, s.position AS statement_position, a.position, a.value, a.answered_at
          FROM answers a JOIN responses r ON r.id = a.response_id
          JOIN questionnaire_conditions c ON c.id = a.condition_id JOIN questionnaire_statements s ON s.id = a.statement_id

@@ -23,6 +23,17 @@ text_enum!(
     Other = "other"
 );
 
+impl VideoKind {
+    /// The kind as people read it ("live action"); `as_str` is the API's and the CSVs' code.
+    pub fn words(self) -> &'static str {
+        match self {
+            VideoKind::Animation => "animation",
+            VideoKind::LiveAction => "live action",
+            VideoKind::Other => "other",
+        }
+    }
+}
+
 /// The editable description of a video.
 #[derive(Debug, Clone, PartialEq, Deserialize, utoipa::ToSchema)]
 pub struct VideoDraft {

@@ -9,6 +9,18 @@ use super::{MAX_CONDITIONS, PAPER_STATEMENTS};
 use crate::ids::VideoId;
 use crate::study::{Invalid, required_text};
 
+/// Text that may be empty, trimmed, at most `max` characters.
+fn optional_text(field: &'static str, raw: &str, max: usize) -> Result<String, Invalid> {
+    let text = raw.trim();
+    if text.chars().count() > max {
+        return Err(Invalid::new(
+            field,
+            format!("must be at most {max} characters"),
+        ));
+    }
+    Ok(text.to_owned())
+}
+
 /// What an extra question asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "lowercase")]
@@ -103,6 +115,43 @@ pub struct QuestionnaireDraft {
     /// Extra demographic questions.
     #[serde(default)]
     pub questions: Vec<Question>,
+    /// Who respondents may write to (shown with the consent).
+    #[serde(default)]
+    pub contact: String,
+    /// The ethics committee's approval (shown with the consent).
+    #[serde(default)]
+    pub ethics_reference: String,
+    /// A code shown at the end, for a recruitment panel's records (Prolific's completion
+    /// code, say).
+    #[serde(default)]
+    pub completion_code: Option<String>,
+    /// Where the end sends respondents back to; `{panel_id}` stands for the id the panel
+    /// passed in the public link.
+    #[serde(default)]
+    pub completion_url: Option<String>,
+}
+
+/// The query parameters a recruitment panel puts its respondent's id in, tried in order:
+/// Prolific's, MTurk's, and a plain one for any other.
+pub const PANEL_ID_PARAMETERS: [&str; 3] = ["PROLIFIC_PID", "workerId", "panel_id"];
+
+/// A panel's respondent id as kept: letters, digits, `-` and `_`, at most 100; anything
+/// else is not an id and is not kept.
+pub fn panel_id(raw: &str) -> Option<String> {
+    let id = raw.trim();
+    (!id.is_empty()
+        && id.len() <= 100
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_'))
+    .then(|| id.to_owned())
+}
+
+/// The link the end of the questionnaire sends a respondent to, `{panel_id}` filled in.
+pub fn completion_link(url: &str, panel_id: Option<&str>) -> String {
+    let id: String =
+        form_urlencoded::byte_serialize(panel_id.unwrap_or_default().as_bytes()).collect();
+    url.replace("{panel_id}", &id)
 }
 
 #[derive(Debug, Clone, Deserialize, utoipa::ToSchema)]
@@ -197,6 +246,23 @@ impl QuestionnaireDraft {
         if d.max_responses.is_some_and(|m| m < 1) {
             return Err(Invalid::new("max_responses", "must be at least 1").into());
         }
+        d.contact = optional_text("contact", &d.contact, 500)?;
+        d.ethics_reference = optional_text("ethics_reference", &d.ethics_reference, 300)?;
+        d.completion_code = match d.completion_code.as_deref().map(str::trim) {
+            None | Some("") => None,
+            Some(code) => Some(required_text("completion_code", code, 100)?),
+        };
+        d.completion_url = match d.completion_url.as_deref().map(str::trim) {
+            None | Some("") => None,
+            Some(url) if !(url.starts_with("https://") || url.starts_with("http://")) => {
+                return Err(Invalid::new(
+                    "completion_url",
+                    "must be a web address starting with https://",
+                )
+                .into());
+            }
+            Some(url) => Some(required_text("completion_url", url, 500)?),
+        };
         Ok(self)
     }
 }
@@ -236,6 +302,26 @@ mod tests {
             .map(|c| (c.name.as_str(), c.label.as_str()))
             .collect();
         assert_eq!(named, [("clip 1", "Video A"), ("clip 2", "Video B")]);
+    }
+
+    #[test]
+    fn a_panel_id_is_kept_only_when_it_is_one_and_fills_the_return_link() {
+        assert_eq!(panel_id(" 5f1e9a0b2c "), Some("5f1e9a0b2c".into()));
+        assert_eq!(panel_id("<script>"), None);
+        assert_eq!(panel_id(""), None);
+        assert_eq!(panel_id(&"x".repeat(101)), None);
+        assert_eq!(
+            completion_link(
+                "https://app.prolific.com/submissions/complete?cc=C1&pid={panel_id}",
+                Some("ab_1")
+            ),
+            "https://app.prolific.com/submissions/complete?cc=C1&pid=ab_1"
+        );
+        let mut d = draft(&[1, 2]);
+        d.completion_url = Some("javascript:alert(1)".into());
+        assert!(
+            matches!(d.validate(studys), Err(DraftError::Invalid(e)) if e.field == "completion_url")
+        );
     }
 
     #[test]

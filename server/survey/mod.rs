@@ -7,7 +7,10 @@ pub mod invitation;
 pub mod respondent;
 mod results;
 
-pub use draft::{ConditionDraft, DraftError, Question, QuestionKind, QuestionnaireDraft};
+pub use draft::{
+    ConditionDraft, DraftError, PANEL_ID_PARAMETERS, Question, QuestionKind, QuestionnaireDraft,
+    completion_link, panel_id,
+};
 pub use import::{ImportedResponse, parse_import};
 
 pub use results::{Answers, ConditionSummary, OrderCheck, Results, StatementResult, results};
@@ -28,13 +31,14 @@ pub const PAPER_STATEMENTS: [&str; 10] = [
     "The robot in the video exhibited a solid understanding of the people's actions.",
 ];
 
-/// The 5-point scale's anchors (1 … 5).
+/// The 5-point scale's anchors (1 … 5), in the standard English wording of a Likert item
+/// (the paper's translation says "totally" for "strongly").
 pub const LIKERT: [&str; 5] = [
-    "Totally disagree",
+    "Strongly disagree",
     "Disagree",
     "Neither agree nor disagree",
     "Agree",
-    "Totally agree",
+    "Strongly agree",
 ];
 
 /// The most videos one questionnaire compares: every respondent watches each of them, and a

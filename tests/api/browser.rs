@@ -15,7 +15,7 @@ const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
 const CHROMIUM: &str = "/usr/bin/chromium";
 
 /// chromedriver on a free port, ready once it says so on stdout.
-async fn chromedriver() -> (Child, u16) {
+pub(crate) async fn chromedriver() -> (Child, u16) {
     assert!(
         std::path::Path::new(CHROMEDRIVER).exists() && std::path::Path::new(CHROMIUM).exists(),
         "browser tests need Debian's chromium and chromium-driver: run scripts/test.sh, which installs them"
@@ -45,7 +45,28 @@ async fn browser(port: u16, profile: &std::path::Path) -> Client {
     browser_sized(port, profile, "1280,900").await
 }
 
-async fn browser_sized(port: u16, profile: &std::path::Path, size: &str) -> Client {
+/// A phone: Chromium's device emulation at 390 × 844 CSS pixels (a headless window cannot
+/// be made narrower than 500 pixels).
+pub(crate) async fn phone(port: u16, profile: &std::path::Path) -> Client {
+    session(
+        port,
+        profile,
+        "500,900",
+        Some(json!({"deviceMetrics": {"width": 390, "height": 844, "pixelRatio": 1.0, "mobile": true, "touch": true}})),
+    )
+    .await
+}
+
+pub(crate) async fn browser_sized(port: u16, profile: &std::path::Path, size: &str) -> Client {
+    session(port, profile, size, None).await
+}
+
+async fn session(
+    port: u16,
+    profile: &std::path::Path,
+    size: &str,
+    emulation: Option<Value>,
+) -> Client {
     let args = [
         "--headless",
         "--no-sandbox",
@@ -61,10 +82,13 @@ async fn browser_sized(port: u16, profile: &std::path::Path, size: &str) -> Clie
     args.push(format!("--user-data-dir={}", profile.display()));
     args.push(format!("--window-size={size}"));
     let mut caps = serde_json::Map::new();
-    caps.insert(
-        "goog:chromeOptions".into(),
-        json!({ "binary": CHROMIUM, "args": args }),
-    );
+    let mut options = json!({ "binary": CHROMIUM, "args": args });
+    if let Some(emulation) = emulation {
+        options["mobileEmulation"] = emulation;
+    }
+    caps.insert("goog:chromeOptions".into(), options);
+    // The console, for the tests that read it (CSP violations, script errors).
+    caps.insert("goog:loggingPrefs".into(), json!({ "browser": "ALL" }));
     ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
         .capabilities(caps)
         .connect(&format!("http://127.0.0.1:{port}"))
@@ -74,7 +98,7 @@ async fn browser_sized(port: u16, profile: &std::path::Path, size: &str) -> Clie
 
 /// Waits for an element, as a user waits for the next page. Pick selectors that exist only
 /// on the page being waited for, so an element of the page being left is never taken.
-async fn element(c: &Client, css: &str) -> fantoccini::elements::Element {
+pub(crate) async fn element(c: &Client, css: &str) -> fantoccini::elements::Element {
     c.wait()
         .at_most(Duration::from_secs(20))
         .for_element(Locator::Css(css))
@@ -91,7 +115,7 @@ async fn click(c: &Client, css: &str) {
 }
 
 /// Logs in through the form as the demo's admin, as a newcomer to the demo does.
-async fn log_in_as_demo_admin(c: &Client, app: &crate::helpers::TestApp) {
+pub(crate) async fn log_in_as_demo_admin(c: &Client, app: &crate::helpers::TestApp) {
     log_in(
         c,
         &app.base,
@@ -267,7 +291,7 @@ async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
 
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
-    let c = browser_sized(port, profile.path(), "390,844").await;
+    let c = phone(port, profile.path()).await;
     c.goto(&app.url(&format!("/q/{slug}"))).await.unwrap();
     let width: Value = c
         .execute(
@@ -317,6 +341,9 @@ async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
             first.click().await.unwrap();
             first.send_keys("\u{E014}\u{E014}\u{E014}").await.unwrap();
         }
+        // The last page's button submits; the earlier ones continue.
+        let button = text_of(&c, "#answers-done").await;
+        assert_eq!(button, if round == 1 { "Submit" } else { "Continue" });
         click(&c, "form#answers button[type=submit]").await;
         if round == 0 {
             element(&c, "video#stimulus").await;

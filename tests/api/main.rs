@@ -19,6 +19,7 @@ mod labels;
 mod migrations;
 mod models;
 mod openapi;
+mod pages;
 mod participants;
 mod questionnaires;
 mod readme;

@@ -169,7 +169,7 @@ async fn trained_models_are_registered_downloadable_and_comparable() {
         ))
         .await;
     assert_eq!(
-        page.matches("<td style=").count(),
+        page.matches("<td class=\"shade-").count(),
         4,
         "2 × 2 fold pairs: {page}"
     );

@@ -8,6 +8,11 @@ use crate::helpers::{Api, TestApp, fixture_video, message, spawn_app};
 
 /// A published questionnaire comparing two videos, with the paper's statements.
 async fn published(app: &TestApp) -> (Api, i64, String) {
+    published_with(app, json!({})).await
+}
+
+/// [`published`], with more of the draft's fields (`extra`'s) set.
+async fn published_with(app: &TestApp, extra: Value) -> (Api, i64, String) {
     let (api, study) = app.experimenter_study().await;
     let a = api
         .upload(study, fixture_video(), &[("title", "Children model robot")])
@@ -21,10 +26,13 @@ async fn published(app: &TestApp) -> (Api, i64, String) {
         .1["id"]
         .as_i64()
         .unwrap();
-    let draft = json!({
+    let mut draft = json!({
         "title": "Robot gaze", "statements": [],
         "conditions": [{"name": "children model", "label": "", "video_id": a}, {"name": "adult model", "label": "", "video_id": b}]
     });
+    for (k, v) in extra.as_object().unwrap() {
+        draft[k] = v.clone();
+    }
     let (status, q) = api
         .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
         .await;
@@ -124,10 +132,21 @@ async fn respond_with(
     attention: Option<u8>,
     answer: impl Fn(char, usize) -> u8,
 ) -> Client {
-    let c = respondent();
     let start: Vec<(String, String)> = code
         .map(|c| vec![("code".to_owned(), c.to_owned())])
         .unwrap_or_default();
+    respond_as(app, slug, start, attention, answer).await
+}
+
+/// A full respondent whose consent form sends `start`'s fields.
+async fn respond_as(
+    app: &TestApp,
+    slug: &str,
+    start: Vec<(String, String)>,
+    attention: Option<u8>,
+    answer: impl Fn(char, usize) -> u8,
+) -> Client {
+    let c = respondent();
     let post = |path: String, form: Vec<(String, String)>| {
         let c = c.clone();
         async move { c.post(app.url(&path)).form(&form).send().await.unwrap() }
@@ -477,8 +496,18 @@ async fn results_match_scipy_and_the_export_is_long_format() {
         .await
         .unwrap();
     assert!(
-        page.contains("3.69 (0.95)") && page.contains("<td class=\"num sig\">0.001</td>"),
+        page.contains("3.69 (0.95)") && page.contains("<td class=\"num\">0.001</td>"),
         "Table 4 layout"
+    );
+    // Bold marks what survives Holm's adjustment, beside the statement's own words.
+    assert!(
+        page.contains("<td class=\"num holm sig\">"),
+        "Holm survivors marked"
+    );
+    assert!(page.contains("I feel satisfied with the interaction of the robot in the video."));
+    assert!(
+        page.contains("8 watched A then B, 8 watched B then A"),
+        "order check in words"
     );
     assert!(page.contains("<svg class=\"likert-chart\""));
 }
@@ -936,7 +965,7 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
         .unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert!(
-        lines[0].ends_with(",answered_at,Handedness,Years with robots,Remarks"),
+        lines[0].ends_with(",answered_at,panel_id,Handedness,Years with robots,Remarks"),
         "{}",
         lines[0]
     );
@@ -945,6 +974,111 @@ async fn extra_demographic_questions_are_asked_checked_and_exported() {
         "the formula is kept as text, not run: {}",
         lines[1]
     );
+}
+
+/// A recruitment panel's respondent: the id in the public link is carried through the consent
+/// form, kept with the response and in the export, and the end shows the completion code and
+/// the return link with the id filled in. A respondent who does not agree is thanked and
+/// nothing is stored.
+#[tokio::test]
+async fn a_panel_respondent_is_sent_back_with_their_id_and_declining_stores_nothing() {
+    let app = spawn_app().await;
+    let (api, id, slug) = published_with(
+        &app,
+        json!({"contact": "Gaze lab, gaze@lab.example", "ethics_reference": "Committee approval 2026-041",
+               "completion_code": "C0DE42", "completion_url": "https://panel.example/done?cc=C0DE42&pid={panel_id}"}),
+    )
+    .await;
+    let consent = respondent()
+        .get(app.url(&format!("/q/{slug}?PROLIFIC_PID=5f1e9a0b2c&STUDY_ID=s1")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        consent.contains("gaze@lab.example") && consent.contains("Committee approval 2026-041")
+    );
+    assert!(
+        consent.contains(r#"<input type="hidden" name="panel_id" value="5f1e9a0b2c">"#),
+        "{consent}"
+    );
+    assert!(consent.contains(&format!(r#"href="/q/{slug}?declined""#)));
+
+    // Declining: a polite end, nothing started.
+    let declined = respondent()
+        .get(app.url(&format!("/q/{slug}?declined")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(declined.status(), StatusCode::OK);
+    assert!(
+        declined
+            .text()
+            .await
+            .unwrap()
+            .contains("nothing was stored")
+    );
+    assert_eq!(app.count("responses").await, 0);
+
+    // An id that is not one is not kept.
+    let hostile = respondent()
+        .get(app.url(&format!("/q/{slug}?PROLIFIC_PID=%3Cscript%3E")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(!hostile.contains("name=\"panel_id\"") && !hostile.contains("<script>"));
+
+    let start = vec![("panel_id".to_owned(), "5f1e9a0b2c".to_owned())];
+    let c = respond_as(&app, &slug, start, None, |_, _| 4).await;
+    let end = c
+        .get(app.url(&format!("/q/{slug}/step")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        end.contains(r#"<strong id="completion-code" class="secret">C0DE42</strong>"#),
+        "{end}"
+    );
+    assert!(
+        end.contains(r#"href="https://panel.example/done?cc=C0DE42&#38;pid=5f1e9a0b2c""#),
+        "{end}"
+    );
+    let csv = api
+        .request(
+            reqwest::Method::GET,
+            &format!("/api/v1/questionnaires/{id}/export.csv"),
+        )
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        csv.lines().skip(1).all(|l| l.contains(",5f1e9a0b2c")),
+        "{csv}"
+    );
+
+    // A return link must be a web address.
+    let q = api.get(&format!("/api/v1/questionnaires/{id}")).await.1;
+    let (status, body) = api
+        .post(
+            &format!("/api/v1/studies/{}/questionnaires", q["study_id"]),
+            json!({"title": "x", "statements": [], "completion_url": "javascript:alert(1)",
+                   "conditions": [{"name": "a", "label": "", "video_id": q["conditions"][0]["video_id"]},
+                                  {"name": "b", "label": "", "video_id": q["conditions"][1]["video_id"]}]}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert_eq!(body["error"]["field"], "completion_url");
 }
 
 #[tokio::test]
