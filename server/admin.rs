@@ -69,6 +69,30 @@ pub async fn reset_password(store: &Store, target: UserId) -> Result<Password, A
     Ok(password)
 }
 
+/// The account holder's own new password, given the current one (a password handed over by
+/// an admin is meant to be replaced). Every session of the account ends, this one too.
+pub async fn change_password(
+    store: &Store,
+    user: &User,
+    current: Password,
+    new: Password,
+) -> Result<(), AdminError> {
+    new.validate()?;
+    let (_, hash) = users::credentials(&store.db, &user.email)
+        .await?
+        .ok_or(StoreError::NotFound)?;
+    let (matches, new_hash) =
+        tokio::task::spawn_blocking(move || (current.verify(&hash), new.hash()))
+            .await
+            .map_err(|_| Invalid::new("password", "could not be hashed"))?;
+    if !matches {
+        return Err(Invalid::new("current", "is not your current password").into());
+    }
+    users::set_password_hash(&store.db, user.id, &new_hash).await?;
+    sessions::delete_all(&store.db, user.id).await?;
+    Ok(())
+}
+
 /// Ends every session and deletes every token of the account.
 pub async fn revoke(store: &Store, target: UserId) -> Result<Revoked, AdminError> {
     users::get(&store.db, target).await?;

@@ -142,7 +142,7 @@ impl Heatmap {
         0.15 + 0.7 * share.sqrt()
     }
 
-    /// The colour scale under the map: (opacity, frames and seconds of gaze in a cell) for
+    /// The colour scale under the map: (opacity, "frames (seconds)" of gaze in a cell) for
     /// five steps up to the fullest cell.
     pub fn scale(&self, fps: f64) -> Vec<(f32, String)> {
         [0.05f32, 0.25, 0.5, 0.75, 1.0]
@@ -151,7 +151,7 @@ impl Heatmap {
                 let frames = (share * self.max_frames as f32).round().max(1.0);
                 (
                     Self::opacity(*share),
-                    format!("{frames:.0} frames ({:.1} s)", f64::from(frames) / fps),
+                    format!("{frames:.0} ({:.1} s)", f64::from(frames) / fps),
                 )
             })
             .collect()

@@ -6,6 +6,7 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 
+use crate::admin::AdminError;
 use crate::app::AppError;
 use crate::infer::InferError;
 use crate::media::MediaError;
@@ -162,6 +163,16 @@ impl From<AppError> for HttpError {
                     .collect::<Vec<_>>()
                     .join(", ")
             )),
+        }
+    }
+}
+
+impl From<AdminError> for HttpError {
+    fn from(err: AdminError) -> Self {
+        match err {
+            AdminError::Invalid(invalid) => HttpError::Invalid(invalid),
+            AdminError::Store(store) => store.into(),
+            AdminError::Refused(why) => HttpError::Conflict(why.into()),
         }
     }
 }

@@ -16,6 +16,7 @@ mod members;
 mod metrics;
 mod models;
 mod participants;
+mod password;
 mod questionnaires;
 mod recordings;
 pub mod render;
@@ -137,6 +138,7 @@ fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .merge(health::routes())
         .merge(session::routes())
+        .merge(password::routes())
         .merge(studies::routes())
         .merge(members::routes())
         .merge(participants::routes())

@@ -14,7 +14,7 @@ use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Json, Path};
 use super::render::{PageCtx, redirect};
 use crate::account::{Password, Role};
-use crate::admin::{self, AdminError, add_user};
+use crate::admin::{self, add_user};
 use crate::ids::UserId;
 use crate::store::users::{self, Account, User};
 use crate::study::Invalid;
@@ -29,16 +29,6 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(list_page, create_page))
         .routes(routes!(change_page))
         .routes(routes!(password_page))
-}
-
-impl From<AdminError> for HttpError {
-    fn from(err: AdminError) -> Self {
-        match err {
-            AdminError::Invalid(invalid) => HttpError::Invalid(invalid),
-            AdminError::Store(store) => store.into(),
-            AdminError::Refused(why) => HttpError::Conflict(why.into()),
-        }
-    }
 }
 
 /// The account the request is made as.

@@ -51,6 +51,7 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
         return who == Who::Admin;
     }
     if path == "/"
+        || path == "/password"
         || path == "/api/v1/me"
         || path.starts_with("/api/v1/tokens")
         || path.starts_with("/tokens")

@@ -210,6 +210,28 @@ async fn every_page_keeps_the_content_security_policy_and_fits_a_phone() {
                 )
                 .await
                 .unwrap();
+            // No label of a plot is cut by the edge of its picture.
+            let cut = c
+                .execute(
+                    "const out = [];
+                     for (const svg of document.querySelectorAll('svg')) {
+                       const box = svg.getBoundingClientRect();
+                       if (box.width === 0) continue;
+                       for (const t of svg.querySelectorAll('text')) {
+                         const r = t.getBoundingClientRect();
+                         if (r.width === 0 || !t.textContent.trim()) continue;
+                         if (r.left < box.left - 1 || r.right > box.right + 1 || r.top < box.top - 1 || r.bottom > box.bottom + 1)
+                           out.push((svg.id || svg.className.baseVal) + ': ' + t.textContent.trim());
+                       }
+                     }
+                     return out.slice(0, 5);",
+                    vec![],
+                )
+                .await
+                .unwrap();
+            if cut.as_array().is_some_and(|c| !c.is_empty()) {
+                problems.push(format!("{path} at {width} px cuts plot labels: {cut}"));
+            }
             let (scroll, viewport) = (widths[0].as_i64().unwrap(), widths[1].as_i64().unwrap());
             if scroll > viewport {
                 problems.push(format!(
@@ -284,6 +306,57 @@ async fn colours_shades_and_checkboxes_read_as_meant() {
     );
     assert_eq!(link[1], false, "the copy button shows: {link}");
 
+    // Plots say their units: a time axis under the timeline, a colour scale under the
+    // heatmap, the value's unit beside a comparison's boxes, seconds beside frame counts.
+    open(&c, &app, &format!("/videos/{}/timeline", ids.video)).await;
+    let ticks = c
+        .execute(
+            "return Array.from(document.querySelectorAll('#time-axis text')).map(t => t.textContent);",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let ticks = ticks.as_array().unwrap();
+    assert!(ticks.len() >= 3, "{ticks:?}");
+    assert!(
+        ticks.last().unwrap().as_str().unwrap().ends_with(" s"),
+        "{ticks:?}"
+    );
+    open(&c, &app, &format!("/recordings/{}", ids.recording)).await;
+    let scale = c
+        .execute(
+            "return Array.from(document.querySelectorAll('#heat-scale text')).map(t => t.textContent);",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(scale.as_array().unwrap().len(), 6, "{scale}");
+    assert!(
+        scale[0].as_str().unwrap().contains("frames (seconds)"),
+        "{scale}"
+    );
+    assert!(scale[5].as_str().unwrap().ends_with(" s)"), "{scale}");
+    open(&c, &app, &format!("/studies/{}/compare", ids.study)).await;
+    let units = c
+        .execute(
+            "return Array.from(document.querySelectorAll('svg.boxplot .unit')).map(t => t.textContent);",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        units,
+        json!(["video frames", "label changes", "video frames"]),
+        "one unit per metric"
+    );
+    open(&c, &app, &format!("/studies/{}/metrics", ids.study)).await;
+    let first = element(&c, "#metrics tbody td.num")
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(first.contains(" s)"), "frames with seconds: {first}");
+
     // The confusion matrix is shaded by each cell's share of its row.
     open(&c, &app, &format!("/models/{}", ids.model)).await;
     element(&c, "table.matrix td").await;
@@ -346,7 +419,7 @@ async fn colours_shades_and_checkboxes_read_as_meant() {
 /// The annotator's buttons stay where they are while the frame number grows.
 #[tokio::test]
 async fn the_annotators_toolbar_stays_put_as_the_frame_number_grows() {
-    let (app, _api, ids) = demo_in_browser().await;
+    let (app, api, ids) = demo_in_browser().await;
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
     let c = browser_sized(port, profile.path(), "1366,900").await;
@@ -383,5 +456,66 @@ async fn the_annotators_toolbar_stays_put_as_the_frame_number_grows() {
     assert_eq!(first["shown"], "3", "{first}");
     assert_eq!(later["shown"], "1050", "{later}");
     assert_eq!(first["x"], later["x"], "Play did not move: {first} {later}");
+
+    // Backspace takes a keyframe away only from the drawing area: the first keyframe
+    // after frame 1050 of some track, reached with the arrows, survives a Backspace meant
+    // for the page and goes with one on the canvas.
+    let scene = api
+        .get(&format!("/api/v1/videos/{}/scene", ids.video))
+        .await
+        .1;
+    let (slot, frame) = scene["scene"]["tracks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find_map(|t| {
+            let k = t["keyframes"]
+                .as_array()?
+                .iter()
+                .map(|k| k["frame"].as_u64().unwrap())
+                .find(|f| *f > 1050)?;
+            Some((t["slot"].as_str()?.to_owned(), k as u32))
+        })
+        .expect("a keyframe after frame 1050");
+    c.execute(
+        "document.querySelector(`#track-list button[data-slot='${arguments[0]}']`).click();",
+        vec![json!(slot)],
+    )
+    .await
+    .unwrap();
+    play_at(frame).await;
+    let count = |c: Client, slot: String| async move {
+        c.execute(
+            "return document.querySelector(`#track-list button[data-slot='${arguments[0]}'] .count`).textContent;",
+            vec![json!(slot)],
+        )
+        .await
+        .unwrap()
+    };
+    let before = count(c.clone(), slot.clone()).await;
+    let press = |target: &'static str| {
+        let c = c.clone();
+        async move {
+            c.execute(
+                &format!("{target}.dispatchEvent(new KeyboardEvent('keydown', {{key: 'Backspace', bubbles: true}}));"),
+                vec![],
+            )
+            .await
+            .unwrap();
+        }
+    };
+    press("document.body").await;
+    assert_eq!(
+        count(c.clone(), slot.clone()).await,
+        before,
+        "a stray Backspace keeps the keyframe"
+    );
+    press("document.getElementById('overlay')").await;
+    let after = count(c.clone(), slot.clone()).await;
+    assert_eq!(
+        after.as_str().unwrap().parse::<u32>().unwrap() + 1,
+        before.as_str().unwrap().parse::<u32>().unwrap(),
+        "Backspace on the drawing area deletes it"
+    );
     c.close().await.unwrap();
 }

@@ -397,3 +397,82 @@ async fn a_login_posted_from_another_site_is_refused() {
         assert_eq!(response.status(), StatusCode::SEE_OTHER, "{own:?}");
     }
 }
+
+/// An account holder replaces the password an admin handed over: a wrong current password
+/// or a mismatched repeat changes nothing; the change ends the session, the old password no
+/// longer logs in and the new one does.
+#[tokio::test]
+async fn a_user_changes_their_own_password_and_logs_in_with_the_new_one() {
+    let app = spawn_app().await;
+    app.add_user("new@lab.example", Role::Annotator).await;
+    let browser = app.login("new@lab.example").await;
+    let page = browser.get("/").await.text().await.unwrap();
+    assert!(page.contains(r#"<a href="/password">Change password</a>"#));
+
+    let wrong = browser
+        .submit(
+            "/password",
+            &[
+                ("current", "not my password"),
+                ("new", "a fresh long password"),
+                ("repeat", "a fresh long password"),
+            ],
+        )
+        .await;
+    assert_eq!(wrong.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        wrong
+            .text()
+            .await
+            .unwrap()
+            .contains("is not your current password")
+    );
+    let mismatch = browser
+        .submit(
+            "/password",
+            &[
+                ("current", PASSWORD),
+                ("new", "a fresh long password"),
+                ("repeat", "another long password"),
+            ],
+        )
+        .await;
+    assert_eq!(mismatch.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    let short = browser
+        .submit(
+            "/password",
+            &[("current", PASSWORD), ("new", "short"), ("repeat", "short")],
+        )
+        .await;
+    assert_eq!(short.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        app.try_login("new@lab.example", PASSWORD).await.is_ok(),
+        "nothing changed yet"
+    );
+
+    let changed = browser
+        .submit(
+            "/password",
+            &[
+                ("current", PASSWORD),
+                ("new", "a fresh long password"),
+                ("repeat", "a fresh long password"),
+            ],
+        )
+        .await;
+    assert_eq!(changed.status(), StatusCode::SEE_OTHER);
+    assert_eq!(changed.headers()["location"], "/login");
+    // The session that changed it has ended.
+    let after = browser.get("/").await;
+    assert_eq!(
+        after.status(),
+        StatusCode::SEE_OTHER,
+        "back to the login page"
+    );
+    assert!(app.try_login("new@lab.example", PASSWORD).await.is_err());
+    assert!(
+        app.try_login("new@lab.example", "a fresh long password")
+            .await
+            .is_ok()
+    );
+}

@@ -338,12 +338,12 @@
     el.style.background = colour(el.dataset.slot);
   });
 
-  var ROW = 12, LEFT = 130;
+  var ROW = 14, LEFT = 150;
   function drawTimeline() {
     var w = timeline.width, rows = SLOTS.length + 4;
     timeline.height = rows * ROW + 10;
     tctx.clearRect(0, 0, w, timeline.height);
-    tctx.font = "10px sans-serif";
+    tctx.font = "11px sans-serif";
     var x = function (k) { return LEFT + (k / FRAMES) * (w - LEFT - 4); };
     SLOTS.forEach(function (slot, r) {
       var y = r * ROW + 2, t = track(slot);
@@ -564,7 +564,9 @@
     else if (key === "r") select("person" + lastPerson + ".right_hand");
     else if (key === "l") select("person" + lastPerson + ".left_hand");
     else if (key === "x") select("box");
-    else if (key === "Delete" || key === "Backspace") {
+    // Only with the drawing area in focus: a Backspace meant for something else must not
+    // take a keyframe away.
+    else if ((key === "Delete" || key === "Backspace") && e.target === canvas) {
       var t = track(selected);
       if (t && keyAt(t.keyframes, frame)) change([{ op: "delete_keyframe", slot: selected, frame: frame }]);
     }
