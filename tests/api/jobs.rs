@@ -210,6 +210,11 @@ async fn a_queued_job_trains_streams_its_progress_and_can_be_cancelled() {
         "the page shows the results"
     );
     assert!(page.contains("at most about"), "and the estimates");
+    // Said as what they are: made when queued, beside how long a finished job took.
+    assert!(
+        page.contains("estimated when queued:") && page.contains("; took "),
+        "{page}"
+    );
 }
 
 /// A worker that dies holding a job leaves its lease to run out; another worker takes the
@@ -257,6 +262,9 @@ async fn a_dead_workers_job_is_taken_up_again() {
         done["attempts"], 2,
         "the dead worker's attempt and the live one's"
     );
+    // Its page says the retry as a try, not as the top-k "attempts" of the accuracy plots.
+    let page = api.text(&format!("/jobs/{}", job.id)).await;
+    assert!(page.contains("try 2 of 3"), "{page}");
     // The dead worker, back, cannot overwrite the result.
     assert!(
         !jobs::finish(

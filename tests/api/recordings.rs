@@ -652,3 +652,85 @@ async fn deleting_a_video_or_participant_with_recordings_says_what_goes_and_asks
     let (status, _) = api.get(&format!("/api/v1/studies/{study}")).await;
     assert_eq!(status, StatusCode::OK);
 }
+
+/// The study's recordings list sums up what it shows, filters by group, video and quality,
+/// and sorts by a column; the participant code leads to the participant, the quality to the
+/// recording's page.
+#[tokio::test]
+async fn the_recordings_list_filters_sorts_and_sums_up() {
+    let app = spawn_app().await;
+    let (study, api) = app.demo().await;
+    let browser = app
+        .try_login(gazelab::demo::DEMO_EMAIL, gazelab::demo::DEMO_PASSWORD)
+        .await
+        .unwrap();
+    let all: Vec<Value> = api
+        .get(&format!("/api/v1/studies/{study}/recordings"))
+        .await
+        .1
+        .as_array()
+        .unwrap()
+        .clone();
+    let page = |query: String| {
+        let browser = &browser;
+        async move {
+            browser
+                .get(&format!("/studies/{study}/recordings{query}"))
+                .await
+                .text()
+                .await
+                .unwrap()
+        }
+    };
+    let everything = page(String::new()).await;
+    let people: std::collections::BTreeSet<i64> = all
+        .iter()
+        .map(|r| r["participant_id"].as_i64().unwrap())
+        .collect();
+    assert!(
+        everything.contains(&format!(
+            "{} recording(s) of {} participant(s) on 2 video(s)",
+            all.len(),
+            people.len()
+        )),
+        "{}",
+        crate::helpers::between(&everything, "<p id=\"summary\"", "</p>")
+    );
+    let first = &all[0];
+    assert!(everything.contains(&format!(
+        "<a href=\"/participants/{}/edit\" title=\"the participant\">{}</a>",
+        first["participant_id"],
+        first["participant_code"].as_str().unwrap()
+    )));
+    assert!(everything.contains(&format!(
+        "<a class=\"quality\" href=\"/recordings/{}\">",
+        first["id"]
+    )));
+
+    // Children only: every row a child's, the summary of those alone.
+    let children = page("?group=child".into()).await;
+    let rows = children.matches("<tr").count() - 1;
+    let expected = all
+        .iter()
+        .filter(|r| r["participant_group"] == "child")
+        .count();
+    assert_eq!(rows, expected, "one row per child's recording");
+    assert!(children.contains(&format!("(of {})", all.len())));
+
+    // Sorted by valid frames: the fewest first.
+    let sorted = page("?sort=valid".into()).await;
+    let order: Vec<i64> = sorted
+        .split("<a class=\"quality\" href=\"/recordings/")
+        .skip(1)
+        .map(|s| s.split('"').next().unwrap().parse().unwrap())
+        .collect();
+    let share = |id: i64| {
+        let r = all.iter().find(|r| r["id"] == id).unwrap();
+        r["valid_frames"].as_f64().unwrap() / r["frame_count"].as_f64().unwrap()
+    };
+    assert_eq!(order.len(), all.len());
+    assert!(
+        order.windows(2).all(|w| share(w[0]) <= share(w[1])),
+        "{order:?}"
+    );
+}
