@@ -7,19 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{MAX_CONDITIONS, PAPER_STATEMENTS};
 use crate::ids::VideoId;
-use crate::study::{Invalid, required_text};
-
-/// Text that may be empty, trimmed, at most `max` characters.
-fn optional_text(field: &'static str, raw: &str, max: usize) -> Result<String, Invalid> {
-    let text = raw.trim();
-    if text.chars().count() > max {
-        return Err(Invalid::new(
-            field,
-            format!("must be at most {max} characters"),
-        ));
-    }
-    Ok(text.to_owned())
-}
+use crate::study::{Invalid, optional_text, required_text};
 
 /// What an extra question asks for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
