@@ -451,6 +451,12 @@ async fn the_annotators_toolbar_stays_put_as_the_frame_number_grows() {
             .unwrap()
         }
     };
+    // What the drawing's solid and dashed boxes and the timeline's colours mean is said.
+    let legend = element(&c, "#annotator-legend").await.text().await.unwrap();
+    assert!(
+        legend.contains("dashed") && legend.contains("grey"),
+        "{legend}"
+    );
     let first = play_at(3).await;
     let later = play_at(1050).await;
     assert_eq!(first["shown"], "3", "{first}");
