@@ -23,7 +23,7 @@ use crate::store::recordings::{self, Recording};
 use crate::store::studies::Study;
 use crate::store::videos::{self, Video};
 use crate::store::{StoreError, participants};
-use crate::study::Invalid;
+use crate::study::{Group, Invalid};
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -278,16 +278,23 @@ impl ListQuery {
         self.sort.as_deref().unwrap_or("participant")
     }
 
-    fn keeps(&self, row: &Row) -> bool {
-        let r = &row.r;
-        self.group
+    /// The rows the filters keep, the filters parsed once into the rows' own types (an
+    /// empty or unknown value filters nothing).
+    fn keep(&self, rows: Vec<Row>) -> Vec<Row> {
+        let group = self.group.as_deref().and_then(|g| Group::parse(g).ok());
+        let video = self
+            .video
             .as_deref()
-            .is_none_or(|g| g.is_empty() || r.participant_group.as_str() == g)
-            && self
-                .video
-                .as_deref()
-                .is_none_or(|v| v.is_empty() || r.video_id.to_string() == v)
-            && (self.quality.as_deref() != Some("poor") || !row.problems.is_empty())
+            .and_then(|v| v.parse().ok())
+            .map(VideoId);
+        let poor = self.quality.as_deref() == Some("poor");
+        rows.into_iter()
+            .filter(|row| {
+                group.is_none_or(|g| row.r.participant_group == g)
+                    && video.is_none_or(|v| row.r.video_id == v)
+                    && (!poor || !row.problems.is_empty())
+            })
+            .collect()
     }
 
     fn order(&self, rows: &mut [Row]) {
@@ -365,7 +372,7 @@ async fn list_page(
         })
         .collect();
     let total = all.len();
-    let mut rows: Vec<Row> = all.into_iter().filter(|r| query.keeps(r)).collect();
+    let mut rows = query.keep(all);
     query.order(&mut rows);
     Ok(ctx.ok(&ListPage {
         ctx: ctx.clone(),
