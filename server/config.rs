@@ -67,6 +67,11 @@ pub struct Config {
     /// without it, ORT_DYLIB_PATH, beside the executable, then .onnxruntime/.
     #[arg(long, env = "GAZELAB_ONNXRUNTIME")]
     pub onnxruntime: Option<PathBuf>,
+    /// The address respondents reach this server at (`https://survey.lab.example`), for
+    /// the public links' QR codes; without it, the address the experimenter's page was
+    /// opened at.
+    #[arg(long, env = "GAZELAB_PUBLIC_URL")]
+    pub public_url: Option<String>,
 }
 
 impl Config {

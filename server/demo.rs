@@ -259,6 +259,8 @@ async fn questionnaire(
         ethics_reference: String::new(),
         completion_code: None,
         completion_url: None,
+        language: Default::default(),
+        anchors: None,
     };
     let id = qs::save(&store.db, study, None, &draft).await?;
     qs::set_status(&store.db, id, qs::QuestionnaireStatus::Published).await?;

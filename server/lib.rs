@@ -19,6 +19,7 @@ mod layers;
 pub mod learn;
 pub mod media;
 pub mod plot;
+pub mod qr;
 pub mod scene;
 pub mod sheet;
 pub mod startup;

@@ -218,6 +218,7 @@ pub fn plan(
             },
             onset_time: onset.time,
             onset_source: onset.source,
+            block_start_time: block.start,
             settings_json: settings_json.clone(),
             samples: block.samples() as i64,
             missing_samples: block.missing() as i64,

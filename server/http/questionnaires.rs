@@ -3,8 +3,8 @@
 
 use askama::Template;
 use axum::extract::{DefaultBodyLimit, Request, State};
-use axum::http::StatusCode;
-use axum::response::Response;
+use axum::http::{HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
@@ -22,7 +22,7 @@ use crate::store::studies::Study;
 use crate::store::videos::{self, Video};
 use crate::study::Invalid;
 use crate::survey::{ConditionDraft, Question, QuestionKind, QuestionnaireDraft};
-use crate::survey::{LIKERT, Results};
+use crate::survey::{Language, Results};
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -37,6 +37,7 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(update_page))
         .routes(routes!(publish_page))
         .routes(routes!(close_page))
+        .routes(routes!(qr_code))
         .routes(routes!(invitations_api))
         .routes(routes!(invitations_page))
         // Imports stream the file under the upload limit themselves.
@@ -324,6 +325,20 @@ struct DraftForm {
     attention_text: String,
     #[serde(default)]
     attention_answer: String,
+    /// `en` or `de`; empty for English.
+    #[serde(default)]
+    language: String,
+    /// The questionnaire's own answer labels 1 … 5 (all blank: the language's).
+    #[serde(default)]
+    anchor_1: String,
+    #[serde(default)]
+    anchor_2: String,
+    #[serde(default)]
+    anchor_3: String,
+    #[serde(default)]
+    anchor_4: String,
+    #[serde(default)]
+    anchor_5: String,
 }
 
 /// `choice: Handedness | left, right` → a choice question with two options.
@@ -431,6 +446,20 @@ impl DraftForm {
             ethics_reference: self.ethics_reference.clone(),
             completion_code: Some(self.completion_code.clone()),
             completion_url: Some(self.completion_url.clone()),
+            language: match self.language.trim() {
+                "" => Language::default(),
+                code => Language::parse(code)?,
+            },
+            anchors: Some(
+                [
+                    &self.anchor_1,
+                    &self.anchor_2,
+                    &self.anchor_3,
+                    &self.anchor_4,
+                    &self.anchor_5,
+                ]
+                .map(|a| a.clone()),
+            ),
         })
     }
 }
@@ -486,7 +515,9 @@ struct ShowPage {
     results: Results,
     rows: Vec<Row>,
     bars: Vec<crate::plot::LikertBar>,
-    anchors: [&'static str; 5],
+    anchors: Vec<String>,
+    /// (number, the questionnaire's own label, its language's) for the builder's fields.
+    anchor_fields: Vec<(usize, String, &'static str)>,
     error: Option<Invalid>,
     /// Invitation codes just created, shown once.
     codes: Vec<String>,
@@ -494,7 +525,7 @@ struct ShowPage {
     closes_on: String,
     failed_attention: i64,
     questions_text: String,
-    attention_options: Vec<(i64, &'static str, bool)>,
+    attention_options: Vec<(i64, String, bool)>,
     /// "30 watched A then B", per order of the balanced design.
     order_words: Vec<String>,
 }
@@ -579,6 +610,7 @@ async fn show(
         })
         .collect();
     let page = ShowPage {
+        anchors: q.answer_labels().map(str::to_owned).to_vec(),
         ctx: ctx.clone(),
         order_words,
         codes,
@@ -589,10 +621,16 @@ async fn show(
             .map(question_line)
             .collect::<Vec<_>>()
             .join("\n"),
-        attention_options: LIKERT
-            .iter()
-            .enumerate()
-            .map(|(i, a)| (i as i64 + 1, *a, q.attention_answer == Some(i as i64 + 1)))
+        attention_options: (1..)
+            .zip(q.answer_labels())
+            .map(|(i, a)| (i, a.to_owned(), q.attention_answer == Some(i)))
+            .collect(),
+        anchor_fields: (1..)
+            .zip(q.language.texts().likert)
+            .map(|(i, standard)| {
+                let own = q.anchors.as_ref().map(|a| a[i - 1].clone());
+                (i, own.unwrap_or_default(), standard)
+            })
             .collect(),
         invitations: questionnaires::invitation_counts(db, id).await?,
         closes_on,
@@ -608,7 +646,6 @@ async fn show(
         q,
         results,
         rows,
-        anchors: LIKERT,
         error,
     };
     let status = if page.error.is_some() {
@@ -696,4 +733,34 @@ async fn close_page(
         &format!("/questionnaires/{id}"),
         Some("Closed: no new respondents can start."),
     ))
+}
+
+/// The public link as a QR code (SVG), to print or show on a slide; the address is the
+/// configured public one, or the one this request came to.
+#[utoipa::path(get, path = "/questionnaires/{questionnaire_id}/qr.svg", tag = "pages", params(("questionnaire_id" = i64, Path)), responses((status = 200, content_type = "image/svg+xml")))]
+async fn qr_code(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    headers: HeaderMap,
+) -> HttpResult<Response> {
+    let q = questionnaires::get(&state.store.db, QuestionnaireId(access.target)).await?;
+    let origin = match &state.config.public_url {
+        Some(url) => url.trim_end_matches('/').to_owned(),
+        None => {
+            let host = headers
+                .get(axum::http::header::HOST)
+                .and_then(|h| h.to_str().ok())
+                .ok_or(HttpError::BadRequest("the request names no host".into()))?;
+            let scheme = if state.config.secure_cookies {
+                "https"
+            } else {
+                "http"
+            };
+            format!("{scheme}://{host}")
+        }
+    };
+    let svg = crate::qr::svg(&format!("{origin}/q/{}", q.slug)).ok_or(HttpError::BadRequest(
+        "the public address is too long for a QR code".into(),
+    ))?;
+    Ok(([(axum::http::header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
 }

@@ -439,6 +439,27 @@ impl ShowPage {
         };
         format!("{recorded}, {used}")
     }
+
+    /// When the video began, as time into the recording's block ("12.4 s after the
+    /// recording started"); the tracker's clock for recordings imported before the block's
+    /// start was kept.
+    fn onset(&self) -> String {
+        match self.r.block_start_time {
+            Some(start) => {
+                let s = (self.r.onset_time - start) / 1000.0;
+                let (m, rest) = ((s / 60.0).floor(), s % 60.0);
+                if m >= 1.0 {
+                    format!("{m:.0} min {rest:.1} s after the recording started")
+                } else {
+                    format!("{s:.1} s after the recording started")
+                }
+            }
+            None => format!(
+                "at {:.0} ms on the tracker's clock (re-import to see it as time into the recording)",
+                self.r.onset_time
+            ),
+        }
+    }
 }
 
 /// The quality page: figures, gaze x/y over video time, a heatmap over the video.

@@ -12,18 +12,19 @@ use utoipa_axum::{router::OpenApiRouter, routes};
 
 use super::AppState;
 use super::auth::ClientIp;
+use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Form, Path, Query};
 use super::render::{asset_version, redirect};
 use crate::account::secret_hash;
 use crate::app;
+use crate::ids::QuestionnaireId;
 use crate::ids::{ConditionId, StatementId};
 use crate::store::now;
 use crate::store::questionnaires::{self, Questionnaire, Response as Resp};
 use crate::store::{StoreError, videos};
-use crate::survey::PANEL_ID_PARAMETERS;
 use crate::survey::respondent::{self, AnswerError, Demographics, GENDERS};
-use crate::survey::{LIKERT, Stage};
+use crate::survey::{Ask, PANEL_ID_PARAMETERS, Stage, Texts};
 
 pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
@@ -33,7 +34,9 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(demographics))
         .routes(routes!(watched))
         .routes(routes!(answers))
+        .routes(routes!(back))
         .routes(routes!(video))
+        .routes(routes!(preview))
 }
 
 /// The respondent's id at a recruitment panel, from the first parameter a panel uses.
@@ -61,16 +64,15 @@ fn token(headers: &HeaderMap, slug: &str) -> Option<String> {
 
 /// Why a questionnaire takes no new respondents, if it does not.
 fn closed_reason(q: &Questionnaire) -> Option<&'static str> {
+    let t = q.language.texts();
     if !q.status.is_published() {
-        return Some("This questionnaire is closed. Thank you for your interest.");
+        return Some(t.closed);
     }
-    if q.closes_at.is_some_and(|t| t <= now()) {
-        return Some("This questionnaire closed on its end date. Thank you for your interest.");
+    if q.closes_at.is_some_and(|at| at <= now()) {
+        return Some(t.closed_on_date);
     }
     if q.max_responses.is_some_and(|m| q.complete >= m) {
-        return Some(
-            "This questionnaire has all the responses it needs. Thank you for your interest.",
-        );
+        return Some(t.closed_full);
     }
     None
 }
@@ -100,15 +102,16 @@ async fn current(
 async fn required(state: &AppState, q: &Questionnaire, headers: &HeaderMap) -> HttpResult<Resp> {
     current(state, q, headers)
         .await?
-        .ok_or(HttpError::Forbidden(
-            "start the questionnaire from its link first (the page needs cookies)",
-        ))
+        .ok_or(HttpError::Forbidden(q.language.texts().cookies))
 }
 
 #[derive(Template)]
 #[template(path = "respond/consent.html")]
 struct ConsentPage<'a> {
     q: &'a Questionnaire,
+    t: &'static Texts,
+    /// In a preview, where the pages lead instead of the public flow.
+    preview: Option<Preview>,
     minutes: u64,
     /// The invitation code from the link, carried into the start form.
     code: String,
@@ -139,6 +142,8 @@ async fn minutes(state: &AppState, q: &Questionnaire) -> HttpResult<u64> {
 #[template(path = "respond/closed.html")]
 struct ClosedPage<'a> {
     q: &'a Questionnaire,
+    t: &'static Texts,
+    preview: Option<Preview>,
     reason: &'static str,
     asset_version: &'static str,
 }
@@ -164,6 +169,8 @@ async fn resume_or_closed(
             StatusCode::GONE,
             &ClosedPage {
                 q,
+                t: q.language.texts(),
+                preview: None,
                 reason,
                 asset_version: asset_version(),
             },
@@ -182,12 +189,7 @@ async fn landing(
     let q = questionnaire(&state, &slug).await?;
     if link.iter().any(|(k, _)| k == "declined") {
         // "I do not agree": nothing was started, nothing is kept.
-        let page = ClosedPage {
-            q: &q,
-            reason: "You chose not to take part, and nothing was stored. Thank you for your time; you can close this page.",
-            asset_version: asset_version(),
-        };
-        return Ok(html(StatusCode::OK, &page));
+        return Ok(declined(&q, None));
     }
     if let Some(answer) = resume_or_closed(&state, &q, &headers).await? {
         return Ok(answer);
@@ -195,6 +197,8 @@ async fn landing(
     let (codes, _) = questionnaires::invitation_counts(&state.store.db, q.id).await?;
     let page = ConsentPage {
         q: &q,
+        t: q.language.texts(),
+        preview: None,
         minutes: minutes(&state, &q).await?,
         code: respondent::field(&link, "code").trim().to_owned(),
         panel_id: panel_id_of(&link).unwrap_or_default(),
@@ -203,6 +207,19 @@ async fn landing(
         asset_version: asset_version(),
     };
     Ok(html(StatusCode::OK, &page))
+}
+
+/// The polite end for someone who does not agree.
+fn declined(q: &Questionnaire, preview: Option<Preview>) -> Response {
+    let t = q.language.texts();
+    let page = ClosedPage {
+        q,
+        t,
+        preview,
+        reason: t.declined,
+        asset_version: asset_version(),
+    };
+    html(StatusCode::OK, &page)
 }
 
 /// Consent given: a new response with the least-used video order.
@@ -214,14 +231,14 @@ async fn start(
     headers: HeaderMap,
     body: axum::body::Bytes,
 ) -> HttpResult<Response> {
-    throttle(&state, ip)?;
+    let q = questionnaire(&state, &slug).await?;
+    throttle(&state, ip, &q)?;
     // The form may be empty (no code field at all), so it is read leniently.
     let fields: Vec<(String, String)> = form_urlencoded::parse(&body).into_owned().collect();
     let invite = CodeForm {
         code: respondent::field(&fields, "code").to_owned(),
     };
     let panel = panel_id_of(&fields);
-    let q = questionnaire(&state, &slug).await?;
     if let Some(answer) = resume_or_closed(&state, &q, &headers).await? {
         return Ok(answer);
     }
@@ -229,13 +246,16 @@ async fn start(
         app::questionnaires::start_response(&state.store, &q, &invite.code, panel.as_deref())
             .await?;
     let Some(secret) = started else {
+        let t = q.language.texts();
         let page = ConsentPage {
             q: &q,
+            t,
+            preview: None,
             minutes: minutes(&state, &q).await?,
             code: invite.code.clone(),
             panel_id: panel.unwrap_or_default(),
             needs_code: true,
-            error: Some("This invitation code is not valid or has already been used.".into()),
+            error: Some(t.ask(&Ask::InvitationCode)),
             asset_version: asset_version(),
         };
         return Ok(html(StatusCode::FORBIDDEN, &page));
@@ -266,24 +286,41 @@ enum View {
     },
     Statements {
         label: String,
-        /// (form field, text) in the order shown, the attention check among them.
-        items: Vec<(String, String)>,
+        /// (form field, text, the answer given before going back) in the order shown, the
+        /// attention check among them.
+        items: Vec<(String, String, Option<i64>)>,
         /// The last video's statements: their button submits the questionnaire.
         last: bool,
+        /// A page after the first: the respondent may go back to the one before.
+        back: bool,
     },
     Thanks,
+}
+
+/// A preview walks the respondent's pages as links, storing nothing: where each page's
+/// buttons lead instead of the public flow's forms.
+struct Preview {
+    /// `/questionnaires/{id}/preview`.
+    base: String,
+    next: usize,
+    back: usize,
+    /// The video shown, from the experimenter's own video route.
+    video: String,
 }
 
 #[derive(Template)]
 #[template(path = "respond/step.html")]
 struct StepPage<'a> {
     q: &'a Questionnaire,
+    t: &'static Texts,
+    preview: Option<Preview>,
     view: View,
     done: usize,
     total: usize,
     error: Option<String>,
-    genders: [&'static str; 4],
-    scale: Vec<(u8, &'static str)>,
+    /// (stored value, the language's word) per gender option.
+    genders: Vec<(&'static str, &'static str)>,
+    scale: Vec<(i64, &'a str)>,
     /// The respondent's id at a recruitment panel, for the return link.
     panel_id: Option<String>,
     asset_version: &'static str,
@@ -298,6 +335,126 @@ impl StepPage<'_> {
             self.panel_id.as_deref(),
         ))
     }
+
+    /// Where a page's form goes: the public flow's `/q/{slug}/{step}`, or the preview's
+    /// next page.
+    fn action(&self, step: &str) -> String {
+        match &self.preview {
+            Some(p) => p.base.clone(),
+            None => format!("/q/{}/{step}", self.q.slug),
+        }
+    }
+
+    /// Whether `value` is the answer given before going back.
+    fn checked(before: &Option<i64>, value: &i64) -> bool {
+        *before == Some(*value)
+    }
+
+    /// Previews only follow links: nothing is sent to be stored.
+    fn method(&self) -> &'static str {
+        if self.preview.is_some() {
+            "get"
+        } else {
+            "post"
+        }
+    }
+
+    fn video_src(&self) -> String {
+        match &self.preview {
+            Some(p) => p.video.clone(),
+            None => format!("/q/{}/video", self.q.slug),
+        }
+    }
+}
+
+/// The order a respondent sees things in: their videos, each video's statements.
+struct Walk<'a> {
+    video_order: &'a [usize],
+    statement_orders: &'a [Vec<usize>],
+    /// Where the attention item goes among the first video's statements: fixed per
+    /// response, so a reload shows the same page.
+    attention_seed: usize,
+}
+
+impl<'a> Walk<'a> {
+    fn of(r: &'a Resp) -> Walk<'a> {
+        Walk {
+            video_order: &r.video_order.0,
+            statement_orders: &r.statement_orders.0,
+            attention_seed: r.id.0 as usize,
+        }
+    }
+}
+
+/// The page for `stage`; `given` the answers already stored for a page gone back to, and
+/// `attention_given` the attention item's answer then.
+async fn view(
+    state: &AppState,
+    q: &Questionnaire,
+    walk: &Walk<'_>,
+    stage: Stage,
+    given: &[(StatementId, i64)],
+    attention_given: Option<i64>,
+) -> HttpResult<View> {
+    let condition = |k: usize| &q.conditions[walk.video_order[k]];
+    Ok(match stage {
+        Stage::Demographics => View::Demographics,
+        Stage::Video(k) => {
+            let v = videos::get(&state.store.db, condition(k).video_id).await?;
+            View::Video {
+                label: condition(k).label.clone(),
+                seconds: v.duration_s.ceil() as u64,
+            }
+        }
+        Stage::Statements(k) | Stage::Review { at: k, .. } => {
+            let order = &walk.statement_orders[walk.video_order[k]];
+            let mut items: Vec<(String, String, Option<i64>)> = order
+                .iter()
+                .map(|&i| {
+                    let s = &q.statements[i];
+                    let before = given.iter().find(|(id, _)| *id == s.id).map(|g| g.1);
+                    (format!("s{}", s.id), s.text.clone(), before)
+                })
+                .collect();
+            // Shown at a position that differs between respondents but not between reloads.
+            if let Some(text) = q.attention_text.clone().filter(|_| k == 0) {
+                let at = walk.attention_seed % (items.len() + 1);
+                items.insert(at, ("attention".to_owned(), text, attention_given));
+            }
+            View::Statements {
+                label: condition(k).label.clone(),
+                items,
+                last: k + 1 == q.conditions.len(),
+                back: k > 0,
+            }
+        }
+        Stage::Done => View::Thanks,
+    })
+}
+
+fn step_page<'a>(
+    q: &'a Questionnaire,
+    stage: Stage,
+    view: View,
+    error: Option<String>,
+    panel_id: Option<String>,
+    preview: Option<Preview>,
+) -> StepPage<'a> {
+    let t = q.language.texts();
+    let (done, total) = stage.progress(q.conditions.len());
+    StepPage {
+        q,
+        t,
+        preview,
+        view,
+        done,
+        total,
+        error,
+        genders: GENDERS.into_iter().zip(t.genders).collect(),
+        scale: (1..).zip(q.answer_labels()).collect(),
+        panel_id,
+        asset_version: asset_version(),
+    }
 }
 
 async fn render_step(
@@ -308,57 +465,21 @@ async fn render_step(
     status: StatusCode,
 ) -> HttpResult<Response> {
     let stage = r.stage();
-    let condition = |k: usize| &q.conditions[r.video_order.0[k]];
-    let view = match stage {
-        Stage::Demographics => View::Demographics,
-        Stage::Video(k) => {
-            let v = videos::get(&state.store.db, condition(k).video_id).await?;
-            View::Video {
-                label: condition(k).label.clone(),
-                seconds: v.duration_s.ceil() as u64,
-            }
+    // A page gone back to shows what was answered on it.
+    let (given, attention_given) = match stage {
+        Stage::Review { at, .. } => {
+            let condition = q.conditions[r.video_order.0[at]].id;
+            let given = questionnaires::given_answers(&state.store.db, r.id, condition).await?;
+            // Only a passed check's answer is known: it was the instructed one.
+            let attention = q
+                .attention_answer
+                .filter(|_| at == 0 && r.attention_ok == Some(true));
+            (given, attention)
         }
-        Stage::Statements(k) => {
-            let order = &r.statement_orders.0[r.video_order.0[k]];
-            let mut items: Vec<(String, String)> = order
-                .iter()
-                .map(|&i| {
-                    (
-                        format!("s{}", q.statements[i].id),
-                        q.statements[i].text.clone(),
-                    )
-                })
-                .collect();
-            // Shown at a position that differs between respondents but not between reloads.
-            if let Some(text) = q.attention_text.clone().filter(|_| k == 0) {
-                let at = (r.id.0 as usize) % (items.len() + 1);
-                items.insert(at, ("attention".to_owned(), text));
-            }
-            View::Statements {
-                label: condition(k).label.clone(),
-                items,
-                last: k + 1 == q.conditions.len(),
-            }
-        }
-        Stage::Done => View::Thanks,
+        _ => (Vec::new(), None),
     };
-    let (done, total) = stage.progress(q.conditions.len());
-    let scale = LIKERT
-        .iter()
-        .enumerate()
-        .map(|(i, a)| (i as u8 + 1, *a))
-        .collect();
-    let page = StepPage {
-        q,
-        view,
-        done,
-        total,
-        error,
-        genders: GENDERS,
-        scale,
-        panel_id: r.panel_id.clone(),
-        asset_version: asset_version(),
-    };
+    let view = view(state, q, &Walk::of(r), stage, &given, attention_given).await?;
+    let page = step_page(q, stage, view, error, r.panel_id.clone(), None);
     Ok(html(status, &page))
 }
 
@@ -377,17 +498,15 @@ async fn step(
 
 /// Submissions per client address are limited, so one client cannot flood the study with
 /// responses; the limit is per minute and configurable.
-fn throttle(state: &AppState, ip: Option<std::net::IpAddr>) -> HttpResult<()> {
+fn throttle(state: &AppState, ip: Option<std::net::IpAddr>, q: &Questionnaire) -> HttpResult<()> {
     let max = state.config.survey_posts_per_minute;
     if max == 0 {
         return Ok(());
     }
     let key = ip.map_or_else(|| "unknown".to_owned(), |ip| ip.to_string());
     state.survey_posts.hit(&key, max).map_err(|wait| {
-        HttpError::TooManyRequests(format!(
-            "Too many submissions from your network. Please wait {} seconds and try again.",
-            wait.as_secs().max(1)
-        ))
+        let seconds = wait.as_secs().max(1);
+        HttpError::TooManyRequests(q.language.texts().ask(&Ask::Wait(seconds)))
     })
 }
 
@@ -409,11 +528,8 @@ async fn ask_again(
 }
 
 /// A step submitted out of turn (a replay, a second tab, a tampered form).
-fn out_of_turn() -> HttpError {
-    HttpError::Conflict(
-        "this step was already submitted or is not the current one; reload the page to continue"
-            .into(),
-    )
+fn out_of_turn(q: &Questionnaire) -> HttpError {
+    HttpError::Conflict(q.language.texts().ask(&Ask::OutOfTurn))
 }
 
 #[utoipa::path(post, path = "/q/{slug}/demographics", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303), (status = 422)))]
@@ -424,18 +540,18 @@ async fn demographics(
     headers: HeaderMap,
     Form(form): Form<Vec<(String, String)>>,
 ) -> HttpResult<Response> {
-    throttle(&state, ip)?;
     let q = questionnaire(&state, &slug).await?;
+    throttle(&state, ip, &q)?;
     let r = required(&state, &q, &headers).await?;
     if r.stage() != Stage::Demographics {
-        return Err(out_of_turn());
+        return Err(out_of_turn(&q));
     }
     match respondent::demographics(&form, &q.questions) {
         Ok(given) => {
             advance(&state, &q, &r, Some(&given), &[], None).await?;
             Ok(redirect(&format!("/q/{slug}/step"), None))
         }
-        Err(message) => ask_again(&state, &q, &r, message).await,
+        Err(ask) => ask_again(&state, &q, &r, q.language.texts().ask(&ask)).await,
     }
 }
 
@@ -448,18 +564,40 @@ async fn advance(
     attention_ok: Option<bool>,
 ) -> HttpResult<()> {
     let from = r.stage();
-    match questionnaires::advance(
-        &state.store.db,
+    move_to(
+        state,
+        q,
         r,
-        from,
         from.next(q.conditions.len()),
         demographics,
         answers,
         attention_ok,
     )
     .await
+}
+
+/// Moves the response from where it is to `to`, refusing if another request moved it first.
+async fn move_to(
+    state: &AppState,
+    q: &Questionnaire,
+    r: &Resp,
+    to: Stage,
+    demographics: Option<&Demographics>,
+    answers: &[(ConditionId, StatementId, i64, u8)],
+    attention_ok: Option<bool>,
+) -> HttpResult<()> {
+    match questionnaires::advance(
+        &state.store.db,
+        r,
+        r.stage(),
+        to,
+        demographics,
+        answers,
+        attention_ok,
+    )
+    .await
     {
-        Err(StoreError::Stale(_)) => Err(out_of_turn()),
+        Err(StoreError::Stale(_)) => Err(out_of_turn(q)),
         other => Ok(other?),
     }
 }
@@ -473,11 +611,11 @@ async fn watched(
     Path(slug): Path<String>,
     headers: HeaderMap,
 ) -> HttpResult<Response> {
-    throttle(&state, ip)?;
     let q = questionnaire(&state, &slug).await?;
+    throttle(&state, ip, &q)?;
     let r = required(&state, &q, &headers).await?;
     let Stage::Video(k) = r.stage() else {
-        return Err(out_of_turn());
+        return Err(out_of_turn(&q));
     };
     let v = videos::get(&state.store.db, q.conditions[r.video_order.0[k]].video_id).await?;
     // A quarter second of slack for the player's and the network's timing.
@@ -487,7 +625,7 @@ async fn watched(
             &state,
             &q,
             &r,
-            Some("Please watch the whole video first.".into()),
+            Some(q.language.texts().ask(&Ask::WholeVideo)),
             StatusCode::CONFLICT,
         )
         .await;
@@ -505,11 +643,11 @@ async fn answers(
     headers: HeaderMap,
     Form(form): Form<Vec<(String, String)>>,
 ) -> HttpResult<Response> {
-    throttle(&state, ip)?;
     let q = questionnaire(&state, &slug).await?;
+    throttle(&state, ip, &q)?;
     let r = required(&state, &q, &headers).await?;
-    let Stage::Statements(k) = r.stage() else {
-        return Err(out_of_turn());
+    let Some(k) = r.stage().statements() else {
+        return Err(out_of_turn(&q));
     };
     let condition = &q.conditions[r.video_order.0[k]];
     let shown: Vec<StatementId> = r.statement_orders.0[r.video_order.0[k]]
@@ -524,7 +662,10 @@ async fn answers(
         Ok(rated) => rated,
         Err(AnswerError::Unknown) => return Err(HttpError::NotFound("statement")),
         Err(AnswerError::Invalid(e)) => return Err(e.into()),
-        Err(AnswerError::Incomplete(message)) => return ask_again(&state, &q, &r, message).await,
+        Err(AnswerError::Incomplete) => {
+            let message = q.language.texts().ask(&Ask::EveryStatement);
+            return ask_again(&state, &q, &r, message).await;
+        }
     };
     let chosen: Vec<_> = rated
         .into_iter()
@@ -544,9 +685,88 @@ async fn video(
     let q = questionnaire(&state, &slug).await?;
     let r = required(&state, &q, request.headers()).await?;
     let k = match r.stage() {
-        Stage::Video(k) | Stage::Statements(k) => k,
+        Stage::Video(k) | Stage::Statements(k) | Stage::Review { at: k, .. } => k,
         _ => return Err(HttpError::NotFound("video")),
     };
     let v = videos::get(&state.store.db, q.conditions[r.video_order.0[k]].video_id).await?;
     super::videos::serve(&state, &v, request).await
+}
+
+/// Back to the previous video's statements, their answers shown and changeable; the pages
+/// after it are answered again on the way forward, their videos not watched again.
+#[utoipa::path(post, path = "/q/{slug}/back", tag = "pages", security(()), params(("slug" = String, Path)), responses((status = 303), (status = 409)))]
+async fn back(
+    State(state): State<AppState>,
+    ClientIp(ip): ClientIp,
+    Path(slug): Path<String>,
+    headers: HeaderMap,
+) -> HttpResult<Response> {
+    let q = questionnaire(&state, &slug).await?;
+    throttle(&state, ip, &q)?;
+    let r = required(&state, &q, &headers).await?;
+    let to = r.stage().back().ok_or_else(|| out_of_turn(&q))?;
+    move_to(&state, &q, &r, to, None, &[], None).await?;
+    Ok(redirect(&format!("/q/{slug}/step"), None))
+}
+
+#[derive(Debug, Default, serde::Deserialize)]
+struct PreviewQuery {
+    /// The page: 0 the consent, then as the progress bar counts them.
+    #[serde(default)]
+    step: usize,
+    declined: Option<String>,
+}
+
+/// The questionnaire as a respondent sees it, page by page, for its experimenters (drafts
+/// too): videos in the first order, statements as listed, nothing stored.
+#[utoipa::path(get, path = "/questionnaires/{questionnaire_id}/preview", tag = "pages", params(("questionnaire_id" = i64, Path), ("step" = Option<usize>, Query)), responses((status = 200)))]
+async fn preview(
+    State(state): State<AppState>,
+    access: StudyAccess<Manage>,
+    Query(at): Query<PreviewQuery>,
+) -> HttpResult<Response> {
+    let id = QuestionnaireId(access.target);
+    let q = questionnaires::get(&state.store.db, id).await?;
+    let videos = q.conditions.len();
+    let video_order: Vec<usize> = (0..videos).collect();
+    let shown: Vec<usize> = (0..q.statements.len()).collect();
+    let statement_orders = vec![shown; videos];
+    let walk = Walk {
+        video_order: &video_order,
+        statement_orders: &statement_orders,
+        attention_seed: 0,
+    };
+    let stage = Stage::at_step(at.step, videos);
+    let video = match stage {
+        Some(Stage::Video(k)) => q.conditions[k].video_id,
+        _ => q.conditions[0].video_id,
+    };
+    let preview = Some(Preview {
+        base: format!("/questionnaires/{id}/preview"),
+        next: at.step + 1,
+        back: at.step.saturating_sub(2),
+        video: format!("/api/v1/videos/{video}/file"),
+    });
+    if at.declined.is_some() {
+        return Ok(declined(&q, preview));
+    }
+    let Some(stage) = stage else {
+        let page = ConsentPage {
+            q: &q,
+            t: q.language.texts(),
+            preview,
+            minutes: minutes(&state, &q).await?,
+            code: String::new(),
+            panel_id: String::new(),
+            needs_code: false,
+            error: None,
+            asset_version: asset_version(),
+        };
+        return Ok(html(StatusCode::OK, &page));
+    };
+    let view = view(&state, &q, &walk, stage, &[], None).await?;
+    Ok(html(
+        StatusCode::OK,
+        &step_page(&q, stage, view, None, None, preview),
+    ))
 }

@@ -7,7 +7,8 @@ use super::{StoreError, StoreResult, now};
 use crate::ids::{ConditionId, QuestionnaireId, ResponseId, StatementId, StudyId, VideoId};
 use crate::survey::respondent::Demographics;
 use crate::survey::{
-    Answers, Question, QuestionKind, QuestionnaireDraft, Stage, latin_square, least_used, shuffled,
+    Anchors, Answers, Language, Question, QuestionKind, QuestionnaireDraft, Stage, latin_square,
+    least_used, shuffled,
 };
 
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
@@ -82,6 +83,13 @@ pub struct Questionnaire {
     pub completion_code: Option<String>,
     /// Where the end sends respondents back to (`{panel_id}` filled in).
     pub completion_url: Option<String>,
+    /// The language of the respondent's pages.
+    #[sqlx(try_from = "String")]
+    pub language: Language,
+    /// Its own answer labels 1 … 5; none for the language's standard ones.
+    #[sqlx(json(nullable))]
+    #[schema(value_type = Option<Vec<String>>, min_items = 5, max_items = 5)]
+    pub anchors: Option<Anchors>,
     pub created_at: i64,
     pub published_at: Option<i64>,
     #[sqlx(skip)]
@@ -94,10 +102,20 @@ pub struct Questionnaire {
     pub complete: i64,
 }
 
+impl Questionnaire {
+    /// The labels of the answers 1 … 5 respondents see: its own, or its language's.
+    pub fn answer_labels(&self) -> [&str; 5] {
+        match &self.anchors {
+            Some(own) => std::array::from_fn(|i| own[i].as_str()),
+            None => self.language.texts().likert,
+        }
+    }
+}
+
 const COLUMNS: &str =
     "id, study_id, slug, title, introduction, consent, status, closes_at, max_responses,
     inactive_minutes, attention_text, attention_answer, contact, ethics_reference, completion_code,
-    completion_url, created_at, published_at";
+    completion_url, language, anchors, created_at, published_at";
 
 async fn fill(db: &SqlitePool, mut q: Questionnaire) -> StoreResult<Questionnaire> {
     q.conditions = sqlx::query_as(
@@ -255,6 +273,12 @@ pub async fn save(
             id
         }
     };
+    sqlx::query("UPDATE questionnaires SET language = ?, anchors = ? WHERE id = ?")
+        .bind(d.language.as_str())
+        .bind(d.anchors.as_ref().map(sqlx::types::Json))
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
     for (i, c) in d.conditions.iter().enumerate() {
         sqlx::query("INSERT INTO questionnaire_conditions (questionnaire_id, position, name, label, video_id) VALUES (?, ?, ?, ?, ?)")
             .bind(id)
@@ -318,6 +342,9 @@ pub struct Response {
     pub invitation_hash: Option<String>,
     /// The recruitment panel's id for this respondent, when the link carried one.
     pub panel_id: Option<String>,
+    /// Whether the attention item was answered as instructed (none: not answered yet, or
+    /// the questionnaire has none).
+    pub attention_ok: Option<bool>,
 }
 
 impl Response {
@@ -328,7 +355,7 @@ impl Response {
 
 const RESPONSE_COLUMNS: &str =
     "id, questionnaire_id, order_row, video_order, statement_orders, stage, stage_since_ms, age,
-    gender, started_at, completed_at, invitation_hash, panel_id";
+    gender, started_at, completed_at, invitation_hash, panel_id, attention_ok";
 
 /// Starts a response with the least-used video order. The count and the insert happen in
 /// one write transaction, so concurrent respondents cannot both take the same "least".
@@ -484,7 +511,12 @@ pub async fn advance(
         }
     }
     for (condition, statement, position, value) in answers {
-        sqlx::query("INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES (?, ?, ?, ?, ?, ?)")
+        // A page answered again after going back replaces what it had.
+        sqlx::query(
+            "INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES (?, ?, ?, ?, ?, ?)
+             ON CONFLICT (response_id, condition_id, statement_id)
+             DO UPDATE SET position = excluded.position, value = excluded.value, answered_at = excluded.answered_at",
+        )
             .bind(r.id)
             .bind(condition)
             .bind(statement)
@@ -496,6 +528,22 @@ pub async fn advance(
     }
     tx.commit().await?;
     Ok(())
+}
+
+/// The answers a response has given to one video's statements (statement, value), to show
+/// a page again after the respondent went back to it.
+pub async fn given_answers(
+    db: &SqlitePool,
+    response: ResponseId,
+    condition: ConditionId,
+) -> StoreResult<Vec<(StatementId, i64)>> {
+    Ok(sqlx::query_as(
+        "SELECT statement_id, value FROM answers WHERE response_id = ? AND condition_id = ?",
+    )
+    .bind(response)
+    .bind(condition)
+    .fetch_all(db)
+    .await?)
 }
 
 /// One answer of a complete response, for the long export.

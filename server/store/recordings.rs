@@ -38,6 +38,9 @@ pub struct Recording {
     pub eye_used: EyeChoice,
     pub onset_time: f64,
     pub onset_source: String,
+    /// Where the block began (its START), on the tracker's clock like `onset_time`; none
+    /// for recordings imported before it was kept.
+    pub block_start_time: Option<f64>,
     /// The import settings, so a figure always says which rule produced it.
     #[schema(value_type = Object)]
     pub settings_json: String,
@@ -115,6 +118,7 @@ pub struct NewRecording {
     pub eye_used: EyeChoice,
     pub onset_time: f64,
     pub onset_source: String,
+    pub block_start_time: f64,
     pub settings_json: String,
     pub samples: i64,
     pub missing_samples: i64,
@@ -128,7 +132,7 @@ pub struct NewRecording {
 
 const SELECT: &str = "SELECT r.id, r.study_id, r.participant_id, p.code AS participant_code, p.grp AS participant_group,
     r.video_id, v.title AS video_title, r.blob_sha256, r.original_name, r.format, r.block_index, r.tracker, r.rate_hz,
-    r.eyes, r.eye_used, r.onset_time, r.onset_source, r.settings_json, r.samples, r.missing_samples, r.blinks,
+    r.eyes, r.eye_used, r.onset_time, r.onset_source, r.block_start_time, r.settings_json, r.samples, r.missing_samples, r.blinks,
     r.validation_avg_deg, r.validation_max_deg, r.frame_count, r.valid_frames, r.created_at,
     r.screen_width_px, r.shown_width_px, r.gaps_json
     FROM recordings r JOIN participants p ON p.id = r.participant_id JOIN videos v ON v.id = r.video_id";
@@ -182,8 +186,8 @@ pub async fn create(
             "INSERT INTO recordings (study_id, participant_id, video_id, blob_sha256, original_name, format, block_index,
                 tracker, rate_hz, eyes, eye_used, onset_time, onset_source, settings_json, samples, missing_samples,
                 blinks, validation_avg_deg, validation_max_deg, frame_count, valid_frames, created_at, screen_width_px, shown_width_px,
-                gaps_json)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                gaps_json, block_start_time)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
         )
         .bind(study)
         .bind(r.participant_id)
@@ -210,6 +214,7 @@ pub async fn create(
         .bind(r.screen_width_px)
         .bind(r.shown_width_px)
         .bind(sqlx::types::Json(&r.gaps))
+        .bind(r.block_start_time)
         .fetch_one(&mut *tx)
         .await?;
         // SQLite allows 32,766 bound values; 5 per frame, so insert in chunks.

@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{MAX_CONDITIONS, PAPER_STATEMENTS};
+use super::{Ask, Language, MAX_CONDITIONS, PAPER_STATEMENTS};
 use crate::ids::VideoId;
 use crate::study::{Invalid, optional_text, required_text};
 
@@ -60,23 +60,19 @@ impl Question {
     }
 
     /// The answer as stored, or why it is not acceptable.
-    pub fn check(&self, raw: &str) -> Result<String, String> {
+    pub fn check(&self, raw: &str) -> Result<String, Ask> {
         let v = raw.trim();
+        let label = || self.label.clone();
         if v.is_empty() {
-            return Err(format!("Please answer “{}”.", self.label));
+            return Err(Ask::Answer(label()));
         }
         match self.kind {
             QuestionKind::Number => v
                 .parse::<f64>()
                 .map(|_| v.to_owned())
-                .map_err(|_| format!("“{}” needs a number.", self.label)),
-            QuestionKind::Choice if !self.choices().contains(&v) => Err(format!(
-                "Please choose one of the options for “{}”.",
-                self.label
-            )),
-            _ if v.chars().count() > 500 => {
-                Err(format!("The answer to “{}” is too long.", self.label))
-            }
+                .map_err(|_| Ask::Number(label())),
+            QuestionKind::Choice if !self.choices().contains(&v) => Err(Ask::Option(label())),
+            _ if v.chars().count() > 500 => Err(Ask::TooLong(label())),
             _ => Ok(v.to_owned()),
         }
     }
@@ -117,7 +113,17 @@ pub struct QuestionnaireDraft {
     /// passed in the public link.
     #[serde(default)]
     pub completion_url: Option<String>,
+    /// The language of the respondent's pages (default English).
+    #[serde(default)]
+    pub language: Language,
+    /// The questionnaire's own answer labels, 1 … 5; none for the language's standard ones.
+    #[serde(default)]
+    #[schema(value_type = Option<Vec<String>>, min_items = 5, max_items = 5)]
+    pub anchors: Option<Anchors>,
 }
+
+/// A questionnaire's own labels for the answers 1 … 5.
+pub type Anchors = [String; 5];
 
 /// The query parameters a recruitment panel puts its respondent's id in, tried in order:
 /// Prolific's, MTurk's, and a plain one for any other.
@@ -251,6 +257,15 @@ impl QuestionnaireDraft {
             }
             Some(url) => Some(required_text("completion_url", url, 500)?),
         };
+        d.anchors = match d.anchors.take() {
+            Some(mut given) if given.iter().any(|a| !a.trim().is_empty()) => {
+                for a in given.iter_mut() {
+                    *a = required_text("anchors", a, 60)?;
+                }
+                Some(given)
+            }
+            _ => None,
+        };
         Ok(self)
     }
 }
@@ -331,6 +346,15 @@ mod tests {
             options: "left".into(),
         });
         assert_eq!(field(bad), "questions");
+        let mut half = draft(&[1, 2]);
+        half.anchors = Some([
+            "Never".into(),
+            String::new(),
+            "".into(),
+            "".into(),
+            "".into(),
+        ]);
+        assert_eq!(field(half), "anchors", "all five labels or none");
         assert!(matches!(
             draft(&[1, 42]).validate(studys),
             Err(DraftError::UnknownVideo(VideoId(42)))

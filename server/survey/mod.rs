@@ -1,15 +1,17 @@
 //! Questionnaires: the paper's statements, balanced assignment of video orders, statement
 //! shuffling, the respondent's progress, and the results (paper Table 4). Pure.
 
+pub mod catalogue;
 mod draft;
 mod import;
 pub mod invitation;
 pub mod respondent;
 mod results;
 
+pub use catalogue::{Ask, Language, Texts};
 pub use draft::{
-    ConditionDraft, DraftError, PANEL_ID_PARAMETERS, Question, QuestionKind, QuestionnaireDraft,
-    completion_link, panel_id,
+    Anchors, ConditionDraft, DraftError, PANEL_ID_PARAMETERS, Question, QuestionKind,
+    QuestionnaireDraft, completion_link, panel_id,
 };
 pub use import::{ImportedResponse, parse_import};
 
@@ -29,16 +31,6 @@ pub const PAPER_STATEMENTS: [&str; 10] = [
     "The robot behaved intelligently in the video.",
     "The robot in the video responded adeptly to the actions of the people.",
     "The robot in the video exhibited a solid understanding of the people's actions.",
-];
-
-/// The 5-point scale's anchors (1 … 5), in the standard English wording of a Likert item
-/// (the paper's translation says "totally" for "strongly").
-pub const LIKERT: [&str; 5] = [
-    "Strongly disagree",
-    "Disagree",
-    "Neither agree nor disagree",
-    "Agree",
-    "Strongly agree",
 ];
 
 /// The most videos one questionnaire compares: every respondent watches each of them, and a
@@ -101,13 +93,20 @@ pub fn shuffled(n: usize) -> Vec<usize> {
     p
 }
 
-/// Where a respondent is. Stored as text: `consent`, `demographics`, `video:K`,
-/// `statements:K`, `done`, with K the position in their video order.
+/// Where a respondent is. Stored as text: `demographics`, `video:K`, `statements:K`,
+/// `review:K:R`, `done`, with K the position in their video order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Stage {
     Demographics,
     Video(usize),
     Statements(usize),
+    /// Back at the statements of video `at`, already answered, from those of video
+    /// `resume`: answering goes forward through the answered pages to `resume` again,
+    /// without watching the videos in between a second time.
+    Review {
+        at: usize,
+        resume: usize,
+    },
     Done,
 }
 
@@ -117,6 +116,7 @@ impl Stage {
             Stage::Demographics => "demographics".into(),
             Stage::Video(k) => format!("video:{k}"),
             Stage::Statements(k) => format!("statements:{k}"),
+            Stage::Review { at, resume } => format!("review:{at}:{resume}"),
             Stage::Done => "done".into(),
         }
     }
@@ -127,6 +127,10 @@ impl Stage {
             "done" => Some(Stage::Done),
             _ => {
                 let (kind, k) = s.split_once(':')?;
+                if let Some((at, resume)) = k.split_once(':').filter(|_| kind == "review") {
+                    let (at, resume) = (at.parse().ok()?, resume.parse().ok()?);
+                    return (at < resume).then_some(Stage::Review { at, resume });
+                }
                 let k = k.parse().ok()?;
                 match kind {
                     "video" => Some(Stage::Video(k)),
@@ -143,7 +147,46 @@ impl Stage {
             Stage::Demographics => Stage::Video(0),
             Stage::Video(k) => Stage::Statements(k),
             Stage::Statements(k) if k + 1 < videos => Stage::Video(k + 1),
+            Stage::Review { at, resume } if at + 1 == resume => Stage::Statements(resume),
+            Stage::Review { at, resume } => Stage::Review { at: at + 1, resume },
             _ => Stage::Done,
+        }
+    }
+
+    /// The previous video's statements, answers kept, from a page of statements after the
+    /// first; none from anywhere else.
+    pub fn back(self) -> Option<Stage> {
+        match self {
+            Stage::Statements(k) if k > 0 => Some(Stage::Review {
+                at: k - 1,
+                resume: k,
+            }),
+            Stage::Review { at, resume } if at > 0 => Some(Stage::Review { at: at - 1, resume }),
+            _ => None,
+        }
+    }
+
+    /// The position in the video order whose statements this stage asks, if it asks any.
+    pub fn statements(self) -> Option<usize> {
+        match self {
+            Stage::Statements(k) | Stage::Review { at: k, .. } => Some(k),
+            _ => None,
+        }
+    }
+
+    /// The stage shown as step `step` of [`Stage::progress`], for a preview that walks the
+    /// pages without a response.
+    pub fn at_step(step: usize, videos: usize) -> Option<Stage> {
+        let (_, total) = Stage::Done.progress(videos);
+        match step {
+            1 => Some(Stage::Demographics),
+            s if s == total => Some(Stage::Done),
+            s if s >= 2 && s < total => Some(if s % 2 == 0 {
+                Stage::Video((s - 2) / 2)
+            } else {
+                Stage::Statements((s - 3) / 2)
+            }),
+            _ => None,
         }
     }
 
@@ -153,7 +196,7 @@ impl Stage {
         let done = match self {
             Stage::Demographics => 1,
             Stage::Video(k) => 2 + 2 * k,
-            Stage::Statements(k) => 3 + 2 * k,
+            Stage::Statements(k) | Stage::Review { at: k, .. } => 3 + 2 * k,
             Stage::Done => total,
         };
         (done, total)
@@ -168,6 +211,30 @@ pub fn likert(raw: &str) -> Option<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn back_revisits_answered_pages_and_forward_skips_the_videos_already_watched() {
+        let from = Stage::Statements(2);
+        let once = from.back().unwrap();
+        assert_eq!(once, Stage::Review { at: 1, resume: 2 });
+        let twice = once.back().unwrap();
+        assert_eq!(twice, Stage::Review { at: 0, resume: 2 });
+        assert_eq!(
+            twice.back(),
+            None,
+            "nothing before the first video's statements"
+        );
+        assert_eq!(Stage::Statements(0).back(), None);
+        assert_eq!(Stage::Video(1).back(), None, "not from a video");
+        assert_eq!(twice.next(3), once);
+        assert_eq!(once.next(3), Stage::Statements(2));
+        assert_eq!(twice.statements(), Some(0));
+        assert_eq!(twice.progress(3), Stage::Statements(0).progress(3));
+        for s in [once, twice] {
+            assert_eq!(Stage::decode(&s.encode()), Some(s));
+        }
+        assert_eq!(Stage::decode("review:2:1"), None, "forward only");
+    }
 
     #[test]
     fn two_conditions_alternate_ab_and_ba() {
@@ -235,6 +302,12 @@ mod tests {
             assert_eq!(Stage::decode(&s.encode()), Some(s));
         }
         assert_eq!(Stage::decode("video:x"), None);
+        for step in 1..=6 {
+            let stage = Stage::at_step(step, 2).unwrap();
+            assert_eq!(stage.progress(2).0, step, "{stage:?}");
+        }
+        assert_eq!(Stage::at_step(0, 2), None);
+        assert_eq!(Stage::at_step(7, 2), None);
         assert_eq!(likert("5"), Some(5));
         assert_eq!(likert("6"), None);
     }

@@ -1,11 +1,12 @@
 //! What a respondent sends, checked: their age, gender and extra answers, and one video's
 //! statements rated 1–5. Each refusal says, in the respondent's words, what to fix. Pure.
 
-use super::{Question, likert};
+use super::{Ask, Question, likert};
 use crate::ids::StatementId;
 use crate::study::Invalid;
 
-/// The gender options offered, in order.
+/// The gender options offered, in order, as stored (each language's words for them are in
+/// the catalogue).
 pub const GENDERS: [&str; 4] = ["female", "male", "diverse", "prefer not to say"];
 
 /// Age, gender and the answers to the extra questions (question id, value).
@@ -27,17 +28,17 @@ pub fn field<'a>(form: &'a [(String, String)], name: &str) -> &'a str {
 pub fn demographics(
     form: &[(String, String)],
     questions: &[Question],
-) -> Result<Demographics, String> {
+) -> Result<Demographics, Ask> {
     let age = field(form, "age")
         .trim()
         .parse::<i64>()
         .ok()
         .filter(|a| (10..=120).contains(a))
-        .ok_or("Please give your age in years (10–120).")?;
+        .ok_or(Ask::Age)?;
     let gender = GENDERS
         .iter()
         .find(|g| **g == field(form, "gender").trim())
-        .ok_or("Please choose one of the gender options.")?;
+        .ok_or(Ask::Gender)?;
     let mut extra = Vec::with_capacity(questions.len());
     for question in questions {
         extra.push((
@@ -60,7 +61,7 @@ pub enum AnswerError {
     /// An answer that is not 1–5, or a statement answered twice.
     Invalid(Invalid),
     /// Something left unanswered: ask again.
-    Incomplete(&'static str),
+    Incomplete,
 }
 
 /// One rated statement: which, where it was shown (0-based), the rating.
@@ -96,13 +97,12 @@ pub fn ratings(
         }
         chosen.push((StatementId(id), position as i64, value));
     }
-    let every = AnswerError::Incomplete("Please answer every statement.");
     if chosen.len() < shown.len() {
-        return Err(every);
+        return Err(AnswerError::Incomplete);
     }
     let attention_ok = match attention {
         Some(expected) => {
-            let given = likert(field(form, "attention")).ok_or(every)?;
+            let given = likert(field(form, "attention")).ok_or(AnswerError::Incomplete)?;
             Some(i64::from(given) == expected)
         }
         None => None,
@@ -148,10 +148,11 @@ mod tests {
         let asks = |fields: &[(&str, &str)]| {
             demographics(&form(fields), std::slice::from_ref(&hand)).unwrap_err()
         };
-        assert!(asks(&[("age", "9"), ("gender", "male")]).contains("age"));
-        assert!(asks(&[("age", "30"), ("gender", "robot")]).contains("gender"));
-        assert!(
-            asks(&[("age", "30"), ("gender", "male"), ("question_3", "both")]).contains("Hand")
+        assert_eq!(asks(&[("age", "9"), ("gender", "male")]), Ask::Age);
+        assert_eq!(asks(&[("age", "30"), ("gender", "robot")]), Ask::Gender);
+        assert_eq!(
+            asks(&[("age", "30"), ("gender", "male"), ("question_3", "both")]),
+            Ask::Option("Hand".into())
         );
     }
 
@@ -173,13 +174,10 @@ mod tests {
             refused(&[("s5", "1"), ("s5", "2")]),
             AnswerError::Invalid(_)
         ));
-        assert!(matches!(
-            refused(&[("s5", "1")]),
-            AnswerError::Incomplete(_)
-        ));
-        assert!(matches!(
+        assert_eq!(refused(&[("s5", "1")]), AnswerError::Incomplete);
+        assert_eq!(
             ratings(&form(&[("s5", "2"), ("s7", "4")]), &shown, Some(1)),
-            Err(AnswerError::Incomplete(_))
-        ));
+            Err(AnswerError::Incomplete)
+        );
     }
 }

@@ -23,7 +23,7 @@
   var STORE_KEY = "gazelab-scene-edits-" + VIDEO;
 
   var SLOTS = [];
-  document.querySelectorAll("#track-list button").forEach(function (b) { SLOTS.push(b.dataset.slot); });
+  document.querySelectorAll("#track-list button[data-slot]").forEach(function (b) { SLOTS.push(b.dataset.slot); });
   var HUES = [["#1f77b4", "#6baed6", "#08306b"], ["#d62728", "#fc9272", "#67000d"],
               ["#2ca02c", "#a1d99b", "#00441b"], ["#9467bd", "#cbc9e2", "#3f007d"]];
   function colour(slot) {
@@ -40,6 +40,20 @@
   var undoStack = [], redoStack = [];
   var queue = [];
   var inFlight = false, conflict = false, retryDelay = 1000, retryTimer = null;
+  // How the annotator looks at the scene, not the scene: tracks hidden or locked against
+  // edits, the picture's zoom, the timeline's window. Kept per video in this browser.
+  var VIEW_KEY = "gazelab-annotator-view-" + VIDEO;
+  var view = { hidden: {}, locked: {} };
+  try { view = Object.assign(view, JSON.parse(localStorage.getItem(VIEW_KEY) || "{}")); } catch (e) { /* a fresh view */ }
+  function keepView() {
+    try { localStorage.setItem(VIEW_KEY, JSON.stringify({ hidden: view.hidden, locked: view.locked })); } catch (e) { /* ignore */ }
+  }
+  // A locked track's boxes cannot be drawn, moved, keyed or deleted (undo still works).
+  function editable(slot) {
+    if (!view.locked[slot]) return true;
+    show(status.dataset.state, slot + " is locked: unlock it in the track list to edit it");
+    return false;
+  }
 
   // ---- The model, as the server has it. ----
   function track(slot) {
@@ -300,7 +314,7 @@
     ctx.font = Math.round(13 * s) + "px sans-serif";
     SLOTS.forEach(function (slot) {
       var b = boxAt(slot, frame);
-      if (!b) return;
+      if (!b || view.hidden[slot]) return;
       var t = track(slot);
       var isKey = !!keyAt(t.keyframes, frame);
       var sel = slot === selected;
@@ -320,10 +334,17 @@
       ctx.lineWidth = 2 * s;
       ctx.strokeRect(drag.preview.x, drag.preview.y, drag.preview.w, drag.preview.h);
     }
-    document.querySelectorAll("#track-list button").forEach(function (b) {
-      var t = track(b.dataset.slot);
+    document.querySelectorAll("#track-list button[data-slot]").forEach(function (b) {
+      var t = track(b.dataset.slot), n = t ? t.keyframes.length : 0;
       b.setAttribute("aria-pressed", b.dataset.slot === selected ? "true" : "false");
-      b.querySelector(".count").textContent = t ? t.keyframes.length : 0;
+      b.querySelector(".count").textContent = n;
+      b.querySelector(".count").title = n + (n === 1 ? " keyframe" : " keyframes");
+    });
+    document.querySelectorAll("#track-list [data-hide]").forEach(function (b) {
+      b.setAttribute("aria-pressed", view.hidden[b.dataset.hide] ? "true" : "false");
+    });
+    document.querySelectorAll("#track-list [data-lock]").forEach(function (b) {
+      b.setAttribute("aria-pressed", view.locked[b.dataset.lock] ? "true" : "false");
     });
     drawTimeline();
     showStates();
@@ -338,53 +359,174 @@
     el.style.background = colour(el.dataset.slot);
   });
 
-  var ROW = 14, LEFT = 150;
+  // The timeline shows frames [from, to) of the video; zooming narrows the window around
+  // the current frame, and the window follows the frame when playback leaves it.
+  var ROW = 14, LEFT = 150, RULER = 18;
+  var win = { from: 0, to: FRAMES };
+  function span() { return win.to - win.from; }
+  function keepFrameInView() {
+    if (frame >= win.from && frame < win.to) return;
+    var n = span();
+    win.from = Math.max(0, Math.min(FRAMES - n, frame - Math.floor(n / 4)));
+    win.to = win.from + n;
+  }
+  function zoomTimeline(factor, around) {
+    var n = Math.max(Math.min(FRAMES, 30), Math.min(FRAMES, Math.round(span() / factor)));
+    var at = around === undefined ? frame : around;
+    var f = (at - win.from) / span();
+    win.from = Math.max(0, Math.min(FRAMES - n, Math.round(at - f * n)));
+    win.to = win.from + n;
+    render();
+  }
+  // Ticks at a step that leaves room for their labels: whole seconds, or 0.5/0.2/0.1 s
+  // when zoomed in, in minutes past a minute.
+  function rulerStep(seconds, width) {
+    var steps = [0.1, 0.2, 0.5, 1, 2, 5, 10, 15, 30, 60, 120, 300, 600];
+    for (var i = 0; i < steps.length; i++) if (seconds / steps[i] <= width / 70) return steps[i];
+    return 1200;
+  }
+  function clock(t, step) {
+    var m = Math.floor(t / 60), sec = t - 60 * m;
+    var text = step < 1 ? sec.toFixed(1) : String(Math.round(sec));
+    return m ? m + ":" + (sec < 10 ? "0" : "") + text : text + " s";
+  }
   function drawTimeline() {
+    keepFrameInView();
     var w = timeline.width, rows = SLOTS.length + 4;
-    timeline.height = rows * ROW + 10;
+    timeline.height = RULER + rows * ROW + 10;
     tctx.clearRect(0, 0, w, timeline.height);
     tctx.font = "11px sans-serif";
-    var x = function (k) { return LEFT + (k / FRAMES) * (w - LEFT - 4); };
+    var inner = w - LEFT - 4;
+    var x = function (k) { return LEFT + ((k - win.from) / span()) * inner; };
+    var clip = function (k) { return Math.max(LEFT, Math.min(LEFT + inner, x(k))); };
+    // The ruler: time into the video.
+    var step = rulerStep(span() / FPS, inner);
+    tctx.fillStyle = "#333";
+    tctx.fillText(span() < FRAMES ? "zoomed: " + Math.round(100 * span() / FRAMES) + " % of the video" : "time", 2, 12);
+    for (var t0 = Math.ceil(win.from / FPS / step) * step; t0 * FPS < win.to; t0 += step) {
+      var tx = x(t0 * FPS);
+      tctx.fillRect(tx, RULER - 6, 1, 6);
+      tctx.fillText(clock(t0, step), tx + 2, 11);
+    }
+    tctx.fillStyle = "#ccc";
+    tctx.fillRect(LEFT, RULER - 1, inner, 1);
     SLOTS.forEach(function (slot, r) {
-      var y = r * ROW + 2, t = track(slot);
-      tctx.fillStyle = "#333";
-      tctx.fillText(slot, 2, y + 9);
+      var y = RULER + r * ROW + 2, t = track(slot);
+      tctx.fillStyle = view.hidden[slot] ? "#999" : "#333";
+      tctx.fillText(slot + (view.locked[slot] ? " (locked)" : ""), 2, y + 9);
       tctx.fillStyle = "#e4e4e4";
-      tctx.fillRect(LEFT, y, w - LEFT - 4, ROW - 2);
+      tctx.fillRect(LEFT, y, inner, ROW - 2);
       if (!t) return;
       var kfs = t.keyframes;
       for (var i = 0; i < kfs.length; i++) {
         if (kfs[i].outside) continue;
         var end = i + 1 < kfs.length ? kfs[i + 1].frame : FRAMES;
+        if (end <= win.from || kfs[i].frame >= win.to) continue;
         tctx.fillStyle = colour(slot);
-        tctx.globalAlpha = slot === selected ? 0.8 : 0.45;
-        tctx.fillRect(x(kfs[i].frame), y, Math.max(1, x(end) - x(kfs[i].frame)), ROW - 2);
+        tctx.globalAlpha = view.hidden[slot] ? 0.2 : slot === selected ? 0.8 : 0.45;
+        tctx.fillRect(clip(kfs[i].frame), y, Math.max(1, clip(end) - clip(kfs[i].frame)), ROW - 2);
         tctx.globalAlpha = 1;
       }
       tctx.fillStyle = "#000";
-      kfs.forEach(function (kf) { tctx.fillRect(x(kf.frame) - 1, y - 1, 2, ROW); });
+      kfs.forEach(function (kf) {
+        if (kf.frame >= win.from && kf.frame < win.to) tctx.fillRect(x(kf.frame) - 1, y - 1, 2, ROW);
+      });
     });
     for (var p = 1; p <= 4; p++) {
-      var y = (SLOTS.length + p - 1) * ROW + 6, s = people(p);
+      var y = RULER + (SLOTS.length + p - 1) * ROW + 6, s = people(p);
       tctx.fillStyle = "#333";
       tctx.fillText("person" + p + " states", 2, y + 9);
       tctx.fillStyle = "#f2f2f2";
-      tctx.fillRect(LEFT, y, w - LEFT - 4, ROW - 2);
+      tctx.fillRect(LEFT, y, inner, ROW - 2);
       if (s) {
         tctx.fillStyle = "#b35900";
-        s.keyframes.forEach(function (kf) { tctx.fillRect(x(kf.frame) - 1, y - 1, 2, ROW); });
+        s.keyframes.forEach(function (kf) {
+          if (kf.frame >= win.from && kf.frame < win.to) tctx.fillRect(x(kf.frame) - 1, y - 1, 2, ROW);
+        });
       }
     }
     tctx.fillStyle = "#000";
     tctx.fillRect(x(frame) - 1, 0, 2, timeline.height);
   }
+  function timelineFrame(e) {
+    var r = timeline.getBoundingClientRect();
+    var px = (e.clientX - r.left) * (timeline.width / r.width);
+    return win.from + Math.round(((px - LEFT) / (timeline.width - LEFT - 4)) * span());
+  }
   timeline.addEventListener("click", function (e) {
     var r = timeline.getBoundingClientRect();
     var px = (e.clientX - r.left) * (timeline.width / r.width);
     var py = (e.clientY - r.top) * (timeline.height / r.height);
-    var row = Math.floor((py - 2) / ROW);
+    var row = Math.floor((py - RULER - 2) / ROW);
     if (row >= 0 && row < SLOTS.length) select(SLOTS[row]);
-    if (px >= LEFT) seek(Math.round(((px - LEFT) / (timeline.width - LEFT - 4)) * FRAMES));
+    if (px >= LEFT) seek(timelineFrame(e));
+  });
+  // The wheel over the timeline zooms it around the pointer's frame.
+  timeline.addEventListener("wheel", function (e) {
+    e.preventDefault();
+    zoomTimeline(e.deltaY < 0 ? 1.5 : 1 / 1.5, Math.max(0, Math.min(FRAMES - 1, timelineFrame(e))));
+  }, { passive: false });
+  document.getElementById("timeline-in").addEventListener("click", function () { zoomTimeline(2); });
+  document.getElementById("timeline-out").addEventListener("click", function () { zoomTimeline(0.5); });
+  document.getElementById("timeline-all").addEventListener("click", function () { win = { from: 0, to: FRAMES }; render(); });
+
+  // ---- The picture's zoom: the video and its drawing area grow inside the stage, which
+  // scrolls; Alt-drag or the middle button pans. Coordinates stay video pixels. ----
+  var stage = document.getElementById("stage"), zoomBox = document.getElementById("zoom");
+  var zoom = 1;
+  function setZoom(z, cx, cy) {
+    var before = zoom;
+    zoom = Math.max(1, Math.min(8, z));
+    var r = stage.getBoundingClientRect();
+    // The point under the pointer (or the middle) stays where it is.
+    var ox = cx === undefined ? r.width / 2 : cx - r.left, oy = cy === undefined ? r.height / 2 : cy - r.top;
+    var fx = (stage.scrollLeft + ox) / before, fy = (stage.scrollTop + oy) / before;
+    if (zoom > 1) stage.style.height = Math.round(stage.clientWidth * H / W) + "px";
+    else stage.style.height = "";
+    zoomBox.style.width = zoom * 100 + "%";
+    stage.scrollLeft = fx * zoom - ox;
+    stage.scrollTop = fy * zoom - oy;
+    document.getElementById("zoom-level").textContent = Math.round(zoom * 100) + " %";
+    stage.classList.toggle("zoomed", zoom > 1);
+    render();
+  }
+  document.getElementById("zoom-in").addEventListener("click", function () { setZoom(zoom * 1.5); });
+  document.getElementById("zoom-out").addEventListener("click", function () { setZoom(zoom / 1.5); });
+  document.getElementById("zoom-fit").addEventListener("click", function () { setZoom(1); });
+  stage.addEventListener("wheel", function (e) {
+    if (!e.ctrlKey && !e.altKey) return;
+    e.preventDefault();
+    setZoom(zoom * (e.deltaY < 0 ? 1.25 : 0.8), e.clientX, e.clientY);
+  }, { passive: false });
+  var pan = null;
+  stage.addEventListener("pointerdown", function (e) {
+    if (!(e.button === 1 || (e.button === 0 && e.altKey))) return;
+    e.preventDefault();
+    e.stopPropagation();
+    pan = { x: e.clientX, y: e.clientY, left: stage.scrollLeft, top: stage.scrollTop };
+    stage.setPointerCapture(e.pointerId);
+  }, true);
+  stage.addEventListener("pointermove", function (e) {
+    if (!pan) return;
+    stage.scrollLeft = pan.left - (e.clientX - pan.x);
+    stage.scrollTop = pan.top - (e.clientY - pan.y);
+  });
+  stage.addEventListener("pointerup", function () { pan = null; });
+
+  // ---- Hiding and locking tracks. ----
+  document.querySelectorAll("#track-list [data-hide]").forEach(function (b) {
+    b.addEventListener("click", function () {
+      view.hidden[b.dataset.hide] = !view.hidden[b.dataset.hide];
+      keepView();
+      render();
+    });
+  });
+  document.querySelectorAll("#track-list [data-lock]").forEach(function (b) {
+    b.addEventListener("click", function () {
+      view.locked[b.dataset.lock] = !view.locked[b.dataset.lock];
+      keepView();
+      render();
+    });
   });
 
   // ---- The states panel. ----
@@ -434,7 +576,7 @@
     if (m) lastPerson = parseInt(m[1], 10);
     render();
   }
-  document.querySelectorAll("#track-list button").forEach(function (b) {
+  document.querySelectorAll("#track-list button[data-slot]").forEach(function (b) {
     b.addEventListener("click", function () { select(b.dataset.slot); canvas.focus(); });
   });
   function round(r) {
@@ -444,11 +586,13 @@
     return { x: t(Math.min(x0, x1)), y: t(Math.min(y0, y1)), w: t(Math.abs(x1 - x0)), h: t(Math.abs(y1 - y0)) };
   }
   function setBox(slot, r) {
+    if (!editable(slot)) return;
     r = round(r);
     if (r.w < 2 || r.h < 2) return;
     change([{ op: "set_keyframe", slot: slot, keyframe: { frame: frame, x: r.x, y: r.y, w: r.w, h: r.h } }]);
   }
   function toggleKeyframe() {
+    if (!editable(selected)) return;
     var t = track(selected);
     if (t && keyAt(t.keyframes, frame)) {
       change([{ op: "delete_keyframe", slot: selected, frame: frame }]);
@@ -459,6 +603,7 @@
     else show(status.dataset.state, selected + " is not visible here: draw its box first");
   }
   function toggleOutside() {
+    if (!editable(selected)) return;
     var t = track(selected), here = t && keyAt(t.keyframes, frame);
     if (here && here.outside) change([{ op: "delete_keyframe", slot: selected, frame: frame }]);
     else if (t) change([{ op: "set_keyframe", slot: selected, keyframe: { frame: frame, outside: true } }]);
@@ -489,7 +634,7 @@
     if (!video.paused) togglePlay();
     canvas.focus();
     var p = point(e), tol = 8 * scale();
-    var b = boxAt(selected, frame);
+    var b = view.hidden[selected] || view.locked[selected] ? null : boxAt(selected, frame);
     if (b) {
       var c = corners(b).filter(function (c) { return Math.abs(c.x - p.x) <= tol && Math.abs(c.y - p.y) <= tol; })[0];
       if (c) { drag = { mode: "resize", corner: c.c, start: p, box: b, slot: selected }; canvas.setPointerCapture(e.pointerId); return; }
@@ -497,6 +642,7 @@
     // The smallest visible box under the pointer: a hand on its body is picked first.
     var hit = null;
     SLOTS.forEach(function (slot) {
+      if (view.hidden[slot] || view.locked[slot]) return;
       var r = boxAt(slot, frame);
       if (r && p.x >= r.x && p.x <= r.x + r.w && p.y >= r.y && p.y <= r.y + r.h) {
         if (!hit || r.w * r.h < hit.box.w * hit.box.h) hit = { slot: slot, box: r };
@@ -568,8 +714,11 @@
     // take a keyframe away.
     else if ((key === "Delete" || key === "Backspace") && e.target === canvas) {
       var t = track(selected);
-      if (t && keyAt(t.keyframes, frame)) change([{ op: "delete_keyframe", slot: selected, frame: frame }]);
+      if (t && keyAt(t.keyframes, frame) && editable(selected)) change([{ op: "delete_keyframe", slot: selected, frame: frame }]);
     }
+    else if (key === "+" || key === "=") setZoom(zoom * 1.5);
+    else if (key === "-") setZoom(zoom / 1.5);
+    else if (key === "0") setZoom(1);
     else if (key === "?") { if (help.open) help.close(); else help.showModal(); }
     else handled = false;
     if (handled) e.preventDefault();

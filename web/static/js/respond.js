@@ -17,3 +17,29 @@
     button.focus();
   });
 })();
+
+// The answers chosen on a page of statements are kept in this tab, so that going back to
+// the page before and forward again finds them still chosen (answers already sent come
+// from the server).
+(() => {
+  const form = document.getElementById("answers");
+  if (!form) return;
+  const key = "gazelab:" + form.dataset.page;
+  let kept = {};
+  try {
+    kept = JSON.parse(sessionStorage.getItem(key) || "{}");
+  } catch (_) {
+    kept = {};
+  }
+  for (const [name, value] of Object.entries(kept)) {
+    const field = `input[name="${CSS.escape(name)}"]`;
+    if (form.querySelector(`${field}:checked`)) continue;
+    const input = form.querySelector(`${field}[value="${CSS.escape(value)}"]`);
+    if (input) input.checked = true;
+  }
+  form.addEventListener("change", (event) => {
+    if (event.target.type !== "radio") return;
+    kept[event.target.name] = event.target.value;
+    sessionStorage.setItem(key, JSON.stringify(kept));
+  });
+})();
