@@ -431,7 +431,7 @@ pub fn attempts(lines: &[(String, [f64; 3], [f64; 3])]) -> Vec<AttemptsLine> {
                         y(mean[k]),
                         y(mean[k] - sd[k]),
                         y(mean[k] + sd[k]),
-                        format!("{:.1} % ± {:.1}", mean[k] * 100.0, sd[k] * 100.0),
+                        format!("{:.1}\u{a0}% ± {:.1}", mean[k] * 100.0, sd[k] * 100.0),
                     )
                 })
                 .collect();

@@ -91,7 +91,7 @@ impl ImportSettings {
             (
                 "A frame has gaze",
                 format!(
-                    "when at least {:.0} % of its samples are valid",
+                    "when at least {:.0}\u{a0}% of its samples are valid",
                     self.min_valid * 100.0
                 ),
             ),

@@ -401,7 +401,7 @@ fn progress_of(job: &Job) -> (f64, String) {
     };
     let pct = |v: &serde_json::Value| {
         v.as_f64()
-            .map_or("?".into(), |v| format!("{:.1} %", v * 100.0))
+            .map_or("?".into(), |v| format!("{:.1}\u{a0}%", v * 100.0))
     };
     let summary = match (&job.result, progress) {
         (Some(r), _) if r.0["cv"].is_object() => {
@@ -439,7 +439,7 @@ fn progress_of(job: &Job) -> (f64, String) {
                 .started_at
                 .map_or(0.0, |t| (crate::store::now() - t) as f64);
             format!(
-                "{run}{stage}, epoch {}/{}: loss {:.3}, accuracy {:.1} %, validation {:.1} % ({:.0} windows/s){}",
+                "{run}{stage}, epoch {}/{}: loss {:.3}, accuracy {:.1}\u{a0}%, validation {:.1}\u{a0}% ({:.0} windows/s){}",
                 num("epoch"),
                 num("max_epochs"),
                 num("loss"),

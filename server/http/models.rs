@@ -273,7 +273,7 @@ fn agreement(s: &Similarity) -> Matrix {
             .map(|(i, row)| {
                 let cells = row
                     .iter()
-                    .map(|&v| (format!("{:.1} %", v * 100.0), shade(v)));
+                    .map(|&v| (format!("{:.1}\u{a0}%", v * 100.0), shade(v)));
                 (fold(i), cells.collect())
             })
             .collect(),

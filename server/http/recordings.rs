@@ -227,7 +227,7 @@ pub fn problems(r: &Recording, thresholds: &Thresholds) -> Vec<String> {
     let mut out = Vec::new();
     if r.valid_share() < thresholds.min_valid_frames {
         out.push(format!(
-            "only {:.0} % of frames have gaze",
+            "only {:.0}\u{a0}% of frames have gaze",
             100.0 * r.valid_share()
         ));
     }

@@ -344,7 +344,7 @@ async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
         // The last page's button submits; the earlier ones continue.
         let button = text_of(&c, "#answers-done").await;
         assert_eq!(button, if round == 1 { "Submit" } else { "Continue" });
-        click(&c, "form#answers button[type=submit]").await;
+        click(&c, "#answers-done").await;
         if round == 0 {
             element(&c, "video#stimulus").await;
             assert!(text_of(&c, ".steps span").await.contains("Step 4 of 6"));
@@ -1003,5 +1003,366 @@ async fn edits_made_while_the_server_is_down_are_retried_and_land_after_a_restar
         .map(|k| k["frame"].as_u64().unwrap())
         .collect();
     assert_eq!(frames, [0, 10], "{stored}");
+    c.close().await.unwrap();
+}
+
+/// Plays the respondent's current video to its end (muted, 2 s) and continues.
+async fn watch_to_the_end(c: &Client) {
+    element(c, "video#stimulus").await;
+    c.execute(
+        "const v = document.getElementById('stimulus'); v.muted = true; v.play();",
+        vec![],
+    )
+    .await
+    .unwrap();
+    c.wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(Locator::Css("#continue:not([disabled])"))
+        .await
+        .unwrap();
+    click(c, "#continue").await;
+    element(c, "form#answers").await;
+}
+
+/// Chooses `value` for the statement at `index` (0-based) on the page shown.
+async fn choose(c: &Client, index: usize, value: u8) {
+    c.execute(
+        "document.querySelectorAll('fieldset.likert')[arguments[0]]
+           .querySelector(`input[value='${arguments[1]}']`).click();",
+        vec![json!(index), json!(value)],
+    )
+    .await
+    .unwrap();
+}
+
+/// The values chosen on the page shown, per statement (0 for none).
+async fn chosen(c: &Client) -> Value {
+    c.execute(
+        "return [...document.querySelectorAll('fieldset.likert')].map(f => {
+           const on = f.querySelector('input:checked'); return on ? parseInt(on.value, 10) : 0; });",
+        vec![],
+    )
+    .await
+    .unwrap()
+}
+
+/// On a phone, in German, with the questionnaire's own answer labels: a respondent answers
+/// the first video, half-answers the second, goes back, finds the first page's answers,
+/// changes one, comes forward without watching again to the half-answered page as they
+/// left it, and submits. The database holds every answer once, the changed one changed.
+#[tokio::test]
+async fn a_respondent_goes_back_on_a_phone_in_german_and_keeps_every_answer() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let mut videos = Vec::new();
+    for title in ["A", "B"] {
+        let v = api
+            .upload(study, crate::helpers::fixture_video(), &[("title", title)])
+            .await;
+        videos.push(v.1["id"].as_i64().unwrap());
+    }
+    let labels = ["nie", "selten", "manchmal", "oft", "immer"];
+    let draft = json!({"title": "Roboterblick", "statements": ["Der Roboter sah die richtige Person an.", "Der Roboter wirkte aufmerksam."],
+        "language": "de", "anchors": labels,
+        "conditions": [{"name": "children model", "label": "", "video_id": videos[0]}, {"name": "adult model", "label": "", "video_id": videos[1]}]});
+    let q = api
+        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
+        .await
+        .1;
+    let id = q["id"].as_i64().unwrap();
+    let slug = api
+        .post(&format!("/api/v1/questionnaires/{id}/publish"), json!({}))
+        .await
+        .1["slug"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = phone(port, profile.path()).await;
+    c.goto(&app.url(&format!("/q/{slug}"))).await.unwrap();
+    let lang = c
+        .execute("return document.documentElement.lang;", vec![])
+        .await
+        .unwrap();
+    assert_eq!(lang, "de");
+    assert_eq!(text_of(&c, "#decline").await, "Ich stimme nicht zu");
+    click(&c, "form[action$='/start'] button").await;
+    fill(&c, "#age", "27").await;
+    assert!(text_of(&c, "fieldset").await.contains("weiblich"));
+    click(&c, "input[name=gender][value=female]").await;
+    click(&c, "form[action$='/demographics'] button").await;
+
+    watch_to_the_end(&c).await;
+    let anchors: Vec<String> = {
+        let small = c
+            .find_all(Locator::Css("fieldset.likert:first-of-type small"))
+            .await
+            .unwrap();
+        let mut words = Vec::new();
+        for s in small {
+            words.push(s.text().await.unwrap());
+        }
+        words
+    };
+    assert_eq!(anchors, labels, "the questionnaire's own labels");
+    assert!(
+        c.find(Locator::Css("#back")).await.is_err(),
+        "no Back on the first page"
+    );
+    choose(&c, 0, 4).await;
+    choose(&c, 1, 4).await;
+    assert_eq!(text_of(&c, "#answers-done").await, "Weiter");
+    click(&c, "#answers-done").await;
+
+    watch_to_the_end(&c).await;
+    choose(&c, 0, 2).await;
+    assert_eq!(text_of(&c, "#back").await, "Zurück");
+    click(&c, "#back").await;
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::XPath(
+            "//div[@class='steps']/span[text()='Schritt 3 von 6']",
+        ))
+        .await
+        .unwrap();
+    assert_eq!(
+        chosen(&c).await,
+        json!([4, 4]),
+        "the answers given are shown"
+    );
+    choose(&c, 0, 1).await;
+    click(&c, "#answers-done").await;
+    c.wait()
+        .at_most(Duration::from_secs(10))
+        .for_element(Locator::XPath(
+            "//div[@class='steps']/span[text()='Schritt 5 von 6']",
+        ))
+        .await
+        .unwrap();
+    assert!(
+        c.find(Locator::Css("video#stimulus")).await.is_err(),
+        "the second video is not shown again"
+    );
+    assert_eq!(
+        chosen(&c).await,
+        json!([2, 0]),
+        "the half-answered page as it was left"
+    );
+    choose(&c, 1, 5).await;
+    assert_eq!(text_of(&c, "#answers-done").await, "Absenden");
+    click(&c, "#answers-done").await;
+    assert_eq!(text_of(&c, "section[role=status] h2").await, "Vielen Dank!");
+    let width: Value = c
+        .execute(
+            "return document.documentElement.scrollWidth <= window.innerWidth + 1;",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(width, true);
+
+    let rows: Vec<(i64, i64, i64)> = sqlx::query_as(
+        "SELECT c.position, a.position, a.value FROM answers a JOIN questionnaire_conditions c ON c.id = a.condition_id",
+    )
+    .fetch_all(&app.store.db)
+    .await
+    .unwrap();
+    let order: String = sqlx::query_scalar("SELECT video_order FROM responses")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    let order: Vec<i64> = serde_json::from_str(&order).unwrap();
+    let values = |watched: usize| {
+        let mut v: Vec<(i64, i64)> = rows
+            .iter()
+            .filter(|r| r.0 == order[watched])
+            .map(|r| (r.1, r.2))
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(rows.len(), 4, "every answer once");
+    assert_eq!(values(0), vec![(0, 1), (1, 4)], "the first page, changed");
+    assert_eq!(values(1), vec![(0, 2), (1, 5)]);
+    c.close().await.unwrap();
+}
+
+/// An experimenter previews a draft in the browser, page by page as a respondent would
+/// see it, the video included; nothing is stored.
+#[tokio::test]
+async fn an_experimenter_previews_a_draft_in_the_browser_and_nothing_is_stored() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let mut videos = Vec::new();
+    for title in ["A", "B"] {
+        let v = api
+            .upload(study, crate::helpers::fixture_video(), &[("title", title)])
+            .await;
+        videos.push(v.1["id"].as_i64().unwrap());
+    }
+    let draft = json!({"title": "Robot gaze", "statements": ["The robot looked at the right person."],
+        "conditions": [{"name": "", "label": "", "video_id": videos[0]}, {"name": "", "label": "", "video_id": videos[1]}]});
+    let id = api
+        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    log_in(&c, &app.base, "ada@lab.example", PASSWORD).await;
+    c.goto(&app.url(&format!("/questionnaires/{id}")))
+        .await
+        .unwrap();
+    click(&c, "#preview").await;
+    element(&c, "#preview-banner").await;
+    click(&c, "form button[type=submit]").await;
+    fill(&c, "#age", "40").await;
+    click(&c, "input[name=gender][value=male]").await;
+    click(&c, "form.card button[type=submit]").await;
+    for round in 0..2 {
+        watch_to_the_end(&c).await;
+        choose(&c, 0, 3).await;
+        if round == 1 {
+            // Back and forward again, as a respondent may.
+            click(&c, "#back").await;
+            element(&c, "form#answers").await;
+            click(&c, "#answers-done").await;
+            watch_to_the_end(&c).await;
+            choose(&c, 0, 3).await;
+        }
+        click(&c, "#answers-done").await;
+    }
+    assert!(
+        text_of(&c, "section[role=status] h2")
+            .await
+            .contains("Thank you")
+    );
+    element(&c, "#preview-banner").await;
+    let stored: i64 = sqlx::query_scalar(
+        "SELECT (SELECT COUNT(*) FROM responses) + (SELECT COUNT(*) FROM answers)",
+    )
+    .fetch_one(&app.store.db)
+    .await
+    .unwrap();
+    assert_eq!(stored, 0, "a preview stores nothing");
+    c.close().await.unwrap();
+}
+
+/// For small hands: the picture zooms (and a box drawn zoomed lands at the right video
+/// pixels), a locked track cannot be moved, a hidden one is not drawn and stays hidden
+/// after a reload, and the timeline zooms so a click at its end is a frame a quarter in.
+#[tokio::test]
+async fn an_annotator_zooms_the_picture_and_the_timeline_and_hides_and_locks_tracks() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let synthetic = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/synth/animation.mp4"
+    ))
+    .unwrap();
+    let video = api
+        .upload(study, synthetic, &[("title", "Animation")])
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap();
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    log_in(&c, &app.base, "ada@lab.example", PASSWORD).await;
+    let page = app.url(&format!("/videos/{video}/annotate"));
+    c.goto(&page).await.unwrap();
+    element(&c, "#annotator[data-ready='true']").await;
+    click(&c, "#zoom-in").await;
+    click(&c, "#zoom-in").await;
+    assert_eq!(
+        text_of(&c, "#zoom-level").await.replace('\u{a0}', " "),
+        "225 %"
+    );
+    let grown = c
+        .execute(
+            "const s = document.getElementById('stage');
+             s.scrollLeft = 0; s.scrollTop = 0;
+             return document.getElementById('overlay').getBoundingClientRect().width / s.clientWidth;",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert!((grown.as_f64().unwrap() - 2.25).abs() < 0.02, "{grown}");
+    keys(&c, &['1']).await;
+    drag(&c, (40.0, 40.0), (100.0, 120.0)).await;
+    element(&c, "#save-status[data-state='saved']").await;
+    let scene = format!("/api/v1/videos/{video}/scene");
+    let k0 = api.get(&scene).await.1["scene"]["tracks"][0]["keyframes"][0].clone();
+    assert!(
+        near(&k0["x"], 40.0)
+            && near(&k0["y"], 40.0)
+            && near(&k0["w"], 60.0)
+            && near(&k0["h"], 80.0),
+        "drawn zoomed, stored in video pixels: {k0}"
+    );
+
+    // Locked: a drag on the box moves nothing, and says why.
+    click(&c, "#track-list [data-lock='person1.body']").await;
+    drag(&c, (70.0, 80.0), (90.0, 100.0)).await;
+    assert!(text_of(&c, "#save-status").await.contains("locked"));
+    let still = api.get(&scene).await.1["scene"]["tracks"][0]["keyframes"].clone();
+    assert_eq!(still.as_array().unwrap().len(), 1, "{still}");
+    assert!(near(&still[0]["x"], 40.0), "{still}");
+
+    // Hidden: the box's left edge is no longer drawn; the choice survives a reload.
+    let edge_drawn = |c: Client| async move {
+        c.execute(
+            "const o = document.getElementById('overlay');
+             const px = o.getContext('2d').getImageData(37, 60, 7, 40).data;
+             for (let i = 3; i < px.length; i += 4) if (px[i] > 0) return true;
+             return false;",
+            vec![],
+        )
+        .await
+        .unwrap()
+    };
+    assert_eq!(edge_drawn(c.clone()).await, true);
+    click(&c, "#track-list [data-hide='person1.body']").await;
+    assert_eq!(edge_drawn(c.clone()).await, false);
+    c.goto(&page).await.unwrap();
+    element(&c, "#annotator[data-ready='true']").await;
+    element(
+        &c,
+        "#track-list [data-hide='person1.body'][aria-pressed='true']",
+    )
+    .await;
+    element(
+        &c,
+        "#track-list [data-lock='person1.body'][aria-pressed='true']",
+    )
+    .await;
+
+    // The timeline, zoomed twice around frame 0, ends a quarter into the video.
+    click(&c, "#timeline-in").await;
+    click(&c, "#timeline-in").await;
+    let frames = c
+        .execute(
+            "const t = document.getElementById('timeline'), r = t.getBoundingClientRect();
+             const at = (t.width - 5) * r.width / t.width;
+             t.dispatchEvent(new MouseEvent('click', {clientX: r.left + at, clientY: r.top + 2, bubbles: true}));
+             return parseInt(document.getElementById('annotator').dataset.frames, 10);",
+            vec![],
+        )
+        .await
+        .unwrap()
+        .as_i64()
+        .unwrap();
+    let shown: i64 = text_of(&c, "#frame-no").await.parse().unwrap();
+    assert!(
+        (shown - frames / 4).abs() <= 2,
+        "frame {shown} of {frames}: the zoomed window is the first quarter"
+    );
+    click(&c, "#timeline-all").await;
     c.close().await.unwrap();
 }

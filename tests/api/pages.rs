@@ -232,6 +232,19 @@ async fn every_page_keeps_the_content_security_policy_and_fits_a_phone() {
             if cut.as_array().is_some_and(|c| !c.is_empty()) {
                 problems.push(format!("{path} at {width} px cuts plot labels: {cut}"));
             }
+            // A number and its "%" never part at a line's end: a no-break space between.
+            let parted = c
+                .execute(
+                    "return document.body ? (document.body.innerText.match(/[0-9] %/g) || []).length : 0;",
+                    vec![],
+                )
+                .await
+                .unwrap();
+            if parted != 0 {
+                problems.push(format!(
+                    "{path} at {width} px: {parted} percentages with a breaking space before the %"
+                ));
+            }
             let (scroll, viewport) = (widths[0].as_i64().unwrap(), widths[1].as_i64().unwrap());
             if scroll > viewport {
                 problems.push(format!(
@@ -413,6 +426,84 @@ async fn colours_shades_and_checkboxes_read_as_meant() {
             "the box sits on its words' line: {p}"
         );
     }
+    c.close().await.unwrap();
+}
+
+/// Forms and tables say what they hold: the new-questionnaire form starts empty with an
+/// example, a published questionnaire's fixed fields look disabled, its QR code shows, the
+/// model page warns exactly when the model is below the lookup baseline, and the tokens
+/// page dates each token's creation and last use.
+#[tokio::test]
+async fn forms_warnings_and_dates_say_what_they_hold() {
+    let (app, api, ids) = demo_in_browser().await;
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser_sized(port, profile.path(), "1366,900").await;
+    log_in_as_demo_admin(&c, &app).await;
+
+    open(&c, &app, &format!("/studies/{}/questionnaires", ids.study)).await;
+    let title = c
+        .execute(
+            "const t = document.getElementById('title'); return [t.value, t.placeholder];",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(title[0], "", "not another questionnaire's title: {title}");
+    assert!(title[1].as_str().unwrap().starts_with("e.g."), "{title}");
+
+    open(&c, &app, &format!("/questionnaires/{}", ids.questionnaire)).await;
+    let looks = c
+        .execute(
+            "const fixed = document.querySelector('fieldset:disabled #title');
+             const open = document.getElementById('count');
+             const qr = document.getElementById('qr');
+             return [getComputedStyle(fixed).backgroundColor, getComputedStyle(open).backgroundColor,
+                     getComputedStyle(fixed).borderTopStyle, qr.complete && qr.naturalWidth > 0];",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_ne!(looks[0], looks[1], "a fixed field is shaded: {looks}");
+    assert_eq!(looks[2], "dashed", "{looks}");
+    assert_eq!(looks[3], true, "the QR code loads: {looks}");
+
+    let (_, model) = api.get(&format!("/api/v1/models/{}", ids.model)).await;
+    let cv = &model["result"]["cv"];
+    let below = cv["top_mean"][0].as_f64().unwrap() < cv["baseline_mean"].as_f64().unwrap();
+    open(&c, &app, &format!("/models/{}", ids.model)).await;
+    element(&c, "table.matrix").await;
+    let warned = c
+        .execute(
+            "const w = document.getElementById('below-baseline'); return w ? w.textContent : null;",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(warned.is_string(), below, "{warned} for {cv}");
+    if let Some(text) = warned.as_str() {
+        assert!(text.contains("worse than the lookup baseline"), "{text}");
+    }
+
+    open(&c, &app, "/tokens").await;
+    let dates = c
+        .execute(
+            "return Array.from(document.querySelectorAll('table tbody tr'))
+               .map(r => [r.querySelector('.created').textContent, r.querySelector('.used').textContent]);",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let dates = dates.as_array().unwrap();
+    assert!(!dates.is_empty());
+    let year = time::OffsetDateTime::now_utc().year().to_string();
+    for d in dates {
+        assert!(d[0].as_str().unwrap().contains(&year), "created: {d}");
+    }
+    assert!(
+        dates.iter().any(|d| d[1].as_str().unwrap().contains(&year)),
+        "the token this test calls the API with has been used: {dates:?}"
+    );
     c.close().await.unwrap();
 }
 

@@ -1168,3 +1168,357 @@ async fn a_questionnaire_compares_at_most_eight_videos() {
         .collect();
     assert_eq!(labels.last(), Some(&"Video H"));
 }
+
+/// A German questionnaire with its own answer labels speaks German on every page and in
+/// every message, from consent to the refusals; the builder refuses labels given by halves.
+#[tokio::test]
+async fn a_german_questionnaire_speaks_german_with_its_own_answer_labels() {
+    let app = spawn_app().await;
+    let labels = ["nie", "selten", "manchmal", "oft", "immer"];
+    let (api, id, slug) = published_with(&app, json!({"language": "de", "anchors": labels})).await;
+    let (_, q) = api.get(&format!("/api/v1/questionnaires/{id}")).await;
+    assert_eq!(
+        (q["language"].as_str(), &q["anchors"]),
+        (Some("de"), &json!(labels))
+    );
+
+    let c = respondent();
+    let consent = c
+        .get(app.url(&format!("/q/{slug}")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    for said in [
+        r#"<html lang="de">"#,
+        "Einwilligung",
+        "Ich stimme nicht zu",
+        "Die Teilnahme dauert etwa",
+    ] {
+        assert!(consent.contains(said), "{said}: {consent}");
+    }
+    assert!(!consent.contains("I agree"), "no English button");
+    c.post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    let too_young = c
+        .post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&[("age", "7"), ("gender", "female")])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(too_young.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    let page = too_young.text().await.unwrap();
+    assert!(page.contains("Bitte geben Sie Ihr Alter"), "{page}");
+    assert!(
+        page.contains("weiblich") && page.contains("keine Angabe"),
+        "{page}"
+    );
+    // The stored value stays the language-neutral one.
+    c.post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&[("age", "30"), ("gender", "prefer not to say")])
+        .send()
+        .await
+        .unwrap();
+    let early = c
+        .post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(early.status(), StatusCode::CONFLICT);
+    assert!(
+        early
+            .text()
+            .await
+            .unwrap()
+            .contains("Bitte sehen Sie sich zuerst das ganze Video an")
+    );
+    time_passes(&app, 10).await;
+    c.post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+    let statements = c
+        .get(app.url(&format!("/q/{slug}/step")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    for label in labels {
+        assert!(
+            statements.contains(&format!("<small>{label}</small>")),
+            "{label}"
+        );
+    }
+    assert!(statements.contains("Wie sehr stimmen Sie zu?"));
+    assert!(
+        !statements.contains(r#"id="back""#),
+        "nothing before the first page"
+    );
+    let incomplete = c
+        .post(app.url(&format!("/q/{slug}/answers")))
+        .form(&[("x", "y")])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(incomplete.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(
+        incomplete
+            .text()
+            .await
+            .unwrap()
+            .contains("Bitte beantworten Sie jede Aussage.")
+    );
+    let back = c
+        .post(app.url(&format!("/q/{slug}/back")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(back.status(), StatusCode::CONFLICT, "no page to go back to");
+    assert!(
+        back.text()
+            .await
+            .unwrap()
+            .contains("laden Sie die Seite neu")
+    );
+    let gender: Option<String> = sqlx::query_scalar("SELECT gender FROM responses")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(gender.as_deref(), Some("prefer not to say"));
+
+    let (api, study) = (api, q["study_id"].as_i64().unwrap());
+    let video = q["conditions"][0]["video_id"].as_i64().unwrap();
+    let other = q["conditions"][1]["video_id"].as_i64().unwrap();
+    let (status, refused) = api
+        .post(
+            &format!("/api/v1/studies/{study}/questionnaires"),
+            json!({"title": "Halves", "statements": [], "anchors": ["nie", "", "", "", ""],
+                   "conditions": [{"name": "", "label": "", "video_id": video}, {"name": "", "label": "", "video_id": other}]}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{refused}");
+    assert!(message(&refused).contains("anchors"), "{refused}");
+}
+
+/// Back from the second video's statements shows the first's answers, which can be
+/// changed; forward again skips the video already watched, and every answer is stored
+/// once, the changed one as changed.
+#[tokio::test]
+async fn back_shows_the_answers_given_and_forward_skips_the_video_already_watched() {
+    let app = spawn_app().await;
+    let (_api, _id, slug) = published(&app).await;
+    let c = respondent();
+    c.post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    c.post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&[("age", "30"), ("gender", "male")])
+        .send()
+        .await
+        .unwrap();
+    let first_page = {
+        time_passes(&app, 10).await;
+        c.post(app.url(&format!("/q/{slug}/watched")))
+            .send()
+            .await
+            .unwrap();
+        statement_ids(&app, &c, &slug).await
+    };
+    let form: Vec<(String, String)> = first_page
+        .iter()
+        .map(|id| (format!("s{id}"), "4".to_owned()))
+        .collect();
+    let sent = c
+        .post(app.url(&format!("/q/{slug}/answers")))
+        .form(&form)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(sent.status(), StatusCode::SEE_OTHER);
+    time_passes(&app, 10).await;
+    c.post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+    let second = c
+        .get(app.url(&format!("/q/{slug}/step")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        second.contains(r#"id="back""#) && second.contains(">Back<"),
+        "{second}"
+    );
+
+    let step = || async {
+        c.get(app.url(&format!("/q/{slug}/step")))
+            .send()
+            .await
+            .unwrap()
+            .text()
+            .await
+            .unwrap()
+    };
+    let back = c
+        .post(app.url(&format!("/q/{slug}/back")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(back.status(), StatusCode::SEE_OTHER);
+    let again = step().await;
+    assert!(
+        again.contains("Step 3 of 6"),
+        "the first video's statements"
+    );
+    assert_eq!(
+        again.matches(r#"value="4" required checked"#).count(),
+        first_page.len(),
+        "every answer given is shown chosen"
+    );
+    // The first statement changed to 1, the rest kept.
+    let mut changed = form.clone();
+    changed[0].1 = "1".into();
+    let forward = c
+        .post(app.url(&format!("/q/{slug}/answers")))
+        .form(&changed)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(forward.status(), StatusCode::SEE_OTHER);
+    let page = step().await;
+    assert!(
+        page.contains("Step 5 of 6"),
+        "straight to the second video's statements"
+    );
+    assert!(
+        !page.contains("<video"),
+        "the second video is not watched again"
+    );
+    let second_page = statement_ids(&app, &c, &slug).await;
+    let last = watch_free_answers(&app, &c, &slug, &second_page, "2").await;
+    assert_eq!(last.status(), StatusCode::SEE_OTHER);
+    let stage: String = sqlx::query_scalar("SELECT stage FROM responses")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(stage, "done");
+    let mut values: Vec<i64> = sqlx::query_scalar("SELECT value FROM answers ORDER BY value")
+        .fetch_all(&app.store.db)
+        .await
+        .unwrap();
+    values.dedup_by_key(|v| *v);
+    let count: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM answers")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(
+        count as usize,
+        first_page.len() + second_page.len(),
+        "each once"
+    );
+    assert_eq!(values, vec![1, 2, 4]);
+    // The first statement: changed to 1 for the first video, 2 for the second.
+    let of_first: Vec<i64> =
+        sqlx::query_scalar("SELECT value FROM answers WHERE statement_id = ? ORDER BY value")
+            .bind(first_page[0])
+            .fetch_all(&app.store.db)
+            .await
+            .unwrap();
+    assert_eq!(of_first, vec![1, 2]);
+}
+
+/// Answers the current statements page with `value` without a video step before it.
+async fn watch_free_answers(
+    app: &TestApp,
+    c: &Client,
+    slug: &str,
+    ids: &[i64],
+    value: &str,
+) -> reqwest::Response {
+    let form: Vec<(String, String)> = ids
+        .iter()
+        .map(|id| (format!("s{id}"), value.to_owned()))
+        .collect();
+    c.post(app.url(&format!("/q/{slug}/answers")))
+        .form(&form)
+        .send()
+        .await
+        .unwrap()
+}
+
+/// The preview walks every page of a draft as a respondent would see it, for the
+/// questionnaire's experimenters only, and stores nothing; the public link's QR code names
+/// the full address.
+#[tokio::test]
+async fn the_preview_shows_every_page_and_stores_nothing_and_the_qr_code_names_the_link() {
+    let app = spawn_app().await;
+    let (api, id, slug) = published(&app).await;
+    let ada = app.login("ada@lab.example").await;
+    let (_, q) = api.get(&format!("/api/v1/questionnaires/{id}")).await;
+    let first_video = q["conditions"][0]["video_id"].as_i64().unwrap();
+    let mut seen = Vec::new();
+    for step in 0..=6 {
+        let page = ada
+            .get(&format!("/questionnaires/{id}/preview?step={step}"))
+            .await;
+        assert_eq!(page.status(), StatusCode::OK, "step {step}");
+        let page = page.text().await.unwrap();
+        assert!(page.contains(r#"id="preview-banner""#), "step {step}");
+        assert!(
+            !page.contains("method=\"post\""),
+            "step {step} sends nothing to store"
+        );
+        seen.push(page);
+    }
+    assert!(seen[0].contains("I agree, start"));
+    assert!(seen[1].contains("Age in years"));
+    assert!(seen[2].contains(&format!("/api/v1/videos/{first_video}/file")));
+    assert!(seen[3].contains(gazelab::survey::PAPER_STATEMENTS[0]));
+    assert!(seen[5].contains(">Submit<") && seen[5].contains(r#"id="back""#));
+    assert!(seen[6].contains("Thank you!"));
+    let declined = ada
+        .get(&format!("/questionnaires/{id}/preview?declined=1"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(declined.contains("nothing was stored"));
+    let responses: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM responses")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(responses, 0, "a preview is no response");
+    // A respondent's cookie is no way in.
+    let anonymous = respondent()
+        .get(app.url(&format!("/questionnaires/{id}/preview")))
+        .send()
+        .await
+        .unwrap();
+    assert!(!anonymous.status().is_success());
+
+    let qr = ada.get(&format!("/questionnaires/{id}/qr.svg")).await;
+    assert_eq!(qr.status(), StatusCode::OK);
+    assert_eq!(qr.headers()["content-type"], "image/svg+xml");
+    let svg = qr.text().await.unwrap();
+    assert!(
+        svg.contains(&format!("<title>{}/q/{slug}</title>", app.base)),
+        "{svg}"
+    );
+    let show = ada
+        .get(&format!("/questionnaires/{id}"))
+        .await
+        .text()
+        .await
+        .unwrap();
+    assert!(show.contains(&format!(r#"src="/questionnaires/{id}/qr.svg""#)));
+}

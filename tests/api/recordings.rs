@@ -188,6 +188,14 @@ async fn a_two_minute_1000_hz_recording_becomes_3600_frames_on_the_sample_clock(
             .unwrap()
             .contains("VIDEO_START")
     );
+    // The onset said as time into the recording: VIDEO_START at 1,000,500 ms, the block's
+    // START at 1,000,000 ms on the tracker's clock.
+    assert_eq!(rec["block_start_time"].as_f64(), Some(1_000_000.0));
+    let page = api.text(&format!("/recordings/{id}")).await;
+    assert!(
+        page.contains("0.5 s after the recording started") && !page.contains(">at 1000500"),
+        "{page}"
+    );
     assert!(
         rec["settings_json"]
             .as_str()

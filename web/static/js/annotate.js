@@ -402,7 +402,7 @@
     // The ruler: time into the video.
     var step = rulerStep(span() / FPS, inner);
     tctx.fillStyle = "#333";
-    tctx.fillText(span() < FRAMES ? "zoomed: " + Math.round(100 * span() / FRAMES) + " % of the video" : "time", 2, 12);
+    tctx.fillText(span() < FRAMES ? "zoomed: " + Math.round(100 * span() / FRAMES) + "\u00a0% of the video" : "time", 2, 12);
     for (var t0 = Math.ceil(win.from / FPS / step) * step; t0 * FPS < win.to; t0 += step) {
       var tx = x(t0 * FPS);
       tctx.fillRect(tx, RULER - 6, 1, 6);
@@ -486,7 +486,7 @@
     zoomBox.style.width = zoom * 100 + "%";
     stage.scrollLeft = fx * zoom - ox;
     stage.scrollTop = fy * zoom - oy;
-    document.getElementById("zoom-level").textContent = Math.round(zoom * 100) + " %";
+    document.getElementById("zoom-level").textContent = Math.round(zoom * 100) + "\u00a0%";
     stage.classList.toggle("zoomed", zoom > 1);
     render();
   }

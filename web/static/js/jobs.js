@@ -48,7 +48,7 @@
     chart(document.getElementById("accuracy-curve"), [
       { name: "training accuracy", values: column(1), colour: "#1f77b4" },
       { name: "validation accuracy", values: column(2), colour: "#d62728", dashed: true }
-    ], 1, [{ value: 0, text: "0 %" }, { value: 0.5, text: "50 %" }, { value: 1, text: "100 %" }]);
+    ], 1, [{ value: 0, text: "0\u00a0%" }, { value: 0.5, text: "50\u00a0%" }, { value: 1, text: "100\u00a0%" }]);
   }
 
   function follow(id, holder) {

@@ -84,7 +84,7 @@
     xhr.responseType = "json";
     xhr.upload.addEventListener("progress", (e) => {
       if (e.lengthComputable) item.bar.value = Math.round((e.loaded / e.total) * 100);
-      item.status.textContent = item.bar.value < 100 ? `${item.bar.value} %` : "Reading the file…";
+      item.status.textContent = item.bar.value < 100 ? `${item.bar.value}\u00a0%` : "Reading the file…";
     });
     const done = (ok, html) => {
       item.li.className = ok ? "done" : "failed";
