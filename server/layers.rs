@@ -174,7 +174,7 @@ fn no_layer_names_a_crate_it_may_not_use() {
             }
         }
     }
-    for file in ["account.rs", "plot.rs", "sheet.rs"] {
+    for file in ["account.rs", "plot.rs", "qr.rs", "sheet.rs"] {
         let code = code_of(&std::fs::read_to_string(root().join(file)).unwrap());
         for crate_name in ["axum::", "sqlx::"] {
             if code.contains(crate_name) {
