@@ -2,6 +2,7 @@
 //! labels and metrics. Pure: plain types in, plain types out.
 
 pub mod clock;
+pub mod fixations;
 pub mod frames;
 pub mod labels;
 pub mod metrics;

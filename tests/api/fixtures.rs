@@ -240,6 +240,19 @@ fn crlf(bytes: Vec<u8>) -> Vec<u8> {
         .into_bytes()
 }
 
+/// The `which`th participant (a child, then an adult) of the synthetic study with one of
+/// each, 12 s per video: `gazelab synth --participants 1+1 --seconds 12`, a realistic eye
+/// (tremor, saccades, blinks) with the tracker's own fixation events.
+fn synthetic_session(which: usize) -> Vec<u8> {
+    let study = gazelab::synth::generate(&gazelab::synth::Settings {
+        children: 1,
+        adults: 1,
+        seconds: 12.0,
+        ..gazelab::synth::Settings::default()
+    });
+    write_asc(&study.participants[which].recording)
+}
+
 /// Every generated fixture: its path under `fixtures/` and what the writers write now.
 pub fn generated() -> Vec<(&'static str, Vec<u8>)> {
     let binocular = write_asc(&example_session(2.0, 1000.0, 30.0));
@@ -258,6 +271,14 @@ pub fn generated() -> Vec<(&'static str, Vec<u8>)> {
         (
             "eyelink/generated/binocular_1000hz_500ms_dropped.asc",
             write_asc(&dropped_samples_session()),
+        ),
+        (
+            "eyelink/generated/synthetic_C01_12s.asc",
+            synthetic_session(0),
+        ),
+        (
+            "eyelink/generated/synthetic_A01_12s.asc",
+            synthetic_session(1),
         ),
         (
             "cvat/generated/scene_with_states.xml",
