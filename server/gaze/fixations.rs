@@ -462,8 +462,7 @@ mod tests {
                 let (mut covered, mut total) = (0.0, 0.0);
                 for block in &rec.blocks {
                     let eye = block.right.as_ref().unwrap();
-                    let detected =
-                        fixations(ivt, &block.time, eye, &[], &geometry, block.rate_hz);
+                    let detected = fixations(ivt, &block.time, eye, &[], &geometry, block.rate_hz);
                     for e in &block.fixations {
                         total += e.end - e.start;
                         covered += detected

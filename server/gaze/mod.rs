@@ -1,6 +1,7 @@
 //! From eye-tracker samples to what the study is about: per-video-frame gaze, and (later)
 //! labels and metrics. Pure: plain types in, plain types out.
 
+pub mod areas;
 pub mod clock;
 pub mod fixations;
 pub mod frames;

@@ -83,6 +83,14 @@ impl Slot {
         }
     }
 
+    /// The person whose body or hand this is (none for the box).
+    pub fn person(self) -> Option<u8> {
+        match self {
+            Slot::Body(p) | Slot::RightHand(p) | Slot::LeftHand(p) => Some(p),
+            Slot::Box => None,
+        }
+    }
+
     pub fn index(self) -> usize {
         Slot::ALL
             .iter()
