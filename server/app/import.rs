@@ -122,6 +122,20 @@ pub struct Imported {
     pub blocks_ignored: Vec<usize>,
 }
 
+/// The screen the samples are in: the settings', or the file's `DISPLAY_COORDS` or
+/// `GAZE_COORDS`.
+pub fn screen_of(settings: &ImportSettings, rec: &eyelink::Recording) -> Result<Screen, Invalid> {
+    settings
+        .screen
+        .or_else(|| rec.display_coords.or(rec.gaze_coords).map(Screen::from_coords))
+        .ok_or_else(|| {
+            Invalid::new(
+                "screen",
+                "is unknown: the file has no DISPLAY_COORDS or GAZE_COORDS message; give it in the settings",
+            )
+        })
+}
+
 /// Parses `bytes` and plans one recording per video: the blocks that have a video onset,
 /// in order, map to `videos` in order. Pure.
 pub fn plan(
@@ -138,15 +152,7 @@ pub fn plan(
         );
     }
     let rec = eyelink::parse_within(bytes, settings.max_text_bytes)?;
-    let coords = settings
-        .screen
-        .or_else(|| rec.display_coords.or(rec.gaze_coords).map(Screen::from_coords))
-        .ok_or_else(|| {
-            Invalid::new(
-                "screen",
-                "is unknown: the file has no DISPLAY_COORDS or GAZE_COORDS message; give it in the settings",
-            )
-        })?;
+    let coords = screen_of(settings, &rec)?;
     // Which blocks have an onset at all; the onset itself is found below with the frame
     // rate of the video each block is mapped to (per-frame messages depend on it).
     let with_onset: Vec<usize> = rec

@@ -15,24 +15,38 @@ use crate::study::Group;
 type Regions = Vec<[Option<Rect>; REGIONS]>;
 
 /// A video's dense regions under its current scene.
-struct VideoScene {
-    video: Video,
-    version: i64,
-    regions: Regions,
+pub(super) struct VideoScene {
+    pub video: Video,
+    pub version: i64,
+    pub scene: crate::scene::Scene,
+    pub regions: Regions,
 }
 
-async fn video_scene(store: &Store, id: VideoId) -> Result<VideoScene, StoreError> {
+pub(super) async fn video_scene(store: &Store, id: VideoId) -> Result<VideoScene, StoreError> {
     let video = videos::get(&store.db, id).await?;
     let (version, scene) = scenes::get(&store.db, id).await?;
     let regions = regions(&scene, video.frame_count as u32);
     Ok(VideoScene {
         video,
         version,
+        scene,
         regions,
     })
 }
 
-fn margin_px(rule: &LabelRule, r: &Recording, video: &Video) -> f64 {
+/// A video's scene from `cache`, loaded into it the first time it is asked for.
+pub(super) async fn cached<'a>(
+    cache: &'a mut HashMap<VideoId, VideoScene>,
+    store: &Store,
+    id: VideoId,
+) -> Result<&'a VideoScene, StoreError> {
+    Ok(match cache.entry(id) {
+        std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+        std::collections::hash_map::Entry::Vacant(e) => e.insert(video_scene(store, id).await?),
+    })
+}
+
+pub(super) fn margin_px(rule: &LabelRule, r: &Recording, video: &Video) -> f64 {
     let width = video.width as f64;
     rule.margin_video_px(
         r.screen_width_px.unwrap_or(width),
@@ -96,12 +110,7 @@ pub async fn study_labels(
         if only.is_some_and(|v| v != r.video_id) {
             continue;
         }
-        let vs = match scenes.entry(r.video_id) {
-            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
-            std::collections::hash_map::Entry::Vacant(e) => {
-                e.insert(video_scene(store, r.video_id).await?)
-            }
-        };
+        let vs = cached(&mut scenes, store, r.video_id).await?;
         let frames = recordings::frames(&store.db, r.id).await?;
         let margin = margin_px(&rule, &r, &vs.video);
         out.push(Labelled {

@@ -9,10 +9,11 @@
 //! labels are (a hand beats its body, within the study's margin the nearest region wins);
 //! a fixation counts when it starts inside the interest period, with its whole duration.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::labels::{Label, label_point};
-use crate::scene::{REGIONS, Rect, Slot};
+use crate::scene::{REGIONS, Rect, Scene, Slot};
+use crate::study::Invalid;
 
 /// An interest area.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -98,6 +99,146 @@ impl Period {
         self.frames.get(frame).copied().unwrap_or(false)
     }
 }
+
+/// What a person is doing, from the scene's states.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Activity {
+    Waving,
+    Pointing,
+    Speaking,
+}
+
+/// The part of the video a report looks at.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum PeriodRule {
+    Whole,
+    /// From `from_s` to `to_s` seconds into the video.
+    Span {
+        from_s: f64,
+        to_s: f64,
+    },
+    /// The frames where the person is waving, pointing or speaking.
+    While {
+        person: u8,
+        activity: Activity,
+    },
+}
+
+impl PeriodRule {
+    /// From a request: `from_s`/`to_s` (either may be left out), or `while` as
+    /// `person2.speaking`; not both.
+    pub fn parse(
+        from_s: Option<f64>,
+        to_s: Option<f64>,
+        during: Option<&str>,
+    ) -> Result<PeriodRule, Invalid> {
+        match (
+            from_s,
+            to_s,
+            during.map(str::trim).filter(|w| !w.is_empty()),
+        ) {
+            (None, None, None) => Ok(PeriodRule::Whole),
+            (_, _, Some(w)) if from_s.is_none() && to_s.is_none() => {
+                let bad = || {
+                    Invalid::new(
+                        "while",
+                        "must be a person's activity such as person2.speaking (waving, pointing, speaking)",
+                    )
+                };
+                let (who, what) = w.split_once('.').ok_or_else(bad)?;
+                let person = who
+                    .strip_prefix("person")
+                    .and_then(|p| p.parse::<u8>().ok())
+                    .filter(|p| (1..=4).contains(p))
+                    .ok_or_else(bad)?;
+                let activity = match what {
+                    "waving" => Activity::Waving,
+                    "pointing" => Activity::Pointing,
+                    "speaking" => Activity::Speaking,
+                    _ => return Err(bad()),
+                };
+                Ok(PeriodRule::While { person, activity })
+            }
+            (_, _, Some(_)) => Err(Invalid::new(
+                "while",
+                "cannot be combined with from_s and to_s",
+            )),
+            (from, to, None) => {
+                let (from_s, to_s) = (from.unwrap_or(0.0), to.unwrap_or(f64::INFINITY));
+                if !(from_s >= 0.0 && to_s > from_s) {
+                    return Err(Invalid::new(
+                        "to_s",
+                        "must be after from_s, both at least 0",
+                    ));
+                }
+                Ok(PeriodRule::Span { from_s, to_s })
+            }
+        }
+    }
+
+    /// The frames of a `frames`-frame video at `fps` it keeps, under the video's scene.
+    pub fn period(&self, scene: &Scene, frames: usize, fps: f64) -> Period {
+        match *self {
+            PeriodRule::Whole => Period::whole(frames),
+            PeriodRule::Span { from_s, to_s } => Period {
+                frames: (0..frames)
+                    .map(|k| {
+                        let t = k as f64 / fps;
+                        t >= from_s && t < to_s
+                    })
+                    .collect(),
+                start_ms: from_s * 1000.0,
+            },
+            PeriodRule::While { person, activity } => {
+                let states = scene.states.iter().find(|s| s.person == person);
+                Period {
+                    frames: (0..frames)
+                        .map(|k| {
+                            states
+                                .and_then(|s| s.at(k as u32))
+                                .is_some_and(|st| match activity {
+                                    Activity::Waving => st.waving,
+                                    Activity::Pointing => st.pointing,
+                                    Activity::Speaking => st.speaking,
+                                })
+                        })
+                        .collect(),
+                    start_ms: 0.0,
+                }
+            }
+        }
+    }
+
+    /// The period in words.
+    pub fn describe(&self) -> String {
+        match self {
+            PeriodRule::Whole => "the whole video".into(),
+            PeriodRule::Span { from_s, to_s } if to_s.is_infinite() => {
+                format!(
+                    "from {from_s}\u{a0}s to the end (first fixation times from {from_s}\u{a0}s)"
+                )
+            }
+            PeriodRule::Span { from_s, to_s } => {
+                format!(
+                    "from {from_s}\u{a0}s to {to_s}\u{a0}s (first fixation times from {from_s}\u{a0}s)"
+                )
+            }
+            PeriodRule::While { person, activity } => format!(
+                "the frames where person {person} is {} (first fixation times from the video's start)",
+                match activity {
+                    Activity::Waving => "waving",
+                    Activity::Pointing => "pointing",
+                    Activity::Speaking => "speaking",
+                }
+            ),
+        }
+    }
+}
+
+/// How a fixation is given its area, in words, for every report.
+pub const RULE: &str = "A fixation belongs to the area its samples fall in for most of its duration, each sample tested against that frame's regions as the frame labels are (a hand beats its body; within the study's margin the nearest region wins); it counts when it starts inside the period, with its whole duration.";
 
 /// One area's figures for one recording. Names follow EyeLink Data Viewer's interest-area
 /// report where it has the figure (`IA_DWELL_TIME`, …); the others are gazelab's.
@@ -338,6 +479,40 @@ mod tests {
             "never on screen: not skipped"
         );
         assert!(row(&rows, "person1.left_hand").first_fixation_ms.is_none());
+    }
+
+    #[test]
+    fn periods_come_from_spans_or_the_scenes_states() {
+        assert_eq!(PeriodRule::parse(None, None, None), Ok(PeriodRule::Whole));
+        let span = PeriodRule::parse(Some(1.0), Some(2.0), None).unwrap();
+        let p = span.period(&Scene::default(), 90, 30.0);
+        assert_eq!(p.frames.iter().filter(|x| **x).count(), 30);
+        assert!(p.frames[30] && !p.frames[60] && p.start_ms == 1000.0);
+        let mut scene = Scene::default();
+        let state = |frame, speaking| crate::scene::StateKeyframe {
+            frame,
+            present: None,
+            distance_m: 1.0,
+            waving: false,
+            pointing: false,
+            speaking,
+            angle_deg: 0.0,
+            movement: 0,
+        };
+        scene.states.push(crate::scene::PersonStates {
+            person: 2,
+            keyframes: vec![state(10, true), state(40, false)],
+        });
+        let talk = PeriodRule::parse(None, None, Some("person2.speaking")).unwrap();
+        let p = talk.period(&scene, 90, 30.0);
+        assert_eq!(
+            p.frames.iter().filter(|x| **x).count(),
+            30,
+            "frames 10 to 39"
+        );
+        assert!(PeriodRule::parse(None, None, Some("person9.speaking")).is_err());
+        assert!(PeriodRule::parse(Some(1.0), None, Some("person2.speaking")).is_err());
+        assert!(PeriodRule::parse(Some(2.0), Some(1.0), None).is_err());
     }
 
     #[test]

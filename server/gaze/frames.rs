@@ -51,6 +51,13 @@ impl Screen {
         }
     }
 
+    /// A screen point in the pixels of a `width` × `height` video shown in this rectangle.
+    pub fn to_video(&self, x: f64, y: f64, width: f64, height: f64) -> (f32, f32) {
+        let sx = width / (self.right - self.left + 1.0);
+        let sy = height / (self.bottom - self.top + 1.0);
+        (((x - self.left) * sx) as f32, ((y - self.top) * sy) as f32)
+    }
+
     fn contains(&self, x: f32, y: f32) -> bool {
         let (x, y) = (f64::from(x), f64::from(y));
         x >= self.left && x <= self.right + 1.0 && y >= self.top && y <= self.bottom + 1.0
@@ -139,10 +146,6 @@ pub fn gaze_frames(block: &Block, onset: &Onset, eye: EyeChoice, opts: &FrameOpt
     let clock = Clock::new(block.rate_hz, opts.fps);
     let period_ms = 1000.0 / block.rate_hz;
     let r = &opts.video_rect;
-    let (sx, sy) = (
-        opts.video_width / (r.right - r.left + 1.0),
-        opts.video_height / (r.bottom - r.top + 1.0),
-    );
     let video_slots = clock.frame_start(opts.frame_count);
     let mut sums = vec![(0usize, 0f64, 0f64); opts.frame_count];
     let mut gaps = Vec::new();
@@ -224,10 +227,15 @@ pub fn gaze_frames(block: &Block, onset: &Onset, eye: EyeChoice, opts: &FrameOpt
                     valid: valid as f32,
                 };
             }
-            let (mx, my) = (x / n as f64, y / n as f64);
+            let (vx, vy) = r.to_video(
+                x / n as f64,
+                y / n as f64,
+                opts.video_width,
+                opts.video_height,
+            );
             GazeFrame {
-                x: Some(((mx - r.left) * sx) as f32),
-                y: Some(((my - r.top) * sy) as f32),
+                x: Some(vx),
+                y: Some(vy),
                 valid: valid as f32,
             }
         })

@@ -1,6 +1,7 @@
 //! The web service: JSON API under `/api/v1` and server-rendered pages, one file per
 //! resource. Handlers are thin: extract, call the domain and the store, render.
 
+mod areas;
 pub mod auth;
 mod datasets;
 mod deletion;
@@ -148,6 +149,7 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(recordings::routes())
         .merge(labels::routes())
         .merge(metrics::routes())
+        .merge(areas::routes())
         .merge(datasets::routes())
         .merge(jobs::routes())
         .merge(models::routes())

@@ -1,0 +1,176 @@
+//! The interest-area report on the demo's synthetic study, whose viewers' targets are
+//! known: dwell times and first fixation times against the generator's truth, the CSV's
+//! columns, interest periods, and the scanpath's fixations.
+
+use gazelab::scene::Slot;
+use gazelab::synth;
+use reqwest::StatusCode;
+use serde_json::Value;
+
+use crate::helpers::spawn_app;
+
+/// The truth of one recording: per slot the time the simulated viewer's target was that
+/// slot with the eye tracked (ms), and the first such moment.
+fn truth_of(t: &synth::Truth, slot: Slot, fps: f64) -> (f64, Option<f64>) {
+    let frames: Vec<usize> = (0..t.slot.len())
+        .filter(|&k| t.valid[k] && t.slot[k] == Some(slot))
+        .collect();
+    (
+        frames.len() as f64 * 1000.0 / fps,
+        frames.first().map(|&k| k as f64 * 1000.0 / fps),
+    )
+}
+
+#[tokio::test]
+async fn the_report_agrees_with_where_the_synthetic_viewers_looked() {
+    let app = spawn_app().await;
+    let (study, api) = app.demo().await;
+    let truth = synth::generate(&synth::fixture_settings());
+    let (_, videos) = api.get(&format!("/api/v1/studies/{study}/videos")).await;
+    let video = &videos.as_array().unwrap()[0];
+    let (status, report) = api
+        .get(&format!(
+            "/api/v1/studies/{study}/interest-areas?video={}",
+            video["id"]
+        ))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{report}");
+    let fps = video["fps"].as_f64().unwrap();
+    let v = usize::from(video["title"].as_str().unwrap().starts_with("Live"));
+    let rows = report["rows"].as_array().unwrap();
+    let (mut err_dwell, mut total_truth, mut firsts, mut late) = (0.0, 0.0, 0usize, Vec::new());
+    for row in rows {
+        let Some(slot) = Slot::parse(row["area"].as_str().unwrap()) else {
+            continue;
+        };
+        let p = truth
+            .participants
+            .iter()
+            .find(|p| p.code == row["participant"].as_str().unwrap())
+            .unwrap();
+        let (dwell, first) = truth_of(&p.truth[v], slot, fps);
+        err_dwell += (row["dwell_ms"].as_f64().unwrap() - dwell).abs();
+        total_truth += dwell;
+        if let (Some(want), Some(got)) = (first, row["first_fixation_ms"].as_f64()) {
+            firsts += 1;
+            late.push(got - want);
+        }
+    }
+    late.sort_by(f64::total_cmp);
+    let (median, p90) = (late[late.len() / 2], late[late.len() * 9 / 10]);
+    eprintln!(
+        "dwell: mean abs error {:.1} % of the truth; first fixation: {firsts} compared, median {median:.0} ms, 90th {p90:.0} ms later",
+        100.0 * err_dwell / total_truth
+    );
+    // Fixation time leaves out the saccades and blinks the truth's frames include (about a
+    // tenth of the time); a first fixation starts after the saccade that reached the area.
+    assert!(
+        err_dwell <= 0.15 * total_truth,
+        "dwell error {err_dwell} of {total_truth} ms"
+    );
+    assert!(firsts > 200, "{firsts}");
+    assert!(
+        (0.0..=60.0).contains(&median) && p90 <= 100.0,
+        "first fixations {median} / {p90} ms late"
+    );
+    assert!(
+        report["rule"]
+            .as_str()
+            .unwrap()
+            .contains("most of its duration")
+    );
+    assert_eq!(report["period_words"], "the whole video");
+    assert_eq!(rows.len(), 24 * 18, "24 participants × 18 areas");
+    assert!(
+        rows.iter().all(|r| r["detection"]["method"] == "file"),
+        "the files' own fixations"
+    );
+
+    // The CSV: Data Viewer's columns, one line per participant and area.
+    let csv = api
+        .text(&format!(
+            "/api/v1/studies/{study}/interest-areas?video={}&format=csv&method=ivt&threshold=50",
+            video["id"]
+        ))
+        .await;
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    assert!(header.starts_with("RECORDING_SESSION_LABEL,GROUP,VIDEO,RECORDING_ID,DETECTION,IA_LABEL,IA_DWELL_TIME,IA_DWELL_TIME_%"), "{header}");
+    assert!(
+        header.contains("IA_FIRST_FIXATION_TIME")
+            && header.contains("IA_RUN_COUNT")
+            && header.contains("IA_SKIP")
+    );
+    assert_eq!(lines.count(), 24 * 18);
+    assert!(
+        csv.contains("I-VT: samples slower than 50"),
+        "the method is stated"
+    );
+
+    // An interest period: the first 10 s, then the frames where person 1 speaks.
+    let first10 = api
+        .get(&format!(
+            "/api/v1/studies/{study}/interest-areas?video={}&from_s=0&to_s=10",
+            video["id"]
+        ))
+        .await
+        .1;
+    let some = |r: &Value, code: &str| {
+        r["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["participant"] == code && x["area"] == "elsewhere")
+            .cloned()
+            .unwrap()
+    };
+    let (whole, part) = (some(&report, "C01"), some(&first10, "C01"));
+    assert!(part["visible_ms"].as_f64().unwrap() <= 10_000.0 + 1e-6);
+    assert!(part["fixations"].as_u64() <= whole["fixations"].as_u64());
+    let (status, speaking) = api
+        .get(&format!(
+            "/api/v1/studies/{study}/interest-areas?video={}&while=person1.speaking",
+            video["id"]
+        ))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{speaking}");
+    assert!(
+        speaking["period_words"]
+            .as_str()
+            .unwrap()
+            .contains("person 1 is speaking")
+    );
+    let (status, bad) = api
+        .get(&format!(
+            "/api/v1/studies/{study}/interest-areas?while=person9.dancing"
+        ))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{bad}");
+    let (status, _) = api
+        .get(&format!(
+            "/api/v1/studies/{study}/interest-areas?method=ivt&threshold=-1"
+        ))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
+
+    // The scanpath's data: fixations in order on the video's clock, inside the picture.
+    let recording = whole["recording_id"].as_i64().unwrap();
+    let (status, path) = api
+        .get(&format!("/api/v1/recordings/{recording}/fixations"))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{path}");
+    let fixations = path["fixations"].as_array().unwrap();
+    assert!(fixations.len() > 100, "{}", fixations.len());
+    let onsets: Vec<f64> = fixations
+        .iter()
+        .map(|f| f["onset_ms"].as_f64().unwrap())
+        .collect();
+    assert!(onsets.windows(2).all(|w| w[0] < w[1]), "in time order");
+    let width = video["width"].as_f64().unwrap();
+    assert!(
+        fixations
+            .iter()
+            .filter(|f| f["onset_ms"].as_f64().unwrap() >= 0.0)
+            .all(|f| (-width..2.0 * width).contains(&f["x"].as_f64().unwrap()))
+    );
+}
