@@ -408,3 +408,95 @@ async fn report_page(
         q,
     }))
 }
+
+/// The timeline page's scanpath: which recording, from when to when.
+#[derive(Debug, Default, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ScanpathQuery {
+    /// The recording whose fixations to draw.
+    pub scanpath: Option<String>,
+    /// Seconds into the video (default 0 and 10 s later).
+    pub from_s: Option<String>,
+    pub to_s: Option<String>,
+    /// `file`, `ivt` or `idt` (default: the file's where it has them).
+    pub method: Option<String>,
+}
+
+/// A scanpath drawn over a video frame: one circle per fixation (its area proportional to
+/// the duration), numbered and joined in order.
+pub struct Scanpath {
+    pub recording: RecordingId,
+    pub code: String,
+    pub from_s: f64,
+    pub to_s: f64,
+    pub detection: String,
+    /// (x, y, radius in video pixels, number, onset s, duration ms).
+    pub circles: Vec<(f32, f32, f32, usize, f64, f64)>,
+    /// The polyline through them, as SVG points.
+    pub path: String,
+}
+
+/// The scanpath a timeline page asks for, if any: a recording of `video` in `study`.
+pub(super) async fn scanpath_for(
+    state: &AppState,
+    study: crate::ids::StudyId,
+    video: &Video,
+    q: &ScanpathQuery,
+) -> HttpResult<Option<Scanpath>> {
+    let Some(id) = q
+        .scanpath
+        .as_deref()
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+    else {
+        return Ok(None);
+    };
+    let id = RecordingId(
+        id.parse()
+            .map_err(|_| Invalid::new("scanpath", "must be a recording's id"))?,
+    );
+    let detection = AreaQuery {
+        method: q.method.clone(),
+        ..AreaQuery::default()
+    }
+    .ask()?
+    .detection;
+    let from_s = number("from_s", &q.from_s)?.unwrap_or(0.0).max(0.0);
+    let to_s = number("to_s", &q.to_s)?.unwrap_or(from_s + 10.0);
+    if to_s <= from_s {
+        return Err(Invalid::new("to_s", "must be after from_s").into());
+    }
+    let (r, found) = report::scanpath(&state.store, id, detection).await?;
+    if r.study_id != study || r.video_id != video.id {
+        // Another study's recording, or another video's, is none of this page's.
+        return Err(super::error::HttpError::NotFound("recording"));
+    }
+    // A 300 ms fixation is a circle of 2.5 % of the picture's width.
+    let scale = video.width as f32 * 0.025 / 300f32.sqrt();
+    let points: Vec<FixationOut> = scanpath_points(&found.fixations)
+        .into_iter()
+        .filter(|f| f.onset_ms >= from_s * 1000.0 && f.onset_ms < to_s * 1000.0)
+        .collect();
+    let circles = points
+        .iter()
+        .enumerate()
+        .map(|(i, f)| {
+            let r = (f.duration_ms as f32).sqrt() * scale;
+            (f.x, f.y, r, i + 1, f.onset_ms / 1000.0, f.duration_ms)
+        })
+        .collect();
+    let path = points
+        .iter()
+        .map(|f| format!("{:.1},{:.1}", f.x, f.y))
+        .collect::<Vec<_>>()
+        .join(" ");
+    Ok(Some(Scanpath {
+        recording: r.id,
+        code: r.participant_code,
+        from_s,
+        to_s,
+        detection: found.detection.describe(),
+        circles,
+        path,
+    }))
+}

@@ -198,6 +198,19 @@ struct TimelinePage {
     set: LabelSet,
     timeline: Timeline,
     rule: String,
+    /// The scanpath asked for, and the query that asked (to fill its form).
+    scanpath: Option<super::areas::Scanpath>,
+    asked: super::areas::ScanpathQuery,
+}
+
+impl TimelinePage {
+    fn field(v: &Option<String>) -> &str {
+        v.as_deref().unwrap_or_default()
+    }
+
+    fn picked(&self, id: &RecordingId) -> bool {
+        self.scanpath.as_ref().is_some_and(|s| s.recording == *id)
+    }
 }
 
 const ROW_H: f32 = 14.0;
@@ -267,11 +280,12 @@ pub fn timeline(labelled: &[app::labels::Labelled], set: LabelSet, top: f32) -> 
 /// Where everyone looked over the video: one row of labels per participant, children and
 /// adults apart, under the playing video with a cursor; a row's gaze dot on click.
 #[utoipa::path(get, path = "/videos/{video_id}/timeline", tag = "pages",
-    params(("video_id" = i64, Path), SetQuery), responses((status = 200)))]
+    params(("video_id" = i64, Path), SetQuery, super::areas::ScanpathQuery), responses((status = 200)))]
 async fn timeline_page(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
     Query(q): Query<SetQuery>,
+    Query(asked): Query<super::areas::ScanpathQuery>,
     ctx: PageCtx,
 ) -> HttpResult<Response> {
     let set = q.set()?;
@@ -279,6 +293,7 @@ async fn timeline_page(
     let (rule, labelled) =
         app::labels::study_labels(&state.store, access.study.id, Some(video.id)).await?;
     let timeline = timeline(&labelled, set, 0.0);
+    let scanpath = super::areas::scanpath_for(&state, access.study.id, &video, &asked).await?;
     Ok(ctx.ok(&TimelinePage {
         ctx: ctx.clone(),
         study: access.study,
@@ -286,6 +301,8 @@ async fn timeline_page(
         set,
         timeline,
         rule: describe_rule(&rule),
+        scanpath,
+        asked,
     }))
 }
 

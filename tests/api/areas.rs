@@ -174,3 +174,103 @@ async fn the_report_agrees_with_where_the_synthetic_viewers_looked() {
             .all(|f| (-width..2.0 * width).contains(&f["x"].as_f64().unwrap()))
     );
 }
+
+/// In the browser: the report's page for a demo video (a row per area and group, bars as
+/// long as their share), and a demo participant's scanpath over the frame on the timeline
+/// page, its picture lying exactly on the video.
+#[tokio::test]
+async fn the_report_page_and_a_scanpath_open_in_the_browser() {
+    use crate::browser::{browser_sized, chromedriver, element, log_in_as_demo_admin};
+    let app = spawn_app().await;
+    let (study, api) = app.demo().await;
+    let (_, videos) = api.get(&format!("/api/v1/studies/{study}/videos")).await;
+    let video = videos[0]["id"].as_i64().unwrap();
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser_sized(port, profile.path(), "1366,900").await;
+    log_in_as_demo_admin(&c, &app).await;
+    c.goto(&app.url(&format!("/studies/{study}")))
+        .await
+        .unwrap();
+    element(&c, "#interest-areas-link")
+        .await
+        .click()
+        .await
+        .unwrap();
+    element(&c, "table#areas").await;
+    c.goto(&app.url(&format!("/studies/{study}/interest-areas?video={video}")))
+        .await
+        .unwrap();
+    element(&c, "table#areas").await;
+    let rows = c
+        .execute(
+            "return Array.from(document.querySelectorAll('#areas tbody tr')).map(r => [
+               r.dataset.area, r.dataset.group,
+               parseFloat(r.querySelector('svg.bar rect').getAttribute('width')),
+               r.cells[3].textContent.trim()]);",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let rows = rows.as_array().unwrap();
+    assert_eq!(rows.len(), 18 * 2, "every area for children and adults");
+    for r in rows {
+        let shown = r[3].as_str().unwrap();
+        if let Some(pct) = shown
+            .strip_suffix("\u{a0}%")
+            .or_else(|| shown.split_whitespace().next())
+        {
+            if let Ok(pct) = pct.trim().parse::<f64>() {
+                assert!(
+                    (r[2].as_f64().unwrap() - pct.min(100.0)).abs() < 0.06,
+                    "{r}"
+                );
+            }
+        }
+    }
+    let href = element(&c, "#area-csv")
+        .await
+        .attr("href")
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(
+        href.contains(&format!("video={video}")) && href.contains("format=csv"),
+        "{href}"
+    );
+
+    let (_, report) = api
+        .get(&format!(
+            "/api/v1/studies/{study}/interest-areas?video={video}"
+        ))
+        .await;
+    let recording = report["rows"][0]["recording_id"].as_i64().unwrap();
+    c.goto(&app.url(&format!(
+        "/videos/{video}/timeline?scanpath={recording}&from_s=2&to_s=12#scanpath-panel"
+    )))
+    .await
+    .unwrap();
+    element(&c, "svg#scanpath circle").await;
+    let geometry = c
+        .execute(
+            "const svg = document.getElementById('scanpath'), v = svg.parentElement.querySelector('video');
+             const a = svg.getBoundingClientRect(), b = v.getBoundingClientRect();
+             return [a.left - b.left, a.top - b.top, a.width - b.width, a.height - b.height,
+                     svg.querySelectorAll('circle').length, document.getElementById('scanpath-about').textContent];",
+            vec![],
+        )
+        .await
+        .unwrap();
+    for k in 0..4 {
+        assert!(
+            geometry[k].as_f64().unwrap().abs() <= 1.0,
+            "the picture lies on the video: {geometry}"
+        );
+    }
+    assert!(geometry[4].as_u64().unwrap() >= 5, "{geometry}");
+    assert!(
+        geometry[5].as_str().unwrap().contains("fixations from 2"),
+        "{geometry}"
+    );
+    c.close().await.unwrap();
+}
