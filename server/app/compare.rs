@@ -24,10 +24,10 @@ pub struct Selection {
 }
 
 impl Selection {
-    fn matches(&self, row: &MetricsRow) -> bool {
-        self.group.is_none_or(|g| g == row.group)
-            && self.video_id.is_none_or(|v| v == row.video_id)
-            && self.video_kind.is_none_or(|k| k == row.video_kind)
+    fn matches(&self, s: &Sample) -> bool {
+        self.group.is_none_or(|g| g == s.group)
+            && self.video_id.is_none_or(|v| v == s.video_id)
+            && self.video_kind.is_none_or(|k| k == s.video_kind)
     }
 
     /// "children, Animation (synthetic)", for tables and plots.
@@ -134,6 +134,117 @@ impl Metric {
     }
 }
 
+/// A figure of the interest-area report (`gaze::areas`), compared like a metric.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum AreaColumn {
+    DwellMs,
+    DwellPct,
+    DwellPctVisible,
+    Fixations,
+    FirstFixationMs,
+    FirstFixationDurationMs,
+    Runs,
+    Revisits,
+    FirstRunDwellMs,
+    MeanFixationMs,
+}
+
+impl AreaColumn {
+    pub const ALL: [AreaColumn; 10] = [
+        AreaColumn::DwellMs,
+        AreaColumn::DwellPct,
+        AreaColumn::DwellPctVisible,
+        AreaColumn::Fixations,
+        AreaColumn::FirstFixationMs,
+        AreaColumn::FirstFixationDurationMs,
+        AreaColumn::Runs,
+        AreaColumn::Revisits,
+        AreaColumn::FirstRunDwellMs,
+        AreaColumn::MeanFixationMs,
+    ];
+
+    /// The form's and the API's name.
+    pub fn slug(self) -> &'static str {
+        match self {
+            AreaColumn::DwellMs => "dwell_ms",
+            AreaColumn::DwellPct => "dwell_pct",
+            AreaColumn::DwellPctVisible => "dwell_pct_visible",
+            AreaColumn::Fixations => "fixations",
+            AreaColumn::FirstFixationMs => "first_fixation_ms",
+            AreaColumn::FirstFixationDurationMs => "first_fixation_duration_ms",
+            AreaColumn::Runs => "runs",
+            AreaColumn::Revisits => "revisits",
+            AreaColumn::FirstRunDwellMs => "first_run_dwell_ms",
+            AreaColumn::MeanFixationMs => "mean_fixation_ms",
+        }
+    }
+
+    pub fn parse(raw: &str) -> Option<AreaColumn> {
+        AreaColumn::ALL.into_iter().find(|c| c.slug() == raw)
+    }
+
+    pub fn title(self) -> &'static str {
+        match self {
+            AreaColumn::DwellMs => "Dwell time",
+            AreaColumn::DwellPct => "Dwell time, % of the period",
+            AreaColumn::DwellPctVisible => "Dwell time, % of its time on screen",
+            AreaColumn::Fixations => "Fixation count",
+            AreaColumn::FirstFixationMs => "Time to first fixation",
+            AreaColumn::FirstFixationDurationMs => "First fixation duration",
+            AreaColumn::Runs => "Run count",
+            AreaColumn::Revisits => "Revisits",
+            AreaColumn::FirstRunDwellMs => "First-run dwell time",
+            AreaColumn::MeanFixationMs => "Mean fixation duration",
+        }
+    }
+
+    pub fn unit(self) -> &'static str {
+        match self {
+            AreaColumn::DwellPct | AreaColumn::DwellPctVisible => "%",
+            AreaColumn::Fixations => "fixations",
+            AreaColumn::Runs | AreaColumn::Revisits => "runs",
+            _ => "ms",
+        }
+    }
+
+    /// The figure of one report row; none where the row has none (a first fixation of an
+    /// area never fixated): that recording then gives no value.
+    pub fn of(self, r: &crate::gaze::areas::AreaRow) -> Option<f64> {
+        match self {
+            AreaColumn::DwellMs => Some(r.dwell_ms),
+            AreaColumn::DwellPct => Some(r.dwell_pct),
+            AreaColumn::DwellPctVisible => r.dwell_pct_visible,
+            AreaColumn::Fixations => Some(r.fixations as f64),
+            AreaColumn::FirstFixationMs => r.first_fixation_ms,
+            AreaColumn::FirstFixationDurationMs => r.first_fixation_duration_ms,
+            AreaColumn::Runs => Some(r.runs as f64),
+            AreaColumn::Revisits => Some(r.revisits as f64),
+            AreaColumn::FirstRunDwellMs => r.first_run_dwell_ms,
+            AreaColumn::MeanFixationMs => r.mean_fixation_ms,
+        }
+    }
+}
+
+/// An interest area's figure to compare: `area` as the report names it (`person1`,
+/// `person2.right_hand`, `box`, `elsewhere`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct AreaMeasure {
+    pub area: String,
+    pub column: AreaColumn,
+}
+
+impl AreaMeasure {
+    /// "Dwell time, % of its time on screen: Person 1 (body and hands)".
+    pub fn title(&self) -> String {
+        let area = crate::gaze::areas::Area::all()
+            .into_iter()
+            .find(|a| a.name() == self.area)
+            .map_or_else(|| self.area.clone(), |a| a.words());
+        format!("{}: {area}", self.column.title())
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct CompareRequest {
@@ -143,6 +254,9 @@ pub struct CompareRequest {
     pub b: Selection,
     /// Default: the paper's three.
     pub metrics: Vec<Metric>,
+    /// Figures of the interest-area report to compare too (its defaults: the files'
+    /// fixations, the whole video).
+    pub areas: Vec<AreaMeasure>,
 }
 
 impl Default for CompareRequest {
@@ -153,6 +267,7 @@ impl Default for CompareRequest {
             a: Selection::default(),
             b: Selection::default(),
             metrics: Metric::ALL.to_vec(),
+            areas: Vec::new(),
         }
     }
 }
@@ -160,8 +275,13 @@ impl Default for CompareRequest {
 /// One metric's comparison: the values per side (one per participant) and the test.
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct MetricComparison {
-    pub metric: Metric,
-    pub title: &'static str,
+    /// The gaze metric compared, or none for an interest area's figure (`area`).
+    pub metric: Option<Metric>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub area: Option<AreaMeasure>,
+    pub title: String,
+    /// The values' unit.
+    pub unit: &'static str,
     /// Participant codes and values, side A then side B, in the same order (paired tests
     /// pair them by position).
     pub a: Vec<(String, f64)>,
@@ -186,83 +306,174 @@ pub struct Comparison {
     pub holm_family: usize,
 }
 
-/// Per participant, the mean of `metric` over the selected recordings (one value each:
-/// the participant is the unit of the test).
-fn per_participant(rows: &[MetricsRow], sel: &Selection, metric: Metric) -> BTreeMap<String, f64> {
+/// One recording's value of a measure, with what selections match on.
+pub struct Sample {
+    pub code: String,
+    pub group: Group,
+    pub video_id: VideoId,
+    pub video_kind: VideoKind,
+    pub value: Option<f64>,
+}
+
+/// Per participant, the mean of the selected recordings' values (one value each: the
+/// participant is the unit of the test); recordings without a value are left out.
+fn per_participant(samples: &[Sample], sel: &Selection) -> BTreeMap<String, f64> {
     let mut sums: BTreeMap<String, (f64, usize)> = BTreeMap::new();
-    for r in rows.iter().filter(|r| sel.matches(r)) {
-        let e = sums.entry(r.participant_code.clone()).or_default();
-        e.0 += metric.of(&r.metrics);
-        e.1 += 1;
+    for s in samples.iter().filter(|s| sel.matches(s)) {
+        if let Some(v) = s.value {
+            let e = sums.entry(s.code.clone()).or_default();
+            e.0 += v;
+            e.1 += 1;
+        }
     }
     sums.into_iter()
         .map(|(k, (s, n))| (k, s / n as f64))
         .collect()
 }
 
-/// Compares two selections on each requested metric. Pure over the metrics rows.
+/// The gaze metrics' samples of one metric.
+fn metric_samples(rows: &[MetricsRow], metric: Metric) -> Vec<Sample> {
+    rows.iter()
+        .map(|r| Sample {
+            code: r.participant_code.clone(),
+            group: r.group,
+            video_id: r.video_id,
+            video_kind: r.video_kind,
+            value: Some(metric.of(&r.metrics)),
+        })
+        .collect()
+}
+
+/// An interest area's samples: one per recording of the report.
+fn area_samples(
+    report: &super::areas::Report,
+    measure: &AreaMeasure,
+    videos: &[Video],
+) -> Result<Vec<Sample>, AppError> {
+    let index = crate::gaze::areas::Area::all()
+        .iter()
+        .position(|a| a.name() == measure.area)
+        .ok_or_else(|| {
+            Invalid::new(
+                "areas",
+                format!(
+                    "'{}' is no interest area (person1, person1.body, box, elsewhere, …)",
+                    measure.area
+                ),
+            )
+        })?;
+    Ok(report
+        .recordings
+        .iter()
+        .map(|r| Sample {
+            code: r.recording.participant_code.clone(),
+            group: r.recording.participant_group,
+            video_id: r.recording.video_id,
+            video_kind: videos
+                .iter()
+                .find(|v| v.id == r.recording.video_id)
+                .map_or(VideoKind::Animation, |v| v.kind),
+            value: measure.column.of(&r.rows[index]),
+        })
+        .collect())
+}
+
+/// Tests one measure's two sides with the request's test.
+fn test_one(
+    samples: &[Sample],
+    request: &CompareRequest,
+    metric: Option<Metric>,
+    area: Option<AreaMeasure>,
+    title: String,
+    unit: &'static str,
+) -> Result<MetricComparison, AppError> {
+    let mut a: Vec<(String, f64)> = per_participant(samples, &request.a).into_iter().collect();
+    let mut b: Vec<(String, f64)> = per_participant(samples, &request.b).into_iter().collect();
+    if request.test.paired() {
+        let in_b: BTreeMap<String, f64> = b.iter().cloned().collect();
+        a.retain(|(code, _)| in_b.contains_key(code));
+        b = a
+            .iter()
+            .map(|(code, _)| (code.clone(), in_b[code]))
+            .collect();
+        if a.len() < 2 {
+            return Err(Invalid::new(
+                "test",
+                "a paired test needs at least two participants in both selections",
+            )
+            .into());
+        }
+    }
+    let (va, vb): (Vec<f64>, Vec<f64>) = (
+        a.iter().map(|x| x.1).collect(),
+        b.iter().map(|x| x.1).collect(),
+    );
+    let result = match request.test {
+        TestKind::Welch => stats::welch_t(&va, &vb),
+        TestKind::Student => stats::student_t(&va, &vb),
+        TestKind::Paired => stats::paired_t(&va, &vb),
+        TestKind::Wilcoxon => stats::wilcoxon_signed_rank(&va, &vb),
+        TestKind::MannWhitney => stats::mann_whitney_u(&va, &vb),
+    };
+    // A measure every participant shares (no shifts at all, say) cannot be tested; the
+    // others still can, so it is reported as such instead of ending the request.
+    let (result, not_testable) = match result {
+        Ok(r) => (Some(r), None),
+        Err(e @ (StatsError::NoVariance | StatsError::ConstantGroups)) => {
+            (None, Some(e.to_string()))
+        }
+        // An area few participants fixated (a first fixation time, say) is reported as
+        // such; the gaze metrics always have a value per participant.
+        Err(e @ StatsError::TooFew(..)) if area.is_some() => (None, Some(e.to_string())),
+        Err(e) => return Err(e.into()),
+    };
+    Ok(MetricComparison {
+        metric,
+        area,
+        title,
+        unit,
+        groups: [stats::Group::of(&va), stats::Group::of(&vb)],
+        a,
+        b,
+        result,
+        not_testable,
+        p_holm: None,
+    })
+}
+
+/// Compares two selections on each requested metric and interest-area figure (`report`,
+/// needed when the request names areas). Pure over the rows.
 pub fn compare(
     rows: &[MetricsRow],
+    report: Option<&super::areas::Report>,
     request: &CompareRequest,
     videos: &[Video],
     rule: LabelRule,
 ) -> Result<Comparison, AppError> {
-    if request.metrics.is_empty() {
+    if request.metrics.is_empty() && request.areas.is_empty() {
         return Err(Invalid::new("metrics", "name at least one metric").into());
     }
     let mut out = Vec::new();
     for &metric in &request.metrics {
-        let mut a: Vec<(String, f64)> = per_participant(rows, &request.a, metric)
-            .into_iter()
-            .collect();
-        let mut b: Vec<(String, f64)> = per_participant(rows, &request.b, metric)
-            .into_iter()
-            .collect();
-        if request.test.paired() {
-            let in_b: BTreeMap<String, f64> = b.iter().cloned().collect();
-            a.retain(|(code, _)| in_b.contains_key(code));
-            b = a
-                .iter()
-                .map(|(code, _)| (code.clone(), in_b[code]))
-                .collect();
-            if a.len() < 2 {
-                return Err(Invalid::new(
-                    "test",
-                    "a paired test needs at least two participants in both selections",
-                )
-                .into());
-            }
-        }
-        let (va, vb): (Vec<f64>, Vec<f64>) = (
-            a.iter().map(|x| x.1).collect(),
-            b.iter().map(|x| x.1).collect(),
-        );
-        let result = match request.test {
-            TestKind::Welch => stats::welch_t(&va, &vb),
-            TestKind::Student => stats::student_t(&va, &vb),
-            TestKind::Paired => stats::paired_t(&va, &vb),
-            TestKind::Wilcoxon => stats::wilcoxon_signed_rank(&va, &vb),
-            TestKind::MannWhitney => stats::mann_whitney_u(&va, &vb),
-        };
-        // A metric every participant shares (no shifts at all, say) cannot be tested; the
-        // other metrics still can, so it is reported as such instead of ending the request.
-        let (result, not_testable) = match result {
-            Ok(r) => (Some(r), None),
-            Err(e @ (StatsError::NoVariance | StatsError::ConstantGroups)) => {
-                (None, Some(e.to_string()))
-            }
-            Err(e) => return Err(e.into()),
-        };
-        out.push(MetricComparison {
-            metric,
-            title: metric.title(),
-            groups: [stats::Group::of(&va), stats::Group::of(&vb)],
-            a,
-            b,
-            result,
-            not_testable,
-            p_holm: None,
-        });
+        out.push(test_one(
+            &metric_samples(rows, metric),
+            request,
+            Some(metric),
+            None,
+            metric.title().to_owned(),
+            metric.unit(),
+        )?);
+    }
+    for measure in &request.areas {
+        let report = report.ok_or_else(|| AppError::internal("the areas' report was not made"))?;
+        out.push(test_one(
+            &area_samples(report, measure, videos)?,
+            request,
+            None,
+            Some(measure.clone()),
+            measure.title(),
+            measure.column.unit(),
+        )?);
     }
     let tested: Vec<usize> = (0..out.len())
         .filter(|&i| out[i].result.is_some())
@@ -323,7 +534,7 @@ pub fn comparison_csv(c: &Comparison) -> Vec<u8> {
         let [ga, gb] = m.groups;
         let r = m.result.as_ref();
         w.row([
-            m.title.to_owned(),
+            m.title.clone(),
             c.a_label.clone(),
             ga.n.to_string(),
             ga.mean.to_string(),
@@ -398,7 +609,7 @@ mod tests {
             metrics: vec![Metric::MaxLabelFrame, Metric::TotalLabelShifts],
             ..CompareRequest::default()
         };
-        let c = compare(&rows, &request, &[], LabelRule::default()).unwrap();
+        let c = compare(&rows, None, &request, &[], LabelRule::default()).unwrap();
         let (max, shifts) = (&c.rows[0], &c.rows[1]);
         assert!(max.result.is_none() && max.p_holm.is_none());
         assert!(max.not_testable.as_deref().unwrap().contains("equal"));

@@ -16,7 +16,9 @@ use super::labels::{SetQuery, describe_rule};
 use super::render::PageCtx;
 use super::{AppState, download};
 use crate::app;
-use crate::app::compare::{CompareRequest, Comparison, Metric, Selection, TestKind};
+use crate::app::compare::{
+    AreaColumn, AreaMeasure, CompareRequest, Comparison, Metric, Selection, TestKind,
+};
 use crate::gaze::labels::{LabelRule, LabelSet, Margin};
 use crate::ids::VideoId;
 use crate::plot::BoxStrip;
@@ -118,7 +120,17 @@ async fn run_compare(
         }
     }
     let m = app::metrics::study_metrics(&state.store, study.id, request.set).await?;
-    let c = app::compare::compare(&m.rows, request, &all, m.rule)?;
+    // The interest-area report only when one of its figures is compared.
+    let report = if request.areas.is_empty() {
+        None
+    } else {
+        let ask = app::areas::Ask {
+            detection: None,
+            period: crate::gaze::areas::PeriodRule::Whole,
+        };
+        Some(app::areas::study_report(&state.store, study.id, None, ask).await?)
+    };
+    let c = app::compare::compare(&m.rows, report.as_ref(), request, &all, m.rule)?;
     Ok((c, all))
 }
 
@@ -205,6 +217,10 @@ struct CompareQuery {
     a_video: Option<String>,
     b_group: Option<String>,
     b_video: Option<String>,
+    /// An interest area's figure to compare beside the metrics: the area (`person1`, …)
+    /// and the figure (`dwell_pct_visible`, …).
+    area: Option<String>,
+    area_column: Option<String>,
 }
 
 impl CompareQuery {
@@ -257,13 +273,29 @@ impl CompareQuery {
             a: Self::selection(&self.a_group, &self.a_video, "a")?,
             b: Self::selection(&self.b_group, &self.b_video, "b")?,
             metrics: Metric::ALL.to_vec(),
+            areas: match self.area.as_deref().map(str::trim) {
+                None | Some("") => Vec::new(),
+                Some(area) => {
+                    let raw = self.area_column.as_deref().unwrap_or("dwell_pct_visible");
+                    let column = AreaColumn::parse(raw).ok_or_else(|| {
+                        Invalid::new(
+                            "area_column",
+                            format!("'{raw}' is no figure of the interest-area report"),
+                        )
+                    })?;
+                    vec![AreaMeasure {
+                        area: area.to_owned(),
+                        column,
+                    }]
+                }
+            },
         })
     }
 }
 
 /// A metric's row of the comparison page, with its plot.
 struct CompareRow {
-    title: &'static str,
+    title: String,
     /// The value axis's unit.
     unit: &'static str,
     groups: [crate::stats::Group; 2],
@@ -307,6 +339,24 @@ impl ComparePage {
         s.group.map(|x| x.as_str()) == Some(g)
     }
 
+    /// The interest areas a figure can be compared for, (name, words), and whether chosen.
+    fn areas(&self) -> Vec<(String, String, bool)> {
+        let chosen = self.request.areas.first().map(|a| a.area.as_str());
+        crate::gaze::areas::Area::all()
+            .into_iter()
+            .map(|a| (a.name(), a.words(), chosen == Some(a.name().as_str())))
+            .collect()
+    }
+
+    /// The report's figures, (slug, title), and whether chosen.
+    fn area_columns(&self) -> Vec<(&'static str, &'static str, bool)> {
+        let chosen = self.request.areas.first().map(|a| a.column);
+        AreaColumn::ALL
+            .into_iter()
+            .map(|c| (c.slug(), c.title(), chosen == Some(c)))
+            .collect()
+    }
+
     fn selected_video(&self, side: &str, v: &VideoId) -> bool {
         let s = if side == "a" {
             &self.request.a
@@ -337,8 +387,8 @@ fn compare_rows(c: &Comparison) -> Vec<CompareRow> {
     c.rows
         .iter()
         .map(|m| CompareRow {
-            title: m.title,
-            unit: m.metric.unit(),
+            title: m.title.clone(),
+            unit: m.unit,
             groups: m.groups,
             result: m.result.clone(),
             not_testable: m.not_testable.clone(),
@@ -360,6 +410,8 @@ fn query_string(q: &CompareQuery) -> String {
         ("a_video", &q.a_video),
         ("b_group", &q.b_group),
         ("b_video", &q.b_video),
+        ("area", &q.area),
+        ("area_column", &q.area_column),
     ] {
         if let Some(v) = v {
             s.append_pair(k, v);

@@ -153,6 +153,47 @@ async fn the_report_agrees_with_where_the_synthetic_viewers_looked() {
         .await;
     assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
 
+    // Any figure of an area compares between groups beside the metrics, Welch by default.
+    let (status, compared) = api
+        .post(
+            &format!("/api/v1/studies/{study}/compare"),
+            serde_json::json!({"a": {"group": "child", "video_id": video["id"]}, "b": {"group": "adult", "video_id": video["id"]},
+                   "areas": [{"area": "person1", "column": "dwell_pct_visible"}, {"area": "box", "column": "first_fixation_ms"}]}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::OK, "{compared}");
+    let rows_c = compared["rows"].as_array().unwrap();
+    assert_eq!(rows_c.len(), 5, "three metrics and two areas");
+    let dwell = &rows_c[3];
+    assert_eq!(dwell["area"]["area"], "person1");
+    assert_eq!(dwell["unit"], "%");
+    assert_eq!(
+        dwell["a"].as_array().unwrap().len(),
+        12,
+        "one value per child"
+    );
+    assert_eq!(dwell["result"]["test"], "welch_t");
+    let child_mean = dwell["groups"][0]["mean"].as_f64().unwrap();
+    let reported: Vec<f64> = rows
+        .iter()
+        .filter(|r| r["area"] == "person1" && r["group"] == "child")
+        .filter_map(|r| r["dwell_pct_visible"].as_f64())
+        .collect();
+    let mean = reported.iter().sum::<f64>() / reported.len() as f64;
+    assert!(
+        (child_mean - mean).abs() < 1e-9,
+        "the report's values: {child_mean} vs {mean}"
+    );
+    let page = api
+        .text(&format!(
+            "/studies/{study}/compare?a_group=child&b_group=adult&area=person1&area_column=fixations"
+        ))
+        .await;
+    assert!(
+        page.contains("Fixation count: Person 1 (body and hands)"),
+        "the page names it"
+    );
+
     // The scanpath's data: fixations in order on the video's clock, inside the picture.
     let recording = whole["recording_id"].as_i64().unwrap();
     let (status, path) = api
