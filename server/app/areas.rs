@@ -108,11 +108,15 @@ async fn recording_fixations(
         let shown = settings.video_rect.unwrap_or(screen);
         let (eye, events) = eye_of(block, r.eye_used);
         let events: Vec<Event> = events.into_iter().copied().collect();
-        let detection = detection.unwrap_or(if events.is_empty() {
-            Detection::IVT
-        } else {
-            Detection::File
-        });
+        // The report's request, else the import's setting, else the file's own events
+        // where there are any.
+        let detection = detection
+            .or(settings.fixations)
+            .unwrap_or(if events.is_empty() {
+                Detection::IVT
+            } else {
+                Detection::File
+            });
         let geometry = Geometry {
             width_px: screen.right - screen.left + 1.0,
             height_px: screen.bottom - screen.top + 1.0,

@@ -28,6 +28,9 @@ pub struct ImportSettings {
     pub screen: Option<Screen>,
     /// Where the video was shown on the screen (default: the whole screen).
     pub video_rect: Option<Screen>,
+    /// How the recordings' interest-area reports find fixations unless a report asks
+    /// otherwise (default: the file's own where it has them, else I-VT).
+    pub fixations: Option<crate::gaze::fixations::Detection>,
     /// How much text a `.gz` file may inflate to: the server's `--max-decompressed-bytes`,
     /// never the request's.
     #[serde(skip)]
@@ -42,6 +45,7 @@ impl Default for ImportSettings {
             min_valid: 0.5,
             screen: None,
             video_rect: None,
+            fixations: None,
             max_text_bytes: eyelink::DEFAULT_MAX_TEXT_BYTES,
         }
     }
@@ -100,6 +104,13 @@ impl ImportSettings {
                 area(&self.screen, "as the file says (DISPLAY_COORDS)"),
             ),
             ("Video shown in", area(&self.video_rect, "the whole screen")),
+            (
+                "Fixations",
+                self.fixations.map_or_else(
+                    || "the file's own (EFIX) where it has them, else I-VT".to_owned(),
+                    |d| d.describe(),
+                ),
+            ),
         ]
     }
 
@@ -109,6 +120,21 @@ impl ImportSettings {
         }
         if self.onset.patterns.iter().any(|p| p.trim().is_empty()) {
             return Err(Invalid::new("onset", "patterns must not be empty"));
+        }
+        if let Some(d) = self.fixations {
+            // The same bounds a report's request is held to.
+            let (threshold, duration) = match d {
+                crate::gaze::fixations::Detection::File => (None, None),
+                crate::gaze::fixations::Detection::Ivt {
+                    velocity_deg_s,
+                    min_duration_ms,
+                } => (Some(velocity_deg_s), Some(min_duration_ms)),
+                crate::gaze::fixations::Detection::Idt {
+                    dispersion_deg,
+                    min_duration_ms,
+                } => (Some(dispersion_deg), Some(min_duration_ms)),
+            };
+            crate::gaze::fixations::Detection::parse(d.name(), threshold, duration)?;
         }
         Ok(())
     }

@@ -315,3 +315,59 @@ async fn the_report_page_and_a_scanpath_open_in_the_browser() {
     );
     c.close().await.unwrap();
 }
+
+/// The import's settings choose how its recording's reports find fixations (unless a report
+/// asks otherwise), are checked like a report's request, and are said on the report.
+#[tokio::test]
+async fn an_imports_fixation_setting_is_its_reports_default() {
+    let app = spawn_app().await;
+    let (api, study, _, video) = crate::recordings::paper_setup(&app).await;
+    let file = crate::fixtures::fixture("eyelink/generated/synthetic_C01_12s.asc");
+    let import = |settings: serde_json::Value| {
+        let (api, file) = (&api, file.clone());
+        async move {
+            crate::recordings::import(
+                api,
+                file,
+                "C01.asc",
+                &[
+                    ("participant_code", "C01".to_owned()),
+                    ("video", video.to_string()),
+                    ("settings", settings.to_string()),
+                ],
+            )
+            .await
+        }
+    };
+    let (status, refused) = import(serde_json::json!({"fixations": {"method": "ivt", "velocity_deg_s": -5.0, "min_duration_ms": 100.0}})).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{refused}");
+    let (status, body) = import(serde_json::json!({"fixations": {"method": "idt", "dispersion_deg": 1.5, "min_duration_ms": 100.0}})).await;
+    assert_eq!(status, StatusCode::CREATED, "{body}");
+    let (_, report) = api
+        .get(&format!("/api/v1/studies/{study}/interest-areas"))
+        .await;
+    let detection = &report["rows"][0]["detection"];
+    assert_eq!(
+        (
+            detection["method"].as_str(),
+            detection["dispersion_deg"].as_f64()
+        ),
+        (Some("idt"), Some(1.5)),
+        "{detection}"
+    );
+    let (_, asked) = api
+        .get(&format!(
+            "/api/v1/studies/{study}/interest-areas?method=file"
+        ))
+        .await;
+    assert_eq!(
+        asked["rows"][0]["detection"]["method"], "file",
+        "the request wins"
+    );
+    let recording = body["recordings"][0].as_i64().unwrap();
+    let page = api.text(&format!("/recordings/{recording}")).await;
+    assert!(
+        page.contains("I-DT: dispersion under 1.5"),
+        "the setting is on the quality page"
+    );
+}

@@ -25,6 +25,11 @@
     const patterns = form.onset.value.split(",").map((p) => p.trim()).filter(Boolean);
     const s = { eye: form.eye.value };
     if (patterns.length) s.onset = { patterns, fallback_offset_ms: null };
+    // How the recordings' interest-area reports find fixations (the defaults of each).
+    const method = form.fixations ? form.fixations.value : "";
+    if (method === "file") s.fixations = { method };
+    if (method === "ivt") s.fixations = { method, velocity_deg_s: 30, min_duration_ms: 100 };
+    if (method === "idt") s.fixations = { method, dispersion_deg: 1, min_duration_ms: 100 };
     return JSON.stringify(s);
   };
 
