@@ -209,16 +209,22 @@ async fn recording_report(
     })
 }
 
-/// One recording's fixations for its scanpath, from `from_s` to `to_s` seconds into the
-/// video.
+/// One recording's fixations for its scanpath, when the recording is of `study` (and of
+/// `video`, when one is named): checked before its file is read.
 pub async fn scanpath(
     store: &Store,
     id: RecordingId,
+    study: StudyId,
+    video: Option<VideoId>,
     detection: Option<Detection>,
 ) -> AppResult<(Recording, Fixations)> {
     let r = recordings::get(&store.db, id)
         .await
         .map_err(AppError::not_found("recording"))?;
+    if r.study_id != study || video.is_some_and(|v| v != r.video_id) {
+        // Another study's recording, or another video's, is none of the asker's.
+        return Err(AppError::NotFound("recording"));
+    }
     let rule = rules::rule(&store.db, r.study_id).await?;
     let vs = video_scene(store, r.video_id).await?;
     let found = recording_fixations(store, &r, &vs, &rule, detection).await?;

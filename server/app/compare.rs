@@ -235,6 +235,26 @@ pub struct AreaMeasure {
 }
 
 impl AreaMeasure {
+    /// Whether `area` names an interest area.
+    pub fn check(&self) -> Result<(), Invalid> {
+        self.index().map(|_| ())
+    }
+
+    fn index(&self) -> Result<usize, Invalid> {
+        crate::gaze::areas::Area::all()
+            .iter()
+            .position(|a| a.name() == self.area)
+            .ok_or_else(|| {
+                Invalid::new(
+                    "areas",
+                    format!(
+                        "'{}' is no interest area (person1, person1.body, box, elsewhere, …)",
+                        self.area
+                    ),
+                )
+            })
+    }
+
     /// "Dwell time, % of its time on screen: Person 1 (body and hands)".
     pub fn title(&self) -> String {
         let area = crate::gaze::areas::Area::all()
@@ -350,18 +370,7 @@ fn area_samples(
     measure: &AreaMeasure,
     videos: &[Video],
 ) -> Result<Vec<Sample>, AppError> {
-    let index = crate::gaze::areas::Area::all()
-        .iter()
-        .position(|a| a.name() == measure.area)
-        .ok_or_else(|| {
-            Invalid::new(
-                "areas",
-                format!(
-                    "'{}' is no interest area (person1, person1.body, box, elsewhere, …)",
-                    measure.area
-                ),
-            )
-        })?;
+    let index = measure.index()?;
     Ok(report
         .recordings
         .iter()

@@ -298,19 +298,44 @@ pub fn ivt(
         .collect()
 }
 
-/// x range + y range of the positions, missing ones left out (`NaN` when all are).
-fn dispersion(p: &[(f64, f64)]) -> f64 {
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::NAN, f64::NAN, f64::NAN, f64::NAN);
-    for &(x, y) in p {
-        if x.is_nan() || y.is_nan() {
-            continue;
+/// The x and y ranges of positions, missing ones left out, grown one sample at a time.
+#[derive(Clone, Copy)]
+struct Bounds {
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+}
+
+impl Bounds {
+    fn of(p: &[(f64, f64)]) -> Bounds {
+        let mut b = Bounds {
+            x0: f64::NAN,
+            x1: f64::NAN,
+            y0: f64::NAN,
+            y1: f64::NAN,
+        };
+        for &q in p {
+            b.add(q);
         }
-        x0 = x0.min(x);
-        x1 = x1.max(x);
-        y0 = y0.min(y);
-        y1 = y1.max(y);
+        b
     }
-    (x1 - x0) + (y1 - y0)
+
+    fn add(&mut self, (x, y): (f64, f64)) {
+        if x.is_nan() || y.is_nan() {
+            return;
+        }
+        // `f64::min` of NaN and a number is the number: the first valid sample starts them.
+        self.x0 = self.x0.min(x);
+        self.x1 = self.x1.max(x);
+        self.y0 = self.y0.min(y);
+        self.y1 = self.y1.max(y);
+    }
+
+    /// x range + y range (`NaN` when no sample was valid).
+    fn dispersion(&self) -> f64 {
+        (self.x1 - self.x0) + (self.y1 - self.y0)
+    }
 }
 
 /// The evenly spaced stretches of a block's sample times (first, last index, inclusive):
@@ -365,8 +390,12 @@ fn idt_even(p: &[(f64, f64)], min_samples: usize, threshold: f64) -> Vec<(usize,
         if end - start < min_samples {
             break;
         }
-        if dispersion(&p[start..end]) <= threshold {
-            while dispersion(&p[start..end]) < threshold && end < n {
+        let mut bounds = Bounds::of(&p[start..end]);
+        if bounds.dispersion() <= threshold {
+            // Growing only adds samples at the end: the ranges grow with them, so a long
+            // fixation costs one pass, not one per sample added.
+            while bounds.dispersion() < threshold && end < n {
+                bounds.add(p[end]);
                 end += 1;
             }
             if (start..end - 1).any(missing) {

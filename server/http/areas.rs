@@ -280,8 +280,14 @@ async fn fixations_api(
     Query(q): Query<AreaQuery>,
 ) -> HttpResult<Json<RecordingFixations>> {
     let ask = q.ask()?;
-    let (r, found) =
-        report::scanpath(&state.store, RecordingId(access.target), ask.detection).await?;
+    let (r, found) = report::scanpath(
+        &state.store,
+        RecordingId(access.target),
+        access.study.id,
+        None,
+        ask.detection,
+    )
+    .await?;
     Ok(Json(RecordingFixations {
         recording_id: r.id,
         detection: found.detection,
@@ -466,11 +472,7 @@ pub(super) async fn scanpath_for(
     if to_s <= from_s {
         return Err(Invalid::new("to_s", "must be after from_s").into());
     }
-    let (r, found) = report::scanpath(&state.store, id, detection).await?;
-    if r.study_id != study || r.video_id != video.id {
-        // Another study's recording, or another video's, is none of this page's.
-        return Err(super::error::HttpError::NotFound("recording"));
-    }
+    let (r, found) = report::scanpath(&state.store, id, study, Some(video.id), detection).await?;
     // A 300 ms fixation is a circle of 2.5 % of the picture's width.
     let scale = video.width as f32 * 0.025 / 300f32.sqrt();
     let points: Vec<FixationOut> = scanpath_points(&found.fixations)

@@ -120,6 +120,10 @@ async fn run_compare(
         }
     }
     let m = app::metrics::study_metrics(&state.store, study.id, request.set).await?;
+    for measure in &request.areas {
+        // Before the report is made for it.
+        measure.check()?;
+    }
     // The interest-area report only when one of its figures is compared.
     let report = if request.areas.is_empty() {
         None

@@ -144,7 +144,7 @@ struct ClosedPage<'a> {
     q: &'a Questionnaire,
     t: &'static Texts,
     preview: Option<Preview>,
-    reason: &'static str,
+    reason: String,
     asset_version: &'static str,
 }
 
@@ -171,7 +171,7 @@ async fn resume_or_closed(
                 q,
                 t: q.language.texts(),
                 preview: None,
-                reason,
+                reason: reason.to_owned(),
                 asset_version: asset_version(),
             },
         )
@@ -216,7 +216,7 @@ fn declined(q: &Questionnaire, preview: Option<Preview>) -> Response {
         q,
         t,
         preview,
-        reason: t.declined,
+        reason: t.declined.to_owned(),
         asset_version: asset_version(),
     };
     html(StatusCode::OK, &page)
@@ -232,39 +232,43 @@ async fn start(
     body: axum::body::Bytes,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
-    throttle(&state, ip, &q)?;
-    // The form may be empty (no code field at all), so it is read leniently.
-    let fields: Vec<(String, String)> = form_urlencoded::parse(&body).into_owned().collect();
-    let invite = CodeForm {
-        code: respondent::field(&fields, "code").to_owned(),
-    };
-    let panel = panel_id_of(&fields);
-    if let Some(answer) = resume_or_closed(&state, &q, &headers).await? {
-        return Ok(answer);
-    }
-    let started =
-        app::questionnaires::start_response(&state.store, &q, &invite.code, panel.as_deref())
-            .await?;
-    let Some(secret) = started else {
-        let t = q.language.texts();
-        let page = ConsentPage {
-            q: &q,
-            t,
-            preview: None,
-            minutes: minutes(&state, &q).await?,
-            code: invite.code.clone(),
-            panel_id: panel.unwrap_or_default(),
-            needs_code: true,
-            error: Some(t.ask(&Ask::InvitationCode)),
-            asset_version: asset_version(),
+    let answer: HttpResult<Response> = async {
+        throttle(&state, ip, &q)?;
+        // The form may be empty (no code field at all), so it is read leniently.
+        let fields: Vec<(String, String)> = form_urlencoded::parse(&body).into_owned().collect();
+        let invite = CodeForm {
+            code: respondent::field(&fields, "code").to_owned(),
         };
-        return Ok(html(StatusCode::FORBIDDEN, &page));
-    };
-    let mut response = redirect(&format!("/q/{slug}/step"), None);
-    response
-        .headers_mut()
-        .append(SET_COOKIE, respondent_cookie(&state, &slug, secret)?);
-    Ok(response)
+        let panel = panel_id_of(&fields);
+        if let Some(answer) = resume_or_closed(&state, &q, &headers).await? {
+            return Ok(answer);
+        }
+        let started =
+            app::questionnaires::start_response(&state.store, &q, &invite.code, panel.as_deref())
+                .await?;
+        let Some(secret) = started else {
+            let t = q.language.texts();
+            let page = ConsentPage {
+                q: &q,
+                t,
+                preview: None,
+                minutes: minutes(&state, &q).await?,
+                code: invite.code.clone(),
+                panel_id: panel.unwrap_or_default(),
+                needs_code: true,
+                error: Some(t.ask(&Ask::InvitationCode)),
+                asset_version: asset_version(),
+            };
+            return Ok(html(StatusCode::FORBIDDEN, &page));
+        };
+        let mut response = redirect(&format!("/q/{slug}/step"), None);
+        response
+            .headers_mut()
+            .append(SET_COOKIE, respondent_cookie(&state, &slug, secret)?);
+        Ok(response)
+    }
+    .await;
+    in_language(&q, answer)
 }
 
 /// The cookie that carries a respondent's secret, for this questionnaire's pages only.
@@ -323,6 +327,10 @@ struct StepPage<'a> {
     scale: Vec<(i64, &'a str)>,
     /// The respondent's id at a recruitment panel, for the return link.
     panel_id: Option<String>,
+    /// The stage the page was made for, sent back with its forms: a form from a page the
+    /// respondent has since left (the browser's back button, a second tab) is refused
+    /// rather than stored under another video.
+    stage: String,
     asset_version: &'static str,
 }
 
@@ -386,15 +394,13 @@ impl<'a> Walk<'a> {
     }
 }
 
-/// The page for `stage`; `given` the answers already stored for a page gone back to, and
-/// `attention_given` the attention item's answer then.
+/// The page for `stage`; `given` the answers already stored for a page gone back to.
 async fn view(
     state: &AppState,
     q: &Questionnaire,
     walk: &Walk<'_>,
     stage: Stage,
     given: &[(StatementId, i64)],
-    attention_given: Option<i64>,
 ) -> HttpResult<View> {
     let condition = |k: usize| &q.conditions[walk.video_order[k]];
     Ok(match stage {
@@ -416,10 +422,12 @@ async fn view(
                     (format!("s{}", s.id), s.text.clone(), before)
                 })
                 .collect();
-            // Shown at a position that differs between respondents but not between reloads.
-            if let Some(text) = q.attention_text.clone().filter(|_| k == 0) {
+            // Shown at a position that differs between respondents but not between reloads,
+            // and only the first time: a page gone back to does not ask it again, so the
+            // check can be neither retaken nor read off the page.
+            if let Some(text) = attention_item(q, stage) {
                 let at = walk.attention_seed % (items.len() + 1);
-                items.insert(at, ("attention".to_owned(), text, attention_given));
+                items.insert(at, ("attention".to_owned(), text, None));
             }
             View::Statements {
                 label: condition(k).label.clone(),
@@ -453,8 +461,17 @@ fn step_page<'a>(
         genders: GENDERS.into_iter().zip(t.genders).collect(),
         scale: (1..).zip(q.answer_labels()).collect(),
         panel_id,
+        stage: stage.encode(),
         asset_version: asset_version(),
     }
+}
+
+/// The attention item's text where `stage` asks it: the first video's statements, the
+/// first time.
+fn attention_item(q: &Questionnaire, stage: Stage) -> Option<String> {
+    q.attention_text
+        .clone()
+        .filter(|_| stage == Stage::Statements(0))
 }
 
 async fn render_step(
@@ -466,19 +483,14 @@ async fn render_step(
 ) -> HttpResult<Response> {
     let stage = r.stage();
     // A page gone back to shows what was answered on it.
-    let (given, attention_given) = match stage {
+    let given = match stage {
         Stage::Review { at, .. } => {
             let condition = q.conditions[r.video_order.0[at]].id;
-            let given = questionnaires::given_answers(&state.store.db, r.id, condition).await?;
-            // Only a passed check's answer is known: it was the instructed one.
-            let attention = q
-                .attention_answer
-                .filter(|_| at == 0 && r.attention_ok == Some(true));
-            (given, attention)
+            questionnaires::given_answers(&state.store.db, r.id, condition).await?
         }
-        _ => (Vec::new(), None),
+        _ => Vec::new(),
     };
-    let view = view(state, q, &Walk::of(r), stage, &given, attention_given).await?;
+    let view = view(state, q, &Walk::of(r), stage, &given).await?;
     let page = step_page(q, stage, view, error, r.panel_id.clone(), None);
     Ok(html(status, &page))
 }
@@ -527,6 +539,34 @@ async fn ask_again(
     .await
 }
 
+/// Whether a form sent `stage` from a page other than the response's current one.
+fn stale(form: &[(String, String)], r: &Resp) -> bool {
+    form.iter()
+        .find(|(k, _)| k == "stage")
+        .is_some_and(|(_, v)| *v != r.stage().encode())
+}
+
+/// The respondent's refusals (out of turn, no cookie, too many submissions) as a page of
+/// the questionnaire in its language, with their status, rather than the experimenters'
+/// error page.
+fn in_language(q: &Questionnaire, answer: HttpResult<Response>) -> HttpResult<Response> {
+    match answer {
+        Err(
+            e @ (HttpError::Conflict(_) | HttpError::Forbidden(_) | HttpError::TooManyRequests(_)),
+        ) => {
+            let page = ClosedPage {
+                q,
+                t: q.language.texts(),
+                preview: None,
+                reason: e.to_string(),
+                asset_version: asset_version(),
+            };
+            Ok(html(e.status(), &page))
+        }
+        other => other,
+    }
+}
+
 /// A step submitted out of turn (a replay, a second tab, a tampered form).
 fn out_of_turn(q: &Questionnaire) -> HttpError {
     HttpError::Conflict(q.language.texts().ask(&Ask::OutOfTurn))
@@ -541,18 +581,22 @@ async fn demographics(
     Form(form): Form<Vec<(String, String)>>,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
-    throttle(&state, ip, &q)?;
-    let r = required(&state, &q, &headers).await?;
-    if r.stage() != Stage::Demographics {
-        return Err(out_of_turn(&q));
-    }
-    match respondent::demographics(&form, &q.questions) {
-        Ok(given) => {
-            advance(&state, &q, &r, Some(&given), &[], None).await?;
-            Ok(redirect(&format!("/q/{slug}/step"), None))
+    let answer: HttpResult<Response> = async {
+        throttle(&state, ip, &q)?;
+        let r = required(&state, &q, &headers).await?;
+        if r.stage() != Stage::Demographics {
+            return Err(out_of_turn(&q));
         }
-        Err(ask) => ask_again(&state, &q, &r, q.language.texts().ask(&ask)).await,
+        match respondent::demographics(&form, &q.questions) {
+            Ok(given) => {
+                advance(&state, &q, &r, Some(&given), &[], None).await?;
+                Ok(redirect(&format!("/q/{slug}/step"), None))
+            }
+            Err(ask) => ask_again(&state, &q, &r, q.language.texts().ask(&ask)).await,
+        }
     }
+    .await;
+    in_language(&q, answer)
 }
 
 async fn advance(
@@ -598,6 +642,10 @@ async fn move_to(
     .await
     {
         Err(StoreError::Stale(_)) => Err(out_of_turn(q)),
+        // The invitation code was used up by another response meanwhile.
+        Err(StoreError::Conflict(_)) => Err(HttpError::Conflict(
+            q.language.texts().ask(&Ask::InvitationCode),
+        )),
         other => Ok(other?),
     }
 }
@@ -612,26 +660,30 @@ async fn watched(
     headers: HeaderMap,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
-    throttle(&state, ip, &q)?;
-    let r = required(&state, &q, &headers).await?;
-    let Stage::Video(k) = r.stage() else {
-        return Err(out_of_turn(&q));
-    };
-    let v = videos::get(&state.store.db, q.conditions[r.video_order.0[k]].video_id).await?;
-    // A quarter second of slack for the player's and the network's timing.
-    let elapsed_s = (crate::store::now_ms() - r.stage_since_ms) as f64 / 1000.0;
-    if elapsed_s < v.duration_s - 0.25 {
-        return render_step(
-            &state,
-            &q,
-            &r,
-            Some(q.language.texts().ask(&Ask::WholeVideo)),
-            StatusCode::CONFLICT,
-        )
-        .await;
+    let answer: HttpResult<Response> = async {
+        throttle(&state, ip, &q)?;
+        let r = required(&state, &q, &headers).await?;
+        let Stage::Video(k) = r.stage() else {
+            return Err(out_of_turn(&q));
+        };
+        let v = videos::get(&state.store.db, q.conditions[r.video_order.0[k]].video_id).await?;
+        // A quarter second of slack for the player's and the network's timing.
+        let elapsed_s = (crate::store::now_ms() - r.stage_since_ms) as f64 / 1000.0;
+        if elapsed_s < v.duration_s - 0.25 {
+            return render_step(
+                &state,
+                &q,
+                &r,
+                Some(q.language.texts().ask(&Ask::WholeVideo)),
+                StatusCode::CONFLICT,
+            )
+            .await;
+        }
+        advance(&state, &q, &r, None, &[], None).await?;
+        Ok(redirect(&format!("/q/{slug}/step"), None))
     }
-    advance(&state, &q, &r, None, &[], None).await?;
-    Ok(redirect(&format!("/q/{slug}/step"), None))
+    .await;
+    in_language(&q, answer)
 }
 
 /// The statements of one video: every one answered 1–5, none unknown.
@@ -644,35 +696,39 @@ async fn answers(
     Form(form): Form<Vec<(String, String)>>,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
-    throttle(&state, ip, &q)?;
-    let r = required(&state, &q, &headers).await?;
-    let Some(k) = r.stage().statements() else {
-        return Err(out_of_turn(&q));
-    };
-    let condition = &q.conditions[r.video_order.0[k]];
-    let shown: Vec<StatementId> = r.statement_orders.0[r.video_order.0[k]]
-        .iter()
-        .map(|&i| q.statements[i].id)
-        .collect();
-    // The attention check sits among the first video's statements.
-    let attention = q
-        .attention_answer
-        .filter(|_| q.attention_text.is_some() && k == 0);
-    let (rated, attention_ok) = match respondent::ratings(&form, &shown, attention) {
-        Ok(rated) => rated,
-        Err(AnswerError::Unknown) => return Err(HttpError::NotFound("statement")),
-        Err(AnswerError::Invalid(e)) => return Err(e.into()),
-        Err(AnswerError::Incomplete) => {
-            let message = q.language.texts().ask(&Ask::EveryStatement);
-            return ask_again(&state, &q, &r, message).await;
-        }
-    };
-    let chosen: Vec<_> = rated
-        .into_iter()
-        .map(|(s, position, value)| (condition.id, s, position, value))
-        .collect();
-    advance(&state, &q, &r, None, &chosen, attention_ok).await?;
-    Ok(redirect(&format!("/q/{slug}/step"), None))
+    let answer: HttpResult<Response> = async {
+        throttle(&state, ip, &q)?;
+        let r = required(&state, &q, &headers).await?;
+        let Some(k) = r.stage().statements().filter(|_| !stale(&form, &r)) else {
+            return Err(out_of_turn(&q));
+        };
+        let condition = &q.conditions[r.video_order.0[k]];
+        let shown: Vec<StatementId> = r.statement_orders.0[r.video_order.0[k]]
+            .iter()
+            .map(|&i| q.statements[i].id)
+            .collect();
+        // The attention check sits among the first video's statements, the first time.
+        let attention = q
+            .attention_answer
+            .filter(|_| attention_item(&q, r.stage()).is_some());
+        let (rated, attention_ok) = match respondent::ratings(&form, &shown, attention) {
+            Ok(rated) => rated,
+            Err(AnswerError::Unknown) => return Err(HttpError::NotFound("statement")),
+            Err(AnswerError::Invalid(e)) => return Err(e.into()),
+            Err(AnswerError::Incomplete) => {
+                let message = q.language.texts().ask(&Ask::EveryStatement);
+                return ask_again(&state, &q, &r, message).await;
+            }
+        };
+        let chosen: Vec<_> = rated
+            .into_iter()
+            .map(|(s, position, value)| (condition.id, s, position, value))
+            .collect();
+        advance(&state, &q, &r, None, &chosen, attention_ok).await?;
+        Ok(redirect(&format!("/q/{slug}/step"), None))
+    }
+    .await;
+    in_language(&q, answer)
 }
 
 /// The current video, for this respondent only, with Range support.
@@ -700,13 +756,23 @@ async fn back(
     ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
+    body: axum::body::Bytes,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
-    throttle(&state, ip, &q)?;
-    let r = required(&state, &q, &headers).await?;
-    let to = r.stage().back().ok_or_else(|| out_of_turn(&q))?;
-    move_to(&state, &q, &r, to, None, &[], None).await?;
-    Ok(redirect(&format!("/q/{slug}/step"), None))
+    let answer: HttpResult<Response> = async {
+        throttle(&state, ip, &q)?;
+        let r = required(&state, &q, &headers).await?;
+        // Read leniently: a Back button's form has only the page's stage, if that.
+        let form: Vec<(String, String)> = form_urlencoded::parse(&body).into_owned().collect();
+        if stale(&form, &r) {
+            return Err(out_of_turn(&q));
+        }
+        let to = r.stage().back().ok_or_else(|| out_of_turn(&q))?;
+        move_to(&state, &q, &r, to, None, &[], None).await?;
+        Ok(redirect(&format!("/q/{slug}/step"), None))
+    }
+    .await;
+    in_language(&q, answer)
 }
 
 #[derive(Debug, Default, serde::Deserialize)]
@@ -743,7 +809,7 @@ async fn preview(
     };
     let preview = Some(Preview {
         base: format!("/questionnaires/{id}/preview"),
-        next: at.step + 1,
+        next: at.step.saturating_add(1),
         back: at.step.saturating_sub(2),
         video: format!("/api/v1/videos/{video}/file"),
     });
@@ -764,7 +830,7 @@ async fn preview(
         };
         return Ok(html(StatusCode::OK, &page));
     };
-    let view = view(&state, &q, &walk, stage, &[], None).await?;
+    let view = view(&state, &q, &walk, stage, &[]).await?;
     Ok(html(
         StatusCode::OK,
         &step_page(&q, stage, view, None, None, preview),

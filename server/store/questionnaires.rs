@@ -342,9 +342,6 @@ pub struct Response {
     pub invitation_hash: Option<String>,
     /// The recruitment panel's id for this respondent, when the link carried one.
     pub panel_id: Option<String>,
-    /// Whether the attention item was answered as instructed (none: not answered yet, or
-    /// the questionnaire has none).
-    pub attention_ok: Option<bool>,
 }
 
 impl Response {
@@ -355,7 +352,7 @@ impl Response {
 
 const RESPONSE_COLUMNS: &str =
     "id, questionnaire_id, order_row, video_order, statement_orders, stage, stage_since_ms, age,
-    gender, started_at, completed_at, invitation_hash, panel_id, attention_ok";
+    gender, started_at, completed_at, invitation_hash, panel_id";
 
 /// Starts a response with the least-used video order. The count and the insert happen in
 /// one write transaction, so concurrent respondents cannot both take the same "least".

@@ -184,6 +184,13 @@ async fn the_report_agrees_with_where_the_synthetic_viewers_looked() {
         (child_mean - mean).abs() < 1e-9,
         "the report's values: {child_mean} vs {mean}"
     );
+    let (status, unknown) = api
+        .post(
+            &format!("/api/v1/studies/{study}/compare"),
+            serde_json::json!({"a": {"group": "child"}, "b": {"group": "adult"}, "areas": [{"area": "nose", "column": "fixations"}]}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{unknown}");
     let page = api
         .text(&format!(
             "/studies/{study}/compare?a_group=child&b_group=adult&area=person1&area_column=fixations"

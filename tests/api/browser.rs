@@ -1342,6 +1342,18 @@ async fn an_annotator_zooms_the_picture_and_the_timeline_and_hides_and_locks_tra
         "#track-list [data-lock='person1.body'][aria-pressed='true']",
     )
     .await;
+    // Unlocked but hidden: still not changed unseen.
+    click(&c, "#track-list [data-lock='person1.body']").await;
+    c.execute(
+        "const s = document.getElementById('stage'); s.scrollLeft = 0; s.scrollTop = 0;",
+        vec![],
+    )
+    .await
+    .unwrap();
+    drag(&c, (150.0, 150.0), (200.0, 200.0)).await;
+    assert!(text_of(&c, "#save-status").await.contains("hidden"));
+    let unseen = api.get(&scene).await.1["scene"]["tracks"][0]["keyframes"].clone();
+    assert_eq!(unseen, still, "a hidden track is not redrawn");
 
     // The timeline, zoomed twice around frame 0, ends a quarter into the video.
     click(&c, "#timeline-in").await;

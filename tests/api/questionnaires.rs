@@ -1375,11 +1375,40 @@ async fn back_shows_the_answers_given_and_forward_skips_the_video_already_watche
         .await
         .unwrap();
     assert_eq!(back.status(), StatusCode::SEE_OTHER);
+    // A second press of Back, sent from the page just left, is refused: the page's stage
+    // travels with its forms.
+    let twice = c
+        .post(app.url(&format!("/q/{slug}/back")))
+        .form(&[("stage", "statements:1")])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(twice.status(), StatusCode::CONFLICT);
     let again = step().await;
     assert!(
         again.contains("Step 3 of 6"),
         "the first video's statements"
     );
+    assert!(again.contains(r#"name="stage" value="review:0:1""#));
+    // The second video's page, resent from the browser's history, is not stored as the
+    // first video's answers.
+    let mut stale: Vec<(String, String)> = form
+        .iter()
+        .map(|(k, _)| (k.clone(), "5".to_owned()))
+        .collect();
+    stale.push(("stage".into(), "statements:1".into()));
+    let resent = c
+        .post(app.url(&format!("/q/{slug}/answers")))
+        .form(&stale)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(resent.status(), StatusCode::CONFLICT);
+    let fives: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM answers WHERE value = 5")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(fives, 0, "nothing of the stale page was stored");
     assert_eq!(
         again.matches(r#"value="4" required checked"#).count(),
         first_page.len(),
@@ -1435,6 +1464,78 @@ async fn back_shows_the_answers_given_and_forward_skips_the_video_already_watche
             .await
             .unwrap();
     assert_eq!(of_first, vec![1, 2]);
+}
+
+/// The attention item is asked once: a page gone back to does not show it again, so a
+/// failed check can neither be retaken nor read off the page.
+#[tokio::test]
+async fn going_back_neither_shows_nor_retakes_the_attention_check() {
+    let app = spawn_app().await;
+    let (_api, _id, slug) = published_with(
+        &app,
+        json!({"attention": ["Please choose Disagree here.", 2]}),
+    )
+    .await;
+    let c = respondent();
+    c.post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    c.post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&[("age", "30"), ("gender", "male")])
+        .send()
+        .await
+        .unwrap();
+    time_passes(&app, 10).await;
+    c.post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+    let ids = statement_ids(&app, &c, &slug).await;
+    let mut form: Vec<(String, String)> = ids
+        .iter()
+        .map(|id| (format!("s{id}"), "4".to_owned()))
+        .collect();
+    form.push(("attention".into(), "5".into()));
+    c.post(app.url(&format!("/q/{slug}/answers")))
+        .form(&form)
+        .send()
+        .await
+        .unwrap();
+    time_passes(&app, 10).await;
+    c.post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+    c.post(app.url(&format!("/q/{slug}/back")))
+        .send()
+        .await
+        .unwrap();
+    let page = c
+        .get(app.url(&format!("/q/{slug}/step")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(page.contains("Step 3 of 6"));
+    assert!(!page.contains(r#"name="attention""#), "not asked again");
+    let mut again = form.clone();
+    again.pop();
+    again.push(("attention".into(), "2".into()));
+    let sent = c
+        .post(app.url(&format!("/q/{slug}/answers")))
+        .form(&again)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(sent.status(), StatusCode::SEE_OTHER);
+    let ok: Option<bool> = sqlx::query_scalar("SELECT attention_ok FROM responses")
+        .fetch_one(&app.store.db)
+        .await
+        .unwrap();
+    assert_eq!(ok, Some(false), "the failed check stands");
 }
 
 /// Answers the current statements page with `value` without a video step before it.

@@ -48,11 +48,19 @@
   function keepView() {
     try { localStorage.setItem(VIEW_KEY, JSON.stringify({ hidden: view.hidden, locked: view.locked })); } catch (e) { /* ignore */ }
   }
-  // A locked track's boxes cannot be drawn, moved, keyed or deleted (undo still works).
+  // A locked or hidden track's boxes cannot be drawn, moved, keyed or deleted (undo still
+  // works).
   function editable(slot) {
-    if (!view.locked[slot]) return true;
-    show(status.dataset.state, slot + " is locked: unlock it in the track list to edit it");
-    return false;
+    if (view.locked[slot]) {
+      show(status.dataset.state, slot + " is locked: unlock it in the track list to edit it");
+      return false;
+    }
+    // A hidden track is not changed unseen.
+    if (view.hidden[slot]) {
+      show(status.dataset.state, slot + " is hidden: show it in the track list to edit it");
+      return false;
+    }
+    return true;
   }
 
   // ---- The model, as the server has it. ----
