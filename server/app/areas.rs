@@ -4,9 +4,7 @@
 //! regions under the study's rule (`gaze::areas`). Computed on every request, so a report
 //! always follows the current scene and rule and names both.
 
-use std::collections::HashMap;
-
-use super::labels::{VideoScene, cached, margin_px, video_scene};
+use super::labels::{VideoScene, margin_px, recordings_with_scenes, video_scene};
 use super::{AppError, AppResult};
 use crate::eyelink::{self, Block, Event, Eye, EyeTrack};
 use crate::gaze::EyeChoice;
@@ -170,13 +168,10 @@ pub async fn study_report(
     ask: Ask,
 ) -> AppResult<Report> {
     let rule = rules::rule(&store.db, study).await?;
-    let mut scenes: HashMap<VideoId, VideoScene> = HashMap::new();
+    let (list, scenes) = recordings_with_scenes(store, study, only).await?;
     let mut out = Vec::new();
-    for r in recordings::list(&store.db, study).await? {
-        if only.is_some_and(|v| v != r.video_id) {
-            continue;
-        }
-        let vs = cached(&mut scenes, store, r.video_id).await?;
+    for r in list {
+        let vs = &scenes[&r.video_id];
         out.push(recording_report(store, r, vs, &rule, ask).await?);
     }
     let mut versions: Vec<(VideoId, i64)> =

@@ -34,16 +34,25 @@ pub(super) async fn video_scene(store: &Store, id: VideoId) -> Result<VideoScene
     })
 }
 
-/// A video's scene from `cache`, loaded into it the first time it is asked for.
-pub(super) async fn cached<'a>(
-    cache: &'a mut HashMap<VideoId, VideoScene>,
+/// The study's recordings (of one video, when `only` names one) and their videos' scenes,
+/// each scene loaded once.
+pub(super) async fn recordings_with_scenes(
     store: &Store,
-    id: VideoId,
-) -> Result<&'a VideoScene, StoreError> {
-    Ok(match cache.entry(id) {
-        std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
-        std::collections::hash_map::Entry::Vacant(e) => e.insert(video_scene(store, id).await?),
-    })
+    study: StudyId,
+    only: Option<VideoId>,
+) -> Result<(Vec<Recording>, HashMap<VideoId, VideoScene>), StoreError> {
+    let mut scenes: HashMap<VideoId, VideoScene> = HashMap::new();
+    let mut out = Vec::new();
+    for r in recordings::list(&store.db, study).await? {
+        if only.is_some_and(|v| v != r.video_id) {
+            continue;
+        }
+        if let std::collections::hash_map::Entry::Vacant(e) = scenes.entry(r.video_id) {
+            e.insert(video_scene(store, r.video_id).await?);
+        }
+        out.push(r);
+    }
+    Ok((out, scenes))
 }
 
 pub(super) fn margin_px(rule: &LabelRule, r: &Recording, video: &Video) -> f64 {
@@ -104,13 +113,10 @@ pub async fn study_labels(
     only: Option<VideoId>,
 ) -> Result<(LabelRule, Vec<Labelled>), StoreError> {
     let rule = rules::rule(&store.db, study).await?;
-    let mut scenes: HashMap<VideoId, VideoScene> = HashMap::new();
+    let (list, scenes) = recordings_with_scenes(store, study, only).await?;
     let mut out = Vec::new();
-    for r in recordings::list(&store.db, study).await? {
-        if only.is_some_and(|v| v != r.video_id) {
-            continue;
-        }
-        let vs = cached(&mut scenes, store, r.video_id).await?;
+    for r in list {
+        let vs = &scenes[&r.video_id];
         let frames = recordings::frames(&store.db, r.id).await?;
         let margin = margin_px(&rule, &r, &vs.video);
         out.push(Labelled {

@@ -235,7 +235,7 @@ async fn start(
     let answer: HttpResult<Response> = async {
         throttle(&state, ip, &q)?;
         // The form may be empty (no code field at all), so it is read leniently.
-        let fields: Vec<(String, String)> = form_urlencoded::parse(&body).into_owned().collect();
+        let fields = lenient(&body);
         let invite = CodeForm {
             code: respondent::field(&fields, "code").to_owned(),
         };
@@ -539,6 +539,11 @@ async fn ask_again(
     .await
 }
 
+/// A form's fields, read whatever its content type (a button's form may send nothing).
+fn lenient(body: &[u8]) -> Vec<(String, String)> {
+    form_urlencoded::parse(body).into_owned().collect()
+}
+
 /// Whether a form sent `stage` from a page other than the response's current one.
 fn stale(form: &[(String, String)], r: &Resp) -> bool {
     form.iter()
@@ -762,8 +767,8 @@ async fn back(
     let answer: HttpResult<Response> = async {
         throttle(&state, ip, &q)?;
         let r = required(&state, &q, &headers).await?;
-        // Read leniently: a Back button's form has only the page's stage, if that.
-        let form: Vec<(String, String)> = form_urlencoded::parse(&body).into_owned().collect();
+        // A Back button's form has only the page's stage, if that.
+        let form = lenient(&body);
         if stale(&form, &r) {
             return Err(out_of_turn(&q));
         }

@@ -1236,19 +1236,8 @@ async fn a_german_questionnaire_speaks_german_with_its_own_answer_labels() {
             .unwrap()
             .contains("Bitte sehen Sie sich zuerst das ganze Video an")
     );
-    time_passes(&app, 10).await;
-    c.post(app.url(&format!("/q/{slug}/watched")))
-        .send()
-        .await
-        .unwrap();
-    let statements = c
-        .get(app.url(&format!("/q/{slug}/step")))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    watched(&app, &c, &slug).await;
+    let statements = current_page(&app, &c, &slug).await;
     for label in labels {
         assert!(
             statements.contains(&format!("<small>{label}</small>")),
@@ -1313,24 +1302,9 @@ async fn a_german_questionnaire_speaks_german_with_its_own_answer_labels() {
 async fn back_shows_the_answers_given_and_forward_skips_the_video_already_watched() {
     let app = spawn_app().await;
     let (_api, _id, slug) = published(&app).await;
-    let c = respondent();
-    c.post(app.url(&format!("/q/{slug}/start")))
-        .send()
-        .await
-        .unwrap();
-    c.post(app.url(&format!("/q/{slug}/demographics")))
-        .form(&[("age", "30"), ("gender", "male")])
-        .send()
-        .await
-        .unwrap();
-    let first_page = {
-        time_passes(&app, 10).await;
-        c.post(app.url(&format!("/q/{slug}/watched")))
-            .send()
-            .await
-            .unwrap();
-        statement_ids(&app, &c, &slug).await
-    };
+    let c = begun(&app, &slug).await;
+    watched(&app, &c, &slug).await;
+    let first_page = statement_ids(&app, &c, &slug).await;
     let form: Vec<(String, String)> = first_page
         .iter()
         .map(|id| (format!("s{id}"), "4".to_owned()))
@@ -1342,33 +1316,13 @@ async fn back_shows_the_answers_given_and_forward_skips_the_video_already_watche
         .await
         .unwrap();
     assert_eq!(sent.status(), StatusCode::SEE_OTHER);
-    time_passes(&app, 10).await;
-    c.post(app.url(&format!("/q/{slug}/watched")))
-        .send()
-        .await
-        .unwrap();
-    let second = c
-        .get(app.url(&format!("/q/{slug}/step")))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    watched(&app, &c, &slug).await;
+    let second = current_page(&app, &c, &slug).await;
     assert!(
         second.contains(r#"id="back""#) && second.contains(">Back<"),
         "{second}"
     );
 
-    let step = || async {
-        c.get(app.url(&format!("/q/{slug}/step")))
-            .send()
-            .await
-            .unwrap()
-            .text()
-            .await
-            .unwrap()
-    };
     let back = c
         .post(app.url(&format!("/q/{slug}/back")))
         .send()
@@ -1384,7 +1338,7 @@ async fn back_shows_the_answers_given_and_forward_skips_the_video_already_watche
         .await
         .unwrap();
     assert_eq!(twice.status(), StatusCode::CONFLICT);
-    let again = step().await;
+    let again = current_page(&app, &c, &slug).await;
     assert!(
         again.contains("Step 3 of 6"),
         "the first video's statements"
@@ -1424,7 +1378,7 @@ async fn back_shows_the_answers_given_and_forward_skips_the_video_already_watche
         .await
         .unwrap();
     assert_eq!(forward.status(), StatusCode::SEE_OTHER);
-    let page = step().await;
+    let page = current_page(&app, &c, &slug).await;
     assert!(
         page.contains("Step 5 of 6"),
         "straight to the second video's statements"
@@ -1476,21 +1430,8 @@ async fn going_back_neither_shows_nor_retakes_the_attention_check() {
         json!({"attention": ["Please choose Disagree here.", 2]}),
     )
     .await;
-    let c = respondent();
-    c.post(app.url(&format!("/q/{slug}/start")))
-        .send()
-        .await
-        .unwrap();
-    c.post(app.url(&format!("/q/{slug}/demographics")))
-        .form(&[("age", "30"), ("gender", "male")])
-        .send()
-        .await
-        .unwrap();
-    time_passes(&app, 10).await;
-    c.post(app.url(&format!("/q/{slug}/watched")))
-        .send()
-        .await
-        .unwrap();
+    let c = begun(&app, &slug).await;
+    watched(&app, &c, &slug).await;
     let ids = statement_ids(&app, &c, &slug).await;
     let mut form: Vec<(String, String)> = ids
         .iter()
@@ -1502,23 +1443,12 @@ async fn going_back_neither_shows_nor_retakes_the_attention_check() {
         .send()
         .await
         .unwrap();
-    time_passes(&app, 10).await;
-    c.post(app.url(&format!("/q/{slug}/watched")))
-        .send()
-        .await
-        .unwrap();
+    watched(&app, &c, &slug).await;
     c.post(app.url(&format!("/q/{slug}/back")))
         .send()
         .await
         .unwrap();
-    let page = c
-        .get(app.url(&format!("/q/{slug}/step")))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let page = current_page(&app, &c, &slug).await;
     assert!(page.contains("Step 3 of 6"));
     assert!(!page.contains(r#"name="attention""#), "not asked again");
     let mut again = form.clone();
@@ -1536,6 +1466,41 @@ async fn going_back_neither_shows_nor_retakes_the_attention_check() {
         .await
         .unwrap();
     assert_eq!(ok, Some(false), "the failed check stands");
+}
+
+/// A respondent who has consented and given their age and gender.
+async fn begun(app: &TestApp, slug: &str) -> Client {
+    let c = respondent();
+    c.post(app.url(&format!("/q/{slug}/start")))
+        .send()
+        .await
+        .unwrap();
+    c.post(app.url(&format!("/q/{slug}/demographics")))
+        .form(&[("age", "30"), ("gender", "male")])
+        .send()
+        .await
+        .unwrap();
+    c
+}
+
+/// The video "has played" (see [`time_passes`]) and the respondent continues.
+async fn watched(app: &TestApp, c: &Client, slug: &str) {
+    time_passes(app, 10).await;
+    c.post(app.url(&format!("/q/{slug}/watched")))
+        .send()
+        .await
+        .unwrap();
+}
+
+/// The respondent's current page.
+async fn current_page(app: &TestApp, c: &Client, slug: &str) -> String {
+    c.get(app.url(&format!("/q/{slug}/step")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap()
 }
 
 /// Answers the current statements page with `value` without a video step before it.
