@@ -8,6 +8,7 @@
 //! - `labels`: per-frame gaze labels under the study's rule and the scene's version;
 //! - `metrics`: the paper's gaze metrics per recording;
 //! - `areas`: interest-area reports from fixations over the scene's moving regions;
+//! - `agreement`: how far two annotations of a video's scene agree;
 //! - `compare`: group comparisons of the metrics;
 //! - `datasets`: training windows, dataset sizes, the windows models are compared on;
 //! - `models`: a registry entry's networks, comparisons of two models;
@@ -16,6 +17,7 @@
 //! - `questionnaires`: drafts checked and saved, responses imported, results, export;
 //! - `training`: training runs and the paper's grid, checked, estimated and queued.
 
+pub mod agreement;
 pub mod areas;
 pub mod compare;
 pub mod datasets;

@@ -30,6 +30,33 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(get_api))
         .routes(routes!(restore_api))
         .routes(routes!(restore_page))
+        .routes(routes!(agreement_api))
+}
+
+#[derive(serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+struct AgreementQuery {
+    /// The two kept versions to compare.
+    a: i64,
+    b: i64,
+}
+
+/// How far two kept versions of the scene agree (one annotator's and another's, say): per
+/// slot the frames both, one or neither have the box, presence κ, IoU (mean, median, shares
+/// ≥ 0.5 and ≥ 0.75), centre distance in pixels and degrees (the video across the labelling
+/// rule's screen); per person the states' κ and distance and angle (mean absolute
+/// difference, ICC(2,1)).
+#[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene/agreement", tag = "scenes",
+    params(("video_id" = i64, Path), AgreementQuery),
+    responses((status = 200, body = crate::scene::agreement::SceneAgreement), (status = 404)))]
+async fn agreement_api(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+    super::extract::Query(q): super::extract::Query<AgreementQuery>,
+) -> HttpResult<Json<crate::scene::agreement::SceneAgreement>> {
+    Ok(Json(
+        crate::app::agreement::versions(&state.store, VideoId(access.target), q.a, q.b).await?,
+    ))
 }
 
 /// The kept versions, newest first: explicit saves, imports and restores each, the

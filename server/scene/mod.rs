@@ -3,6 +3,7 @@
 //! social state over time. From it come the dense per-frame regions and the 28 scene
 //! features per frame (docs/ARCHITECTURE.md, "Scene features"). Pure.
 
+pub mod agreement;
 pub mod cvat;
 mod dense;
 pub mod table;

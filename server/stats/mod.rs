@@ -5,6 +5,7 @@
 //! The paper's two-sample p-values match Welch's test (docs/ARCHITECTURE.md, "Statistics"), so that is
 //! the default two-sample test.
 
+pub mod agreement;
 mod rank;
 mod ttest;
 

@@ -560,3 +560,65 @@ async fn every_saved_version_is_kept_and_any_one_is_restored_as_a_new_version() 
         .await;
     assert_eq!(status, StatusCode::NOT_FOUND);
 }
+
+/// Two annotations of one video (two kept versions: the second shifts the body's box 20 px
+/// and starts it 10 frames late, and says the person speaks for a stretch): the agreement
+/// gives the overlap, the presence κ, the centre distance in pixels and degrees, and the
+/// states' κ that the perturbation implies.
+#[tokio::test]
+async fn two_annotations_agree_as_far_as_their_boxes_and_states_do() {
+    let app = spawn_app().await;
+    let (api, _, _, video) = crate::recordings::paper_setup(&app).await;
+    let path = format!("/api/v1/videos/{video}/scene");
+    let body = |x: f64, from: u32| json!([{"frame": from, "x": x, "y": 100, "w": 100, "h": 200}, {"frame": 60, "outside": true}]);
+    let first = json!({"tracks": [{"slot": "person1.body", "keyframes": body(100.0, 0)}],
+        "states": [{"person": 1, "keyframes": [{"frame": 0, "distance_m": 2.0}]}]});
+    let second = json!({"tracks": [{"slot": "person1.body", "keyframes": body(120.0, 10)}],
+        "states": [{"person": 1, "keyframes": [{"frame": 0, "distance_m": 2.5}, {"frame": 30, "distance_m": 2.5, "speaking": true}, {"frame": 40, "distance_m": 2.5}]}]});
+    assert_eq!(
+        api.put(&path, json!({"version": 0, "scene": first}))
+            .await
+            .0,
+        StatusCode::OK
+    );
+    assert_eq!(
+        api.put(&path, json!({"version": 1, "scene": second}))
+            .await
+            .0,
+        StatusCode::OK
+    );
+    let (status, agreement) = api
+        .get(&format!("/api/v1/videos/{video}/scene/agreement?a=1&b=2"))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{agreement}");
+    let slot = &agreement["slots"][0];
+    assert_eq!(slot["slot"], "person1.body");
+    assert_eq!(
+        (slot["both"].as_u64(), slot["either"].as_u64()),
+        (Some(50), Some(10))
+    );
+    assert_eq!(slot["neither"].as_u64(), Some(3600 - 60));
+    assert!((slot["iou_mean"].as_f64().unwrap() - 80.0 / 120.0).abs() < 1e-6);
+    assert!((slot["centre_px_mean"].as_f64().unwrap() - 20.0).abs() < 1e-6);
+    // 20 px of a 1920-px video across a 531 mm screen at 600 mm: 2·atan(265.5/600)/1920 per px.
+    let per_px = 2.0 * (265.5f64).atan2(600.0).to_degrees() / 1920.0;
+    assert!((slot["centre_deg_mean"].as_f64().unwrap() - 20.0 * per_px).abs() < 1e-9);
+    // Presence over 3,600 frames: 3,590 agree; chance 1 − 60/3600 − 50/3600 + 2·(60·50)/3600².
+    let (pa, pb) = (60.0 / 3600.0, 50.0 / 3600.0);
+    let chance = pa * pb + (1.0 - pa) * (1.0 - pb);
+    let kappa = (3590.0 / 3600.0 - chance) / (1.0 - chance);
+    assert!((slot["presence_kappa"].as_f64().unwrap() - kappa).abs() < 1e-9);
+    let person = &agreement["persons"][0];
+    assert_eq!(
+        person["frames"].as_u64(),
+        Some(50),
+        "present in both from frame 10 to 59"
+    );
+    // Speaking in one for 10 of the 50 frames, never in the other: κ = 0.
+    assert!(person["speaking_kappa"].as_f64().unwrap().abs() < 1e-12);
+    assert!((person["distance_mean_abs_m"].as_f64().unwrap() - 0.5).abs() < 1e-6);
+    let (status, _) = api
+        .get(&format!("/api/v1/videos/{video}/scene/agreement?a=1&b=9"))
+        .await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+}
