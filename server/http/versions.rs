@@ -45,15 +45,16 @@ struct AgreementQuery {
 /// slot the frames both, one or neither have the box, presence κ, IoU (mean, median, shares
 /// ≥ 0.5 and ≥ 0.75), centre distance in pixels and degrees (the video across the labelling
 /// rule's screen); per person the states' κ and distance and angle (mean absolute
-/// difference, ICC(2,1)).
+/// difference, ICC(2,1)); and downstream, every recording of the video labelled under each:
+/// the share of frames whose label differs (L5, L13) and the paper's metrics under both.
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene/agreement", tag = "scenes",
     params(("video_id" = i64, Path), AgreementQuery),
-    responses((status = 200, body = crate::scene::agreement::SceneAgreement), (status = 404)))]
+    responses((status = 200, body = crate::app::agreement::VersionAgreement), (status = 404)))]
 async fn agreement_api(
     State(state): State<AppState>,
     access: StudyAccess<View>,
     super::extract::Query(q): super::extract::Query<AgreementQuery>,
-) -> HttpResult<Json<crate::scene::agreement::SceneAgreement>> {
+) -> HttpResult<Json<crate::app::agreement::VersionAgreement>> {
     Ok(Json(
         crate::app::agreement::versions(&state.store, VideoId(access.target), q.a, q.b).await?,
     ))

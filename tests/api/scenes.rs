@@ -591,7 +591,12 @@ async fn two_annotations_agree_as_far_as_their_boxes_and_states_do() {
         .get(&format!("/api/v1/videos/{video}/scene/agreement?a=1&b=2"))
         .await;
     assert_eq!(status, StatusCode::OK, "{agreement}");
-    let slot = &agreement["slots"][0];
+    assert_eq!(
+        agreement["recordings"],
+        json!([]),
+        "no recordings of the video yet"
+    );
+    let slot = &agreement["scene"]["slots"][0];
     assert_eq!(slot["slot"], "person1.body");
     assert_eq!(
         (slot["both"].as_u64(), slot["either"].as_u64()),
@@ -608,7 +613,7 @@ async fn two_annotations_agree_as_far_as_their_boxes_and_states_do() {
     let chance = pa * pb + (1.0 - pa) * (1.0 - pb);
     let kappa = (3590.0 / 3600.0 - chance) / (1.0 - chance);
     assert!((slot["presence_kappa"].as_f64().unwrap() - kappa).abs() < 1e-9);
-    let person = &agreement["persons"][0];
+    let person = &agreement["scene"]["persons"][0];
     assert_eq!(
         person["frames"].as_u64(),
         Some(50),
@@ -621,4 +626,64 @@ async fn two_annotations_agree_as_far_as_their_boxes_and_states_do() {
         .get(&format!("/api/v1/videos/{video}/scene/agreement?a=1&b=9"))
         .await;
     assert_eq!(status, StatusCode::NOT_FOUND);
+}
+
+/// Downstream, on the demo: a second annotation of a video whose boxes are shifted 40 px
+/// changes some frames' labels and none when a version is compared with itself; the
+/// metrics come under both.
+#[tokio::test]
+async fn the_annotators_choice_is_measured_in_changed_frame_labels() {
+    let app = spawn_app().await;
+    let (study, api) = app.demo().await;
+    let (_, videos) = api.get(&format!("/api/v1/studies/{study}/videos")).await;
+    let video = videos[0]["id"].as_i64().unwrap();
+    let path = format!("/api/v1/videos/{video}/scene");
+    let (_, current) = api.get(&path).await;
+    let version = current["version"].as_i64().unwrap();
+    let mut shifted = current["scene"].clone();
+    for track in shifted["tracks"].as_array_mut().unwrap() {
+        for k in track["keyframes"].as_array_mut().unwrap() {
+            // 40 px right, as far as the frame allows.
+            if let (Some(x), Some(w)) = (k["x"].as_f64(), k["w"].as_f64()) {
+                k["x"] = json!((x + 40.0).min(640.0 - w));
+            }
+        }
+    }
+    let (status, saved) = api
+        .put(&path, json!({"version": version, "scene": shifted}))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{saved}");
+    let later = saved["version"].as_i64().unwrap();
+    let (_, same) = api
+        .get(&format!(
+            "/api/v1/videos/{video}/scene/agreement?a={version}&b={version}"
+        ))
+        .await;
+    assert_eq!(same["recordings"].as_array().unwrap().len(), 24);
+    assert_eq!(same["differ_l13"].as_f64(), Some(0.0));
+    let (status, moved) = api
+        .get(&format!(
+            "/api/v1/videos/{video}/scene/agreement?a={version}&b={later}"
+        ))
+        .await;
+    assert_eq!(status, StatusCode::OK);
+    let (l5, l13) = (
+        moved["differ_l5"].as_f64().unwrap(),
+        moved["differ_l13"].as_f64().unwrap(),
+    );
+    assert!(l5 > 0.0 && l13 >= l5 && l13 < 1.0, "L5 {l5}, L13 {l13}");
+    let first = &moved["recordings"][0];
+    assert_eq!(first["max_label_frame"].as_array().unwrap().len(), 2);
+    let body = moved["scene"]["slots"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["slot"] == "person1.body")
+        .unwrap()
+        .clone();
+    assert!(
+        (body["centre_px_mean"].as_f64().unwrap() - 40.0).abs() < 1e-3,
+        "{body}"
+    );
+    assert!(body["iou_mean"].as_f64().unwrap() < 1.0);
 }
