@@ -131,3 +131,30 @@ pub async fn versions(
         recordings: out,
     })
 }
+
+/// Three or more kept versions of a video's scene compared (Fleiss' κ, Krippendorff's α).
+pub async fn many_versions(
+    store: &Store,
+    video: VideoId,
+    versions: &[i64],
+) -> AppResult<agreement::ManyAgreement> {
+    if !(3..=20).contains(&versions.len()) {
+        return Err(crate::study::Invalid::new(
+            "versions",
+            "name 3 to 20 versions (two: use a and b)",
+        )
+        .into());
+    }
+    let v = videos::get(&store.db, video)
+        .await
+        .map_err(AppError::not_found("video"))?;
+    let mut docs = Vec::with_capacity(versions.len());
+    for &n in versions {
+        docs.push(
+            scenes::version(&store.db, video, n)
+                .await
+                .map_err(AppError::not_found("scene version"))?,
+        );
+    }
+    Ok(agreement::compare_many(&docs, v.frame_count as u32))
+}

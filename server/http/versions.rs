@@ -31,6 +31,38 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(restore_api))
         .routes(routes!(restore_page))
         .routes(routes!(agreement_api))
+        .routes(routes!(agreement_many_api))
+}
+
+#[derive(serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+struct ManyQuery {
+    /// Three or more kept versions, comma-separated (`1,4,7`).
+    versions: String,
+}
+
+/// How far three or more kept versions of the scene agree: per slot presence Fleiss' κ;
+/// per person the states' Fleiss' κ and distance and angle Krippendorff's α (interval).
+#[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene/agreement/many", tag = "scenes",
+    params(("video_id" = i64, Path), ManyQuery),
+    responses((status = 200, body = crate::scene::agreement::ManyAgreement), (status = 404), (status = 422)))]
+async fn agreement_many_api(
+    State(state): State<AppState>,
+    access: StudyAccess<View>,
+    super::extract::Query(q): super::extract::Query<ManyQuery>,
+) -> HttpResult<Json<crate::scene::agreement::ManyAgreement>> {
+    let versions = q
+        .versions
+        .split(',')
+        .map(|v| v.trim().parse::<i64>())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|_| {
+            crate::study::Invalid::new("versions", "must be version numbers, comma-separated")
+        })?;
+    Ok(Json(
+        crate::app::agreement::many_versions(&state.store, VideoId(access.target), &versions)
+            .await?,
+    ))
 }
 
 #[derive(serde::Deserialize, utoipa::IntoParams)]

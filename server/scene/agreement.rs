@@ -7,7 +7,7 @@
 use serde::Serialize;
 
 use super::{REGIONS, Rect, Scene, Slot, features, regions};
-use crate::stats::agreement::{cohen_kappa, icc_2_1};
+use crate::stats::agreement::{cohen_kappa, fleiss_kappa, icc_2_1, krippendorff_interval};
 
 /// One slot's agreement.
 #[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
@@ -51,6 +51,89 @@ pub struct SceneAgreement {
     pub frames: usize,
     pub slots: Vec<SlotAgreement>,
     pub persons: Vec<PersonAgreement>,
+}
+
+/// Agreement of three or more annotations: Fleiss' κ for presence and states, Krippendorff's
+/// α for distance and angle (on the frames each annotation marks the person present; the
+/// others count as missing).
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct ManyAgreement {
+    pub annotations: usize,
+    /// (slot, presence Fleiss' κ).
+    pub presence: Vec<(String, Option<f64>)>,
+    pub persons: Vec<PersonsAgreement>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct PersonsAgreement {
+    pub person: u8,
+    pub waving_kappa: Option<f64>,
+    pub pointing_kappa: Option<f64>,
+    pub speaking_kappa: Option<f64>,
+    pub distance_alpha: Option<f64>,
+    pub angle_alpha: Option<f64>,
+}
+
+/// Per frame, how many of the annotations say yes and no.
+fn yes_no(flags: impl Iterator<Item = Vec<bool>>) -> Vec<Vec<usize>> {
+    flags
+        .map(|f| {
+            let yes = f.iter().filter(|x| **x).count();
+            vec![f.len() - yes, yes]
+        })
+        .collect()
+}
+
+/// Three or more annotations of a `frames`-frame video compared.
+pub fn compare_many(scenes: &[Scene], frames: u32) -> ManyAgreement {
+    let dense: Vec<_> = scenes.iter().map(|s| regions(s, frames)).collect();
+    let presence = (0..REGIONS)
+        .map(|i| {
+            let counts = yes_no(
+                (0..frames as usize).map(|k| dense.iter().map(|d| d[k][i].is_some()).collect()),
+            );
+            (Slot::ALL[i].name(), fleiss_kappa(&counts))
+        })
+        .collect();
+    let feats: Vec<_> = scenes.iter().map(|s| features(s, frames)).collect();
+    let persons = (0..4)
+        .map(|p| {
+            let at = |f: &[f32; super::FEATURES], k: usize| f[p * 7 + k];
+            let present = |a: usize, k: usize| at(&feats[a][k], 0) > 0.5;
+            // States on the frames every annotation marks the person present.
+            let all: Vec<usize> = (0..frames as usize)
+                .filter(|&k| (0..feats.len()).all(|a| present(a, k)))
+                .collect();
+            let flag = |j: usize| {
+                fleiss_kappa(&yes_no(
+                    all.iter()
+                        .map(|&k| feats.iter().map(|f| at(&f[k], j) > 0.5).collect()),
+                ))
+            };
+            let values = |j: usize| -> Vec<Vec<Option<f64>>> {
+                (0..feats.len())
+                    .map(|a| {
+                        (0..frames as usize)
+                            .map(|k| present(a, k).then(|| f64::from(at(&feats[a][k], j))))
+                            .collect()
+                    })
+                    .collect()
+            };
+            PersonsAgreement {
+                person: p as u8 + 1,
+                waving_kappa: flag(2),
+                pointing_kappa: flag(3),
+                speaking_kappa: flag(4),
+                distance_alpha: krippendorff_interval(&values(1)),
+                angle_alpha: krippendorff_interval(&values(5)),
+            }
+        })
+        .collect();
+    ManyAgreement {
+        annotations: scenes.len(),
+        presence,
+        persons,
+    }
 }
 
 fn iou(a: &Rect, b: &Rect) -> f64 {
@@ -230,6 +313,23 @@ mod tests {
             r.slots[1].presence_kappa, None,
             "no hand in either: undefined"
         );
+        let many = compare_many(&[a.clone(), b.clone(), a.clone()], 100);
+        let (slot, kappa) = &many.presence[0];
+        assert_eq!(slot, "person1.body");
+        // Frames 0–9: two of three say present; 10–59 all; 60–99 none.
+        let counts: Vec<Vec<usize>> = (0..100)
+            .map(|k| {
+                if k < 10 {
+                    vec![1, 2]
+                } else if k < 60 {
+                    vec![0, 3]
+                } else {
+                    vec![3, 0]
+                }
+            })
+            .collect();
+        assert_eq!(*kappa, crate::stats::agreement::fleiss_kappa(&counts));
+        assert!(kappa.unwrap() > 0.8 && kappa.unwrap() < 1.0);
         let same = compare(&a, &a, 100, None);
         assert_eq!(same.slots[0].iou_mean, Some(1.0));
         assert_eq!(same.slots[0].presence_kappa, Some(1.0));

@@ -626,6 +626,30 @@ async fn two_annotations_agree_as_far_as_their_boxes_and_states_do() {
         .get(&format!("/api/v1/videos/{video}/scene/agreement?a=1&b=9"))
         .await;
     assert_eq!(status, StatusCode::NOT_FOUND);
+    // A third annotation, like the first: Fleiss' κ of presence over the three.
+    assert_eq!(
+        api.put(&path, json!({"version": 2, "scene": first}))
+            .await
+            .0,
+        StatusCode::OK
+    );
+    let (status, many) = api
+        .get(&format!(
+            "/api/v1/videos/{video}/scene/agreement/many?versions=1,2,3"
+        ))
+        .await;
+    assert_eq!(status, StatusCode::OK, "{many}");
+    assert_eq!(many["annotations"], 3);
+    assert_eq!(many["presence"][0][0], "person1.body");
+    let fleiss = many["presence"][0][1].as_f64().unwrap();
+    assert!(fleiss > 0.8 && fleiss < 1.0, "{fleiss}");
+    assert!(many["persons"][0]["distance_alpha"].as_f64().is_some());
+    let (status, _) = api
+        .get(&format!(
+            "/api/v1/videos/{video}/scene/agreement/many?versions=1,2"
+        ))
+        .await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY);
 }
 
 /// Downstream, on the demo: a second annotation of a video whose boxes are shifted 40 px
