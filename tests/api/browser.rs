@@ -262,32 +262,9 @@ async fn an_experimenter_imports_eyelink_files_and_reads_the_quality_page() {
 async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let a = api
-        .upload(study, crate::helpers::fixture_video(), &[("title", "A")])
-        .await
-        .1["id"]
-        .as_i64()
-        .unwrap();
-    let b = api
-        .upload(study, crate::helpers::fixture_video(), &[("title", "B")])
-        .await
-        .1["id"]
-        .as_i64()
-        .unwrap();
-    let draft = json!({"title": "Robot gaze", "statements": ["The robot looked at the right person.", "The robot seemed attentive."],
-        "conditions": [{"name": "children model", "label": "", "video_id": a}, {"name": "adult model", "label": "", "video_id": b}]});
-    let q = api
-        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
-        .await
-        .1;
-    let id = q["id"].as_i64().unwrap();
-    let slug = api
-        .post(&format!("/api/v1/questionnaires/{id}/publish"), json!({}))
-        .await
-        .1["slug"]
-        .as_str()
-        .unwrap()
-        .to_owned();
+    let fields = json!({"title": "Robot gaze", "statements": ["The robot looked at the right person.", "The robot seemed attentive."]});
+    let id = two_video_draft(&api, study, ["children model", "adult model"], fields).await;
+    let slug = publish(&api, id).await;
 
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
@@ -1006,6 +983,41 @@ async fn edits_made_while_the_server_is_down_are_retried_and_land_after_a_restar
     c.close().await.unwrap();
 }
 
+/// A draft questionnaire in `study` over two uploaded videos (A and B, conditions named
+/// `names`), with `fields` (title, statements, language …) as given; its id.
+async fn two_video_draft(
+    api: &crate::helpers::Api,
+    study: i64,
+    names: [&str; 2],
+    fields: Value,
+) -> i64 {
+    let mut videos = Vec::new();
+    for title in ["A", "B"] {
+        let v = api
+            .upload(study, crate::helpers::fixture_video(), &[("title", title)])
+            .await;
+        videos.push(v.1["id"].as_i64().unwrap());
+    }
+    let mut draft = fields;
+    draft["conditions"] = json!([{"name": names[0], "label": "", "video_id": videos[0]},
+                                 {"name": names[1], "label": "", "video_id": videos[1]}]);
+    api.post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
+        .await
+        .1["id"]
+        .as_i64()
+        .unwrap()
+}
+
+/// Publishes questionnaire `id`; its public slug.
+async fn publish(api: &crate::helpers::Api, id: i64) -> String {
+    api.post(&format!("/api/v1/questionnaires/{id}/publish"), json!({}))
+        .await
+        .1["slug"]
+        .as_str()
+        .unwrap()
+        .to_owned()
+}
+
 /// Plays the respondent's current video to its end (muted, 2 s) and continues.
 async fn watch_to_the_end(c: &Client) {
     element(c, "video#stimulus").await;
@@ -1054,29 +1066,11 @@ async fn chosen(c: &Client) -> Value {
 async fn a_respondent_goes_back_on_a_phone_in_german_and_keeps_every_answer() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let mut videos = Vec::new();
-    for title in ["A", "B"] {
-        let v = api
-            .upload(study, crate::helpers::fixture_video(), &[("title", title)])
-            .await;
-        videos.push(v.1["id"].as_i64().unwrap());
-    }
     let labels = ["nie", "selten", "manchmal", "oft", "immer"];
-    let draft = json!({"title": "Roboterblick", "statements": ["Der Roboter sah die richtige Person an.", "Der Roboter wirkte aufmerksam."],
-        "language": "de", "anchors": labels,
-        "conditions": [{"name": "children model", "label": "", "video_id": videos[0]}, {"name": "adult model", "label": "", "video_id": videos[1]}]});
-    let q = api
-        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
-        .await
-        .1;
-    let id = q["id"].as_i64().unwrap();
-    let slug = api
-        .post(&format!("/api/v1/questionnaires/{id}/publish"), json!({}))
-        .await
-        .1["slug"]
-        .as_str()
-        .unwrap()
-        .to_owned();
+    let fields = json!({"title": "Roboterblick", "statements": ["Der Roboter sah die richtige Person an.", "Der Roboter wirkte aufmerksam."],
+        "language": "de", "anchors": labels});
+    let id = two_video_draft(&api, study, ["children model", "adult model"], fields).await;
+    let slug = publish(&api, id).await;
 
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
@@ -1195,21 +1189,9 @@ async fn a_respondent_goes_back_on_a_phone_in_german_and_keeps_every_answer() {
 async fn an_experimenter_previews_a_draft_in_the_browser_and_nothing_is_stored() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let mut videos = Vec::new();
-    for title in ["A", "B"] {
-        let v = api
-            .upload(study, crate::helpers::fixture_video(), &[("title", title)])
-            .await;
-        videos.push(v.1["id"].as_i64().unwrap());
-    }
-    let draft = json!({"title": "Robot gaze", "statements": ["The robot looked at the right person."],
-        "conditions": [{"name": "", "label": "", "video_id": videos[0]}, {"name": "", "label": "", "video_id": videos[1]}]});
-    let id = api
-        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
-        .await
-        .1["id"]
-        .as_i64()
-        .unwrap();
+    let fields =
+        json!({"title": "Robot gaze", "statements": ["The robot looked at the right person."]});
+    let id = two_video_draft(&api, study, ["", ""], fields).await;
 
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
