@@ -19,6 +19,9 @@ use crate::study::{Group, ParticipantDraft, Sex, StudyDraft, VideoDraft, VideoKi
 use crate::synth;
 
 pub const DEMO_EMAIL: &str = "admin@demo.gazelab";
+/// The demo's second annotator, who drew the animation's scene again (same password), so
+/// that the agreement page has two annotators to compare on first start.
+pub const DEMO_ANNOTATOR: &str = "annotator@demo.gazelab";
 /// Printed at start; the demo folder is for trying gazelab out, not for real data.
 pub const DEMO_PASSWORD: &str = "gazelab-demo";
 const DEMO_STUDY: &str = "Demo: social gaze of children and adults";
@@ -85,6 +88,7 @@ pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
         scenes::put(
             &store.db,
             v.id,
+            None,
             0,
             &video.scene,
             admin.id,
@@ -93,6 +97,7 @@ pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
         .await?;
         stimuli.push(v);
     }
+    second_annotator(store, study.id, &admin, &stimuli, &synthetic).await?;
     for p in &synthetic.participants {
         let draft = ParticipantDraft {
             code: p.code.clone(),
@@ -144,6 +149,69 @@ pub async fn seed(store: &Store) -> Result<StudyId, DemoError> {
     .await?;
     questionnaire(store, study.id, &a, &b).await?;
     Ok(study.id)
+}
+
+/// The demo annotator: a member with their own annotation of the animation (the generator's
+/// scene as another person draws it, `synth::annotator`), marked done, and the live-action
+/// video still to do.
+async fn second_annotator(
+    store: &Store,
+    study: StudyId,
+    admin: &crate::store::users::User,
+    stimuli: &[Video],
+    synthetic: &synth::Study,
+) -> Result<(), DemoError> {
+    let annotator = match users::find_by_email(&store.db, DEMO_ANNOTATOR).await? {
+        Some(user) => user,
+        None => {
+            add_user(
+                store,
+                DEMO_ANNOTATOR,
+                Role::Annotator,
+                Some(Password::new(DEMO_PASSWORD)),
+            )
+            .await?
+            .0
+        }
+    };
+    crate::store::members::add(&store.db, study, annotator.id).await?;
+    let (animation, drawn) = (&stimuli[0], &synthetic.videos[0].scene);
+    let second = synth::annotator::second_annotation(
+        drawn,
+        animation.width as f32,
+        animation.height as f32,
+        synth::DEFAULT_SEED,
+    );
+    let id = crate::store::annotations::create(&store.db, animation.id, annotator.id, None).await?;
+    scenes::put(
+        &store.db,
+        animation.id,
+        Some(id),
+        0,
+        &second,
+        annotator.id,
+        scenes::SaveKind::Save,
+    )
+    .await?;
+    use crate::store::assignments;
+    for (video, note) in [
+        (
+            animation,
+            "Draw the scene independently; the reference is the generator's.",
+        ),
+        (&stimuli[1], "Next: the live-action video."),
+    ] {
+        assignments::assign(&store.db, video.id, annotator.id, note, admin.id).await?;
+    }
+    assignments::update(
+        &store.db,
+        animation.id,
+        annotator.id,
+        Some(crate::study::AssignmentState::Done),
+        None,
+    )
+    .await?;
+    Ok(())
 }
 
 /// Name of the dataset the demo's first model learns from.

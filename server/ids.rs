@@ -29,5 +29,6 @@ id_type!(
     StatementId,
     DatasetId,
     JobId,
-    ModelId
+    ModelId,
+    AnnotationId
 );

@@ -239,9 +239,10 @@ async fn run(command: Command) -> Result<(), String> {
                 .await
                 .map_err(|e| e.to_string())?;
             let login = format!(
-                "log in as {} with password {}",
+                "log in as {} with password {} (an annotator: {}, same password)",
                 gazelab::demo::DEMO_EMAIL,
-                gazelab::demo::DEMO_PASSWORD
+                gazelab::demo::DEMO_PASSWORD,
+                gazelab::demo::DEMO_ANNOTATOR
             );
             serve(config, Some(login)).await
         }

@@ -6,9 +6,11 @@ use serde::Serialize;
 use super::{AppError, AppResult};
 use crate::gaze::labels::{self, Label, LabelRule, LabelSet};
 use crate::gaze::metrics::metrics;
-use crate::ids::{RecordingId, VideoId};
+use crate::ids::{AnnotationId, RecordingId, VideoId};
+use crate::scene::Scene;
 use crate::scene::agreement::{self, SceneAgreement};
 use crate::scene::regions;
+use crate::store::annotations::{self, Annotation};
 use crate::store::{Store, labels as rules, recordings, scenes, videos};
 use crate::study::Group;
 
@@ -30,11 +32,25 @@ pub struct LabelDifference {
     pub mean_label_frame: [f64; 2],
 }
 
+/// One of the two scenes compared: an annotation's version.
+#[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
+pub struct Side {
+    pub annotation_id: AnnotationId,
+    /// Whose annotation it is (none once the account is gone).
+    pub annotator: Option<String>,
+    pub version: i64,
+    /// Whether it is the video's reference (the one labels use).
+    pub is_reference: bool,
+}
+
 /// Two annotations compared, and what the choice between them changes downstream.
 #[derive(Debug, Clone, Serialize, utoipa::ToSchema)]
 pub struct VersionAgreement {
+    /// The versions compared (`first` and `second` say whose).
     pub a: i64,
     pub b: i64,
+    pub first: Side,
+    pub second: Side,
     /// Degrees of visual angle per video pixel the degrees assume.
     pub degrees_per_pixel: f64,
     pub scene: SceneAgreement,
@@ -80,6 +96,36 @@ pub fn degrees_per_pixel(rule: &LabelRule, video_width: f64) -> f64 {
     2.0 * half.to_degrees() / video_width
 }
 
+fn side(a: &Annotation, version: i64) -> Side {
+    Side {
+        annotation_id: a.id,
+        annotator: a.owner.clone(),
+        version,
+        is_reference: a.is_reference,
+    }
+}
+
+/// A kept version's scene and the side it is.
+async fn kept(store: &Store, video: VideoId, version: i64) -> AppResult<(Side, Scene)> {
+    let (id, scene) = scenes::version(&store.db, video, version)
+        .await
+        .map_err(AppError::not_found("scene version"))?;
+    let a = annotations::get(&store.db, id).await?;
+    Ok((side(&a, version), scene))
+}
+
+/// An annotation of the video's current scene and the side it is.
+async fn current(store: &Store, video: VideoId, id: AnnotationId) -> AppResult<(Side, Scene)> {
+    let a = annotations::get(&store.db, id)
+        .await
+        .map_err(AppError::not_found("annotation"))?;
+    if a.video_id != video {
+        return Err(AppError::NotFound("annotation"));
+    }
+    let (version, scene) = scenes::of_annotation(&store.db, id).await?;
+    Ok((side(&a, version), scene))
+}
+
 /// Versions `a` and `b` of a video's scene compared, and every recording of the video
 /// labelled under each.
 pub async fn versions(
@@ -88,16 +134,34 @@ pub async fn versions(
     a: i64,
     b: i64,
 ) -> AppResult<VersionAgreement> {
+    let first = kept(store, video, a).await?;
+    let second = kept(store, video, b).await?;
+    compare(store, video, first, second).await
+}
+
+/// Two annotations of a video as they are now compared, and every recording of the video
+/// labelled under each.
+pub async fn annotations(
+    store: &Store,
+    video: VideoId,
+    a: AnnotationId,
+    b: AnnotationId,
+) -> AppResult<VersionAgreement> {
+    let first = current(store, video, a).await?;
+    let second = current(store, video, b).await?;
+    compare(store, video, first, second).await
+}
+
+async fn compare(
+    store: &Store,
+    video: VideoId,
+    (sa, first): (Side, Scene),
+    (sb, second): (Side, Scene),
+) -> AppResult<VersionAgreement> {
     let v = videos::get(&store.db, video)
         .await
         .map_err(AppError::not_found("video"))?;
     let rule = rules::rule(&store.db, v.study_id).await?;
-    let first = scenes::version(&store.db, video, a)
-        .await
-        .map_err(AppError::not_found("scene version"))?;
-    let second = scenes::version(&store.db, video, b)
-        .await
-        .map_err(AppError::not_found("scene version"))?;
     let per_px = degrees_per_pixel(&rule, v.width as f64);
     let frames = v.frame_count as u32;
     let scene = agreement::compare(&first, &second, frames, Some(per_px));
@@ -122,8 +186,10 @@ pub async fn versions(
         (total > 0).then(|| out.iter().map(|d| f(d) * d.frames as f64).sum::<f64>() / total as f64)
     };
     Ok(VersionAgreement {
-        a,
-        b,
+        a: sa.version,
+        b: sb.version,
+        first: sa,
+        second: sb,
         degrees_per_pixel: per_px,
         differ_l5: pooled(|d| d.differ_l5),
         differ_l13: pooled(|d| d.differ_l13),
@@ -138,23 +204,133 @@ pub async fn many_versions(
     video: VideoId,
     versions: &[i64],
 ) -> AppResult<agreement::ManyAgreement> {
-    if !(3..=20).contains(&versions.len()) {
-        return Err(crate::study::Invalid::new(
-            "versions",
-            "name 3 to 20 versions (two: use a and b)",
-        )
-        .into());
+    check_many(versions.len(), "versions")?;
+    let mut docs = Vec::with_capacity(versions.len());
+    for &n in versions {
+        docs.push(kept(store, video, n).await?.1);
     }
+    many(store, video, &docs).await
+}
+
+/// Three or more annotations of a video as they are now compared.
+pub async fn many_annotations(
+    store: &Store,
+    video: VideoId,
+    ids: &[AnnotationId],
+) -> AppResult<agreement::ManyAgreement> {
+    check_many(ids.len(), "annotations")?;
+    let mut docs = Vec::with_capacity(ids.len());
+    for &id in ids {
+        docs.push(current(store, video, id).await?.1);
+    }
+    many(store, video, &docs).await
+}
+
+fn check_many(n: usize, field: &'static str) -> AppResult<()> {
+    if !(3..=20).contains(&n) {
+        return Err(crate::study::Invalid::new(field, "name 3 to 20 (two: use a and b)").into());
+    }
+    Ok(())
+}
+
+async fn many(
+    store: &Store,
+    video: VideoId,
+    docs: &[Scene],
+) -> AppResult<agreement::ManyAgreement> {
     let v = videos::get(&store.db, video)
         .await
         .map_err(AppError::not_found("video"))?;
-    let mut docs = Vec::with_capacity(versions.len());
-    for &n in versions {
-        docs.push(
-            scenes::version(&store.db, video, n)
-                .await
-                .map_err(AppError::not_found("scene version"))?,
+    Ok(agreement::compare_many(docs, v.frame_count as u32))
+}
+
+/// The comparison as a long table (section, name, measure, value): one row per figure,
+/// so that R or pandas read it without knowing its shape.
+pub fn csv(r: &VersionAgreement) -> Vec<u8> {
+    let mut sheet = crate::sheet::Sheet::default();
+    let mut row = |section: &str, name: &str, measure: &str, value: String| {
+        sheet.row([section, name, measure, value.as_str()]);
+    };
+    row("section", "name", "measure", "value".into());
+    let num = |v: Option<f64>| v.map_or_else(String::new, |v| v.to_string());
+    for (label, s) in [("first", &r.first), ("second", &r.second)] {
+        row(
+            "scenes",
+            label,
+            "annotation_id",
+            s.annotation_id.to_string(),
         );
+        row(
+            "scenes",
+            label,
+            "annotator",
+            s.annotator.clone().unwrap_or_default(),
+        );
+        row("scenes", label, "version", s.version.to_string());
     }
-    Ok(agreement::compare_many(&docs, v.frame_count as u32))
+    row("downstream", "all", "differ_l5", num(r.differ_l5));
+    row("downstream", "all", "differ_l13", num(r.differ_l13));
+    for s in &r.scene.slots {
+        let n = s.slot.as_str();
+        for (m, v) in [
+            ("both", s.both as f64),
+            ("either", s.either as f64),
+            ("neither", s.neither as f64),
+        ] {
+            row("slot", n, m, v.to_string());
+        }
+        for (m, v) in [
+            ("presence_kappa", s.presence_kappa),
+            ("iou_mean", s.iou_mean),
+            ("iou_median", s.iou_median),
+            ("iou_at_least_50", s.iou_at_least_50),
+            ("iou_at_least_75", s.iou_at_least_75),
+            ("centre_px_mean", s.centre_px_mean),
+            ("centre_deg_mean", s.centre_deg_mean),
+        ] {
+            row("slot", n, m, num(v));
+        }
+    }
+    for p in &r.scene.persons {
+        let n = format!("person{}", p.person);
+        row("person", &n, "frames", p.frames.to_string());
+        for (m, v) in [
+            ("waving_kappa", p.waving_kappa),
+            ("pointing_kappa", p.pointing_kappa),
+            ("speaking_kappa", p.speaking_kappa),
+            ("distance_mean_abs_m", p.distance_mean_abs_m),
+            ("distance_icc", p.distance_icc),
+            ("angle_mean_abs_deg", p.angle_mean_abs_deg),
+            ("angle_icc", p.angle_icc),
+        ] {
+            row("person", &n, m, num(v));
+        }
+    }
+    for d in &r.recordings {
+        let n = format!("{} ({})", d.participant, d.recording_id);
+        row("recording", &n, "frames", d.frames.to_string());
+        row("recording", &n, "differ_l5", d.differ_l5.to_string());
+        row("recording", &n, "differ_l13", d.differ_l13.to_string());
+        for (k, under) in ["first", "second"].iter().enumerate() {
+            row(
+                "recording",
+                &n,
+                &format!("max_label_frame_{under}"),
+                d.max_label_frame[k].to_string(),
+            );
+            row(
+                "recording",
+                &n,
+                &format!("total_label_shifts_{under}"),
+                d.total_label_shifts[k].to_string(),
+            );
+            row(
+                "recording",
+                &n,
+                &format!("mean_label_frame_{under}"),
+                d.mean_label_frame[k].to_string(),
+            );
+        }
+    }
+    sheet.finish()
 }

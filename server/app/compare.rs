@@ -590,6 +590,7 @@ mod tests {
             video_title: "v".into(),
             video_kind: VideoKind::Animation,
             video_fps: 30.0,
+            annotation_id: None,
             scene_version: 1,
             metrics: metrics(&labels, 2, None),
         }

@@ -1,11 +1,11 @@
-//! Gaze labels of stored recordings: loads the scene's current version and the study's
+//! Gaze labels of stored recordings: loads the reference scene's current version and the study's
 //! current rule and labels every frame with the pure `gaze::labels`, on every request; each
 //! answer names both, so a result is never silently stale.
 
 use std::collections::HashMap;
 
 use crate::gaze::labels::{self, Label, LabelRule};
-use crate::ids::{RecordingId, StudyId, VideoId};
+use crate::ids::{AnnotationId, RecordingId, StudyId, VideoId};
 use crate::scene::{REGIONS, Rect, regions};
 use crate::store::recordings::{self, Recording};
 use crate::store::videos::{self, Video};
@@ -17,6 +17,8 @@ type Regions = Vec<[Option<Rect>; REGIONS]>;
 /// A video's dense regions under its current scene.
 pub(super) struct VideoScene {
     pub video: Video,
+    /// The reference annotation the scene is (none for a video never annotated).
+    pub annotation: Option<AnnotationId>,
     pub version: i64,
     pub scene: crate::scene::Scene,
     pub regions: Regions,
@@ -24,10 +26,11 @@ pub(super) struct VideoScene {
 
 pub(super) async fn video_scene(store: &Store, id: VideoId) -> Result<VideoScene, StoreError> {
     let video = videos::get(&store.db, id).await?;
-    let (version, scene) = scenes::get(&store.db, id).await?;
+    let (annotation, version, scene) = scenes::reference(&store.db, id).await?;
     let regions = regions(&scene, video.frame_count as u32);
     Ok(VideoScene {
         video,
+        annotation,
         version,
         scene,
         regions,
@@ -71,6 +74,7 @@ pub struct RecordingLabels {
     pub rule: LabelRule,
     /// The margin in video pixels for this recording.
     pub margin_px: f64,
+    pub annotation_id: Option<AnnotationId>,
     pub scene_version: i64,
     pub labels: Vec<Label>,
     pub frames: Vec<crate::gaze::GazeFrame>,
@@ -91,6 +95,7 @@ pub async fn recording_labels(
         video: vs.video,
         rule,
         margin_px: margin,
+        annotation_id: vs.annotation,
         scene_version: vs.version,
         labels,
         frames,
@@ -101,6 +106,7 @@ pub async fn recording_labels(
 pub struct Labelled {
     pub recording: Recording,
     pub video: Video,
+    pub annotation_id: Option<AnnotationId>,
     pub scene_version: i64,
     pub labels: Vec<Label>,
 }
@@ -122,6 +128,7 @@ pub async fn study_labels(
         out.push(Labelled {
             labels: labels::labels(&frames, &vs.regions, margin as f32),
             video: vs.video.clone(),
+            annotation_id: vs.annotation,
             scene_version: vs.version,
             recording: r,
         });

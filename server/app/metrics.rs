@@ -22,6 +22,8 @@ pub struct MetricsRow {
     pub video_kind: VideoKind,
     /// The video's frame rate: the metrics count frames, and frames / fps are seconds.
     pub video_fps: f64,
+    /// The annotation (the video's reference) and version whose regions labelled it.
+    pub annotation_id: Option<crate::ids::AnnotationId>,
     pub scene_version: i64,
     #[serde(flatten)]
     pub metrics: Metrics,
@@ -53,6 +55,7 @@ pub async fn study_metrics(
             video_title: l.video.title,
             video_kind: l.video.kind,
             video_fps: l.video.fps,
+            annotation_id: l.annotation_id,
             scene_version: l.scene_version,
             metrics: metrics(
                 &labels::indices(&l.labels, set),

@@ -8,6 +8,7 @@
 //! - `labels`: per-frame gaze labels under the study's rule and the scene's version;
 //! - `metrics`: the paper's gaze metrics per recording;
 //! - `areas`: interest-area reports from fixations over the scene's moving regions;
+//! - `annotations`: a video's annotation sets, who may read and edit which, assignments;
 //! - `agreement`: how far two annotations of a video's scene agree;
 //! - `compare`: group comparisons of the metrics;
 //! - `datasets`: training windows, dataset sizes, the windows models are compared on;
@@ -18,6 +19,7 @@
 //! - `training`: training runs and the paper's grid, checked, estimated and queued.
 
 pub mod agreement;
+pub mod annotations;
 pub mod areas;
 pub mod compare;
 pub mod datasets;
@@ -52,6 +54,9 @@ pub enum AppError {
     Parse(#[from] ParseError),
     #[error("this file was already imported into the study")]
     Duplicate(Vec<RecordingId>),
+    /// A row the caller may see but not change (another annotator's scene).
+    #[error("{0}")]
+    Forbidden(&'static str),
     /// A row of the study that is not there, or is another study's.
     #[error("{0} not found")]
     NotFound(&'static str),

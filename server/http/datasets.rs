@@ -53,23 +53,31 @@ struct Summary {
     per_class: Vec<(String, usize)>,
     /// (participant code, windows).
     per_participant: Vec<(String, usize)>,
+    /// The annotation (each video's reference) and version whose scenes made the windows.
+    scenes: Vec<crate::store::annotations::SceneUsed>,
 }
 
 async fn materialise(state: &AppState, d: &Dataset) -> HttpResult<Samples> {
     Ok(crate::app::datasets::dataset_samples(&state.store, d.study_id, &d.spec).await?)
 }
 
-fn summary(dataset: Dataset, s: &Samples) -> Summary {
+async fn summary(state: &AppState, dataset: Dataset, s: &Samples) -> HttpResult<Summary> {
     let names = dataset.spec.set.names();
-    Summary {
+    let scenes = crate::store::annotations::references(&state.store.db, dataset.study_id)
+        .await?
+        .into_iter()
+        .filter(|u| s.video.contains(&u.video_id))
+        .collect();
+    Ok(Summary {
         samples: s.len(),
         per_class: names
             .into_iter()
             .zip(s.per_class(dataset.spec.set.count()))
             .collect(),
         per_participant: s.per_participant(),
+        scenes,
         dataset,
-    }
+    })
 }
 
 #[utoipa::path(get, path = "/api/v1/studies/{study_id}/datasets", tag = "datasets",
@@ -94,7 +102,7 @@ async fn create_api(
 ) -> HttpResult<Response> {
     let d = app::datasets::create(&state.store, access.study.id, &new.name, new.spec).await?;
     let s = materialise(&state, &d).await?;
-    Ok((StatusCode::CREATED, Json(summary(d, &s))).into_response())
+    Ok((StatusCode::CREATED, Json(summary(&state, d, &s).await?)).into_response())
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
@@ -137,7 +145,7 @@ async fn get_api(
 ) -> HttpResult<Json<Summary>> {
     let d = find(&state, &access, id).await?;
     let s = materialise(&state, &d).await?;
-    Ok(Json(summary(d, &s)))
+    Ok(Json(summary(&state, d, &s).await?))
 }
 
 #[utoipa::path(delete, path = "/api/v1/studies/{study_id}/datasets/{dataset_id}", tag = "datasets",
@@ -388,6 +396,6 @@ async fn show_page(
         ctx: ctx.clone(),
         videos: videos::list(&state.store.db, access.study.id).await?,
         study: access.study,
-        summary: summary(d, &s),
+        summary: summary(&state, d, &s).await?,
     }))
 }

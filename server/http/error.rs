@@ -154,6 +154,7 @@ impl From<AppError> for HttpError {
                 HttpError::Invalid(Invalid::new("file", format!("cannot be read: {e}")))
             }
             AppError::NotFound(what) => HttpError::NotFound(what),
+            AppError::Forbidden(why) => HttpError::Forbidden(why),
             AppError::Infer(e) => e.into(),
             AppError::Internal(detail) => HttpError::Internal(detail),
             AppError::Duplicate(ids) => HttpError::Conflict(format!(

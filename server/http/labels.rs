@@ -58,6 +58,8 @@ struct Labels {
     rule: LabelRule,
     /// The rule's margin in this video's pixels.
     margin_px: f64,
+    /// The annotation (the video's reference) whose regions labelled it, and its version.
+    annotation_id: Option<crate::ids::AnnotationId>,
     scene_version: i64,
     /// Per frame: a label name, `none`, or null where the gaze is missing.
     frames: Vec<Option<String>>,
@@ -83,6 +85,7 @@ async fn labels_api(
             labels: set.names(),
             rule: l.rule,
             margin_px: l.margin_px,
+            annotation_id: l.annotation_id,
             scene_version: l.scene_version,
             frames: names,
         })

@@ -47,17 +47,22 @@ async fn add_api(
     access: StudyAccess<Manage>,
     Json(new): Json<NewMember>,
 ) -> HttpResult<(StatusCode, Json<User>)> {
-    let email = normalise_email(&new.email)?;
-    let user = users::find_by_email(&state.store.db, &email)
+    let user = account(&state, &new.email).await?;
+    members::add(&state.store.db, access.study.id, user.id).await?;
+    Ok((StatusCode::CREATED, Json(user)))
+}
+
+/// The account with this e-mail address, or why there is none.
+pub(super) async fn account(state: &AppState, email: &str) -> HttpResult<User> {
+    let email = normalise_email(email)?;
+    users::find_by_email(&state.store.db, &email)
         .await?
         .ok_or_else(|| {
             HttpError::Invalid(crate::study::Invalid::new(
                 "email",
                 "has no account; an admin creates accounts first",
             ))
-        })?;
-    members::add(&state.store.db, access.study.id, user.id).await?;
-    Ok((StatusCode::CREATED, Json(user)))
+        })
 }
 
 #[utoipa::path(delete, path = "/api/v1/studies/{study_id}/members/{user_id}", tag = "members",

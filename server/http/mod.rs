@@ -1,7 +1,9 @@
 //! The web service: JSON API under `/api/v1` and server-rendered pages, one file per
 //! resource. Handlers are thin: extract, call the domain and the store, render.
 
+mod annotations;
 mod areas;
+mod assignments;
 pub mod auth;
 mod datasets;
 mod deletion;
@@ -23,6 +25,7 @@ mod recordings;
 pub mod render;
 mod replay;
 mod respond;
+mod scene_access;
 mod scenes;
 mod session;
 mod studies;
@@ -146,6 +149,8 @@ fn routes() -> OpenApiRouter<AppState> {
         .merge(videos::routes())
         .merge(scenes::routes())
         .merge(versions::routes())
+        .merge(annotations::routes())
+        .merge(assignments::routes())
         .merge(recordings::routes())
         .merge(labels::routes())
         .merge(metrics::routes())

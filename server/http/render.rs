@@ -188,6 +188,11 @@ const ASSETS: &[(&str, &str, &[u8])] = &[
         include_bytes!("../../web/static/js/annotate.js"),
     ),
     (
+        "agreement.js",
+        "text/javascript; charset=utf-8",
+        include_bytes!("../../web/static/js/agreement.js"),
+    ),
+    (
         "timeline.js",
         "text/javascript; charset=utf-8",
         include_bytes!("../../web/static/js/timeline.js"),

@@ -13,11 +13,14 @@ use super::auth::{Annotate, StudyAccess, View};
 use super::download::Format;
 use super::error::{HttpError, HttpResult};
 use super::extract::{Json, Query};
+use super::scene_access::{SceneAccess, Target, kept, query_of, target};
 use super::versions::Versioned;
 use super::{AppState, download, upload};
-use crate::ids::VideoId;
+use crate::app::annotations::{self, Need};
+use crate::ids::{AnnotationId, VideoId};
 use crate::scene::cvat::CvatTrack;
 use crate::scene::{Edit, FEATURES, Scene, Slot, features, regions};
+use crate::store::annotations::Annotation;
 use crate::store::scenes::SaveKind;
 use crate::store::{scenes, videos};
 use crate::study::Invalid;
@@ -43,19 +46,17 @@ struct Which {
 
 /// The scene's tracks as CVAT for video 1.1 XML: the current version, or a kept one.
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene/cvat", tag = "scenes",
-    params(("video_id" = i64, Path), Which), responses((status = 200, content_type = "application/xml"), (status = 404)))]
+    params(("video_id" = i64, Path), Which, Target), responses((status = 200, content_type = "application/xml"), (status = 404)))]
 async fn export_cvat(
     State(state): State<AppState>,
-    access: StudyAccess<View>,
+    on: SceneAccess<View>,
     Query(which): Query<Which>,
 ) -> HttpResult<Response> {
-    let id = VideoId(access.target);
+    let id = on.video();
     let video = videos::get(&state.store.db, id).await?;
     let scene = match which.version {
-        None => scenes::get(&state.store.db, id).await?.1,
-        Some(v) => scenes::version(&state.store.db, id, v)
-            .await
-            .map_err(HttpError::not_found("version"))?,
+        None => on.current(&state).await?.1,
+        Some(v) => kept(&state, &on.access, v).await?.1,
     };
     let xml = crate::scene::cvat::export(
         &scene,
@@ -101,10 +102,10 @@ async fn read_cvat(path: PathBuf) -> HttpResult<Vec<CvatTrack>> {
 /// attributes (`waving`, `distance_m`, …).
 #[utoipa::path(post, path = "/api/v1/videos/{video_id}/scene/cvat", tag = "scenes",
     request_body(content = upload::FileBody, content_type = "application/xml", description = "the CVAT for video 1.1 export"),
-    params(("video_id" = i64, Path), CvatImport), responses((status = 200, body = CvatImported), (status = 409), (status = 413), (status = 422)))]
+    params(("video_id" = i64, Path), CvatImport, Target), responses((status = 200, body = CvatImported), (status = 409), (status = 413), (status = 422)))]
 async fn import_cvat(
     State(state): State<AppState>,
-    access: StudyAccess<Annotate>,
+    on: SceneAccess<Annotate>,
     Query(q): Query<CvatImport>,
     request: Request,
 ) -> HttpResult<Json<CvatImported>> {
@@ -117,45 +118,52 @@ async fn import_cvat(
     };
     let tracks = read_cvat(file.path().to_owned()).await?;
     drop(file);
-    let (_, current) = scenes::get(&state.store.db, VideoId(access.target)).await?;
-    let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(current);
-    let saved = save(&state, &access, q.version, scene, SaveKind::Import).await?;
+    let (_, now) = on.current(&state).await?;
+    let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(now);
+    let saved = save(&state, &on, q.version, scene, SaveKind::Import).await?;
     Ok(Json(CvatImported {
         version: saved.0.version,
         report,
     }))
 }
 
+/// The reference scene (labels, metrics and datasets use it), or with `annotation` one of
+/// the video's annotations the caller may read.
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene", tag = "scenes",
-    params(("video_id" = i64, Path)), responses((status = 200, body = Versioned)))]
+    params(("video_id" = i64, Path), Target), responses((status = 200, body = Versioned), (status = 404)))]
 async fn get_scene(
     State(state): State<AppState>,
-    access: StudyAccess<View>,
+    on: SceneAccess<View>,
 ) -> HttpResult<Json<Versioned>> {
-    let (version, scene) = scenes::get(&state.store.db, VideoId(access.target)).await?;
-    Ok(Json(Versioned { version, scene }))
+    let (version, scene) = on.current(&state).await?;
+    Ok(Json(Versioned {
+        version,
+        scene,
+        annotation_id: on.open.map(|a| a.id),
+    }))
 }
 
-/// Replaces the scene. The body names the version it was edited from; if someone saved
-/// since, the answer is 409 and nothing changes. A bad document is refused whole.
+/// Replaces the scene (the reference, or the caller's own `annotation`). The body names
+/// the version it was edited from; if someone saved since, the answer is 409 and nothing
+/// changes. A bad document is refused whole; another annotator's annotation is 403.
 #[utoipa::path(put, path = "/api/v1/videos/{video_id}/scene", tag = "scenes", request_body = Versioned,
-    params(("video_id" = i64, Path)), responses((status = 200, body = Versioned), (status = 409), (status = 422)))]
+    params(("video_id" = i64, Path), Target), responses((status = 200, body = Versioned), (status = 403), (status = 409), (status = 422)))]
 async fn put_scene(
     State(state): State<AppState>,
-    access: StudyAccess<Annotate>,
+    on: SceneAccess<Annotate>,
     Json(body): Json<Versioned>,
 ) -> HttpResult<Json<Versioned>> {
-    save(&state, &access, body.version, body.scene, SaveKind::Save).await
+    save(&state, &on, body.version, body.scene, SaveKind::Save).await
 }
 
 async fn save(
     state: &AppState,
-    access: &StudyAccess<Annotate>,
+    on: &SceneAccess<Annotate>,
     version: i64,
     scene: Scene,
     kind: SaveKind,
 ) -> HttpResult<Json<Versioned>> {
-    let id = VideoId(access.target);
+    let id = on.video();
     let video = videos::get(&state.store.db, id).await?;
     let scene = scene
         .validate(
@@ -164,8 +172,21 @@ async fn save(
             video.frame_count as u32,
         )
         .map_err(|e| Invalid::new("scene", e.to_string()))?;
-    let version = scenes::put(&state.store.db, id, version, &scene, access.user.id, kind).await?;
-    Ok(Json(Versioned { version, scene }))
+    let (annotation, version) = scenes::put(
+        &state.store.db,
+        id,
+        on.open.as_ref().map(|a| a.id),
+        version,
+        &scene,
+        on.access.user.id,
+        kind,
+    )
+    .await?;
+    Ok(Json(Versioned {
+        version,
+        scene,
+        annotation_id: Some(annotation),
+    }))
 }
 
 #[derive(Deserialize, utoipa::ToSchema)]
@@ -178,23 +199,23 @@ struct Edits {
 /// Small edits for autosave (set or delete a keyframe or state keyframe), applied to the
 /// stored scene of `version`: cheap to send, and refused with 409 when someone saved since.
 #[utoipa::path(patch, path = "/api/v1/videos/{video_id}/scene", tag = "scenes", request_body = Edits,
-    params(("video_id" = i64, Path)), responses((status = 200, body = Versioned), (status = 409), (status = 422)))]
+    params(("video_id" = i64, Path), Target), responses((status = 200, body = Versioned), (status = 403), (status = 409), (status = 422)))]
 async fn patch_scene(
     State(state): State<AppState>,
-    access: StudyAccess<Annotate>,
+    on: SceneAccess<Annotate>,
     Json(body): Json<Edits>,
 ) -> HttpResult<Json<Versioned>> {
-    let (current, mut scene) = scenes::get(&state.store.db, VideoId(access.target)).await?;
+    let (now, mut scene) = on.current(&state).await?;
     // Stale edits are refused before they are tried on a scene they were not made for.
-    if current != body.version {
-        return Err(scenes::stale(current, body.version).into());
+    if now != body.version {
+        return Err(scenes::stale(now, body.version).into());
     }
     for edit in body.edits {
         scene
             .apply(edit)
             .map_err(|e| Invalid::new("edits", e.to_string()))?;
     }
-    save(&state, &access, body.version, scene, SaveKind::Autosave).await
+    save(&state, &on, body.version, scene, SaveKind::Autosave).await
 }
 
 #[derive(Deserialize, utoipa::IntoParams)]
@@ -298,26 +319,100 @@ struct AnnotatePage {
     video: crate::store::videos::Video,
     /// (code, words) per slot, in L13 order.
     slots: Vec<(String, String)>,
-    /// The scene's kept versions, newest first (the history panel).
+    /// The annotation open here (none: the video's first save starts its reference).
+    open: Option<Annotation>,
+    /// `?annotation=N` for the open annotation's URLs (empty for the reference-to-be).
+    query: String,
+    /// Whether the caller may change it; otherwise the page only shows it.
+    editable: bool,
+    /// The caller's own annotation, when the one open is someone else's.
+    own: Option<Annotation>,
+    /// Whether the annotation open is the caller's.
+    mine: bool,
+    /// The open annotation's id (0: none).
+    open_id: i64,
+    /// The annotations the caller may see, for the switcher.
+    annotations: Vec<Annotation>,
+    /// Another annotation drawn read-only over this one (dashed), and its scene's URL.
+    compare: Option<(Annotation, String)>,
+    /// The frame to open at.
+    frame: i64,
+    manager: bool,
+    /// The open annotation's kept versions, newest first (the history panel).
     versions: Vec<super::versions::VersionRow>,
 }
 
+#[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+struct AnnotateQuery {
+    /// The annotation to open: the caller's own (annotators) or the reference without it.
+    annotation: Option<AnnotationId>,
+    /// Another annotation to draw dashed and read-only beside it.
+    compare: Option<AnnotationId>,
+    /// The frame to open at.
+    frame: Option<i64>,
+}
+
 /// The annotator: the video with a drawing overlay, per-track timelines, the persons'
-/// states, keyboard control and autosave through `PATCH …/scene`.
+/// states, keyboard control and autosave through `PATCH …/scene`; another annotation can
+/// be drawn over it, dashed and read-only (`compare`).
 #[utoipa::path(get, path = "/videos/{video_id}/annotate", tag = "pages",
-    params(("video_id" = i64, Path)), responses((status = 200)))]
+    params(("video_id" = i64, Path), AnnotateQuery), responses((status = 200), (status = 404)))]
 async fn annotate_page(
     State(state): State<AppState>,
     access: StudyAccess<Annotate>,
+    Query(q): Query<AnnotateQuery>,
     ctx: crate::http::render::PageCtx,
 ) -> HttpResult<Response> {
-    let video = videos::get(&state.store.db, VideoId(access.target)).await?;
+    let id = VideoId(access.target);
+    let video = videos::get(&state.store.db, id).await?;
+    let manager = access.user.role.runs_studies();
+    let own = crate::store::annotations::of_owner(&state.store.db, id, access.user.id).await?;
+    let open = match (q.annotation, &own) {
+        (Some(n), _) => target(&state, &access, Some(n), Need::Read).await?,
+        (None, Some(own)) if !manager => Some(own.clone()),
+        (None, _) => target(&state, &access, None, Need::Read).await?,
+    };
+    let editable = open
+        .as_ref()
+        .is_none_or(|a| annotations::may(&access.user, a, Need::Edit));
+    let compare = match q.compare {
+        Some(n) => {
+            let other = target(&state, &access, Some(n), Need::Read)
+                .await?
+                .ok_or(HttpError::NotFound("annotation"))?;
+            let url = format!("/api/v1/videos/{id}/scene?annotation={n}");
+            Some((other, url))
+        }
+        None => None,
+    };
+    let versions = match &open {
+        Some(a) => super::versions::rows(&state, a.id).await?,
+        None => Vec::new(),
+    };
+    let mine = open
+        .as_ref()
+        .is_some_and(|a| a.owner_id == Some(access.user.id));
+    let own = own.filter(|o| open.as_ref().is_none_or(|a| a.id != o.id));
     Ok(ctx.ok(&AnnotatePage {
         ctx: ctx.clone(),
+        annotations: annotations::visible(&state.store, &access.user, id).await?,
         study: access.study,
+        frame: q
+            .frame
+            .unwrap_or(0)
+            .clamp(0, (video.frame_count - 1).max(0)),
         video,
         slots: Slot::ALL.iter().map(|s| (s.name(), s.title())).collect(),
-        versions: super::versions::rows(&state, VideoId(access.target)).await?,
+        query: query_of(open.as_ref()),
+        open_id: open.as_ref().map_or(0, |a| a.id.0),
+        open,
+        editable,
+        own,
+        mine,
+        compare,
+        manager,
+        versions,
     }))
 }
 
@@ -336,6 +431,8 @@ struct CvatPage {
     ctx: crate::http::render::PageCtx,
     study: crate::store::studies::Study,
     video: crate::store::videos::Video,
+    /// `?annotation=N` of the annotation imported into (empty: the reference).
+    query: String,
     version: i64,
     slots: Vec<String>,
     rows: Vec<CvatRow>,
@@ -350,13 +447,12 @@ type CvatRead = Result<(Vec<CvatTrack>, String), String>;
 
 async fn cvat_form(
     state: &AppState,
-    access: StudyAccess<Annotate>,
+    on: SceneAccess<Annotate>,
     ctx: crate::http::render::PageCtx,
     read: Option<CvatRead>,
 ) -> HttpResult<Response> {
-    let id = VideoId(access.target);
-    let video = videos::get(&state.store.db, id).await?;
-    let (version, _) = scenes::get(&state.store.db, id).await?;
+    let video = videos::get(&state.store.db, on.video()).await?;
+    let (version, _) = on.current(state).await?;
     let (rows, error, upload) = match read {
         None => (Vec::new(), None, String::new()),
         Some(read) => match read {
@@ -388,7 +484,8 @@ async fn cvat_form(
     };
     let page = CvatPage {
         ctx: ctx.clone(),
-        study: access.study,
+        query: on.query(),
+        study: on.access.study,
         video,
         version,
         slots: Slot::ALL.iter().map(|s| s.name()).collect(),
@@ -401,21 +498,21 @@ async fn cvat_form(
 
 /// Import from CVAT, step 1: choose the "CVAT for video 1.1" export.
 #[utoipa::path(get, path = "/videos/{video_id}/cvat", tag = "pages",
-    params(("video_id" = i64, Path)), responses((status = 200)))]
+    params(("video_id" = i64, Path), Target), responses((status = 200), (status = 403)))]
 async fn cvat_page(
     State(state): State<AppState>,
-    access: StudyAccess<Annotate>,
+    on: SceneAccess<Annotate>,
     ctx: crate::http::render::PageCtx,
 ) -> HttpResult<Response> {
-    cvat_form(&state, access, ctx, None).await
+    cvat_form(&state, on, ctx, None).await
 }
 
 /// Step 2: each CVAT track with the slot guessed from its name, to confirm or change.
 #[utoipa::path(post, path = "/videos/{video_id}/cvat", tag = "pages",
-    params(("video_id" = i64, Path)), responses((status = 200), (status = 422)))]
+    params(("video_id" = i64, Path), Target), responses((status = 200), (status = 403), (status = 422)))]
 async fn cvat_preview_page(
     State(state): State<AppState>,
-    access: StudyAccess<Annotate>,
+    on: SceneAccess<Annotate>,
     ctx: crate::http::render::PageCtx,
     request: Request,
 ) -> HttpResult<Response> {
@@ -425,15 +522,15 @@ async fn cvat_preview_page(
         Err(HttpError::Invalid(invalid)) => Err(invalid.message),
         Err(e) => return Err(e),
     };
-    cvat_form(&state, access, ctx, Some(read)).await
+    cvat_form(&state, on, ctx, Some(read)).await
 }
 
 /// Step 3: import with the chosen mapping, then back to the annotator.
 #[utoipa::path(post, path = "/videos/{video_id}/cvat/import", tag = "pages",
-    params(("video_id" = i64, Path)), responses((status = 303), (status = 409), (status = 422)))]
+    params(("video_id" = i64, Path), Target), responses((status = 303), (status = 403), (status = 409), (status = 422)))]
 async fn cvat_import_page(
     State(state): State<AppState>,
-    access: StudyAccess<Annotate>,
+    on: SceneAccess<Annotate>,
     super::extract::Form(form): super::extract::Form<std::collections::BTreeMap<String, String>>,
 ) -> HttpResult<Response> {
     let version: i64 = form
@@ -454,9 +551,9 @@ async fn cvat_import_page(
         .filter_map(|(k, v)| Some((k.strip_prefix("map.")?.to_owned(), v.clone())))
         .collect();
     let tracks = read_cvat(kept.clone()).await?;
-    let (_, current) = scenes::get(&state.store.db, VideoId(access.target)).await?;
-    let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(current);
-    save(&state, &access, version, scene, SaveKind::Import).await?;
+    let (_, now) = on.current(&state).await?;
+    let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(now);
+    save(&state, &on, version, scene, SaveKind::Import).await?;
     // Imported: the kept file has served its purpose (a failed save keeps it for a retry).
     let _ = tokio::fs::remove_file(&kept).await;
     let mut message = format!("Imported {} track(s) from CVAT.", report.imported_tracks);
@@ -464,7 +561,7 @@ async fn cvat_import_page(
         message.push_str(&format!(" Left out: {}.", report.skipped.join("; ")));
     }
     Ok(crate::http::render::redirect(
-        &format!("/videos/{}/annotate", access.target),
+        &format!("/videos/{}/annotate{}", on.video(), on.query()),
         Some(&message),
     ))
 }

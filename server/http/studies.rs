@@ -86,6 +86,15 @@ async fn delete_api(
 struct HomePage {
     ctx: PageCtx,
     studies: Vec<Study>,
+    /// The caller's assignments ("my videos"), unfinished first.
+    assigned: Vec<crate::store::assignments::Assignment>,
+    annotator: bool,
+}
+
+impl HomePage {
+    fn states() -> &'static [crate::study::AssignmentState] {
+        crate::study::AssignmentState::ALL
+    }
 }
 
 #[utoipa::path(get, path = "/", tag = "pages", responses((status = 200, description = "the studies you work on")))]
@@ -98,6 +107,8 @@ async fn home_page(
     Ok(ctx.ok(&HomePage {
         ctx: ctx.clone(),
         studies,
+        assigned: crate::store::assignments::of_user(&state.store.db, user.id).await?,
+        annotator: !user.role.runs_studies(),
     }))
 }
 

@@ -9,11 +9,13 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 use super::AppState;
-use super::auth::{Annotate, StudyAccess, View};
+use super::auth::{Annotate, Manage, StudyAccess, View};
 use super::error::{HttpError, HttpResult};
 use super::extract::{Json, Path};
 use super::render::{redirect, utc_minute};
-use crate::ids::VideoId;
+use super::scene_access::{SceneAccess, Target, kept, query_of, target};
+use crate::app::annotations::Need;
+use crate::ids::{AnnotationId, VideoId};
 use crate::store::scenes::{self, SceneVersion};
 
 /// A scene document and the version it is (or is based on).
@@ -22,6 +24,10 @@ pub(super) struct Versioned {
     /// The version this document is based on (0 for a video never annotated).
     pub(super) version: i64,
     pub(super) scene: crate::scene::Scene,
+    /// The annotation it is (none for a video never annotated; ignored in a request: the
+    /// `annotation` parameter names it).
+    #[serde(default)]
+    pub(super) annotation_id: Option<AnnotationId>,
 }
 
 pub fn routes() -> OpenApiRouter<AppState> {
@@ -48,7 +54,7 @@ struct ManyQuery {
     responses((status = 200, body = crate::scene::agreement::ManyAgreement), (status = 404), (status = 422)))]
 async fn agreement_many_api(
     State(state): State<AppState>,
-    access: StudyAccess<View>,
+    access: StudyAccess<Manage>,
     super::extract::Query(q): super::extract::Query<ManyQuery>,
 ) -> HttpResult<Json<crate::scene::agreement::ManyAgreement>> {
     let versions = q
@@ -84,7 +90,7 @@ struct AgreementQuery {
     responses((status = 200, body = crate::app::agreement::VersionAgreement), (status = 404)))]
 async fn agreement_api(
     State(state): State<AppState>,
-    access: StudyAccess<View>,
+    access: StudyAccess<Manage>,
     super::extract::Query(q): super::extract::Query<AgreementQuery>,
 ) -> HttpResult<Json<crate::app::agreement::VersionAgreement>> {
     Ok(Json(
@@ -92,17 +98,18 @@ async fn agreement_api(
     ))
 }
 
-/// The kept versions, newest first: explicit saves, imports and restores each, the
-/// autosave's edits one per minute of editing.
+/// The kept versions of the reference (or of `annotation`), newest first: explicit saves,
+/// imports, copies and restores each, the autosave's edits one per minute of editing.
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/scene/versions", tag = "scenes",
-    params(("video_id" = i64, Path)), responses((status = 200, body = [SceneVersion])))]
+    params(("video_id" = i64, Path), Target), responses((status = 200, body = [SceneVersion]), (status = 404)))]
 async fn list_api(
     State(state): State<AppState>,
-    access: StudyAccess<View>,
+    on: SceneAccess<View>,
 ) -> HttpResult<Json<Vec<SceneVersion>>> {
-    Ok(Json(
-        scenes::versions(&state.store.db, VideoId(access.target)).await?,
-    ))
+    Ok(Json(match on.open {
+        Some(a) => scenes::versions(&state.store.db, a.id).await?,
+        None => Vec::new(),
+    }))
 }
 
 /// One kept version's scene (CVAT XML: `…/scene/cvat?version=`).
@@ -113,10 +120,12 @@ async fn get_api(
     access: StudyAccess<View>,
     Path((_, version)): Path<(i64, i64)>,
 ) -> HttpResult<Json<Versioned>> {
-    let scene = scenes::version(&state.store.db, VideoId(access.target), version)
-        .await
-        .map_err(HttpError::not_found("version"))?;
-    Ok(Json(Versioned { version, scene }))
+    let (a, scene) = kept(&state, &access, version).await?;
+    Ok(Json(Versioned {
+        version,
+        scene,
+        annotation_id: Some(a.id),
+    }))
 }
 
 /// Makes a kept version current again, saved as a new version; the answer is the scene as
@@ -128,15 +137,22 @@ async fn restore_api(
     access: StudyAccess<Annotate>,
     Path((_, version)): Path<(i64, i64)>,
 ) -> HttpResult<Json<Versioned>> {
-    let (version, scene) = restore(&state, &access, version).await?;
-    Ok(Json(Versioned { version, scene }))
+    let (a, version, scene) = restore(&state, &access, version).await?;
+    Ok(Json(Versioned {
+        version,
+        scene,
+        annotation_id: Some(a),
+    }))
 }
 
+/// Restores a kept version into its annotation, when the caller may edit that.
 async fn restore(
     state: &AppState,
     access: &StudyAccess<Annotate>,
     version: i64,
-) -> HttpResult<(i64, crate::scene::Scene)> {
+) -> HttpResult<(AnnotationId, i64, crate::scene::Scene)> {
+    let (a, _) = kept(state, access, version).await?;
+    target(state, access, Some(a.id), Need::Edit).await?;
     scenes::restore(
         &state.store.db,
         VideoId(access.target),
@@ -155,9 +171,14 @@ async fn restore_page(
     access: StudyAccess<Annotate>,
     Path((_, version)): Path<(i64, i64)>,
 ) -> HttpResult<Response> {
-    let (new, _) = restore(&state, &access, version).await?;
+    let (a, new, _) = restore(&state, &access, version).await?;
+    let open = crate::store::annotations::get(&state.store.db, a).await?;
     Ok(redirect(
-        &format!("/videos/{}/annotate", access.target),
+        &format!(
+            "/videos/{}/annotate{}",
+            access.target,
+            query_of(Some(&open))
+        ),
         Some(&format!(
             "Version {version} restored as version {new}. The versions since are kept in the history."
         )),
@@ -174,9 +195,12 @@ pub(super) struct VersionRow {
     pub when: String,
 }
 
-/// The history panel's rows, newest first (the first is the current scene).
-pub(super) async fn rows(state: &AppState, video: VideoId) -> HttpResult<Vec<VersionRow>> {
-    Ok(scenes::versions(&state.store.db, video)
+/// The history panel's rows of an annotation, newest first (the first is its current scene).
+pub(super) async fn rows(
+    state: &AppState,
+    annotation: AnnotationId,
+) -> HttpResult<Vec<VersionRow>> {
+    Ok(scenes::versions(&state.store.db, annotation)
         .await?
         .into_iter()
         .map(|v| VersionRow {

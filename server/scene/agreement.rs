@@ -29,6 +29,48 @@ pub struct SlotAgreement {
     /// Mean distance between the boxes' centres, video pixels and degrees of visual angle.
     pub centre_px_mean: Option<f64>,
     pub centre_deg_mean: Option<f64>,
+    /// Where the two disagree, as stretches of frames in order: the disagreement timeline.
+    pub disagreements: Vec<Stretch>,
+}
+
+/// How two annotations disagree about a slot on a frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Disagreement {
+    /// Only the first has the box.
+    OnlyFirst,
+    /// Only the second has the box.
+    OnlySecond,
+    /// Both have it, overlapping less than half (IoU < 0.5).
+    LowOverlap,
+}
+
+/// Consecutive frames `from..to` (end excluded) of one kind of disagreement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+pub struct Stretch {
+    pub from: usize,
+    pub to: usize,
+    pub kind: Disagreement,
+}
+
+/// IoU under which two boxes of a slot count as disagreeing on the timeline.
+pub const LOW_OVERLAP: f64 = 0.5;
+
+/// Runs of equal disagreement, frame by frame (`None`: they agree).
+fn stretches(per_frame: &[Option<Disagreement>]) -> Vec<Stretch> {
+    let mut out: Vec<Stretch> = Vec::new();
+    for (k, d) in per_frame.iter().enumerate() {
+        let Some(kind) = *d else { continue };
+        match out.last_mut() {
+            Some(last) if last.to == k && last.kind == kind => last.to = k + 1,
+            _ => out.push(Stretch {
+                from: k,
+                to: k + 1,
+                kind,
+            }),
+        }
+    }
+    out
 }
 
 /// One person's state agreement.
@@ -227,7 +269,14 @@ fn slot_agreement(
     let (mut both, mut either, mut neither) = (0, 0, 0);
     let (mut ious, mut centres) = (Vec::new(), Vec::new());
     let (mut pa, mut pb) = (Vec::new(), Vec::new());
+    let mut per_frame = Vec::with_capacity(ra.len());
     for (x, y) in ra.iter().zip(rb) {
+        per_frame.push(match (&x[i], &y[i]) {
+            (Some(a), Some(b)) => (iou(a, b) < LOW_OVERLAP).then_some(Disagreement::LowOverlap),
+            (Some(_), None) => Some(Disagreement::OnlyFirst),
+            (None, Some(_)) => Some(Disagreement::OnlySecond),
+            (None, None) => None,
+        });
         match (&x[i], &y[i]) {
             (Some(a), Some(b)) => {
                 both += 1;
@@ -255,6 +304,7 @@ fn slot_agreement(
         iou_at_least_75: share(&ious, 0.75),
         centre_px_mean,
         centre_deg_mean: centre_px_mean.zip(deg_per_px).map(|(px, d)| px * d),
+        disagreements: stretches(&per_frame),
     }
 }
 
@@ -309,6 +359,15 @@ mod tests {
         assert!((body.centre_deg_mean.unwrap() - 1.0).abs() < 1e-6);
         // po = 0.9; chance = 0.6 · 0.5 + 0.4 · 0.5 = 0.5; κ = 0.8.
         assert!((body.presence_kappa.unwrap() - 0.8).abs() < 1e-9);
+        assert_eq!(
+            body.disagreements,
+            [Stretch {
+                from: 0,
+                to: 10,
+                kind: Disagreement::OnlyFirst
+            }],
+            "the late start is the one disagreement; the shifted box still overlaps by 2/3"
+        );
         assert_eq!(
             r.slots[1].presence_kappa, None,
             "no hand in either: undefined"

@@ -1,6 +1,8 @@
 //! Database access (SQLite through sqlx) and content-addressed file storage. Queries live
 //! beside the aggregate they serve, one file each.
 
+pub mod annotations;
+pub mod assignments;
 pub mod blobs;
 pub mod datasets;
 pub mod jobs;

@@ -1,13 +1,13 @@
-//! Scene documents, versioned for optimistic concurrency, with every saved version kept
-//! (`scene_versions`): a save never destroys the work before it.
+//! Scene documents, one per annotation (`annotations`), versioned for optimistic
+//! concurrency, with every saved version kept (`scene_versions`): a save never destroys the
+//! work before it. Version numbers count per video, so one names an annotation's state.
 
 use serde::Serialize;
 use sqlx::{Sqlite, SqlitePool, Transaction};
 
-use super::{StoreError, StoreResult, now};
-use crate::ids::{UserId, VideoId};
+use super::{StoreError, StoreResult, annotations, now};
+use crate::ids::{AnnotationId, UserId, VideoId};
 use crate::scene::Scene;
-
 /// How a version came to be.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -20,6 +20,8 @@ pub enum SaveKind {
     Import,
     /// An earlier version made current again.
     Restore,
+    /// A new annotation started from another's scene.
+    Copy,
 }
 
 impl SaveKind {
@@ -29,6 +31,7 @@ impl SaveKind {
             SaveKind::Save => "save",
             SaveKind::Import => "import",
             SaveKind::Restore => "restore",
+            SaveKind::Copy => "copy",
         }
     }
 }
@@ -36,14 +39,35 @@ impl SaveKind {
 /// How long an autosave version keeps absorbing the same annotator's next edits.
 const AUTOSAVE_WINDOW_S: i64 = 60;
 
-/// The stored scene and its version; a video never annotated has the empty scene, version 0.
+/// The reference scene and its version; a video never annotated has the empty scene,
+/// version 0.
 pub async fn get(db: &SqlitePool, video: VideoId) -> StoreResult<(i64, Scene)> {
-    let row: Option<(i64, sqlx::types::Json<Scene>)> =
-        sqlx::query_as("SELECT version, document FROM scenes WHERE video_id = ?")
-            .bind(video)
-            .fetch_optional(db)
+    let (_, version, scene) = reference(db, video).await?;
+    Ok((version, scene))
+}
+
+/// The reference annotation (none for a video never annotated), its version and scene.
+pub async fn reference(
+    db: &SqlitePool,
+    video: VideoId,
+) -> StoreResult<(Option<AnnotationId>, i64, Scene)> {
+    let row: Option<(AnnotationId, i64, sqlx::types::Json<Scene>)> = sqlx::query_as(
+        "SELECT id, version, document FROM annotations WHERE video_id = ? AND is_reference = 1",
+    )
+    .bind(video)
+    .fetch_optional(db)
+    .await?;
+    Ok(row.map_or((None, 0, Scene::default()), |(id, v, d)| (Some(id), v, d.0)))
+}
+
+/// One annotation's current scene and version.
+pub async fn of_annotation(db: &SqlitePool, id: AnnotationId) -> StoreResult<(i64, Scene)> {
+    let (version, document): (i64, sqlx::types::Json<Scene>) =
+        sqlx::query_as("SELECT version, document FROM annotations WHERE id = ?")
+            .bind(id)
+            .fetch_one(db)
             .await?;
-    Ok(row.map_or((0, Scene::default()), |(v, d)| (v, d.0)))
+    Ok((version, document.0))
 }
 
 /// The answer to an edit of `expected` when the stored scene is at `current`.
@@ -53,87 +77,125 @@ pub fn stale(current: i64, expected: i64) -> StoreError {
     ))
 }
 
-/// Saves `scene` if the stored version is still `expected`; answers the new version.
+/// Saves `scene` into the annotation, or, without one, as the video's first annotation
+/// (its reference, `by`'s own), if the stored version is still `expected`; answers the
+/// annotation and its new version. A save by an assignee whose video is to do marks it in
+/// progress.
 pub async fn put(
     db: &SqlitePool,
     video: VideoId,
+    annotation: Option<AnnotationId>,
     expected: i64,
     scene: &Scene,
     by: UserId,
     kind: SaveKind,
-) -> StoreResult<i64> {
+) -> StoreResult<(AnnotationId, i64)> {
     let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
-    let current = current_version(&mut tx, video).await?;
+    let (id, current) = match annotation {
+        Some(id) => (id, current_version(&mut tx, video, id).await?),
+        None => {
+            // Someone started the video's annotation since the caller looked: theirs is
+            // not written into unseen.
+            let started: Option<i64> = sqlx::query_scalar(
+                "SELECT version FROM annotations WHERE video_id = ? AND is_reference = 1",
+            )
+            .bind(video)
+            .fetch_optional(&mut *tx)
+            .await?;
+            if let Some(current) = started {
+                return Err(stale(current.max(1), expected));
+            }
+            (annotations::insert(&mut tx, video, by).await?, 0)
+        }
+    };
     if current != expected {
         return Err(stale(current, expected));
     }
-    let version = write(&mut tx, video, current, scene, by, kind).await?;
+    let version = write(&mut tx, video, id, current, scene, by, kind).await?;
+    sqlx::query(
+        "UPDATE assignments SET state = 'in_progress', updated_at = ?
+         WHERE video_id = ? AND user_id = ? AND state = 'to_do'",
+    )
+    .bind(now())
+    .bind(video)
+    .bind(by)
+    .execute(&mut *tx)
+    .await?;
     tx.commit().await?;
-    Ok(version)
+    Ok((id, version))
 }
 
-/// Makes an earlier version current again, as a new version (nothing is rewritten).
+/// Makes an earlier version current again in the annotation it belongs to, as a new
+/// version (nothing is rewritten).
 pub async fn restore(
     db: &SqlitePool,
     video: VideoId,
     version: i64,
     by: UserId,
-) -> StoreResult<(i64, Scene)> {
+) -> StoreResult<(AnnotationId, i64, Scene)> {
     let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
-    let scene: sqlx::types::Json<Scene> = sqlx::query_scalar(
-        "SELECT document FROM scene_versions WHERE video_id = ? AND version = ?",
+    let (id, scene): (AnnotationId, sqlx::types::Json<Scene>) = sqlx::query_as(
+        "SELECT annotation_id, document FROM scene_versions WHERE video_id = ? AND version = ?",
     )
     .bind(video)
     .bind(version)
     .fetch_optional(&mut *tx)
     .await?
     .ok_or(StoreError::NotFound)?;
-    let current = current_version(&mut tx, video).await?;
-    let new = write(&mut tx, video, current, &scene.0, by, SaveKind::Restore).await?;
+    let current = current_version(&mut tx, video, id).await?;
+    let new = write(&mut tx, video, id, current, &scene.0, by, SaveKind::Restore).await?;
     tx.commit().await?;
-    Ok((new, scene.0))
+    Ok((id, new, scene.0))
 }
 
-async fn current_version(tx: &mut Transaction<'_, Sqlite>, video: VideoId) -> StoreResult<i64> {
-    Ok(
-        sqlx::query_scalar("SELECT version FROM scenes WHERE video_id = ?")
-            .bind(video)
-            .fetch_optional(&mut **tx)
-            .await?
-            .unwrap_or(0),
-    )
-}
-
-/// Writes `scene` as the version after `current`, and into the history: a new version, or,
-/// for an autosave within a minute of the same annotator's last one, that one brought up
-/// to date.
-async fn write(
+async fn current_version(
     tx: &mut Transaction<'_, Sqlite>,
     video: VideoId,
+    id: AnnotationId,
+) -> StoreResult<i64> {
+    sqlx::query_scalar("SELECT version FROM annotations WHERE id = ? AND video_id = ?")
+        .bind(id)
+        .bind(video)
+        .fetch_optional(&mut **tx)
+        .await?
+        .ok_or(StoreError::NotFound)
+}
+
+/// Writes `scene` as the annotation's version after `current` (numbered after every
+/// version of the video), and into the history: a new version, or, for an autosave within
+/// a minute of the same annotator's last one, that one brought up to date.
+pub(super) async fn write(
+    tx: &mut Transaction<'_, Sqlite>,
+    video: VideoId,
+    annotation: AnnotationId,
     current: i64,
     scene: &Scene,
     by: UserId,
     kind: SaveKind,
 ) -> StoreResult<i64> {
-    let (version, t) = (current + 1, now());
-    let document = sqlx::types::Json(scene);
-    sqlx::query(
-        "INSERT INTO scenes (video_id, version, document, updated_by, updated_at) VALUES (?, ?, ?, ?, ?)
-         ON CONFLICT (video_id) DO UPDATE SET version = excluded.version, document = excluded.document,
-             updated_by = excluded.updated_by, updated_at = excluded.updated_at",
+    let last: i64 = sqlx::query_scalar(
+        "SELECT coalesce(max(version), 0) FROM scene_versions WHERE video_id = ?",
     )
     .bind(video)
+    .fetch_one(&mut **tx)
+    .await?;
+    let (version, t) = (last.max(current) + 1, now());
+    let document = sqlx::types::Json(scene);
+    sqlx::query(
+        "UPDATE annotations SET version = ?, document = ?, updated_by = ?, updated_at = ? WHERE id = ?",
+    )
     .bind(version)
     .bind(document)
     .bind(by)
     .bind(t)
+    .bind(annotation)
     .execute(&mut **tx)
     .await?;
     let keyframes: i64 = scene.tracks.iter().map(|t| t.keyframes.len() as i64).sum();
     let absorbed = if kind == SaveKind::Autosave {
         sqlx::query(
             "UPDATE scene_versions SET version = ?, document = ?, keyframes = ?, saved_at = ?
-             WHERE video_id = ? AND version = ? AND kind = 'autosave' AND saved_by = ? AND started_at > ?",
+             WHERE video_id = ? AND version = ? AND annotation_id = ? AND kind = 'autosave' AND saved_by = ? AND started_at > ?",
         )
         .bind(version)
         .bind(document)
@@ -141,6 +203,7 @@ async fn write(
         .bind(t)
         .bind(video)
         .bind(current)
+        .bind(annotation)
         .bind(by)
         .bind(t - AUTOSAVE_WINDOW_S)
         .execute(&mut **tx)
@@ -152,10 +215,11 @@ async fn write(
     };
     if !absorbed {
         sqlx::query(
-            "INSERT INTO scene_versions (video_id, version, document, kind, keyframes, saved_by, started_at, saved_at)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO scene_versions (video_id, annotation_id, version, document, kind, keyframes, saved_by, started_at, saved_at)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(video)
+        .bind(annotation)
         .bind(version)
         .bind(document)
         .bind(kind.as_str())
@@ -173,7 +237,9 @@ async fn write(
 #[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct SceneVersion {
     pub version: i64,
-    /// `autosave`, `save`, `import` or `restore`.
+    /// The annotation it is a version of.
+    pub annotation_id: AnnotationId,
+    /// `autosave`, `save`, `import`, `restore` or `copy`.
     pub kind: String,
     /// Box keyframes over every track.
     pub keyframes: i64,
@@ -182,26 +248,31 @@ pub struct SceneVersion {
     pub saved_at: i64,
 }
 
-/// The kept versions, newest first.
-pub async fn versions(db: &SqlitePool, video: VideoId) -> StoreResult<Vec<SceneVersion>> {
+/// An annotation's kept versions, newest first.
+pub async fn versions(db: &SqlitePool, annotation: AnnotationId) -> StoreResult<Vec<SceneVersion>> {
     Ok(sqlx::query_as(
-        "SELECT v.version, v.kind, v.keyframes, u.email AS saved_by, v.saved_at
+        "SELECT v.version, v.annotation_id, v.kind, v.keyframes, u.email AS saved_by, v.saved_at
          FROM scene_versions v LEFT JOIN users u ON u.id = v.saved_by
-         WHERE v.video_id = ? ORDER BY v.version DESC",
+         WHERE v.annotation_id = ? ORDER BY v.version DESC",
     )
-    .bind(video)
+    .bind(annotation)
     .fetch_all(db)
     .await?)
 }
 
-/// A kept version's scene.
-pub async fn version(db: &SqlitePool, video: VideoId, version: i64) -> StoreResult<Scene> {
-    let scene: Option<sqlx::types::Json<Scene>> = sqlx::query_scalar(
-        "SELECT document FROM scene_versions WHERE video_id = ? AND version = ?",
+/// A kept version's scene and the annotation it belongs to.
+pub async fn version(
+    db: &SqlitePool,
+    video: VideoId,
+    version: i64,
+) -> StoreResult<(AnnotationId, Scene)> {
+    let row: Option<(AnnotationId, sqlx::types::Json<Scene>)> = sqlx::query_as(
+        "SELECT annotation_id, document FROM scene_versions WHERE video_id = ? AND version = ?",
     )
     .bind(video)
     .bind(version)
     .fetch_optional(db)
     .await?;
-    Ok(scene.ok_or(StoreError::NotFound)?.0)
+    let (id, scene) = row.ok_or(StoreError::NotFound)?;
+    Ok((id, scene.0))
 }

@@ -127,12 +127,14 @@ pub async fn update(db: &SqlitePool, id: VideoId, draft: &VideoDraft) -> StoreRe
 
 /// Deletes the video, and its file when no other video uses the same content.
 /// What deleting the video also deletes: its recordings (with their gaze and labels) and
-/// its annotation's kept versions.
+/// its annotations with their kept versions.
 pub async fn dependents(db: &SqlitePool, id: VideoId) -> StoreResult<super::Dependents> {
     let (recordings, versions, keyframes): (i64, i64, i64) = sqlx::query_as(
         "SELECT (SELECT count(*) FROM recordings WHERE video_id = ?1),
                 (SELECT count(*) FROM scene_versions WHERE video_id = ?1),
-                coalesce((SELECT keyframes FROM scene_versions WHERE video_id = ?1 ORDER BY version DESC LIMIT 1), 0)",
+                coalesce((SELECT sum(v.keyframes) FROM annotations a
+                          JOIN scene_versions v ON v.video_id = a.video_id AND v.version = a.version
+                          WHERE a.video_id = ?1), 0)",
     )
     .bind(id)
     .fetch_one(db)

@@ -1,9 +1,11 @@
 //! Studies and what they contain: the checks a study, participant or video must pass before
 //! it is stored. Pure: plain values in, plain values or an [`Invalid`] out.
 
+mod assignment;
 mod participant;
 mod video;
 
+pub use assignment::{AssignmentState, MAX_NOTE};
 pub(crate) use participant::text_enum;
 pub use participant::{Group, ParticipantDraft, Sex};
 pub use video::{VideoDraft, VideoKind};

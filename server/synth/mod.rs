@@ -5,6 +5,7 @@
 //! would be by an EyeLink at 1000 Hz. Everything here is pure and deterministic;
 //! `output` writes it to a folder and encodes the videos.
 
+pub mod annotator;
 pub mod eyes;
 pub mod output;
 pub mod policy;

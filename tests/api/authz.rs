@@ -53,6 +53,7 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
     if path == "/"
         || path == "/password"
         || path == "/api/v1/me"
+        || path == "/api/v1/me/assignments"
         || path.starts_with("/api/v1/tokens")
         || path.starts_with("/tokens")
     {
@@ -79,14 +80,23 @@ fn allowed(method: &Method, path: &str, who: Who) -> bool {
     if study_scoped {
         return match who {
             Who::Admin | Who::Experimenter => true,
-            // Annotators annotate: the scene is theirs to edit.
+            // Agreement figures include the participants' labels, which annotators do not
+            // see; a reference is the experimenters' choice.
+            Who::Annotator if path.contains("/agreement") || path.ends_with("/reference") => false,
+            // Annotators start and list their own annotations.
+            Who::Annotator if path.ends_with("/annotations") => true,
+            // They read the reference scene and annotate their own; the reference here is
+            // the experimenter's, so changing it (importing into it too) is refused.
+            Who::Annotator if path.starts_with("/videos/") && path.contains("/cvat") => false,
             Who::Annotator
                 if path.contains("/scene")
                     || path.ends_with("/annotate")
                     || path.contains("/cvat") =>
             {
-                true
+                method == Method::GET
             }
+            // Their own assignments only; this matrix's is another member's.
+            Who::Annotator if path.contains("/assignments") => false,
             // A video's timeline shows participants' gaze, which annotators do not see.
             Who::Annotator => {
                 method == Method::GET
@@ -115,6 +125,7 @@ struct World {
 
 struct Ids {
     study: i64,
+    annotation: i64,
     dataset: i64,
     job: i64,
     model: i64,
@@ -205,12 +216,15 @@ impl World {
             .unwrap();
         let video = owner.fixture_video_in(study).await;
         // A saved annotation, so the scene's history has a version to read and restore.
-        owner
+        let annotation = owner
             .put(
                 &format!("/api/v1/videos/{video}/scene"),
                 json!({"version": 0, "scene": {"tracks": []}}),
             )
-            .await;
+            .await
+            .1["annotation_id"]
+            .as_i64()
+            .unwrap();
         let member = self
             .app
             .add_user(&format!("member{n}@lab.example"), Role::Annotator)
@@ -221,6 +235,13 @@ impl World {
                 json!({"email": member.email}),
             )
             .await;
+        let (status, assigned) = owner
+            .post(
+                &format!("/api/v1/studies/{study}/assignments"),
+                json!({"video_id": video, "email": member.email, "note": "both hands"}),
+            )
+            .await;
+        assert_eq!(status, StatusCode::CREATED, "{assigned}");
         let settings =
             json!({"onset": {"patterns": ["SYNCTIME"], "fallback_offset_ms": 0.0}}).to_string();
         let fields = [
@@ -264,6 +285,7 @@ impl World {
             dataset: dataset["id"].as_i64().unwrap(),
             questionnaire: q["id"].as_i64().unwrap(),
             study,
+            annotation,
             participant,
             video,
             member: member.id.0,
@@ -359,6 +381,7 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
                 .replace("{study_id}", &ids.study.to_string())
                 .replace("{participant_id}", &ids.participant.to_string())
                 .replace("{video_id}", &ids.video.to_string())
+                .replace("{annotation_id}", &ids.annotation.to_string())
                 .replace("{recording_id}", &ids.recording.to_string())
                 .replace("{questionnaire_id}", &ids.questionnaire.to_string())
                 .replace("{user_id}", &ids.member.to_string())
@@ -639,6 +662,96 @@ async fn a_second_id_from_another_study_is_not_found_and_changes_nothing() {
                 ("study_id", b.study.to_string()),
                 ("label_set", "L5".into()),
             ],
+        ),
+        Ask::Json(
+            Method::GET,
+            format!(
+                "/api/v1/videos/{}/scene?annotation={}",
+                a.video, b.annotation
+            ),
+            json!(null),
+        ),
+        Ask::Json(
+            Method::PUT,
+            format!(
+                "/api/v1/videos/{}/scene?annotation={}",
+                a.video, b.annotation
+            ),
+            json!({"version": 1, "scene": {"tracks": []}}),
+        ),
+        Ask::Json(
+            Method::PATCH,
+            format!(
+                "/api/v1/videos/{}/scene?annotation={}",
+                a.video, b.annotation
+            ),
+            json!({"version": 1, "edits": []}),
+        ),
+        Ask::Json(
+            Method::GET,
+            format!(
+                "/api/v1/videos/{}/scene/versions?annotation={}",
+                a.video, b.annotation
+            ),
+            json!(null),
+        ),
+        Ask::Json(
+            Method::POST,
+            format!("/api/v1/videos/{}/annotations", a.video),
+            json!({"from": b.annotation}),
+        ),
+        Ask::Form(
+            format!("/videos/{}/annotations", a.video),
+            vec![("from", b.annotation.to_string())],
+        ),
+        Ask::Json(
+            Method::POST,
+            format!(
+                "/api/v1/videos/{}/annotations/{}/reference",
+                a.video, b.annotation
+            ),
+            json!(null),
+        ),
+        Ask::Form(
+            format!("/videos/{}/annotations/{}/reference", a.video, b.annotation),
+            vec![],
+        ),
+        Ask::Json(
+            Method::GET,
+            format!(
+                "/api/v1/videos/{}/annotations/agreement?a={}&b={}",
+                a.video, a.annotation, b.annotation
+            ),
+            json!(null),
+        ),
+        Ask::Page(format!(
+            "/videos/{}/agreement?a={}&b={}",
+            a.video, b.annotation, a.annotation
+        )),
+        Ask::Page(format!(
+            "/videos/{}/annotate?annotation={}",
+            a.video, b.annotation
+        )),
+        Ask::Page(format!(
+            "/videos/{}/annotate?annotation={}&compare={}",
+            a.video, a.annotation, b.annotation
+        )),
+        Ask::Json(
+            Method::POST,
+            format!("/api/v1/studies/{}/assignments", a.study),
+            json!({"video_id": b.video, "email": "ann@lab.example"}),
+        ),
+        Ask::Form(
+            format!("/studies/{}/assignments", a.study),
+            vec![
+                ("video_id", b.video.to_string()),
+                ("user_id", a.member.to_string()),
+            ],
+        ),
+        Ask::Json(
+            Method::PATCH,
+            format!("/api/v1/videos/{}/assignments/{}", a.video, b.member),
+            json!({"state": "reviewed"}),
         ),
         Ask::Json(
             Method::POST,

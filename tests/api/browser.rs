@@ -468,12 +468,26 @@ async fn keys(c: &Client, keys: &[char]) {
     element(c, "#overlay").await.send_keys(&text).await.unwrap();
 }
 
+/// The synthetic animation (640 × 360) uploaded into `study`: the video as the API answers.
+async fn animation_in(api: &crate::helpers::Api, study: i64) -> Value {
+    let synthetic = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/synth/animation.mp4"
+    ))
+    .unwrap();
+    let (status, video) = api
+        .upload(study, synthetic, &[("title", "Animation")])
+        .await;
+    assert_eq!(status, 201, "{video}");
+    video
+}
+
 /// A drag on the annotator's canvas from one point to another, in video pixels.
 async fn drag(c: &Client, from: (f64, f64), to: (f64, f64)) {
     use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
     let rect = c
         .execute(
-            "const r = document.getElementById('overlay').getBoundingClientRect(); return [r.left, r.top, r.width / 640];",
+            "const o = document.getElementById('overlay'); o.scrollIntoView({block: 'center'}); const r = o.getBoundingClientRect(); return [r.left, r.top, r.width / 640];",
             vec![],
         )
         .await
@@ -532,23 +546,9 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
     use fantoccini::key::Key;
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let synthetic = std::fs::read(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/fixtures/synth/animation.mp4"
-    ))
-    .unwrap();
-    let video = api
-        .upload(study, synthetic, &[("title", "Animation")])
-        .await
-        .1["id"]
-        .as_i64()
-        .unwrap();
-    app.add_user("ann@lab.example", Role::Annotator).await;
-    api.post(
-        &format!("/api/v1/studies/{study}/members"),
-        json!({"email": "ann@lab.example"}),
-    )
-    .await;
+    let video = animation_in(&api, study).await["id"].as_i64().unwrap();
+    app.member(&api, study, "ann@lab.example", Role::Annotator)
+        .await;
 
     let (_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
@@ -1359,4 +1359,98 @@ async fn an_annotator_zooms_the_picture_and_the_timeline_and_hides_and_locks_tra
     );
     click(&c, "#timeline-all").await;
     c.close().await.unwrap();
+}
+
+/// A second annotator opens a video someone annotated (shown read-only), starts her own,
+/// draws person 1 elsewhere; the experimenter's agreement page shows where they disagree,
+/// and a click on the disagreement timeline opens both in the annotator at that frame, hers
+/// drawn dotted over the reference.
+#[tokio::test]
+async fn a_second_annotator_draws_her_own_and_the_agreement_page_opens_both_at_a_frame() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let uploaded = animation_in(&api, study).await;
+    let (video, frames) = (
+        uploaded["id"].as_i64().unwrap(),
+        uploaded["frame_count"].as_i64().unwrap(),
+    );
+    let scene = format!("/api/v1/videos/{video}/scene");
+    let reference = json!({"tracks": [{"slot": "person1.body", "keyframes": [{"frame": 0, "x": 100, "y": 100, "w": 100, "h": 200}]}]});
+    let (status, saved) = api
+        .put(&scene, json!({"version": 0, "scene": reference}))
+        .await;
+    assert_eq!(status, 200, "{saved}");
+    let first = saved["annotation_id"].as_i64().unwrap();
+    app.member(&api, study, "ann@lab.example", Role::Annotator)
+        .await;
+
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    log_in(&c, &app.base, "ann@lab.example", PASSWORD).await;
+    c.goto(&app.url(&format!("/videos/{video}/annotate")))
+        .await
+        .unwrap();
+    element(&c, "#annotator[data-ready='true'][data-readonly='true']").await;
+    // The reference is not hers: a drag changes nothing.
+    drag(&c, (300.0, 100.0), (400.0, 300.0)).await;
+    assert!(
+        text_of(&c, "#save-status")
+            .await
+            .contains("another annotator's")
+    );
+    click(&c, "#start-empty button").await;
+    element(&c, "#annotator[data-ready='true'][data-readonly='false']").await;
+    drag(&c, (300.0, 100.0), (400.0, 300.0)).await;
+    keyframes_listed(&c, "person1.body", 1).await;
+    element(&c, "#save-status[data-state='saved']").await;
+    let (_, list) = api
+        .get(&format!("/api/v1/videos/{video}/annotations"))
+        .await;
+    let second = list[1]["id"].as_i64().unwrap();
+    assert_eq!(list[1]["owner"], "ann@lab.example");
+    let (_, hers) = api.get(&format!("{scene}?annotation={second}")).await;
+    let k = &hers["scene"]["tracks"][0]["keyframes"][0];
+    assert!(near(&k["x"], 300.0) && near(&k["w"], 100.0), "{hers}");
+    assert_eq!(
+        api.get(&scene).await.1["scene"]["tracks"][0]["keyframes"][0]["x"],
+        100.0,
+        "the reference is as it was"
+    );
+
+    let profile = tempfile::tempdir().unwrap();
+    let e = browser(port, profile.path()).await;
+    log_in(&e, &app.base, "ada@lab.example", PASSWORD).await;
+    e.goto(&app.url(&format!("/videos/{video}/agreement")))
+        .await
+        .unwrap();
+    let row = text_of(&e, "#slots tr[data-slot='person1.body']").await;
+    assert!(
+        row.contains("0.00"),
+        "boxes 200 px apart do not overlap: {row}"
+    );
+    element(
+        &e,
+        "tr[data-slot='person1.body'] svg.stretches rect.low-overlap",
+    )
+    .await;
+    element(&e, "tr[data-slot='person1.body'] svg.stretches")
+        .await
+        .click()
+        .await
+        .unwrap();
+    element(&e, "#annotator[data-ready='true'][data-compared='true']").await;
+    let url = e.current_url().await.unwrap();
+    let query: std::collections::HashMap<_, _> = url.query_pairs().into_owned().collect();
+    assert_eq!(query["annotation"], first.to_string());
+    assert_eq!(query["compare"], second.to_string());
+    let at: i64 = query["frame"].parse().unwrap();
+    // A pixel of the row spans a few frames.
+    assert!(
+        (at - frames / 2).abs() <= frames / 100,
+        "the middle of the row: frame {at} of {frames}"
+    );
+    let (number, _) = shown_frame(&e, at as u32).await;
+    assert_eq!(number, at.to_string());
+    assert!(text_of(&e, "#comparing").await.contains("ann@lab.example"));
 }

@@ -437,7 +437,8 @@ async fn an_admin_disables_an_account_and_its_sessions_tokens_and_streams_stop()
             .unwrap();
         assert_eq!(response.status(), StatusCode::FORBIDDEN, "{path}");
     }
-    assert_eq!(app.count("users").await, 2, "no account was made");
+    // The demo's admin and annotator, and Ada.
+    assert_eq!(app.count("users").await, 3, "no account was made");
 }
 
 #[tokio::test]

@@ -73,6 +73,20 @@ impl TestApp {
         (api, study["id"].as_i64().unwrap())
     }
 
+    /// A new account of `role` made a member of `study` by `owner`, with its API client.
+    pub async fn member(&self, owner: &Api, study: i64, email: &str, role: Role) -> (User, Api) {
+        let user = self.add_user(email, role).await;
+        let (status, body) = owner
+            .post(
+                &format!("/api/v1/studies/{study}/members"),
+                serde_json::json!({"email": email}),
+            )
+            .await;
+        assert_eq!(status, StatusCode::CREATED, "{body}");
+        let api = self.api_as(&user).await;
+        (user, api)
+    }
+
     /// Logs in through the login form, as a browser would.
     pub async fn login(&self, email: &str) -> Browser {
         self.try_login(email, PASSWORD)

@@ -1,6 +1,7 @@
 //! Integration tests: the real server on a random port, a real SQLite file, real HTTP.
 
 mod abuse;
+mod annotations;
 mod areas;
 mod authz;
 mod backup;

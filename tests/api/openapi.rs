@@ -185,12 +185,18 @@ async fn the_document_declares_what_each_handler_extracts() {
                 "{name}: path parameters {in_path:?}, path has {placeholders:?}"
             ));
         }
-        // Query parameters: the handler's `Query<T>` is declared, and only then.
+        // Query parameters: the handler's `Query<T>` is declared, and only then (a scene
+        // route's `SceneAccess` reads `?annotation=`, its `Target`).
         let query_type = h
             .arguments
             .split("Query<")
             .nth(1)
-            .map(|t| t.split('>').next().unwrap().trim().to_owned());
+            .map(|t| t.split('>').next().unwrap().trim().to_owned())
+            .or_else(|| {
+                h.arguments
+                    .contains("SceneAccess<")
+                    .then(|| "Target".to_owned())
+            });
         let in_query = params.iter().any(|p| p["in"] == "query");
         match &query_type {
             Some(t) => {

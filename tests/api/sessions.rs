@@ -306,10 +306,12 @@ async fn the_demo_seed_makes_a_login_and_a_study_and_is_idempotent() {
             app.count("participants").await,
             app.count("videos").await,
             app.count("recordings").await,
-            app.count("scenes").await,
+            app.count("annotations").await,
+            app.count("assignments").await,
             app.count("responses").await
         ),
-        (1, 24, 4, 48, 2, 60)
+        (1, 24, 4, 48, 3, 2, 60),
+        "two references and the demo annotator's own annotation of the animation"
     );
     let browser = app
         .try_login(demo::DEMO_EMAIL, demo::DEMO_PASSWORD)

@@ -20,7 +20,14 @@
   var status = document.getElementById("save-status");
   var conflictBox = document.getElementById("conflict");
   var csrf = document.querySelector('meta[name="csrf-token"]').content;
-  var STORE_KEY = "gazelab-scene-edits-" + VIDEO;
+  // The annotation's scene: the reference, or `?annotation=N`.
+  var SCENE_URL = root.dataset.scene;
+  var STORE_KEY = "gazelab-scene-edits-" + SCENE_URL;
+  // Another annotator's scene: the page only shows it; another annotation drawn over this
+  // one (thin, dotted, grey), never edited.
+  var READONLY = root.dataset.readonly === "true";
+  var COMPARE_URL = root.dataset.compare;
+  var other = null;
 
   var SLOTS = [];
   document.querySelectorAll("#track-list button[data-slot]").forEach(function (b) { SLOTS.push(b.dataset.slot); });
@@ -51,6 +58,10 @@
   // A locked or hidden track's boxes cannot be drawn, moved, keyed or deleted (undo still
   // works).
   function editable(slot) {
+    if (READONLY) {
+      show(status.dataset.state, "This is another annotator's annotation: start your own to draw");
+      return false;
+    }
     if (view.locked[slot]) {
       show(status.dataset.state, slot + " is locked: unlock it in the track list to edit it");
       return false;
@@ -64,8 +75,9 @@
   }
 
   // ---- The model, as the server has it. ----
-  function track(slot) {
-    for (var i = 0; i < scene.tracks.length; i++) if (scene.tracks[i].slot === slot) return scene.tracks[i];
+  function track(slot, sc) {
+    sc = sc || scene;
+    for (var i = 0; i < sc.tracks.length; i++) if (sc.tracks[i].slot === slot) return sc.tracks[i];
     return null;
   }
   function people(person) {
@@ -78,8 +90,8 @@
   }
   function copy(o) { return o ? JSON.parse(JSON.stringify(o)) : o; }
 
-  function boxAt(slot, k) {
-    var t = track(slot);
+  function boxAt(slot, k, sc) {
+    var t = track(slot, sc);
     if (!t) return null;
     var kfs = t.keyframes, i = 0;
     while (i < kfs.length && kfs[i].frame <= k) i++;
@@ -144,6 +156,7 @@
   }
 
   function change(edits, history) {
+    if (READONLY) { editable(selected); return; }
     edits = edits.filter(effective);
     if (!edits.length) return;
     var inverses = [];
@@ -192,7 +205,7 @@
     var batch = queue.slice();
     inFlight = true;
     show("saving", "Saving " + batch.length + " change" + (batch.length > 1 ? "s" : "") + "…");
-    fetch("/api/v1/videos/" + VIDEO + "/scene", {
+    fetch(SCENE_URL, {
       method: "PATCH",
       credentials: "same-origin",
       headers: { "Content-Type": "application/json", "X-CSRF-Token": csrf },
@@ -235,7 +248,12 @@
     retryDelay = Math.min(retryDelay * 2, 30000);
   }
   function load() {
-    return fetch("/api/v1/videos/" + VIDEO + "/scene", { credentials: "same-origin" })
+    if (COMPARE_URL && !other) {
+      fetch(COMPARE_URL, { credentials: "same-origin" })
+        .then(function (r) { return r.ok ? r.json() : null; })
+        .then(function (body) { if (body) { other = body.scene; root.dataset.compared = "true"; render(); } });
+    }
+    return fetch(SCENE_URL, { credentials: "same-origin" })
       .then(function (r) { if (!r.ok) throw new Error("HTTP " + r.status); return r.json(); })
       .then(function (body) {
         scene = body.scene;
@@ -256,7 +274,8 @@
           }
         } catch (e) { /* nothing kept */ }
         render();
-        flush();
+        if (READONLY) show("saved", "Read-only");
+        else flush();
         root.dataset.ready = "true";
       })
       .catch(function (e) { show("error", "Could not load the scene: " + e.message); });
@@ -337,6 +356,19 @@
         corners(b).forEach(function (c) { ctx.fillRect(c.x - 4 * s, c.y - 4 * s, 8 * s, 8 * s); });
       }
     });
+    if (other) {
+      ctx.strokeStyle = "#555";
+      ctx.fillStyle = "#555";
+      ctx.lineWidth = 1.5 * s;
+      ctx.setLineDash([2 * s, 3 * s]);
+      SLOTS.forEach(function (slot) {
+        var b = boxAt(slot, frame, other);
+        if (!b || view.hidden[slot]) return;
+        ctx.strokeRect(b.x, b.y, b.w, b.h);
+        ctx.fillText("other: " + slot, b.x + 2 * s, Math.min(H - 3 * s, b.y + b.h + 13 * s));
+      });
+      ctx.setLineDash([]);
+    }
     if (drag && drag.preview) {
       ctx.strokeStyle = colour(selected);
       ctx.lineWidth = 2 * s;
@@ -639,6 +671,7 @@
   }
   canvas.addEventListener("pointerdown", function (e) {
     if (e.button !== 0) return;
+    if (READONLY) { editable(selected); return; }
     if (!video.paused) togglePlay();
     canvas.focus();
     var p = point(e), tol = 8 * scale();
@@ -737,6 +770,8 @@
   window.addEventListener("resize", render);
   window.addEventListener("online", flush);
 
-  video.addEventListener("loadeddata", function () { seek(0); }, { once: true });
+  if (READONLY) document.querySelectorAll("#states fieldset").forEach(function (f) { f.disabled = true; });
+  var START = parseInt(root.dataset.frame || "0", 10) || 0;
+  video.addEventListener("loadeddata", function () { seek(START); }, { once: true });
   load();
 })();

@@ -1,0 +1,205 @@
+//! Annotation sets: a video's scenes, each one person's own, one of them the reference
+//! that labels, metrics and datasets use. The documents and their history are in `scenes`.
+
+use serde::Serialize;
+use sqlx::{Sqlite, SqlitePool, Transaction};
+
+use super::{StoreError, StoreResult, now};
+use crate::ids::{AnnotationId, UserId, VideoId};
+use crate::scene::Scene;
+
+/// One annotation of a video, as lists show it (the document is read on its own).
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct Annotation {
+    pub id: AnnotationId,
+    pub video_id: VideoId,
+    pub owner_id: Option<UserId>,
+    /// The owner's e-mail address (none once the account is gone).
+    pub owner: Option<String>,
+    /// Whether labels, metrics and datasets use this one.
+    pub is_reference: bool,
+    /// Its current version (0: started, nothing saved yet).
+    pub version: i64,
+    /// Box keyframes over every track.
+    pub keyframes: i64,
+    /// The annotation it was started from, if it was copied.
+    pub copied_from: Option<AnnotationId>,
+    pub updated_at: i64,
+    pub created_at: i64,
+}
+
+const SELECT: &str = "SELECT a.id, a.video_id, a.owner_id, u.email AS owner, a.is_reference, a.version,
+        coalesce((SELECT v.keyframes FROM scene_versions v WHERE v.video_id = a.video_id AND v.version = a.version), 0) AS keyframes,
+        a.copied_from, a.updated_at, a.created_at
+    FROM annotations a LEFT JOIN users u ON u.id = a.owner_id";
+
+/// The video's annotations, the reference first, then by owner.
+pub async fn list(db: &SqlitePool, video: VideoId) -> StoreResult<Vec<Annotation>> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "{SELECT} WHERE a.video_id = ? ORDER BY a.is_reference DESC, u.email, a.id"
+    )))
+    .bind(video)
+    .fetch_all(db)
+    .await?)
+}
+
+pub async fn get(db: &SqlitePool, id: AnnotationId) -> StoreResult<Annotation> {
+    Ok(
+        sqlx::query_as(sqlx::AssertSqlSafe(format!("{SELECT} WHERE a.id = ?")))
+            .bind(id)
+            .fetch_one(db)
+            .await?,
+    )
+}
+
+/// The annotation labels use; none for a video never annotated.
+pub async fn reference(db: &SqlitePool, video: VideoId) -> StoreResult<Option<Annotation>> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "{SELECT} WHERE a.video_id = ? AND a.is_reference = 1"
+    )))
+    .bind(video)
+    .fetch_optional(db)
+    .await?)
+}
+
+/// `user`'s own annotation of the video, if they started one.
+pub async fn of_owner(
+    db: &SqlitePool,
+    video: VideoId,
+    user: UserId,
+) -> StoreResult<Option<Annotation>> {
+    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "{SELECT} WHERE a.video_id = ? AND a.owner_id = ?"
+    )))
+    .bind(video)
+    .bind(user)
+    .fetch_optional(db)
+    .await?)
+}
+
+/// Starts `owner`'s annotation of the video, empty or as a copy of `from`'s current scene
+/// (saved as its first version, kind `copy`). The video's first annotation is its reference.
+pub async fn create(
+    db: &SqlitePool,
+    video: VideoId,
+    owner: UserId,
+    from: Option<AnnotationId>,
+) -> StoreResult<AnnotationId> {
+    let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
+    if let Some(existing) = owned_in(&mut tx, video, owner).await? {
+        return Err(StoreError::Conflict(format!(
+            "you have an annotation of this video already (annotation {existing}); one each"
+        )));
+    }
+    let id = insert(&mut tx, video, owner).await?;
+    if let Some(from) = from {
+        let (source_video, document): (VideoId, sqlx::types::Json<Scene>) =
+            sqlx::query_as("SELECT video_id, document FROM annotations WHERE id = ?")
+                .bind(from)
+                .fetch_optional(&mut *tx)
+                .await?
+                .ok_or(StoreError::NotFound)?;
+        if source_video != video {
+            return Err(StoreError::NotFound);
+        }
+        super::scenes::write(
+            &mut tx,
+            video,
+            id,
+            0,
+            &document.0,
+            owner,
+            super::scenes::SaveKind::Copy,
+        )
+        .await?;
+        sqlx::query("UPDATE annotations SET copied_from = ? WHERE id = ?")
+            .bind(from)
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+    }
+    tx.commit().await?;
+    Ok(id)
+}
+
+async fn owned_in(
+    tx: &mut Transaction<'_, Sqlite>,
+    video: VideoId,
+    owner: UserId,
+) -> StoreResult<Option<AnnotationId>> {
+    Ok(
+        sqlx::query_scalar("SELECT id FROM annotations WHERE video_id = ? AND owner_id = ?")
+            .bind(video)
+            .bind(owner)
+            .fetch_optional(&mut **tx)
+            .await?,
+    )
+}
+
+/// A new empty annotation; the reference when the video has none.
+pub(super) async fn insert(
+    tx: &mut Transaction<'_, Sqlite>,
+    video: VideoId,
+    owner: UserId,
+) -> StoreResult<AnnotationId> {
+    let t = now();
+    let empty = sqlx::types::Json(Scene::default());
+    Ok(sqlx::query_scalar(
+        "INSERT INTO annotations (video_id, owner_id, is_reference, version, document, updated_by, updated_at, created_at)
+         VALUES (?1, ?2, NOT EXISTS (SELECT 1 FROM annotations WHERE video_id = ?1 AND is_reference = 1), 0, ?3, ?2, ?4, ?4)
+         RETURNING id",
+    )
+    .bind(video)
+    .bind(owner)
+    .bind(empty)
+    .bind(t)
+    .fetch_one(&mut **tx)
+    .await?)
+}
+
+/// Makes `id` the video's reference (the one before stops being it).
+pub async fn set_reference(db: &SqlitePool, video: VideoId, id: AnnotationId) -> StoreResult<()> {
+    let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
+    let found: Option<i64> =
+        sqlx::query_scalar("SELECT 1 FROM annotations WHERE id = ? AND video_id = ?")
+            .bind(id)
+            .bind(video)
+            .fetch_optional(&mut *tx)
+            .await?;
+    found.ok_or(StoreError::NotFound)?;
+    sqlx::query("UPDATE annotations SET is_reference = 0 WHERE video_id = ? AND is_reference = 1")
+        .bind(video)
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query("UPDATE annotations SET is_reference = 1 WHERE id = ?")
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+    tx.commit().await?;
+    Ok(())
+}
+
+/// The reference a video's labels come from, as answers built on them name it.
+#[derive(Debug, Clone, Serialize, sqlx::FromRow, utoipa::ToSchema)]
+pub struct SceneUsed {
+    pub video_id: VideoId,
+    pub annotation_id: AnnotationId,
+    pub scene_version: i64,
+    /// Whose annotation it is (none once the account is gone).
+    pub annotator: Option<String>,
+}
+
+/// The study's videos' references, by video.
+pub async fn references(
+    db: &SqlitePool,
+    study: crate::ids::StudyId,
+) -> StoreResult<Vec<SceneUsed>> {
+    Ok(sqlx::query_as(
+        "SELECT a.video_id, a.id AS annotation_id, a.version AS scene_version, u.email AS annotator
+         FROM annotations a JOIN videos v ON v.id = a.video_id LEFT JOIN users u ON u.id = a.owner_id
+         WHERE v.study_id = ? AND a.is_reference = 1 ORDER BY a.video_id",
+    )
+    .bind(study)
+    .fetch_all(db)
+    .await?)
+}
