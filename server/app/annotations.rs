@@ -146,9 +146,13 @@ pub async fn update(
                 "the note is the study's experimenters' to write",
             ));
         }
-        if state.is_some_and(|s| !s.set_by_assignee()) {
+        let now = assignments::get(&store.db, video, assignee)
+            .await
+            .map_err(AppError::not_found("assignment"))?;
+        // A review is not undone by the one reviewed.
+        if state.is_some_and(|s| !s.set_by_assignee()) || now.state == AssignmentState::Reviewed {
             return Err(AppError::Forbidden(
-                "a review is the study's experimenters' to mark",
+                "a review is the study's experimenters' to mark or take back",
             ));
         }
     }

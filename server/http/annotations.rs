@@ -286,7 +286,8 @@ async fn agreement_page(
         Some((a, b)) => Some(crate::app::agreement::annotations(&state.store, video, a, b).await?),
         None => None,
     };
-    let many = if list.len() >= 3 {
+    // All at once for 3 to 20 (beyond, pairs only: the statistics' limit).
+    let many = if (3..=20).contains(&list.len()) {
         let ids: Vec<AnnotationId> = list.iter().map(|a| a.id).collect();
         Some(crate::app::agreement::many_annotations(&state.store, video, &ids).await?)
     } else {

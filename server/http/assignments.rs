@@ -158,8 +158,8 @@ struct StudyPage {
     study: crate::store::studies::Study,
     rows: Vec<ProgressRow>,
     members: Vec<crate::store::users::User>,
-    /// (state's words, how many) over the study's assignments.
-    totals: Vec<(&'static str, usize)>,
+    /// How many of the study's assignments are in each state.
+    totals: Vec<(AssignmentState, usize)>,
 }
 
 impl StudyPage {
@@ -178,10 +178,7 @@ async fn study_page(
 ) -> HttpResult<Response> {
     let db = &state.store.db;
     let all = assignments::of_study(db, access.study.id).await?;
-    let totals = AssignmentState::ALL
-        .iter()
-        .map(|s| (s.words(), all.iter().filter(|a| a.state == *s).count()))
-        .collect();
+    let totals = crate::study::tally(all.iter().map(|a| a.state));
     let rows = videos::list(db, access.study.id)
         .await?
         .into_iter()

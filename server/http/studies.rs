@@ -174,6 +174,8 @@ struct ShowPage {
     videos: Vec<Video>,
     members: Vec<User>,
     non_members: Vec<User>,
+    /// Annotation progress: how many assignments are in each state (experimenters).
+    progress: Vec<(crate::study::AssignmentState, usize)>,
 }
 
 impl ShowPage {
@@ -207,6 +209,12 @@ async fn show_page(
         (Vec::new(), Vec::new(), Vec::new())
     };
     let videos = videos::list(db, id).await?;
+    let progress = if manage {
+        let all = crate::store::assignments::of_study(db, id).await?;
+        crate::study::tally(all.iter().map(|a| a.state))
+    } else {
+        Vec::new()
+    };
     let page = ShowPage {
         ctx: ctx.clone(),
         study: access.study,
@@ -215,6 +223,7 @@ async fn show_page(
         videos,
         members,
         non_members,
+        progress,
     };
     Ok(ctx.ok(&page))
 }

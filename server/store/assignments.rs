@@ -27,10 +27,12 @@ const SELECT: &str = "SELECT v.study_id, s.name AS study, a.video_id, v.title AS
     FROM assignments a JOIN videos v ON v.id = a.video_id JOIN studies s ON s.id = v.study_id
     JOIN users u ON u.id = a.user_id";
 
-/// The study's assignments, by video then annotator.
+/// The study's assignments to its members (a removed member's are left out), by video then
+/// annotator.
 pub async fn of_study(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Assignment>> {
     Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "{SELECT} WHERE v.study_id = ? ORDER BY v.title, v.id, u.email"
+        "{SELECT} JOIN study_members m ON m.study_id = v.study_id AND m.user_id = a.user_id
+         WHERE v.study_id = ? ORDER BY v.title, v.id, u.email"
     )))
     .bind(study)
     .fetch_all(db)

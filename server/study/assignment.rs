@@ -39,6 +39,18 @@ impl AssignmentState {
     }
 }
 
+/// How many assignments are in each state, in the states' order.
+pub fn tally(states: impl IntoIterator<Item = AssignmentState>) -> Vec<(AssignmentState, usize)> {
+    let mut counts = vec![0; AssignmentState::ALL.len()];
+    for s in states {
+        counts[AssignmentState::ALL
+            .iter()
+            .position(|x| *x == s)
+            .unwrap_or(0)] += 1;
+    }
+    AssignmentState::ALL.iter().copied().zip(counts).collect()
+}
+
 /// The longest note a manager may leave with an assignment (as the schema's check).
 pub const MAX_NOTE: usize = 500;
 
@@ -54,5 +66,13 @@ mod tests {
         assert!(AssignmentState::parse("finished").is_err());
         assert!(AssignmentState::Done.set_by_assignee());
         assert!(!AssignmentState::Reviewed.set_by_assignee());
+        let t = tally([
+            AssignmentState::Done,
+            AssignmentState::ToDo,
+            AssignmentState::Done,
+        ]);
+        assert_eq!(t[0], (AssignmentState::ToDo, 1));
+        assert_eq!(t[2], (AssignmentState::Done, 2));
+        assert_eq!(t.iter().map(|(_, n)| n).sum::<usize>(), 3);
     }
 }

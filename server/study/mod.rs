@@ -5,7 +5,7 @@ mod assignment;
 mod participant;
 mod video;
 
-pub use assignment::{AssignmentState, MAX_NOTE};
+pub use assignment::{AssignmentState, MAX_NOTE, tally};
 pub(crate) use participant::text_enum;
 pub use participant::{Group, ParticipantDraft, Sex};
 pub use video::{VideoDraft, VideoKind};

@@ -289,6 +289,11 @@ async fn assignments_move_from_to_do_to_reviewed_and_each_side_sets_only_its_own
         (status, reviewed["state"].as_str()),
         (StatusCode::OK, Some("reviewed"))
     );
+    assert_eq!(
+        patch(&ann_api, &hers, json!({"state": "done"})).await.0,
+        StatusCode::FORBIDDEN,
+        "a review is not undone by the one reviewed"
+    );
 
     // The study's progress page shows it; taking it back keeps her annotation.
     let page = app

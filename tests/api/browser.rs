@@ -487,7 +487,7 @@ async fn drag(c: &Client, from: (f64, f64), to: (f64, f64)) {
     use fantoccini::actions::{InputSource, MOUSE_BUTTON_LEFT, MouseActions, PointerAction};
     let rect = c
         .execute(
-            "const o = document.getElementById('overlay'); o.scrollIntoView({block: 'center'}); const r = o.getBoundingClientRect(); return [r.left, r.top, r.width / 640];",
+            "document.getElementById('stage').scrollIntoView({block: 'center'}); const r = document.getElementById('overlay').getBoundingClientRect(); return [r.left, r.top, r.width / 640];",
             vec![],
         )
         .await
@@ -1453,4 +1453,52 @@ async fn a_second_annotator_draws_her_own_and_the_agreement_page_opens_both_at_a
     let (number, _) = shown_frame(&e, at as u32).await;
     assert_eq!(number, at.to_string());
     assert!(text_of(&e, "#comparing").await.contains("ann@lab.example"));
+}
+
+/// A page opened before the video had any annotation starts the reference with its first
+/// save and keeps saving into that annotation when an experimenter makes another one the
+/// reference meanwhile: nothing lands in the other, nothing is dropped.
+#[tokio::test]
+async fn the_annotator_keeps_saving_into_its_own_annotation_when_the_reference_changes() {
+    let app = spawn_app().await;
+    let (api, study) = app.experimenter_study().await;
+    let video = animation_in(&api, study).await["id"].as_i64().unwrap();
+    app.member(&api, study, "ann@lab.example", Role::Annotator)
+        .await;
+    let (_driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    log_in(&c, &app.base, "ann@lab.example", PASSWORD).await;
+    c.goto(&app.url(&format!("/videos/{video}/annotate")))
+        .await
+        .unwrap();
+    element(&c, "#annotator[data-ready='true'][data-readonly='false']").await;
+    drag(&c, (100.0, 100.0), (200.0, 300.0)).await;
+    keyframes_listed(&c, "person1.body", 1).await;
+    element(&c, "#save-status[data-state='saved']").await;
+    let annotations = format!("/api/v1/videos/{video}/annotations");
+    let (_, list) = api.get(&annotations).await;
+    let hers = list[0]["id"].as_i64().unwrap();
+    let (status, mine) = api.post(&annotations, json!({})).await;
+    assert_eq!(status, 201, "{mine}");
+    let mine = mine["id"].as_i64().unwrap();
+    let (status, _) = api
+        .post(&format!("{annotations}/{mine}/reference"), json!({}))
+        .await;
+    assert_eq!(status, 200);
+
+    keys(&c, &['x']).await;
+    drag(&c, (400.0, 50.0), (450.0, 90.0)).await;
+    keyframes_listed(&c, "box", 1).await;
+    element(&c, "#save-status[data-state='saved']").await;
+    let scene = format!("/api/v1/videos/{video}/scene");
+    let (_, saved) = api.get(&format!("{scene}?annotation={hers}")).await;
+    assert_eq!(
+        saved["scene"]["tracks"].as_array().unwrap().len(),
+        2,
+        "{saved}"
+    );
+    let (_, reference) = api.get(&scene).await;
+    assert_eq!(reference["annotation_id"], mine);
+    assert!(reference["scene"]["tracks"].as_array().unwrap().is_empty());
 }

@@ -131,3 +131,89 @@ async fn a_database_migrated_with_the_first_text_of_0003_opens_with_its_response
     // And it opens again, as a database that was never repaired does.
     Store::open(&data).await.unwrap();
 }
+
+/// A lab that upgrades past 0017 keeps its one scene per video as the video's reference
+/// annotation, owned by whoever saved it last, with every kept version under it; a later
+/// save numbers on from there.
+#[tokio::test]
+async fn a_scene_saved_before_annotation_sets_becomes_the_videos_reference_with_its_history() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    std::fs::create_dir_all(&data).unwrap();
+    let old = pool(&data.join("gazelab.db")).await;
+    let before: Vec<Migration> = MIGRATOR
+        .iter()
+        .filter(|m| m.version < 17)
+        .cloned()
+        .collect();
+    Migrator::with_migrations(before).run(&old).await.unwrap();
+    let first = r#"{"tracks":[{"slot":"box","keyframes":[{"frame":0,"x":1,"y":2,"w":3,"h":4}]}],"states":[]}"#;
+    let second = r#"{"tracks":[{"slot":"box","keyframes":[{"frame":0,"x":5,"y":2,"w":3,"h":4}]}],"states":[]}"#;
+    sqlx::raw_sql(
+        "INSERT INTO users (id, email, role, password_hash, created_at) VALUES (1, 'ann@lab.example', 'annotator', 'x', 0), (2, 'bea@lab.example', 'annotator', 'x', 0);
+         INSERT INTO studies (id, name, created_at) VALUES (1, 'Gaze', 0);
+         INSERT INTO blobs (sha256, size_bytes, created_at) VALUES ('ab', 1, 0);
+         INSERT INTO videos (id, study_id, title, kind, blob_sha256, content_type, size_bytes, width, height, fps, frame_count, created_at)
+             VALUES (1, 1, 'v', 'animation', 'ab', 'video/mp4', 1, 640, 360, 30, 300, 0);",
+    )
+    .execute(&old)
+    .await
+    .unwrap();
+    sqlx::query(
+        "INSERT INTO scene_versions (video_id, version, document, kind, keyframes, saved_by, started_at, saved_at)
+         VALUES (1, 1, ?, 'save', 1, 1, 100, 100), (1, 2, ?, 'autosave', 1, 2, 200, 210)",
+    )
+    .bind(first)
+    .bind(second)
+    .execute(&old)
+    .await
+    .unwrap();
+    sqlx::query("INSERT INTO scenes (video_id, version, document, updated_by, updated_at) VALUES (1, 2, ?, 2, 210)")
+        .bind(second)
+        .execute(&old)
+        .await
+        .unwrap();
+    old.close().await;
+
+    let store = Store::open(&data).await.unwrap();
+    let db = &store.db;
+    let list = gazelab::store::annotations::list(db, gazelab::ids::VideoId(1))
+        .await
+        .unwrap();
+    assert_eq!(list.len(), 1);
+    let a = &list[0];
+    assert!(a.is_reference);
+    assert_eq!(
+        a.owner.as_deref(),
+        Some("bea@lab.example"),
+        "the last to save"
+    );
+    assert_eq!((a.version, a.keyframes, a.created_at), (2, 1, 100));
+    let versions = gazelab::store::scenes::versions(db, a.id).await.unwrap();
+    let kept: Vec<(i64, &str)> = versions
+        .iter()
+        .map(|v| (v.version, v.kind.as_str()))
+        .collect();
+    assert_eq!(kept, [(2, "autosave"), (1, "save")]);
+    let (version, scene) = gazelab::store::scenes::get(db, gazelab::ids::VideoId(1))
+        .await
+        .unwrap();
+    assert_eq!(version, 2);
+    assert_eq!(scene.tracks[0].keyframes[0].rect.unwrap().x, 5.0);
+    let (_, v1) = gazelab::store::scenes::version(db, gazelab::ids::VideoId(1), 1)
+        .await
+        .unwrap();
+    assert_eq!(v1.tracks[0].keyframes[0].rect.unwrap().x, 1.0);
+    let (id, next) = gazelab::store::scenes::put(
+        db,
+        gazelab::ids::VideoId(1),
+        Some(a.id),
+        2,
+        &scene,
+        gazelab::ids::UserId(2),
+        gazelab::store::scenes::SaveKind::Save,
+    )
+    .await
+    .unwrap();
+    assert_eq!((id, next), (a.id, 3));
+}

@@ -5,6 +5,8 @@
   "use strict";
   document.querySelectorAll("svg.stretches").forEach(function (svg) {
     svg.addEventListener("click", function (e) {
+      // A stretch's link chosen from the keyboard opens at its first frame, as linked.
+      if (e.detail === 0) return;
       var box = svg.getBoundingClientRect();
       var frames = parseInt(svg.dataset.frames, 10);
       var frame = Math.max(0, Math.min(frames - 1, Math.floor((e.clientX - box.left) / box.width * frames)));

@@ -23,6 +23,23 @@
   // The annotation's scene: the reference, or `?annotation=N`.
   var SCENE_URL = root.dataset.scene;
   var STORE_KEY = "gazelab-scene-edits-" + SCENE_URL;
+  // The annotation the page edits, once known (a video's first save starts it): later
+  // saves name it, so they never land in another one made the reference meanwhile.
+  var annotationId = null;
+  function pin(id) {
+    if (!id || annotationId === id) return;
+    annotationId = id;
+    if (SCENE_URL.indexOf("?annotation=") < 0) {
+      var oldKey = STORE_KEY;
+      SCENE_URL = SCENE_URL + "?annotation=" + id;
+      STORE_KEY = "gazelab-scene-edits-" + SCENE_URL;
+      // Edits kept before the annotation was known move with it.
+      try {
+        var kept = localStorage.getItem(oldKey);
+        if (kept) { localStorage.setItem(STORE_KEY, kept); localStorage.removeItem(oldKey); }
+      } catch (e) { /* ignore */ }
+    }
+  }
   // Another annotator's scene: the page only shows it; another annotation drawn over this
   // one (thin, dotted, grey), never edited.
   var READONLY = root.dataset.readonly === "true";
@@ -189,7 +206,7 @@
   // ---- Saving: in order, one request at a time, kept in the browser until saved. ----
   function remember() {
     try {
-      if (queue.length) localStorage.setItem(STORE_KEY, JSON.stringify({ base: version, edits: queue }));
+      if (queue.length) localStorage.setItem(STORE_KEY, JSON.stringify({ base: version, annotation: annotationId, edits: queue }));
       else localStorage.removeItem(STORE_KEY);
     } catch (e) { /* storage full or disabled: saving still works */ }
   }
@@ -216,13 +233,16 @@
       inFlight = false;
       if (res.r.ok) {
         version = res.body.version;
+        pin(res.body.annotation_id);
         queue = queue.slice(batch.length);
         retryDelay = 1000;
         remember();
         flush();
-      } else if (res.r.status === 409) {
+      } else if (res.r.status === 409 || res.r.status === 403) {
+        // Someone saved meanwhile, or the annotation is not this annotator's to change (any
+        // more): the edits stay here, nothing is dropped.
         conflict = true;
-        show("conflict", "Not saved: conflict");
+        show("conflict", res.r.status === 403 ? "Not saved: not yours to change" : "Not saved: conflict");
         document.getElementById("conflict-text").textContent =
           (res.body.error && res.body.error.message || "Someone else saved this scene.") +
           " Your " + queue.length + " unsaved change(s) stay here until you reload.";
@@ -258,6 +278,7 @@
       .then(function (body) {
         scene = body.scene;
         version = body.version;
+        pin(body.annotation_id);
         conflict = false;
         conflictBox.hidden = true;
         undoStack = [];
@@ -266,7 +287,7 @@
         // Edits a closed tab or a lost connection left unsaved, made on this very version.
         try {
           var kept = JSON.parse(localStorage.getItem(STORE_KEY) || "null");
-          if (kept && kept.base === version && kept.edits.length) {
+          if (kept && kept.base === version && (kept.annotation || null) === (annotationId || null) && kept.edits.length) {
             kept.edits.forEach(apply);
             queue = kept.edits;
           } else {
