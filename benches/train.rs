@@ -11,7 +11,8 @@
 //! `GAZELAB_KERAS_PYTHON` (default `/var/tmp/gazelab-keras/bin/python`, made by
 //! `scripts/bench-keras-env.sh`); without it the Rust figures alone are printed.
 //! `cargo bench --bench train` (add `-- quick` for a tenth of the windows in the throughput,
-//! `-- throughput` to leave out the accuracy comparison).
+//! `-- throughput` to leave out the accuracy comparison, `-- threads` for one thread against
+//! two on gazelab's side alone).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -131,6 +132,33 @@ fn main() {
     );
 
     let step = if quick { 10 } else { 1 };
+    if std::env::args().any(|a| a == "threads") {
+        // A job alone on the machine: one core against two (the fused ops split the batch),
+        // alternating, the best of three each (the machine is a shared VM).
+        println!("\n| model | batch | 1 thread windows/s | 2 threads windows/s | 2 / 1 |");
+        println!("|---|---:|---:|---:|---:|");
+        for architecture in [Architecture::Lstm, Architecture::Transformer] {
+            for batch in [20, 256] {
+                let mut rates = [0f64; 2];
+                for _ in 0..3 {
+                    for (best, cores) in rates.iter_mut().zip([1, 2]) {
+                        gazelab::learn::cpu::set_cores(cores);
+                        *best = best.max(rust_throughput(&samples, architecture, batch, step));
+                    }
+                }
+                println!(
+                    "| {} | {batch} | {:.0} | {:.0} | {:.2}× |",
+                    architecture.title(),
+                    rates[0],
+                    rates[1],
+                    rates[1] / rates[0]
+                );
+            }
+        }
+        return;
+    }
+    // The comparison with Keras: one thread on both sides.
+    gazelab::learn::cpu::set_cores(1);
     println!("\n| model | batch | gazelab windows/s | Keras windows/s | gazelab / Keras |");
     println!("|---|---:|---:|---:|---:|");
     let mut keras_memory: f64 = 0.0;

@@ -326,6 +326,8 @@ async fn train_run(
     let (c, l) = (cancel.clone(), latest.clone());
     let config = run.config.clone();
     let mut handle = tokio::task::spawn_blocking(move || {
+        // Alone, the training takes the idle cores; beside another it shares them.
+        let _cores = crate::learn::cpu::Training::start();
         let trained = train::cross_validate(&samples, set.count(), &config, &c, &mut |p| {
             *l.lock().expect("not poisoned") = Some(p.clone());
             true

@@ -1,7 +1,87 @@
-//! The CPU kernels the fused ops share: a single-threaded GEMM on row-major slices, and a
-//! view of a tensor's contiguous f32 storage.
+//! The CPU kernels the fused ops share: a single-threaded GEMM on row-major slices, a view
+//! of a tensor's contiguous f32 storage, and how many threads a fused op may split its batch
+//! over now.
+
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use candle_core::{CpuStorage, Layout, Result, bail};
+
+/// Training runs now (each a [`Training`] guard).
+static TRAINING: AtomicUsize = AtomicUsize::new(0);
+/// The cores training may use in all (0: the machine's).
+static CORES: AtomicUsize = AtomicUsize::new(0);
+
+/// Held while a network trains: a training alone takes the idle cores, and gives them back
+/// as soon as another one starts (each fused op asks [`threads`] when it runs).
+pub struct Training(());
+
+impl Training {
+    pub fn start() -> Training {
+        TRAINING.fetch_add(1, Ordering::SeqCst);
+        Training(())
+    }
+}
+
+impl Drop for Training {
+    fn drop(&mut self) {
+        TRAINING.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+/// Limits the cores training uses in all (0: every core of the machine); the benchmark
+/// measures one thread against two with it.
+pub fn set_cores(n: usize) {
+    CORES.store(n, Ordering::SeqCst);
+}
+
+/// How many threads a fused op may use now: the cores shared among the trainings running
+/// (at least one each; outside a training, as one training).
+pub fn threads() -> usize {
+    let cores = match CORES.load(Ordering::SeqCst) {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    };
+    share(cores, TRAINING.load(Ordering::SeqCst))
+}
+
+/// Each of `trainings` trainings' share of `cores`.
+fn share(cores: usize, trainings: usize) -> usize {
+    (cores / trainings.max(1)).max(1)
+}
+
+/// The ranges a fused op hands its threads: `rows` batch rows in at most [`threads`]
+/// contiguous parts of at least `min` rows.
+pub fn parts(rows: usize, min: usize) -> Vec<std::ops::Range<usize>> {
+    split(rows, min, threads())
+}
+
+fn split(rows: usize, min: usize, threads: usize) -> Vec<std::ops::Range<usize>> {
+    let n = threads.min(rows / min.max(1)).max(1);
+    (0..n).map(|k| rows * k / n..rows * (k + 1) / n).collect()
+}
+
+/// Runs `work` on each item on its own thread (the first on this one) and answers the
+/// results in order.
+pub fn each<I: Send, T: Send>(items: Vec<I>, work: impl Fn(I) -> T + Sync) -> Vec<T> {
+    let mut items = items.into_iter();
+    let Some(first) = items.next() else {
+        return Vec::new();
+    };
+    if items.len() == 0 {
+        return vec![work(first)];
+    }
+    std::thread::scope(|s| {
+        let work = &work;
+        let others: Vec<_> = items.map(|i| s.spawn(move || work(i))).collect();
+        let mut out = vec![work(first)];
+        out.extend(
+            others
+                .into_iter()
+                .map(|h| h.join().expect("a fused op's thread does not panic")),
+        );
+        out
+    })
+}
 
 pub fn sigmoid(v: f32) -> f32 {
     1.0 / (1.0 + (-v).exp())
@@ -47,7 +127,7 @@ pub fn gemm(
             false,
             false,
             false,
-            // One thread: training runs beside the web server on a shared machine.
+            // One thread per GEMM: the fused ops split their batch over threads instead.
             gemm::Parallelism::None,
         );
     }
@@ -60,6 +140,23 @@ pub fn contiguous<'a>(s: &'a CpuStorage, l: &Layout) -> Result<&'a [f32]> {
     match l.contiguous_offsets() {
         Some((from, to)) => Ok(&data[from..to]),
         None => bail!("the fused ops need contiguous inputs"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_batch_splits_into_contiguous_parts_and_trainings_share_the_cores() {
+        assert_eq!(split(20, 4, 2), [0..10, 10..20]);
+        assert_eq!(split(5, 4, 2).len(), 1, "too small to split");
+        assert_eq!(split(9, 2, 4), [0..2, 2..4, 4..6, 6..9]);
+        assert_eq!(
+            (share(2, 0), share(2, 1), share(2, 2), share(2, 3)),
+            (2, 2, 1, 1)
+        );
+        assert_eq!(each(split(9, 2, 2), |r| r.len()), [4, 5]);
     }
 }
 

@@ -10,7 +10,10 @@ use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor, bail};
 
-use super::cpu::{contiguous, gemm, sigmoid};
+use super::cpu::{contiguous, each, gemm, parts, sigmoid};
+
+/// The fewest rows (window steps) worth a thread of their own.
+const MIN_ROWS: usize = 64;
 
 /// `swish(x · w1 + b1) · w2 + b2` for `x` [rows, d], `w1` [d, hidden], `b1` [hidden],
 /// `w2` [hidden, d], `b2` [d].
@@ -32,15 +35,19 @@ pub fn stepwise(x: &Tensor, w1: &Tensor, b1: &Tensor, w2: &Tensor, b2: &Tensor) 
     hidden.matmul(w2)?.broadcast_add(b2)
 }
 
-/// The forward pass's pre-activations and activations of the hidden layer [rows, hidden].
+/// The forward pass's pre-activations and activations of the hidden layer for a part of
+/// the rows [rows, hidden].
 struct Saved {
+    rows: std::ops::Range<usize>,
     pre: Vec<f32>,
     act: Vec<f32>,
 }
 
+/// Rows are independent, so both passes run each part of them on its own thread
+/// ([`parts`]); the weight gradients are the parts' sums.
 struct Fused {
-    /// Filled by the forward pass; each call of [`fused`] has its own op.
-    saved: Mutex<Option<Saved>>,
+    /// Filled by the forward pass, one per part; each call of [`fused`] has its own op.
+    saved: Mutex<Option<Vec<Saved>>>,
 }
 
 /// Adds `bias` to every row of `m` (rows × bias.len()).
@@ -90,32 +97,16 @@ impl CustomOp3 for Fused {
             contiguous(s2, l2)?,
             contiguous(s3, l3)?,
         );
-        let mut pre = vec![0f32; rows * hidden];
-        gemm(
-            &mut pre,
-            hidden,
-            x,
-            false,
-            w1,
-            false,
-            (rows, d, hidden),
-            false,
-        );
-        add_rows(&mut pre, &w1[d * hidden..]);
-        let act: Vec<f32> = pre.iter().map(|&z| z * sigmoid(z)).collect();
-        let mut out = vec![0f32; rows * d];
-        gemm(
-            &mut out,
-            d,
-            &act,
-            false,
-            w2,
-            false,
-            (rows, hidden, d),
-            false,
-        );
-        add_rows(&mut out, &w2[hidden * d..]);
-        *self.saved.lock().expect("not poisoned") = Some(Saved { pre, act });
+        let runs = each(parts(rows, MIN_ROWS), |r| {
+            forward(&x[r.start * d..r.end * d], w1, w2, (r.len(), d, hidden), r)
+        });
+        let mut out = Vec::with_capacity(rows * d);
+        let mut saved = Vec::with_capacity(runs.len());
+        for (part, s) in runs {
+            out.extend_from_slice(&part);
+            saved.push(s);
+        }
+        *self.saved.lock().expect("not poisoned") = Some(saved);
         Ok((CpuStorage::F32(out), Shape::from((rows, d))))
     }
 
@@ -129,67 +120,33 @@ impl CustomOp3 for Fused {
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let (rows, d) = x.dims2()?;
         let hidden = first.dim(1)?;
-        let saved = self.saved.lock().expect("not poisoned").take();
-        let Some(Saved { pre, act }) = saved else {
+        let Some(saved) = self.saved.lock().expect("not poisoned").take() else {
             bail!("fused feed-forward: backward without its forward pass")
         };
         let flat = |t: &Tensor| t.contiguous()?.flatten_all()?.to_vec1::<f32>();
         let (xs, w1, w2, dy) = (flat(x)?, flat(first)?, flat(second)?, flat(grad_res)?);
-
-        // The second layer: its weights' and bias's gradients, and the hidden layer's.
-        let mut dw2 = vec![0f32; (hidden + 1) * d];
-        gemm(
-            &mut dw2,
-            d,
-            &act,
-            true,
-            &dy,
-            false,
-            (hidden, rows, d),
-            false,
-        );
-        dw2[hidden * d..].copy_from_slice(&column_sums(&dy, d));
-        let mut dz = vec![0f32; rows * hidden];
-        gemm(
-            &mut dz,
-            hidden,
-            &dy,
-            false,
-            &w2[..hidden * d],
-            true,
-            (rows, d, hidden),
-            false,
-        );
-        // Through the swish: d/dz z·σ(z) = σ(z)·(1 + z·(1 − σ(z))).
-        for (g, &z) in dz.iter_mut().zip(&pre) {
-            let s = sigmoid(z);
-            *g *= s * (1.0 + z * (1.0 - s));
+        let grads = each(saved, |part| {
+            let r = part.rows.clone();
+            backward(
+                &xs[r.start * d..r.end * d],
+                &w1,
+                &w2,
+                &dy[r.start * d..r.end * d],
+                part,
+                (d, hidden),
+            )
+        });
+        let mut dx = Vec::with_capacity(rows * d);
+        let (mut dw1, mut dw2) = (vec![0f32; (d + 1) * hidden], vec![0f32; (hidden + 1) * d]);
+        for (pdx, pdw1, pdw2) in grads {
+            dx.extend_from_slice(&pdx);
+            for (s, v) in dw1.iter_mut().zip(&pdw1) {
+                *s += v;
+            }
+            for (s, v) in dw2.iter_mut().zip(&pdw2) {
+                *s += v;
+            }
         }
-
-        // The first layer.
-        let mut dw1 = vec![0f32; (d + 1) * hidden];
-        gemm(
-            &mut dw1,
-            hidden,
-            &xs,
-            true,
-            &dz,
-            false,
-            (d, rows, hidden),
-            false,
-        );
-        dw1[d * hidden..].copy_from_slice(&column_sums(&dz, hidden));
-        let mut dx = vec![0f32; rows * d];
-        gemm(
-            &mut dx,
-            d,
-            &dz,
-            false,
-            &w1[..d * hidden],
-            true,
-            (rows, hidden, d),
-            false,
-        );
         let dev = x.device();
         Ok((
             Some(Tensor::from_vec(dx, (rows, d), dev)?),
@@ -197,6 +154,109 @@ impl CustomOp3 for Fused {
             Some(Tensor::from_vec(dw2, (hidden + 1, d), dev)?),
         ))
     }
+}
+
+/// The forward pass over some rows `x` [rows, d]: their outputs and what their backward
+/// pass needs.
+fn forward(
+    x: &[f32],
+    w1: &[f32],
+    w2: &[f32],
+    (rows, d, hidden): (usize, usize, usize),
+    range: std::ops::Range<usize>,
+) -> (Vec<f32>, Saved) {
+    let mut pre = vec![0f32; rows * hidden];
+    gemm(
+        &mut pre,
+        hidden,
+        x,
+        false,
+        w1,
+        false,
+        (rows, d, hidden),
+        false,
+    );
+    add_rows(&mut pre, &w1[d * hidden..]);
+    let act: Vec<f32> = pre.iter().map(|&z| z * sigmoid(z)).collect();
+    let mut out = vec![0f32; rows * d];
+    gemm(
+        &mut out,
+        d,
+        &act,
+        false,
+        w2,
+        false,
+        (rows, hidden, d),
+        false,
+    );
+    add_rows(&mut out, &w2[hidden * d..]);
+    (
+        out,
+        Saved {
+            rows: range,
+            pre,
+            act,
+        },
+    )
+}
+
+/// The backward pass over some rows: their dx and their share of dW1 and dW2 (biases as
+/// the last rows).
+fn backward(
+    xs: &[f32],
+    w1: &[f32],
+    w2: &[f32],
+    dy: &[f32],
+    saved: Saved,
+    (d, hidden): (usize, usize),
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let rows = saved.rows.len();
+    let Saved { pre, act, .. } = saved;
+    // The second layer: its weights' and bias's gradients, and the hidden layer's.
+    let mut dw2 = vec![0f32; (hidden + 1) * d];
+    gemm(&mut dw2, d, &act, true, dy, false, (hidden, rows, d), false);
+    dw2[hidden * d..].copy_from_slice(&column_sums(dy, d));
+    let mut dz = vec![0f32; rows * hidden];
+    gemm(
+        &mut dz,
+        hidden,
+        dy,
+        false,
+        &w2[..hidden * d],
+        true,
+        (rows, d, hidden),
+        false,
+    );
+    // Through the swish: d/dz z·σ(z) = σ(z)·(1 + z·(1 − σ(z))).
+    for (g, &z) in dz.iter_mut().zip(&pre) {
+        let s = sigmoid(z);
+        *g *= s * (1.0 + z * (1.0 - s));
+    }
+    // The first layer.
+    let mut dw1 = vec![0f32; (d + 1) * hidden];
+    gemm(
+        &mut dw1,
+        hidden,
+        xs,
+        true,
+        &dz,
+        false,
+        (d, rows, hidden),
+        false,
+    );
+    dw1[d * hidden..].copy_from_slice(&column_sums(&dz, hidden));
+    let mut dx = vec![0f32; rows * d];
+    gemm(
+        &mut dx,
+        d,
+        &dz,
+        false,
+        &w1[..d * hidden],
+        true,
+        (rows, hidden, d),
+        false,
+    );
+    (dx, dw1, dw2)
 }
 
 #[cfg(test)]
@@ -279,6 +339,22 @@ mod tests {
     #[test]
     fn its_gradients_match_the_stepwise_sublayer() {
         let c = case(9, 6, 12);
+        crate::learn::cpu::check::same_gradients(
+            &["x", "w1", "b1", "w2", "b2"],
+            &c.grads(fused),
+            &c.grads(stepwise),
+        );
+    }
+
+    #[test]
+    fn rows_split_over_two_threads_give_the_same_outputs_and_gradients() {
+        crate::learn::cpu::set_cores(2);
+        assert_eq!(parts(150, MIN_ROWS).len(), 2, "the rows are split");
+        let c = case(150, 6, 12);
+        let (a, b) = (values(&c.out(fused)), values(&c.out(stepwise)));
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() < 1e-4, "{x} vs {y}");
+        }
         crate::learn::cpu::check::same_gradients(
             &["x", "w1", "b1", "w2", "b2"],
             &c.grads(fused),

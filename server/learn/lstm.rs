@@ -13,7 +13,11 @@ use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Tensor, bail};
 
-use super::cpu::{contiguous, gemm, sigmoid};
+use super::cpu::{contiguous, each, gemm, parts, sigmoid};
+
+/// The fewest batch rows worth a thread of their own: below, starting it costs more than it
+/// saves.
+const MIN_ROWS: usize = 8;
 
 /// Every step's hidden state [batch, steps, hidden] of an LSTM over `x` [batch, steps,
 /// input], with `kernel` [input, 4·hidden], `recurrent` [hidden, 4·hidden], `bias`
@@ -57,19 +61,24 @@ pub fn stepwise(x: &Tensor, kernel: &Tensor, recurrent: &Tensor, bias: &Tensor) 
     Tensor::stack(&out, 1)
 }
 
-/// What the backward pass needs from the forward one: the gate activations [batch, steps,
-/// 4·hidden] (i, f, g, o) and the cell states [batch, steps, hidden].
+/// What the backward pass needs from the forward one, for a part of the batch (its rows):
+/// the gate activations [rows, steps, 4·hidden] (i, f, g, o) and the cell states [rows,
+/// steps, hidden].
 struct Saved {
+    rows: std::ops::Range<usize>,
     gates: Vec<f32>,
     cells: Vec<f32>,
 }
 
+/// The batch's rows are independent through time, so the forward and backward passes run
+/// each part of the batch on its own thread ([`parts`]); the weight gradients are the parts'
+/// sums.
 struct Fused {
     input: usize,
     hidden: usize,
-    /// Filled by the forward pass; each call of [`fused`] has its own op, so this belongs to
-    /// exactly one forward pass.
-    saved: Mutex<Option<Saved>>,
+    /// Filled by the forward pass, one per part; each call of [`fused`] has its own op, so
+    /// this belongs to exactly one forward pass.
+    saved: Mutex<Option<Vec<Saved>>>,
 }
 
 impl Fused {
@@ -138,7 +147,14 @@ impl Fused {
                 }
             }
         }
-        (hs, Saved { gates, cells })
+        (
+            hs,
+            Saved {
+                rows: 0..batch,
+                gates,
+                cells,
+            },
+        )
     }
 }
 
@@ -166,7 +182,24 @@ impl CustomOp3 for Fused {
             contiguous(s2, l2)?,
             contiguous(s3, l3)?,
         );
-        let (hs, saved) = self.run(x, w, b, batch, steps);
+        let d_h = (d, self.hidden);
+        let runs = each(parts(batch, MIN_ROWS), |r| {
+            let (hs, mut saved) = self.run(
+                &x[r.start * steps * d_h.0..r.end * steps * d_h.0],
+                w,
+                b,
+                r.len(),
+                steps,
+            );
+            saved.rows = r;
+            (hs, saved)
+        });
+        let mut hs = Vec::with_capacity(batch * steps * self.hidden);
+        let mut saved = Vec::with_capacity(runs.len());
+        for (part, s) in runs {
+            hs.extend_from_slice(&part);
+            saved.push(s);
+        }
         *self.saved.lock().expect("not poisoned") = Some(saved);
         Ok((
             CpuStorage::F32(hs),
@@ -183,14 +216,64 @@ impl CustomOp3 for Fused {
         grad_res: &Tensor,
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let (batch, steps, d) = x.dims3()?;
-        let h = self.hidden;
-        let g4 = 4 * h;
-        let saved = self.saved.lock().expect("not poisoned").take();
-        let Some(Saved { mut gates, cells }) = saved else {
+        let g4 = 4 * self.hidden;
+        let Some(saved) = self.saved.lock().expect("not poisoned").take() else {
             bail!("fused LSTM: backward without its forward pass")
         };
         let flat = |t: &Tensor| t.contiguous()?.flatten_all()?.to_vec1::<f32>();
-        let (xs, w, hs, mut dh_out) = (flat(x)?, flat(weights)?, flat(res)?, flat(grad_res)?);
+        let (xs, w, hs, dh_out) = (flat(x)?, flat(weights)?, flat(res)?, flat(grad_res)?);
+        let h = self.hidden;
+        let parts = each(saved, |part| {
+            let r = part.rows.clone();
+            let rows = |per: usize| r.start * steps * per..r.end * steps * per;
+            self.backward(
+                &xs[rows(d)],
+                &w,
+                &hs[rows(h)],
+                dh_out[rows(h)].to_vec(),
+                part,
+                steps,
+            )
+        });
+        let mut dx = Vec::with_capacity(batch * steps * d);
+        let (mut dw, mut db) = (vec![0f32; (d + h) * g4], vec![0f32; g4]);
+        for (pdx, pdw, pdb) in parts {
+            dx.extend_from_slice(&pdx);
+            for (s, v) in dw.iter_mut().zip(&pdw) {
+                *s += v;
+            }
+            for (s, v) in db.iter_mut().zip(&pdb) {
+                *s += v;
+            }
+        }
+        let dev = x.device();
+        Ok((
+            Some(Tensor::from_vec(dx, (batch, steps, d), dev)?),
+            Some(Tensor::from_vec(dw, (d + h, g4), dev)?),
+            Some(Tensor::from_vec(db, g4, dev)?),
+        ))
+    }
+}
+
+impl Fused {
+    /// Back-propagation through time for one part of the batch: its input, hidden states and
+    /// their gradients, and what its forward pass saved; answers its dx and its share of dW
+    /// and db.
+    fn backward(
+        &self,
+        xs: &[f32],
+        w: &[f32],
+        hs: &[f32],
+        mut dh_out: Vec<f32>,
+        saved: Saved,
+        steps: usize,
+    ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+        let (d, h) = (self.input, self.hidden);
+        let g4 = 4 * h;
+        let batch = saved.rows.len();
+        let Saved {
+            mut gates, cells, ..
+        } = saved;
         let recurrent = &w[d * g4..];
         // Walk back through time; `gates` becomes the pre-activation gradients in place.
         let mut dc_next = vec![0f32; batch * h];
@@ -238,7 +321,7 @@ impl CustomOp3 for Fused {
         gemm(
             &mut dw,
             g4,
-            &xs,
+            xs,
             true,
             &gates,
             false,
@@ -279,12 +362,7 @@ impl CustomOp3 for Fused {
             (batch * steps, g4, d),
             false,
         );
-        let dev = x.device();
-        Ok((
-            Some(Tensor::from_vec(dx, (batch, steps, d), dev)?),
-            Some(Tensor::from_vec(dw, (d + h, g4), dev)?),
-            Some(Tensor::from_vec(db, g4, dev)?),
-        ))
+        (dx, dw, db)
     }
 }
 
@@ -364,6 +442,23 @@ mod tests {
     #[test]
     fn its_gradients_match_the_stepwise_layer() {
         let c = case(4, 9, 6, 5);
+        crate::learn::cpu::check::same_gradients(
+            &["x", "kernel", "recurrent", "bias"],
+            &c.grads(fused),
+            &c.grads(stepwise),
+        );
+    }
+
+    #[test]
+    fn a_batch_split_over_two_threads_gives_the_same_outputs_and_gradients() {
+        crate::learn::cpu::set_cores(2);
+        assert_eq!(parts(17, MIN_ROWS).len(), 2, "the batch is split");
+        let c = case(17, 5, 6, 5);
+        let fused_out = values(&fused(&c.x, &c.kernel, &c.recurrent, &c.bias).unwrap());
+        let step_out = values(&stepwise(&c.x, &c.kernel, &c.recurrent, &c.bias).unwrap());
+        for (a, b) in fused_out.iter().zip(&step_out) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
         crate::learn::cpu::check::same_gradients(
             &["x", "kernel", "recurrent", "bias"],
             &c.grads(fused),
