@@ -468,6 +468,29 @@ async fn keys(c: &Client, keys: &[char]) {
     element(c, "#overlay").await.send_keys(&text).await.unwrap();
 }
 
+/// What keeps a browser session alive: chromedriver and the profile folder.
+type Session = (Child, tempfile::TempDir);
+
+/// The annotator ann@lab.example, a member of `study`, in Chromium on the annotator page of
+/// the synthetic animation, uploaded into `study` for her.
+async fn annotator_on_an_animation(
+    app: &crate::helpers::TestApp,
+    api: &crate::helpers::Api,
+    study: i64,
+) -> (Session, Client, i64) {
+    let video = animation_in(api, study).await["id"].as_i64().unwrap();
+    app.member(api, study, "ann@lab.example", Role::Annotator)
+        .await;
+    let (driver, port) = chromedriver().await;
+    let profile = tempfile::tempdir().unwrap();
+    let c = browser(port, profile.path()).await;
+    log_in(&c, &app.base, "ann@lab.example", PASSWORD).await;
+    c.goto(&app.url(&format!("/videos/{video}/annotate")))
+        .await
+        .unwrap();
+    ((driver, profile), c, video)
+}
+
 /// The synthetic animation (640 × 360) uploaded into `study`: the video as the API answers.
 async fn animation_in(api: &crate::helpers::Api, study: i64) -> Value {
     let synthetic = std::fs::read(concat!(
@@ -546,17 +569,7 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
     use fantoccini::key::Key;
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let video = animation_in(&api, study).await["id"].as_i64().unwrap();
-    app.member(&api, study, "ann@lab.example", Role::Annotator)
-        .await;
-
-    let (_driver, port) = chromedriver().await;
-    let profile = tempfile::tempdir().unwrap();
-    let c = browser(port, profile.path()).await;
-    log_in(&c, &app.base, "ann@lab.example", PASSWORD).await;
-    c.goto(&app.url(&format!("/videos/{video}/annotate")))
-        .await
-        .unwrap();
+    let (_session, c, video) = annotator_on_an_animation(&app, &api, study).await;
     element(&c, "#annotator[data-ready='true']").await;
     assert_eq!(shown_frame(&c, 0).await, ("0".into(), 0));
 
@@ -1462,16 +1475,7 @@ async fn a_second_annotator_draws_her_own_and_the_agreement_page_opens_both_at_a
 async fn the_annotator_keeps_saving_into_its_own_annotation_when_the_reference_changes() {
     let app = spawn_app().await;
     let (api, study) = app.experimenter_study().await;
-    let video = animation_in(&api, study).await["id"].as_i64().unwrap();
-    app.member(&api, study, "ann@lab.example", Role::Annotator)
-        .await;
-    let (_driver, port) = chromedriver().await;
-    let profile = tempfile::tempdir().unwrap();
-    let c = browser(port, profile.path()).await;
-    log_in(&c, &app.base, "ann@lab.example", PASSWORD).await;
-    c.goto(&app.url(&format!("/videos/{video}/annotate")))
-        .await
-        .unwrap();
+    let (_session, c, video) = annotator_on_an_animation(&app, &api, study).await;
     element(&c, "#annotator[data-ready='true'][data-readonly='false']").await;
     drag(&c, (100.0, 100.0), (200.0, 300.0)).await;
     keyframes_listed(&c, "person1.body", 1).await;
