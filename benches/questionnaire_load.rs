@@ -133,20 +133,24 @@ async fn main() {
     }
     latencies.sort();
     let pct = |p: f64| latencies[((latencies.len() as f64 * p) as usize).min(latencies.len() - 1)];
-    let stored: i64 =
-        sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE completed_at IS NOT NULL")
-            .fetch_one(&store.db)
-            .await
-            .unwrap();
-    let answers: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM answers")
-        .fetch_one(&store.db)
-        .await
-        .unwrap();
-    let orders: Vec<(i64, i64)> =
-        sqlx::query_as("SELECT order_row, COUNT(*) FROM responses GROUP BY order_row")
-            .fetch_all(&store.db)
-            .await
-            .unwrap();
+    let stored: i64 = gazelab::on_db!(&store.db, |e| sqlx::query_scalar(
+        "SELECT COUNT(*) FROM responses WHERE completed_at IS NOT NULL"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
+    let answers: i64 = gazelab::on_db!(&store.db, |e| sqlx::query_scalar(
+        "SELECT COUNT(*) FROM answers"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
+    let orders: Vec<(i64, i64)> = gazelab::on_db!(&store.db, |e| sqlx::query_as(
+        "SELECT order_row, COUNT(*) FROM responses GROUP BY order_row"
+    )
+    .fetch_all(e)
+    .await)
+    .unwrap();
     println!(
         "{complete} complete questionnaires by {CONCURRENCY} concurrent respondents in {:.2} s: {:.0} per second",
         elapsed.as_secs_f64(),

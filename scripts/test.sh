@@ -3,7 +3,8 @@
 # and chromedriver for the browser tests, ffmpeg for the synthetic study's encoder, ONNX
 # Runtime's library for inference, an OpenAPI validator and client generator), then checks
 # formatting and lints, then runs every test against the real server, a real SQLite file,
-# real Chromium and the real ONNX Runtime.
+# real Chromium and the real ONNX Runtime; then the API suite again with every server's
+# rows in PostgreSQL (Debian's package, a throw-away cluster on a loopback port).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -35,3 +36,12 @@ fi
 cargo fmt --all -- --check
 cargo clippy --locked --all-targets -- -D warnings
 cargo test --locked
+
+# The same API tests on PostgreSQL: each test's server gets a database of its own on one
+# cluster, stopped and removed afterwards.
+cluster_dir="$(mktemp)"
+GAZELAB_TEST_POSTGRES="$(scripts/postgres.sh 2>"$cluster_dir")"
+export GAZELAB_TEST_POSTGRES
+trap 'scripts/postgres.sh stop "$(tail -1 "$cluster_dir")"; rm -f "$cluster_dir"' EXIT
+echo "the API tests again on PostgreSQL ($GAZELAB_TEST_POSTGRES)"
+cargo test --locked --test api

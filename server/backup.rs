@@ -62,11 +62,12 @@ pub struct Summary {
 /// deletes go on meanwhile: the files the copy of the database refers to are held (as an
 /// upload holds its file) until they are in the archive.
 pub async fn backup(store: &Store, data_dir: &Path, to: &Path) -> BackupResult<Summary> {
+    let db = sqlite_of(store)?;
     let holds: Vec<i64> = sqlx::query_scalar(
         "INSERT INTO blob_holds (sha256, created_at) SELECT sha256, ? FROM blobs RETURNING id",
     )
     .bind(now())
-    .fetch_all(&store.db)
+    .fetch_all(db)
     .await
     .map_err(StoreError::from)?;
     let result = write_archive(store, data_dir, to).await;
@@ -78,13 +79,25 @@ pub async fn backup(store: &Store, data_dir: &Path, to: &Path) -> BackupResult<S
         .bind(to.display().to_string())
         .bind(summary.files as i64)
         .bind(summary.bytes as i64)
-        .execute(&store.db)
+        .execute(db)
         .await
         .map_err(StoreError::from)?;
     Ok(summary)
 }
 
+/// The backup copies SQLite's file; a PostgreSQL database has its own tools.
+fn sqlite_of(store: &Store) -> BackupResult<&sqlx::SqlitePool> {
+    store.db.sqlite().ok_or_else(|| {
+        BackupError::Refused(
+            "gazelab backup copies a data folder's SQLite database; back up a PostgreSQL \
+             database with pg_dump and the object store with its own tools"
+                .to_owned(),
+        )
+    })
+}
+
 async fn release(store: &Store, holds: &[i64]) -> BackupResult<()> {
+    let db = sqlite_of(store)?;
     for chunk in holds.chunks(500) {
         let list = chunk
             .iter()
@@ -94,7 +107,7 @@ async fn release(store: &Store, holds: &[i64]) -> BackupResult<()> {
         sqlx::query(sqlx::AssertSqlSafe(format!(
             "DELETE FROM blob_holds WHERE id IN ({list})"
         )))
-        .execute(&store.db)
+        .execute(db)
         .await
         .map_err(StoreError::from)?;
     }
@@ -106,9 +119,10 @@ async fn write_archive(store: &Store, data_dir: &Path, to: &Path) -> BackupResul
     std::fs::create_dir_all(&tmp)?;
     let snapshot = tmp.join(format!("backup-{}.db", crate::account::new_secret()));
     let _remove = Removal(snapshot.clone());
+    let db = sqlite_of(store)?;
     sqlx::query("VACUUM INTO ?")
         .bind(snapshot.display().to_string())
-        .execute(&store.db)
+        .execute(db)
         .await
         .map_err(StoreError::from)?;
     // The copy's holds are the live uploads' (and this backup's): a restored folder has no
@@ -435,11 +449,11 @@ pub struct LastBackup {
 }
 
 pub async fn last(store: &Store) -> Result<Option<LastBackup>, StoreError> {
-    Ok(sqlx::query_as(
+    Ok(crate::on_db!(store.db, |e| sqlx::query_as(
         "SELECT finished_at, path, files, bytes FROM backups ORDER BY id DESC LIMIT 1",
     )
-    .fetch_optional(&store.db)
-    .await?)
+    .fetch_optional(e)
+    .await)?)
 }
 
 #[cfg(test)]
@@ -452,7 +466,7 @@ mod tests {
         let store = Store::open(dir.path()).await.unwrap();
         sqlx::query("INSERT INTO blobs (sha256, size_bytes, created_at) VALUES (?, 1, 0)")
             .bind(sha)
-            .execute(&store.db)
+            .execute(store.db.sqlite().unwrap())
             .await
             .unwrap();
         if with_file {

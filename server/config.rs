@@ -11,6 +11,10 @@ pub struct Config {
     /// it, since `serve` and `demo` default to different folders.
     #[arg(skip)]
     pub data_dir: PathBuf,
+    /// The database (`postgres://…`); without it, SQLite in the data folder. The command
+    /// line's global `--database-url` sets it.
+    #[arg(skip)]
+    pub database_url: Option<String>,
     /// Address to listen on.
     #[arg(long, env = "GAZELAB_BIND", default_value = "127.0.0.1:8080")]
     pub bind: SocketAddr,

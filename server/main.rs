@@ -17,6 +17,10 @@ use gazelab::store::Store;
     about = "Eye-tracking studies of social gaze"
 )]
 struct Cli {
+    /// The database: `postgres://user:password@host/db` for a department's PostgreSQL,
+    /// shared by several servers and workers; without it, SQLite in the data folder.
+    #[arg(long, global = true, env = "GAZELAB_DATABASE_URL")]
+    database_url: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -185,9 +189,7 @@ struct Account {
 impl Account {
     /// The store and the account's id; its e-mail address as stored.
     async fn open(&mut self) -> Result<(Store, gazelab::ids::UserId), String> {
-        let store = Store::open(&self.data_dir)
-            .await
-            .map_err(|e| e.to_string())?;
+        let store = open_store(&self.data_dir).await?;
         let email = gazelab::account::normalise_email(&self.email).map_err(|e| e.to_string())?;
         let user = gazelab::store::users::find_by_email(&store.db, &email)
             .await
@@ -215,7 +217,11 @@ fn main() -> ExitCode {
 
 async fn start() -> ExitCode {
     gazelab::init_tracing();
-    match run(Cli::parse().command).await {
+    let cli = Cli::parse();
+    DATABASE_URL
+        .set(cli.database_url)
+        .expect("the database is chosen once");
+    match run(cli.command).await {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
             eprintln!("error: {message}");
@@ -224,14 +230,23 @@ async fn start() -> ExitCode {
     }
 }
 
+/// The `--database-url` of this run, for every command that opens the store.
+static DATABASE_URL: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+
+/// Opens the data folder with the database this run names.
+async fn open_store(data_dir: &std::path::Path) -> Result<Store, String> {
+    let url = DATABASE_URL.get().and_then(Option::as_deref);
+    Store::open_with(data_dir, url)
+        .await
+        .map_err(|e| e.to_string())
+}
+
 async fn run(command: Command) -> Result<(), String> {
     match command {
         Command::Serve { data_dir, config } => serve(config.in_dir(data_dir), None).await,
         Command::Demo { data_dir, config } => {
             let config = config.in_dir(data_dir);
-            let store = Store::open(&config.data_dir)
-                .await
-                .map_err(|e| e.to_string())?;
+            let store = open_store(&config.data_dir).await?;
             let study = gazelab::demo::seed(&store)
                 .await
                 .map_err(|e| e.to_string())?;
@@ -286,7 +301,7 @@ async fn run(command: Command) -> Result<(), String> {
             .await
         }
         Command::Worker { data_dir } => {
-            let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+            let store = open_store(&data_dir).await?;
             let stop = tokio_util::sync::CancellationToken::new();
             let name = format!("worker-{}", std::process::id());
             eprintln!("{name} is taking jobs from {}", data_dir.display());
@@ -341,7 +356,7 @@ async fn run(command: Command) -> Result<(), String> {
                 let line = line.trim_end_matches(['\r', '\n']);
                 (!line.is_empty()).then(|| Password::new(line))
             };
-            let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+            let store = open_store(&data_dir).await?;
             let (user, generated) = gazelab::admin::add_user(&store, &email, role, password)
                 .await
                 .map_err(|e| e.to_string())?;
@@ -355,7 +370,7 @@ async fn run(command: Command) -> Result<(), String> {
             Ok(())
         }
         Command::Backup { to, data_dir } => {
-            let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+            let store = open_store(&data_dir).await?;
             let done = gazelab::backup::backup(&store, &data_dir, &to)
                 .await
                 .map_err(|e| e.to_string())?;
@@ -369,10 +384,15 @@ async fn run(command: Command) -> Result<(), String> {
         }
         Command::Restore { from, data_dir } => {
             let done = gazelab::backup::restore(&from, &data_dir).map_err(|e| e.to_string())?;
-            // The restored database opens, migrates forward if it is older, and is whole.
+            // The restored database (SQLite, whatever --database-url says) opens, migrates
+            // forward if it is older, and is whole.
             let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+            let restored = store
+                .db
+                .sqlite()
+                .expect("a restore makes a SQLite data folder");
             let check: String = sqlx::query_scalar("PRAGMA integrity_check")
-                .fetch_one(&store.db)
+                .fetch_one(restored)
                 .await
                 .map_err(|e| e.to_string())?;
             if check != "ok" {
@@ -459,7 +479,7 @@ async fn train(
     if paper_validation {
         config = config.validated_on(Validation::Paper);
     }
-    let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+    let store = open_store(&data_dir).await?;
     let d = gazelab::store::datasets::get(&store.db, StudyId(study), DatasetId(dataset))
         .await
         .map_err(|_| format!("no dataset {dataset} in study {study}"))?;
@@ -598,7 +618,7 @@ async fn import(
     paths: Vec<PathBuf>,
 ) -> Result<(), String> {
     use gazelab::ids::{StudyId, VideoId};
-    let store = Store::open(&data_dir).await.map_err(|e| e.to_string())?;
+    let store = open_store(&data_dir).await?;
     let study = gazelab::store::studies::get(&store.db, StudyId(study))
         .await
         .map_err(|_| format!("no study {study}"))?;
@@ -653,7 +673,8 @@ async fn import(
     }
 }
 
-async fn serve(config: Config, login: Option<String>) -> Result<(), String> {
+async fn serve(mut config: Config, login: Option<String>) -> Result<(), String> {
+    config.database_url = DATABASE_URL.get().cloned().flatten();
     let data_dir = config.data_dir.clone();
     let app = Application::build(config)
         .await

@@ -17,12 +17,12 @@ use axum_extra::extract::cookie::Cookie;
 
 use super::AppState;
 use super::error::HttpError;
-use super::limit::SlidingWindow;
 use crate::account::{Role, Scope, secret_hash};
 use crate::ids::{ParticipantId, QuestionnaireId, RecordingId, StudyId, TokenId, VideoId};
 use crate::store::studies::Study;
 use crate::store::tokens::Resolved;
 use crate::store::users::User;
+use crate::store::{Db, StoreResult, attempts};
 use crate::store::{members, sessions, studies, tokens};
 
 pub const SESSION_COOKIE: &str = "gazelab_session";
@@ -642,23 +642,25 @@ fn client_address(
 /// verifications running at once. Keyed by account as well as address so that neither
 /// guessing one password from many addresses nor many accounts from one address goes
 /// unchecked. An attempt is counted before its password is verified, in one step with the
-/// check, so parallel guesses cannot all pass; and since each verification costs 19 MiB and
-/// a core's time, no more run at once than there are cores.
+/// check, so parallel guesses cannot all pass; the attempts are counted in the database
+/// (`store::attempts`), so several servers of one installation share the limit. Since each
+/// verification costs 19 MiB and a core's time, no more run at once than there are cores.
 pub struct LoginLimiter {
     per_account: u32,
-    attempts: SlidingWindow,
     verifications: tokio::sync::Semaphore,
 }
 
 /// How long a login waits for a free verifier before it is told the server is busy.
 const VERIFY_WAIT: Duration = Duration::from_secs(2);
 
+/// The window the attempts are counted in.
+const LOGIN_WINDOW: Duration = Duration::from_secs(15 * 60);
+
 impl LoginLimiter {
     pub fn new(per_account: u32) -> Self {
         let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         LoginLimiter {
             per_account,
-            attempts: SlidingWindow::new(Duration::from_secs(15 * 60)),
             verifications: tokio::sync::Semaphore::new(cores),
         }
     }
@@ -672,38 +674,49 @@ impl LoginLimiter {
 
     /// Counts an attempt unless a limit is reached (`Err(wait)`); a successful one is taken
     /// back with [`LoginLimiter::succeeded`].
-    pub fn reserve(&self, email: &str, ip: Option<IpAddr>) -> Result<(), Duration> {
+    pub async fn reserve(
+        &self,
+        db: &Db,
+        email: &str,
+        ip: Option<IpAddr>,
+    ) -> StoreResult<Result<(), Duration>> {
         let (account, address) = Self::keys(email, ip);
-        self.attempts.hit_all(&[
-            (&account, self.per_account),
-            (&address, self.per_account * 5),
-        ])
+        attempts::hit_all(
+            db,
+            &[
+                (&account, self.per_account),
+                (&address, self.per_account * 5),
+            ],
+            LOGIN_WINDOW,
+        )
+        .await
     }
 
     /// A turn to verify a password, or `None` when all verifiers stayed busy for a while;
     /// the attempt reserved for it is then taken back.
     pub async fn verifier(
         &self,
+        db: &Db,
         email: &str,
         ip: Option<IpAddr>,
-    ) -> Option<tokio::sync::SemaphorePermit<'_>> {
+    ) -> StoreResult<Option<tokio::sync::SemaphorePermit<'_>>> {
         match tokio::time::timeout(VERIFY_WAIT, self.verifications.acquire()).await {
-            Ok(Ok(permit)) => Some(permit),
+            Ok(Ok(permit)) => Ok(Some(permit)),
             _ => {
                 let (account, address) = Self::keys(email, ip);
-                self.attempts.forget_latest(&account);
-                self.attempts.forget_latest(&address);
-                None
+                attempts::forget_latest(db, &account).await?;
+                attempts::forget_latest(db, &address).await?;
+                Ok(None)
             }
         }
     }
 
     /// The password was right: the account's failures are forgiven, and this attempt does
     /// not count against the address.
-    pub fn succeeded(&self, email: &str, ip: Option<IpAddr>) {
+    pub async fn succeeded(&self, db: &Db, email: &str, ip: Option<IpAddr>) -> StoreResult<()> {
         let (account, address) = Self::keys(email, ip);
-        self.attempts.clear(&account);
-        self.attempts.forget_latest(&address);
+        attempts::clear(db, &account).await?;
+        attempts::forget_latest(db, &address).await
     }
 }
 
@@ -711,34 +724,54 @@ impl LoginLimiter {
 mod tests {
     use super::*;
 
-    #[test]
-    fn an_account_is_locked_after_the_allowed_failures_and_unlocked_by_success() {
+    #[tokio::test]
+    async fn an_account_is_locked_after_the_allowed_failures_and_unlocked_by_success() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = crate::store::Store::open(dir.path()).await.unwrap();
+        let db = &store.db;
         let limiter = LoginLimiter::new(3);
         let ip = Some(IpAddr::from([127, 0, 0, 1]));
         for _ in 0..3 {
-            assert!(limiter.reserve("a@x.org", ip).is_ok());
+            assert!(limiter.reserve(db, "a@x.org", ip).await.unwrap().is_ok());
         }
-        let wait = limiter.reserve("a@x.org", ip).unwrap_err();
+        let wait = limiter
+            .reserve(db, "a@x.org", ip)
+            .await
+            .unwrap()
+            .unwrap_err();
         assert!(wait > Duration::from_secs(14 * 60));
         assert!(
-            limiter.reserve("b@x.org", ip).is_ok(),
+            limiter.reserve(db, "b@x.org", ip).await.unwrap().is_ok(),
             "another account from the same address"
         );
-        limiter.succeeded("a@x.org", ip);
-        assert!(limiter.reserve("a@x.org", ip).is_ok());
+        limiter.succeeded(db, "a@x.org", ip).await.unwrap();
+        assert!(limiter.reserve(db, "a@x.org", ip).await.unwrap().is_ok());
     }
 
-    #[test]
-    fn one_address_cannot_try_many_accounts_without_limit() {
+    #[tokio::test]
+    async fn one_address_cannot_try_many_accounts_without_limit() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = crate::store::Store::open(dir.path()).await.unwrap();
+        let db = &store.db;
         let limiter = LoginLimiter::new(2);
         let ip = Some(IpAddr::from([10, 0, 0, 9]));
         for i in 0..10 {
-            assert!(limiter.reserve(&format!("u{i}@x.org"), ip).is_ok());
+            let email = format!("u{i}@x.org");
+            assert!(limiter.reserve(db, &email, ip).await.unwrap().is_ok());
         }
-        assert!(limiter.reserve("fresh@x.org", ip).is_err());
         assert!(
             limiter
-                .reserve("fresh@x.org", Some(IpAddr::from([10, 0, 0, 10])))
+                .reserve(db, "fresh@x.org", ip)
+                .await
+                .unwrap()
+                .is_err()
+        );
+        let elsewhere = Some(IpAddr::from([10, 0, 0, 10]));
+        assert!(
+            limiter
+                .reserve(db, "fresh@x.org", elsewhere)
+                .await
+                .unwrap()
                 .is_ok()
         );
     }

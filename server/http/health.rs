@@ -15,9 +15,6 @@ pub fn routes() -> OpenApiRouter<AppState> {
 #[utoipa::path(get, path = "/healthz", tag = "health", security(()),
     responses((status = 200, description = "the service and its database are up"), (status = 500, description = "the database does not answer")))]
 async fn healthz(State(state): State<AppState>) -> HttpResult<(StatusCode, &'static str)> {
-    sqlx::query("SELECT 1")
-        .execute(&state.store.db)
-        .await
-        .map_err(HttpError::internal)?;
+    state.store.db.ping().await.map_err(HttpError::internal)?;
     Ok((StatusCode::OK, "ok"))
 }

@@ -223,7 +223,7 @@ async fn events_api(
 
 /// Polls the job's row and sends it whenever it changed, until it has ended.
 fn job_changes(
-    db: sqlx::SqlitePool,
+    db: crate::store::Db,
     id: JobId,
 ) -> impl futures_core::Stream<Item = Result<Event, Infallible>> {
     futures_util::stream::unfold(

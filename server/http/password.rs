@@ -55,7 +55,11 @@ async fn change(
     ctx: PageCtx,
     Form(form): Form<PasswordForm>,
 ) -> HttpResult<Response> {
-    if let Err(wait) = state.logins.reserve(&user.email, ip) {
+    if let Err(wait) = state
+        .logins
+        .reserve(&state.store.db, &user.email, ip)
+        .await?
+    {
         let minutes = wait.as_secs().div_ceil(60).max(1);
         return Err(HttpError::TooManyRequests(format!(
             "too many wrong passwords; try again in {minutes} minute(s)"
@@ -75,7 +79,10 @@ async fn change(
     };
     match changed {
         Ok(()) => {
-            state.logins.succeeded(&user.email, ip);
+            state
+                .logins
+                .succeeded(&state.store.db, &user.email, ip)
+                .await?;
             state.revoked();
             Ok(redirect(
                 "/login",

@@ -123,7 +123,7 @@ async fn authenticate(
     ip: Option<std::net::IpAddr>,
     password: String,
 ) -> HttpResult<Result<User, (StatusCode, String)>> {
-    if let Err(wait) = state.logins.reserve(email, ip) {
+    if let Err(wait) = state.logins.reserve(&state.store.db, email, ip).await? {
         let minutes = wait.as_secs().div_ceil(60).max(1);
         return Ok(Err((
             StatusCode::TOO_MANY_REQUESTS,
@@ -137,7 +137,7 @@ async fn authenticate(
         // Verify against a dummy hash so an unknown address takes as long as a known one.
         None => (None, dummy_hash().to_owned()),
     };
-    let Some(_turn) = state.logins.verifier(email, ip).await else {
+    let Some(_turn) = state.logins.verifier(&state.store.db, email, ip).await? else {
         return Ok(Err((
             StatusCode::TOO_MANY_REQUESTS,
             "The server is busy checking other logins. Try again in a moment.".into(),
@@ -152,7 +152,7 @@ async fn authenticate(
             "Wrong e-mail address or password.".into(),
         )));
     };
-    state.logins.succeeded(email, ip);
+    state.logins.succeeded(&state.store.db, email, ip).await?;
     // Said only to someone who knows the password.
     if users::is_disabled(&state.store.db, user.id).await? {
         return Ok(Err((

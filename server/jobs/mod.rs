@@ -206,6 +206,7 @@ pub async fn run_next(store: &Store, worker: &str) -> StoreResult<Option<JobId>>
 /// (a process that must stop sooner is killed, and the job's lease runs out for another
 /// worker); an idle worker stops at once.
 pub async fn work(store: Store, name: String, stop: CancellationToken) {
+    let mut wakeup = store.db.wakeup().await;
     while !stop.is_cancelled() {
         let idle = match run_next(&store, &name).await {
             Ok(Some(_)) => continue,
@@ -217,7 +218,7 @@ pub async fn work(store: Store, name: String, stop: CancellationToken) {
         };
         tokio::select! {
             () = stop.cancelled() => break,
-            () = tokio::time::sleep(idle) => {}
+            () = wakeup.wait(idle) => {}
         }
     }
 }

@@ -1,8 +1,8 @@
 //! Annotation sets: a video's scenes, each one person's own, one of them the reference
 //! that labels, metrics and datasets use. The documents and their history are in `scenes`.
 
+use super::{Db, Tx};
 use serde::Serialize;
-use sqlx::{Sqlite, SqlitePool, Transaction};
 
 use super::{StoreError, StoreResult, now};
 use crate::ids::{AnnotationId, UserId, VideoId};
@@ -34,58 +34,54 @@ const SELECT: &str = "SELECT a.id, a.video_id, a.owner_id, u.email AS owner, a.i
     FROM annotations a LEFT JOIN users u ON u.id = a.owner_id";
 
 /// The video's annotations, the reference first, then by owner.
-pub async fn list(db: &SqlitePool, video: VideoId) -> StoreResult<Vec<Annotation>> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "{SELECT} WHERE a.video_id = ? ORDER BY a.is_reference DESC, u.email, a.id"
-    )))
+pub async fn list(db: &Db, video: VideoId) -> StoreResult<Vec<Annotation>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("{SELECT} WHERE a.video_id = $1 ORDER BY a.is_reference DESC, u.email, a.id")
+    ))
     .bind(video)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await)?)
 }
 
-pub async fn get(db: &SqlitePool, id: AnnotationId) -> StoreResult<Annotation> {
-    Ok(
-        sqlx::query_as(sqlx::AssertSqlSafe(format!("{SELECT} WHERE a.id = ?")))
-            .bind(id)
-            .fetch_one(db)
-            .await?,
-    )
+pub async fn get(db: &Db, id: AnnotationId) -> StoreResult<Annotation> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("{SELECT} WHERE a.id = $1")
+    ))
+    .bind(id)
+    .fetch_one(e)
+    .await)?)
 }
 
 /// The annotation labels use; none for a video never annotated.
-pub async fn reference(db: &SqlitePool, video: VideoId) -> StoreResult<Option<Annotation>> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "{SELECT} WHERE a.video_id = ? AND a.is_reference = 1"
-    )))
+pub async fn reference(db: &Db, video: VideoId) -> StoreResult<Option<Annotation>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("{SELECT} WHERE a.video_id = $1 AND a.is_reference = TRUE")
+    ))
     .bind(video)
-    .fetch_optional(db)
-    .await?)
+    .fetch_optional(e)
+    .await)?)
 }
 
 /// `user`'s own annotation of the video, if they started one.
-pub async fn of_owner(
-    db: &SqlitePool,
-    video: VideoId,
-    user: UserId,
-) -> StoreResult<Option<Annotation>> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "{SELECT} WHERE a.video_id = ? AND a.owner_id = ?"
-    )))
+pub async fn of_owner(db: &Db, video: VideoId, user: UserId) -> StoreResult<Option<Annotation>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("{SELECT} WHERE a.video_id = $1 AND a.owner_id = $2")
+    ))
     .bind(video)
     .bind(user)
-    .fetch_optional(db)
-    .await?)
+    .fetch_optional(e)
+    .await)?)
 }
 
 /// Starts `owner`'s annotation of the video, empty or as a copy of `from`'s current scene
 /// (saved as its first version, kind `copy`). The video's first annotation is its reference.
 pub async fn create(
-    db: &SqlitePool,
+    db: &Db,
     video: VideoId,
     owner: UserId,
     from: Option<AnnotationId>,
 ) -> StoreResult<AnnotationId> {
-    let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
+    let mut tx = db.begin_immediate().await?;
     if let Some(existing) = owned_in(&mut tx, video, owner).await? {
         return Err(StoreError::Conflict(format!(
             "you have an annotation of this video already (annotation {existing}); one each"
@@ -93,12 +89,14 @@ pub async fn create(
     }
     let id = insert(&mut tx, video, owner).await?;
     if let Some(from) = from {
-        let (source_video, document): (VideoId, sqlx::types::Json<Scene>) =
-            sqlx::query_as("SELECT video_id, document FROM annotations WHERE id = ?")
+        let (source_video, document): (VideoId, sqlx::types::Json<Scene>) = crate::on_tx!(
+            tx,
+            |e| sqlx::query_as("SELECT video_id, document FROM annotations WHERE id = $1")
                 .bind(from)
-                .fetch_optional(&mut *tx)
-                .await?
-                .ok_or(StoreError::NotFound)?;
+                .fetch_optional(e)
+                .await
+        )?
+        .ok_or(StoreError::NotFound)?;
         if source_video != video {
             return Err(StoreError::NotFound);
         }
@@ -112,69 +110,81 @@ pub async fn create(
             super::scenes::SaveKind::Copy,
         )
         .await?;
-        sqlx::query("UPDATE annotations SET copied_from = ? WHERE id = ?")
-            .bind(from)
-            .bind(id)
-            .execute(&mut *tx)
-            .await?;
+        crate::on_tx!(tx, |e| sqlx::query(
+            "UPDATE annotations SET copied_from = $1 WHERE id = $2"
+        )
+        .bind(from)
+        .bind(id)
+        .execute(e)
+        .await
+        .map(crate::store::Done::from))?;
     }
     tx.commit().await?;
     Ok(id)
 }
 
 async fn owned_in(
-    tx: &mut Transaction<'_, Sqlite>,
+    mut tx: &mut Tx<'_>,
     video: VideoId,
     owner: UserId,
 ) -> StoreResult<Option<AnnotationId>> {
-    Ok(
-        sqlx::query_scalar("SELECT id FROM annotations WHERE video_id = ? AND owner_id = ?")
-            .bind(video)
-            .bind(owner)
-            .fetch_optional(&mut **tx)
-            .await?,
+    Ok(crate::on_tx!(tx, |e| sqlx::query_scalar(
+        "SELECT id FROM annotations WHERE video_id = $1 AND owner_id = $2"
     )
+    .bind(video)
+    .bind(owner)
+    .fetch_optional(e)
+    .await)?)
 }
 
 /// A new empty annotation; the reference when the video has none.
 pub(super) async fn insert(
-    tx: &mut Transaction<'_, Sqlite>,
+    mut tx: &mut Tx<'_>,
     video: VideoId,
     owner: UserId,
 ) -> StoreResult<AnnotationId> {
     let t = now();
     let empty = sqlx::types::Json(Scene::default());
-    Ok(sqlx::query_scalar(
+    Ok(crate::on_tx!(tx, |e| {
+        sqlx::query_scalar(
         "INSERT INTO annotations (video_id, owner_id, is_reference, version, document, updated_by, updated_at, created_at)
-         VALUES (?1, ?2, NOT EXISTS (SELECT 1 FROM annotations WHERE video_id = ?1 AND is_reference = 1), 0, ?3, ?2, ?4, ?4)
+         VALUES ($1, $2, NOT EXISTS (SELECT 1 FROM annotations WHERE video_id = $1 AND is_reference = TRUE), 0, $3, $2, $4, $4)
          RETURNING id",
     )
     .bind(video)
     .bind(owner)
     .bind(empty)
     .bind(t)
-    .fetch_one(&mut **tx)
-    .await?)
+    .fetch_one(e)
+    .await
+    })?)
 }
 
 /// Makes `id` the video's reference (the one before stops being it).
-pub async fn set_reference(db: &SqlitePool, video: VideoId, id: AnnotationId) -> StoreResult<()> {
-    let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
-    let found: Option<i64> =
-        sqlx::query_scalar("SELECT 1 FROM annotations WHERE id = ? AND video_id = ?")
-            .bind(id)
-            .bind(video)
-            .fetch_optional(&mut *tx)
-            .await?;
+pub async fn set_reference(db: &Db, video: VideoId, id: AnnotationId) -> StoreResult<()> {
+    let mut tx = db.begin_immediate().await?;
+    let found: Option<i64> = crate::on_tx!(tx, |e| sqlx::query_scalar(
+        "SELECT CAST(1 AS BIGINT) FROM annotations WHERE id = $1 AND video_id = $2"
+    )
+    .bind(id)
+    .bind(video)
+    .fetch_optional(e)
+    .await)?;
     found.ok_or(StoreError::NotFound)?;
-    sqlx::query("UPDATE annotations SET is_reference = 0 WHERE video_id = ? AND is_reference = 1")
-        .bind(video)
-        .execute(&mut *tx)
-        .await?;
-    sqlx::query("UPDATE annotations SET is_reference = 1 WHERE id = ?")
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
+    crate::on_tx!(tx, |e| sqlx::query(
+        "UPDATE annotations SET is_reference = FALSE WHERE video_id = $1 AND is_reference = TRUE"
+    )
+    .bind(video)
+    .execute(e)
+    .await
+    .map(crate::store::Done::from))?;
+    crate::on_tx!(tx, |e| sqlx::query(
+        "UPDATE annotations SET is_reference = TRUE WHERE id = $1"
+    )
+    .bind(id)
+    .execute(e)
+    .await
+    .map(crate::store::Done::from))?;
     tx.commit().await?;
     Ok(())
 }
@@ -190,16 +200,15 @@ pub struct SceneUsed {
 }
 
 /// The study's videos' references, by video.
-pub async fn references(
-    db: &SqlitePool,
-    study: crate::ids::StudyId,
-) -> StoreResult<Vec<SceneUsed>> {
-    Ok(sqlx::query_as(
+pub async fn references(db: &Db, study: crate::ids::StudyId) -> StoreResult<Vec<SceneUsed>> {
+    Ok(crate::on_db!(db, |e| {
+        sqlx::query_as(
         "SELECT a.video_id, a.id AS annotation_id, a.version AS scene_version, u.email AS annotator
          FROM annotations a JOIN videos v ON v.id = a.video_id LEFT JOIN users u ON u.id = a.owner_id
-         WHERE v.study_id = ? AND a.is_reference = 1 ORDER BY a.video_id",
+         WHERE v.study_id = $1 AND a.is_reference = TRUE ORDER BY a.video_id",
     )
     .bind(study)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await
+    })?)
 }

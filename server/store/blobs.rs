@@ -6,7 +6,6 @@ use std::io;
 use std::path::{Path, PathBuf};
 
 use sha2::{Digest, Sha256};
-use sqlx::SqliteConnection;
 use tokio::fs::{self, File};
 use tokio::io::AsyncWriteExt;
 
@@ -117,15 +116,17 @@ impl Blobs {
     /// Deletes the rows and files of blobs nothing refers to or holds any more. The rows go
     /// and the files are removed inside one write transaction, so no upload can take up the
     /// content in between.
-    pub async fn collect_garbage(&self, conn: &mut SqliteConnection) -> StoreResult<usize> {
-        use sqlx::Connection as _;
-        let mut tx = conn.begin().await?;
-        let gone: Vec<String> = sqlx::query_scalar(
+    pub async fn collect_garbage(&self, conn: &mut impl super::Linked) -> StoreResult<usize> {
+        let mut link = conn.link();
+        let mut tx = link.begin().await?;
+        let gone: Vec<String> = crate::on_tx!(tx, |e| {
+            sqlx::query_scalar(
             "DELETE FROM blobs WHERE sha256 NOT IN (SELECT blob_sha256 FROM videos UNION SELECT blob_sha256 FROM recordings UNION SELECT blob_sha256 FROM models)
                 AND sha256 NOT IN (SELECT sha256 FROM blob_holds) RETURNING sha256",
         )
-        .fetch_all(&mut *tx)
-        .await?;
+        .fetch_all(e)
+        .await
+        })?;
         for sha in &gone {
             self.remove(sha).await;
         }
@@ -151,13 +152,18 @@ impl Store {
     /// the upload fails ([`Store::release`]), no failed request or garbage collection
     /// removes the file, even when another upload of the same content fails meanwhile.
     pub async fn persist(&self, pending: Pending) -> StoreResult<Stored> {
-        let hold: i64 = sqlx::query_scalar(
-            "INSERT INTO blob_holds (sha256, created_at) VALUES (?, ?) RETURNING id",
+        // In a transaction, for the writer lock: a garbage collection that has just deleted
+        // this content's row removes its file before the hold commits, and the upload below
+        // then finds no file and puts its own (SQLite's single writer orders them the same).
+        let mut tx = self.db.begin().await?;
+        let hold: i64 = crate::on_tx!(tx, |e| sqlx::query_scalar(
+            "INSERT INTO blob_holds (sha256, created_at) VALUES ($1, $2) RETURNING id",
         )
         .bind(&pending.sha256)
         .bind(now())
-        .fetch_one(&self.db)
-        .await?;
+        .fetch_one(e)
+        .await)?;
+        tx.commit().await?;
         match self.blobs.place(pending).await {
             Ok(stored) => Ok(Stored {
                 hold: Some(hold),
@@ -182,17 +188,18 @@ impl Store {
     async fn try_release(&self, stored: &Stored) -> StoreResult<()> {
         let mut tx = self.db.begin().await?;
         // The first write takes the write lock, whether or not it deletes a row.
-        sqlx::query("DELETE FROM blob_holds WHERE id = ?")
+        crate::on_tx!(tx, |e| sqlx::query("DELETE FROM blob_holds WHERE id = $1")
             .bind(stored.hold.unwrap_or(-1))
-            .execute(&mut *tx)
-            .await?;
-        let needed: bool = sqlx::query_scalar(
-            "SELECT EXISTS (SELECT 1 FROM blobs WHERE sha256 = ?1)
-                 OR EXISTS (SELECT 1 FROM blob_holds WHERE sha256 = ?1)",
+            .execute(e)
+            .await
+            .map(crate::store::Done::from))?;
+        let needed: bool = crate::on_tx!(tx, |e| sqlx::query_scalar(
+            "SELECT EXISTS (SELECT 1 FROM blobs WHERE sha256 = $1)
+                 OR EXISTS (SELECT 1 FROM blob_holds WHERE sha256 = $1)",
         )
         .bind(&stored.sha256)
-        .fetch_one(&mut *tx)
-        .await?;
+        .fetch_one(e)
+        .await)?;
         if !needed {
             self.blobs.remove(&stored.sha256).await;
         }
@@ -201,26 +208,34 @@ impl Store {
     }
 
     async fn end_hold(&self, hold: i64) {
-        let _ = sqlx::query("DELETE FROM blob_holds WHERE id = ?")
-            .bind(hold)
-            .execute(&self.db)
-            .await;
+        let _ = crate::on_db!(&self.db, |e| sqlx::query(
+            "DELETE FROM blob_holds WHERE id = $1"
+        )
+        .bind(hold)
+        .execute(e)
+        .await
+        .map(crate::store::Done::from));
     }
 
     /// At start: forgets the holds of uploads whose process died a day ago or more, then
     /// removes the files in `blobs/` that no row refers to, no upload holds and that are a
     /// day old (an upload killed between its move into `blobs/` and its commit left them).
     pub(super) async fn sweep_leftovers(&self) -> StoreResult<usize> {
-        sqlx::query("DELETE FROM blob_holds WHERE created_at < ?")
-            .bind(now() - STALE_HOLD_S)
-            .execute(&self.db)
-            .await?;
+        crate::on_db!(&self.db, |e| sqlx::query(
+            "DELETE FROM blob_holds WHERE created_at < $1"
+        )
+        .bind(now() - STALE_HOLD_S)
+        .execute(e)
+        .await
+        .map(crate::store::Done::from))?;
         let known: std::collections::HashSet<String> =
-            sqlx::query_scalar("SELECT sha256 FROM blobs UNION SELECT sha256 FROM blob_holds")
-                .fetch_all(&self.db)
-                .await?
-                .into_iter()
-                .collect();
+            crate::on_db!(&self.db, |e| sqlx::query_scalar(
+                "SELECT sha256 FROM blobs UNION SELECT sha256 FROM blob_holds"
+            )
+            .fetch_all(e)
+            .await)?
+            .into_iter()
+            .collect();
         let mut removed = 0;
         for shard in std::fs::read_dir(self.blobs.root())?.flatten() {
             let Ok(files) = std::fs::read_dir(shard.path()) else {
@@ -271,18 +286,23 @@ fn sweep_stale_uploads(tmp: &Path) {
 
 /// Records a stored file so rows can refer to it, and ends its upload's hold: call it in
 /// the transaction that writes those rows.
-pub async fn register(conn: &mut SqliteConnection, stored: &Stored) -> StoreResult<()> {
-    sqlx::query("INSERT OR IGNORE INTO blobs (sha256, size_bytes, created_at) VALUES (?, ?, ?)")
+pub async fn register(mut conn: &mut impl super::Linked, stored: &Stored) -> StoreResult<()> {
+    crate::on_tx!(conn, |e| {
+        sqlx::query("INSERT INTO blobs (sha256, size_bytes, created_at) VALUES ($1, $2, $3) ON CONFLICT DO NOTHING")
         .bind(&stored.sha256)
         .bind(stored.size as i64)
         .bind(now())
-        .execute(&mut *conn)
-        .await?;
+        .execute(e)
+        .await.map(crate::store::Done::from)
+    })?;
     if let Some(hold) = stored.hold {
-        sqlx::query("DELETE FROM blob_holds WHERE id = ?")
-            .bind(hold)
-            .execute(&mut *conn)
-            .await?;
+        crate::on_tx!(conn, |e| sqlx::query(
+            "DELETE FROM blob_holds WHERE id = $1"
+        )
+        .bind(hold)
+        .execute(e)
+        .await
+        .map(crate::store::Done::from))?;
     }
     Ok(())
 }
@@ -387,10 +407,11 @@ mod tests {
                 register(&mut tx, &stored).await.unwrap();
             } else {
                 // A killed upload: its hold went stale, its row never came.
-                sqlx::query("UPDATE blob_holds SET created_at = 0")
-                    .execute(&mut *tx)
+                crate::on_tx!(tx, |e| sqlx::query("UPDATE blob_holds SET created_at = 0")
+                    .execute(e)
                     .await
-                    .unwrap();
+                    .map(crate::store::Done::from))
+                .unwrap();
             }
             tx.commit().await.unwrap();
             paths.push(store.blobs.path_of(&stored.sha256));
@@ -412,10 +433,12 @@ mod tests {
             "a recent one may belong to an upload still running"
         );
         assert!(paths[2].exists(), "a referenced file stays");
-        let holds: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM blob_holds")
-            .fetch_one(&store.db)
-            .await
-            .unwrap();
+        let holds: i64 = crate::on_db!(&store.db, |e| sqlx::query_scalar(
+            "SELECT COUNT(*) FROM blob_holds"
+        )
+        .fetch_one(e)
+        .await)
+        .unwrap();
         assert_eq!(holds, 0, "stale holds are forgotten");
     }
 

@@ -1,14 +1,14 @@
 //! The job queue's rows: enqueue, claim with a lease, heartbeat, finish, cancel.
 
+use super::Db;
 use serde::Serialize;
-use sqlx::SqlitePool;
 
 use super::{StoreResult, now, now_ms};
 use crate::ids::{JobId, StudyId, UserId};
 
 /// Where a job is; the column's CHECK allows exactly these.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, sqlx::Type, utoipa::ToSchema)]
-#[sqlx(rename_all = "lowercase")]
+#[sqlx(rename_all = "lowercase", type_name = "text")]
 #[serde(rename_all = "lowercase")]
 pub enum JobStatus {
     Queued,
@@ -42,7 +42,7 @@ crate::study::text_enum!(
 
 /// What a job runs; the column's CHECK allows exactly these.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, sqlx::Type, utoipa::ToSchema)]
-#[sqlx(rename_all = "lowercase")]
+#[sqlx(rename_all = "lowercase", type_name = "text")]
 #[serde(rename_all = "lowercase")]
 pub enum JobKind {
     /// One training run.
@@ -79,104 +79,115 @@ const COLUMNS: &str =
     cancel_requested, created_at, started_at, finished_at";
 
 pub async fn enqueue(
-    db: &SqlitePool,
+    db: &Db,
     study: StudyId,
     kind: JobKind,
     params: &serde_json::Value,
     by: Option<UserId>,
 ) -> StoreResult<Job> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "INSERT INTO jobs (study_id, kind, params, created_by, created_at) VALUES (?, ?, ?, ?, ?) RETURNING {COLUMNS}"
+    let job = crate::on_db!(db, |e| {
+        sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "INSERT INTO jobs (study_id, kind, params, created_by, created_at) VALUES ($1, $2, $3, $4, $5) RETURNING {COLUMNS}"
     )))
     .bind(study)
     .bind(kind)
     .bind(sqlx::types::Json(params))
     .bind(by)
     .bind(now())
-    .fetch_one(db)
-    .await?)
+    .fetch_one(e)
+    .await
+    })?;
+    db.announce_job().await?;
+    Ok(job)
 }
 
-pub async fn get(db: &SqlitePool, id: JobId) -> StoreResult<Job> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM jobs WHERE id = ?"
-    )))
+pub async fn get(db: &Db, id: JobId) -> StoreResult<Job> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("SELECT {COLUMNS} FROM jobs WHERE id = $1")
+    ))
     .bind(id)
-    .fetch_one(db)
-    .await?)
+    .fetch_one(e)
+    .await)?)
 }
 
-pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Job>> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM jobs WHERE study_id = ? ORDER BY id DESC"
-    )))
+pub async fn list(db: &Db, study: StudyId) -> StoreResult<Vec<Job>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("SELECT {COLUMNS} FROM jobs WHERE study_id = $1 ORDER BY id DESC")
+    ))
     .bind(study)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await)?)
 }
 
 /// Takes the oldest claimable job for `worker`: a queued one, or a running one whose lease
 /// ran out (its worker died) with attempts left. One statement, so two workers never take
-/// the same job. Jobs out of attempts are failed first.
-pub async fn claim(db: &SqlitePool, worker: &str, lease_ms: i64) -> StoreResult<Option<Job>> {
+/// the same job (on PostgreSQL the inner select skips rows another claim holds, so two
+/// claims at once take two jobs). Jobs out of attempts are failed first.
+pub async fn claim(db: &Db, worker: &str, lease_ms: i64) -> StoreResult<Option<Job>> {
     let now = now_ms();
-    sqlx::query(
+    let skip_locked = super::Dialect::skip_locked(db.engine());
+    crate::on_db!(db, |e| {
+        sqlx::query(
         "UPDATE jobs SET status = 'failed', error = 'its worker stopped answering ' || attempts || ' time(s)',
-            finished_at = ? WHERE status = 'running' AND lease_until_ms < ? AND attempts >= max_attempts",
+            finished_at = $1 WHERE status = 'running' AND lease_until_ms < $2 AND attempts >= max_attempts",
     )
     .bind(super::now())
     .bind(now)
-    .execute(db)
-    .await?;
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "UPDATE jobs SET status = 'running', lease_owner = ?, lease_until_ms = ?, attempts = attempts + 1,
-            started_at = COALESCE(started_at, ?)
+    .execute(e)
+    .await.map(crate::store::Done::from)
+    })?;
+    Ok(crate::on_db!(db, |e| {
+        sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "UPDATE jobs SET status = 'running', lease_owner = $1, lease_until_ms = $2, attempts = attempts + 1,
+            started_at = COALESCE(started_at, $3)
          WHERE id = (SELECT id FROM jobs
-                     WHERE status = 'queued' OR (status = 'running' AND lease_until_ms < ?)
-                     ORDER BY id LIMIT 1)
+                     WHERE status = 'queued' OR (status = 'running' AND lease_until_ms < $4)
+                     ORDER BY id LIMIT 1{skip_locked})
          RETURNING {COLUMNS}"
     )))
     .bind(worker)
     .bind(now + lease_ms)
     .bind(super::now())
     .bind(now)
-    .fetch_optional(db)
-    .await?)
+    .fetch_optional(e)
+    .await
+    })?)
 }
 
 /// Renews `worker`'s lease and records the progress; answers whether a cancel was asked for,
 /// or `None` when the job is no longer this worker's.
 pub async fn heartbeat(
-    db: &SqlitePool,
+    db: &Db,
     id: JobId,
     worker: &str,
     lease_ms: i64,
     progress: Option<&serde_json::Value>,
 ) -> StoreResult<Option<bool>> {
-    Ok(sqlx::query_scalar(
-        "UPDATE jobs SET lease_until_ms = ?, progress = COALESCE(?, progress)
-         WHERE id = ? AND lease_owner = ? AND status = 'running' RETURNING cancel_requested",
+    Ok(crate::on_db!(db, |e| sqlx::query_scalar(
+        "UPDATE jobs SET lease_until_ms = $1, progress = COALESCE($2, progress)
+         WHERE id = $3 AND lease_owner = $4 AND status = 'running' RETURNING cancel_requested",
     )
     .bind(now_ms() + lease_ms)
     .bind(progress.map(sqlx::types::Json))
     .bind(id)
     .bind(worker)
-    .fetch_optional(db)
-    .await?)
+    .fetch_optional(e)
+    .await)?)
 }
 
 /// Ends a job `worker` holds: succeeded with a result, failed or cancelled with a reason.
 pub async fn finish(
-    db: &SqlitePool,
+    db: &Db,
     id: JobId,
     worker: &str,
     status: JobStatus,
     result: Option<&serde_json::Value>,
     error: Option<&str>,
 ) -> StoreResult<bool> {
-    let done = sqlx::query(
-        "UPDATE jobs SET status = ?, result = ?, error = ?, finished_at = ?, lease_owner = NULL
-         WHERE id = ? AND lease_owner = ? AND status = 'running'",
+    let done = crate::on_db!(db, |e| {
+        sqlx::query(
+        "UPDATE jobs SET status = $1, result = $2, error = $3, finished_at = $4, lease_owner = NULL
+         WHERE id = $5 AND lease_owner = $6 AND status = 'running'",
     )
     .bind(status)
     .bind(result.map(sqlx::types::Json))
@@ -184,36 +195,40 @@ pub async fn finish(
     .bind(now())
     .bind(id)
     .bind(worker)
-    .execute(db)
-    .await?;
+    .execute(e)
+    .await.map(crate::store::Done::from)
+    })?;
     Ok(done.rows_affected() == 1)
 }
 
 /// A queued job is cancelled at once; a running one is asked to stop (its worker checks
 /// between batches). Answers the job as it is now.
-pub async fn cancel(db: &SqlitePool, id: JobId) -> StoreResult<Job> {
-    sqlx::query(
+pub async fn cancel(db: &Db, id: JobId) -> StoreResult<Job> {
+    crate::on_db!(db, |e| sqlx::query(
         "UPDATE jobs SET status = CASE status WHEN 'queued' THEN 'cancelled' ELSE status END,
-            finished_at = CASE status WHEN 'queued' THEN ? ELSE finished_at END,
-            cancel_requested = CASE status WHEN 'running' THEN 1 ELSE cancel_requested END
-         WHERE id = ?",
+            finished_at = CASE status WHEN 'queued' THEN $1 ELSE finished_at END,
+            cancel_requested = CASE status WHEN 'running' THEN TRUE ELSE cancel_requested END
+         WHERE id = $2",
     )
     .bind(now())
     .bind(id)
-    .execute(db)
-    .await?;
+    .execute(e)
+    .await
+    .map(crate::store::Done::from))?;
     get(db, id).await
 }
 
 /// Puts a failed or cancelled job back in the queue with fresh attempts.
-pub async fn retry(db: &SqlitePool, id: JobId) -> StoreResult<Job> {
-    sqlx::query(
-        "UPDATE jobs SET status = 'queued', attempts = 0, cancel_requested = 0, error = NULL,
+pub async fn retry(db: &Db, id: JobId) -> StoreResult<Job> {
+    crate::on_db!(db, |e| sqlx::query(
+        "UPDATE jobs SET status = 'queued', attempts = 0, cancel_requested = FALSE, error = NULL,
             progress = NULL, result = NULL, finished_at = NULL, lease_owner = NULL
-         WHERE id = ? AND status IN ('failed', 'cancelled')",
+         WHERE id = $1 AND status IN ('failed', 'cancelled')",
     )
     .bind(id)
-    .execute(db)
-    .await?;
+    .execute(e)
+    .await
+    .map(crate::store::Done::from))?;
+    db.announce_job().await?;
     get(db, id).await
 }

@@ -1,4 +1,5 @@
-//! Bringing a database's schema up to date with `migrations/`.
+//! Bringing a database's schema up to date with `migrations/` (SQLite) or
+//! `migrations/postgres/` (PostgreSQL).
 //!
 //! A landed migration is never edited (`migrations/README.md`; a test compares every
 //! migration with `migrations/CHECKSUMS`). One was, before that rule held: the text of
@@ -10,9 +11,14 @@
 use sqlx::migrate::Migrator;
 use sqlx::{Sqlite, SqlitePool, Transaction};
 
-use super::StoreResult;
+use super::{Backend, Db, StoreResult};
 
 pub static MIGRATOR: Migrator = sqlx::migrate!("./migrations");
+
+/// PostgreSQL's schema: the tables, columns and constraints SQLite's migrations end with,
+/// in PostgreSQL's types (a test compares the two). It starts at the schema of 0017; each
+/// later change lands in both folders.
+pub static POSTGRES: Migrator = sqlx::migrate!("./migrations/postgres");
 
 /// SHA-384 of each earlier text of `0003_questionnaires.sql`, oldest first (from the
 /// project's history; the first is kept in `fixtures/migrations/` for the upgrade test).
@@ -24,9 +30,14 @@ const EARLIER_0003: [&str; 4] = [
 ];
 
 /// Repairs what needs it, then applies every migration not yet applied.
-pub async fn run(db: &SqlitePool) -> StoreResult<()> {
-    repair_0003(db).await?;
-    MIGRATOR.run(db).await?;
+pub async fn run(db: &Db) -> StoreResult<()> {
+    match db {
+        Backend::Sqlite(pool) => {
+            repair_0003(pool).await?;
+            MIGRATOR.run(pool).await?;
+        }
+        Backend::Postgres(pool) => POSTGRES.run(pool).await?,
+    }
     Ok(())
 }
 

@@ -1,10 +1,12 @@
-//! Database access (SQLite through sqlx) and content-addressed file storage. Queries live
-//! beside the aggregate they serve, one file each.
+//! Database access (SQLite or PostgreSQL through sqlx, [`db`]) and content-addressed file
+//! storage. Queries live beside the aggregate they serve, one file each.
 
 pub mod annotations;
 pub mod assignments;
+pub mod attempts;
 pub mod blobs;
 pub mod datasets;
+pub mod db;
 pub mod jobs;
 pub mod labels;
 pub mod members;
@@ -21,13 +23,9 @@ pub mod users;
 pub mod videos;
 
 use std::path::Path;
-use std::str::FromStr;
-use std::time::Duration;
-
-use sqlx::SqlitePool;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 
 pub use blobs::Blobs;
+pub use db::{Backend, Conn, Db, Dialect, Done, Engine, Link, Linked, Tx};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -47,66 +45,70 @@ pub enum StoreError {
     Migrate(#[from] sqlx::migrate::MigrateError),
     #[error("file storage: {0}")]
     Io(#[from] std::io::Error),
+    /// The settings name no database gazelab can open.
+    #[error("{0}")]
+    Config(String),
 }
 
 impl From<sqlx::Error> for StoreError {
     fn from(err: sqlx::Error) -> Self {
         match &err {
             sqlx::Error::RowNotFound => StoreError::NotFound,
-            sqlx::Error::Database(db)
-                if db.is_unique_violation() || db.is_foreign_key_violation() =>
-            {
-                StoreError::Conflict(conflict_message(db.message()))
+            sqlx::Error::Database(db) if db.is_foreign_key_violation() => {
+                StoreError::Conflict(IN_USE.to_owned())
+            }
+            // PostgreSQL names the constraint; SQLite only says which columns clashed.
+            sqlx::Error::Database(db) if db.is_unique_violation() => {
+                StoreError::Conflict(conflict_message(db.constraint().unwrap_or(db.message())))
             }
             _ => StoreError::Db(err),
         }
     }
 }
 
-/// Says which rule a write broke, in the service's words. SQLite names the columns, not the
-/// constraint, in its message ("UNIQUE constraint failed: users.email"); that text names
-/// the schema's internals, so it goes to the log, never to the client.
-fn conflict_message(sqlite_message: &str) -> String {
+/// A row others point to, such as a video a questionnaire shows, cannot go.
+const IN_USE: &str = "it is still in use (a questionnaire shows this video, for example)";
+
+/// Says which uniqueness rule a write broke, in the service's words. SQLite names the
+/// columns in its message ("UNIQUE constraint failed: users.email"), PostgreSQL the
+/// constraint (`users_email_unique`); either names the schema's internals, so it goes to
+/// the log, never to the client.
+fn conflict_message(message: &str) -> String {
     let known = [
         (
-            "participants.code",
+            ["participants.code", "participants_code_unique"],
             "a participant with this code already exists in the study",
         ),
         (
-            "datasets.study_id, datasets.name",
+            ["datasets.study_id, datasets.name", "datasets_name_unique"],
             "a dataset with this name already exists in the study",
         ),
         (
-            "users.email",
+            ["users.email", "users_email_unique"],
             "an account with this e-mail address already exists",
         ),
         (
-            "recordings.study_id, recordings.blob_sha256, recordings.block_index",
+            [
+                "recordings.study_id, recordings.blob_sha256, recordings.block_index",
+                "recordings_file_block_unique",
+            ],
             "this file was already imported into the study",
         ),
         (
-            "questionnaires.slug",
+            ["questionnaires.slug", "questionnaires_slug_unique"],
             "another questionnaire has this public link",
         ),
         (
-            "models.job_id, models.run",
+            ["models.job_id, models.run", "models_run_unique"],
             "this run's model is registered already",
-        ),
-        // Rows that others point to, such as a video a questionnaire shows.
-        (
-            "FOREIGN KEY constraint failed",
-            "it is still in use (a questionnaire shows this video, for example)",
         ),
     ];
     known
         .iter()
-        .find(|(columns, _)| sqlite_message.contains(columns))
+        .find(|(names, _)| names.iter().any(|n| message.contains(n)))
         .map_or_else(
             || {
-                tracing::warn!(
-                    sqlite_message,
-                    "a write broke a rule with no message of its own"
-                );
+                tracing::warn!(message, "a write broke a rule with no message of its own");
                 "it conflicts with something stored already; reload and try again".to_owned()
             },
             |(_, msg)| (*msg).to_owned(),
@@ -118,7 +120,7 @@ pub type StoreResult<T> = Result<T, StoreError>;
 /// The database and the file store of one data folder.
 #[derive(Clone, Debug)]
 pub struct Store {
-    pub db: SqlitePool,
+    pub db: Db,
     pub blobs: Blobs,
 }
 
@@ -126,29 +128,20 @@ impl Store {
     /// Opens (creating if needed) the data folder: `gazelab.db` and `blobs/`, then brings
     /// the schema up to date.
     pub async fn open(data_dir: &Path) -> StoreResult<Store> {
+        Store::open_with(data_dir, None).await
+    }
+
+    /// Opens the data folder with the database at `database_url` (`postgres://…`), or its
+    /// own `gazelab.db` without one.
+    pub async fn open_with(data_dir: &Path, database_url: Option<&str>) -> StoreResult<Store> {
         std::fs::create_dir_all(data_dir)?;
-        let db = connect(&data_dir.join("gazelab.db")).await?;
+        let db = Db::connect(data_dir, database_url).await?;
         migrations::run(&db).await?;
         let blobs = Blobs::open(data_dir.join("blobs"))?;
         let store = Store { db, blobs };
         store.sweep_leftovers().await?;
         Ok(store)
     }
-}
-
-async fn connect(path: &Path) -> StoreResult<SqlitePool> {
-    let options = SqliteConnectOptions::from_str("sqlite://")?
-        .filename(path)
-        .create_if_missing(true)
-        .journal_mode(SqliteJournalMode::Wal)
-        .synchronous(SqliteSynchronous::Normal)
-        .foreign_keys(true)
-        // Workers and the server share the file; a writer waits rather than failing.
-        .busy_timeout(Duration::from_secs(10));
-    Ok(SqlitePoolOptions::new()
-        .max_connections(8)
-        .connect_with(options)
-        .await?)
 }
 
 /// What deleting a row would take with it: counted nouns, none when nothing depends on it.
@@ -183,22 +176,23 @@ impl std::fmt::Display for Dependents {
     }
 }
 
-/// Deletes one row by id with `sql` (`DELETE FROM … WHERE id = ?`), then the files that
+/// Deletes one row by id with `sql` (`DELETE FROM … WHERE id = $1`), then the files that
 /// no row refers to any more: deleting a video, participant or recording frees its files.
-pub(crate) async fn delete_collecting<'q, Id>(
+pub(crate) async fn delete_collecting(
     store: &Store,
     sql: &'static str,
-    id: Id,
-) -> StoreResult<()>
-where
-    Id: 'q + Send + sqlx::Encode<'q, sqlx::Sqlite> + sqlx::Type<sqlx::Sqlite>,
-{
+    id: i64,
+) -> StoreResult<()> {
     let mut conn = store.db.acquire().await?;
-    let done = sqlx::query(sql).bind(id).execute(&mut *conn).await?;
+    let done = crate::on_tx!(conn, |e| sqlx::query(sql)
+        .bind(id)
+        .execute(e)
+        .await
+        .map(Done::from))?;
     if done.rows_affected() == 0 {
         return Err(StoreError::NotFound);
     }
-    store.blobs.collect_garbage(&mut conn).await?;
+    store.blobs.collect_garbage(&mut conn.link()).await?;
     Ok(())
 }
 

@@ -2,8 +2,8 @@
 //! (architecture, label set, fold count) and where they came from (job, run, dataset,
 //! configuration, cross-validation results).
 
+use super::Db;
 use serde::Serialize;
-use sqlx::SqlitePool;
 
 use super::{Store, StoreError, StoreResult, blobs, now};
 use crate::gaze::labels::LabelSet;
@@ -12,7 +12,7 @@ use crate::learn::model::Architecture;
 
 /// Where a registered model came from; the column's CHECK allows exactly these.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, sqlx::Type, utoipa::ToSchema)]
-#[sqlx(rename_all = "lowercase")]
+#[sqlx(rename_all = "lowercase", type_name = "text")]
 #[serde(rename_all = "lowercase")]
 pub enum ModelSource {
     /// Trained here, with its folds' figures.
@@ -101,10 +101,10 @@ pub async fn create(store: &Store, new: &NewModel, weights: &[u8]) -> StoreResul
     let inserted = async {
         let mut tx = store.db.begin().await?;
         blobs::register(&mut tx, &stored).await?;
-        let model: Model = sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        let model: Model = crate::on_tx!(tx, |e| sqlx::query_as(sqlx::AssertSqlSafe(format!(
             "INSERT INTO models (study_id, name, source, architecture, label_set, job_id, run,
                 dataset_id, config, result, spec, folds, blob_sha256, created_by, created_at)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING {COLUMNS}"
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15) RETURNING {COLUMNS}"
         )))
         .bind(new.study)
         .bind(&new.name)
@@ -121,8 +121,8 @@ pub async fn create(store: &Store, new: &NewModel, weights: &[u8]) -> StoreResul
         .bind(&stored.sha256)
         .bind(new.by)
         .bind(now())
-        .fetch_one(&mut *tx)
-        .await?;
+        .fetch_one(e)
+        .await)?;
         tx.commit().await?;
         Ok::<_, StoreError>(model)
     }
@@ -133,32 +133,32 @@ pub async fn create(store: &Store, new: &NewModel, weights: &[u8]) -> StoreResul
     inserted
 }
 
-pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Model>> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM models WHERE study_id = ? ORDER BY id"
-    )))
+pub async fn list(db: &Db, study: StudyId) -> StoreResult<Vec<Model>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("SELECT {COLUMNS} FROM models WHERE study_id = $1 ORDER BY id")
+    ))
     .bind(study)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await)?)
 }
 
-pub async fn get(db: &SqlitePool, id: ModelId) -> StoreResult<Model> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM models WHERE id = ?"
-    )))
+pub async fn get(db: &Db, id: ModelId) -> StoreResult<Model> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("SELECT {COLUMNS} FROM models WHERE id = $1")
+    ))
     .bind(id)
-    .fetch_one(db)
-    .await?)
+    .fetch_one(e)
+    .await)?)
 }
 
 /// The models a job has registered so far, by run: a resumed grid skips these.
-pub async fn of_job(db: &SqlitePool, job: JobId) -> StoreResult<Vec<Model>> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM models WHERE job_id = ? ORDER BY run"
-    )))
+pub async fn of_job(db: &Db, job: JobId) -> StoreResult<Vec<Model>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("SELECT {COLUMNS} FROM models WHERE job_id = $1 ORDER BY run")
+    ))
     .bind(job)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await)?)
 }
 
 /// The model's weights file.
@@ -167,5 +167,5 @@ pub async fn weights(store: &Store, model: &Model) -> StoreResult<Vec<u8>> {
 }
 
 pub async fn delete(store: &Store, id: ModelId) -> StoreResult<()> {
-    super::delete_collecting(store, "DELETE FROM models WHERE id = ?", id).await
+    super::delete_collecting(store, "DELETE FROM models WHERE id = $1", id.0).await
 }

@@ -1,7 +1,7 @@
 //! Questionnaires, their conditions and statements, and respondents' responses.
 
+use super::Db;
 use serde::Serialize;
-use sqlx::SqlitePool;
 
 use super::{StoreError, StoreResult, now};
 use crate::ids::{ConditionId, QuestionnaireId, ResponseId, StatementId, StudyId, VideoId};
@@ -31,7 +31,7 @@ pub struct Statement {
 
 /// Where a questionnaire is in its life; the column's CHECK allows exactly these.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, sqlx::Type, utoipa::ToSchema)]
-#[sqlx(rename_all = "lowercase")]
+#[sqlx(rename_all = "lowercase", type_name = "text")]
 #[serde(rename_all = "lowercase")]
 pub enum QuestionnaireStatus {
     /// Being written: videos and statements may change; nobody can answer yet.
@@ -117,25 +117,30 @@ const COLUMNS: &str =
     inactive_minutes, attention_text, attention_answer, contact, ethics_reference, completion_code,
     completion_url, language, anchors, created_at, published_at";
 
-async fn fill(db: &SqlitePool, mut q: Questionnaire) -> StoreResult<Questionnaire> {
-    q.conditions = sqlx::query_as(
-        "SELECT id, position, name, label, video_id FROM questionnaire_conditions WHERE questionnaire_id = ? ORDER BY position",
+async fn fill(db: &Db, mut q: Questionnaire) -> StoreResult<Questionnaire> {
+    q.conditions = crate::on_db!(db, |e| {
+        sqlx::query_as(
+        "SELECT id, position, name, label, video_id FROM questionnaire_conditions WHERE questionnaire_id = $1 ORDER BY position",
     )
     .bind(q.id)
-    .fetch_all(db)
-    .await?;
-    q.statements =
-        sqlx::query_as("SELECT id, position, text FROM questionnaire_statements WHERE questionnaire_id = ? ORDER BY position")
+    .fetch_all(e)
+    .await
+    })?;
+    q.statements = crate::on_db!(db, |e| {
+        sqlx::query_as("SELECT id, position, text FROM questionnaire_statements WHERE questionnaire_id = $1 ORDER BY position")
             .bind(q.id)
-            .fetch_all(db)
-            .await?;
+            .fetch_all(e)
+            .await
+    })?;
     // The kind column's CHECK allows exactly the kinds' names.
-    let questions: Vec<(i64, String, String, String)> = sqlx::query_as(
-        "SELECT id, kind, label, options FROM questionnaire_questions WHERE questionnaire_id = ? ORDER BY position",
+    let questions: Vec<(i64, String, String, String)> = crate::on_db!(db, |e| {
+        sqlx::query_as(
+        "SELECT id, kind, label, options FROM questionnaire_questions WHERE questionnaire_id = $1 ORDER BY position",
     )
     .bind(q.id)
-    .fetch_all(db)
-    .await?;
+    .fetch_all(e)
+    .await
+    })?;
     q.questions = questions
         .into_iter()
         .map(|(id, kind, label, options)| {
@@ -148,42 +153,44 @@ async fn fill(db: &SqlitePool, mut q: Questionnaire) -> StoreResult<Questionnair
             })
         })
         .collect::<StoreResult<_>>()?;
-    q.complete = sqlx::query_scalar(
-        "SELECT COUNT(*) FROM responses WHERE questionnaire_id = ? AND completed_at IS NOT NULL",
+    q.complete = crate::on_db!(db, |e| {
+        sqlx::query_scalar(
+        "SELECT COUNT(*) FROM responses WHERE questionnaire_id = $1 AND completed_at IS NOT NULL",
     )
     .bind(q.id)
-    .fetch_one(db)
-    .await?;
+    .fetch_one(e)
+    .await
+    })?;
     Ok(q)
 }
 
-pub async fn get(db: &SqlitePool, id: QuestionnaireId) -> StoreResult<Questionnaire> {
-    let q = sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM questionnaires WHERE id = ?"
+pub async fn get(db: &Db, id: QuestionnaireId) -> StoreResult<Questionnaire> {
+    let q = crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM questionnaires WHERE id = $1"
     )))
     .bind(id)
-    .fetch_one(db)
-    .await?;
+    .fetch_one(e)
+    .await)?;
     fill(db, q).await
 }
 
-pub async fn by_slug(db: &SqlitePool, slug: &str) -> StoreResult<Questionnaire> {
-    let q = sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM questionnaires WHERE slug = ?"
+pub async fn by_slug(db: &Db, slug: &str) -> StoreResult<Questionnaire> {
+    let q = crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM questionnaires WHERE slug = $1"
     )))
     .bind(slug)
-    .fetch_one(db)
-    .await?;
+    .fetch_one(e)
+    .await)?;
     fill(db, q).await
 }
 
-pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Questionnaire>> {
-    let rows: Vec<Questionnaire> = sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM questionnaires WHERE study_id = ? ORDER BY id"
-    )))
+pub async fn list(db: &Db, study: StudyId) -> StoreResult<Vec<Questionnaire>> {
+    let rows: Vec<Questionnaire> = crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("SELECT {COLUMNS} FROM questionnaires WHERE study_id = $1 ORDER BY id")
+    ))
     .bind(study)
-    .fetch_all(db)
-    .await?;
+    .fetch_all(e)
+    .await)?;
     let mut out = Vec::with_capacity(rows.len());
     for q in rows {
         out.push(fill(db, q).await?);
@@ -193,7 +200,7 @@ pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Questionna
 
 /// Creates a draft, or replaces a draft's content; published ones keep theirs.
 pub async fn save(
-    db: &SqlitePool,
+    db: &Db,
     study: StudyId,
     id: Option<QuestionnaireId>,
     d: &QuestionnaireDraft,
@@ -202,11 +209,12 @@ pub async fn save(
     let id = match id {
         None => {
             let slug = crate::account::new_secret()[..10].to_owned();
-            sqlx::query_scalar(
+            crate::on_tx!(tx, |e| {
+                sqlx::query_scalar(
                 "INSERT INTO questionnaires (study_id, slug, title, introduction, consent, closes_at, max_responses,
                                             inactive_minutes, attention_text, attention_answer, contact,
                                             ethics_reference, completion_code, completion_url, created_at)
-                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15) RETURNING id",
             )
             .bind(study)
             .bind(slug)
@@ -223,24 +231,27 @@ pub async fn save(
             .bind(&d.completion_code)
             .bind(&d.completion_url)
             .bind(now())
-            .fetch_one(&mut *tx)
-            .await?
+            .fetch_one(e)
+            .await
+            })?
         }
         Some(id) => {
-            let status: QuestionnaireStatus =
-                sqlx::query_scalar("SELECT status FROM questionnaires WHERE id = ?")
-                    .bind(id)
-                    .fetch_one(&mut *tx)
-                    .await?;
+            let status: QuestionnaireStatus = crate::on_tx!(tx, |e| sqlx::query_scalar(
+                "SELECT status FROM questionnaires WHERE id = $1"
+            )
+            .bind(id)
+            .fetch_one(e)
+            .await)?;
             if !status.is_draft() {
                 return Err(StoreError::Conflict(
                     "a published questionnaire keeps its videos and statements, so its answers stay comparable; make a new one".into(),
                 ));
             }
-            sqlx::query(
-                "UPDATE questionnaires SET title = ?, introduction = ?, consent = ?, closes_at = ?, max_responses = ?,
-                    inactive_minutes = ?, attention_text = ?, attention_answer = ?, contact = ?,
-                    ethics_reference = ?, completion_code = ?, completion_url = ? WHERE id = ?",
+            crate::on_tx!(tx, |e| {
+                sqlx::query(
+                "UPDATE questionnaires SET title = $1, introduction = $2, consent = $3, closes_at = $4, max_responses = $5,
+                    inactive_minutes = $6, attention_text = $7, attention_answer = $8, contact = $9,
+                    ethics_reference = $10, completion_code = $11, completion_url = $12 WHERE id = $13",
             )
             .bind(&d.title)
             .bind(&d.introduction)
@@ -255,74 +266,87 @@ pub async fn save(
             .bind(&d.completion_code)
             .bind(&d.completion_url)
             .bind(id)
-                .execute(&mut *tx)
-                .await?;
+                .execute(e)
+                .await.map(crate::store::Done::from)
+            })?;
             // The draft's parts are written anew below.
             for table in [
                 "questionnaire_conditions",
                 "questionnaire_questions",
                 "questionnaire_statements",
             ] {
-                sqlx::query(sqlx::AssertSqlSafe(format!(
-                    "DELETE FROM {table} WHERE questionnaire_id = ?"
+                crate::on_tx!(tx, |e| sqlx::query(sqlx::AssertSqlSafe(format!(
+                    "DELETE FROM {table} WHERE questionnaire_id = $1"
                 )))
                 .bind(id)
-                .execute(&mut *tx)
-                .await?;
+                .execute(e)
+                .await
+                .map(crate::store::Done::from))?;
             }
             id
         }
     };
-    sqlx::query("UPDATE questionnaires SET language = ?, anchors = ? WHERE id = ?")
-        .bind(d.language.as_str())
-        .bind(d.anchors.as_ref().map(sqlx::types::Json))
-        .bind(id)
-        .execute(&mut *tx)
-        .await?;
+    crate::on_tx!(tx, |e| sqlx::query(
+        "UPDATE questionnaires SET language = $1, anchors = $2 WHERE id = $3"
+    )
+    .bind(d.language.as_str())
+    .bind(d.anchors.as_ref().map(sqlx::types::Json))
+    .bind(id)
+    .execute(e)
+    .await
+    .map(crate::store::Done::from))?;
     for (i, c) in d.conditions.iter().enumerate() {
-        sqlx::query("INSERT INTO questionnaire_conditions (questionnaire_id, position, name, label, video_id) VALUES (?, ?, ?, ?, ?)")
+        crate::on_tx!(tx, |e| {
+            sqlx::query("INSERT INTO questionnaire_conditions (questionnaire_id, position, name, label, video_id) VALUES ($1, $2, $3, $4, $5)")
             .bind(id)
             .bind(i as i64)
             .bind(&c.name)
             .bind(&c.label)
             .bind(c.video_id)
-            .execute(&mut *tx)
-            .await?;
+            .execute(e)
+            .await.map(crate::store::Done::from)
+        })?;
     }
     for (i, text) in d.statements.iter().enumerate() {
-        sqlx::query("INSERT INTO questionnaire_statements (questionnaire_id, position, text) VALUES (?, ?, ?)")
+        crate::on_tx!(tx, |e| {
+            sqlx::query("INSERT INTO questionnaire_statements (questionnaire_id, position, text) VALUES ($1, $2, $3)")
             .bind(id)
             .bind(i as i64)
             .bind(text)
-            .execute(&mut *tx)
-            .await?;
+            .execute(e)
+            .await.map(crate::store::Done::from)
+        })?;
     }
     for (i, question) in d.questions.iter().enumerate() {
-        sqlx::query("INSERT INTO questionnaire_questions (questionnaire_id, position, kind, label, options) VALUES (?, ?, ?, ?, ?)")
+        crate::on_tx!(tx, |e| {
+            sqlx::query("INSERT INTO questionnaire_questions (questionnaire_id, position, kind, label, options) VALUES ($1, $2, $3, $4, $5)")
             .bind(id)
             .bind(i as i64)
             .bind(question.kind.as_str())
             .bind(&question.label)
             .bind(&question.options)
-            .execute(&mut *tx)
-            .await?;
+            .execute(e)
+            .await.map(crate::store::Done::from)
+        })?;
     }
     tx.commit().await?;
     Ok(id)
 }
 
 pub async fn set_status(
-    db: &SqlitePool,
+    db: &Db,
     id: QuestionnaireId,
     status: QuestionnaireStatus,
 ) -> StoreResult<()> {
     let published = status.is_published().then(now);
-    sqlx::query("UPDATE questionnaires SET status = ?, published_at = COALESCE(?, published_at) WHERE id = ?")
+    crate::on_db!(db, |e| {
+        sqlx::query("UPDATE questionnaires SET status = $1, published_at = COALESCE($2, published_at) WHERE id = $3")
         .bind(status)
         .bind(published)
         .bind(id)
-        .execute(db)
-        .await?;
+        .execute(e)
+        .await.map(crate::store::Done::from)
+    })?;
     Ok(())
 }
 
@@ -357,24 +381,26 @@ const RESPONSE_COLUMNS: &str =
 /// Starts a response with the least-used video order. The count and the insert happen in
 /// one write transaction, so concurrent respondents cannot both take the same "least".
 pub async fn start(
-    db: &SqlitePool,
+    db: &Db,
     q: &Questionnaire,
     token_hash: &str,
     invitation_hash: Option<&str>,
     panel_id: Option<&str>,
 ) -> StoreResult<Response> {
     let rows = latin_square(q.conditions.len());
-    let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
+    let mut tx = db.begin_immediate().await?;
     let t = now();
     let active_since = t - q.inactive_minutes * 60;
-    let used: Vec<(i64, i64)> = sqlx::query_as(
+    let used: Vec<(i64, i64)> = crate::on_tx!(tx, |e| {
+        sqlx::query_as(
         "SELECT order_row, COUNT(*) FROM responses
-         WHERE questionnaire_id = ? AND (completed_at IS NOT NULL OR last_active_at >= ?) GROUP BY order_row",
+         WHERE questionnaire_id = $1 AND (completed_at IS NOT NULL OR last_active_at >= $2) GROUP BY order_row",
     )
     .bind(q.id)
     .bind(active_since)
-    .fetch_all(&mut *tx)
-    .await?;
+    .fetch_all(e)
+    .await
+    })?;
     let loads: Vec<usize> = (0..rows.len())
         .map(|r| {
             used.iter()
@@ -388,10 +414,11 @@ pub async fn start(
         .iter()
         .map(|_| shuffled(q.statements.len()))
         .collect();
-    let id: ResponseId = sqlx::query_scalar(
+    let id: ResponseId = crate::on_tx!(tx, |e| {
+        sqlx::query_scalar(
         "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since_ms,
                                 started_at, last_active_at, invitation_hash, panel_id)
-         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+         VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11) RETURNING id",
     )
     .bind(q.id)
     .bind(token_hash)
@@ -404,40 +431,43 @@ pub async fn start(
     .bind(t)
     .bind(invitation_hash)
     .bind(panel_id)
-    .fetch_one(&mut *tx)
-    .await?;
+    .fetch_one(e)
+    .await
+    })?;
     tx.commit().await?;
     response(db, id).await
 }
 
-pub async fn response(db: &SqlitePool, id: ResponseId) -> StoreResult<Response> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {RESPONSE_COLUMNS} FROM responses WHERE id = ?"
-    )))
+pub async fn response(db: &Db, id: ResponseId) -> StoreResult<Response> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("SELECT {RESPONSE_COLUMNS} FROM responses WHERE id = $1")
+    ))
     .bind(id)
-    .fetch_one(db)
-    .await?)
+    .fetch_one(e)
+    .await)?)
 }
 
 pub async fn response_by_token(
-    db: &SqlitePool,
+    db: &Db,
     q: QuestionnaireId,
     token_hash: &str,
 ) -> StoreResult<Option<Response>> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {RESPONSE_COLUMNS} FROM responses WHERE questionnaire_id = ? AND token_hash = ?"
+    Ok(crate::on_db!(db, |e| {
+        sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {RESPONSE_COLUMNS} FROM responses WHERE questionnaire_id = $1 AND token_hash = $2"
     )))
     .bind(q)
     .bind(token_hash)
-    .fetch_optional(db)
-    .await?)
+    .fetch_optional(e)
+    .await
+    })?)
 }
 
 /// Moves a response from `from` to `to`, with its demographics or answers, in one
 /// transaction. A response no longer at `from` (a replayed or double submission) is a
 /// conflict and nothing is written.
 pub async fn advance(
-    db: &SqlitePool,
+    db: &Db,
     r: &Response,
     from: Stage,
     to: Stage,
@@ -447,10 +477,10 @@ pub async fn advance(
 ) -> StoreResult<()> {
     let mut tx = db.begin().await?;
     let t = now();
-    let done = sqlx::query(
-        "UPDATE responses SET stage = ?, stage_since_ms = ?, last_active_at = ?,
-            completed_at = CASE WHEN ? THEN ? ELSE completed_at END
-         WHERE id = ? AND stage = ?",
+    let done = crate::on_tx!(tx, |e| sqlx::query(
+        "UPDATE responses SET stage = $1, stage_since_ms = $2, last_active_at = $3,
+            completed_at = CASE WHEN $4 THEN $5 ELSE completed_at END
+         WHERE id = $6 AND stage = $7",
     )
     .bind(to.encode())
     .bind(super::now_ms())
@@ -459,23 +489,26 @@ pub async fn advance(
     .bind(t)
     .bind(r.id)
     .bind(from.encode())
-    .execute(&mut *tx)
-    .await?;
+    .execute(e)
+    .await
+    .map(crate::store::Done::from))?;
     if done.rows_affected() == 0 {
         return Err(StoreError::Stale("this step was already submitted".into()));
     }
     // Completing uses up the invitation code, once: a second response with the same code
     // cannot complete.
     if let (Stage::Done, Some(code)) = (to, &r.invitation_hash) {
-        let used = sqlx::query(
-            "UPDATE invitations SET used_at = ?, response_id = ? WHERE questionnaire_id = ? AND code_hash = ? AND used_at IS NULL",
+        let used = crate::on_tx!(tx, |e| {
+            sqlx::query(
+            "UPDATE invitations SET used_at = $1, response_id = $2 WHERE questionnaire_id = $3 AND code_hash = $4 AND used_at IS NULL",
         )
         .bind(t)
         .bind(r.id)
         .bind(r.questionnaire_id)
         .bind(code)
-        .execute(&mut *tx)
-        .await?;
+        .execute(e)
+        .await.map(crate::store::Done::from)
+        })?;
         if used.rows_affected() == 0 {
             return Err(StoreError::Conflict(
                 "this invitation code has already been used by another response".into(),
@@ -483,34 +516,43 @@ pub async fn advance(
         }
     }
     if let Some(ok) = attention_ok {
-        sqlx::query("UPDATE responses SET attention_ok = ? WHERE id = ?")
-            .bind(ok)
-            .bind(r.id)
-            .execute(&mut *tx)
-            .await?;
+        crate::on_tx!(tx, |e| sqlx::query(
+            "UPDATE responses SET attention_ok = $1 WHERE id = $2"
+        )
+        .bind(ok)
+        .bind(r.id)
+        .execute(e)
+        .await
+        .map(crate::store::Done::from))?;
     }
     if let Some(d) = demographics {
-        sqlx::query("UPDATE responses SET age = ?, gender = ? WHERE id = ?")
-            .bind(d.age)
-            .bind(&d.gender)
-            .bind(r.id)
-            .execute(&mut *tx)
-            .await?;
+        crate::on_tx!(tx, |e| sqlx::query(
+            "UPDATE responses SET age = $1, gender = $2 WHERE id = $3"
+        )
+        .bind(d.age)
+        .bind(&d.gender)
+        .bind(r.id)
+        .execute(e)
+        .await
+        .map(crate::store::Done::from))?;
         for (question, value) in &d.extra {
-            sqlx::query(
-                "INSERT INTO question_answers (response_id, question_id, value) VALUES (?, ?, ?)",
+            crate::on_tx!(tx, |e| {
+                sqlx::query(
+                "INSERT INTO question_answers (response_id, question_id, value) VALUES ($1, $2, $3)",
             )
             .bind(r.id)
             .bind(question)
             .bind(value)
-            .execute(&mut *tx)
-            .await?;
+            .execute(e)
+            .await.map(crate::store::Done::from)
+            })?;
         }
     }
     for (condition, statement, position, value) in answers {
         // A page answered again after going back replaces what it had.
-        sqlx::query(
-            "INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES (?, ?, ?, ?, ?, ?)
+        crate::on_tx!(tx, |e| {
+            sqlx::query(
+            "INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES ($1, $2, $3, $4, $5, $6)
              ON CONFLICT (response_id, condition_id, statement_id)
              DO UPDATE SET position = excluded.position, value = excluded.value, answered_at = excluded.answered_at",
         )
@@ -520,8 +562,9 @@ pub async fn advance(
             .bind(position)
             .bind(i64::from(*value))
             .bind(t)
-            .execute(&mut *tx)
-            .await?;
+            .execute(e)
+            .await.map(crate::store::Done::from)
+        })?;
     }
     tx.commit().await?;
     Ok(())
@@ -530,17 +573,17 @@ pub async fn advance(
 /// The answers a response has given to one video's statements (statement, value), to show
 /// a page again after the respondent went back to it.
 pub async fn given_answers(
-    db: &SqlitePool,
+    db: &Db,
     response: ResponseId,
     condition: ConditionId,
 ) -> StoreResult<Vec<(StatementId, i64)>> {
-    Ok(sqlx::query_as(
-        "SELECT statement_id, value FROM answers WHERE response_id = ? AND condition_id = ?",
+    Ok(crate::on_db!(db, |e| sqlx::query_as(
+        "SELECT statement_id, value FROM answers WHERE response_id = $1 AND condition_id = $2",
     )
     .bind(response)
     .bind(condition)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await)?)
 }
 
 /// One answer of a complete response, for the long export.
@@ -560,18 +603,20 @@ pub struct AnswerRow {
     pub answered_at: i64,
 }
 
-pub async fn answer_rows(db: &SqlitePool, q: QuestionnaireId) -> StoreResult<Vec<AnswerRow>> {
-    Ok(sqlx::query_as(
+pub async fn answer_rows(db: &Db, q: QuestionnaireId) -> StoreResult<Vec<AnswerRow>> {
+    Ok(crate::on_db!(db, |e| {
+        sqlx::query_as(
         "SELECT r.id AS response_id, r.video_order, r.panel_id, r.age, r.gender, r.started_at, r.completed_at,
                 c.position AS condition_position, s.position AS statement_position, a.position, a.value, a.answered_at
          FROM answers a JOIN responses r ON r.id = a.response_id
          JOIN questionnaire_conditions c ON c.id = a.condition_id JOIN questionnaire_statements s ON s.id = a.statement_id
-         WHERE r.questionnaire_id = ? AND r.completed_at IS NOT NULL AND COALESCE(r.attention_ok, 1) = 1
+         WHERE r.questionnaire_id = $1 AND r.completed_at IS NOT NULL AND COALESCE(r.attention_ok, TRUE)
          ORDER BY r.id, c.position, s.position",
     )
     .bind(q)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await
+    })?)
 }
 
 /// The complete responses as the results need them.
@@ -594,25 +639,22 @@ pub fn complete_answers(rows: &[AnswerRow], conditions: usize, statements: usize
 }
 
 /// Creates `n` single-use invitation codes (8 characters), returned this once.
-pub async fn create_invitations(
-    db: &SqlitePool,
-    q: QuestionnaireId,
-    n: usize,
-) -> StoreResult<Vec<String>> {
+pub async fn create_invitations(db: &Db, q: QuestionnaireId, n: usize) -> StoreResult<Vec<String>> {
     let mut tx = db.begin().await?;
     let mut codes = Vec::with_capacity(n);
     for _ in 0..n {
         let code = crate::survey::invitation::new_code();
-        sqlx::query(
-            "INSERT INTO invitations (questionnaire_id, code_hash, created_at) VALUES (?, ?, ?)",
+        crate::on_tx!(tx, |e| sqlx::query(
+            "INSERT INTO invitations (questionnaire_id, code_hash, created_at) VALUES ($1, $2, $3)",
         )
         .bind(q)
         .bind(crate::account::secret_hash(
             &crate::survey::invitation::normalise(&code),
         ))
         .bind(now())
-        .execute(&mut *tx)
-        .await?;
+        .execute(e)
+        .await
+        .map(crate::store::Done::from))?;
         codes.push(code);
     }
     tx.commit().await?;
@@ -620,32 +662,29 @@ pub async fn create_invitations(
 }
 
 /// (codes, used codes) of a questionnaire; with no codes, anyone with the link may answer.
-pub async fn invitation_counts(db: &SqlitePool, q: QuestionnaireId) -> StoreResult<(i64, i64)> {
-    Ok(sqlx::query_as(
-        "SELECT COUNT(*), COUNT(used_at) FROM invitations WHERE questionnaire_id = ?",
+pub async fn invitation_counts(db: &Db, q: QuestionnaireId) -> StoreResult<(i64, i64)> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(
+        "SELECT COUNT(*), COUNT(used_at) FROM invitations WHERE questionnaire_id = $1",
     )
     .bind(q)
-    .fetch_one(db)
-    .await?)
+    .fetch_one(e)
+    .await)?)
 }
 
-pub async fn invitation_open(
-    db: &SqlitePool,
-    q: QuestionnaireId,
-    code_hash: &str,
-) -> StoreResult<bool> {
-    let found: Option<i64> =
-        sqlx::query_scalar("SELECT 1 FROM invitations WHERE questionnaire_id = ? AND code_hash = ? AND used_at IS NULL")
+pub async fn invitation_open(db: &Db, q: QuestionnaireId, code_hash: &str) -> StoreResult<bool> {
+    let found: Option<i64> = crate::on_db!(db, |e| {
+        sqlx::query_scalar("SELECT CAST(1 AS BIGINT) FROM invitations WHERE questionnaire_id = $1 AND code_hash = $2 AND used_at IS NULL")
             .bind(q)
             .bind(code_hash)
-            .fetch_optional(db)
-            .await?;
+            .fetch_optional(e)
+            .await
+    })?;
     Ok(found.is_some())
 }
 
 /// Stores imported complete responses, all or none.
 pub async fn import_responses(
-    db: &SqlitePool,
+    db: &Db,
     q: &Questionnaire,
     imported: &[crate::survey::ImportedResponse],
 ) -> StoreResult<usize> {
@@ -655,10 +694,11 @@ pub async fn import_responses(
     for r in imported {
         let order_row = rows.iter().position(|row| *row == r.order).unwrap_or(0);
         let token = crate::account::secret_hash(&crate::account::new_secret());
-        let id: ResponseId = sqlx::query_scalar(
+        let id: ResponseId = crate::on_tx!(tx, |e| {
+            sqlx::query_scalar(
             "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since_ms,
                                     age, gender, started_at, last_active_at, completed_at, source)
-             VALUES (?, ?, ?, ?, ?, 'done', ?, ?, ?, ?, ?, ?, 'import') RETURNING id",
+             VALUES ($1, $2, $3, $4, $5, 'done', $6, $7, $8, $9, $10, $11, 'import') RETURNING id",
         )
         .bind(q.id)
         .bind(token)
@@ -671,19 +711,22 @@ pub async fn import_responses(
         .bind(t)
         .bind(t)
         .bind(t)
-        .fetch_one(&mut *tx)
-        .await?;
+        .fetch_one(e)
+        .await
+        })?;
         for (c, shown) in r.statement_orders.iter().enumerate() {
             for (position, &s) in shown.iter().enumerate() {
-                sqlx::query("INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES (?, ?, ?, ?, ?, ?)")
+                crate::on_tx!(tx, |e| {
+                    sqlx::query("INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES ($1, $2, $3, $4, $5, $6)")
                     .bind(id)
                     .bind(q.conditions[c].id)
                     .bind(q.statements[s].id)
                     .bind(position as i64)
                     .bind(i64::from(r.values[c][s]))
                     .bind(t)
-                    .execute(&mut *tx)
-                    .await?;
+                    .execute(e)
+                    .await.map(crate::store::Done::from)
+                })?;
             }
         }
     }
@@ -692,23 +735,27 @@ pub async fn import_responses(
 }
 
 /// Complete responses that failed the attention check: left out of results and exports.
-pub async fn failed_attention(db: &SqlitePool, q: QuestionnaireId) -> StoreResult<i64> {
-    Ok(sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE questionnaire_id = ? AND completed_at IS NOT NULL AND attention_ok = 0")
+pub async fn failed_attention(db: &Db, q: QuestionnaireId) -> StoreResult<i64> {
+    Ok(crate::on_db!(db, |e| {
+        sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE questionnaire_id = $1 AND completed_at IS NOT NULL AND attention_ok = FALSE")
         .bind(q)
-        .fetch_one(db)
-        .await?)
+        .fetch_one(e)
+        .await
+    })?)
 }
 
 /// The extra questions' answers of complete responses: (response, question, value).
 pub async fn question_answers(
-    db: &SqlitePool,
+    db: &Db,
     q: QuestionnaireId,
 ) -> StoreResult<Vec<(ResponseId, i64, String)>> {
-    Ok(sqlx::query_as(
+    Ok(crate::on_db!(db, |e| {
+        sqlx::query_as(
         "SELECT a.response_id, a.question_id, a.value FROM question_answers a JOIN responses r ON r.id = a.response_id
-         WHERE r.questionnaire_id = ? ORDER BY a.response_id",
+         WHERE r.questionnaire_id = $1 ORDER BY a.response_id",
     )
     .bind(q)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await
+    })?)
 }

@@ -1,7 +1,8 @@
 //! EyeLink recordings and their per-frame gaze.
 
+use super::Db;
 use serde::Serialize;
-use sqlx::{QueryBuilder, Sqlite, SqlitePool};
+use sqlx::QueryBuilder;
 
 use super::blobs::{self, Stored};
 use super::{Store, StoreResult, now};
@@ -137,42 +138,38 @@ const SELECT: &str = "SELECT r.id, r.study_id, r.participant_id, p.code AS parti
     r.screen_width_px, r.shown_width_px, r.gaps_json
     FROM recordings r JOIN participants p ON p.id = r.participant_id JOIN videos v ON v.id = r.video_id";
 
-pub async fn list(db: &SqlitePool, study: StudyId) -> StoreResult<Vec<Recording>> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "{SELECT} WHERE r.study_id = ? ORDER BY p.grp DESC, p.code, v.title, r.id"
-    )))
+pub async fn list(db: &Db, study: StudyId) -> StoreResult<Vec<Recording>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("{SELECT} WHERE r.study_id = $1 ORDER BY p.grp DESC, p.code, v.title, r.id")
+    ))
     .bind(study)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await)?)
 }
 
-pub async fn get(db: &SqlitePool, id: RecordingId) -> StoreResult<Recording> {
-    Ok(
-        sqlx::query_as(sqlx::AssertSqlSafe(format!("{SELECT} WHERE r.id = ?")))
-            .bind(id)
-            .fetch_one(db)
-            .await?,
-    )
+pub async fn get(db: &Db, id: RecordingId) -> StoreResult<Recording> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("{SELECT} WHERE r.id = $1")
+    ))
+    .bind(id)
+    .fetch_one(e)
+    .await)?)
 }
 
 /// Recordings already made from this file in the study.
-pub async fn from_file(
-    db: &SqlitePool,
-    study: StudyId,
-    sha256: &str,
-) -> StoreResult<Vec<RecordingId>> {
-    Ok(sqlx::query_scalar(
-        "SELECT id FROM recordings WHERE study_id = ? AND blob_sha256 = ? ORDER BY id",
+pub async fn from_file(db: &Db, study: StudyId, sha256: &str) -> StoreResult<Vec<RecordingId>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_scalar(
+        "SELECT id FROM recordings WHERE study_id = $1 AND blob_sha256 = $2 ORDER BY id",
     )
     .bind(study)
     .bind(sha256)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await)?)
 }
 
 /// Stores all recordings of one file and their frames in one transaction.
 pub async fn create(
-    db: &SqlitePool,
+    db: &Db,
     study: StudyId,
     file: &Stored,
     new: &[NewRecording],
@@ -182,12 +179,13 @@ pub async fn create(
     let mut ids = Vec::with_capacity(new.len());
     for r in new {
         let valid = r.frames.iter().filter(|f| f.x.is_some()).count() as i64;
-        let id: RecordingId = sqlx::query_scalar(
+        let id: RecordingId = crate::on_tx!(tx, |e| {
+            sqlx::query_scalar(
             "INSERT INTO recordings (study_id, participant_id, video_id, blob_sha256, original_name, format, block_index,
                 tracker, rate_hz, eyes, eye_used, onset_time, onset_source, settings_json, samples, missing_samples,
                 blinks, validation_avg_deg, validation_max_deg, frame_count, valid_frames, created_at, screen_width_px, shown_width_px,
                 gaps_json, block_start_time)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, $21, $22, $23, $24, $25, $26) RETURNING id",
         )
         .bind(study)
         .bind(r.participant_id)
@@ -215,20 +213,25 @@ pub async fn create(
         .bind(r.shown_width_px)
         .bind(sqlx::types::Json(&r.gaps))
         .bind(r.block_start_time)
-        .fetch_one(&mut *tx)
-        .await?;
-        // SQLite allows 32,766 bound values; 5 per frame, so insert in chunks.
+        .fetch_one(e)
+        .await
+        })?;
+        // SQLite allows 32,766 bound values (PostgreSQL 65,535); 5 per frame, so insert in
+        // chunks.
         for (chunk_no, chunk) in r.frames.chunks(5_000).enumerate() {
-            let mut q: QueryBuilder<Sqlite> =
-                QueryBuilder::new("INSERT INTO gaze_frames (recording_id, frame, x, y, valid) ");
-            q.push_values(chunk.iter().enumerate(), |mut row, (i, f)| {
-                row.push_bind(id)
-                    .push_bind((chunk_no * 5_000 + i) as i64)
-                    .push_bind(f.x)
-                    .push_bind(f.y)
-                    .push_bind(f.valid);
-            });
-            q.build().execute(&mut *tx).await?;
+            crate::on_tx!(tx, |e| {
+                let mut q = QueryBuilder::new(
+                    "INSERT INTO gaze_frames (recording_id, frame, x, y, valid) ",
+                );
+                q.push_values(chunk.iter().enumerate(), |mut row, (i, f)| {
+                    row.push_bind(id)
+                        .push_bind((chunk_no * 5_000 + i) as i64)
+                        .push_bind(f.x)
+                        .push_bind(f.y)
+                        .push_bind(f.valid);
+                });
+                q.build().execute(e).await.map(super::Done::from)
+            })?;
         }
         ids.push(id);
     }
@@ -236,12 +239,13 @@ pub async fn create(
     Ok(ids)
 }
 
-pub async fn frames(db: &SqlitePool, id: RecordingId) -> StoreResult<Vec<GazeFrame>> {
-    let rows: Vec<(Option<f32>, Option<f32>, f32)> =
-        sqlx::query_as("SELECT x, y, valid FROM gaze_frames WHERE recording_id = ? ORDER BY frame")
-            .bind(id)
-            .fetch_all(db)
-            .await?;
+pub async fn frames(db: &Db, id: RecordingId) -> StoreResult<Vec<GazeFrame>> {
+    let rows: Vec<(Option<f32>, Option<f32>, f32)> = crate::on_db!(db, |e| sqlx::query_as(
+        "SELECT x, y, valid FROM gaze_frames WHERE recording_id = $1 ORDER BY frame"
+    )
+    .bind(id)
+    .fetch_all(e)
+    .await)?;
     Ok(rows
         .into_iter()
         .map(|(x, y, valid)| GazeFrame { x, y, valid })
@@ -249,5 +253,5 @@ pub async fn frames(db: &SqlitePool, id: RecordingId) -> StoreResult<Vec<GazeFra
 }
 
 pub async fn delete(store: &Store, id: RecordingId) -> StoreResult<()> {
-    super::delete_collecting(store, "DELETE FROM recordings WHERE id = ?", id).await
+    super::delete_collecting(store, "DELETE FROM recordings WHERE id = $1", id.0).await
 }

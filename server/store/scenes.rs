@@ -2,8 +2,8 @@
 //! concurrency, with every saved version kept (`scene_versions`): a save never destroys the
 //! work before it. Version numbers count per video, so one names an annotation's state.
 
+use super::{Db, Tx};
 use serde::Serialize;
-use sqlx::{Sqlite, SqlitePool, Transaction};
 
 use super::{StoreError, StoreResult, annotations, now};
 use crate::ids::{AnnotationId, UserId, VideoId};
@@ -41,32 +41,33 @@ const AUTOSAVE_WINDOW_S: i64 = 60;
 
 /// The reference scene and its version; a video never annotated has the empty scene,
 /// version 0.
-pub async fn get(db: &SqlitePool, video: VideoId) -> StoreResult<(i64, Scene)> {
+pub async fn get(db: &Db, video: VideoId) -> StoreResult<(i64, Scene)> {
     let (_, version, scene) = reference(db, video).await?;
     Ok((version, scene))
 }
 
 /// The reference annotation (none for a video never annotated), its version and scene.
-pub async fn reference(
-    db: &SqlitePool,
-    video: VideoId,
-) -> StoreResult<(Option<AnnotationId>, i64, Scene)> {
-    let row: Option<(AnnotationId, i64, sqlx::types::Json<Scene>)> = sqlx::query_as(
-        "SELECT id, version, document FROM annotations WHERE video_id = ? AND is_reference = 1",
+pub async fn reference(db: &Db, video: VideoId) -> StoreResult<(Option<AnnotationId>, i64, Scene)> {
+    let row: Option<(AnnotationId, i64, sqlx::types::Json<Scene>)> = crate::on_db!(db, |e| {
+        sqlx::query_as(
+        "SELECT id, version, document FROM annotations WHERE video_id = $1 AND is_reference = TRUE",
     )
     .bind(video)
-    .fetch_optional(db)
-    .await?;
+    .fetch_optional(e)
+    .await
+    })?;
     Ok(row.map_or((None, 0, Scene::default()), |(id, v, d)| (Some(id), v, d.0)))
 }
 
 /// One annotation's current scene and version.
-pub async fn of_annotation(db: &SqlitePool, id: AnnotationId) -> StoreResult<(i64, Scene)> {
+pub async fn of_annotation(db: &Db, id: AnnotationId) -> StoreResult<(i64, Scene)> {
     let (version, document): (i64, sqlx::types::Json<Scene>) =
-        sqlx::query_as("SELECT version, document FROM annotations WHERE id = ?")
-            .bind(id)
-            .fetch_one(db)
-            .await?;
+        crate::on_db!(db, |e| sqlx::query_as(
+            "SELECT version, document FROM annotations WHERE id = $1"
+        )
+        .bind(id)
+        .fetch_one(e)
+        .await)?;
     Ok((version, document.0))
 }
 
@@ -82,7 +83,7 @@ pub fn stale(current: i64, expected: i64) -> StoreError {
 /// annotation and its new version. A save by an assignee whose video is to do marks it in
 /// progress.
 pub async fn put(
-    db: &SqlitePool,
+    db: &Db,
     video: VideoId,
     annotation: Option<AnnotationId>,
     expected: i64,
@@ -90,18 +91,18 @@ pub async fn put(
     by: UserId,
     kind: SaveKind,
 ) -> StoreResult<(AnnotationId, i64)> {
-    let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
+    let mut tx = db.begin_immediate().await?;
     let (id, current) = match annotation {
         Some(id) => (id, current_version(&mut tx, video, id).await?),
         None => {
             // Someone started the video's annotation since the caller looked: theirs is
             // not written into unseen.
-            let started: Option<i64> = sqlx::query_scalar(
-                "SELECT version FROM annotations WHERE video_id = ? AND is_reference = 1",
+            let started: Option<i64> = crate::on_tx!(tx, |e| sqlx::query_scalar(
+                "SELECT version FROM annotations WHERE video_id = $1 AND is_reference = TRUE",
             )
             .bind(video)
-            .fetch_optional(&mut *tx)
-            .await?;
+            .fetch_optional(e)
+            .await)?;
             if let Some(current) = started {
                 return Err(stale(current.max(1), expected));
             }
@@ -112,15 +113,16 @@ pub async fn put(
         return Err(stale(current, expected));
     }
     let version = write(&mut tx, video, id, current, scene, by, kind).await?;
-    sqlx::query(
-        "UPDATE assignments SET state = 'in_progress', updated_at = ?
-         WHERE video_id = ? AND user_id = ? AND state = 'to_do'",
+    crate::on_tx!(tx, |e| sqlx::query(
+        "UPDATE assignments SET state = 'in_progress', updated_at = $1
+         WHERE video_id = $2 AND user_id = $3 AND state = 'to_do'",
     )
     .bind(now())
     .bind(video)
     .bind(by)
-    .execute(&mut *tx)
-    .await?;
+    .execute(e)
+    .await
+    .map(crate::store::Done::from))?;
     tx.commit().await?;
     Ok((id, version))
 }
@@ -128,19 +130,21 @@ pub async fn put(
 /// Makes an earlier version current again in the annotation it belongs to, as a new
 /// version (nothing is rewritten).
 pub async fn restore(
-    db: &SqlitePool,
+    db: &Db,
     video: VideoId,
     version: i64,
     by: UserId,
 ) -> StoreResult<(AnnotationId, i64, Scene)> {
-    let mut tx = db.begin_with("BEGIN IMMEDIATE").await?;
-    let (id, scene): (AnnotationId, sqlx::types::Json<Scene>) = sqlx::query_as(
-        "SELECT annotation_id, document FROM scene_versions WHERE video_id = ? AND version = ?",
+    let mut tx = db.begin_immediate().await?;
+    let (id, scene): (AnnotationId, sqlx::types::Json<Scene>) = crate::on_tx!(tx, |e| {
+        sqlx::query_as(
+        "SELECT annotation_id, document FROM scene_versions WHERE video_id = $1 AND version = $2",
     )
     .bind(video)
     .bind(version)
-    .fetch_optional(&mut *tx)
-    .await?
+    .fetch_optional(e)
+    .await
+    })?
     .ok_or(StoreError::NotFound)?;
     let current = current_version(&mut tx, video, id).await?;
     let new = write(&mut tx, video, id, current, &scene.0, by, SaveKind::Restore).await?;
@@ -149,23 +153,25 @@ pub async fn restore(
 }
 
 async fn current_version(
-    tx: &mut Transaction<'_, Sqlite>,
+    mut tx: &mut Tx<'_>,
     video: VideoId,
     id: AnnotationId,
 ) -> StoreResult<i64> {
-    sqlx::query_scalar("SELECT version FROM annotations WHERE id = ? AND video_id = ?")
-        .bind(id)
-        .bind(video)
-        .fetch_optional(&mut **tx)
-        .await?
-        .ok_or(StoreError::NotFound)
+    crate::on_tx!(tx, |e| sqlx::query_scalar(
+        "SELECT version FROM annotations WHERE id = $1 AND video_id = $2"
+    )
+    .bind(id)
+    .bind(video)
+    .fetch_optional(e)
+    .await)?
+    .ok_or(StoreError::NotFound)
 }
 
 /// Writes `scene` as the annotation's version after `current` (numbered after every
 /// version of the video), and into the history: a new version, or, for an autosave within
 /// a minute of the same annotator's last one, that one brought up to date.
 pub(super) async fn write(
-    tx: &mut Transaction<'_, Sqlite>,
+    mut tx: &mut Tx<'_>,
     video: VideoId,
     annotation: AnnotationId,
     current: i64,
@@ -173,29 +179,31 @@ pub(super) async fn write(
     by: UserId,
     kind: SaveKind,
 ) -> StoreResult<i64> {
-    let last: i64 = sqlx::query_scalar(
-        "SELECT coalesce(max(version), 0) FROM scene_versions WHERE video_id = ?",
+    let last: i64 = crate::on_tx!(tx, |e| sqlx::query_scalar(
+        "SELECT coalesce(max(version), 0) FROM scene_versions WHERE video_id = $1",
     )
     .bind(video)
-    .fetch_one(&mut **tx)
-    .await?;
+    .fetch_one(e)
+    .await)?;
     let (version, t) = (last.max(current) + 1, now());
     let document = sqlx::types::Json(scene);
-    sqlx::query(
-        "UPDATE annotations SET version = ?, document = ?, updated_by = ?, updated_at = ? WHERE id = ?",
+    crate::on_tx!(tx, |e| {
+        sqlx::query(
+        "UPDATE annotations SET version = $1, document = $2, updated_by = $3, updated_at = $4 WHERE id = $5",
     )
     .bind(version)
     .bind(document)
     .bind(by)
     .bind(t)
     .bind(annotation)
-    .execute(&mut **tx)
-    .await?;
+    .execute(e)
+    .await.map(crate::store::Done::from)
+    })?;
     let keyframes: i64 = scene.tracks.iter().map(|t| t.keyframes.len() as i64).sum();
     let absorbed = if kind == SaveKind::Autosave {
-        sqlx::query(
-            "UPDATE scene_versions SET version = ?, document = ?, keyframes = ?, saved_at = ?
-             WHERE video_id = ? AND version = ? AND annotation_id = ? AND kind = 'autosave' AND saved_by = ? AND started_at > ?",
+        crate::on_tx!(tx, |e| sqlx::query(
+            "UPDATE scene_versions SET version = $1, document = $2, keyframes = $3, saved_at = $4
+             WHERE video_id = $5 AND version = $6 AND annotation_id = $7 AND kind = 'autosave' AND saved_by = $8 AND started_at > $9",
         )
         .bind(version)
         .bind(document)
@@ -206,17 +214,18 @@ pub(super) async fn write(
         .bind(annotation)
         .bind(by)
         .bind(t - AUTOSAVE_WINDOW_S)
-        .execute(&mut **tx)
-        .await?
+        .execute(e)
+        .await.map(crate::store::Done::from))?
         .rows_affected()
             == 1
     } else {
         false
     };
     if !absorbed {
-        sqlx::query(
+        crate::on_tx!(tx, |e| {
+            sqlx::query(
             "INSERT INTO scene_versions (video_id, annotation_id, version, document, kind, keyframes, saved_by, started_at, saved_at)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9)",
         )
         .bind(video)
         .bind(annotation)
@@ -227,8 +236,9 @@ pub(super) async fn write(
         .bind(by)
         .bind(t)
         .bind(t)
-        .execute(&mut **tx)
-        .await?;
+        .execute(e)
+        .await.map(crate::store::Done::from)
+        })?;
     }
     Ok(version)
 }
@@ -249,30 +259,28 @@ pub struct SceneVersion {
 }
 
 /// An annotation's kept versions, newest first.
-pub async fn versions(db: &SqlitePool, annotation: AnnotationId) -> StoreResult<Vec<SceneVersion>> {
-    Ok(sqlx::query_as(
+pub async fn versions(db: &Db, annotation: AnnotationId) -> StoreResult<Vec<SceneVersion>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(
         "SELECT v.version, v.annotation_id, v.kind, v.keyframes, u.email AS saved_by, v.saved_at
          FROM scene_versions v LEFT JOIN users u ON u.id = v.saved_by
-         WHERE v.annotation_id = ? ORDER BY v.version DESC",
+         WHERE v.annotation_id = $1 ORDER BY v.version DESC",
     )
     .bind(annotation)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await)?)
 }
 
 /// A kept version's scene and the annotation it belongs to.
-pub async fn version(
-    db: &SqlitePool,
-    video: VideoId,
-    version: i64,
-) -> StoreResult<(AnnotationId, Scene)> {
-    let row: Option<(AnnotationId, sqlx::types::Json<Scene>)> = sqlx::query_as(
-        "SELECT annotation_id, document FROM scene_versions WHERE video_id = ? AND version = ?",
+pub async fn version(db: &Db, video: VideoId, version: i64) -> StoreResult<(AnnotationId, Scene)> {
+    let row: Option<(AnnotationId, sqlx::types::Json<Scene>)> = crate::on_db!(db, |e| {
+        sqlx::query_as(
+        "SELECT annotation_id, document FROM scene_versions WHERE video_id = $1 AND version = $2",
     )
     .bind(video)
     .bind(version)
-    .fetch_optional(db)
-    .await?;
+    .fetch_optional(e)
+    .await
+    })?;
     let (id, scene) = row.ok_or(StoreError::NotFound)?;
     Ok((id, scene.0))
 }

@@ -1,9 +1,9 @@
 //! API tokens for scripts and robots: shown once at creation, stored as a hash, with a
 //! scope, the studies an inference token is for, and an optional expiry.
 
+use super::Db;
 use serde::Serialize;
-use sqlx::sqlite::SqliteRow;
-use sqlx::{FromRow, Row, SqlitePool};
+use sqlx::{FromRow, Row};
 
 use super::users::{User, decode};
 use super::{StoreError, StoreResult, now};
@@ -27,30 +27,28 @@ pub struct ApiToken {
 
 /// The columns of [`ApiToken`], over `api_tokens t`.
 const COLUMNS: &str = "t.id, t.name, t.prefix, t.scope, t.expires_at, t.created_at, t.last_used_at,
-     (SELECT group_concat(study_id) FROM api_token_studies WHERE token_id = t.id) AS studies";
+     (SELECT string_agg(CAST(study_id AS TEXT), ',') FROM api_token_studies WHERE token_id = t.id) AS studies";
 
-impl FromRow<'_, SqliteRow> for ApiToken {
-    fn from_row(row: &SqliteRow) -> Result<Self, sqlx::Error> {
-        let studies: Option<String> = row.try_get("studies")?;
-        let mut studies: Vec<StudyId> = studies
-            .unwrap_or_default()
-            .split(',')
-            .filter(|s| !s.is_empty())
-            .map(|s| decode(s.parse::<i64>()).map(StudyId))
-            .collect::<Result<_, _>>()?;
-        studies.sort();
-        Ok(ApiToken {
-            id: row.try_get("id")?,
-            name: row.try_get("name")?,
-            prefix: row.try_get("prefix")?,
-            scope: decode(row.try_get::<String, _>("scope")?.parse())?,
-            studies,
-            expires_at: row.try_get("expires_at")?,
-            created_at: row.try_get("created_at")?,
-            last_used_at: row.try_get("last_used_at")?,
-        })
-    }
-}
+crate::from_row!(ApiToken, |row| {
+    let studies: Option<String> = row.try_get("studies")?;
+    let mut studies: Vec<StudyId> = studies
+        .unwrap_or_default()
+        .split(',')
+        .filter(|s| !s.is_empty())
+        .map(|s| decode(s.parse::<i64>()).map(StudyId))
+        .collect::<Result<_, _>>()?;
+    studies.sort();
+    Ok(ApiToken {
+        id: row.try_get("id")?,
+        name: row.try_get("name")?,
+        prefix: row.try_get("prefix")?,
+        scope: decode(row.try_get::<String, _>("scope")?.parse())?,
+        studies,
+        expires_at: row.try_get("expires_at")?,
+        created_at: row.try_get("created_at")?,
+        last_used_at: row.try_get("last_used_at")?,
+    })
+});
 
 /// What a new token is for; the studies are checked by the caller.
 pub struct NewToken<'a> {
@@ -61,7 +59,7 @@ pub struct NewToken<'a> {
 }
 
 /// A full token without expiry and its one-time plain value (the shell's and tests' way).
-pub async fn create(db: &SqlitePool, user: UserId, name: &str) -> StoreResult<(ApiToken, String)> {
+pub async fn create(db: &Db, user: UserId, name: &str) -> StoreResult<(ApiToken, String)> {
     let new = NewToken {
         name,
         scope: Scope::Full,
@@ -73,15 +71,16 @@ pub async fn create(db: &SqlitePool, user: UserId, name: &str) -> StoreResult<(A
 
 /// Creates a token and returns it with its one-time plain value.
 pub async fn create_scoped(
-    db: &SqlitePool,
+    db: &Db,
     user: UserId,
     new: &NewToken<'_>,
 ) -> StoreResult<(ApiToken, String)> {
     let secret = new_api_token();
     let mut tx = db.begin().await?;
-    let (id,): (TokenId,) = sqlx::query_as(
+    let (id,): (TokenId,) = crate::on_tx!(tx, |e| {
+        sqlx::query_as(
         "INSERT INTO api_tokens (user_id, name, token_hash, prefix, scope, expires_at, created_at)
-         VALUES (?, ?, ?, ?, ?, ?, ?) RETURNING id",
+         VALUES ($1, $2, $3, $4, $5, $6, $7) RETURNING id",
     )
     .bind(user)
     .bind(new.name)
@@ -90,41 +89,47 @@ pub async fn create_scoped(
     .bind(new.scope.as_str())
     .bind(new.expires_at)
     .bind(now())
-    .fetch_one(&mut *tx)
-    .await?;
+    .fetch_one(e)
+    .await
+    })?;
     for study in new.studies {
-        sqlx::query("INSERT OR IGNORE INTO api_token_studies (token_id, study_id) VALUES (?, ?)")
+        crate::on_tx!(tx, |e| {
+            sqlx::query("INSERT INTO api_token_studies (token_id, study_id) VALUES ($1, $2) ON CONFLICT DO NOTHING")
             .bind(id)
             .bind(study)
-            .execute(&mut *tx)
-            .await?;
+            .execute(e)
+            .await.map(crate::store::Done::from)
+        })?;
     }
-    let token = sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM api_tokens t WHERE t.id = ?"
+    let token = crate::on_tx!(tx, |e| sqlx::query_as(sqlx::AssertSqlSafe(format!(
+        "SELECT {COLUMNS} FROM api_tokens t WHERE t.id = $1"
     )))
     .bind(id)
-    .fetch_one(&mut *tx)
-    .await?;
+    .fetch_one(e)
+    .await)?;
     tx.commit().await?;
     Ok((token, secret))
 }
 
-pub async fn list(db: &SqlitePool, user: UserId) -> StoreResult<Vec<ApiToken>> {
-    Ok(sqlx::query_as(sqlx::AssertSqlSafe(format!(
-        "SELECT {COLUMNS} FROM api_tokens t WHERE t.user_id = ? ORDER BY t.id"
-    )))
+pub async fn list(db: &Db, user: UserId) -> StoreResult<Vec<ApiToken>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!("SELECT {COLUMNS} FROM api_tokens t WHERE t.user_id = $1 ORDER BY t.id")
+    ))
     .bind(user)
-    .fetch_all(db)
-    .await?)
+    .fetch_all(e)
+    .await)?)
 }
 
 /// Deletes one of the user's own tokens; another user's token is "not found".
-pub async fn delete(db: &SqlitePool, user: UserId, id: TokenId) -> StoreResult<()> {
-    let done = sqlx::query("DELETE FROM api_tokens WHERE id = ? AND user_id = ?")
-        .bind(id)
-        .bind(user)
-        .execute(db)
-        .await?;
+pub async fn delete(db: &Db, user: UserId, id: TokenId) -> StoreResult<()> {
+    let done = crate::on_db!(db, |e| sqlx::query(
+        "DELETE FROM api_tokens WHERE id = $1 AND user_id = $2"
+    )
+    .bind(id)
+    .bind(user)
+    .execute(e)
+    .await
+    .map(crate::store::Done::from))?;
     if done.rows_affected() == 0 {
         return Err(StoreError::NotFound);
     }
@@ -132,12 +137,15 @@ pub async fn delete(db: &SqlitePool, user: UserId, id: TokenId) -> StoreResult<(
 }
 
 /// Deletes every token of the user; how many there were.
-pub async fn delete_all(db: &SqlitePool, user: UserId) -> StoreResult<u64> {
-    Ok(sqlx::query("DELETE FROM api_tokens WHERE user_id = ?")
-        .bind(user)
-        .execute(db)
-        .await?
-        .rows_affected())
+pub async fn delete_all(db: &Db, user: UserId) -> StoreResult<u64> {
+    Ok(crate::on_db!(db, |e| sqlx::query(
+        "DELETE FROM api_tokens WHERE user_id = $1"
+    )
+    .bind(user)
+    .execute(e)
+    .await
+    .map(crate::store::Done::from))?
+    .rows_affected())
 }
 
 /// What a presented token grants.
@@ -159,34 +167,42 @@ pub enum Resolved {
 
 /// The token's grant. The last use is noted at most once a minute: a robot asking 30 times
 /// a second must not turn every request into a database write.
-pub async fn resolve(db: &SqlitePool, secret: &str) -> StoreResult<Resolved> {
+pub async fn resolve(db: &Db, secret: &str) -> StoreResult<Resolved> {
     let hash = secret_hash(secret);
-    let Some(row) = sqlx::query(sqlx::AssertSqlSafe(format!(
+    let Some(row) = crate::on_db!(db, |e| {
+        sqlx::query(sqlx::AssertSqlSafe(format!(
         "SELECT {COLUMNS}, t.user_id, u.disabled_at FROM api_tokens t JOIN users u ON u.id = t.user_id
-         WHERE t.token_hash = ?"
+         WHERE t.token_hash = $1"
     )))
     .bind(&hash)
-    .fetch_optional(db)
-    .await?
+    .fetch_optional(e)
+    .await
+    .and_then(|row| row
+        .map(|row| Ok((ApiToken::from_row(&row)?, row.try_get::<Option<i64>, _>("disabled_at")?, row.try_get::<UserId, _>("user_id")?)))
+        .transpose())
+    })?
     else {
         return Ok(Resolved::Unknown);
     };
-    let token = ApiToken::from_row(&row)?;
+    let (token, disabled_at, user_id) = row;
     let t = now();
     if token.expires_at.is_some_and(|at| at <= t) {
         return Ok(Resolved::Expired);
     }
-    if row.try_get::<Option<i64>, _>("disabled_at")?.is_some() {
+    if disabled_at.is_some() {
         return Ok(Resolved::Disabled);
     }
     if token.last_used_at.is_none_or(|last| t - last >= 60) {
-        sqlx::query("UPDATE api_tokens SET last_used_at = ? WHERE id = ?")
-            .bind(t)
-            .bind(token.id)
-            .execute(db)
-            .await?;
+        crate::on_db!(db, |e| sqlx::query(
+            "UPDATE api_tokens SET last_used_at = $1 WHERE id = $2"
+        )
+        .bind(t)
+        .bind(token.id)
+        .execute(e)
+        .await
+        .map(crate::store::Done::from))?;
     }
-    let user = super::users::get(db, row.try_get("user_id")?).await?;
+    let user = super::users::get(db, user_id).await?;
     Ok(Resolved::Valid(Grant {
         user,
         token: token.id,
@@ -197,14 +213,14 @@ pub async fn resolve(db: &SqlitePool, secret: &str) -> StoreResult<Resolved> {
 
 /// Whether the token still works (not revoked, not expired, its owner not disabled), for
 /// streams that outlive the request that opened them.
-pub async fn is_live(db: &SqlitePool, id: TokenId) -> StoreResult<bool> {
-    Ok(sqlx::query(
-        "SELECT 1 FROM api_tokens t JOIN users u ON u.id = t.user_id
-         WHERE t.id = ? AND (t.expires_at IS NULL OR t.expires_at > ?) AND u.disabled_at IS NULL",
+pub async fn is_live(db: &Db, id: TokenId) -> StoreResult<bool> {
+    Ok(crate::on_db!(db, |e| sqlx::query(
+        "SELECT CAST(1 AS BIGINT) FROM api_tokens t JOIN users u ON u.id = t.user_id
+         WHERE t.id = $1 AND (t.expires_at IS NULL OR t.expires_at > $2) AND u.disabled_at IS NULL",
     )
     .bind(id)
     .bind(now())
-    .fetch_optional(db)
-    .await?
-    .is_some())
+    .fetch_optional(e)
+    .await
+    .map(|row| row.is_some()))?)
 }

@@ -359,11 +359,13 @@ async fn every_route_admits_exactly_the_callers_it_promises() {
             };
             let token_id = match caller {
                 Some(_) if template.contains("{token_id}") => {
-                    let who_id: i64 = sqlx::query_scalar("SELECT id FROM users WHERE email = ?")
-                        .bind(email_of(*who))
-                        .fetch_one(&world.app.store.db)
-                        .await
-                        .unwrap();
+                    let who_id: i64 = gazelab::on_db!(&world.app.store.db, |e| sqlx::query_scalar(
+                        "SELECT id FROM users WHERE email = $1"
+                    )
+                    .bind(email_of(*who))
+                    .fetch_one(e)
+                    .await)
+                    .unwrap();
                     gazelab::store::tokens::create(
                         &world.app.store.db,
                         gazelab::ids::UserId(who_id),
@@ -471,12 +473,7 @@ fn email_of(who: Who) -> &'static str {
 
 /// Rows per table and the stored files: what a refused request must leave as it was.
 async fn snapshot(app: &TestApp) -> (Vec<(String, i64)>, Vec<String>) {
-    let tables: Vec<String> = sqlx::query_scalar(
-        "SELECT name FROM sqlite_master WHERE type = 'table' AND name NOT LIKE 'sqlite_%' AND name NOT LIKE '_sqlx%' ORDER BY name",
-    )
-    .fetch_all(&app.store.db)
-    .await
-    .unwrap();
+    let tables = app.store.db.tables().await.unwrap();
     let mut counts = Vec::new();
     for table in tables {
         let n = app.count(&table).await;
@@ -516,11 +513,13 @@ async fn a_second_id_from_another_study_is_not_found_and_changes_nothing() {
         .unwrap();
     let theirs = world.study_of(stranger, 1000).await;
     let (a, b) = (&mine, &theirs);
-    let stranger_id: i64 = sqlx::query_scalar("SELECT id FROM users WHERE email = ?")
-        .bind(email_of(Who::ForeignExperimenter))
-        .fetch_one(&world.app.store.db)
-        .await
-        .unwrap();
+    let stranger_id: i64 = gazelab::on_db!(&world.app.store.db, |e| sqlx::query_scalar(
+        "SELECT id FROM users WHERE email = $1"
+    )
+    .bind(email_of(Who::ForeignExperimenter))
+    .fetch_one(e)
+    .await)
+    .unwrap();
     let two = |x: i64, y: i64| json!([{"name": "a", "label": "", "video_id": x}, {"name": "b", "label": "", "video_id": y}]);
     let asks = vec![
         Ask::Json(

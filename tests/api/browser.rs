@@ -332,10 +332,12 @@ async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
             .await
             .contains("Thank you")
     );
-    let values: Vec<i64> = sqlx::query_scalar("SELECT value FROM answers")
-        .fetch_all(&app.store.db)
-        .await
-        .unwrap();
+    let values: Vec<i64> = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT value FROM answers"
+    )
+    .fetch_all(e)
+    .await)
+    .unwrap();
     assert_eq!(
         values,
         vec![4, 4, 4, 4],
@@ -1170,16 +1172,18 @@ async fn a_respondent_goes_back_on_a_phone_in_german_and_keeps_every_answer() {
         .unwrap();
     assert_eq!(width, true);
 
-    let rows: Vec<(i64, i64, i64)> = sqlx::query_as(
+    let rows: Vec<(i64, i64, i64)> = gazelab::on_db!(&app.store.db, |e| sqlx::query_as(
         "SELECT c.position, a.position, a.value FROM answers a JOIN questionnaire_conditions c ON c.id = a.condition_id",
     )
-    .fetch_all(&app.store.db)
-    .await
+    .fetch_all(e)
+    .await)
     .unwrap();
-    let order: String = sqlx::query_scalar("SELECT video_order FROM responses")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let order: String = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT CAST(video_order AS TEXT) FROM responses"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     let order: Vec<i64> = serde_json::from_str(&order).unwrap();
     let values = |watched: usize| {
         let mut v: Vec<(i64, i64)> = rows
@@ -1238,11 +1242,11 @@ async fn an_experimenter_previews_a_draft_in_the_browser_and_nothing_is_stored()
             .contains("Thank you")
     );
     element(&c, "#preview-banner").await;
-    let stored: i64 = sqlx::query_scalar(
+    let stored: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
         "SELECT (SELECT COUNT(*) FROM responses) + (SELECT COUNT(*) FROM answers)",
     )
-    .fetch_one(&app.store.db)
-    .await
+    .fetch_one(e)
+    .await)
     .unwrap();
     assert_eq!(stored, 0, "a preview stores nothing");
     c.close().await.unwrap();

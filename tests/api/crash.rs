@@ -59,10 +59,13 @@ async fn kill(mut server: Server) {
 /// uploads' holds, so that what a killed request left is swept at the next start.
 async fn a_day_passes(data: &Path) {
     let store = gazelab::store::Store::open(data).await.unwrap();
-    sqlx::query("UPDATE blob_holds SET created_at = created_at - 2 * 86400")
-        .execute(&store.db)
-        .await
-        .unwrap();
+    gazelab::on_db!(&store.db, |e| sqlx::query(
+        "UPDATE blob_holds SET created_at = created_at - 2 * 86400"
+    )
+    .execute(e)
+    .await
+    .map(gazelab::store::Done::from))
+    .unwrap();
     store.db.close().await;
     let then = SystemTime::now() - Duration::from_secs(2 * 86_400);
     for sub in ["blobs", "tmp"] {
@@ -80,22 +83,26 @@ async fn a_day_passes(data: &Path) {
 /// content its name says; `tmp/` holds no upload.
 pub(crate) async fn check_folder(data: &Path, seed: u64) {
     let store = gazelab::store::Store::open(data).await.unwrap();
-    let check: String = sqlx::query_scalar("PRAGMA integrity_check")
-        .fetch_one(&store.db)
-        .await
+    let check: String =
+        gazelab::on_db!(&store.db, |e| sqlx::query_scalar("PRAGMA integrity_check")
+            .fetch_one(e)
+            .await)
         .unwrap();
     assert_eq!(check, "ok", "seed {seed}");
-    let rows: std::collections::BTreeSet<String> = sqlx::query_scalar("SELECT sha256 FROM blobs")
-        .fetch_all(&store.db)
-        .await
+    let rows: std::collections::BTreeSet<String> =
+        gazelab::on_db!(&store.db, |e| sqlx::query_scalar(
+            "SELECT sha256 FROM blobs"
+        )
+        .fetch_all(e)
+        .await)
         .unwrap()
         .into_iter()
         .collect();
-    let referenced: Vec<String> = sqlx::query_scalar(
+    let referenced: Vec<String> = gazelab::on_db!(&store.db, |e| sqlx::query_scalar(
         "SELECT blob_sha256 FROM videos UNION SELECT blob_sha256 FROM recordings UNION SELECT blob_sha256 FROM models",
     )
-    .fetch_all(&store.db)
-    .await
+    .fetch_all(e)
+    .await)
     .unwrap();
     for sha in &referenced {
         assert!(
@@ -112,10 +119,12 @@ pub(crate) async fn check_folder(data: &Path, seed: u64) {
             .collect();
         assert_eq!(&got, sha, "seed {seed}: a stored file's content changed");
     }
-    let holds: i64 = sqlx::query_scalar("SELECT count(*) FROM blob_holds")
-        .fetch_one(&store.db)
-        .await
-        .unwrap();
+    let holds: i64 = gazelab::on_db!(&store.db, |e| sqlx::query_scalar(
+        "SELECT count(*) FROM blob_holds"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     if holds == 0 {
         for path in gazelab::backup::files_under(store.blobs.root()) {
             let name = path.file_name().unwrap().to_string_lossy().into_owned();
@@ -511,21 +520,21 @@ async fn a_server_killed_during_a_questionnaire_burst_stores_every_acknowledged_
         server = Server::spawn(&data, &token, &[]).await;
         check_folder(&data, seed).await;
         let store = gazelab::store::Store::open(&data).await.unwrap();
-        let ages: Vec<(i64, i64)> = sqlx::query_as(
-            "SELECT age, count(*) FROM responses WHERE questionnaire_id = ? AND age IS NOT NULL GROUP BY age",
+        let ages: Vec<(i64, i64)> = gazelab::on_db!(&store.db, |e| sqlx::query_as(
+            "SELECT age, count(*) FROM responses WHERE questionnaire_id = $1 AND age IS NOT NULL GROUP BY age",
         )
         .bind(id)
-        .fetch_all(&store.db)
-        .await
+        .fetch_all(e)
+        .await)
         .unwrap();
         // Per respondent, the statements answered (at most one answer per statement).
-        let answers: Vec<(i64, i64, i64)> = sqlx::query_as(
+        let answers: Vec<(i64, i64, i64)> = gazelab::on_db!(&store.db, |e| sqlx::query_as(
             "SELECT r.age, count(*), count(DISTINCT a.statement_id) FROM answers a JOIN responses r ON r.id = a.response_id
-             WHERE r.questionnaire_id = ? GROUP BY r.id",
+             WHERE r.questionnaire_id = $1 GROUP BY r.id",
         )
         .bind(id)
-        .fetch_all(&store.db)
-        .await
+        .fetch_all(e)
+        .await)
         .unwrap();
         store.db.close().await;
         for age in &rated {
@@ -598,11 +607,14 @@ async fn a_worker_killed_during_a_training_grid_leaves_one_whole_model_per_run()
     let id = job["id"].as_i64().unwrap();
     let store = gazelab::store::Store::open(&data).await.unwrap();
     // The operator's patience: as many attempts as kills.
-    sqlx::query("UPDATE jobs SET max_attempts = 100 WHERE id = ?")
-        .bind(id)
-        .execute(&store.db)
-        .await
-        .unwrap();
+    gazelab::on_db!(&store.db, |e| sqlx::query(
+        "UPDATE jobs SET max_attempts = 100 WHERE id = $1"
+    )
+    .bind(id)
+    .execute(e)
+    .await
+    .map(gazelab::store::Done::from))
+    .unwrap();
     let models_of = || async {
         gazelab::store::models::of_job(&store.db, gazelab::ids::JobId(id))
             .await
@@ -624,11 +636,14 @@ async fn a_worker_killed_during_a_training_grid_leaves_one_whole_model_per_run()
         child.start_kill().unwrap();
         child.wait().await.unwrap();
         // The dead worker's lease runs out (as it would within ten seconds).
-        sqlx::query("UPDATE jobs SET lease_until_ms = 0 WHERE id = ? AND status = 'running'")
-            .bind(id)
-            .execute(&store.db)
-            .await
-            .unwrap();
+        gazelab::on_db!(&store.db, |e| sqlx::query(
+            "UPDATE jobs SET lease_until_ms = 0 WHERE id = $1 AND status = 'running'"
+        )
+        .bind(id)
+        .execute(e)
+        .await
+        .map(gazelab::store::Done::from))
+        .unwrap();
         a_day_passes(&data).await;
         check_folder(&data, seed).await;
         let models = models_of().await;

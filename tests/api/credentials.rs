@@ -168,11 +168,14 @@ async fn an_inference_token_reaches_only_the_models_of_its_studies_and_nothing_e
     assert!(row.contains(&day), "{row}");
 
     // Expired: refused with the reason.
-    sqlx::query("UPDATE api_tokens SET expires_at = ? WHERE name = 'Nao'")
-        .bind(gazelab::store::now() - 1)
-        .execute(&app.store.db)
-        .await
-        .unwrap();
+    gazelab::on_db!(&app.store.db, |e| sqlx::query(
+        "UPDATE api_tokens SET expires_at = $1 WHERE name = 'Nao'"
+    )
+    .bind(gazelab::store::now() - 1)
+    .execute(e)
+    .await
+    .map(gazelab::store::Done::from))
+    .unwrap();
     let (status, body) = robot
         .post(&format!("/api/v1/models/{model}/predict"), window())
         .await;
@@ -200,11 +203,11 @@ async fn the_tokens_page_makes_an_inference_token_for_ticked_studies() {
     assert_eq!(page.status(), StatusCode::CREATED);
     let html = page.text().await.unwrap();
     assert!(html.contains(r#"<code id="new-token""#));
-    let (scope, studies): (String, i64) = sqlx::query_as(
+    let (scope, studies): (String, i64) = gazelab::on_db!(&app.store.db, |e| sqlx::query_as(
         "SELECT t.scope, (SELECT count(*) FROM api_token_studies s WHERE s.token_id = t.id) FROM api_tokens t WHERE t.name = 'Pepper'",
     )
-    .fetch_one(&app.store.db)
-    .await
+    .fetch_one(e)
+    .await)
     .unwrap();
     assert_eq!((scope.as_str(), studies), ("inference", 1));
     // Without a study ticked: the reason, and no token.
@@ -383,12 +386,12 @@ async fn an_admin_disables_an_account_and_its_sessions_tokens_and_streams_stop()
         .submit(&format!("/users/{}", ada.id), &[("action", "revoke")])
         .await;
     assert_eq!(done.status(), StatusCode::SEE_OTHER);
-    let (sessions, tokens): (i64, i64) = sqlx::query_as(
-        "SELECT (SELECT count(*) FROM sessions WHERE user_id = ?1), (SELECT count(*) FROM api_tokens WHERE user_id = ?1)",
+    let (sessions, tokens): (i64, i64) = gazelab::on_db!(&app.store.db, |e| sqlx::query_as(
+        "SELECT (SELECT count(*) FROM sessions WHERE user_id = $1), (SELECT count(*) FROM api_tokens WHERE user_id = $1)",
     )
     .bind(ada.id)
-    .fetch_one(&app.store.db)
-    .await
+    .fetch_one(e)
+    .await)
     .unwrap();
     assert_eq!((sessions, tokens), (0, 0));
     assert_eq!(ada_api.get("/api/v1/me").await.0, StatusCode::UNAUTHORIZED);
@@ -448,17 +451,23 @@ async fn a_session_ends_after_its_idle_time() {
     let browser = app.login("ada@lab.example").await;
     assert_eq!(browser.get("/api/v1/me").await.status(), StatusCode::OK);
     // 29 minutes without a request: still signed in (and the use is noted).
-    let back = |minutes: i64| {
-        sqlx::query("UPDATE sessions SET last_seen_at = ?")
-            .bind(gazelab::store::now() - minutes * 60)
-            .execute(&app.store.db)
+    let back = async |minutes: i64| {
+        gazelab::on_db!(&app.store.db, |e| sqlx::query(
+            "UPDATE sessions SET last_seen_at = $1"
+        )
+        .bind(gazelab::store::now() - minutes * 60)
+        .execute(e)
+        .await
+        .map(gazelab::store::Done::from))
     };
     back(29).await.unwrap();
     assert_eq!(browser.get("/api/v1/me").await.status(), StatusCode::OK);
-    let seen: i64 = sqlx::query_scalar("SELECT last_seen_at FROM sessions")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let seen: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT last_seen_at FROM sessions"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert!(
         gazelab::store::now() - seen < 60,
         "the request counted as use"

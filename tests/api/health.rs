@@ -11,16 +11,21 @@ async fn healthz_answers_when_the_database_does() {
 #[tokio::test]
 async fn the_database_runs_in_wal_mode_with_foreign_keys_enforced() {
     let app = spawn_app().await;
+    let Some(db) = app.store.db.sqlite() else {
+        // These are SQLite's settings; PostgreSQL has them built in.
+        assert_eq!(app.store.db.engine(), gazelab::store::Engine::Postgres);
+        return;
+    };
     let mode: String = sqlx::query_scalar("PRAGMA journal_mode")
-        .fetch_one(&app.store.db)
+        .fetch_one(db)
         .await
         .unwrap();
     let fks: i64 = sqlx::query_scalar("PRAGMA foreign_keys")
-        .fetch_one(&app.store.db)
+        .fetch_one(db)
         .await
         .unwrap();
     let busy: i64 = sqlx::query_scalar("PRAGMA busy_timeout")
-        .fetch_one(&app.store.db)
+        .fetch_one(db)
         .await
         .unwrap();
     assert_eq!((mode.as_str(), fks), ("wal", 1));

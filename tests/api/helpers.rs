@@ -21,6 +21,8 @@ pub struct TestApp {
     pub base: String,
     pub store: Store,
     pub dir: TempDir,
+    /// Its PostgreSQL database, when the suite runs on PostgreSQL.
+    pub database_url: Option<String>,
 }
 
 fn init_logging() {
@@ -36,21 +38,79 @@ pub async fn spawn_app() -> TestApp {
     spawn_app_with(|_| {}).await
 }
 
+/// The database a test's server keeps its rows in: a new PostgreSQL database of its own on
+/// the cluster `GAZELAB_TEST_POSTGRES` names (`scripts/test.sh` runs the suite once on
+/// SQLite and once on a throw-away cluster), or `None`, SQLite in the data folder.
+pub async fn test_database() -> Option<String> {
+    use sqlx::Connection as _;
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let cluster = std::env::var("GAZELAB_TEST_POSTGRES").ok()?;
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let name = format!(
+        "test_{}_{}_{n}",
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos()
+    );
+    let mut admin = sqlx::PgConnection::connect(&cluster)
+        .await
+        .expect("the test cluster answers");
+    sqlx::raw_sql(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&mut admin)
+        .await
+        .expect("a test database is created");
+    let (base, _) = cluster
+        .rsplit_once('/')
+        .expect("a database URL ends in /name");
+    Some(format!("{base}/{name}"))
+}
+
 pub async fn spawn_app_with(adjust: impl FnOnce(&mut Config)) -> TestApp {
     init_logging();
     let dir = tempfile::tempdir().expect("a temporary data folder");
     let mut config = Config::for_data_dir(dir.path().join("data"));
     config.bind = "127.0.0.1:0".parse().unwrap();
+    config.database_url = test_database().await;
     adjust(&mut config);
+    let database_url = config.database_url.clone();
     let app = Application::build(config).await.expect("the app starts");
     let base = format!("http://{}", app.addr());
     let store = app.store().clone();
     // The listener is bound before this returns, so requests queue until it serves.
     tokio::spawn(app.run());
-    TestApp { base, store, dir }
+    TestApp {
+        base,
+        store,
+        dir,
+        database_url,
+    }
 }
 
 impl TestApp {
+    /// The store as a restarted server opens it: the same data folder and database.
+    pub async fn reopen(&self) -> Store {
+        Store::open_with(&self.dir.path().join("data"), self.database_url.as_deref())
+            .await
+            .expect("the store opens again")
+    }
+
+    /// A second server of the same installation, as a proxy would put beside the first:
+    /// the same data folder and database, its own process (limits, caches, workers) on
+    /// another port. Answers its address.
+    pub async fn second_server(&self) -> String {
+        let mut config = Config::for_data_dir(self.dir.path().join("data"));
+        config.bind = "127.0.0.1:0".parse().unwrap();
+        config.database_url = self.database_url.clone();
+        let app = Application::build(config)
+            .await
+            .expect("the second server starts");
+        let base = format!("http://{}", app.addr());
+        tokio::spawn(app.run());
+        base
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{}", self.base, path)
     }
@@ -117,10 +177,12 @@ impl TestApp {
     }
 
     pub async fn count(&self, table: &str) -> i64 {
-        sqlx::query_scalar(sqlx::AssertSqlSafe(format!("SELECT COUNT(*) FROM {table}")))
-            .fetch_one(&self.store.db)
-            .await
-            .unwrap()
+        gazelab::on_db!(&self.store.db, |e| sqlx::query_scalar(sqlx::AssertSqlSafe(
+            format!("SELECT COUNT(*) FROM {table}")
+        ))
+        .fetch_one(e)
+        .await)
+        .unwrap()
     }
 
     /// Every file under the data folder's `blobs/` and `tmp/`.

@@ -238,9 +238,7 @@ async fn a_dead_workers_job_is_taken_up_again() {
     .await
     .unwrap();
     // What a restarted server finds in the same data folder.
-    let reopened = gazelab::store::Store::open(&app.dir.path().join("data"))
-        .await
-        .unwrap();
+    let reopened = app.reopen().await;
     assert_eq!(
         jobs::get(&reopened.db, job.id).await.unwrap().status,
         jobs::JobStatus::Queued

@@ -27,6 +27,7 @@ mod questionnaires;
 mod readme;
 mod recordings;
 mod scenes;
+mod schema;
 mod sessions;
 mod studies;
 mod synth;

@@ -111,19 +111,19 @@ async fn a_database_migrated_with_the_first_text_of_0003_opens_with_its_response
         .await
         .expect("a database migrated with the first text of 0003 opens");
     let since: i64 = sqlx::query_scalar("SELECT stage_since_ms FROM responses")
-        .fetch_one(&store.db)
+        .fetch_one(store.db.sqlite().unwrap())
         .await
         .unwrap();
     assert_eq!(since, 1_700_000_000_000, "seconds became milliseconds");
     let fresh_dir = tempfile::tempdir().unwrap();
     let fresh = Store::open(fresh_dir.path()).await.unwrap();
     assert_eq!(
-        columns(&store.db).await,
-        columns(&fresh.db).await,
+        columns(store.db.sqlite().unwrap()).await,
+        columns(fresh.db.sqlite().unwrap()).await,
         "the repaired schema has every table and column of a fresh one"
     );
     let applied: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM _sqlx_migrations")
-        .fetch_one(&store.db)
+        .fetch_one(store.db.sqlite().unwrap())
         .await
         .unwrap();
     assert_eq!(applied as usize, MIGRATOR.iter().count());

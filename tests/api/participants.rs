@@ -154,10 +154,12 @@ async fn the_participant_form_adds_and_edits_through_the_pages() {
         .await
         .unwrap();
     assert!(page.contains("Participant C07 added.") && page.contains("<td>C07</td>"));
-    let pid: i64 = sqlx::query_scalar("SELECT id FROM participants")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let pid: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT id FROM participants"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     let form = browser
         .get(&format!("/participants/{pid}/edit"))
         .await
@@ -177,9 +179,11 @@ async fn the_participant_form_adds_and_edits_through_the_pages() {
         )
         .await;
     assert_eq!(saved.status(), StatusCode::SEE_OTHER);
-    let age: Option<i64> = sqlx::query_scalar("SELECT age_years FROM participants")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let age: Option<i64> = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT age_years FROM participants"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(age, None, "an emptied age is stored as unknown");
 }

@@ -68,11 +68,14 @@ fn respondent() -> Client {
 
 /// Pretends the video stage began `seconds` ago, instead of waiting for playback.
 async fn time_passes(app: &TestApp, seconds: i64) {
-    sqlx::query("UPDATE responses SET stage_since_ms = stage_since_ms - 1000 * ?")
-        .bind(seconds)
-        .execute(&app.store.db)
-        .await
-        .unwrap();
+    gazelab::on_db!(&app.store.db, |e| sqlx::query(
+        "UPDATE responses SET stage_since_ms = stage_since_ms - 1000 * $1"
+    )
+    .bind(seconds)
+    .execute(e)
+    .await
+    .map(gazelab::store::Done::from))
+    .unwrap();
 }
 
 /// One video step: the video "has played" (see [`time_passes`]), then every statement of
@@ -201,12 +204,13 @@ async fn respond_as(
 async fn statement_positions(app: &TestApp, ids: &[i64]) -> Vec<usize> {
     let mut out = Vec::new();
     for id in ids {
-        let pos: i64 =
-            sqlx::query_scalar("SELECT position FROM questionnaire_statements WHERE id = ?")
-                .bind(id)
-                .fetch_one(&app.store.db)
-                .await
-                .unwrap();
+        let pos: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+            "SELECT position FROM questionnaire_statements WHERE id = $1"
+        )
+        .bind(id)
+        .fetch_one(e)
+        .await)
+        .unwrap();
         out.push(pos as usize);
     }
     out
@@ -398,12 +402,13 @@ async fn a_respondent_goes_from_consent_to_thanks_and_cannot_skip_replay_or_tamp
         .await
         .unwrap();
     assert!(thanks.contains("Thank you!"));
-    let stored: (Option<i64>, String) =
-        sqlx::query_as("SELECT completed_at, stage FROM responses WHERE questionnaire_id = ?")
-            .bind(qid)
-            .fetch_one(&app.store.db)
-            .await
-            .unwrap();
+    let stored: (Option<i64>, String) = gazelab::on_db!(&app.store.db, |e| sqlx::query_as(
+        "SELECT completed_at, stage FROM responses WHERE questionnaire_id = $1"
+    )
+    .bind(qid)
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert!(stored.0.is_some() && stored.1 == "done");
 }
 
@@ -418,11 +423,11 @@ async fn concurrent_respondents_get_balanced_video_orders() {
     for s in futures_join(starts).await {
         assert_eq!(s, StatusCode::SEE_OTHER);
     }
-    let rows: Vec<(i64, i64)> = sqlx::query_as(
+    let rows: Vec<(i64, i64)> = gazelab::on_db!(&app.store.db, |e| sqlx::query_as(
         "SELECT order_row, COUNT(*) FROM responses GROUP BY order_row ORDER BY order_row",
     )
-    .fetch_all(&app.store.db)
-    .await
+    .fetch_all(e)
+    .await)
     .unwrap();
     assert_eq!(
         rows,
@@ -574,10 +579,12 @@ async fn invitation_codes_admit_one_complete_response_each() {
             "{code}"
         );
     }
-    let stored: Vec<String> = sqlx::query_scalar("SELECT code_hash FROM invitations")
-        .fetch_all(&app.store.db)
-        .await
-        .unwrap();
+    let stored: Vec<String> = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT code_hash FROM invitations"
+    )
+    .fetch_all(e)
+    .await)
+    .unwrap();
     assert!(!stored.contains(&codes[0]), "only hashes are stored");
 
     let landing = respondent()
@@ -635,11 +642,12 @@ async fn invitation_codes_admit_one_complete_response_each() {
             assert!(last.text().await.unwrap().contains("already been used"));
         }
     }
-    let complete: i64 =
-        sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE completed_at IS NOT NULL")
-            .fetch_one(&app.store.db)
-            .await
-            .unwrap();
+    let complete: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT COUNT(*) FROM responses WHERE completed_at IS NOT NULL"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(complete, 1);
     let used = respondent()
         .post(app.url(&format!("/q/{slug}/start")))
@@ -751,10 +759,12 @@ async fn an_export_imports_into_another_questionnaire_with_the_same_results_and_
             .contains(&format!("row {bad_row}: unknown condition 'Video Z'")),
         "{body}"
     );
-    let stored: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM responses WHERE source = 'import'")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let stored: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT COUNT(*) FROM responses WHERE source = 'import'"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(stored, 0, "a bad file stores nothing");
 
     let (status, body) = crate::helpers::json(import(csv.clone()).await.unwrap()).await;
@@ -1109,29 +1119,36 @@ async fn a_started_response_idle_too_long_stops_counting_for_the_balance() {
         .send()
         .await
         .unwrap();
-    sqlx::query("UPDATE responses SET last_active_at = last_active_at - 61 * 60")
-        .execute(&app.store.db)
-        .await
-        .unwrap();
+    gazelab::on_db!(&app.store.db, |e| sqlx::query(
+        "UPDATE responses SET last_active_at = last_active_at - 61 * 60"
+    )
+    .execute(e)
+    .await
+    .map(gazelab::store::Done::from))
+    .unwrap();
     respondent()
         .post(app.url(&format!("/q/{slug}/start")))
         .send()
         .await
         .unwrap();
-    let rows: Vec<i64> = sqlx::query_scalar("SELECT order_row FROM responses ORDER BY id")
-        .fetch_all(&app.store.db)
-        .await
-        .unwrap();
+    let rows: Vec<i64> = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT order_row FROM responses ORDER BY id"
+    )
+    .fetch_all(e)
+    .await)
+    .unwrap();
     assert_eq!(rows, vec![0, 0]);
     respondent()
         .post(app.url(&format!("/q/{slug}/start")))
         .send()
         .await
         .unwrap();
-    let last: i64 = sqlx::query_scalar("SELECT order_row FROM responses ORDER BY id DESC")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let last: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT order_row FROM responses ORDER BY id DESC"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(last, 1, "an active response still counts");
 }
 
@@ -1275,10 +1292,12 @@ async fn a_german_questionnaire_speaks_german_with_its_own_answer_labels() {
             .unwrap()
             .contains("laden Sie die Seite neu")
     );
-    let gender: Option<String> = sqlx::query_scalar("SELECT gender FROM responses")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let gender: Option<String> = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT gender FROM responses"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(gender.as_deref(), Some("prefer not to say"));
 
     let (api, study) = (api, q["study_id"].as_i64().unwrap());
@@ -1358,10 +1377,12 @@ async fn back_shows_the_answers_given_and_forward_skips_the_video_already_watche
         .await
         .unwrap();
     assert_eq!(resent.status(), StatusCode::CONFLICT);
-    let fives: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM answers WHERE value = 5")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let fives: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT COUNT(*) FROM answers WHERE value = 5"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(fives, 0, "nothing of the stale page was stored");
     assert_eq!(
         again.matches(r#"value="4" required checked"#).count(),
@@ -1390,20 +1411,26 @@ async fn back_shows_the_answers_given_and_forward_skips_the_video_already_watche
     let second_page = statement_ids(&app, &c, &slug).await;
     let last = watch_free_answers(&app, &c, &slug, &second_page, "2").await;
     assert_eq!(last.status(), StatusCode::SEE_OTHER);
-    let stage: String = sqlx::query_scalar("SELECT stage FROM responses")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let stage: String = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT stage FROM responses"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(stage, "done");
-    let mut values: Vec<i64> = sqlx::query_scalar("SELECT value FROM answers ORDER BY value")
-        .fetch_all(&app.store.db)
-        .await
-        .unwrap();
+    let mut values: Vec<i64> = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT value FROM answers ORDER BY value"
+    )
+    .fetch_all(e)
+    .await)
+    .unwrap();
     values.dedup_by_key(|v| *v);
-    let count: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM answers")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let count: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT COUNT(*) FROM answers"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(
         count as usize,
         first_page.len() + second_page.len(),
@@ -1411,12 +1438,13 @@ async fn back_shows_the_answers_given_and_forward_skips_the_video_already_watche
     );
     assert_eq!(values, vec![1, 2, 4]);
     // The first statement: changed to 1 for the first video, 2 for the second.
-    let of_first: Vec<i64> =
-        sqlx::query_scalar("SELECT value FROM answers WHERE statement_id = ? ORDER BY value")
-            .bind(first_page[0])
-            .fetch_all(&app.store.db)
-            .await
-            .unwrap();
+    let of_first: Vec<i64> = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT value FROM answers WHERE statement_id = $1 ORDER BY value"
+    )
+    .bind(first_page[0])
+    .fetch_all(e)
+    .await)
+    .unwrap();
     assert_eq!(of_first, vec![1, 2]);
 }
 
@@ -1461,10 +1489,12 @@ async fn going_back_neither_shows_nor_retakes_the_attention_check() {
         .await
         .unwrap();
     assert_eq!(sent.status(), StatusCode::SEE_OTHER);
-    let ok: Option<bool> = sqlx::query_scalar("SELECT attention_ok FROM responses")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let ok: Option<bool> = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT attention_ok FROM responses"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(ok, Some(false), "the failed check stands");
 }
 
@@ -1559,10 +1589,12 @@ async fn the_preview_shows_every_page_and_stores_nothing_and_the_qr_code_names_t
         .await
         .unwrap();
     assert!(declined.contains("nothing was stored"));
-    let responses: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM responses")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let responses: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT COUNT(*) FROM responses"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(responses, 0, "a preview is no response");
     // A respondent's cookie is no way in.
     let anonymous = respondent()

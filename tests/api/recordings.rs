@@ -564,11 +564,12 @@ async fn concurrent_identical_uploads_and_deletes_never_leave_a_row_without_its_
         created > 10 && created + refused == 200 && refused >= 150,
         "{created} created, {refused} refused"
     );
-    let rows: Vec<String> =
-        sqlx::query_scalar("SELECT blob_sha256 FROM recordings UNION SELECT sha256 FROM blobs")
-            .fetch_all(&app.store.db)
-            .await
-            .unwrap();
+    let rows: Vec<String> = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT blob_sha256 FROM recordings UNION SELECT sha256 FROM blobs"
+    )
+    .fetch_all(e)
+    .await)
+    .unwrap();
     assert!(!rows.is_empty());
     for sha in rows {
         let bytes = std::fs::read(app.store.blobs.path_of(&sha))

@@ -53,10 +53,12 @@ async fn the_session_cookie_is_http_only_lax_and_secure_when_configured() {
             "{cookie}"
         );
         assert_eq!(cookie.contains("Secure"), secure, "{cookie}");
-        let stored: String = sqlx::query_scalar("SELECT id_hash FROM sessions")
-            .fetch_one(&app.store.db)
-            .await
-            .unwrap();
+        let stored: String = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+            "SELECT id_hash FROM sessions"
+        )
+        .fetch_one(e)
+        .await)
+        .unwrap();
         let value = between(&cookie, "gazelab_session=", ";");
         assert_ne!(stored, value, "only a hash of the cookie is stored");
     }
@@ -256,10 +258,12 @@ async fn an_api_token_is_shown_once_stored_hashed_and_stops_working_when_revoked
         listing.contains("Nao robot") && !listing.contains(&secret),
         "the list never shows the token again"
     );
-    let hashes: Vec<String> = sqlx::query_scalar("SELECT token_hash FROM api_tokens")
-        .fetch_all(&app.store.db)
-        .await
-        .unwrap();
+    let hashes: Vec<String> = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT token_hash FROM api_tokens"
+    )
+    .fetch_all(e)
+    .await)
+    .unwrap();
     assert!(!hashes.contains(&secret));
 
     let robot = Api::with_token(&app.base, &secret);
@@ -269,10 +273,12 @@ async fn an_api_token_is_shown_once_stored_hashed_and_stops_working_when_revoked
         (StatusCode::OK, Some("robot-owner@lab.example"))
     );
 
-    let id: i64 = sqlx::query_scalar("SELECT id FROM api_tokens")
-        .fetch_one(&app.store.db)
-        .await
-        .unwrap();
+    let id: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+        "SELECT id FROM api_tokens"
+    )
+    .fetch_one(e)
+    .await)
+    .unwrap();
     assert_eq!(
         browser
             .submit(&format!("/tokens/{id}/delete"), &[])
@@ -476,5 +482,39 @@ async fn a_user_changes_their_own_password_and_logs_in_with_the_new_one() {
         app.try_login("new@lab.example", "a fresh long password")
             .await
             .is_ok()
+    );
+}
+
+#[tokio::test]
+async fn two_servers_of_one_installation_count_the_same_failed_logins() {
+    let app = spawn_app().await;
+    app.add_user("ada@lab.example", Role::Experimenter).await;
+    let second = app.second_server().await;
+    // Five wrong passwords, alternating between the servers behind the proxy.
+    for i in 0..5 {
+        let base = if i % 2 == 0 {
+            app.base.as_str()
+        } else {
+            second.as_str()
+        };
+        let refused = crate::helpers::login_at(base, "ada@lab.example", "not the password")
+            .await
+            .err()
+            .expect("refused");
+        assert_eq!(refused.status(), StatusCode::UNAUTHORIZED, "attempt {i}");
+    }
+    // Either server now refuses even the right password.
+    for base in [app.base.as_str(), second.as_str()] {
+        let locked = crate::helpers::login_at(base, "ada@lab.example", PASSWORD)
+            .await
+            .err()
+            .expect("locked on both");
+        assert_eq!(locked.status(), StatusCode::TOO_MANY_REQUESTS);
+    }
+    assert_eq!(app.count("sessions").await, 0);
+    assert_eq!(
+        app.count("login_attempts").await,
+        10,
+        "5 per account and 5 per address"
     );
 }
