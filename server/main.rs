@@ -139,6 +139,17 @@ enum Command {
         #[arg(long)]
         data_dir: PathBuf,
     },
+    /// Move a data folder's SQLite database into PostgreSQL (stop its servers and workers
+    /// first): every row, checked by row counts, in one transaction; the uploaded files stay
+    /// in the folder, each checked against its SHA-256. Then run everything with
+    /// `--database-url` set to the same URL.
+    MigrateData {
+        #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
+        data_dir: PathBuf,
+        /// The PostgreSQL database to move into (`postgres://…`; empty, its schema is made).
+        #[arg(long)]
+        to: String,
+    },
     /// Manage accounts from the shell.
     User {
         #[command(subcommand)]
@@ -379,6 +390,22 @@ async fn run(command: Command) -> Result<(), String> {
                 done.files,
                 done.bytes,
                 to.display()
+            );
+            Ok(())
+        }
+        Command::MigrateData { data_dir, to } => {
+            let moved = gazelab::store::transfer::move_to_postgres(&data_dir, &to)
+                .await
+                .map_err(|e| e.to_string())?;
+            for (table, rows) in &moved.counts {
+                println!("{table}: {rows} rows");
+            }
+            println!(
+                "moved {} tables ({} rows) into PostgreSQL, every count checked; {} stored files checked in {}",
+                moved.counts.len(),
+                moved.counts.iter().map(|(_, n)| n).sum::<i64>(),
+                moved.files,
+                data_dir.display()
             );
             Ok(())
         }

@@ -37,6 +37,23 @@ impl Blobs {
         self.root.join(&sha256[..2]).join(sha256)
     }
 
+    /// Whether the stored file of `sha256` is there and still has that SHA-256.
+    pub fn is_intact(&self, sha256: &str) -> io::Result<bool> {
+        let mut file = match std::fs::File::open(self.path_of(sha256)) {
+            Ok(file) => file,
+            Err(err) if err.kind() == io::ErrorKind::NotFound => return Ok(false),
+            Err(err) => return Err(err),
+        };
+        let mut hasher = Sha256::new();
+        io::copy(&mut file, &mut hasher)?;
+        let sum: String = hasher
+            .finalize()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        Ok(sum == sha256)
+    }
+
     /// Starts writing a new file; drop the writer (or the [`Pending`] it finishes into) to
     /// discard it.
     pub async fn writer(&self) -> io::Result<BlobWriter> {

@@ -19,6 +19,7 @@ pub mod scenes;
 pub mod sessions;
 pub mod studies;
 pub mod tokens;
+pub mod transfer;
 pub mod users;
 pub mod videos;
 

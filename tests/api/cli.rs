@@ -364,3 +364,103 @@ async fn the_shell_disables_demotes_resets_and_revokes_an_account() {
         "{refused}"
     );
 }
+
+/// Every table's rows, by table.
+async fn row_counts(store: &gazelab::store::Store) -> Vec<(String, i64)> {
+    let mut counts = Vec::new();
+    for table in store.db.tables().await.unwrap() {
+        let n: i64 = gazelab::on_db!(&store.db, |e| sqlx::query_scalar(sqlx::AssertSqlSafe(
+            format!("SELECT count(*) FROM {table}")
+        ))
+        .fetch_one(e)
+        .await)
+        .unwrap();
+        counts.push((table, n));
+    }
+    counts
+}
+
+#[tokio::test]
+async fn a_labs_sqlite_folder_moves_into_postgresql_with_every_row_and_keeps_working() {
+    let Some(url) = crate::helpers::test_database().await else {
+        eprintln!(
+            "no GAZELAB_TEST_POSTGRES: the move into PostgreSQL runs in the suite's PostgreSQL run"
+        );
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let sqlite = gazelab::store::Store::open(&data).await.unwrap();
+    let study = gazelab::demo::seed(&sqlite).await.unwrap();
+    let before = row_counts(&sqlite).await;
+    let (recordings, participants) = (
+        gazelab::store::recordings::list(&sqlite.db, study)
+            .await
+            .unwrap(),
+        gazelab::store::participants::list(&sqlite.db, study)
+            .await
+            .unwrap(),
+    );
+    sqlite.db.close().await;
+    assert!(
+        before
+            .iter()
+            .any(|(t, n)| t == "gaze_frames" && *n > 10_000)
+    );
+
+    let out = Command::new(BIN)
+        .args(["migrate-data", "--data-dir"])
+        .arg(&data)
+        .args(["--to", &url])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("every count checked"), "{stdout}");
+
+    let moved = gazelab::store::Store::open_with(&data, Some(&url))
+        .await
+        .unwrap();
+    assert_eq!(moved.db.engine(), gazelab::store::Engine::Postgres);
+    assert_eq!(
+        row_counts(&moved).await,
+        before,
+        "every table holds the same rows"
+    );
+    let listed = gazelab::store::recordings::list(&moved.db, study)
+        .await
+        .unwrap();
+    assert_eq!(
+        serde_json::to_value(&listed).unwrap(),
+        serde_json::to_value(&recordings).unwrap(),
+        "the recordings read back the same"
+    );
+    // New rows continue after the copied ids.
+    let draft = gazelab::study::ParticipantDraft {
+        code: "NEW1".into(),
+        group: gazelab::study::Group::Adult,
+        age_years: Some(30),
+        sex: gazelab::study::Sex::Unknown,
+        notes: String::new(),
+    }
+    .validate()
+    .unwrap();
+    let added = gazelab::store::participants::create(&moved.db, study, &draft)
+        .await
+        .unwrap();
+    assert!(participants.iter().all(|p| p.id < added.id));
+
+    // A second move into the now full database refuses and changes nothing.
+    let again = Command::new(BIN)
+        .args(["migrate-data", "--data-dir"])
+        .arg(&data)
+        .args(["--to", &url])
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("already holds rows"));
+}

@@ -15,8 +15,14 @@ fn hex(bytes: &[u8]) -> String {
 
 #[test]
 fn every_landed_migration_keeps_the_text_it_landed_with() {
+    landed_as_listed(&MIGRATOR, "migrations");
+    landed_as_listed(&gazelab::store::migrations::POSTGRES, "migrations/postgres");
+}
+
+/// Every migration of `migrator` has the SHA-384 `folder/CHECKSUMS` lists for it.
+fn landed_as_listed(migrator: &sqlx::migrate::Migrator, folder: &str) {
     let listed: BTreeMap<String, String> =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/migrations/CHECKSUMS"))
+        std::fs::read_to_string(format!("{}/{folder}/CHECKSUMS", env!("CARGO_MANIFEST_DIR")))
             .unwrap()
             .lines()
             .filter_map(|line| {
@@ -24,23 +30,25 @@ fn every_landed_migration_keeps_the_text_it_landed_with() {
                 Some((file.trim().to_owned(), sum.to_owned()))
             })
             .collect();
-    assert!(listed.len() >= 8, "{listed:?}");
-    for m in MIGRATOR.iter() {
+    assert!(!listed.is_empty(), "{folder}: {listed:?}");
+    for m in migrator.iter() {
         let file = format!("{:04}_{}.sql", m.version, m.description.replace(' ', "_"));
         let sum = listed.get(&file).unwrap_or_else(|| {
-            panic!("migrations/{file} is not in migrations/CHECKSUMS: add its SHA-384 line when it lands")
+            panic!(
+                "{folder}/{file} is not in {folder}/CHECKSUMS: add its SHA-384 line when it lands"
+            )
         });
         assert_eq!(
             &hex(&m.checksum),
             sum,
-            "migrations/{file} changed after it landed; databases migrated with its old text \
+            "{folder}/{file} changed after it landed; databases migrated with its old text \
              would refuse to start. Put it back and add a new migration instead."
         );
     }
     assert_eq!(
         listed.len(),
-        MIGRATOR.iter().count(),
-        "every listed migration still exists"
+        migrator.iter().count(),
+        "every listed migration in {folder} still exists"
     );
 }
 
