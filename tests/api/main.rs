@@ -16,6 +16,7 @@ mod fixtures;
 mod health;
 mod helpers;
 mod inference;
+mod installation;
 mod jobs;
 mod labels;
 mod migrations;
