@@ -18,7 +18,8 @@ use crate::helpers::{Api, message};
 pub(crate) async fn admin_folder() -> (tempfile::TempDir, std::path::PathBuf, String) {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
-    let store = gazelab::store::Store::open(&data).await.unwrap();
+    crate::helpers::folder_database(&data).await;
+    let store = crate::helpers::open_folder(&data).await;
     let (admin, _) = gazelab::admin::add_user(
         &store,
         "admin@lab.example",
@@ -64,6 +65,7 @@ impl Server {
         let mut child = Command::new(env!("CARGO_BIN_EXE_gazelab"))
             .args(["serve", "--data-dir"])
             .arg(data)
+            .args(crate::helpers::database_flags(data))
             .args(defaults)
             .args(flags)
             .stdout(Stdio::piped())

@@ -58,7 +58,7 @@ async fn kill(mut server: Server) {
 /// Lets a day pass for what the start-up sweep looks at: files in `blobs/` and `tmp/` and
 /// uploads' holds, so that what a killed request left is swept at the next start.
 async fn a_day_passes(data: &Path) {
-    let store = gazelab::store::Store::open(data).await.unwrap();
+    let store = crate::helpers::open_folder(data).await;
     gazelab::on_db!(&store.db, |e| sqlx::query(
         "UPDATE blob_holds SET created_at = created_at - 2 * 86400"
     )
@@ -82,13 +82,14 @@ async fn a_day_passes(data: &Path) {
 /// The database is whole; every stored file's row is there and every row's file, with the
 /// content its name says; `tmp/` holds no upload.
 pub(crate) async fn check_folder(data: &Path, seed: u64) {
-    let store = gazelab::store::Store::open(data).await.unwrap();
-    let check: String =
-        gazelab::on_db!(&store.db, |e| sqlx::query_scalar("PRAGMA integrity_check")
-            .fetch_one(e)
-            .await)
-        .unwrap();
-    assert_eq!(check, "ok", "seed {seed}");
+    let store = crate::helpers::open_folder(data).await;
+    if let Some(db) = store.db.sqlite() {
+        let check: String = sqlx::query_scalar("PRAGMA integrity_check")
+            .fetch_one(db)
+            .await
+            .unwrap();
+        assert_eq!(check, "ok", "seed {seed}");
+    }
     let rows: std::collections::BTreeSet<String> =
         gazelab::on_db!(&store.db, |e| sqlx::query_scalar(
             "SELECT sha256 FROM blobs"
@@ -519,7 +520,7 @@ async fn a_server_killed_during_a_questionnaire_burst_stores_every_acknowledged_
         }
         server = Server::spawn(&data, &token, &[]).await;
         check_folder(&data, seed).await;
-        let store = gazelab::store::Store::open(&data).await.unwrap();
+        let store = crate::helpers::open_folder(&data).await;
         let ages: Vec<(i64, i64)> = gazelab::on_db!(&store.db, |e| sqlx::query_as(
             "SELECT age, count(*) FROM responses WHERE questionnaire_id = $1 AND age IS NOT NULL GROUP BY age",
         )
@@ -572,6 +573,7 @@ fn worker(data: &Path) -> tokio::process::Child {
     tokio::process::Command::new(env!("CARGO_BIN_EXE_gazelab"))
         .args(["worker", "--data-dir"])
         .arg(data)
+        .args(crate::helpers::database_flags(data))
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .kill_on_drop(true)
@@ -587,7 +589,7 @@ async fn a_worker_killed_during_a_training_grid_leaves_one_whole_model_per_run()
     let (_dir, data, token) = crate::abuse::admin_folder().await;
     let mut moments = Moments::new();
     let seed = moments.seed;
-    let store = gazelab::store::Store::open(&data).await.unwrap();
+    let store = crate::helpers::open_folder(&data).await;
     let study = gazelab::demo::seed(&store).await.unwrap().0;
     store.db.close().await;
     let server = Server::spawn(&data, &token, &[]).await;
@@ -605,7 +607,7 @@ async fn a_worker_killed_during_a_training_grid_leaves_one_whole_model_per_run()
         .await;
     assert_eq!(status, StatusCode::CREATED, "{job}");
     let id = job["id"].as_i64().unwrap();
-    let store = gazelab::store::Store::open(&data).await.unwrap();
+    let store = crate::helpers::open_folder(&data).await;
     // The operator's patience: as many attempts as kills.
     gazelab::on_db!(&store.db, |e| sqlx::query(
         "UPDATE jobs SET max_attempts = 100 WHERE id = $1"

@@ -67,6 +67,37 @@ pub async fn test_database() -> Option<String> {
     Some(format!("{base}/{name}"))
 }
 
+/// The PostgreSQL database of each data folder the suite's spawned processes share (its
+/// `--database-url`), in the suite's PostgreSQL run.
+static FOLDERS: std::sync::Mutex<std::collections::BTreeMap<std::path::PathBuf, String>> =
+    std::sync::Mutex::new(std::collections::BTreeMap::new());
+
+/// Gives the data folder `data` a database of its own in the PostgreSQL run: the processes
+/// spawned on the folder ([`database_flags`]) and [`open_folder`] use it. `None` on SQLite.
+pub async fn folder_database(data: &Path) -> Option<String> {
+    let url = test_database().await?;
+    FOLDERS.lock().unwrap().insert(data.to_owned(), url.clone());
+    Some(url)
+}
+
+/// `--database-url URL` for a process on `data`, when the folder has a PostgreSQL database.
+pub fn database_flags(data: &Path) -> Vec<String> {
+    FOLDERS
+        .lock()
+        .unwrap()
+        .get(data)
+        .map(|url| vec!["--database-url".to_owned(), url.clone()])
+        .unwrap_or_default()
+}
+
+/// The store of the data folder `data`, with its database.
+pub async fn open_folder(data: &Path) -> Store {
+    let url = FOLDERS.lock().unwrap().get(data).cloned();
+    Store::open_with(data, url.as_deref())
+        .await
+        .expect("the folder's store opens")
+}
+
 pub async fn spawn_app_with(adjust: impl FnOnce(&mut Config)) -> TestApp {
     init_logging();
     let dir = tempfile::tempdir().expect("a temporary data folder");
