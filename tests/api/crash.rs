@@ -599,14 +599,7 @@ async fn a_worker_killed_during_a_training_grid_leaves_one_whole_model_per_run()
         json!({}),
     )
     .await;
-    let (status, job) = api
-        .post(
-            &format!("/api/v1/studies/{study}/jobs/grid"),
-            json!({"sets": ["L5"], "architectures": ["lstm"], "config": crate::jobs::small(1, 60)}),
-        )
-        .await;
-    assert_eq!(status, StatusCode::CREATED, "{job}");
-    let id = job["id"].as_i64().unwrap();
+    let id = crate::jobs::queue_small_grid(api, study).await;
     let store = crate::helpers::open_folder(&data).await;
     // The operator's patience: as many attempts as kills.
     gazelab::on_db!(&store.db, |e| sqlx::query(

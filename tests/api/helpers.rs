@@ -142,6 +142,16 @@ impl TestApp {
         base
     }
 
+    /// Runs one statement on the server's database, as a test's way to move time or state
+    /// where no request can.
+    pub async fn execute(&self, sql: &'static str) {
+        gazelab::on_db!(&self.store.db, |e| sqlx::query(sql)
+            .execute(e)
+            .await
+            .map(gazelab::store::Done::from))
+        .unwrap();
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{}", self.base, path)
     }

@@ -72,15 +72,7 @@ async fn two_servers_and_two_workers_finish_a_grid_with_one_model_per_run_when_o
     assert!(status.is_success(), "{status}");
     let mut workers = vec![worker(&data, &url), worker(&data, &url)];
     // The grid is queued through the second server; an idle worker hears of it at once.
-    let (status, job) = second
-        .api
-        .post(
-            &format!("/api/v1/studies/{study}/jobs/grid"),
-            json!({"sets": ["L5"], "architectures": ["lstm"], "config": crate::jobs::small(1, 60)}),
-        )
-        .await;
-    assert_eq!(status, StatusCode::CREATED, "{job}");
-    let id = job["id"].as_i64().unwrap();
+    let id = crate::jobs::queue_small_grid(&second.api, study).await;
     let models_of = || async {
         gazelab::store::models::of_job(&store.db, gazelab::ids::JobId(id))
             .await

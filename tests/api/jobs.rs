@@ -17,6 +17,18 @@ pub fn small(epochs: usize, step: usize) -> Value {
            "validation_share": 0.15, "seed": 3})
 }
 
+/// Queues the small grid the crash and several-process tests train (L5, LSTM: 8 runs).
+pub async fn queue_small_grid(api: &Api, study: i64) -> i64 {
+    let (status, job) = api
+        .post(
+            &format!("/api/v1/studies/{study}/jobs/grid"),
+            json!({"sets": ["L5"], "architectures": ["lstm"], "config": small(1, 60)}),
+        )
+        .await;
+    assert_eq!(status, StatusCode::CREATED, "{job}");
+    job["id"].as_i64().unwrap()
+}
+
 pub async fn demo(workers: usize) -> (TestApp, Api, i64, i64) {
     let app = spawn_app_with(|c| c.workers = workers).await;
     let (study, api) = app.demo().await;

@@ -535,13 +535,8 @@ async fn every_saved_version_is_kept_and_any_one_is_restored_as_a_new_version() 
     );
 
     // An autosave after a minute, or by someone else, starts a version of its own.
-    gazelab::on_db!(&app.store.db, |e| sqlx::query(
-        "UPDATE scene_versions SET started_at = started_at - 61"
-    )
-    .execute(e)
-    .await
-    .map(gazelab::store::Done::from))
-    .unwrap();
+    app.execute("UPDATE scene_versions SET started_at = started_at - 61")
+        .await;
     for version in [5, 6] {
         let edit = json!({"version": version, "edits": [{"op": "delete_keyframe", "slot": "person1.body", "frame": 40 - 20 * (version - 5)}]});
         let response = api
@@ -551,13 +546,8 @@ async fn every_saved_version_is_kept_and_any_one_is_restored_as_a_new_version() 
             .await
             .unwrap();
         assert_eq!(response.status(), StatusCode::OK);
-        gazelab::on_db!(&app.store.db, |e| sqlx::query(
-            "UPDATE scene_versions SET started_at = started_at - 61"
-        )
-        .execute(e)
-        .await
-        .map(gazelab::store::Done::from))
-        .unwrap();
+        app.execute("UPDATE scene_versions SET started_at = started_at - 61")
+            .await;
     }
     let (_, versions) = api.get(&format!("{scene}/versions")).await;
     assert_eq!(versions.as_array().unwrap().len(), 6);
