@@ -665,10 +665,15 @@ impl LoginLimiter {
         }
     }
 
+    /// The keys an attempt counts under, hashed: a key's row stays small whatever was typed
+    /// into the e-mail field, and the table names no address or account.
     fn keys(email: &str, ip: Option<IpAddr>) -> (String, String) {
         (
-            format!("account:{email}"),
-            format!("ip:{}", ip.map_or_else(String::new, |ip| ip.to_string())),
+            crate::account::secret_hash(&format!("account:{email}")),
+            crate::account::secret_hash(&format!(
+                "ip:{}",
+                ip.map_or_else(String::new, |ip| ip.to_string())
+            )),
         )
     }
 

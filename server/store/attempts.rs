@@ -17,6 +17,11 @@ pub async fn hit_all(
 ) -> StoreResult<Result<(), Duration>> {
     let now = now_ms();
     let window_ms = window.as_millis() as i64;
+    // A flood of attempts already over the limit is refused by a read, without the write
+    // lock, so that it cannot hold up the logins (and every other write) that may pass.
+    if let Some(wait) = full(db, keys, now, window_ms).await? {
+        return Ok(Err(wait));
+    }
     let mut tx = db.begin_immediate().await?;
     crate::on_tx!(tx, |e| sqlx::query(
         "DELETE FROM login_attempts WHERE at_ms <= $1"
@@ -49,6 +54,29 @@ pub async fn hit_all(
     }
     tx.commit().await?;
     Ok(Ok(()))
+}
+
+/// How long until the fullest of `keys` frees a place, if one is full (a read, no lock).
+async fn full(
+    db: &Db,
+    keys: &[(&str, u32)],
+    now: i64,
+    window_ms: i64,
+) -> StoreResult<Option<Duration>> {
+    for (key, max) in keys {
+        let (n, oldest): (i64, Option<i64>) = crate::on_db!(db, |e| sqlx::query_as(
+            "SELECT count(*), min(at_ms) FROM login_attempts WHERE key = $1 AND at_ms > $2"
+        )
+        .bind(key)
+        .bind(now - window_ms)
+        .fetch_one(e)
+        .await)?;
+        if n >= i64::from(*max) {
+            let left = window_ms - (now - oldest.unwrap_or(now));
+            return Ok(Some(Duration::from_millis(left.max(0) as u64)));
+        }
+    }
+    Ok(None)
 }
 
 /// Takes back the latest attempt of `key` (a counted attempt that turned out not to be one).

@@ -245,6 +245,17 @@ impl Store {
         .execute(e)
         .await
         .map(crate::store::Done::from))?;
+        let stored: i64 = crate::on_db!(&self.db, |e| sqlx::query_scalar(
+            "SELECT (SELECT count(*) FROM blobs) + (SELECT count(*) FROM blob_holds)"
+        )
+        .fetch_one(e)
+        .await)?;
+        if stored == 0 {
+            // A database that knows no file at all beside a folder that holds some is not
+            // this folder's (a new PostgreSQL database, the wrong URL): its files are not
+            // leftovers, and nothing is removed.
+            return Ok(0);
+        }
         let known: std::collections::HashSet<String> =
             crate::on_db!(&self.db, |e| sqlx::query_scalar(
                 "SELECT sha256 FROM blobs UNION SELECT sha256 FROM blob_holds"

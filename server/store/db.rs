@@ -200,7 +200,11 @@ impl Wakeup {
     pub async fn wait(&mut self, most: Duration) {
         match &mut self.0 {
             Some(listener) => {
-                let _ = tokio::time::timeout(most, listener.recv()).await;
+                if let Ok(Err(err)) = tokio::time::timeout(most, listener.recv()).await {
+                    // The database is away: wait out the time rather than spin.
+                    tracing::warn!(%err, "the job channel failed; polling until it is back");
+                    tokio::time::sleep(most).await;
+                }
             }
             None => tokio::time::sleep(most).await,
         }
@@ -215,7 +219,8 @@ impl Db {
                 let options = PgConnectOptions::from_str(url)?;
                 Ok(Backend::Postgres(
                     PgPoolOptions::new()
-                        .max_connections(8)
+                        // Each job worker's LISTEN keeps one connection of its own.
+                        .max_connections(16)
                         .acquire_timeout(Duration::from_secs(30))
                         .connect_with(options)
                         .await?,

@@ -135,15 +135,36 @@ impl Store {
     /// Opens the data folder with the database at `database_url` (`postgres://…`), or its
     /// own `gazelab.db` without one.
     pub async fn open_with(data_dir: &Path, database_url: Option<&str>) -> StoreResult<Store> {
+        let store = Store::open_unswept(data_dir, database_url).await?;
+        store.sweep_leftovers().await?;
+        Ok(store)
+    }
+
+    /// Opens without the start-up sweep of leftover files, for a move between databases
+    /// (the target knows none of the folder's files yet).
+    pub(crate) async fn open_unswept(
+        data_dir: &Path,
+        database_url: Option<&str>,
+    ) -> StoreResult<Store> {
+        if database_url.is_none() && data_dir.join(MOVED).exists() {
+            return Err(StoreError::Config(format!(
+                "the database of {} was moved to PostgreSQL (gazelab migrate-data); run with \
+                 --database-url (GAZELAB_DATABASE_URL) naming it",
+                data_dir.display()
+            )));
+        }
         std::fs::create_dir_all(data_dir)?;
         let db = Db::connect(data_dir, database_url).await?;
         migrations::run(&db).await?;
         let blobs = Blobs::open(data_dir.join("blobs"))?;
-        let store = Store { db, blobs };
-        store.sweep_leftovers().await?;
-        Ok(store)
+        Ok(Store { db, blobs })
     }
 }
+
+/// Left in a data folder whose SQLite database was moved to PostgreSQL: the folder's
+/// `gazelab.db` stays as it was, and opening it again without the database's URL is refused,
+/// so that nothing runs on (or sweeps files by) the stale copy.
+pub const MOVED: &str = "MOVED-TO-POSTGRESQL";
 
 /// What deleting a row would take with it: counted nouns, none when nothing depends on it.
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, utoipa::ToSchema)]

@@ -339,7 +339,10 @@ pub async fn set_status(
     status: QuestionnaireStatus,
 ) -> StoreResult<()> {
     let published = status.is_published().then(now);
-    crate::on_db!(db, |e| {
+    // In a transaction, for the writer lock: a draft's save checks the status and rewrites
+    // the draft in one, and a publish must not land between the two.
+    let mut tx = db.begin().await?;
+    crate::on_tx!(tx, |e| {
         sqlx::query("UPDATE questionnaires SET status = $1, published_at = COALESCE($2, published_at) WHERE id = $3")
         .bind(status)
         .bind(published)
@@ -347,7 +350,7 @@ pub async fn set_status(
         .execute(e)
         .await.map(crate::store::Done::from)
     })?;
-    Ok(())
+    tx.commit().await
 }
 
 #[derive(Debug, Clone, sqlx::FromRow)]

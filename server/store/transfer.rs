@@ -43,8 +43,8 @@ pub async fn move_to_postgres(data_dir: &std::path::Path, url: &str) -> StoreRes
             data_dir.display()
         )));
     }
-    let from = Store::open(data_dir).await?;
-    let to = Store::open_with(data_dir, Some(url)).await?;
+    let from = Store::open_unswept(data_dir, None).await?;
+    let to = Store::open_unswept(data_dir, Some(url)).await?;
     let (Some(sqlite), Backend::Postgres(pg)) = (from.db.sqlite(), &to.db) else {
         return Err(StoreError::Config(
             "--to must name a PostgreSQL database (postgres://…)".to_owned(),
@@ -61,6 +61,14 @@ pub async fn move_to_postgres(data_dir: &std::path::Path, url: &str) -> StoreRes
         }
     }
     let counts = copy_all(sqlite, pg).await?;
+    std::fs::write(
+        data_dir.join(super::MOVED),
+        format!(
+            "This folder's database was moved to PostgreSQL by gazelab migrate-data at {} (Unix time).\n\
+             gazelab.db is the copy it was moved from; run gazelab with --database-url.\n",
+            super::now()
+        ),
+    )?;
     Ok(Moved {
         counts,
         files: shas.len(),
@@ -71,6 +79,9 @@ pub async fn move_to_postgres(data_dir: &std::path::Path, url: &str) -> StoreRes
 /// empty; nothing is written unless all of it is, and the counts of both agree.
 pub async fn copy_all(from: &SqlitePool, to: &PgPool) -> StoreResult<Counts> {
     let order = tables_in_reference_order(to).await?;
+    // One read transaction on SQLite: every table is copied from the same moment, even if
+    // something still writes (its servers should be stopped first).
+    let mut snapshot = from.begin().await?;
     let mut tx = to.begin().await?;
     let mut counts = Vec::new();
     for table in &order {
@@ -101,7 +112,7 @@ pub async fn copy_all(from: &SqlitePool, to: &PgPool) -> StoreResult<Counts> {
             ""
         };
         let select = format!("SELECT {list} FROM {table}{order}");
-        let mut rows = sqlx::query(sqlx::AssertSqlSafe(select)).fetch(from);
+        let mut rows = sqlx::query(sqlx::AssertSqlSafe(select)).fetch(&mut *snapshot);
         let per_statement = (MAX_BINDS / columns.len().max(1)).max(1);
         let mut batch = Vec::with_capacity(per_statement.min(10_000));
         while let Some(row) = futures_util::TryStreamExt::try_next(&mut rows).await? {

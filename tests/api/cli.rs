@@ -407,6 +407,18 @@ async fn a_labs_sqlite_folder_moves_into_postgresql_with_every_row_and_keeps_wor
             .iter()
             .any(|(t, n)| t == "gaze_frames" && *n > 10_000)
     );
+    // A lab's files are older than a day: no start-up sweep may take them for leftovers
+    // while the new database knows none of them yet.
+    let then = std::time::SystemTime::now() - std::time::Duration::from_secs(3 * 86_400);
+    for path in gazelab::backup::files_under(&data.join("blobs")) {
+        std::fs::File::options()
+            .write(true)
+            .open(&path)
+            .and_then(|f| f.set_modified(then))
+            .unwrap();
+    }
+    let files = gazelab::backup::files_under(&data.join("blobs")).len();
+    assert!(files >= 4, "{files} stored files");
 
     let out = Command::new(BIN)
         .args(["migrate-data", "--data-dir"])
@@ -454,7 +466,7 @@ async fn a_labs_sqlite_folder_moves_into_postgresql_with_every_row_and_keeps_wor
         .unwrap();
     assert!(participants.iter().all(|p| p.id < added.id));
 
-    // A second move into the now full database refuses and changes nothing.
+    // A second move is refused: the folder says where its database went.
     let again = Command::new(BIN)
         .args(["migrate-data", "--data-dir"])
         .arg(&data)
@@ -462,5 +474,19 @@ async fn a_labs_sqlite_folder_moves_into_postgresql_with_every_row_and_keeps_wor
         .output()
         .unwrap();
     assert!(!again.status.success());
-    assert!(String::from_utf8_lossy(&again.stderr).contains("already holds rows"));
+    let said = String::from_utf8_lossy(&again.stderr);
+    assert!(said.contains("was moved to PostgreSQL"), "{said}");
+    // The stale SQLite copy is not opened again by mistake, and every file is still there.
+    let stale = gazelab::store::Store::open(&data).await.unwrap_err();
+    assert!(stale.to_string().contains("--database-url"), "{stale}");
+    assert_eq!(
+        gazelab::backup::files_under(&data.join("blobs")).len(),
+        files
+    );
+    // Into a database that holds rows already, nothing is moved.
+    std::fs::remove_file(data.join(gazelab::store::MOVED)).unwrap();
+    let full = gazelab::store::transfer::move_to_postgres(&data, &url)
+        .await
+        .unwrap_err();
+    assert!(full.to_string().contains("already holds rows"), "{full}");
 }
