@@ -229,6 +229,8 @@ pub async fn retry(db: &Db, id: JobId) -> StoreResult<Job> {
     .execute(e)
     .await
     .map(crate::store::Done::from))?;
+    // The job as it was queued: once announced, a worker may take it at once.
+    let job = get(db, id).await?;
     db.announce_job().await?;
-    get(db, id).await
+    Ok(job)
 }
