@@ -481,6 +481,18 @@ async fn annotator_on_an_animation(
     study: i64,
 ) -> (Session, Client, i64) {
     let video = animation_in(api, study).await["id"].as_i64().unwrap();
+    let (session, c) = annotator_as_ann(app, api, study, video).await;
+    (session, c, video)
+}
+
+/// ann@lab.example made a member of `study` and, in Chromium, on the annotator page of
+/// `video`.
+async fn annotator_as_ann(
+    app: &crate::helpers::TestApp,
+    api: &crate::helpers::Api,
+    study: i64,
+    video: i64,
+) -> (Session, Client) {
     app.member(api, study, "ann@lab.example", Role::Annotator)
         .await;
     let (driver, port) = chromedriver().await;
@@ -490,7 +502,7 @@ async fn annotator_on_an_animation(
     c.goto(&app.url(&format!("/videos/{video}/annotate")))
         .await
         .unwrap();
-    ((driver, profile), c, video)
+    ((driver, profile), c)
 }
 
 /// The synthetic animation (640 × 360) uploaded into `study`: the video as the API answers.
@@ -1398,16 +1410,7 @@ async fn a_second_annotator_draws_her_own_and_the_agreement_page_opens_both_at_a
         .await;
     assert_eq!(status, 200, "{saved}");
     let first = saved["annotation_id"].as_i64().unwrap();
-    app.member(&api, study, "ann@lab.example", Role::Annotator)
-        .await;
-
-    let (_driver, port) = chromedriver().await;
-    let profile = tempfile::tempdir().unwrap();
-    let c = browser(port, profile.path()).await;
-    log_in(&c, &app.base, "ann@lab.example", PASSWORD).await;
-    c.goto(&app.url(&format!("/videos/{video}/annotate")))
-        .await
-        .unwrap();
+    let (_session, c) = annotator_as_ann(&app, &api, study, video).await;
     element(&c, "#annotator[data-ready='true'][data-readonly='true']").await;
     // The reference is not hers: a drag changes nothing.
     drag(&c, (300.0, 100.0), (400.0, 300.0)).await;
@@ -1435,6 +1438,7 @@ async fn a_second_annotator_draws_her_own_and_the_agreement_page_opens_both_at_a
         "the reference is as it was"
     );
 
+    let (_experimenter_driver, port) = chromedriver().await;
     let profile = tempfile::tempdir().unwrap();
     let e = browser(port, profile.path()).await;
     log_in(&e, &app.base, "ada@lab.example", PASSWORD).await;
