@@ -320,7 +320,7 @@ async fn the_report_page_and_a_scanpath_open_in_the_browser() {
         geometry[5].as_str().unwrap().contains("fixations from 2"),
         "{geometry}"
     );
-    c.close().await.unwrap();
+    crate::browser::quit(c).await;
 }
 
 /// The import's settings choose how its recording's reports find fixations (unless a report

@@ -14,6 +14,16 @@ use crate::helpers::{FIXTURE_VIDEO, PASSWORD, spawn_app};
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
 const CHROMIUM: &str = "/usr/bin/chromium";
 
+/// Ends the WebDriver session. Its answer is Chromium's shutdown, not gazelab's behaviour:
+/// under a loaded CI machine the DELETE has failed once after every assertion of a test held,
+/// so a failure is reported on stderr (for whoever reads the log) and does not fail the test.
+/// chromedriver and the profile folder go with their guards either way.
+pub(crate) async fn quit(c: Client) {
+    if let Err(e) = c.close().await {
+        eprintln!("closing the Chromium session failed (ignored): {e:?}");
+    }
+}
+
 /// chromedriver on a free port, ready once it says so on stdout.
 pub(crate) async fn chromedriver() -> (Child, u16) {
     assert!(
@@ -213,7 +223,7 @@ async fn an_experimenter_logs_in_adds_a_participant_and_uploads_a_video_that_pla
         "the video plays in the browser: {played}"
     );
     assert_eq!(played["width"], 320);
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 #[tokio::test]
@@ -255,7 +265,7 @@ async fn an_experimenter_imports_eyelink_files_and_reads_the_quality_page() {
         .unwrap()
         .len();
     assert_eq!(gaps, 30, "one gap for each of the 30 blinks");
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 #[tokio::test]
@@ -343,7 +353,7 @@ async fn a_respondent_completes_the_questionnaire_on_a_phone_sized_screen() {
         vec![4, 4, 4, 4],
         "arrow keys moved each answer from 1 to 4"
     );
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 /// The timeline: one row per participant of the demo, children and adults apart; the
@@ -405,7 +415,7 @@ async fn the_timeline_shows_everyone_and_a_chosen_participants_gaze_over_the_vid
     assert_eq!(shown["dot"], expected.as_str());
 
     the_cursor_follows_the_video(&c).await;
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 /// Plays the stage's video for a moment: the timeline's cursor must move with it.
@@ -731,7 +741,7 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
     click(&c, "#reload").await;
     keyframes_listed(&c, "box", 1).await;
     element(&c, "#save-status[data-state='saved']").await;
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 /// A job's page draws its loss and accuracy curves as the epochs come in over the event
@@ -785,7 +795,7 @@ async fn a_training_jobs_page_draws_its_curves_live() {
         .for_element(Locator::XPath("//strong[@id='status'][text()='cancelled']"))
         .await
         .expect("the page shows the job's end");
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 #[tokio::test]
@@ -876,7 +886,7 @@ async fn the_replay_page_plays_the_video_with_the_models_target_beside_the_parti
     assert_eq!(shown["pixel"], json!([255, 221, 0, 255]), "{shown} {r}");
 
     the_cursor_follows_the_video(&c).await;
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 /// A scene wiped by one request is brought back from the history panel: the annotator
@@ -932,7 +942,7 @@ async fn a_wiped_scene_is_restored_from_the_history_panel() {
             .len(),
         2
     );
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 /// The annotator page keeps editing through a server killed with `kill -9`: what was saved
@@ -1007,7 +1017,7 @@ async fn edits_made_while_the_server_is_down_are_retried_and_land_after_a_restar
         .map(|k| k["frame"].as_u64().unwrap())
         .collect();
     assert_eq!(frames, [0, 10], "{stored}");
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 /// A draft questionnaire in `study` over two uploaded videos (A and B, conditions named
@@ -1209,7 +1219,7 @@ async fn a_respondent_goes_back_on_a_phone_in_german_and_keeps_every_answer() {
     assert_eq!(rows.len(), 4, "every answer once");
     assert_eq!(values(0), vec![(0, 1), (1, 4)], "the first page, changed");
     assert_eq!(values(1), vec![(0, 2), (1, 5)]);
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 /// An experimenter previews a draft in the browser, page by page as a respondent would
@@ -1261,7 +1271,7 @@ async fn an_experimenter_previews_a_draft_in_the_browser_and_nothing_is_stored()
     .await)
     .unwrap();
     assert_eq!(stored, 0, "a preview stores nothing");
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 /// For small hands: the picture zooms (and a box drawn zoomed lands at the right video
@@ -1387,7 +1397,7 @@ async fn an_annotator_zooms_the_picture_and_the_timeline_and_hides_and_locks_tra
         "frame {shown} of {frames}: the zoomed window is the first quarter"
     );
     click(&c, "#timeline-all").await;
-    c.close().await.unwrap();
+    quit(c).await;
 }
 
 /// A second annotator opens a video someone annotated (shown read-only), starts her own,

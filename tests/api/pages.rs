@@ -254,7 +254,7 @@ async fn every_page_keeps_the_content_security_policy_and_fits_a_phone() {
             }
         }
         all.extend(problems);
-        c.close().await.unwrap();
+        crate::browser::quit(c).await;
     }
     assert!(all.is_empty(), "{all:#?}");
 }
@@ -426,7 +426,7 @@ async fn colours_shades_and_checkboxes_read_as_meant() {
             "the box sits on its words' line: {p}"
         );
     }
-    c.close().await.unwrap();
+    crate::browser::quit(c).await;
 }
 
 /// Forms and tables say what they hold: the new-questionnaire form starts empty with an
@@ -504,7 +504,7 @@ async fn forms_warnings_and_dates_say_what_they_hold() {
         dates.iter().any(|d| d[1].as_str().unwrap().contains(&year)),
         "the token this test calls the API with has been used: {dates:?}"
     );
-    c.close().await.unwrap();
+    crate::browser::quit(c).await;
 }
 
 /// The annotator's buttons stay where they are while the frame number grows.
@@ -614,5 +614,5 @@ async fn the_annotators_toolbar_stays_put_as_the_frame_number_grows() {
         before.as_str().unwrap().parse::<u32>().unwrap(),
         "Backspace on the drawing area deletes it"
     );
-    c.close().await.unwrap();
+    crate::browser::quit(c).await;
 }
