@@ -121,6 +121,10 @@ enum Command {
     Worker {
         #[arg(long, env = "GAZELAB_DATA_DIR", default_value = "data")]
         data_dir: PathBuf,
+        /// The cores this worker's training may use (0: every core). Give each of several
+        /// workers on one machine its share, so they do not fight over the same cores.
+        #[arg(long, env = "GAZELAB_WORKER_CORES", default_value_t = 0)]
+        cores: usize,
     },
     /// Write a backup of the data folder (while the server runs): the database and every
     /// file it refers to, with their SHA-256 sums, into one archive.
@@ -311,7 +315,8 @@ async fn run(command: Command) -> Result<(), String> {
             )
             .await
         }
-        Command::Worker { data_dir } => {
+        Command::Worker { data_dir, cores } => {
+            gazelab::learn::cpu::set_cores(cores);
             let store = open_store(&data_dir).await?;
             let stop = tokio_util::sync::CancellationToken::new();
             let name = format!("worker-{}", std::process::id());

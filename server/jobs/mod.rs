@@ -2,7 +2,13 @@
 //! own threads so the web stays responsive, renew their lease every second with the latest
 //! progress, and stop within a second or two of a cancel. A worker that dies leaves its
 //! lease to run out, and another worker takes the job up again. Workers run inside
-//! `gazelab serve` and as `gazelab worker` processes against the same data folder.
+//! `gazelab serve` and as `gazelab worker` processes against the same database.
+//!
+//! A grid's runs are claimed one by one, each under a lease of its own (`run_claims`): the
+//! job's worker trains the runs no one holds, and a worker with no job of its own helps a
+//! running grid with one of its free runs, so N workers train a grid about N times faster.
+//! The job's worker waits for the runs others hold, and finishes the job once every run is
+//! registered as a model; the models' (job, run) key keeps each run registered once.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -208,7 +214,11 @@ pub async fn run_next(store: &Store, worker: &str) -> StoreResult<Option<JobId>>
 pub async fn work(store: Store, name: String, stop: CancellationToken) {
     let mut wakeup = store.db.wakeup().await;
     while !stop.is_cancelled() {
-        let idle = match run_next(&store, &name).await {
+        let next = match run_next(&store, &name).await {
+            Ok(None) => help_next(&store, &name).await,
+            claimed => claimed,
+        };
+        let idle = match next {
             Ok(Some(_)) => continue,
             Ok(None) => IDLE,
             Err(e) => {
@@ -260,24 +270,34 @@ async fn train_job(
     let params: TrainParams = serde_json::from_value(job.params.0.clone())
         .map_err(|e| JobError::Params(e.to_string()))?;
     let runs = params.all_runs();
-    let registered = models::of_job(&store.db, job.id).await?;
-    let mut results = Vec::with_capacity(runs.len());
-    for (index, run) in runs.iter().enumerate() {
-        // A resumed job keeps the runs its earlier attempts finished.
-        let done = registered
-            .iter()
-            .find(|m| m.run == Some(index as i64))
-            .and_then(|m| {
-                let mut r: RunResult = serde_json::from_value(m.result.as_ref()?.0.clone()).ok()?;
-                r.model_id = m.id;
-                Some(r)
-            });
-        let result = match done {
-            Some(result) => result,
-            None => train_run(store, worker, job, (index, runs.len()), run).await?,
-        };
-        results.push(result);
-    }
+    // Each pass trains the first run no one holds; runs other workers hold are waited for
+    // (and taken over if their lease runs out). A resumed job keeps every registered run.
+    let results = loop {
+        let done = registered_runs(store, job.id).await?;
+        if done.len() == runs.len() {
+            break done.into_values().collect::<Vec<_>>();
+        }
+        let mut free = None;
+        for index in (0..runs.len()).filter(|i| !done.contains_key(i)) {
+            if jobs::claim_run(&store.db, job.id, index as i64, worker, LEASE_MS).await? {
+                free = Some(index);
+                break;
+            }
+        }
+        match free {
+            Some(index) => {
+                let holder = Holder { worker, lead: true };
+                train_run(store, holder, job, (index, runs.len()), &runs[index]).await?;
+            }
+            None => {
+                tokio::time::sleep(HEARTBEAT).await;
+                match jobs::heartbeat(&store.db, job.id, worker, LEASE_MS, None).await? {
+                    Some(false) => {}
+                    Some(true) | None => return Err(TrainError::Cancelled.into()),
+                }
+            }
+        }
+    };
     let mut out = serde_json::json!({ "runs": results });
     if let [only] = &results[..] {
         out["dataset"] = only.dataset.clone().into();
@@ -285,6 +305,68 @@ async fn train_job(
         out["model_id"] = only.model_id.0.into();
     }
     Ok(out)
+}
+
+/// The runs of a job registered as models so far, by run index, each with its model's id.
+async fn registered_runs(
+    store: &Store,
+    job: JobId,
+) -> StoreResult<std::collections::BTreeMap<usize, RunResult>> {
+    Ok(models::of_job(&store.db, job)
+        .await?
+        .into_iter()
+        .filter_map(|m| {
+            let mut r: RunResult = serde_json::from_value(m.result.as_ref()?.0.clone()).ok()?;
+            r.model_id = m.id;
+            Some((usize::try_from(m.run?).ok()?, r))
+        })
+        .collect())
+}
+
+/// Helps a running grid: trains one run of it no worker holds. Its id, or none when no
+/// grid had a free run. A run that cannot be trained fails the whole job, as it would
+/// have in the job's own worker.
+pub async fn help_next(store: &Store, worker: &str) -> StoreResult<Option<JobId>> {
+    for job in jobs::helpable(&store.db).await? {
+        let Ok(params) = serde_json::from_value::<TrainParams>(job.params.0.clone()) else {
+            continue;
+        };
+        let runs = params.all_runs();
+        let done = registered_runs(store, job.id).await?;
+        for index in (0..runs.len()).filter(|i| !done.contains_key(i)) {
+            if !jobs::claim_run(&store.db, job.id, index as i64, worker, LEASE_MS).await? {
+                continue;
+            }
+            tracing::info!(
+                "worker {worker}: helps job {} with run {}",
+                job.id,
+                index + 1
+            );
+            let holder = Holder {
+                worker,
+                lead: false,
+            };
+            match train_run(store, holder, &job, (index, runs.len()), &runs[index]).await {
+                Ok(_) | Err(JobError::Train(TrainError::Cancelled)) => {}
+                // Registered meanwhile by a worker that took the run over: nothing lost.
+                Err(_) if registered_runs(store, job.id).await?.contains_key(&index) => {}
+                Err(e) => {
+                    jobs::fail_running(&store.db, job.id, &format!("run {}: {e}", index + 1))
+                        .await?;
+                }
+            }
+            return Ok(Some(job.id));
+        }
+    }
+    Ok(None)
+}
+
+/// Who trains a run: the job's own worker (which also renews the job's lease and reports
+/// its progress) or a worker helping it (which renews only the run's).
+#[derive(Clone, Copy)]
+struct Holder<'a> {
+    worker: &'a str,
+    lead: bool,
 }
 
 /// Why a job did not succeed: training's own reasons, or what the runner could not read
@@ -306,7 +388,7 @@ pub enum JobError {
 /// Trains one run on its own thread, heartbeating, and registers its model.
 async fn train_run(
     store: &Store,
-    worker: &str,
+    Holder { worker, lead }: Holder<'_>,
     job: &jobs::Job,
     (index, count): (usize, usize),
     run: &Run,
@@ -351,9 +433,17 @@ async fn train_run(
                     serde_json::to_value(JobProgress { run: index + 1, runs: count, name: name.clone(), training })
                         .expect("progress serialises")
                 });
-                match jobs::heartbeat(&store.db, job.id, worker, LEASE_MS, progress.as_ref()).await {
+                let run = jobs::heartbeat_run(&store.db, job.id, index as i64, worker, LEASE_MS).await;
+                let held = match (run, lead) {
+                    (Ok(Some(false)), true) => {
+                        jobs::heartbeat(&store.db, job.id, worker, LEASE_MS, progress.as_ref()).await
+                    }
+                    (run, _) => run,
+                };
+                match held {
                     Ok(Some(true)) => cancel.store(true, Ordering::Relaxed),
-                    // Someone else holds the job now: stop, without writing its result.
+                    // Someone else holds the run or the job now, or it ended: stop, without
+                    // writing a result.
                     Ok(None) => cancel.store(true, Ordering::Relaxed),
                     Ok(Some(false)) => {}
                     Err(e) => tracing::warn!("worker {worker}: heartbeat of job {}: {e}", job.id),

@@ -234,3 +234,97 @@ pub async fn retry(db: &Db, id: JobId) -> StoreResult<Job> {
     db.announce_job().await?;
     Ok(job)
 }
+
+/// Takes run `run` of job `id` for `worker`: free, or held under a lease that ran out, and
+/// not yet registered as a model. One statement, so two workers never hold one run.
+pub async fn claim_run(
+    db: &Db,
+    id: JobId,
+    run: i64,
+    worker: &str,
+    lease_ms: i64,
+) -> StoreResult<bool> {
+    let now = now_ms();
+    let done = crate::on_db!(db, |e| {
+        sqlx::query(
+        "INSERT INTO run_claims (job_id, run, worker, lease_until_ms)
+         SELECT $1, $2, $3, $4 WHERE NOT EXISTS (SELECT 1 FROM models WHERE job_id = $1 AND run = $2)
+         ON CONFLICT (job_id, run) DO UPDATE SET worker = excluded.worker,
+            lease_until_ms = excluded.lease_until_ms
+         WHERE run_claims.lease_until_ms < $5",
+    )
+    .bind(id)
+    .bind(run)
+    .bind(worker)
+    .bind(now + lease_ms)
+    .bind(now)
+    .execute(e)
+    .await
+    .map(crate::store::Done::from)
+    })?;
+    Ok(done.rows_affected() == 1)
+}
+
+/// Renews `worker`'s lease on a run of a running job; answers whether a cancel was asked
+/// for, or `None` when the run is no longer this worker's or the job has ended.
+pub async fn heartbeat_run(
+    db: &Db,
+    id: JobId,
+    run: i64,
+    worker: &str,
+    lease_ms: i64,
+) -> StoreResult<Option<bool>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_scalar(
+        "UPDATE run_claims SET lease_until_ms = $1
+         WHERE job_id = $2 AND run = $3 AND worker = $4
+            AND EXISTS (SELECT 1 FROM jobs WHERE id = $2 AND status = 'running')
+         RETURNING (SELECT cancel_requested FROM jobs WHERE id = $2)",
+    )
+    .bind(now_ms() + lease_ms)
+    .bind(id)
+    .bind(run)
+    .bind(worker)
+    .fetch_optional(e)
+    .await)?)
+}
+
+/// The runs of job `id` held under a live lease now, and by whom.
+pub async fn held_runs(db: &Db, id: JobId) -> StoreResult<Vec<(i64, String)>> {
+    Ok(crate::on_db!(db, |e| {
+        sqlx::query_as(
+        "SELECT run, worker FROM run_claims WHERE job_id = $1 AND lease_until_ms >= $2 ORDER BY run",
+    )
+    .bind(id)
+    .bind(now_ms())
+    .fetch_all(e)
+    .await
+    })?)
+}
+
+/// Running grid jobs no one has asked to stop, oldest first: those another worker may help.
+pub async fn helpable(db: &Db) -> StoreResult<Vec<Job>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_as(sqlx::AssertSqlSafe(
+        format!(
+            "SELECT {COLUMNS} FROM jobs WHERE status = 'running' AND kind = 'grid'
+            AND cancel_requested = FALSE ORDER BY id"
+        )
+    ))
+    .fetch_all(e)
+    .await)?)
+}
+
+/// Fails a running job from a run a helping worker could not train (its holder's next
+/// heartbeat then finds the job ended and stops).
+pub async fn fail_running(db: &Db, id: JobId, error: &str) -> StoreResult<bool> {
+    let done = crate::on_db!(db, |e| sqlx::query(
+        "UPDATE jobs SET status = 'failed', error = $1, finished_at = $2, lease_owner = NULL
+         WHERE id = $3 AND status = 'running'",
+    )
+    .bind(error)
+    .bind(now())
+    .bind(id)
+    .execute(e)
+    .await
+    .map(crate::store::Done::from))?;
+    Ok(done.rows_affected() == 1)
+}

@@ -358,3 +358,55 @@ async fn a_grid_fills_one_results_table_and_resumes_after_its_last_finished_run(
     assert_eq!(csv.lines().count(), 9, "{csv}");
     assert!(csv.starts_with("dataset,label_set,model,model_id"), "{csv}");
 }
+
+/// Two workers split one grid: the job's worker and a helper train different runs at the
+/// same time, each run under its own lease, and every run is registered exactly once.
+#[tokio::test]
+async fn two_workers_train_one_grids_runs_at_once() {
+    let (app, api, study, _) = demo(0).await;
+    let id = queue_small_grid(&api, study).await;
+    let stop = tokio_util::sync::CancellationToken::new();
+    for name in ["one", "two"] {
+        tokio::spawn(gazelab::jobs::work(
+            app.store.clone(),
+            name.into(),
+            stop.clone(),
+        ));
+    }
+    let started = Instant::now();
+    let together = loop {
+        let held = jobs::held_runs(&app.store.db, gazelab::ids::JobId(id))
+            .await
+            .unwrap();
+        let workers: std::collections::BTreeSet<&str> =
+            held.iter().map(|(_, w)| w.as_str()).collect();
+        if workers.len() == 2 {
+            break held;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "no two workers held runs of the grid at once: {held:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    assert_ne!(
+        together[0].0, together[1].0,
+        "two runs, not one: {together:?}"
+    );
+    let done = wait_for(&api, id, |j| {
+        j["status"] == "succeeded" || j["status"] == "failed"
+    })
+    .await;
+    stop.cancel();
+    assert_eq!(done["status"], "succeeded", "{done}");
+    assert_eq!(done["attempts"], 1, "the helper never took the job itself");
+    let runs = done["result"]["runs"].as_array().unwrap();
+    let models = gazelab::store::models::of_job(&app.store.db, gazelab::ids::JobId(id))
+        .await
+        .unwrap();
+    assert_eq!(models.len(), 8, "one model per run, none trained twice");
+    for (k, (run, model)) in runs.iter().zip(&models).enumerate() {
+        assert_eq!(run["run"], k);
+        assert_eq!(run["model_id"], model.id.0);
+    }
+}
