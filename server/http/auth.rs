@@ -670,10 +670,7 @@ impl LoginLimiter {
     fn keys(email: &str, ip: Option<IpAddr>) -> (String, String) {
         (
             crate::account::secret_hash(&format!("account:{email}")),
-            crate::account::secret_hash(&format!(
-                "ip:{}",
-                ip.map_or_else(String::new, |ip| ip.to_string())
-            )),
+            crate::account::secret_hash(&format!("ip:{}", super::limit::client(ip))),
         )
     }
 

@@ -66,8 +66,6 @@ pub struct Inner {
     pub store: Store,
     pub config: Config,
     pub logins: LoginLimiter,
-    /// Questionnaire submissions per client address, per minute.
-    pub survey_posts: limit::SlidingWindow,
     /// ONNX Runtime, or why it is missing (the inference endpoints then answer 503).
     pub runtime: crate::infer::Runtime,
     /// Sessions of the models robots have asked, by model file.
@@ -79,14 +77,12 @@ pub struct Inner {
 impl AppState {
     pub fn new(store: Store, config: Config) -> AppState {
         let logins = LoginLimiter::new(config.login_attempts);
-        let survey_posts = limit::SlidingWindow::new(std::time::Duration::from_secs(60));
         let runtime = crate::infer::Runtime::load(config.onnxruntime.as_deref());
         let pools = crate::infer::Pools::new(config.inference_bounds());
         AppState(Arc::new(Inner {
             store,
             config,
             logins,
-            survey_posts,
             runtime,
             pools,
             revocations: tokio::sync::watch::Sender::new(0),

@@ -22,7 +22,7 @@ use crate::ids::QuestionnaireId;
 use crate::ids::{ConditionId, StatementId};
 use crate::store::now;
 use crate::store::questionnaires::{self, Questionnaire, Response as Resp};
-use crate::store::{StoreError, videos};
+use crate::store::{StoreError, attempts, videos};
 use crate::survey::respondent::{self, AnswerError, Demographics, GENDERS};
 use crate::survey::{Ask, PANEL_ID_PARAMETERS, Stage, Texts};
 
@@ -233,7 +233,7 @@ async fn start(
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
     let answer: HttpResult<Response> = async {
-        throttle(&state, ip, &q)?;
+        throttle(&state, ip, &q).await?;
         // The form may be empty (no code field at all), so it is read leniently.
         let fields = lenient(&body);
         let invite = CodeForm {
@@ -508,19 +508,29 @@ async fn step(
     }
 }
 
-/// Submissions per client address are limited, so one client cannot flood the study with
-/// responses; the limit is per minute and configurable.
-fn throttle(state: &AppState, ip: Option<std::net::IpAddr>, q: &Questionnaire) -> HttpResult<()> {
+/// Submissions per client (`limit::client`) are limited, so one client cannot flood the
+/// study with responses; the limit is per minute and configurable, and counted in the
+/// database so that every server of an installation counts the same submissions.
+async fn throttle(
+    state: &AppState,
+    ip: Option<std::net::IpAddr>,
+    q: &Questionnaire,
+) -> HttpResult<()> {
     let max = state.config.survey_posts_per_minute;
     if max == 0 {
         return Ok(());
     }
-    let key = ip.map_or_else(|| "unknown".to_owned(), |ip| ip.to_string());
-    state.survey_posts.hit(&key, max).map_err(|wait| {
-        let seconds = wait.as_secs().max(1);
-        HttpError::TooManyRequests(q.language.texts().ask(&Ask::Wait(seconds)))
-    })
+    let key = secret_hash(&format!("survey:{}", super::limit::client(ip)));
+    attempts::hit_all(&state.store.db, &[(&key, max)], SURVEY_WINDOW)
+        .await?
+        .map_err(|wait| {
+            let seconds = wait.as_secs().max(1);
+            HttpError::TooManyRequests(q.language.texts().ask(&Ask::Wait(seconds)))
+        })
 }
+
+/// The window questionnaire submissions are counted in.
+const SURVEY_WINDOW: std::time::Duration = std::time::Duration::from_secs(60);
 
 /// The same step again with `message` (422): something the respondent can fix.
 async fn ask_again(
@@ -587,7 +597,7 @@ async fn demographics(
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
     let answer: HttpResult<Response> = async {
-        throttle(&state, ip, &q)?;
+        throttle(&state, ip, &q).await?;
         let r = required(&state, &q, &headers).await?;
         if r.stage() != Stage::Demographics {
             return Err(out_of_turn(&q));
@@ -666,7 +676,7 @@ async fn watched(
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
     let answer: HttpResult<Response> = async {
-        throttle(&state, ip, &q)?;
+        throttle(&state, ip, &q).await?;
         let r = required(&state, &q, &headers).await?;
         let Stage::Video(k) = r.stage() else {
             return Err(out_of_turn(&q));
@@ -702,7 +712,7 @@ async fn answers(
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
     let answer: HttpResult<Response> = async {
-        throttle(&state, ip, &q)?;
+        throttle(&state, ip, &q).await?;
         let r = required(&state, &q, &headers).await?;
         let Some(k) = r.stage().statements().filter(|_| !stale(&form, &r)) else {
             return Err(out_of_turn(&q));
@@ -765,7 +775,7 @@ async fn back(
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
     let answer: HttpResult<Response> = async {
-        throttle(&state, ip, &q)?;
+        throttle(&state, ip, &q).await?;
         let r = required(&state, &q, &headers).await?;
         // A Back button's form has only the page's stage, if that.
         let form = lenient(&body);

@@ -1,15 +1,21 @@
-//! Attempts counted in a sliding window (the login limiter's), kept in the database so that
-//! every server of one installation counts the same ones.
+//! Attempts counted in a sliding window (the login limiter's, the questionnaire throttle's),
+//! kept in the database so that every server of one installation counts the same ones. The
+//! table's name is the first use's; the keys of each use begin with their own prefix before
+//! they are hashed.
 
 use std::time::Duration;
+
+/// No window is longer: rows older than this are dropped whatever their key, so keys never
+/// seen again (a questionnaire's one-off respondents) do not stay.
+pub const LONGEST_WINDOW: Duration = Duration::from_secs(60 * 60);
 
 use super::{Db, StoreResult, now_ms};
 
 /// Checks every `(key, max)` and, only when all allow it, counts one attempt for each, in
 /// one write transaction: parallel requests, on one server or several, cannot all pass a
 /// check made before any is counted. `Err(wait)` says how long until the fullest key frees a
-/// place. Attempts older than the window are dropped first, so the table holds at most
-/// `max` rows per key seen within it.
+/// place. The keys' attempts older than the window are dropped first (and anyone's older than
+/// [`LONGEST_WINDOW`]), so the table holds at most `max` rows per key seen within it.
 pub async fn hit_all(
     db: &Db,
     keys: &[(&str, u32)],
@@ -22,14 +28,25 @@ pub async fn hit_all(
     if let Some(wait) = full(db, keys, now, window_ms).await? {
         return Ok(Err(wait));
     }
+    debug_assert!(window <= LONGEST_WINDOW);
     let mut tx = db.begin_immediate().await?;
     crate::on_tx!(tx, |e| sqlx::query(
         "DELETE FROM login_attempts WHERE at_ms <= $1"
     )
-    .bind(now - window_ms)
+    .bind(now - LONGEST_WINDOW.as_millis() as i64)
     .execute(e)
     .await
     .map(super::Done::from))?;
+    for (key, _) in keys {
+        crate::on_tx!(tx, |e| sqlx::query(
+            "DELETE FROM login_attempts WHERE key = $1 AND at_ms <= $2"
+        )
+        .bind(key)
+        .bind(now - window_ms)
+        .execute(e)
+        .await
+        .map(super::Done::from))?;
+    }
     for (key, max) in keys {
         let (n, oldest): (i64, Option<i64>) = crate::on_tx!(tx, |e| sqlx::query_as(
             "SELECT count(*), min(at_ms) FROM login_attempts WHERE key = $1"

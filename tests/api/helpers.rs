@@ -131,9 +131,16 @@ impl TestApp {
     /// the same data folder and database, its own process (limits, caches, workers) on
     /// another port. Answers its address.
     pub async fn second_server(&self) -> String {
+        self.second_server_with(|_| {}).await
+    }
+
+    /// [`TestApp::second_server`] with its configuration changed as `configure` says (to
+    /// give it the first one's limits).
+    pub async fn second_server_with(&self, configure: impl FnOnce(&mut Config)) -> String {
         let mut config = Config::for_data_dir(self.dir.path().join("data"));
         config.bind = "127.0.0.1:0".parse().unwrap();
         config.database_url = self.database_url.clone();
+        configure(&mut config);
         let app = Application::build(config)
             .await
             .expect("the second server starts");

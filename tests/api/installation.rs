@@ -1,7 +1,12 @@
 //! One installation on several processes: two `gazelab serve` and two `gazelab worker`
 //! sharing one PostgreSQL database (and, until object storage lands, one data folder), as a
 //! department runs it behind a proxy. Runs where the suite has a PostgreSQL cluster.
+//! While the grid trains, respondents answer a questionnaire through both servers (each
+//! respondent's requests alternating between them, as a proxy without sticky sessions
+//! sends them).
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use reqwest::StatusCode;
@@ -33,9 +38,53 @@ async fn holder(store: &gazelab::store::Store, job: i64) -> Option<String> {
     .flatten()
 }
 
+/// One respondent with age `age`: starts on one server and answers the demographics on the
+/// other. True when the answer was acknowledged.
+async fn respondent(start_at: String, answer_at: String, slug: String, age: i64) -> bool {
+    let c = crate::helpers::browser_client();
+    let Ok(started) = c.post(format!("{start_at}/q/{slug}/start")).send().await else {
+        return false;
+    };
+    if started.status() != StatusCode::SEE_OTHER {
+        return false;
+    }
+    c.post(format!("{answer_at}/q/{slug}/demographics"))
+        .form(&[("age", age.to_string()), ("gender", "female".into())])
+        .send()
+        .await
+        .is_ok_and(|r| r.status() == StatusCode::SEE_OTHER)
+}
+
+/// Respondents four at a time, alternating between the servers, until `stop`: the ages
+/// whose answers were acknowledged.
+fn questionnaire_load(
+    bases: [String; 2],
+    slug: String,
+    stop: Arc<AtomicBool>,
+) -> tokio::task::JoinHandle<Vec<i64>> {
+    tokio::spawn(async move {
+        let mut acknowledged = Vec::new();
+        let mut age = 0;
+        while !stop.load(Ordering::SeqCst) && age < 200 {
+            let round: Vec<_> = (0..4)
+                .map(|k| {
+                    age += 1;
+                    let (a, b) = (bases[k % 2].clone(), bases[(k + 1) % 2].clone());
+                    let (slug, this) = (slug.clone(), age);
+                    tokio::spawn(async move { respondent(a, b, slug, this).await.then_some(this) })
+                })
+                .collect();
+            for r in round {
+                acknowledged.extend(r.await.unwrap());
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        acknowledged
+    })
+}
+
 #[tokio::test]
-async fn two_servers_and_two_workers_finish_a_grid_with_one_model_per_run_when_one_of_each_is_killed()
- {
+async fn two_servers_and_two_workers_keep_every_run_and_response_once_when_one_of_each_is_killed() {
     let Some(url) = test_database().await else {
         eprintln!(
             "no GAZELAB_TEST_POSTGRES: the several-process test runs in the suite's PostgreSQL run"
@@ -70,6 +119,28 @@ async fn two_servers_and_two_workers_finish_a_grid_with_one_model_per_run_when_o
         )
         .await;
     assert!(status.is_success(), "{status}");
+    let video = first.api.fixture_video_in(study).await;
+    let draft = json!({"title": "Two servers", "statements": [], "conditions": [
+        {"name": "a", "label": "", "video_id": video}, {"name": "b", "label": "", "video_id": video}]});
+    let (_, q) = first
+        .api
+        .post(&format!("/api/v1/studies/{study}/questionnaires"), draft)
+        .await;
+    let questionnaire = q["id"].as_i64().unwrap();
+    let (_, q) = second
+        .api
+        .post(
+            &format!("/api/v1/questionnaires/{questionnaire}/publish"),
+            json!({}),
+        )
+        .await;
+    let slug = q["slug"].as_str().unwrap().to_owned();
+    let stop = Arc::new(AtomicBool::new(false));
+    let load = questionnaire_load(
+        [first.base.clone(), second.base.clone()],
+        slug,
+        stop.clone(),
+    );
     let mut workers = vec![worker(&data, &url), worker(&data, &url)];
     // The grid is queued through the second server; an idle worker hears of it at once.
     let id = crate::jobs::queue_small_grid(&second.api, study).await;
@@ -108,6 +179,28 @@ async fn two_servers_and_two_workers_finish_a_grid_with_one_model_per_run_when_o
     let mut first = first;
     first.child.start_kill().unwrap();
     first.child.wait().await.unwrap();
+    // Respondents go on a while against one live server and one dead one.
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    stop.store(true, Ordering::SeqCst);
+    let acknowledged = load.await.unwrap();
+    let ages: Vec<(i64, i64)> = gazelab::on_db!(&store.db, |e| sqlx::query_as(
+        "SELECT age, count(*) FROM responses WHERE questionnaire_id = $1 AND age IS NOT NULL GROUP BY age",
+    )
+    .bind(questionnaire)
+    .fetch_all(e)
+    .await)
+    .unwrap();
+    assert!(acknowledged.len() >= 4, "{acknowledged:?}");
+    assert!(
+        ages.iter().all(|(_, n)| *n == 1),
+        "an answer stored twice: {ages:?}"
+    );
+    for age in &acknowledged {
+        assert!(
+            ages.iter().any(|(a, _)| a == age),
+            "acknowledged answer {age} lost: {ages:?}"
+        );
+    }
     // The other worker takes the job up once the dead one's lease runs out (10 s).
     let done = loop {
         let (status, j) = second.api.get(&format!("/api/v1/jobs/{id}")).await;

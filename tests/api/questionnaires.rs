@@ -663,34 +663,29 @@ async fn invitation_codes_admit_one_complete_response_each() {
     respond(&app, &slug, Some(&codes[1]), |_, _| 4).await;
 }
 
+/// The limit is per client and shared by every server of the installation: three
+/// submissions alternating between two servers use it up on both.
 #[tokio::test]
-async fn submissions_are_rate_limited_per_client() {
-    let app = crate::helpers::spawn_app_with(|c| c.survey_posts_per_minute = 3).await;
+async fn submissions_are_rate_limited_per_client_across_servers() {
+    let limit = |c: &mut gazelab::config::Config| c.survey_posts_per_minute = 3;
+    let app = crate::helpers::spawn_app_with(limit).await;
+    let second = app.second_server_with(limit).await;
     let (_, _, slug) = published(&app).await;
-    for _ in 0..3 {
-        assert_eq!(
-            respondent()
-                .post(app.url(&format!("/q/{slug}/start")))
-                .send()
+    let start = |base: &str| respondent().post(format!("{base}/q/{slug}/start")).send();
+    for base in [&app.base, &second, &app.base] {
+        assert_eq!(start(base).await.unwrap().status(), StatusCode::SEE_OTHER);
+    }
+    for base in [&second, &app.base] {
+        let refused = start(base).await.unwrap();
+        assert_eq!(refused.status(), StatusCode::TOO_MANY_REQUESTS);
+        assert!(
+            refused
+                .text()
                 .await
                 .unwrap()
-                .status(),
-            StatusCode::SEE_OTHER
+                .contains("Too many submissions")
         );
     }
-    let refused = respondent()
-        .post(app.url(&format!("/q/{slug}/start")))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(refused.status(), StatusCode::TOO_MANY_REQUESTS);
-    assert!(
-        refused
-            .text()
-            .await
-            .unwrap()
-            .contains("Too many submissions")
-    );
     assert_eq!(app.count("responses").await, 3);
 }
 
