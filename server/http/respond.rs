@@ -683,7 +683,7 @@ async fn watched(
         };
         let v = videos::get(&state.store.db, q.conditions[r.video_order.0[k]].video_id).await?;
         // A quarter second of slack for the player's and the network's timing.
-        let elapsed_s = (crate::store::now_ms() - r.stage_since_ms) as f64 / 1000.0;
+        let elapsed_s = (state.store.db.clock_ms().await? - r.stage_since_ms) as f64 / 1000.0;
         if elapsed_s < v.duration_s - 0.25 {
             return render_step(
                 &state,

@@ -9,7 +9,7 @@ use std::time::Duration;
 /// seen again (a questionnaire's one-off respondents) do not stay.
 pub const LONGEST_WINDOW: Duration = Duration::from_secs(60 * 60);
 
-use super::{Db, StoreResult, now_ms};
+use super::{Db, StoreResult};
 
 /// Checks every `(key, max)` and, only when all allow it, counts one attempt for each, in
 /// one write transaction: parallel requests, on one server or several, cannot all pass a
@@ -21,7 +21,7 @@ pub async fn hit_all(
     keys: &[(&str, u32)],
     window: Duration,
 ) -> StoreResult<Result<(), Duration>> {
-    let now = now_ms();
+    let now = db.clock_ms().await?;
     let window_ms = window.as_millis() as i64;
     // A flood of attempts already over the limit is refused by a read, without the write
     // lock, so that it cannot hold up the logins (and every other write) that may pass.

@@ -13,6 +13,8 @@
 //! - **The job queue's claim** skips rows another worker is claiming
 //!   ([`Dialect::skip_locked`]): PostgreSQL's `FOR UPDATE SKIP LOCKED`; SQLite needs nothing,
 //!   its one writer claims alone.
+//! - **Clocks.** Leases are counted on the database's clock ([`Db::clock_ms`]), so workers
+//!   on several machines need not agree on the time.
 //! - **Schemas**: `migrations/` for SQLite (its history since the first release) and
 //!   `migrations/postgres/` (the same tables, columns and constraints; a test compares them).
 
@@ -334,6 +336,20 @@ impl Db {
                 .await?;
         }
         Ok(())
+    }
+
+    /// Milliseconds since the Unix epoch by the database's clock, the one every lease is
+    /// counted on: workers on machines whose clocks disagree still agree on when a lease
+    /// runs out. SQLite's clock is this machine's (every process using it runs here).
+    pub async fn clock_ms(&self) -> StoreResult<i64> {
+        match self {
+            Backend::Sqlite(_) => Ok(super::now_ms()),
+            Backend::Postgres(pool) => Ok(sqlx::query_scalar(
+                "SELECT CAST(EXTRACT(EPOCH FROM clock_timestamp()) * 1000 AS BIGINT)",
+            )
+            .fetch_one(pool)
+            .await?),
+        }
     }
 
     /// Checks that the database answers a query.

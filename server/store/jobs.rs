@@ -3,7 +3,7 @@
 use super::Db;
 use serde::Serialize;
 
-use super::{StoreResult, now, now_ms};
+use super::{StoreResult, now};
 use crate::ids::{JobId, StudyId, UserId};
 
 /// Where a job is; the column's CHECK allows exactly these.
@@ -124,7 +124,7 @@ pub async fn list(db: &Db, study: StudyId) -> StoreResult<Vec<Job>> {
 /// the same job (on PostgreSQL the inner select skips rows another claim holds, so two
 /// claims at once take two jobs). Jobs out of attempts are failed first.
 pub async fn claim(db: &Db, worker: &str, lease_ms: i64) -> StoreResult<Option<Job>> {
-    let now = now_ms();
+    let now = db.clock_ms().await?;
     let skip_locked = super::Dialect::skip_locked(db.engine());
     crate::on_db!(db, |e| {
         sqlx::query(
@@ -167,7 +167,7 @@ pub async fn heartbeat(
         "UPDATE jobs SET lease_until_ms = $1, progress = COALESCE($2, progress)
          WHERE id = $3 AND lease_owner = $4 AND status = 'running' RETURNING cancel_requested",
     )
-    .bind(now_ms() + lease_ms)
+    .bind(db.clock_ms().await? + lease_ms)
     .bind(progress.map(sqlx::types::Json))
     .bind(id)
     .bind(worker)
@@ -244,7 +244,7 @@ pub async fn claim_run(
     worker: &str,
     lease_ms: i64,
 ) -> StoreResult<bool> {
-    let now = now_ms();
+    let now = db.clock_ms().await?;
     let done = crate::on_db!(db, |e| {
         sqlx::query(
         "INSERT INTO run_claims (job_id, run, worker, lease_until_ms)
@@ -280,7 +280,7 @@ pub async fn heartbeat_run(
             AND EXISTS (SELECT 1 FROM jobs WHERE id = $2 AND status = 'running')
          RETURNING (SELECT cancel_requested FROM jobs WHERE id = $2)",
     )
-    .bind(now_ms() + lease_ms)
+    .bind(db.clock_ms().await? + lease_ms)
     .bind(id)
     .bind(run)
     .bind(worker)
@@ -295,7 +295,7 @@ pub async fn held_runs(db: &Db, id: JobId) -> StoreResult<Vec<(i64, String)>> {
         "SELECT run, worker FROM run_claims WHERE job_id = $1 AND lease_until_ms >= $2 ORDER BY run",
     )
     .bind(id)
-    .bind(now_ms())
+    .bind(db.clock_ms().await?)
     .fetch_all(e)
     .await
     })?)

@@ -391,6 +391,8 @@ pub async fn start(
     panel_id: Option<&str>,
 ) -> StoreResult<Response> {
     let rows = latin_square(q.conditions.len());
+    // On the database's clock: the server that checks the stage may not be this one.
+    let since_ms = db.clock_ms().await?;
     let mut tx = db.begin_immediate().await?;
     let t = now();
     let active_since = t - q.inactive_minutes * 60;
@@ -429,7 +431,7 @@ pub async fn start(
     .bind(sqlx::types::Json(&rows[row]))
     .bind(sqlx::types::Json(&orders))
     .bind(Stage::Demographics.encode())
-    .bind(super::now_ms())
+    .bind(since_ms)
     .bind(t)
     .bind(t)
     .bind(invitation_hash)
@@ -478,6 +480,7 @@ pub async fn advance(
     answers: &[(ConditionId, StatementId, i64, u8)],
     attention_ok: Option<bool>,
 ) -> StoreResult<()> {
+    let since_ms = db.clock_ms().await?;
     let mut tx = db.begin().await?;
     let t = now();
     let done = crate::on_tx!(tx, |e| sqlx::query(
@@ -486,7 +489,7 @@ pub async fn advance(
          WHERE id = $6 AND stage = $7",
     )
     .bind(to.encode())
-    .bind(super::now_ms())
+    .bind(since_ms)
     .bind(t)
     .bind(to == Stage::Done)
     .bind(t)
