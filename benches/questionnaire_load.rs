@@ -2,6 +2,8 @@
 //! consent → demographics → video → statements → video → statements → thanks against the
 //! real server on a random port. Reports complete questionnaires per second, per-request
 //! latency percentiles, and checks afterwards that no response was lost or duplicated.
+//! On SQLite with one and two server processes, and on PostgreSQL too when
+//! `GAZELAB_BENCH_POSTGRES` names a cluster.
 //! `cargo bench --bench questionnaire_load`; results go in benches/README.md.
 
 use std::time::{Duration, Instant};
@@ -16,15 +18,64 @@ const CONCURRENCY: usize = 64;
 
 #[tokio::main]
 async fn main() {
+    // PostgreSQL beside SQLite when a cluster is named (`scripts/postgres.sh` starts one).
+    let cluster = std::env::var("GAZELAB_BENCH_POSTGRES").ok();
+    let mut setups: Vec<(Option<&str>, usize)> = vec![(None, 1), (None, 2)];
+    match &cluster {
+        Some(url) => setups.extend([(Some(url.as_str()), 1), (Some(url.as_str()), 2)]),
+        None => eprintln!("GAZELAB_BENCH_POSTGRES is not set: SQLite only"),
+    }
+    let mut rows = Vec::new();
+    for (cluster, servers) in setups {
+        let engine = if cluster.is_some() { "PostgreSQL" } else { "SQLite" };
+        println!("\n## {engine}, {servers} server process(es)");
+        rows.push((engine, servers, run(cluster, servers).await));
+    }
+    println!("\n| database | servers | questionnaires/s | p50 | p99 |\n|---|---:|---:|---:|---:|");
+    for (engine, servers, f) in rows {
+        println!(
+            "| {engine} | {servers} | {:.0} | {:.1} ms | {:.1} ms |",
+            f.per_second,
+            ms(f.p50),
+            ms(f.p99)
+        );
+    }
+}
+
+/// What one setup measured.
+struct Figures {
+    per_second: f64,
+    p50: Duration,
+    p99: Duration,
+}
+
+/// The load against `servers` server processes (in this process, each its own
+/// `Application`) sharing one data folder and database: respondent `k` talks to server
+/// `k % servers`, as a proxy spreading them would.
+async fn run(cluster: Option<&str>, servers: usize) -> Figures {
     let dir = tempfile::tempdir().unwrap();
-    let mut config = Config::for_data_dir(dir.path().join("data"));
-    config.bind = "127.0.0.1:0".parse().unwrap();
-    // Every simulated respondent comes from 127.0.0.1: the per-address limit is lifted.
-    config.survey_posts_per_minute = 0;
-    let app = Application::build(config).await.unwrap();
-    let base = format!("http://{}", app.addr());
-    let store = app.store().clone();
-    tokio::spawn(app.run());
+    let database_url = match cluster {
+        Some(cluster) => Some(
+            gazelab::store::db::create_database(cluster, "bench")
+                .await
+                .unwrap(),
+        ),
+        None => None,
+    };
+    let mut bases = Vec::new();
+    let mut first_store = None;
+    for _ in 0..servers {
+        let mut config = Config::for_data_dir(dir.path().join("data"));
+        config.bind = "127.0.0.1:0".parse().unwrap();
+        config.database_url = database_url.clone();
+        // Every simulated respondent comes from 127.0.0.1: the per-address limit is lifted.
+        config.survey_posts_per_minute = 0;
+        let app = Application::build(config).await.unwrap();
+        bases.push(format!("http://{}", app.addr()));
+        first_store.get_or_insert_with(|| app.store().clone());
+        tokio::spawn(app.run());
+    }
+    let (base, store) = (bases[0].clone(), first_store.unwrap());
 
     // A study with two one-frame "videos", so the watched-to-the-end check passes at once
     // and the benchmark measures the server, not the playback.
@@ -113,10 +164,15 @@ async fn main() {
     let next = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let mut workers = Vec::new();
     for _ in 0..CONCURRENCY {
-        let (base, slug, tx, next) = (base.clone(), slug.clone(), tx.clone(), next.clone());
+        let (bases, slug, tx, next) = (bases.clone(), slug.clone(), tx.clone(), next.clone());
         workers.push(tokio::spawn(async move {
-            while next.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < RESPONDENTS {
-                tx.send(respondent(&base, &slug).await).unwrap();
+            loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if k >= RESPONDENTS {
+                    break;
+                }
+                tx.send(respondent(&bases[k % bases.len()], &slug).await)
+                    .unwrap();
             }
         }));
     }
@@ -173,6 +229,11 @@ async fn main() {
         "no response lost or duplicated"
     );
     assert_eq!(answers as usize, RESPONDENTS * 20);
+    Figures {
+        per_second: complete as f64 / elapsed.as_secs_f64(),
+        p50: pct(0.5),
+        p99: pct(0.99),
+    }
 }
 
 fn ms(d: Duration) -> f64 {

@@ -189,6 +189,33 @@ impl Dialect {
     }
 }
 
+/// Creates a new, empty database on the PostgreSQL cluster `cluster` names (a URL of a
+/// database to connect to first) and answers its URL: for the tests and benchmarks, each of
+/// which wants a database of its own. Named `prefix`, the process and a unique count.
+pub async fn create_database(cluster: &str, prefix: &str) -> StoreResult<String> {
+    use sqlx::Connection as _;
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let name = format!("{prefix}_{}_{nanos}_{n}", std::process::id());
+    let valid = |c: char| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_';
+    if !name.chars().all(valid) {
+        return Err(super::StoreError::Config(format!(
+            "a database name of lower-case letters, digits and _: {name}"
+        )));
+    }
+    let (base, _) = cluster
+        .rsplit_once('/')
+        .ok_or_else(|| super::StoreError::Config("a database URL ends in /name".into()))?;
+    let mut admin = sqlx::PgConnection::connect(cluster).await?;
+    sqlx::raw_sql(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
+        .execute(&mut admin)
+        .await?;
+    Ok(format!("{base}/{name}"))
+}
+
 /// The channel a queued job is announced on (PostgreSQL's `NOTIFY`).
 const JOBS_CHANNEL: &str = "gazelab_jobs";
 

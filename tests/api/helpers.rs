@@ -42,29 +42,12 @@ pub async fn spawn_app() -> TestApp {
 /// the cluster `GAZELAB_TEST_POSTGRES` names (`scripts/test.sh` runs the suite once on
 /// SQLite and once on a throw-away cluster), or `None`, SQLite in the data folder.
 pub async fn test_database() -> Option<String> {
-    use sqlx::Connection as _;
-    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let cluster = std::env::var("GAZELAB_TEST_POSTGRES").ok()?;
-    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let name = format!(
-        "test_{}_{}_{n}",
-        std::process::id(),
-        std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .unwrap()
-            .as_nanos()
-    );
-    let mut admin = sqlx::PgConnection::connect(&cluster)
-        .await
-        .expect("the test cluster answers");
-    sqlx::raw_sql(sqlx::AssertSqlSafe(format!("CREATE DATABASE {name}")))
-        .execute(&mut admin)
-        .await
-        .expect("a test database is created");
-    let (base, _) = cluster
-        .rsplit_once('/')
-        .expect("a database URL ends in /name");
-    Some(format!("{base}/{name}"))
+    Some(
+        gazelab::store::db::create_database(&cluster, "test")
+            .await
+            .expect("a test database is created on the test cluster"),
+    )
 }
 
 /// The PostgreSQL database of each data folder the suite's spawned processes share (its
