@@ -27,7 +27,11 @@ async fn main() {
     }
     let mut rows = Vec::new();
     for (cluster, servers) in setups {
-        let engine = if cluster.is_some() { "PostgreSQL" } else { "SQLite" };
+        let engine = if cluster.is_some() {
+            "PostgreSQL"
+        } else {
+            "SQLite"
+        };
         println!("\n## {engine}, {servers} server process(es)");
         rows.push((engine, servers, run(cluster, servers).await));
     }
@@ -130,11 +134,13 @@ async fn run(cluster: Option<&str>, servers: usize) -> Figures {
             .unwrap();
         let id = v["id"].as_i64().unwrap();
         let short = json!({"title": title, "kind": "other", "width": 320, "height": 180, "fps": 30.0, "frame_count": 1});
-        api.put(format!("{base}/api/v1/videos/{id}"))
+        let put = api
+            .put(format!("{base}/api/v1/videos/{id}"))
             .json(&short)
             .send()
             .await
             .unwrap();
+        assert!(put.status().is_success(), "{}", put.text().await.unwrap());
         videos.push(id);
     }
     let draft = json!({"title": "load", "statements": [],
@@ -251,8 +257,9 @@ async fn respondent(base: &str, slug: &str) -> Vec<Duration> {
     let mut timed = async |req: reqwest::RequestBuilder, want: StatusCode| -> String {
         let t = Instant::now();
         let r = req.send().await.unwrap();
-        assert_eq!(r.status(), want);
+        let (status, url) = (r.status(), r.url().clone());
         let body = r.text().await.unwrap();
+        assert_eq!(status, want, "{url}: {body}");
         times.push(t.elapsed());
         body
     };

@@ -4,7 +4,8 @@
 # Runtime's library for inference, an OpenAPI validator and client generator), then checks
 # formatting and lints, then runs every test against the real server, a real SQLite file,
 # real Chromium and the real ONNX Runtime; then the API suite again with every server's
-# rows in PostgreSQL (Debian's package, a throw-away cluster on a loopback port).
+# rows in PostgreSQL (Debian's package, a throw-away cluster on a loopback port) and an
+# S3-compatible server (s3s-fs from crates.io) for the files of the bucket tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -38,10 +39,14 @@ cargo clippy --locked --all-targets -- -D warnings
 cargo test --locked
 
 # The same API tests on PostgreSQL: each test's server gets a database of its own on one
-# cluster, stopped and removed afterwards.
+# cluster, stopped and removed afterwards. An S3 server (s3s-fs) runs beside it for the
+# tests of files in a bucket and the several-process test.
 cluster_dir="$(mktemp)"
+s3_dir="$(mktemp)"
+trap 'scripts/postgres.sh stop "$(tail -1 "$cluster_dir")"; scripts/s3.sh stop "$(tail -1 "$s3_dir")"; rm -f "$cluster_dir" "$s3_dir"' EXIT
 GAZELAB_TEST_POSTGRES="$(scripts/postgres.sh 2>"$cluster_dir")"
 export GAZELAB_TEST_POSTGRES
-trap 'scripts/postgres.sh stop "$(tail -1 "$cluster_dir")"; rm -f "$cluster_dir"' EXIT
-echo "the API tests again on PostgreSQL ($GAZELAB_TEST_POSTGRES)"
+s3_env="$(scripts/s3.sh 2>"$s3_dir")"
+while IFS= read -r setting; do export "${setting?}"; done <<<"$s3_env"
+echo "the API tests again on PostgreSQL ($GAZELAB_TEST_POSTGRES) and S3 ($AWS_ENDPOINT)"
 cargo test --locked --test api

@@ -87,6 +87,13 @@ pub async fn backup(store: &Store, data_dir: &Path, to: &Path) -> BackupResult<S
 
 /// The backup copies SQLite's file; a PostgreSQL database has its own tools.
 fn sqlite_of(store: &Store) -> BackupResult<&sqlx::SqlitePool> {
+    if let Some(bucket) = store.blobs.bucket() {
+        return Err(BackupError::Refused(format!(
+            "gazelab backup copies a data folder's files; the files are in {}: back it up \
+             with the object store's own tools (versioning, replication)",
+            bucket.url()
+        )));
+    }
     store.db.sqlite().ok_or_else(|| {
         BackupError::Refused(
             "gazelab backup copies a data folder's SQLite database; back up a PostgreSQL \

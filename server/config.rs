@@ -15,6 +15,10 @@ pub struct Config {
     /// line's global `--database-url` sets it.
     #[arg(skip)]
     pub database_url: Option<String>,
+    /// Where stored files are kept (`s3://bucket/prefix`); without it, the data folder. The
+    /// command line's global `--object-store` sets it.
+    #[arg(skip)]
+    pub object_store: Option<String>,
     /// Address to listen on.
     #[arg(long, env = "GAZELAB_BIND", default_value = "127.0.0.1:8080")]
     pub bind: SocketAddr,

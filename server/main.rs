@@ -21,6 +21,12 @@ struct Cli {
     /// shared by several servers and workers; without it, SQLite in the data folder.
     #[arg(long, global = true, env = "GAZELAB_DATABASE_URL")]
     database_url: Option<String>,
+    /// Where uploaded files and trained weights are kept: `s3://bucket/prefix` for an
+    /// S3-compatible store shared by several servers and workers (endpoint and keys from
+    /// `AWS_ENDPOINT`, `AWS_ACCESS_KEY_ID`, `AWS_SECRET_ACCESS_KEY`, `AWS_REGION`); without
+    /// it, `blobs/` in the data folder.
+    #[arg(long, global = true, env = "GAZELAB_OBJECT_STORE")]
+    object_store: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -153,6 +159,10 @@ enum Command {
         /// The PostgreSQL database to move into (`postgres://…`; empty, its schema is made).
         #[arg(long)]
         to: String,
+        /// Also copy the stored files into this bucket (`s3://bucket/prefix`), each checked
+        /// against its SHA-256 there; without it they stay in the data folder.
+        #[arg(long)]
+        to_bucket: Option<String>,
     },
     /// Manage accounts from the shell.
     User {
@@ -236,6 +246,9 @@ async fn start() -> ExitCode {
     DATABASE_URL
         .set(cli.database_url)
         .expect("the database is chosen once");
+    OBJECT_STORE
+        .set(cli.object_store)
+        .expect("the object store is chosen once");
     match run(cli.command).await {
         Ok(()) => ExitCode::SUCCESS,
         Err(message) => {
@@ -248,10 +261,14 @@ async fn start() -> ExitCode {
 /// The `--database-url` of this run, for every command that opens the store.
 static DATABASE_URL: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
 
-/// Opens the data folder with the database this run names.
+/// The `--object-store` of this run.
+static OBJECT_STORE: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+
+/// Opens the data folder with the database and object store this run names.
 async fn open_store(data_dir: &std::path::Path) -> Result<Store, String> {
     let url = DATABASE_URL.get().and_then(Option::as_deref);
-    Store::open_with(data_dir, url)
+    let objects = OBJECT_STORE.get().and_then(Option::as_deref);
+    Store::open_at(data_dir, url, objects)
         .await
         .map_err(|e| e.to_string())
 }
@@ -398,19 +415,27 @@ async fn run(command: Command) -> Result<(), String> {
             );
             Ok(())
         }
-        Command::MigrateData { data_dir, to } => {
-            let moved = gazelab::store::transfer::move_to_postgres(&data_dir, &to)
-                .await
-                .map_err(|e| e.to_string())?;
+        Command::MigrateData {
+            data_dir,
+            to,
+            to_bucket,
+        } => {
+            let moved =
+                gazelab::store::transfer::move_to_postgres(&data_dir, &to, to_bucket.as_deref())
+                    .await
+                    .map_err(|e| e.to_string())?;
             for (table, rows) in &moved.counts {
                 println!("{table}: {rows} rows");
             }
             println!(
-                "moved {} tables ({} rows) into PostgreSQL, every count checked; {} stored files checked in {}",
+                "moved {} tables ({} rows) into PostgreSQL, every count checked; {} stored files checked {}",
                 moved.counts.len(),
                 moved.counts.iter().map(|(_, n)| n).sum::<i64>(),
                 moved.files,
-                data_dir.display()
+                match &to_bucket {
+                    Some(bucket) => format!("and copied to {bucket}"),
+                    None => format!("in {}", data_dir.display()),
+                }
             );
             Ok(())
         }
@@ -707,6 +732,7 @@ async fn import(
 
 async fn serve(mut config: Config, login: Option<String>) -> Result<(), String> {
     config.database_url = DATABASE_URL.get().cloned().flatten();
+    config.object_store = OBJECT_STORE.get().cloned().flatten();
     let data_dir = config.data_dir.clone();
     let app = Application::build(config)
         .await

@@ -28,7 +28,12 @@ impl Application {
     /// Opens the data folder (running migrations) and binds the address, so the caller
     /// knows the real port before serving.
     pub async fn build(config: Config) -> Result<Application, StartupError> {
-        let store = Store::open_with(&config.data_dir, config.database_url.as_deref()).await?;
+        let store = Store::open_at(
+            &config.data_dir,
+            config.database_url.as_deref(),
+            config.object_store.as_deref(),
+        )
+        .await?;
         let addr = config.bind;
         let listener = TcpListener::bind(addr)
             .await

@@ -89,12 +89,12 @@ async fn recording_fixations(
     rule: &LabelRule,
     detection: Option<Detection>,
 ) -> AppResult<Fixations> {
-    let path = store.blobs.path_of(&r.sha256);
-    let (r, video, rule) = (r.clone(), vs.video.clone(), *rule);
-    tokio::task::spawn_blocking(move || -> AppResult<Fixations> {
-        let bytes = std::fs::read(&path).map_err(|e| {
+    let bytes =
+        store.blobs.read(&r.sha256).await.map_err(|e| {
             AppError::internal(format!("the recording's file does not read back: {e}"))
         })?;
+    let (r, video, rule) = (r.clone(), vs.video.clone(), *rule);
+    tokio::task::spawn_blocking(move || -> AppResult<Fixations> {
         let rec = eyelink::parse_within(&bytes, eyelink::DEFAULT_MAX_TEXT_BYTES)?;
         let block = rec
             .blocks

@@ -198,11 +198,90 @@ pub async fn serve(state: &AppState, video: &Video, request: Request) -> HttpRes
         .content_type
         .parse()
         .unwrap_or(mime::APPLICATION_OCTET_STREAM);
+    if let Some(bucket) = state.store.blobs.bucket() {
+        return from_bucket(bucket, video, &mime, request.headers()).await;
+    }
     let served = ServeFile::new_with_mime(state.store.blobs.path_of(&video.sha256), &mime)
         .oneshot(request)
         .await
         .map_err(HttpError::internal)?;
     Ok(served.map(Body::new).into_response())
+}
+
+/// A video from the bucket: the bytes a single `Range` asks for (206), else all of them;
+/// a range outside the file is a 416, as from the folder.
+async fn from_bucket(
+    bucket: &crate::store::bucket::Bucket,
+    video: &Video,
+    mime: &mime::Mime,
+    headers: &axum::http::HeaderMap,
+) -> HttpResult<Response> {
+    use axum::http::{StatusCode, header};
+    let asked = headers
+        .get(header::RANGE)
+        .and_then(|v| v.to_str().ok())
+        .and_then(byte_range);
+    let size = video.size_bytes as u64;
+    if let Some(range) = &asked {
+        let start = match range {
+            object_store::GetRange::Bounded(r) => r.start,
+            object_store::GetRange::Offset(o) => *o,
+            object_store::GetRange::Suffix(n) if *n > 0 => 0,
+            object_store::GetRange::Suffix(_) => size,
+        };
+        if start >= size {
+            return Ok((
+                StatusCode::RANGE_NOT_SATISFIABLE,
+                [(header::CONTENT_RANGE, format!("bytes */{size}"))],
+            )
+                .into_response());
+        }
+    }
+    let partial = asked.is_some();
+    let got = bucket
+        .read_range(&video.sha256, asked)
+        .await
+        .map_err(HttpError::internal)?;
+    let mut response = Response::builder()
+        .header(header::CONTENT_TYPE, mime.as_ref())
+        .header(header::ACCEPT_RANGES, "bytes")
+        .header(header::CONTENT_LENGTH, got.range.end - got.range.start);
+    response = if partial {
+        response.status(StatusCode::PARTIAL_CONTENT).header(
+            header::CONTENT_RANGE,
+            format!(
+                "bytes {}-{}/{}",
+                got.range.start,
+                got.range.end - 1,
+                got.size
+            ),
+        )
+    } else {
+        response.status(StatusCode::OK)
+    };
+    response
+        .body(Body::from_stream(got.body))
+        .map_err(HttpError::internal)
+}
+
+/// A single `bytes=` range (`a-b`, `a-`, `-n`); none for several ranges or a malformed one,
+/// which are answered with the whole file.
+fn byte_range(header: &str) -> Option<object_store::GetRange> {
+    let spec = header.trim().strip_prefix("bytes=")?;
+    if spec.contains(',') {
+        return None;
+    }
+    let (from, to) = spec.split_once('-')?;
+    let (from, to) = (from.trim(), to.trim());
+    match (from.is_empty(), to.is_empty()) {
+        (true, false) => Some(object_store::GetRange::Suffix(to.parse().ok()?)),
+        (false, true) => Some(object_store::GetRange::Offset(from.parse().ok()?)),
+        (false, false) => {
+            let (a, b): (u64, u64) = (from.parse().ok()?, to.parse().ok()?);
+            (a <= b).then(|| object_store::GetRange::Bounded(a..b + 1))
+        }
+        (true, true) => None,
+    }
 }
 
 #[derive(Template)]
@@ -399,5 +478,24 @@ mod tests {
         );
         assert_eq!(title_from_file_name("live.action.mp4"), "live.action");
         assert_eq!(title_from_file_name(""), "Untitled video");
+    }
+
+    #[test]
+    fn single_byte_ranges_are_read_and_others_are_not() {
+        assert!(
+            matches!(byte_range("bytes=0-99"), Some(object_store::GetRange::Bounded(r)) if r == (0..100))
+        );
+        assert!(matches!(
+            byte_range("bytes=100-"),
+            Some(object_store::GetRange::Offset(100))
+        ));
+        assert!(matches!(
+            byte_range("bytes=-500"),
+            Some(object_store::GetRange::Suffix(500))
+        ));
+        assert!(byte_range("bytes=5-1").is_none());
+        assert!(byte_range("bytes=0-1,4-5").is_none());
+        assert!(byte_range("items=0-1").is_none());
+        assert!(byte_range("bytes=-").is_none());
     }
 }

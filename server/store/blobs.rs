@@ -1,6 +1,7 @@
 //! Content-addressed file storage: a file is stored once, at `blobs/<aa>/<sha256>`, never
-//! under a name a user chose. Uploads are written to `tmp/` first and only moved into place
-//! once complete, so an interrupted upload leaves nothing behind.
+//! under a name a user chose: in the data folder, or in a bucket (`store/bucket.rs`). Uploads
+//! are written to `tmp/` first and only moved (or sent) into place once complete, so an
+//! interrupted upload leaves nothing behind.
 
 use std::io;
 use std::path::{Path, PathBuf};
@@ -9,6 +10,7 @@ use sha2::{Digest, Sha256};
 use tokio::fs::{self, File};
 use tokio::io::AsyncWriteExt;
 
+use super::bucket::Bucket;
 use super::{Store, StoreResult, now};
 
 /// Every upload in `tmp/` is named this and 32 random hex digits.
@@ -18,27 +20,61 @@ const UPLOAD_PREFIX: &str = "upload-";
 pub struct Blobs {
     root: PathBuf,
     tmp: PathBuf,
+    /// Where the files are kept when not in `root`.
+    bucket: Option<Bucket>,
 }
 
 impl Blobs {
     pub fn open(root: PathBuf) -> io::Result<Blobs> {
+        Blobs::open_in(root, None)
+    }
+
+    /// The files in `bucket` when one is given, else in `root`; uploads arrive in `tmp/`
+    /// beside `root` either way.
+    pub fn open_in(root: PathBuf, bucket: Option<Bucket>) -> io::Result<Blobs> {
         let tmp = root.parent().unwrap_or(&root).join("tmp");
-        std::fs::create_dir_all(&root)?;
+        if bucket.is_none() {
+            std::fs::create_dir_all(&root)?;
+        }
         std::fs::create_dir_all(&tmp)?;
         sweep_stale_uploads(&tmp);
-        Ok(Blobs { root, tmp })
+        Ok(Blobs { root, tmp, bucket })
     }
 
     pub fn root(&self) -> &Path {
         &self.root
     }
 
+    /// The bucket the files are kept in, if not the data folder.
+    pub fn bucket(&self) -> Option<&Bucket> {
+        self.bucket.as_ref()
+    }
+
+    /// Where a stored file is in the data folder (with a bucket, only where it would be).
     pub fn path_of(&self, sha256: &str) -> PathBuf {
         self.root.join(&sha256[..2]).join(sha256)
     }
 
+    /// A stored file's bytes.
+    pub async fn read(&self, sha256: &str) -> io::Result<Vec<u8>> {
+        match &self.bucket {
+            Some(bucket) => bucket.read(sha256).await,
+            None => fs::read(self.path_of(sha256)).await,
+        }
+    }
+
     /// Whether the stored file of `sha256` is there and still has that SHA-256.
-    pub fn is_intact(&self, sha256: &str) -> io::Result<bool> {
+    pub async fn is_intact(&self, sha256: &str) -> io::Result<bool> {
+        if let Some(bucket) = &self.bucket {
+            return bucket.is_intact(sha256).await;
+        }
+        let (blobs, sha) = (self.clone(), sha256.to_owned());
+        tokio::task::spawn_blocking(move || blobs.file_is_intact(&sha))
+            .await
+            .map_err(io::Error::other)?
+    }
+
+    fn file_is_intact(&self, sha256: &str) -> io::Result<bool> {
         let mut file = match std::fs::File::open(self.path_of(sha256)) {
             Ok(file) => file,
             Err(err) if err.kind() == io::ErrorKind::NotFound => return Ok(false),
@@ -100,6 +136,19 @@ impl Blobs {
     /// Moves a finished upload to its content address. `true` when the content is new.
     /// Uploads go through [`Store::persist`], which holds the file until its rows commit.
     async fn place(&self, mut pending: Pending) -> io::Result<Stored> {
+        if let Some(bucket) = &self.bucket {
+            let is_new = !bucket.exists(&pending.sha256).await?;
+            if is_new {
+                bucket.upload(pending.path(), &pending.sha256).await?;
+            }
+            // The guard removes the upload's file from `tmp/`.
+            return Ok(Stored {
+                sha256: pending.sha256.clone(),
+                size: pending.size,
+                is_new,
+                hold: None,
+            });
+        }
         let target = self.path_of(&pending.sha256);
         let tmp = pending.guard.0.take().expect("a pending blob has its file");
         if fs::try_exists(&target).await? {
@@ -152,6 +201,12 @@ impl Blobs {
     }
 
     async fn remove(&self, sha: &str) {
+        if let Some(bucket) = &self.bucket {
+            if let Err(err) = bucket.remove(sha).await {
+                tracing::warn!(%sha, %err, "could not remove an unreferenced blob");
+            }
+            return;
+        }
         match fs::remove_file(self.path_of(sha)).await {
             Ok(()) => {}
             Err(err) if err.kind() == io::ErrorKind::NotFound => {}
@@ -265,6 +320,18 @@ impl Store {
             .into_iter()
             .collect();
         let mut removed = 0;
+        if let Some(bucket) = self.blobs.bucket() {
+            for (name, age) in bucket.list().await? {
+                if age > STALE_HOLD_S && !known.contains(&name) {
+                    bucket.remove(&name).await?;
+                    removed += 1;
+                }
+            }
+            if removed > 0 {
+                tracing::info!(removed, "removed objects of uploads that never committed");
+            }
+            return Ok(removed);
+        }
         for shard in std::fs::read_dir(self.blobs.root())?.flatten() {
             let Ok(files) = std::fs::read_dir(shard.path()) else {
                 continue;

@@ -5,6 +5,7 @@ pub mod annotations;
 pub mod assignments;
 pub mod attempts;
 pub mod blobs;
+pub mod bucket;
 pub mod datasets;
 pub mod db;
 pub mod jobs;
@@ -135,7 +136,17 @@ impl Store {
     /// Opens the data folder with the database at `database_url` (`postgres://…`), or its
     /// own `gazelab.db` without one.
     pub async fn open_with(data_dir: &Path, database_url: Option<&str>) -> StoreResult<Store> {
-        let store = Store::open_unswept(data_dir, database_url).await?;
+        Store::open_at(data_dir, database_url, None).await
+    }
+
+    /// [`Store::open_with`], with the stored files in the bucket `object_store` names
+    /// (`s3://bucket/prefix`) instead of the folder's `blobs/`.
+    pub async fn open_at(
+        data_dir: &Path,
+        database_url: Option<&str>,
+        object_store: Option<&str>,
+    ) -> StoreResult<Store> {
+        let store = Store::open_unswept(data_dir, database_url, object_store).await?;
         store.sweep_leftovers().await?;
         Ok(store)
     }
@@ -145,7 +156,12 @@ impl Store {
     pub(crate) async fn open_unswept(
         data_dir: &Path,
         database_url: Option<&str>,
+        object_store: Option<&str>,
     ) -> StoreResult<Store> {
+        let bucket = object_store
+            .map(bucket::Bucket::open)
+            .transpose()
+            .map_err(StoreError::Config)?;
         if database_url.is_none() && data_dir.join(MOVED).exists() {
             return Err(StoreError::Config(format!(
                 "the database of {} was moved to PostgreSQL (gazelab migrate-data); run with \
@@ -156,7 +172,7 @@ impl Store {
         std::fs::create_dir_all(data_dir)?;
         let db = Db::connect(data_dir, database_url).await?;
         migrations::run(&db).await?;
-        let blobs = Blobs::open(data_dir.join("blobs"))?;
+        let blobs = Blobs::open_in(data_dir.join("blobs"), bucket)?;
         Ok(Store { db, blobs })
     }
 }

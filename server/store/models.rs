@@ -163,7 +163,7 @@ pub async fn of_job(db: &Db, job: JobId) -> StoreResult<Vec<Model>> {
 
 /// The model's weights file.
 pub async fn weights(store: &Store, model: &Model) -> StoreResult<Vec<u8>> {
-    Ok(tokio::fs::read(store.blobs.path_of(&model.blob_sha256)).await?)
+    Ok(store.blobs.read(&model.blob_sha256).await?)
 }
 
 pub async fn delete(store: &Store, id: ModelId) -> StoreResult<()> {

@@ -36,15 +36,19 @@ pub struct Moved {
 /// schema is made): first every stored file is checked against its SHA-256, then every row
 /// is copied in one transaction. The folder's `gazelab.db` is left as it was, so a move
 /// that fails (or a lab that changes its mind) keeps working on SQLite.
-pub async fn move_to_postgres(data_dir: &std::path::Path, url: &str) -> StoreResult<Moved> {
+pub async fn move_to_postgres(
+    data_dir: &std::path::Path,
+    url: &str,
+    bucket: Option<&str>,
+) -> StoreResult<Moved> {
     if !data_dir.join("gazelab.db").exists() {
         return Err(StoreError::Config(format!(
             "{} holds no gazelab.db to move",
             data_dir.display()
         )));
     }
-    let from = Store::open_unswept(data_dir, None).await?;
-    let to = Store::open_unswept(data_dir, Some(url)).await?;
+    let from = Store::open_unswept(data_dir, None, None).await?;
+    let to = Store::open_unswept(data_dir, Some(url), bucket).await?;
     let (Some(sqlite), Backend::Postgres(pg)) = (from.db.sqlite(), &to.db) else {
         return Err(StoreError::Config(
             "--to must name a PostgreSQL database (postgres://…)".to_owned(),
@@ -54,10 +58,24 @@ pub async fn move_to_postgres(data_dir: &std::path::Path, url: &str) -> StoreRes
         .fetch_all(sqlite)
         .await?;
     for sha in &shas {
-        if !from.blobs.is_intact(sha)? {
+        if !from.blobs.is_intact(sha).await? {
             return Err(StoreError::Config(format!(
                 "the stored file {sha} is missing or damaged; nothing was moved"
             )));
+        }
+    }
+    // The files go first: a database whose rows name files its bucket lacks is never made.
+    if let Some(bucket) = to.blobs.bucket() {
+        for sha in &shas {
+            if !bucket.exists(sha).await? {
+                bucket.upload(&from.blobs.path_of(sha), sha).await?;
+            }
+            if !bucket.is_intact(sha).await? {
+                return Err(StoreError::Config(format!(
+                    "the stored file {sha} did not arrive whole in {}; no row was moved",
+                    bucket.url()
+                )));
+            }
         }
     }
     let counts = copy_all(sqlite, pg).await?;

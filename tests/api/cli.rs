@@ -485,7 +485,7 @@ async fn a_labs_sqlite_folder_moves_into_postgresql_with_every_row_and_keeps_wor
     );
     // Into a database that holds rows already, nothing is moved.
     std::fs::remove_file(data.join(gazelab::store::MOVED)).unwrap();
-    let full = gazelab::store::transfer::move_to_postgres(&data, &url)
+    let full = gazelab::store::transfer::move_to_postgres(&data, &url, None)
         .await
         .unwrap_err();
     assert!(full.to_string().contains("already holds rows"), "{full}");

@@ -50,6 +50,15 @@ pub async fn test_database() -> Option<String> {
     )
 }
 
+/// A bucket prefix of its own on the S3 server `GAZELAB_TEST_S3` names (`s3://bucket`; the
+/// suite's PostgreSQL run starts one with `scripts/s3.sh`), or `None`.
+pub fn test_bucket() -> Option<String> {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let bucket = std::env::var("GAZELAB_TEST_S3").ok()?;
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    Some(format!("{bucket}/test-{}-{n}", std::process::id()))
+}
+
 /// The PostgreSQL database of each data folder the suite's spawned processes share (its
 /// `--database-url`), in the suite's PostgreSQL run.
 static FOLDERS: std::sync::Mutex<std::collections::BTreeMap<std::path::PathBuf, String>> =

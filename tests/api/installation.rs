@@ -1,6 +1,7 @@
 //! One installation on several processes: two `gazelab serve` and two `gazelab worker`
-//! sharing one PostgreSQL database (and, until object storage lands, one data folder), as a
-//! department runs it behind a proxy. Runs where the suite has a PostgreSQL cluster.
+//! sharing one PostgreSQL database and one bucket, each with a data folder of its own, as a
+//! department runs them on several machines behind a proxy (without the suite's S3 server,
+//! they share one data folder instead). Runs where the suite has a PostgreSQL cluster.
 //! While the grid trains, respondents answer a questionnaire through both servers (each
 //! respondent's requests alternating between them, as a proxy without sticky sessions
 //! sends them).
@@ -15,10 +16,11 @@ use serde_json::json;
 use crate::abuse::Server;
 use crate::helpers::test_database;
 
-fn worker(data: &std::path::Path, url: &str) -> tokio::process::Child {
+fn worker(data: &std::path::Path, flags: &[&str]) -> tokio::process::Child {
     tokio::process::Command::new(env!("CARGO_BIN_EXE_gazelab"))
-        .args(["worker", "--database-url", url, "--data-dir"])
+        .args(["worker", "--data-dir"])
         .arg(data)
+        .args(flags)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .kill_on_drop(true)
@@ -92,8 +94,14 @@ async fn two_servers_and_two_workers_keep_every_run_and_response_once_when_one_o
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
-    let store = gazelab::store::Store::open_with(&data, Some(&url))
+    let bucket = crate::helpers::test_bucket();
+    // A data folder per process where the files are in the bucket, else one for all.
+    let folder = |name: &str| match &bucket {
+        Some(_) => dir.path().join(name),
+        None => dir.path().join("data"),
+    };
+    let data = folder("test");
+    let store = gazelab::store::Store::open_at(&data, Some(&url), bucket.as_deref())
         .await
         .unwrap();
     let (admin, _) = gazelab::admin::add_user(
@@ -108,9 +116,12 @@ async fn two_servers_and_two_workers_keep_every_run_and_response_once_when_one_o
         .await
         .unwrap();
     let study = gazelab::demo::seed(&store).await.unwrap().0;
-    let flags = ["--database-url", url.as_str()];
-    let first = Server::spawn(&data, &token, &flags).await;
-    let second = Server::spawn(&data, &token, &flags).await;
+    let mut flags = vec!["--database-url", url.as_str()];
+    if let Some(bucket) = &bucket {
+        flags.extend(["--object-store", bucket.as_str()]);
+    }
+    let first = Server::spawn(&folder("server-1"), &token, &flags).await;
+    let second = Server::spawn(&folder("server-2"), &token, &flags).await;
     let (status, _) = first
         .api
         .post(
@@ -141,7 +152,10 @@ async fn two_servers_and_two_workers_keep_every_run_and_response_once_when_one_o
         slug,
         stop.clone(),
     );
-    let mut workers = vec![worker(&data, &url), worker(&data, &url)];
+    let mut workers = vec![
+        worker(&folder("worker-1"), &flags),
+        worker(&folder("worker-2"), &flags),
+    ];
     // The grid is queued through the second server; an idle worker hears of it at once.
     let id = crate::jobs::queue_small_grid(&second.api, study).await;
     let models_of = || async {
@@ -228,9 +242,18 @@ async fn two_servers_and_two_workers_keep_every_run_and_response_once_when_one_o
         let (status, body) = second.api.get(&format!("/api/v1/models/{}", m.id)).await;
         assert_eq!(status, StatusCode::OK, "{body}");
         assert!(
-            store.blobs.is_intact(&m.blob_sha256).unwrap(),
+            store.blobs.is_intact(&m.blob_sha256).await.unwrap(),
             "model {} whole",
             m.id
         );
+    }
+    if bucket.is_some() {
+        for name in ["server-1", "server-2", "worker-1", "worker-2"] {
+            let blobs = dir.path().join(name).join("blobs");
+            assert!(
+                !blobs.exists() || std::fs::read_dir(&blobs).unwrap().next().is_none(),
+                "{name} keeps no file of its own"
+            );
+        }
     }
 }

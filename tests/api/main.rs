@@ -21,6 +21,7 @@ mod jobs;
 mod labels;
 mod migrations;
 mod models;
+mod objects;
 mod openapi;
 mod pages;
 mod participants;
