@@ -2,10 +2,10 @@
 # TLS-terminating proxy in front and set GAZELAB_SECURE_COOKIES=true when serving over https.
 #
 # A department (`docker compose --profile department up`): PostgreSQL for the rows and the
-# job queue, two servers behind nginx (port 8090), two training workers. Until object
-# storage lands, the servers and workers share the files through one volume (on several
-# hosts: one network folder mounted at /data on each). Each worker here gets one core
-# (GAZELAB_WORKER_CORES); a worker alone on its host takes every core with 0.
+# job queue, MinIO (an S3-compatible store) for the files, two servers behind nginx (port
+# 8090), two training workers; each process has a scratch folder of its own for uploads as
+# they arrive, as on separate hosts. Each worker here gets one core (GAZELAB_WORKER_CORES);
+# a worker alone on its host takes every core with 0. Change the passwords.
 services:
   gazelab:
     build: .
@@ -34,6 +34,31 @@ services:
       interval: 2s
     restart: unless-stopped
 
+  minio:
+    profiles: [department]
+    image: minio/minio
+    command: ["server", "/data"]
+    environment:
+      MINIO_ROOT_USER: gazelab
+      MINIO_ROOT_PASSWORD: change-me-too
+    volumes:
+      - gazelab-minio:/data
+    networks: [department]
+    healthcheck:
+      test: ["CMD", "mc", "ready", "local"]
+      interval: 2s
+    restart: unless-stopped
+
+  # Makes the bucket once; gazelab never creates buckets.
+  bucket:
+    profiles: [department]
+    image: minio/mc
+    entrypoint: ["sh", "-c", "mc alias set s3 http://minio:9000 gazelab change-me-too && mc mb --ignore-existing s3/gazelab"]
+    networks: [department]
+    depends_on:
+      minio:
+        condition: service_healthy
+
   server-1: &server
     profiles: [department]
     build: .
@@ -41,18 +66,24 @@ services:
     environment: &department-env
       GAZELAB_DATA_DIR: /data
       GAZELAB_DATABASE_URL: postgres://gazelab:change-me@postgres:5432/gazelab
+      GAZELAB_OBJECT_STORE: s3://gazelab/files
+      AWS_ENDPOINT: http://minio:9000
+      AWS_ALLOW_HTTP: "true"
+      AWS_ACCESS_KEY_ID: gazelab
+      AWS_SECRET_ACCESS_KEY: change-me-too
+      AWS_REGION: us-east-1
       GAZELAB_BIND: 0.0.0.0:8080
       GAZELAB_SECURE_COOKIES: "false"
       # Training runs in the workers below, not in the servers.
       GAZELAB_WORKERS: "0"
       # The proxy's network: the client's address is taken from its X-Forwarded-For.
       GAZELAB_TRUSTED_PROXIES: 172.28.0.0/16
-    volumes:
-      - gazelab-department-files:/data
     networks: [department]
     depends_on:
       postgres:
         condition: service_healthy
+      bucket:
+        condition: service_completed_successfully
     restart: unless-stopped
 
   server-2: *server
@@ -64,12 +95,12 @@ services:
     environment:
       <<: *department-env
       GAZELAB_WORKER_CORES: "1"
-    volumes:
-      - gazelab-department-files:/data
     networks: [department]
     depends_on:
       postgres:
         condition: service_healthy
+      bucket:
+        condition: service_completed_successfully
     healthcheck:
       disable: true
     restart: unless-stopped
@@ -119,4 +150,4 @@ networks:
 volumes:
   gazelab-data:
   gazelab-postgres:
-  gazelab-department-files:
+  gazelab-minio:
