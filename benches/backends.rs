@@ -7,7 +7,9 @@
 //!   worker and two workers given one core each (`--cores 1`).
 //!
 //! `GAZELAB_BENCH_POSTGRES=$(scripts/postgres.sh) cargo bench --bench backends`; results go
-//! in benches/README.md. Without a cluster it measures SQLite only.
+//! in benches/README.md. Without a cluster it measures SQLite only. With `GAZELAB_BENCH_S3`
+//! (`s3://bucket`, and the `AWS_*` settings `scripts/s3.sh` prints) the PostgreSQL side keeps
+//! its files in that bucket, as a department's installation does.
 
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -27,10 +29,16 @@ async fn main() {
         eprintln!("GAZELAB_BENCH_POSTGRES is not set: SQLite only");
     }
     let sqlite = Setup::new(None).await;
+    let bucket = std::env::var("GAZELAB_BENCH_S3")
+        .ok()
+        .map(|b| format!("{b}/bench-{}", std::process::id()));
     let postgres = match &cluster {
-        Some(cluster) => Some(Setup::new(Some(cluster)).await),
+        Some(cluster) => Some(Setup::new(Some((cluster, bucket.as_deref()))).await),
         None => None,
     };
+    if let Some(bucket) = &bucket {
+        println!("PostgreSQL's files in {bucket}");
+    }
     println!("\n## The demo's seed (48 recordings imported)");
     println!("SQLite: {:.2} s", sqlite.seeded.as_secs_f64());
     if let Some(pg) = &postgres {
@@ -69,24 +77,31 @@ struct Setup {
     _dir: tempfile::TempDir,
     data: std::path::PathBuf,
     url: Option<String>,
+    bucket: Option<String>,
     store: Store,
     study: StudyId,
     seeded: Duration,
 }
 
 impl Setup {
-    async fn new(cluster: Option<&str>) -> Setup {
+    /// On SQLite, or on the PostgreSQL cluster given, with the files in the bucket given.
+    async fn new(postgres: Option<(&str, Option<&str>)>) -> Setup {
         let dir = tempfile::tempdir().unwrap();
         let data = dir.path().join("data");
-        let url = match cluster {
-            Some(cluster) => Some(
-                gazelab::store::db::create_database(cluster, "bench")
-                    .await
-                    .unwrap(),
+        let (url, bucket) = match postgres {
+            Some((cluster, bucket)) => (
+                Some(
+                    gazelab::store::db::create_database(cluster, "bench")
+                        .await
+                        .unwrap(),
+                ),
+                bucket.map(str::to_owned),
             ),
-            None => None,
+            None => (None, None),
         };
-        let store = Store::open_with(&data, url.as_deref()).await.unwrap();
+        let store = Store::open_at(&data, url.as_deref(), bucket.as_deref())
+            .await
+            .unwrap();
         let started = Instant::now();
         let study = gazelab::demo::seed(&store).await.unwrap();
         let seeded = started.elapsed();
@@ -94,6 +109,7 @@ impl Setup {
             _dir: dir,
             data,
             url,
+            bucket,
             store,
             study,
             seeded,
@@ -143,6 +159,9 @@ impl Setup {
             .arg(Path::new(&self.data));
         if let Some(url) = &self.url {
             command.args(["--database-url", url]);
+        }
+        if let Some(bucket) = &self.bucket {
+            command.args(["--object-store", bucket]);
         }
         command
             .stdout(std::process::Stdio::null())

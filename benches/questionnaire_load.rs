@@ -286,13 +286,23 @@ async fn respondent(base: &str, slug: &str) -> Vec<Duration> {
         let mut ids: Vec<String> = page
             .split("name=\"s")
             .skip(1)
-            .filter_map(|s| s.split('"').next().map(str::to_owned))
+            .filter_map(|s| s.split('"').next())
+            // Statement fields only (`s12`), not the page's `stage`.
+            .filter(|id| id.parse::<i64>().is_ok())
+            .map(str::to_owned)
             .collect();
         ids.dedup();
-        let form: Vec<(String, String)> = ids
+        let mut form: Vec<(String, String)> = ids
             .iter()
             .map(|id| (format!("s{id}"), "4".to_owned()))
             .collect();
+        // The page the answers are for (a page left by Back is answered again, not twice).
+        let stage = page
+            .split("name=\"stage\" value=\"")
+            .nth(1)
+            .and_then(|rest| rest.split('"').next())
+            .expect("the statements page names its stage");
+        form.push(("stage".to_owned(), stage.to_owned()));
         timed(
             c.post(format!("{base}/q/{slug}/answers")).form(&form),
             StatusCode::SEE_OTHER,

@@ -518,7 +518,15 @@ async fn cvat_preview_page(
 ) -> HttpResult<Response> {
     let upload = upload::receive(&state, request, "a CVAT XML file").await?;
     let read = match read_cvat(upload.file.path().to_owned()).await {
-        Ok(tracks) => Ok((tracks, state.store.blobs.keep(upload.file))),
+        Ok(tracks) => Ok((
+            tracks,
+            state
+                .store
+                .blobs
+                .keep(upload.file)
+                .await
+                .map_err(HttpError::internal)?,
+        )),
         Err(HttpError::Invalid(invalid)) => Err(invalid.message),
         Err(e) => return Err(e),
     };
@@ -537,9 +545,13 @@ async fn cvat_import_page(
         .get("version")
         .and_then(|v| v.parse().ok())
         .ok_or_else(|| Invalid::new("version", "is missing"))?;
-    let kept = form
-        .get("upload")
-        .and_then(|name| state.store.blobs.kept(name))
+    let name = form.get("upload").map_or("", String::as_str);
+    let kept = state
+        .store
+        .blobs
+        .kept(name)
+        .await
+        .map_err(HttpError::internal)?
         .ok_or_else(|| {
             Invalid::new(
                 "file",
@@ -555,7 +567,7 @@ async fn cvat_import_page(
     let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(now);
     save(&state, &on, version, scene, SaveKind::Import).await?;
     // Imported: the kept file has served its purpose (a failed save keeps it for a retry).
-    let _ = tokio::fs::remove_file(&kept).await;
+    state.store.blobs.forget_kept(name).await;
     let mut message = format!("Imported {} track(s) from CVAT.", report.imported_tracks);
     if !report.skipped.is_empty() {
         message.push_str(&format!(" Left out: {}.", report.skipped.join("; ")));

@@ -114,23 +114,56 @@ impl Blobs {
     }
 
     /// Keeps a finished upload in `tmp/` for a later request (a file shown for confirmation
-    /// before it is imported) and returns the name to ask for it by, unguessable.
-    pub fn keep(&self, mut pending: Pending) -> String {
+    /// before it is imported) and returns the name to ask for it by, unguessable. With a
+    /// bucket it is kept there instead, for whichever server the next request reaches.
+    pub async fn keep(&self, mut pending: Pending) -> io::Result<String> {
         let path = pending.guard.0.take().expect("a pending blob has its file");
         let name = path
             .file_name()
             .and_then(|n| n.to_str())
-            .unwrap_or_default();
-        name.strip_prefix(UPLOAD_PREFIX)
             .unwrap_or_default()
-            .to_owned()
+            .strip_prefix(UPLOAD_PREFIX)
+            .unwrap_or_default()
+            .to_owned();
+        if let Some(bucket) = &self.bucket {
+            // Only there: one copy, which whichever server uses it first removes.
+            let sent = bucket.keep(&path, &name).await;
+            let _ = fs::remove_file(&path).await;
+            sent?;
+        }
+        Ok(name)
     }
 
-    /// The upload kept under `name` by [`Blobs::keep`], if it is still there.
-    pub fn kept(&self, name: &str) -> Option<PathBuf> {
+    /// The upload kept under `name` by [`Blobs::keep`], if it is still there (with a bucket,
+    /// fetched from it into `tmp/`).
+    pub async fn kept(&self, name: &str) -> io::Result<Option<PathBuf>> {
+        let Some(path) = self.kept_path(name) else {
+            return Ok(None);
+        };
+        match &self.bucket {
+            Some(bucket) if bucket.fetch_kept(name, &path).await? => Ok(Some(path)),
+            Some(_) => Ok(None),
+            None => Ok(path.is_file().then_some(path)),
+        }
+    }
+
+    /// Forgets the upload kept under `name` (here and in the bucket): it has been used.
+    pub async fn forget_kept(&self, name: &str) {
+        if let Some(path) = self.kept_path(name) {
+            let _ = fs::remove_file(path).await;
+        }
+        if let Some(bucket) = &self.bucket {
+            if let Err(err) = bucket.forget_kept(name).await {
+                tracing::warn!(%name, %err, "could not remove a kept upload");
+            }
+        }
+    }
+
+    /// Where the upload kept under `name` is in `tmp/`; none for a name [`Blobs::keep`]
+    /// could not have given (so no request reaches another path).
+    fn kept_path(&self, name: &str) -> Option<PathBuf> {
         let valid = name.len() == 32 && name.bytes().all(|b| b.is_ascii_hexdigit());
-        let path = self.tmp.join(format!("{UPLOAD_PREFIX}{name}"));
-        (valid && path.is_file()).then_some(path)
+        valid.then(|| self.tmp.join(format!("{UPLOAD_PREFIX}{name}")))
     }
 
     /// Moves a finished upload to its content address. `true` when the content is new.
@@ -321,6 +354,8 @@ impl Store {
             .collect();
         let mut removed = 0;
         if let Some(bucket) = self.blobs.bucket() {
+            // Kept uploads of confirmations that never came, as in `tmp/`.
+            bucket.sweep_kept(STALE_UPLOAD.as_secs() as i64).await?;
             for (name, age) in bucket.list().await? {
                 if age > STALE_HOLD_S && !known.contains(&name) {
                     bucket.remove(&name).await?;

@@ -93,8 +93,41 @@ impl Bucket {
     /// Sends the local file `from` up as `sha256`, in parts when it is large; the object
     /// appears whole or not at all.
     pub async fn upload(&self, from: &Path, sha256: &str) -> io::Result<()> {
+        self.send(from, Self::key(sha256)).await
+    }
+
+    /// A finished upload kept for a later request under `name` ([`super::blobs::Blobs::keep`]):
+    /// the next step of a form may reach another server of the installation.
+    pub async fn keep(&self, from: &Path, name: &str) -> io::Result<()> {
+        self.send(from, Self::kept_key(name)).await
+    }
+
+    /// Fetches the upload kept under `name` into the local file `to`; false when it is gone.
+    pub async fn fetch_kept(&self, name: &str, to: &Path) -> io::Result<bool> {
+        let got = match self.store.get(&Self::kept_key(name)).await {
+            Ok(got) => got,
+            Err(object_store::Error::NotFound { .. }) => return Ok(false),
+            Err(e) => return Err(other(e)),
+        };
+        let bytes = got.bytes().await.map_err(other)?;
+        tokio::fs::write(to, &bytes).await?;
+        Ok(true)
+    }
+
+    pub async fn forget_kept(&self, name: &str) -> io::Result<()> {
+        match self.store.delete(&Self::kept_key(name)).await {
+            Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
+            Err(e) => Err(other(e)),
+        }
+    }
+
+    fn kept_key(name: &str) -> Key {
+        Key::from(format!("kept/{name}"))
+    }
+
+    async fn send(&self, from: &Path, key: Key) -> io::Result<()> {
         let mut file = tokio::fs::File::open(from).await?;
-        let mut up = BufWriter::with_capacity(self.store.clone(), Self::key(sha256), PART_BYTES);
+        let mut up = BufWriter::with_capacity(self.store.clone(), key, PART_BYTES);
         let mut buffer = vec![0u8; 1 << 20];
         let sent = async {
             loop {
@@ -157,7 +190,23 @@ impl Bucket {
 
     /// Every stored object's content address and its age in seconds.
     pub async fn list(&self) -> io::Result<Vec<(String, i64)>> {
-        let mut listed = self.store.list(Some(&Key::from("blobs")));
+        self.list_under("blobs").await
+    }
+
+    /// Removes the kept uploads older than `age_s` seconds; how many.
+    pub async fn sweep_kept(&self, age_s: i64) -> io::Result<usize> {
+        let mut removed = 0;
+        for (name, age) in self.list_under("kept").await? {
+            if age > age_s {
+                self.forget_kept(&name).await?;
+                removed += 1;
+            }
+        }
+        Ok(removed)
+    }
+
+    async fn list_under(&self, prefix: &str) -> io::Result<Vec<(String, i64)>> {
+        let mut listed = self.store.list(Some(&Key::from(prefix)));
         let now = super::now();
         let mut out = Vec::new();
         while let Some(meta) = listed.next().await {

@@ -306,6 +306,16 @@ pub struct Browser {
 }
 
 impl Browser {
+    /// The same session (cookies, CSRF token) talking to another server of the
+    /// installation, as a proxy may send the next request.
+    pub fn at(&self, base: &str) -> Browser {
+        Browser {
+            client: self.client.clone(),
+            csrf: self.csrf.clone(),
+            base: base.to_owned(),
+        }
+    }
+
     pub fn url(&self, path: &str) -> String {
         format!("{}{}", self.base, path)
     }

@@ -198,3 +198,56 @@ async fn a_labs_files_move_into_a_bucket_with_its_rows() {
         "{report}"
     );
 }
+
+/// A CVAT file read on one server (the form's step 2) is imported through another
+/// (step 3), as a proxy without sticky sessions sends them: the kept upload waits in the
+/// bucket, and is gone from it once imported.
+#[tokio::test]
+async fn a_cvat_file_read_on_one_server_imports_through_another() {
+    let Some(bucket) = test_bucket() else {
+        return;
+    };
+    let app = spawn_app_with(|c| c.object_store = Some(bucket.clone())).await;
+    // The other server on another machine: a data folder of its own.
+    let elsewhere = tempfile::tempdir().unwrap();
+    let second = app
+        .second_server_with(|c| {
+            c.object_store = Some(bucket.clone());
+            c.data_dir = elsewhere.path().join("data");
+        })
+        .await;
+    let (api, _study, _participant, video) = crate::recordings::paper_setup(&app).await;
+    let browser = app.login("ada@lab.example").await;
+    let xml = String::from_utf8(crate::fixtures::fixture(
+        "cvat/generated/head_tracks_elementtree.xml",
+    ))
+    .unwrap();
+    let page = crate::scenes::cvat_mapping_page(&browser, video, xml.clone()).await;
+    let upload = crate::helpers::between(&page, r#"name="upload" value=""#, "\"").to_owned();
+    let tracks = gazelab::scene::cvat::parse(&xml).unwrap();
+    let (a, b) = (
+        format!("map.{}", tracks[0].id),
+        format!("map.{}", tracks[1].id),
+    );
+    let import = format!("/videos/{video}/cvat/import");
+    let fields = [
+        ("version", "0"),
+        ("upload", upload.as_str()),
+        (a.as_str(), "person1.body"),
+        (b.as_str(), "skip"),
+    ];
+    let done = browser.at(&second).submit(&import, &fields).await;
+    assert_eq!(done.status(), StatusCode::SEE_OTHER);
+    assert_eq!(
+        crate::helpers::scene_slots(&api, video).await,
+        ["person1.body"]
+    );
+    // Used once: neither server finds it again.
+    for server in [&app.base, &second] {
+        let again = browser
+            .at(server)
+            .submit(&import, &[("version", "1"), ("upload", &upload)])
+            .await;
+        assert_eq!(again.status(), StatusCode::UNPROCESSABLE_ENTITY, "{server}");
+    }
+}

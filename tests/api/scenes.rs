@@ -245,7 +245,11 @@ async fn cvat_xml_round_trips_and_a_cvat_for_images_file_is_refused_with_advice(
 }
 
 /// Step 2 of the CVAT import form: the chosen file read, its tracks listed for mapping.
-async fn cvat_mapping_page(browser: &crate::helpers::Browser, video: i64, xml: String) -> String {
+pub(crate) async fn cvat_mapping_page(
+    browser: &crate::helpers::Browser,
+    video: i64,
+    xml: String,
+) -> String {
     let form = reqwest::multipart::Form::new()
         .text("_csrf", browser.csrf.clone())
         .part(
