@@ -336,7 +336,7 @@ async fn run(command: Command) -> Result<(), String> {
             gazelab::learn::cpu::set_cores(cores);
             let store = open_store(&data_dir).await?;
             let stop = tokio_util::sync::CancellationToken::new();
-            let name = format!("worker-{}", std::process::id());
+            let name = gazelab::jobs::worker_name("worker", 0);
             eprintln!("{name} is taking jobs from {}", data_dir.display());
             // Ctrl-C stops an idle worker at once and a busy one after its job; a second
             // Ctrl-C stops it now (the job's lease runs out for another worker).

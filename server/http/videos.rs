@@ -238,10 +238,14 @@ async fn from_bucket(
         }
     }
     let partial = asked.is_some();
-    let got = bucket
-        .read_range(&video.sha256, asked)
-        .await
-        .map_err(HttpError::internal)?;
+    let got = match bucket.read_range(&video.sha256, asked).await {
+        Ok(got) => got,
+        // As from the folder: a video whose file is gone is not found, not a server error.
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(HttpError::NotFound("video file"));
+        }
+        Err(e) => return Err(HttpError::internal(e)),
+    };
     let mut response = Response::builder()
         .header(header::CONTENT_TYPE, mime.as_ref())
         .header(header::ACCEPT_RANGES, "bytes")
@@ -278,7 +282,8 @@ fn byte_range(header: &str) -> Option<object_store::GetRange> {
         (false, true) => Some(object_store::GetRange::Offset(from.parse().ok()?)),
         (false, false) => {
             let (a, b): (u64, u64) = (from.parse().ok()?, to.parse().ok()?);
-            (a <= b).then(|| object_store::GetRange::Bounded(a..b + 1))
+            let end = b.checked_add(1)?;
+            (a <= b).then_some(object_store::GetRange::Bounded(a..end))
         }
         (true, true) => None,
     }
@@ -497,5 +502,6 @@ mod tests {
         assert!(byte_range("bytes=0-1,4-5").is_none());
         assert!(byte_range("items=0-1").is_none());
         assert!(byte_range("bytes=-").is_none());
+        assert!(byte_range("bytes=0-18446744073709551615").is_none());
     }
 }

@@ -287,7 +287,20 @@ async fn train_job(
         match free {
             Some(index) => {
                 let holder = Holder { worker, lead: true };
-                train_run(store, holder, job, (index, runs.len()), &runs[index]).await?;
+                if let Err(e) =
+                    train_run(store, holder, job, (index, runs.len()), &runs[index]).await
+                {
+                    // A run another worker took over (this worker's claim ran out) or
+                    // registered first is theirs: the job goes on, unless it was cancelled or
+                    // is no longer this worker's.
+                    let ours = jobs::heartbeat(&store.db, job.id, worker, LEASE_MS, None).await?
+                        == Some(false);
+                    let taken = matches!(e, JobError::Train(TrainError::Cancelled))
+                        || registered_runs(store, job.id).await?.contains_key(&index);
+                    if !(ours && taken) {
+                        return Err(e);
+                    }
+                }
             }
             None => {
                 tokio::time::sleep(HEARTBEAT).await;
@@ -393,6 +406,11 @@ async fn train_run(
     (index, count): (usize, usize),
     run: &Run,
 ) -> Result<RunResult, JobError> {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let latest: Arc<Mutex<Option<JobProgress>>> = Arc::default();
+    // From the claim until the model commits: loading the samples and storing the weights
+    // may take longer than a lease.
+    let _beat = Beat::start(store, worker, lead, job.id, index, &latest, &cancel);
     let dataset = datasets::get(&store.db, job.study_id, run.dataset_id)
         .await
         .map_err(|e| match e {
@@ -404,15 +422,18 @@ async fn train_run(
     let samples = crate::app::datasets::dataset_samples(store, job.study_id, &dataset.spec).await?;
     let set = dataset.spec.set;
     let name = format!("{} · {}", dataset.name, run.config.architecture.title());
-    let cancel = Arc::new(AtomicBool::new(false));
-    let latest: Arc<Mutex<Option<Progress>>> = Arc::default();
-    let (c, l) = (cancel.clone(), latest.clone());
+    let (c, l, shown) = (cancel.clone(), latest.clone(), name.clone());
     let config = run.config.clone();
-    let mut handle = tokio::task::spawn_blocking(move || {
+    let handle = tokio::task::spawn_blocking(move || {
         // Alone, the training takes the idle cores; beside another it shares them.
         let _cores = crate::learn::cpu::Training::start();
         let trained = train::cross_validate(&samples, set.count(), &config, &c, &mut |p| {
-            *l.lock().expect("not poisoned") = Some(p.clone());
+            *l.lock().expect("not poisoned") = Some(JobProgress {
+                run: index + 1,
+                runs: count,
+                name: shown.clone(),
+                training: p.clone(),
+            });
             true
         })?;
         let named: Vec<(String, &Network)> = network::names(trained.folds.len())
@@ -422,35 +443,9 @@ async fn train_run(
         let bytes = network::save(&named)?;
         Ok::<_, TrainError>((trained.result, bytes))
     });
-    let (cv, weights) = loop {
-        tokio::select! {
-            done = &mut handle => {
-                break done.map_err(|e| JobError::Thread(e.to_string()))??;
-            }
-            _ = tokio::time::sleep(HEARTBEAT) => {
-                let training = latest.lock().expect("not poisoned").clone();
-                let progress = training.map(|training| {
-                    serde_json::to_value(JobProgress { run: index + 1, runs: count, name: name.clone(), training })
-                        .expect("progress serialises")
-                });
-                let run = jobs::heartbeat_run(&store.db, job.id, index as i64, worker, LEASE_MS).await;
-                let held = match (run, lead) {
-                    (Ok(Some(false)), true) => {
-                        jobs::heartbeat(&store.db, job.id, worker, LEASE_MS, progress.as_ref()).await
-                    }
-                    (run, _) => run,
-                };
-                match held {
-                    Ok(Some(true)) => cancel.store(true, Ordering::Relaxed),
-                    // Someone else holds the run or the job now, or it ended: stop, without
-                    // writing a result.
-                    Ok(None) => cancel.store(true, Ordering::Relaxed),
-                    Ok(Some(false)) => {}
-                    Err(e) => tracing::warn!("worker {worker}: heartbeat of job {}: {e}", job.id),
-                }
-            }
-        }
-    };
+    let (cv, weights) = handle
+        .await
+        .map_err(|e| JobError::Thread(e.to_string()))??;
     // The model's id is its row's; the stored copy of the result leaves it out.
     let mut result = RunResult {
         run: index,
@@ -477,6 +472,64 @@ async fn train_run(
     let model = models::create(store, &new, &weights).await?;
     result.model_id = model.id;
     Ok(result)
+}
+
+/// Renews a run's claim every second (and, for the job's own worker, the job's lease with
+/// the latest progress) until dropped; sets `cancel` when a cancel is asked for, when the run
+/// or the job is no longer this worker's, or when no renewal has landed for a whole lease
+/// (another worker may hold it by then).
+struct Beat(tokio::task::JoinHandle<()>);
+
+impl Beat {
+    fn start(
+        store: &Store,
+        worker: &str,
+        lead: bool,
+        job: JobId,
+        index: usize,
+        latest: &Arc<Mutex<Option<JobProgress>>>,
+        cancel: &Arc<AtomicBool>,
+    ) -> Beat {
+        let (store, worker) = (store.clone(), worker.to_owned());
+        let (latest, cancel) = (latest.clone(), cancel.clone());
+        Beat(tokio::spawn(async move {
+            let mut landed = std::time::Instant::now();
+            loop {
+                tokio::time::sleep(HEARTBEAT).await;
+                let progress = latest
+                    .lock()
+                    .expect("not poisoned")
+                    .as_ref()
+                    .map(|p| serde_json::to_value(p).expect("progress serialises"));
+                let run =
+                    jobs::heartbeat_run(&store.db, job, index as i64, &worker, LEASE_MS).await;
+                let held = match (run, lead) {
+                    (Ok(Some(false)), true) => {
+                        jobs::heartbeat(&store.db, job, &worker, LEASE_MS, progress.as_ref()).await
+                    }
+                    (run, _) => run,
+                };
+                match held {
+                    Ok(Some(false)) => landed = std::time::Instant::now(),
+                    // Cancelled; or someone else holds the run or the job now, or it ended:
+                    // stop, without writing a result.
+                    Ok(Some(true) | None) => cancel.store(true, Ordering::Relaxed),
+                    Err(e) => {
+                        tracing::warn!("worker {worker}: heartbeat of job {job}: {e}");
+                        if landed.elapsed() > Duration::from_millis(LEASE_MS as u64) {
+                            cancel.store(true, Ordering::Relaxed);
+                        }
+                    }
+                }
+            }
+        }))
+    }
+}
+
+impl Drop for Beat {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
 }
 
 /// A grid's (or a run's) results table: one row per run, with the conventions the
@@ -543,10 +596,25 @@ pub fn results_csv(runs: &[RunResult]) -> Vec<u8> {
     crate::sheet::csv_bytes(header, records)
 }
 
+/// A worker's name, which every claim and heartbeat is checked against: `kind`, the
+/// process id (what an operator finds in `ps`), then the host and a random part, since
+/// processes on other machines (or in containers, each PID 1) share process ids.
+pub fn worker_name(kind: &str, index: usize) -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
+    let mut random = [0u8; 4];
+    let _ = getrandom::fill(&mut random);
+    let random: String = random.iter().map(|b| format!("{b:02x}")).collect();
+    format!(
+        "{kind}-{}-{index}-{}-{random}",
+        std::process::id(),
+        host.trim()
+    )
+}
+
 /// Starts `count` workers inside the server process.
 pub fn spawn(store: &Store, count: usize, stop: &CancellationToken) {
     for i in 0..count {
-        let name = format!("serve-{}-{i}", std::process::id());
+        let name = worker_name("serve", i);
         tokio::spawn(work(store.clone(), name, stop.clone()));
     }
 }

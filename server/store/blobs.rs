@@ -312,6 +312,28 @@ impl Store {
         Ok(())
     }
 
+    /// Removes the bucket's object of `sha` if, under the writer lock, no row refers to it
+    /// and no upload holds it: other servers of the installation keep serving (and may
+    /// take up the content) while one sweeps at its start. Whether it was removed.
+    async fn unclaimed(&self, sha: &str) -> StoreResult<bool> {
+        let Some(bucket) = self.blobs.bucket() else {
+            return Ok(false);
+        };
+        let mut tx = self.db.begin().await?;
+        let needed: bool = crate::on_tx!(tx, |e| sqlx::query_scalar(
+            "SELECT EXISTS (SELECT 1 FROM blobs WHERE sha256 = $1)
+                 OR EXISTS (SELECT 1 FROM blob_holds WHERE sha256 = $1)",
+        )
+        .bind(sha)
+        .fetch_one(e)
+        .await)?;
+        if !needed {
+            bucket.remove(sha).await?;
+        }
+        tx.commit().await?;
+        Ok(!needed)
+    }
+
     async fn end_hold(&self, hold: i64) {
         let _ = crate::on_db!(&self.db, |e| sqlx::query(
             "DELETE FROM blob_holds WHERE id = $1"
@@ -357,8 +379,7 @@ impl Store {
             // Kept uploads of confirmations that never came, as in `tmp/`.
             bucket.sweep_kept(STALE_UPLOAD.as_secs() as i64).await?;
             for (name, age) in bucket.list().await? {
-                if age > STALE_HOLD_S && !known.contains(&name) {
-                    bucket.remove(&name).await?;
+                if age > STALE_HOLD_S && !known.contains(&name) && self.unclaimed(&name).await? {
                     removed += 1;
                 }
             }

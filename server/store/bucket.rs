@@ -102,16 +102,37 @@ impl Bucket {
         self.send(from, Self::kept_key(name)).await
     }
 
-    /// Fetches the upload kept under `name` into the local file `to`; false when it is gone.
+    /// Fetches the upload kept under `name` into the local file `to`, streamed (it may be
+    /// as large as an upload) into a file of its own first, so that two requests at once
+    /// never write one file; false when it is gone.
     pub async fn fetch_kept(&self, name: &str, to: &Path) -> io::Result<bool> {
-        let got = match self.store.get(&Self::kept_key(name)).await {
-            Ok(got) => got,
+        let mut got = match self.store.get(&Self::kept_key(name)).await {
+            Ok(got) => got.into_stream(),
             Err(object_store::Error::NotFound { .. }) => return Ok(false),
             Err(e) => return Err(other(e)),
         };
-        let bytes = got.bytes().await.map_err(other)?;
-        tokio::fs::write(to, &bytes).await?;
-        Ok(true)
+        let mut random = [0u8; 8];
+        getrandom::fill(&mut random).map_err(|e| io::Error::other(e.to_string()))?;
+        let part = to.with_extension(format!(
+            "part-{}",
+            random
+                .iter()
+                .map(|b| format!("{b:02x}"))
+                .collect::<String>()
+        ));
+        let written = async {
+            let mut file = tokio::fs::File::create_new(&part).await?;
+            while let Some(chunk) = got.next().await {
+                file.write_all(&chunk.map_err(other)?).await?;
+            }
+            file.flush().await?;
+            tokio::fs::rename(&part, to).await
+        }
+        .await;
+        if written.is_err() {
+            let _ = tokio::fs::remove_file(&part).await;
+        }
+        written.map(|()| true)
     }
 
     pub async fn forget_kept(&self, name: &str) -> io::Result<()> {
@@ -127,7 +148,9 @@ impl Bucket {
 
     async fn send(&self, from: &Path, key: Key) -> io::Result<()> {
         let mut file = tokio::fs::File::open(from).await?;
-        let mut up = BufWriter::with_capacity(self.store.clone(), key, PART_BYTES);
+        // Two parts in flight at most: an upload holds about 48 MiB, however large.
+        let mut up =
+            BufWriter::with_capacity(self.store.clone(), key, PART_BYTES).with_max_concurrency(2);
         let mut buffer = vec![0u8; 1 << 20];
         let sent = async {
             loop {
@@ -188,9 +211,13 @@ impl Bucket {
         }
     }
 
-    /// Every stored object's content address and its age in seconds.
+    /// Every stored object's content address and its age in seconds (names that are no
+    /// SHA-256, which gazelab never writes, are left out and alone).
     pub async fn list(&self) -> io::Result<Vec<(String, i64)>> {
-        self.list_under("blobs").await
+        let sha256 = |n: &str| n.len() == 64 && n.bytes().all(|b| b.is_ascii_hexdigit());
+        let mut listed = self.list_under("blobs").await?;
+        listed.retain(|(name, _)| sha256(name));
+        Ok(listed)
     }
 
     /// Removes the kept uploads older than `age_s` seconds; how many.

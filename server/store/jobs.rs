@@ -235,8 +235,9 @@ pub async fn retry(db: &Db, id: JobId) -> StoreResult<Job> {
     Ok(job)
 }
 
-/// Takes run `run` of job `id` for `worker`: free, or held under a lease that ran out, and
-/// not yet registered as a model. One statement, so two workers never hold one run.
+/// Takes run `run` of job `id` for `worker`: free, held under a lease that ran out or by
+/// this worker already (a retried job), and not yet registered as a model. One statement,
+/// so two workers never hold one run.
 pub async fn claim_run(
     db: &Db,
     id: JobId,
@@ -251,7 +252,7 @@ pub async fn claim_run(
          SELECT $1, $2, $3, $4 WHERE NOT EXISTS (SELECT 1 FROM models WHERE job_id = $1 AND run = $2)
          ON CONFLICT (job_id, run) DO UPDATE SET worker = excluded.worker,
             lease_until_ms = excluded.lease_until_ms
-         WHERE run_claims.lease_until_ms < $5",
+         WHERE run_claims.lease_until_ms < $5 OR run_claims.worker = excluded.worker",
     )
     .bind(id)
     .bind(run)

@@ -28,7 +28,7 @@ fn worker(data: &std::path::Path, flags: &[&str]) -> tokio::process::Child {
         .unwrap()
 }
 
-/// The worker (`worker-<pid>`) that holds the job now, if any.
+/// The worker (`worker-<pid>-…`) that holds the job now, if any.
 async fn holder(store: &gazelab::store::Store, job: i64) -> Option<String> {
     gazelab::on_db!(&store.db, |e| sqlx::query_scalar(
         "SELECT lease_owner FROM jobs WHERE id = $1 AND status = 'running'"
@@ -182,7 +182,7 @@ async fn two_servers_and_two_workers_keep_every_run_and_response_once_when_one_o
         );
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    let pid: u32 = owner.trim_start_matches("worker-").parse().unwrap();
+    let pid: u32 = owner.split('-').nth(1).unwrap().parse().unwrap();
     let victim = workers
         .iter()
         .position(|w| w.id() == Some(pid))
