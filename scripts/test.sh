@@ -3,7 +3,7 @@
 # and chromedriver for the browser tests, ffmpeg for the synthetic study's encoder, ONNX
 # Runtime's library for inference, an OpenAPI validator and client generator), then checks
 # formatting and lints, then runs every test against the real server, a real SQLite file,
-# real Chromium and the real ONNX Runtime; then the API suite again with every server's
+# real Chromium and the real ONNX Runtime; then the store's and the API tests again with every server's
 # rows in PostgreSQL (Debian's package, a throw-away cluster on a loopback port) and an
 # S3-compatible server (s3s-fs from crates.io) for the files of the bucket tests.
 set -euo pipefail
@@ -48,5 +48,8 @@ GAZELAB_TEST_POSTGRES="$(scripts/postgres.sh 2>"$cluster_dir")"
 export GAZELAB_TEST_POSTGRES
 s3_env="$(scripts/s3.sh 2>"$s3_dir")"
 while IFS= read -r setting; do export "${setting?}"; done <<<"$s3_env"
-echo "the API tests again on PostgreSQL ($GAZELAB_TEST_POSTGRES) and S3 ($AWS_ENDPOINT)"
+echo "the store's and API tests again on PostgreSQL ($GAZELAB_TEST_POSTGRES) and S3 ($AWS_ENDPOINT)"
+# The library's tests that open a store (the sweep, the login limiter); the rest of the
+# library has no database.
+cargo test --locked --lib -- store:: http::auth::
 cargo test --locked --test api

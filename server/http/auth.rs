@@ -729,7 +729,10 @@ mod tests {
     #[tokio::test]
     async fn an_account_is_locked_after_the_allowed_failures_and_unlocked_by_success() {
         let dir = tempfile::tempdir().unwrap();
-        let store = crate::store::Store::open(dir.path()).await.unwrap();
+        let url = crate::store::test_database().await;
+        let store = crate::store::Store::open_with(dir.path(), url.as_deref())
+            .await
+            .unwrap();
         let db = &store.db;
         let limiter = LoginLimiter::new(3);
         let ip = Some(IpAddr::from([127, 0, 0, 1]));
@@ -753,7 +756,10 @@ mod tests {
     #[tokio::test]
     async fn one_address_cannot_try_many_accounts_without_limit() {
         let dir = tempfile::tempdir().unwrap();
-        let store = crate::store::Store::open(dir.path()).await.unwrap();
+        let url = crate::store::test_database().await;
+        let store = crate::store::Store::open_with(dir.path(), url.as_deref())
+            .await
+            .unwrap();
         let db = &store.db;
         let limiter = LoginLimiter::new(2);
         let ip = Some(IpAddr::from([10, 0, 0, 9]));

@@ -546,7 +546,8 @@ mod tests {
     #[tokio::test]
     async fn files_no_row_refers_to_are_swept_at_start_once_a_day_old() {
         let dir = tempfile::tempdir().unwrap();
-        let store = Store::open(dir.path()).await.unwrap();
+        let url = crate::store::test_database().await;
+        let store = Store::open_with(dir.path(), url.as_deref()).await.unwrap();
         let mut paths = Vec::new();
         for content in [&b"orphan, old"[..], b"orphan, new", b"referenced, old"] {
             let stored = store
@@ -576,8 +577,8 @@ mod tests {
                 .set_modified(two_days_ago)
                 .unwrap();
         }
-        drop(store);
-        let store = Store::open(dir.path()).await.unwrap();
+        store.db.close().await;
+        let store = Store::open_with(dir.path(), url.as_deref()).await.unwrap();
         assert!(!paths[0].exists(), "an old orphan is removed");
         assert!(
             paths[1].exists(),

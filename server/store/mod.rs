@@ -248,6 +248,19 @@ pub fn now() -> i64 {
         .map_or(0, |d| d.as_secs() as i64)
 }
 
+/// The database a library test keeps its rows in: a new PostgreSQL database of its own on
+/// the cluster `GAZELAB_TEST_POSTGRES` names (the test script's PostgreSQL pass), or `None`,
+/// SQLite in the test's folder. Open it with [`Store::open_with`].
+#[cfg(test)]
+pub(crate) async fn test_database() -> Option<String> {
+    let cluster = std::env::var("GAZELAB_TEST_POSTGRES").ok()?;
+    Some(
+        db::create_database(&cluster, "unit")
+            .await
+            .expect("a test database is created on the test cluster"),
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::conflict_message;
