@@ -4,7 +4,7 @@ Reads a dataset export (x.npy or X.npy: float32 n x 30 x 28 raw scene features; 
 class indices; groups.npy: participant codes) and prints one JSON object on the last line
 of stdout. Run by benches/train.rs on the same export as the Rust models.
 
-  keras_train.py throughput DIR --labels 5 --model lstm|transformer --batch 20
+  keras_train.py throughput DIR --labels 5 --model lstm|transformer --batch 20 [--threads 1]
   keras_train.py cv DIR --labels 5 --model lstm|transformer [--epochs 10] [--step 1]
                  [--folds 6] [--seed 1]
 """
@@ -16,18 +16,22 @@ import resource
 import sys
 import time
 
-# One CPU thread, as the Rust side, and set before TensorFlow is imported: the thread
-# pools are sized at import and the config calls below only hold if nothing ran yet.
+# One CPU thread unless --threads says more, as the Rust side, and set before TensorFlow is
+# imported: the thread pools are sized at import and the config calls below only hold if
+# nothing ran yet.
+THREADS = 1
+if "--threads" in sys.argv[:-1]:
+    THREADS = int(sys.argv[sys.argv.index("--threads") + 1])
 os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
 os.environ["CUDA_VISIBLE_DEVICES"] = ""
-os.environ["TF_NUM_INTRAOP_THREADS"] = "1"
+os.environ["TF_NUM_INTRAOP_THREADS"] = str(THREADS)
 os.environ["TF_NUM_INTEROP_THREADS"] = "1"
-os.environ["OMP_NUM_THREADS"] = "1"
+os.environ["OMP_NUM_THREADS"] = str(THREADS)
 
 import numpy as np  # noqa: E402
 import tensorflow as tf  # noqa: E402
 
-tf.config.threading.set_intra_op_parallelism_threads(1)
+tf.config.threading.set_intra_op_parallelism_threads(THREADS)
 tf.config.threading.set_inter_op_parallelism_threads(1)
 # A fresh model per fold retraces its functions by design; the warning about it is noise.
 tf.get_logger().setLevel("ERROR")
@@ -134,6 +138,7 @@ def throughput(args):
         "mode": "throughput",
         "model": args.model,
         "batch": args.batch,
+        "threads": THREADS,
         "windows": int(len(xs)),
         "seconds": seconds,
         "windows_per_second": len(xs) / seconds,
@@ -215,6 +220,7 @@ def main():
         mode.add_argument("--labels", type=int, required=True)
         mode.add_argument("--model", choices=("lstm", "transformer"), required=True)
     modes.choices["throughput"].add_argument("--batch", type=int, default=20)
+    modes.choices["throughput"].add_argument("--threads", type=int, default=1)
     cv = modes.choices["cv"]
     cv.add_argument("--epochs", type=int, default=10)
     cv.add_argument("--step", type=int, default=1)
@@ -223,6 +229,8 @@ def main():
     args = parser.parse_args()
     if min(getattr(args, "batch", 1), getattr(args, "epochs", 1), getattr(args, "step", 1)) < 1:
         parser.error("--batch, --epochs and --step must be at least 1")
+    if getattr(args, "threads", 1) < 1:
+        parser.error("--threads must be at least 1")
     if args.mode == "cv" and args.folds < 2:
         parser.error("--folds must be at least 2")
     report = throughput(args) if args.mode == "throughput" else cross_validate(args)

@@ -1,25 +1,28 @@
-//! Training speed and accuracy of the two models against TensorFlow/Keras, in the same run
-//! and on the same `.npy` export of a paper-sized dataset (the synthetic study's children on
-//! the animation: about 33,000 windows of 30 × 28).
+//! Training speed and accuracy of the two models against PyTorch and TensorFlow/Keras, in
+//! the same run and on the same `.npy` export of a paper-sized dataset (the synthetic study's
+//! children on the animation: about 33,000 windows of 30 × 28).
 //!
 //! - Throughput: windows per second of one training epoch of one fold (the batches alone),
-//!   batch 20 and batch 256, and the process's peak memory.
+//!   batch 20 and batch 256, one thread and two, and the processes' peak memory; gazelab's
+//!   time by phase of a step (batch, forward, backward, optimiser, report).
 //! - Accuracy: 6-fold participant-grouped cross-validation under the same protocol (every
-//!   10th window, at most 10 epochs, early stopping on held-out participants), top-1 of both.
+//!   10th window, at most 10 epochs, early stopping on held-out participants), top-1 of all
+//!   three.
 //!
-//! One thread on both sides. Keras runs `benches/keras_train.py` with the Python named by
-//! `GAZELAB_KERAS_PYTHON` (default `/var/tmp/gazelab-keras/bin/python`, made by
-//! `scripts/bench-keras-env.sh`); without it the Rust figures alone are printed.
-//! `cargo bench --bench train` (add `-- quick` for a tenth of the windows in the throughput,
-//! `-- throughput` to leave out the accuracy comparison, `-- threads` for one thread against
-//! two on gazelab's side alone).
+//! PyTorch runs `benches/torch_train.py` with the Python named by `GAZELAB_TORCH_PYTHON`
+//! (default `/var/tmp/gazelab-torch/bin/python`, made by `scripts/bench-torch-env.sh`), Keras
+//! `benches/keras_train.py` with `GAZELAB_KERAS_PYTHON` (default
+//! `/var/tmp/gazelab-keras/bin/python`, made by `scripts/bench-keras-env.sh`); without them
+//! their columns are empty. `cargo bench --bench train` (add `-- quick` for a tenth of the
+//! windows in gazelab's throughput, `-- throughput` to leave out the accuracy comparison,
+//! `-- one` for one thread only).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use gazelab::gaze::labels::LabelSet;
 use gazelab::learn::model::Architecture;
-use gazelab::learn::train::{TrainConfig, cross_validate};
+use gazelab::learn::train::{StepTimes, TrainConfig, cross_validate};
 use gazelab::learn::{Samples, export};
 use gazelab::synth;
 use serde_json::Value;
@@ -35,64 +38,101 @@ fn peak_memory_mb() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
-/// The Python with TensorFlow, if there is one.
-fn keras_python() -> Option<PathBuf> {
-    let python = std::env::var_os("GAZELAB_KERAS_PYTHON")
-        .map_or_else(|| "/var/tmp/gazelab-keras/bin/python".into(), PathBuf::from);
-    python.exists().then_some(python)
+/// A library the benchmark compares with: its script and the Python that has it.
+struct Alternative {
+    name: &'static str,
+    script: &'static str,
+    python: Option<PathBuf>,
+    /// Its largest process's peak memory so far.
+    memory_mb: f64,
 }
 
-/// Runs the Keras side with `args` (words without spaces) and reads the JSON object it
-/// prints last.
-fn keras(python: &Path, args: &str) -> Option<Value> {
-    let args: Vec<&str> = args.split_whitespace().collect();
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/keras_train.py");
-    let out = Command::new(python)
-        .arg(script)
-        .args(&args)
-        .output()
-        .expect("python starts");
-    if !out.status.success() {
-        eprintln!(
-            "keras_train.py {args:?} failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        return None;
+impl Alternative {
+    fn new(name: &'static str, script: &'static str, variable: &str, default: &str) -> Self {
+        let python = std::env::var_os(variable).map_or_else(|| default.into(), PathBuf::from);
+        Alternative {
+            name,
+            script,
+            python: python.exists().then_some(python),
+            memory_mb: 0.0,
+        }
     }
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(stdout.lines().last()?).ok()
+
+    fn describe(&self) -> String {
+        self.python.as_ref().map_or_else(
+            || "not installed".to_owned(),
+            |p| p.display().to_string(),
+        )
+    }
+
+    /// Runs the script with `args` (words without spaces) and reads the JSON object it
+    /// prints last.
+    fn run(&mut self, args: &str) -> Option<Value> {
+        let python = self.python.as_ref()?;
+        let args: Vec<&str> = args.split_whitespace().collect();
+        let script = Path::new(env!("CARGO_MANIFEST_DIR")).join(self.script);
+        let out = Command::new(python)
+            .arg(script)
+            .args(&args)
+            .output()
+            .expect("python starts");
+        if !out.status.success() {
+            eprintln!(
+                "{} {args:?} failed: {}",
+                self.script,
+                String::from_utf8_lossy(&out.stderr)
+            );
+            return None;
+        }
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let report: Value = serde_json::from_str(stdout.lines().last()?).ok()?;
+        if let Some(mb) = report["peak_memory_mb"].as_f64() {
+            self.memory_mb = self.memory_mb.max(mb);
+        }
+        Some(report)
+    }
 }
 
-/// Rust's training throughput: one epoch of the first fold, the batches' time alone.
+fn rate(report: &Option<Value>) -> Option<f64> {
+    report.as_ref()?["windows_per_second"].as_f64()
+}
+
+fn cell(value: Option<f64>, show: impl Fn(f64) -> String) -> String {
+    value.map_or_else(|| "–".into(), show)
+}
+
+/// Rust's training throughput: one epoch of the first fold, the batches' time alone, and
+/// where that time went.
 fn rust_throughput(
     samples: &Samples,
     architecture: Architecture,
     batch: usize,
     step: usize,
-) -> f64 {
+) -> (f64, StepTimes) {
     let config = TrainConfig {
         max_epochs: 1,
         batch,
         window_step: step,
         ..TrainConfig::paper(architecture)
     };
-    let mut rate = 0.0;
+    let mut measured = (0.0, StepTimes::default());
     let _ = cross_validate(
         samples,
         LabelSet::L5.count(),
         &config,
         &Default::default(),
         &mut |p| {
-            rate = p.windows_per_second;
+            measured = (p.windows_per_second, p.steps);
             // One fold is enough to measure.
             false
         },
     );
-    rate
+    measured
 }
 
 fn main() {
-    // One thread, as the Keras side: candle sizes its parallel loops from this.
+    // candle's own ops on one thread (it sizes its parallel loops from this); the fused ops
+    // split their batch over `learn::cpu::set_cores` threads.
     // SAFETY: no other thread exists yet.
     unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
     let quick = std::env::args().any(|a| a == "quick");
@@ -121,81 +161,96 @@ fn main() {
         std::fs::write(dir.path().join(name), bytes).expect("export written");
     }
     let path = dir.path().to_str().expect("a UTF-8 path");
-    let python = keras_python();
+    let mut torch = Alternative::new(
+        "PyTorch",
+        "benches/torch_train.py",
+        "GAZELAB_TORCH_PYTHON",
+        "/var/tmp/gazelab-torch/bin/python",
+    );
+    let mut keras = Alternative::new(
+        "Keras",
+        "benches/keras_train.py",
+        "GAZELAB_KERAS_PYTHON",
+        "/var/tmp/gazelab-keras/bin/python",
+    );
     println!(
-        "{} windows (children, animation, L5 truth); Keras: {}",
+        "{} windows (children, animation, L5 truth); PyTorch: {}; Keras: {}",
         samples.len(),
-        python.as_ref().map_or_else(
-            || "not installed (scripts/bench-keras-env.sh)".to_owned(),
-            |p| p.display().to_string()
-        )
+        torch.describe(),
+        keras.describe()
     );
 
     let step = if quick { 10 } else { 1 };
-    if std::env::args().any(|a| a == "threads") {
-        // A job alone on the machine: one core against two (the fused ops split the batch),
-        // alternating, the best of three each (the machine is a shared VM).
-        println!("\n| model | batch | 1 thread windows/s | 2 threads windows/s | 2 / 1 |");
-        println!("|---|---:|---:|---:|---:|");
+    let threads: &[usize] = if std::env::args().any(|a| a == "one") {
+        &[1]
+    } else {
+        &[1, 2]
+    };
+    println!(
+        "\n| model | batch | threads | gazelab windows/s | PyTorch windows/s | Keras windows/s | gazelab / PyTorch | gazelab / Keras |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|");
+    let mut breakdown = Vec::new();
+    for &cores in threads {
+        gazelab::learn::cpu::set_cores(cores);
         for architecture in [Architecture::Lstm, Architecture::Transformer] {
             for batch in [20, 256] {
-                let mut rates = [0f64; 2];
-                for _ in 0..3 {
-                    for (best, cores) in rates.iter_mut().zip([1, 2]) {
-                        gazelab::learn::cpu::set_cores(cores);
-                        *best = best.max(rust_throughput(&samples, architecture, batch, step));
-                    }
-                }
+                let (ours, steps) = rust_throughput(&samples, architecture, batch, step);
+                breakdown.push((architecture, batch, cores, ours, steps));
+                let args = format!(
+                    "throughput {path} --labels 5 --model {} --batch {batch} --threads {cores}",
+                    architecture.slug()
+                );
+                let theirs = [rate(&torch.run(&args)), rate(&keras.run(&args))];
                 println!(
-                    "| {} | {batch} | {:.0} | {:.0} | {:.2}× |",
+                    "| {} | {batch} | {cores} | {ours:.0} | {} | {} | {} | {} |",
                     architecture.title(),
-                    rates[0],
-                    rates[1],
-                    rates[1] / rates[0]
+                    cell(theirs[0], |r| format!("{r:.0}")),
+                    cell(theirs[1], |r| format!("{r:.0}")),
+                    cell(theirs[0], |r| format!("{:.2}×", ours / r)),
+                    cell(theirs[1], |r| format!("{:.2}×", ours / r)),
                 );
             }
         }
-        return;
-    }
-    // The comparison with Keras: one thread on both sides.
-    gazelab::learn::cpu::set_cores(1);
-    println!("\n| model | batch | gazelab windows/s | Keras windows/s | gazelab / Keras |");
-    println!("|---|---:|---:|---:|---:|");
-    let mut keras_memory: f64 = 0.0;
-    for architecture in [Architecture::Lstm, Architecture::Transformer] {
-        for batch in [20, 256] {
-            let ours = rust_throughput(&samples, architecture, batch, step);
-            let args = format!(
-                "throughput {path} --labels 5 --model {} --batch {batch}",
-                architecture.slug()
-            );
-            let theirs = python.as_ref().and_then(|py| keras(py, &args));
-            let rate = theirs
-                .as_ref()
-                .and_then(|t| t["windows_per_second"].as_f64());
-            if let Some(t) = &theirs {
-                keras_memory = keras_memory.max(t["peak_memory_mb"].as_f64().unwrap_or(0.0));
-            }
-            println!(
-                "| {} | {batch} | {ours:.0} | {} | {} |",
-                architecture.title(),
-                rate.map_or("–".into(), |r| format!("{r:.0}")),
-                rate.map_or("–".into(), |r| format!("{:.2}×", ours / r)),
-            );
-        }
     }
     println!(
-        "\npeak memory: gazelab {:.0} MB (the whole benchmark process, study included); Keras {:.0} MB (largest run)",
+        "\npeak memory: gazelab {:.0} MB (the whole benchmark process, study included); {} {:.0} MB, {} {:.0} MB (largest run each)",
         peak_memory_mb(),
-        keras_memory
+        torch.name,
+        torch.memory_mb,
+        keras.name,
+        keras.memory_mb
     );
+    // Where gazelab's step time goes, so the next gap is visible: µs per window by phase.
+    println!(
+        "\n| model | batch | threads | µs per window | batch | forward | backward | optimiser | report |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for (architecture, batch, cores, rate, steps) in breakdown {
+        let total = steps.total().max(1e-12);
+        let share = |phase: f64| format!("{:.1}", phase / total * 1e6 / rate);
+        println!(
+            "| {} | {batch} | {cores} | {:.0} | {} | {} | {} | {} | {} |",
+            architecture.title(),
+            1e6 / rate,
+            share(steps.batch),
+            share(steps.forward),
+            share(steps.backward),
+            share(steps.optimiser),
+            share(steps.report),
+        );
+    }
 
     if std::env::args().any(|a| a == "throughput") {
         return;
     }
-    // Accuracy under one protocol: the quick preset's, six folds by participant.
-    println!("\n| model | gazelab top-1 | Keras top-1 | difference | gazelab s | Keras s |");
-    println!("|---|---:|---:|---:|---:|---:|");
+    // Accuracy under one protocol: the quick preset's, six folds by participant, one
+    // thread each.
+    gazelab::learn::cpu::set_cores(1);
+    println!(
+        "\n| model | gazelab top-1 | PyTorch top-1 | Keras top-1 | gazelab − PyTorch | gazelab − Keras | gazelab s | PyTorch s | Keras s |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
     for architecture in [Architecture::Lstm, Architecture::Transformer] {
         let config = TrainConfig::preset("quick", architecture).expect("a preset");
         let started = std::time::Instant::now();
@@ -215,19 +270,20 @@ fn main() {
             config.max_epochs,
             config.window_step
         );
-        let theirs = python.as_ref().and_then(|py| keras(py, &args));
-        let keras_top1 = theirs.as_ref().and_then(|t| t["top_mean"][0].as_f64());
+        let theirs = [torch.run(&args), keras.run(&args)];
+        let top = |t: &Option<Value>| t.as_ref().and_then(|t| t["top_mean"][0].as_f64());
+        let time = |t: &Option<Value>| t.as_ref().and_then(|t| t["seconds"].as_f64());
         println!(
-            "| {} | {:.1} % ± {:.1} | {} | {} | {seconds:.0} | {} |",
+            "| {} | {:.1} % ± {:.1} | {} | {} | {} | {} | {seconds:.0} | {} | {} |",
             architecture.title(),
             top1 * 100.0,
             ours.result.top_sd[0] * 100.0,
-            keras_top1.map_or("–".into(), |k| format!("{:.1} %", k * 100.0)),
-            keras_top1.map_or("–".into(), |k| format!("{:+.1}", (top1 - k) * 100.0)),
-            theirs
-                .as_ref()
-                .and_then(|t| t["seconds"].as_f64())
-                .map_or("–".into(), |s| format!("{s:.0}")),
+            cell(top(&theirs[0]), |k| format!("{:.1} %", k * 100.0)),
+            cell(top(&theirs[1]), |k| format!("{:.1} %", k * 100.0)),
+            cell(top(&theirs[0]), |k| format!("{:+.1}", (top1 - k) * 100.0)),
+            cell(top(&theirs[1]), |k| format!("{:+.1}", (top1 - k) * 100.0)),
+            cell(time(&theirs[0]), |s| format!("{s:.0}")),
+            cell(time(&theirs[1]), |s| format!("{s:.0}")),
         );
     }
 }

@@ -174,6 +174,37 @@ pub struct Progress {
     pub windows_per_second: f64,
     /// This network's epochs so far: (loss, accuracy, validation accuracy), for the curves.
     pub history: Vec<[f64; 3]>,
+    /// Where the batches' time went so far, for the training benchmark.
+    #[serde(skip)]
+    #[schema(ignore)]
+    pub steps: StepTimes,
+}
+
+/// The time of the training steps so far, by phase, in seconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepTimes {
+    /// Gathering and standardising the batch's windows.
+    pub batch: f64,
+    pub forward: f64,
+    /// The loss's gradients.
+    pub backward: f64,
+    /// Adam's update of every parameter.
+    pub optimiser: f64,
+    /// The batch's loss and hits for the epoch's report.
+    pub report: f64,
+}
+
+impl StepTimes {
+    pub fn total(&self) -> f64 {
+        self.batch + self.forward + self.backward + self.optimiser + self.report
+    }
+}
+
+/// Adds the time since `*mark` to `phase` and moves the mark to now.
+fn lap(phase: &mut f64, mark: &mut std::time::Instant) {
+    let now = std::time::Instant::now();
+    *phase += (now - *mark).as_secs_f64();
+    *mark = now;
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -428,6 +459,7 @@ struct Run<'a> {
     /// the throughput (validation passes left out, as a training benchmark counts it).
     training: std::time::Duration,
     trained: usize,
+    steps: StepTimes,
 }
 
 impl Run<'_> {
@@ -479,10 +511,17 @@ impl Run<'_> {
                 if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
                     return Err(TrainError::Cancelled);
                 }
+                let steps = &mut self.steps;
+                let mut mark = std::time::Instant::now();
                 let (x, y) = data.batch(chunk)?;
+                lap(&mut steps.batch, &mut mark);
                 let logits = model.forward(&x)?;
                 let loss = candle_nn::loss::cross_entropy(&logits, &y)?;
-                opt.backward_step(&loss)?;
+                lap(&mut steps.forward, &mut mark);
+                let grads = loss.backward()?;
+                lap(&mut steps.backward, &mut mark);
+                opt.step(&grads)?;
+                lap(&mut steps.optimiser, &mut mark);
                 loss_sum += f64::from(loss.to_scalar::<f32>()?) * chunk.len() as f64;
                 let predicted: Vec<u32> = logits.argmax(1)?.to_vec1()?;
                 hits += predicted
@@ -490,6 +529,7 @@ impl Run<'_> {
                     .zip(chunk)
                     .filter(|(p, i)| **p == samples.y[**i])
                     .count();
+                lap(&mut steps.report, &mut mark);
                 self.trained += chunk.len();
             }
             self.training += batches.elapsed();
@@ -512,6 +552,7 @@ impl Run<'_> {
                 validation_accuracy: val,
                 windows_per_second: self.throughput(),
                 history: history.clone(),
+                steps: self.steps,
             };
             if !(self.progress)(&report) {
                 return Err(TrainError::Cancelled);
@@ -575,6 +616,7 @@ pub fn cross_validate(
         progress,
         training: std::time::Duration::ZERO,
         trained: 0,
+        steps: StepTimes::default(),
     };
     let held_out = |rows: &[usize], held: &[&str]| -> (Vec<usize>, Vec<usize>) {
         let (v, t) = rows
