@@ -59,10 +59,9 @@ impl Alternative {
     }
 
     fn describe(&self) -> String {
-        self.python.as_ref().map_or_else(
-            || "not installed".to_owned(),
-            |p| p.display().to_string(),
-        )
+        self.python
+            .as_ref()
+            .map_or_else(|| "not installed".to_owned(), |p| p.display().to_string())
     }
 
     /// Runs the script with `args` (words without spaces) and reads the JSON object it

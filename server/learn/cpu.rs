@@ -83,8 +83,68 @@ pub fn each<I: Send, T: Send>(items: Vec<I>, work: impl Fn(I) -> T + Sync) -> Ve
     })
 }
 
+/// tanh to within a few float32 ulps: Eigen's rational approximation (odd degree 13 over
+/// even degree 6, clamped where tanh rounds to ±1). It has no branch and no library call, so
+/// a loop of it vectorises; libm's `tanhf`, called per element, was the largest part of the
+/// LSTM's step (five of these per unit and time step).
+#[inline(always)]
+pub fn tanh(x: f32) -> f32 {
+    const LIMIT: f32 = 7.905_311;
+    let x = x.clamp(-LIMIT, LIMIT);
+    let x2 = x * x;
+    let mut p = -2.760_768_5e-16_f32;
+    p = p * x2 + 2.000_188e-13;
+    p = p * x2 + -8.604_672e-11;
+    p = p * x2 + 5.122_297e-8;
+    p = p * x2 + 1.485_722_4e-5;
+    p = p * x2 + 6.372_619_3e-4;
+    p = p * x2 + 4.893_524_6e-3;
+    let mut q = 1.198_258_4e-6_f32;
+    q = q * x2 + 1.185_347_1e-4;
+    q = q * x2 + 2.268_434_7e-3;
+    q = q * x2 + 4.893_525e-3;
+    x * p / q
+}
+
+/// The logistic function, as `tanh` above: σ(v) = (1 + tanh(v/2)) / 2.
+#[inline(always)]
 pub fn sigmoid(v: f32) -> f32 {
-    1.0 / (1.0 + (-v).exp())
+    0.5 + 0.5 * tanh(0.5 * v)
+}
+
+/// Applies `f` to every element, vectorised with the widest instructions the CPU has
+/// (AVX2 where there is, else the baseline SSE2).
+#[inline(always)]
+pub fn map(xs: &mut [f32], f: impl Fn(f32) -> f32 + Copy) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { map_avx2(xs, f) };
+    }
+    xs.iter_mut().for_each(|x| *x = f(*x));
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn map_avx2(xs: &mut [f32], f: impl Fn(f32) -> f32 + Copy) {
+    xs.iter_mut().for_each(|x| *x = f(*x));
+}
+
+/// `f(a, b)` of every pair into `a`, vectorised as [`map`].
+#[inline(always)]
+pub fn zip_map(a: &mut [f32], b: &[f32], f: impl Fn(f32, f32) -> f32 + Copy) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { zip_map_avx2(a, b, f) };
+    }
+    a.iter_mut().zip(b).for_each(|(x, &y)| *x = f(*x, y));
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn zip_map_avx2(a: &mut [f32], b: &[f32], f: impl Fn(f32, f32) -> f32 + Copy) {
+    a.iter_mut().zip(b).for_each(|(x, &y)| *x = f(*x, y));
 }
 
 /// `dst (m×n) = [dst +] a (m×k) · b (k×n)` on row-major slices; `a_t` / `b_t` read `a` as
@@ -157,6 +217,23 @@ mod tests {
             (2, 2, 1, 1)
         );
         assert_eq!(each(split(9, 2, 2), |r| r.len()), [4, 5]);
+    }
+
+    #[test]
+    fn the_activations_agree_with_the_library_functions_to_float_precision() {
+        let mut worst = (0f32, 0f32);
+        for k in -40_000..=40_000 {
+            let x = k as f32 / 1000.0;
+            let t = (tanh(x) - (x as f64).tanh() as f32).abs();
+            let s = (sigmoid(x) - (1.0 / (1.0 + (-(x as f64)).exp())) as f32).abs();
+            worst = (worst.0.max(t), worst.1.max(s));
+        }
+        assert!(worst.0 < 3e-7 && worst.1 < 3e-7, "{worst:?}");
+        assert_eq!((tanh(1e30), tanh(-1e30), tanh(0.0)), (1.0, -1.0, 0.0));
+        let mut xs: Vec<f32> = (0..37).map(|k| k as f32 / 4.0 - 4.0).collect();
+        let expected: Vec<f32> = xs.iter().map(|&x| sigmoid(x)).collect();
+        map(&mut xs, sigmoid);
+        assert_eq!(xs, expected, "the vectorised loop computes the same");
     }
 }
 

@@ -10,7 +10,7 @@ use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor, bail};
 
-use super::cpu::{contiguous, each, gemm, parts, sigmoid};
+use super::cpu::{contiguous, each, gemm, map, parts, sigmoid, zip_map};
 
 /// The fewest rows (window steps) worth a thread of their own.
 const MIN_ROWS: usize = 64;
@@ -177,7 +177,8 @@ fn forward(
         false,
     );
     add_rows(&mut pre, &w1[d * hidden..]);
-    let act: Vec<f32> = pre.iter().map(|&z| z * sigmoid(z)).collect();
+    let mut act = pre.clone();
+    map(&mut act, |z| z * sigmoid(z));
     let mut out = vec![0f32; rows * d];
     gemm(
         &mut out,
@@ -228,10 +229,10 @@ fn backward(
         false,
     );
     // Through the swish: d/dz z·σ(z) = σ(z)·(1 + z·(1 − σ(z))).
-    for (g, &z) in dz.iter_mut().zip(&pre) {
+    zip_map(&mut dz, &pre, |g, z| {
         let s = sigmoid(z);
-        *g *= s * (1.0 + z * (1.0 - s));
-    }
+        g * s * (1.0 + z * (1.0 - s))
+    });
     // The first layer.
     let mut dw1 = vec![0f32; (d + 1) * hidden];
     gemm(

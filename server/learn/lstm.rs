@@ -13,7 +13,7 @@ use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Tensor, bail};
 
-use super::cpu::{contiguous, each, gemm, parts, sigmoid};
+use super::cpu::{contiguous, each, gemm, map, parts, sigmoid, tanh, zip_map};
 
 /// The fewest batch rows worth a thread of their own: below, starting it costs more than it
 /// saves.
@@ -129,22 +129,29 @@ impl Fused {
             for n in 0..batch {
                 let at = n * steps + t;
                 let g = &mut gates[at * g4..(at + 1) * g4];
-                let (i, rest) = g.split_at_mut(h);
-                let (f, rest) = rest.split_at_mut(h);
-                let (c_in, o) = rest.split_at_mut(h);
-                let c_prev = (t > 0).then(|| at - 1);
-                for j in 0..h {
-                    i[j] = sigmoid(i[j]);
-                    f[j] = sigmoid(f[j]);
-                    c_in[j] = c_in[j].tanh();
-                    o[j] = sigmoid(o[j]);
-                    let before = c_prev.map_or(0.0, |p| cells[p * h + j]);
-                    let c = f[j] * before + i[j] * c_in[j];
-                    cells[at * h + j] = c;
-                    let out = o[j] * c.tanh();
-                    hs[at * h + j] = out;
-                    prev_h[n * h + j] = out;
+                // Whole gates at a time, so the activations vectorise.
+                map(&mut g[..2 * h], sigmoid);
+                map(&mut g[2 * h..3 * h], tanh);
+                map(&mut g[3 * h..], sigmoid);
+                let (i, rest) = g.split_at(h);
+                let (f, rest) = rest.split_at(h);
+                let (c_in, o) = rest.split_at(h);
+                // c = i·g + f·c(t−1), then h = o·tanh(c).
+                let (earlier, now) = cells.split_at_mut(at * h);
+                let c = &mut now[..h];
+                for ((c, &i), &g) in c.iter_mut().zip(i).zip(c_in) {
+                    *c = i * g;
                 }
+                if t > 0 {
+                    for ((c, &f), &before) in c.iter_mut().zip(f).zip(&earlier[(at - 1) * h..]) {
+                        *c += f * before;
+                    }
+                }
+                let out = &mut hs[at * h..(at + 1) * h];
+                out.copy_from_slice(c);
+                map(out, tanh);
+                zip_map(out, o, |tc, o| o * tc);
+                prev_h[n * h..(n + 1) * h].copy_from_slice(out);
             }
         }
         (
@@ -279,16 +286,18 @@ impl Fused {
         let mut dc_next = vec![0f32; batch * h];
         let mut dh_next = vec![0f32; batch * h];
         let mut step_rows = vec![0f32; batch * g4];
+        let mut tanh_c = vec![0f32; h];
         for t in (0..steps).rev() {
             for n in 0..batch {
                 let at = n * steps + t;
                 let g = &mut gates[at * g4..(at + 1) * g4];
+                tanh_c.copy_from_slice(&cells[at * h..(at + 1) * h]);
+                map(&mut tanh_c, tanh);
                 for j in 0..h {
                     let (i, f, c_in, o) = (g[j], g[h + j], g[2 * h + j], g[3 * h + j]);
-                    let c = cells[at * h + j];
                     let before = if t > 0 { cells[(at - 1) * h + j] } else { 0.0 };
                     let dh = dh_out[at * h + j] + dh_next[n * h + j];
-                    let tc = c.tanh();
+                    let tc = tanh_c[j];
                     let dc = dh * o * (1.0 - tc * tc) + dc_next[n * h + j];
                     dc_next[n * h + j] = dc * f;
                     g[j] = dc * c_in * i * (1.0 - i);

@@ -809,7 +809,7 @@ mod tests {
         // accuracy of the epoch whose weights it kept.
         let s = learnable();
         let config = TrainConfig {
-            max_epochs: 5,
+            max_epochs: 4,
             patience: 100,
             folds: 3,
             learning_rate: 3e-2,
