@@ -15,7 +15,7 @@
 //! `/var/tmp/gazelab-keras/bin/python`, made by `scripts/bench-keras-env.sh`); without them
 //! their columns are empty. `cargo bench --bench train` (add `-- quick` for a tenth of the
 //! windows in gazelab's throughput, `-- throughput` to leave out the accuracy comparison,
-//! `-- one` for one thread only).
+//! `-- one` for one thread only, `-- lstm` or `-- transformer` for one model).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -190,9 +190,17 @@ fn main() {
     );
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");
     let mut breakdown = Vec::new();
+    let models: Vec<Architecture> = [Architecture::Lstm, Architecture::Transformer]
+        .into_iter()
+        .filter(|a| {
+            let only = ["lstm", "transformer"];
+            !std::env::args().any(|w| only.contains(&w.as_str()))
+                || std::env::args().any(|w| w == a.slug())
+        })
+        .collect();
     for &cores in threads {
         gazelab::learn::cpu::set_cores(cores);
-        for architecture in [Architecture::Lstm, Architecture::Transformer] {
+        for &architecture in &models {
             for batch in [20, 256] {
                 let (ours, steps) = rust_throughput(&samples, architecture, batch, step);
                 breakdown.push((architecture, batch, cores, ours, steps));
@@ -250,7 +258,7 @@ fn main() {
         "\n| model | gazelab top-1 | PyTorch top-1 | Keras top-1 | gazelab − PyTorch | gazelab − Keras | gazelab s | PyTorch s | Keras s |"
     );
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
-    for architecture in [Architecture::Lstm, Architecture::Transformer] {
+    for &architecture in &models {
         let config = TrainConfig::preset("quick", architecture).expect("a preset");
         let started = std::time::Instant::now();
         let ours = cross_validate(
