@@ -2,11 +2,12 @@
 //! fused candle op. A profile of the op-by-op block showed its time in the elementwise work
 //! on the 1,024-wide hidden layer, not in the GEMMs: the bias broadcast, the swish and the
 //! half-dozen ops of its gradient each allocate and stream a fresh [windows·30, 1024] tensor.
-//! Here the forward pass is two GEMMs with the bias and swish applied in place, and the
-//! backward pass four GEMMs with the swish gradient in one loop. [`stepwise`] is the same
-//! sublayer op by op, the reference the fused op is checked against.
-
-use std::sync::Mutex;
+//! Here both passes walk the rows in tiles small enough for the core's cache: the forward
+//! pass is two GEMMs per tile with the bias and swish applied in place, and keeps nothing;
+//! the backward pass recomputes a tile's hidden layer (one more GEMM of the narrow input)
+//! rather than reading back a saved one, which at batch 256 is 31 MB per tensor and was
+//! slower to fetch from memory than to recompute. [`stepwise`] is the same sublayer op by
+//! op, the reference the fused op is checked against.
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor, bail};
 
@@ -15,6 +16,10 @@ use super::cpu::{contiguous, each, gemm, map, parts, sigmoid, zip_map};
 /// The fewest rows (window steps) worth a thread of their own.
 const MIN_ROWS: usize = 64;
 
+/// Rows per tile: 128 × 1,024 hidden units are 512 KB, a tile's two hidden-layer buffers
+/// fit in the L2 cache of a current core.
+const TILE: usize = 128;
+
 /// `swish(x · w1 + b1) · w2 + b2` for `x` [rows, d], `w1` [d, hidden], `b1` [hidden],
 /// `w2` [hidden, d], `b2` [d].
 pub fn fused(x: &Tensor, w1: &Tensor, b1: &Tensor, w2: &Tensor, b2: &Tensor) -> Result<Tensor> {
@@ -22,11 +27,8 @@ pub fn fused(x: &Tensor, w1: &Tensor, b1: &Tensor, w2: &Tensor, b2: &Tensor) -> 
     // concatenation's backward hands each part its slice of the gradient.
     let first = Tensor::cat(&[w1, &b1.unsqueeze(0)?], 0)?;
     let second = Tensor::cat(&[w2, &b2.unsqueeze(0)?], 0)?;
-    let op = Fused {
-        saved: Mutex::new(None),
-    };
     x.contiguous()?
-        .apply_op3(&first.contiguous()?, &second.contiguous()?, op)
+        .apply_op3(&first.contiguous()?, &second.contiguous()?, Fused)
 }
 
 /// The same sublayer op by op.
@@ -35,20 +37,9 @@ pub fn stepwise(x: &Tensor, w1: &Tensor, b1: &Tensor, w2: &Tensor, b2: &Tensor) 
     hidden.matmul(w2)?.broadcast_add(b2)
 }
 
-/// The forward pass's pre-activations and activations of the hidden layer for a part of
-/// the rows [rows, hidden].
-struct Saved {
-    rows: std::ops::Range<usize>,
-    pre: Vec<f32>,
-    act: Vec<f32>,
-}
-
 /// Rows are independent, so both passes run each part of them on its own thread
 /// ([`parts`]); the weight gradients are the parts' sums.
-struct Fused {
-    /// Filled by the forward pass, one per part; each call of [`fused`] has its own op.
-    saved: Mutex<Option<Vec<Saved>>>,
-}
+struct Fused;
 
 /// Adds `bias` to every row of `m` (rows × bias.len()).
 fn add_rows(m: &mut [f32], bias: &[f32]) {
@@ -59,15 +50,13 @@ fn add_rows(m: &mut [f32], bias: &[f32]) {
     }
 }
 
-/// The column sums of `m` (rows × width): a bias's gradient.
-fn column_sums(m: &[f32], width: usize) -> Vec<f32> {
-    let mut out = vec![0f32; width];
-    for row in m.chunks_exact(width) {
-        for (o, v) in out.iter_mut().zip(row) {
+/// Adds the column sums of `m` (rows × width) to `sums`: a bias's gradient.
+fn add_column_sums(sums: &mut [f32], m: &[f32]) {
+    for row in m.chunks_exact(sums.len()) {
+        for (o, v) in sums.iter_mut().zip(row) {
             *o += v;
         }
     }
-    out
 }
 
 impl CustomOp3 for Fused {
@@ -98,16 +87,9 @@ impl CustomOp3 for Fused {
             contiguous(s3, l3)?,
         );
         let runs = each(parts(rows, MIN_ROWS), |r| {
-            forward(&x[r.start * d..r.end * d], w1, w2, (r.len(), d, hidden), r)
+            forward(&x[r.start * d..r.end * d], w1, w2, (d, hidden))
         });
-        let mut out = Vec::with_capacity(rows * d);
-        let mut saved = Vec::with_capacity(runs.len());
-        for (part, s) in runs {
-            out.extend_from_slice(&part);
-            saved.push(s);
-        }
-        *self.saved.lock().expect("not poisoned") = Some(saved);
-        Ok((CpuStorage::F32(out), Shape::from((rows, d))))
+        Ok((CpuStorage::F32(runs.concat()), Shape::from((rows, d))))
     }
 
     fn bwd(
@@ -120,19 +102,14 @@ impl CustomOp3 for Fused {
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let (rows, d) = x.dims2()?;
         let hidden = first.dim(1)?;
-        let Some(saved) = self.saved.lock().expect("not poisoned").take() else {
-            bail!("fused feed-forward: backward without its forward pass")
-        };
         let flat = |t: &Tensor| t.contiguous()?.flatten_all()?.to_vec1::<f32>();
         let (xs, w1, w2, dy) = (flat(x)?, flat(first)?, flat(second)?, flat(grad_res)?);
-        let grads = each(saved, |part| {
-            let r = part.rows.clone();
+        let grads = each(parts(rows, MIN_ROWS), |r| {
             backward(
                 &xs[r.start * d..r.end * d],
                 &w1,
                 &w2,
                 &dy[r.start * d..r.end * d],
-                part,
                 (d, hidden),
             )
         });
@@ -156,107 +133,95 @@ impl CustomOp3 for Fused {
     }
 }
 
-/// The forward pass over some rows `x` [rows, d]: their outputs and what their backward
-/// pass needs.
-fn forward(
-    x: &[f32],
-    w1: &[f32],
-    w2: &[f32],
-    (rows, d, hidden): (usize, usize, usize),
-    range: std::ops::Range<usize>,
-) -> (Vec<f32>, Saved) {
-    let mut pre = vec![0f32; rows * hidden];
-    gemm(
-        &mut pre,
-        hidden,
-        x,
-        false,
-        w1,
-        false,
-        (rows, d, hidden),
-        false,
-    );
-    add_rows(&mut pre, &w1[d * hidden..]);
-    let mut act = pre.clone();
-    map(&mut act, |z| z * sigmoid(z));
-    let mut out = vec![0f32; rows * d];
-    gemm(
-        &mut out,
-        d,
-        &act,
-        false,
-        w2,
-        false,
-        (rows, hidden, d),
-        false,
-    );
-    add_rows(&mut out, &w2[hidden * d..]);
-    (
-        out,
-        Saved {
-            rows: range,
-            pre,
-            act,
-        },
-    )
+/// A tile's hidden pre-activations `x · w1 + b1` into `pre` [rows, hidden].
+fn hidden_layer(pre: &mut [f32], x: &[f32], w1: &[f32], (rows, d, hidden): (usize, usize, usize)) {
+    gemm(pre, hidden, x, false, w1, false, (rows, d, hidden), false);
+    add_rows(pre, &w1[d * hidden..]);
 }
 
-/// The backward pass over some rows: their dx and their share of dW1 and dW2 (biases as
-/// the last rows).
+/// The forward pass over some rows `x` [rows, d], tile by tile: their outputs.
+fn forward(x: &[f32], w1: &[f32], w2: &[f32], (d, hidden): (usize, usize)) -> Vec<f32> {
+    let rows = x.len() / d;
+    let mut out = vec![0f32; rows * d];
+    let mut act = vec![0f32; TILE.min(rows) * hidden];
+    for (x, out) in x.chunks(TILE * d).zip(out.chunks_mut(TILE * d)) {
+        let n = x.len() / d;
+        let act = &mut act[..n * hidden];
+        hidden_layer(act, x, w1, (n, d, hidden));
+        map(act, |z| z * sigmoid(z));
+        gemm(out, d, act, false, w2, false, (n, hidden, d), false);
+        add_rows(out, &w2[hidden * d..]);
+    }
+    out
+}
+
+/// The backward pass over some rows, tile by tile: their dx and their share of dW1 and dW2
+/// (biases as the last rows).
 fn backward(
     xs: &[f32],
     w1: &[f32],
     w2: &[f32],
     dy: &[f32],
-    saved: Saved,
     (d, hidden): (usize, usize),
 ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
-    let rows = saved.rows.len();
-    let Saved { pre, act, .. } = saved;
-    // The second layer: its weights' and bias's gradients, and the hidden layer's.
-    let mut dw2 = vec![0f32; (hidden + 1) * d];
-    gemm(&mut dw2, d, &act, true, dy, false, (hidden, rows, d), false);
-    dw2[hidden * d..].copy_from_slice(&column_sums(dy, d));
-    let mut dz = vec![0f32; rows * hidden];
-    gemm(
-        &mut dz,
-        hidden,
-        dy,
-        false,
-        &w2[..hidden * d],
-        true,
-        (rows, d, hidden),
-        false,
-    );
-    // Through the swish: d/dz z·σ(z) = σ(z)·(1 + z·(1 − σ(z))).
-    zip_map(&mut dz, &pre, |g, z| {
-        let s = sigmoid(z);
-        g * s * (1.0 + z * (1.0 - s))
-    });
-    // The first layer.
-    let mut dw1 = vec![0f32; (d + 1) * hidden];
-    gemm(
-        &mut dw1,
-        hidden,
-        xs,
-        true,
-        &dz,
-        false,
-        (d, rows, hidden),
-        false,
-    );
-    dw1[d * hidden..].copy_from_slice(&column_sums(&dz, hidden));
+    let rows = xs.len() / d;
     let mut dx = vec![0f32; rows * d];
-    gemm(
-        &mut dx,
-        d,
-        &dz,
-        false,
-        &w1[..d * hidden],
-        true,
-        (rows, hidden, d),
-        false,
+    let mut dw1 = vec![0f32; (d + 1) * hidden];
+    let mut dw2 = vec![0f32; (hidden + 1) * d];
+    let tile = TILE.min(rows);
+    let (mut pre, mut act, mut dz) = (
+        vec![0f32; tile * hidden],
+        vec![0f32; tile * hidden],
+        vec![0f32; tile * hidden],
     );
+    for ((x, dy), dx) in xs
+        .chunks(TILE * d)
+        .zip(dy.chunks(TILE * d))
+        .zip(dx.chunks_mut(TILE * d))
+    {
+        let n = x.len() / d;
+        let (pre, act, dz) = (
+            &mut pre[..n * hidden],
+            &mut act[..n * hidden],
+            &mut dz[..n * hidden],
+        );
+        hidden_layer(pre, x, w1, (n, d, hidden));
+        act.copy_from_slice(pre);
+        map(act, |z| z * sigmoid(z));
+        // The second layer: its weights' and bias's gradients, and the hidden layer's.
+        let (dw2_kernel, db2) = dw2.split_at_mut(hidden * d);
+        gemm(dw2_kernel, d, act, true, dy, false, (hidden, n, d), true);
+        add_column_sums(db2, dy);
+        gemm(
+            dz,
+            hidden,
+            dy,
+            false,
+            &w2[..hidden * d],
+            true,
+            (n, d, hidden),
+            false,
+        );
+        // Through the swish: d/dz z·σ(z) = σ(z)·(1 + z·(1 − σ(z))).
+        zip_map(dz, pre, |g, z| {
+            let s = sigmoid(z);
+            g * s * (1.0 + z * (1.0 - s))
+        });
+        // The first layer.
+        let (dw1_kernel, db1) = dw1.split_at_mut(d * hidden);
+        gemm(dw1_kernel, hidden, x, true, dz, false, (d, n, hidden), true);
+        add_column_sums(db1, dz);
+        gemm(
+            dx,
+            d,
+            dz,
+            false,
+            &w1[..d * hidden],
+            true,
+            (n, hidden, d),
+            false,
+        );
+    }
     (dx, dw1, dw2)
 }
 
@@ -352,6 +317,20 @@ mod tests {
         crate::learn::cpu::set_cores(2);
         assert_eq!(parts(150, MIN_ROWS).len(), 2, "the rows are split");
         let c = case(150, 6, 12);
+        let (a, b) = (values(&c.out(fused)), values(&c.out(stepwise)));
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() < 1e-4, "{x} vs {y}");
+        }
+        crate::learn::cpu::check::same_gradients(
+            &["x", "w1", "b1", "w2", "b2"],
+            &c.grads(fused),
+            &c.grads(stepwise),
+        );
+    }
+
+    #[test]
+    fn rows_over_several_tiles_give_the_same_outputs_and_gradients() {
+        let c = case(2 * TILE + 37, 5, 16);
         let (a, b) = (values(&c.out(fused)), values(&c.out(stepwise)));
         for (x, y) in a.iter().zip(&b) {
             assert!((x - y).abs() < 1e-4, "{x} vs {y}");
