@@ -60,26 +60,29 @@ fn split(rows: usize, min: usize, threads: usize) -> Vec<std::ops::Range<usize>>
     (0..n).map(|k| rows * k / n..rows * (k + 1) / n).collect()
 }
 
-/// Runs `work` on each item on its own thread (the first on this one) and answers the
-/// results in order.
+/// Runs `work` on each item on a thread of its own and answers the results in order. The
+/// threads are the training pool's, started once: a thread started per op (four per step)
+/// cost more than the op's half of the work once the ops were fast, not least because each
+/// new thread builds the GEMM's packing buffers afresh.
 pub fn each<I: Send, T: Send>(items: Vec<I>, work: impl Fn(I) -> T + Sync) -> Vec<T> {
-    let mut items = items.into_iter();
-    let Some(first) = items.next() else {
-        return Vec::new();
-    };
-    if items.len() == 0 {
-        return vec![work(first)];
+    use rayon::prelude::*;
+    if items.len() <= 1 {
+        return items.into_iter().map(work).collect();
     }
-    std::thread::scope(|s| {
-        let work = &work;
-        let others: Vec<_> = items.map(|i| s.spawn(move || work(i))).collect();
-        let mut out = vec![work(first)];
-        out.extend(
-            others
-                .into_iter()
-                .map(|h| h.join().expect("a fused op's thread does not panic")),
-        );
-        out
+    let work = &work;
+    pool().install(|| items.into_par_iter().map(work).collect())
+}
+
+/// The training threads, as many as the machine has cores; separate from candle's (rayon's
+/// global pool, one thread unless `RAYON_NUM_THREADS` says otherwise).
+fn pool() -> &'static rayon::ThreadPool {
+    static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(std::thread::available_parallelism().map_or(1, |n| n.get()))
+            .thread_name(|i| format!("gazelab-train-{i}"))
+            .build()
+            .expect("the training threads start")
     })
 }
 
