@@ -60,7 +60,7 @@ fn export(network: &Network) -> Vec<u8> {
 fn frame(k: usize) -> Vec<f32> {
     (0..FEATURES)
         .map(|f| match f % 7 {
-            0 => ((k / 90 + f) % 3 != 0) as u8 as f32,
+            0 => !(k / 90 + f).is_multiple_of(3) as u8 as f32,
             1 => 1.0 + ((k * 37 + f) % 23) as f32 / 10.0,
             5 => -60.0 + ((f / 7) * 40) as f32,
             6 => ((k / 45) % 3) as f32,

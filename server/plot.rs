@@ -106,10 +106,11 @@ impl Heatmap {
         let (cell_w, cell_h) = (width / cols as f32, height / rows as f32);
         let mut counts = vec![0u32; cols * rows];
         for f in frames {
-            if let (Some(x), Some(y)) = (f.x, f.y) {
-                if (0.0..width).contains(&x) && (0.0..height).contains(&y) {
-                    counts[(y / cell_h) as usize * cols + (x / cell_w) as usize] += 1;
-                }
+            if let (Some(x), Some(y)) = (f.x, f.y)
+                && (0.0..width).contains(&x)
+                && (0.0..height).contains(&y)
+            {
+                counts[(y / cell_h) as usize * cols + (x / cell_w) as usize] += 1;
             }
         }
         let max_frames = counts.iter().copied().max().unwrap_or(0);

@@ -148,10 +148,9 @@ pub fn parse(text: &[u8]) -> Result<Recording, ParseError> {
                     x: f32::NAN,
                     y: f32::NAN,
                 });
-            } else if blinking {
-                if let Some(b) = block.blinks.iter_mut().rev().find(|b| b.eye == eye) {
-                    b.end = time;
-                }
+            } else if blinking && let Some(b) = block.blinks.iter_mut().rev().find(|b| b.eye == eye)
+            {
+                b.end = time;
             }
             in_blink[slot] = blinking;
         }

@@ -131,7 +131,7 @@ impl Loaded {
 
 fn whole_windows(windows: &[f32]) -> InferResult<usize> {
     let n = windows.len() / (WINDOW * FEATURES);
-    if n == 0 || windows.len() % (WINDOW * FEATURES) != 0 {
+    if n == 0 || !windows.len().is_multiple_of(WINDOW * FEATURES) {
         return Err(InferError::Model(format!(
             "{} values are not whole windows of {WINDOW}×{FEATURES}",
             windows.len()

@@ -87,7 +87,9 @@ fn pool() -> &'static rayon::ThreadPool {
 }
 
 /// tanh to within a few float32 ulps: Eigen's rational approximation (odd degree 13 over
-/// even degree 6, clamped where tanh rounds to ±1). It has no branch and no library call, so
+/// even degree 6, clamped where tanh rounds to ±1; the clamp of its build without fused
+/// multiply-add, as Rust compiles this). Below about −15.8 the sigmoid built on it is exactly
+/// 0: right for gates and swish, not for anything that takes its logarithm. It has no branch and no library call, so
 /// a loop of it vectorises; libm's `tanhf`, called per element, was the largest part of the
 /// LSTM's step (five of these per unit and time step).
 #[inline(always)]
@@ -231,7 +233,8 @@ mod tests {
             let s = (sigmoid(x) - (1.0 / (1.0 + (-(x as f64)).exp())) as f32).abs();
             worst = (worst.0.max(t), worst.1.max(s));
         }
-        assert!(worst.0 < 3e-7 && worst.1 < 3e-7, "{worst:?}");
+        // Float32's own rounding near ±1 is 6·10⁻⁸; the approximation's worst is 3·10⁻⁷.
+        assert!(worst.0 < 4e-7 && worst.1 < 4e-7, "{worst:?}");
         assert_eq!((tanh(1e30), tanh(-1e30), tanh(0.0)), (1.0, -1.0, 0.0));
         let mut xs: Vec<f32> = (0..37).map(|k| k as f32 / 4.0 - 4.0).collect();
         let expected: Vec<f32> = xs.iter().map(|&x| sigmoid(x)).collect();

@@ -330,14 +330,25 @@ mod tests {
 
     #[test]
     fn rows_over_several_tiles_give_the_same_outputs_and_gradients() {
-        let c = case(2 * TILE + 37, 5, 16);
-        let (a, b) = (values(&c.out(fused)), values(&c.out(stepwise)));
-        for (x, y) in a.iter().zip(&b) {
+        // One part's passes called directly, so the tiles are tested whatever the thread
+        // count: two whole tiles and a partial one.
+        let (rows, d, hidden) = (2 * TILE + 37, 5, 16);
+        let c = case(rows, d, hidden);
+        let v: Vec<Vec<f32>> = c.vars.iter().map(|v| values(v.as_tensor())).collect();
+        let (w1, w2) = ([&v[1][..], &v[2]].concat(), [&v[3][..], &v[4]].concat());
+        let out = forward(&v[0], &w1, &w2, (d, hidden));
+        for (x, y) in out.iter().zip(&values(&c.out(stepwise))) {
             assert!((x - y).abs() < 1e-4, "{x} vs {y}");
         }
+        // The loss is sum(out · r), so the outputs' gradient is r.
+        let (dx, dw1, dw2) = backward(&v[0], &w1, &w2, &values(&c.r), (d, hidden));
+        let split = |g: Vec<f32>, at: usize| vec![g[..at].to_vec(), g[at..].to_vec()];
+        let mut tiled = vec![dx];
+        tiled.extend(split(dw1, d * hidden));
+        tiled.extend(split(dw2, hidden * d));
         crate::learn::cpu::check::same_gradients(
             &["x", "w1", "b1", "w2", "b2"],
-            &c.grads(fused),
+            &tiled,
             &c.grads(stepwise),
         );
     }

@@ -592,7 +592,7 @@ pub fn cross_validate(
 ) -> Result<Trained, TrainError> {
     config.validate().map_err(TrainError::Invalid)?;
     let kept: Vec<usize> = (0..samples.len())
-        .filter(|&i| samples.start[i] as usize % config.window_step == 0)
+        .filter(|&i| (samples.start[i] as usize).is_multiple_of(config.window_step))
         .collect();
     let with_windows: std::collections::HashSet<&str> = kept
         .iter()

@@ -129,10 +129,10 @@ pub fn parse_reader(input: impl std::io::BufRead) -> Result<Vec<CvatTrack>, Cvat
                 attribute = attr(e, "name");
             }
             _ if depth_in_track == 1 => {
-                if let Some(t) = tracks.last_mut() {
-                    if name != "attribute" {
-                        t.other_shapes += 1;
-                    }
+                if let Some(t) = tracks.last_mut()
+                    && name != "attribute"
+                {
+                    t.other_shapes += 1;
                 }
             }
             _ => {}
@@ -332,10 +332,10 @@ pub fn import(cvat: &[CvatTrack], mapping: &BTreeMap<String, String>) -> Importe
                 }
             })
             .collect();
-        if let Slot::Body(person) = slot {
-            if let Some(s) = states_of(person, &t.keyframes) {
-                states.push(s);
-            }
+        if let Slot::Body(person) = slot
+            && let Some(s) = states_of(person, &t.keyframes)
+        {
+            states.push(s);
         }
         by_slot.insert(
             slot,

@@ -152,10 +152,10 @@ impl Blobs {
         if let Some(path) = self.kept_path(name) {
             let _ = fs::remove_file(path).await;
         }
-        if let Some(bucket) = &self.bucket {
-            if let Err(err) = bucket.forget_kept(name).await {
-                tracing::warn!(%name, %err, "could not remove a kept upload");
-            }
+        if let Some(bucket) = &self.bucket
+            && let Err(err) = bucket.forget_kept(name).await
+        {
+            tracing::warn!(%name, %err, "could not remove a kept upload");
         }
     }
 

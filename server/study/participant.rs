@@ -120,10 +120,10 @@ impl ParticipantDraft {
                 "must be 1–32 letters, digits, '-', '_' or '.' (a pseudonym, not a name)",
             ));
         }
-        if let Some(age) = self.age_years {
-            if !(0..=120).contains(&age) {
-                return Err(Invalid::new("age_years", "must be between 0 and 120"));
-            }
+        if let Some(age) = self.age_years
+            && !(0..=120).contains(&age)
+        {
+            return Err(Invalid::new("age_years", "must be between 0 and 120"));
         }
         Ok(ParticipantDraft {
             code: code.to_owned(),

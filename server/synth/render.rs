@@ -240,7 +240,7 @@ fn figure(c: &mut Canvas, pose: &Pose, style: Style, person: usize, frame: u32) 
             [30, 30, 30],
         );
     }
-    let open = pose.speaking && (frame / 4) % 2 == 0;
+    let open = pose.speaking && (frame / 4).is_multiple_of(2);
     c.ellipse(
         cx,
         head_cy + head_r * 0.55,

@@ -267,13 +267,12 @@ async fn the_report_page_and_a_scanpath_open_in_the_browser() {
         if let Some(pct) = shown
             .strip_suffix("\u{a0}%")
             .or_else(|| shown.split_whitespace().next())
+            && let Ok(pct) = pct.trim().parse::<f64>()
         {
-            if let Ok(pct) = pct.trim().parse::<f64>() {
-                assert!(
-                    (r[2].as_f64().unwrap() - pct.min(100.0)).abs() < 0.06,
-                    "{r}"
-                );
-            }
+            assert!(
+                (r[2].as_f64().unwrap() - pct.min(100.0)).abs() < 0.06,
+                "{r}"
+            );
         }
     }
     let href = element(&c, "#area-csv")
