@@ -8,40 +8,26 @@ on the last line of stdout. Run by benches/train.rs.
   torch_train.py cv DIR --labels 5 --model lstm|transformer [--epochs 10] [--step 1]
                  [--folds 6] [--seed 1]
 """
-import argparse
 import json
-import math
 import os
 import resource
 import sys
 import time
 
 # The thread pools are sized when torch is imported: set them from the command line first.
-_threads = "1"
-if "--threads" in sys.argv[:-1]:
-    _threads = sys.argv[sys.argv.index("--threads") + 1]
+_threads = sys.argv[sys.argv.index("--threads") + 1] if "--threads" in sys.argv[:-1] else "1"
 os.environ["OMP_NUM_THREADS"] = _threads
 os.environ["MKL_NUM_THREADS"] = _threads
 os.environ["CUDA_VISIBLE_DEVICES"] = ""
 
-import numpy as np  # noqa: E402
+from train_protocol import FEATURES, PARAMETERS, WINDOW, arguments, folds, summary  # noqa: E402
+from train_protocol import throughput_data, top_k  # noqa: E402
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
 from torch.nn import functional as F  # noqa: E402
 
 torch.set_num_threads(int(_threads))
 torch.set_num_interop_threads(1)
-
-WINDOW, FEATURES = 30, 28
-
-# Keras's counts for the paper's models (trainable parameters): a different count means a
-# different model.
-PARAMETERS = {
-    ("lstm", 5): 57_157,
-    ("lstm", 13): 57_677,
-    ("transformer", 5): 65_961,
-    ("transformer", 13): 66_193,
-}
 
 
 def glorot(linear):
@@ -132,29 +118,6 @@ def build_model(kind, labels):
     return model, torch.optim.Adam(trainable, lr=1e-3, eps=1e-7), count
 
 
-def load(directory, labels):
-    name = "x.npy" if os.path.exists(os.path.join(directory, "x.npy")) else "X.npy"
-    x = np.load(os.path.join(directory, name)).astype(np.float32, copy=False)
-    y = np.load(os.path.join(directory, "y.npy")).astype(np.int64)
-    raw = np.load(os.path.join(directory, "groups.npy"), allow_pickle=True)
-    groups = np.array([g.decode() if isinstance(g, bytes) else str(g) for g in raw.tolist()])
-    if x.ndim != 3 or x.shape[1:] != (WINDOW, FEATURES):
-        sys.exit(f"{name} is {x.shape}, not n x {WINDOW} x {FEATURES}")
-    if not len(x) == len(y) == len(groups):
-        sys.exit(f"{len(x)} windows, {len(y)} labels and {len(groups)} participant codes")
-    if len(y) and (y.min() < 0 or y.max() >= labels):
-        sys.exit(f"labels run from {y.min()} to {y.max()}; --labels is {labels}")
-    return x, y, groups
-
-
-def standardise(x, rows):
-    """Per-feature mean and population SD of the rows' windows over all steps; SD 0 is 1."""
-    flat = x[rows].reshape(-1, FEATURES).astype(np.float64)
-    mean, sd = flat.mean(axis=0), flat.std(axis=0)
-    sd[sd <= 1e-9] = 1.0
-    return ((x - mean) / sd).astype(np.float32)
-
-
 def epoch(model, optimiser, xs, ys, batch, generator):
     """One shuffled pass of Adam steps over the windows."""
     model.train()
@@ -171,17 +134,8 @@ def predict(model, xs):
     return torch.cat([F.softmax(model(b), dim=1) for b in xs.split(256)]).numpy()
 
 
-def top_k(probabilities, y, k):
-    best = np.argsort(-probabilities, axis=1, kind="stable")[:, :k]
-    return float((best == y[:, None]).any(axis=1).mean())
-
-
 def throughput(args):
-    x, y, groups = load(args.dir, args.labels)
-    people = np.unique(groups)
-    train = ~np.isin(groups, people[::6])
-    xs = torch.from_numpy(standardise(x, np.arange(len(x)))[train])
-    ys = torch.from_numpy(y[train])
+    xs, ys = (torch.from_numpy(a) for a in throughput_data(args))
     torch.manual_seed(1)
     model, optimiser, count = build_model(args.model, args.labels)
     generator = torch.Generator().manual_seed(1)
@@ -206,28 +160,11 @@ def throughput(args):
 
 
 def cross_validate(args):
-    x, y, groups = load(args.dir, args.labels)
-    start_path = os.path.join(args.dir, "start.npy")
-    start = np.load(start_path) if os.path.exists(start_path) else np.arange(len(x))
-    kept = np.flatnonzero(start % args.step == 0)
-    x, y, groups = x[kept], y[kept], groups[kept]
-    rng = np.random.default_rng(args.seed)
-    people = np.unique(groups)
-    if len(people) < args.folds:
-        sys.exit(f"{args.folds} folds need {args.folds} participants; there are {len(people)}")
-    rng.shuffle(people)
-    fold_of = {p: j % args.folds for j, p in enumerate(people)}
-    fold = np.array([fold_of[g] for g in groups])
     started = time.perf_counter()
-    folds, parameters = [], None
-    for f in range(args.folds):
-        others = np.array(sorted(p for p in people if fold_of[p] != f))
-        rng.shuffle(others)
-        held = min(max(math.floor(len(others) * 0.15 + 0.5), 1), len(others) - 1)
-        validation = (fold != f) & np.isin(groups, others[:held])
-        train = (fold != f) & ~validation
-        test = fold == f
-        xs = torch.from_numpy(standardise(x, np.flatnonzero(train)))
+    done, parameters, windows = [], None, 0
+    for f, x, y, train, validation, test in folds(args):
+        windows = len(y)
+        xs = torch.from_numpy(x)
         torch.manual_seed(args.seed + f)
         generator = torch.Generator().manual_seed(args.seed + f)
         model, optimiser, parameters = build_model(args.model, args.labels)
@@ -245,17 +182,14 @@ def cross_validate(args):
                 break
         model.load_state_dict(best_state)
         probabilities = predict(model, xs[test])
-        folds.append(
+        done.append(
             {"top": [top_k(probabilities, y[test], k) for k in (1, 2, 3)], "epochs": epochs}
         )
-    tops = np.array([fold["top"] for fold in folds])
     return {
         "mode": "cv",
         "model": args.model,
-        "folds": folds,
-        "top_mean": tops.mean(axis=0).tolist(),
-        "top_sd": tops.std(axis=0, ddof=1).tolist(),
-        "windows": int(len(kept)),
+        **summary(done),
+        "windows": windows,
         "seconds": time.perf_counter() - started,
         "parameters": parameters,
         "torch": torch.__version__,
@@ -263,27 +197,7 @@ def cross_validate(args):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    modes = parser.add_subparsers(dest="mode", required=True)
-    for name in ("throughput", "cv"):
-        mode = modes.add_parser(name)
-        mode.add_argument("dir")
-        mode.add_argument("--labels", type=int, required=True)
-        mode.add_argument("--model", choices=("lstm", "transformer"), required=True)
-    modes.choices["throughput"].add_argument("--batch", type=int, default=20)
-    modes.choices["throughput"].add_argument("--threads", type=int, default=1)
-    cv = modes.choices["cv"]
-    cv.add_argument("--epochs", type=int, default=10)
-    cv.add_argument("--step", type=int, default=1)
-    cv.add_argument("--folds", type=int, default=6)
-    cv.add_argument("--seed", type=int, default=1)
-    args = parser.parse_args()
-    if min(getattr(args, "batch", 1), getattr(args, "epochs", 1), getattr(args, "step", 1)) < 1:
-        parser.error("--batch, --epochs and --step must be at least 1")
-    if getattr(args, "threads", 1) < 1:
-        parser.error("--threads must be at least 1")
-    if args.mode == "cv" and args.folds < 2:
-        parser.error("--folds must be at least 2")
+    args = arguments(__doc__.split("\n")[0])
     report = throughput(args) if args.mode == "throughput" else cross_validate(args)
     print(json.dumps(report), flush=True)
 
