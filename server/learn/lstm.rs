@@ -68,6 +68,8 @@ struct Saved {
     rows: std::ops::Range<usize>,
     gates: Vec<f32>,
     cells: Vec<f32>,
+    /// tanh of the cell states, which the backward pass needs again.
+    tanh_cells: Vec<f32>,
 }
 
 /// The batch's rows are independent through time, so the forward and backward passes run
@@ -112,6 +114,7 @@ impl Fused {
         );
         let mut hs = vec![0f32; batch * steps * h];
         let mut cells = vec![0f32; batch * steps * h];
+        let mut tanh_cells = vec![0f32; batch * steps * h];
         let mut prev_h = vec![0f32; batch * h];
         for t in 0..steps {
             if t > 0 {
@@ -150,6 +153,7 @@ impl Fused {
                 let out = &mut hs[at * h..(at + 1) * h];
                 out.copy_from_slice(c);
                 map(out, tanh);
+                tanh_cells[at * h..(at + 1) * h].copy_from_slice(out);
                 zip_map(out, o, |tc, o| o * tc);
                 prev_h[n * h..(n + 1) * h].copy_from_slice(out);
             }
@@ -160,6 +164,7 @@ impl Fused {
                 rows: 0..batch,
                 gates,
                 cells,
+                tanh_cells,
             },
         )
     }
@@ -279,20 +284,21 @@ impl Fused {
         let g4 = 4 * h;
         let batch = saved.rows.len();
         let Saved {
-            mut gates, cells, ..
+            mut gates,
+            cells,
+            tanh_cells,
+            ..
         } = saved;
         let recurrent = &w[d * g4..];
         // Walk back through time; `gates` becomes the pre-activation gradients in place.
         let mut dc_next = vec![0f32; batch * h];
         let mut dh_next = vec![0f32; batch * h];
         let mut step_rows = vec![0f32; batch * g4];
-        let mut tanh_c = vec![0f32; h];
         for t in (0..steps).rev() {
             for n in 0..batch {
                 let at = n * steps + t;
                 let g = &mut gates[at * g4..(at + 1) * g4];
-                tanh_c.copy_from_slice(&cells[at * h..(at + 1) * h]);
-                map(&mut tanh_c, tanh);
+                let tanh_c = &tanh_cells[at * h..(at + 1) * h];
                 for j in 0..h {
                     let (i, f, c_in, o) = (g[j], g[h + j], g[2 * h + j], g[3 * h + j]);
                     let before = if t > 0 { cells[(at - 1) * h + j] } else { 0.0 };
