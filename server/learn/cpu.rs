@@ -117,6 +117,27 @@ pub fn sigmoid(v: f32) -> f32 {
     0.5 + 0.5 * tanh(0.5 * v)
 }
 
+/// e^x to about one float32 ulp, branch-free so that a loop of it vectorises (Cephes'
+/// `expf`: x = n·ln 2 + r with |r| ≤ ln 2 / 2, e^r by a degree-7 polynomial, 2^n put into
+/// the exponent bits). The softmax takes 1,800 of these per window; libm's, called per
+/// element, would be a tenth of the Transformer's step. Clamped to float32's normal range:
+/// below about −87.3 it gives 2⁻¹²⁶ rather than a subnormal or 0.
+#[inline(always)]
+pub fn exp(x: f32) -> f32 {
+    let x = x.clamp(-87.3, 88.7);
+    let n = (x * std::f32::consts::LOG2_E + 0.5).floor();
+    // ln 2 in two parts, so that n · ln 2 is exact in its first.
+    let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
+    let mut p = 1.987_569_1e-4_f32;
+    p = p * r + 1.398_199_9e-3;
+    p = p * r + 8.333_452e-3;
+    p = p * r + 4.166_579_6e-2;
+    p = p * r + 1.666_666_5e-1;
+    p = p * r + 5.000_000_1e-1;
+    let e = p * r * r + r + 1.0;
+    e * f32::from_bits(((n as i32 + 127) as u32) << 23)
+}
+
 /// Applies `f` to every element, vectorised with the widest instructions the CPU has
 /// (AVX2 where there is, else the baseline SSE2).
 #[inline(always)]
@@ -166,10 +187,55 @@ pub fn gemm(
     (m, k, n): (usize, usize, usize),
     accumulate: bool,
 ) {
-    assert!(a.len() >= m * k && b.len() >= k * n);
+    let (a, b) = (View::dense(a, k, a_t, m), View::dense(b, n, b_t, k));
+    gemm_view(dst, dst_row, a, b, (m, k, n), accumulate, 1.0);
+}
+
+/// A matrix inside a slice: element (i, j) at `i · row + j · col`.
+#[derive(Clone, Copy)]
+pub struct View<'a> {
+    pub data: &'a [f32],
+    pub row: usize,
+    pub col: usize,
+}
+
+impl<'a> View<'a> {
+    /// A row-major matrix `cols` wide, or (`transposed`) the transpose of one `rows` wide.
+    pub fn dense(data: &'a [f32], cols: usize, transposed: bool, rows: usize) -> View<'a> {
+        if transposed {
+            View {
+                data,
+                row: 1,
+                col: rows,
+            }
+        } else {
+            View {
+                data,
+                row: cols,
+                col: 1,
+            }
+        }
+    }
+
+    /// Whether every element of an `rows` × `cols` matrix lies in the slice.
+    fn holds(&self, rows: usize, cols: usize) -> bool {
+        rows == 0 || cols == 0 || (rows - 1) * self.row + (cols - 1) * self.col < self.data.len()
+    }
+}
+
+/// `dst (m×n) = [dst +] scale · a (m×k) · b (k×n)` for matrices anywhere in their slices
+/// (the attention's heads are column blocks of one wide matrix).
+pub fn gemm_view(
+    dst: &mut [f32],
+    dst_row: usize,
+    a: View,
+    b: View,
+    (m, k, n): (usize, usize, usize),
+    accumulate: bool,
+    scale: f32,
+) {
+    assert!(a.holds(m, k) && b.holds(k, n));
     assert!(m == 0 || dst.len() >= (m - 1) * dst_row + n);
-    let (a_cs, a_rs) = if a_t { (m, 1) } else { (1, k) };
-    let (b_cs, b_rs) = if b_t { (k, 1) } else { (1, n) };
     // SAFETY: the asserts above keep every index the strides reach inside the slices, and
     // `dst` does not alias `a` or `b` (it is borrowed mutably).
     unsafe {
@@ -181,20 +247,45 @@ pub fn gemm(
             1,
             dst_row as isize,
             accumulate,
-            a.as_ptr(),
-            a_cs as isize,
-            a_rs as isize,
-            b.as_ptr(),
-            b_cs as isize,
-            b_rs as isize,
+            a.data.as_ptr(),
+            a.col as isize,
+            a.row as isize,
+            b.data.as_ptr(),
+            b.col as isize,
+            b.row as isize,
             1.0,
-            1.0,
+            scale,
             false,
             false,
             false,
             // One thread per GEMM: the fused ops split their batch over threads instead.
             gemm::Parallelism::None,
         );
+    }
+}
+
+/// Adds `bias` to every row of `m` (rows × bias.len()).
+pub fn add_rows(m: &mut [f32], bias: &[f32]) {
+    for row in m.chunks_exact_mut(bias.len()) {
+        for (v, b) in row.iter_mut().zip(bias) {
+            *v += b;
+        }
+    }
+}
+
+/// Adds the column sums of `m` (rows × width) to `sums`: a bias's gradient.
+pub fn add_column_sums(sums: &mut [f32], m: &[f32]) {
+    for row in m.chunks_exact(sums.len()) {
+        for (o, v) in sums.iter_mut().zip(row) {
+            *o += v;
+        }
+    }
+}
+
+/// Adds `b` into `a` element by element (the parts' weight gradients into their sum).
+pub fn add_into(a: &mut [f32], b: &[f32]) {
+    for (s, v) in a.iter_mut().zip(b) {
+        *s += v;
     }
 }
 
@@ -240,6 +331,23 @@ mod tests {
         let expected: Vec<f32> = xs.iter().map(|&x| sigmoid(x)).collect();
         map(&mut xs, sigmoid);
         assert_eq!(xs, expected, "the vectorised loop computes the same");
+    }
+
+    #[test]
+    fn exp_agrees_with_the_library_function_to_float_precision() {
+        let mut worst = 0f64;
+        for k in -87_000..=88_000 {
+            let x = k as f32 / 1000.0;
+            let exact = (x as f64).exp();
+            worst = worst.max((f64::from(exp(x)) - exact).abs() / exact);
+        }
+        // float32's own rounding is 6·10⁻⁸ of the value.
+        assert!(worst < 3e-7, "relative error up to {worst:e}");
+        assert_eq!(exp(0.0), 1.0);
+        assert!(
+            exp(-1e30) > 0.0 && exp(-1e30) < 1e-37,
+            "no 0 and no NaN far below"
+        );
     }
 }
 

@@ -11,7 +11,9 @@
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor, bail};
 
-use super::cpu::{contiguous, each, gemm, map, parts, sigmoid, zip_map};
+use super::cpu::{
+    add_column_sums, add_into, add_rows, contiguous, each, gemm, map, parts, sigmoid, zip_map,
+};
 
 /// The fewest rows (window steps) worth a thread of their own.
 const MIN_ROWS: usize = 64;
@@ -40,24 +42,6 @@ pub fn stepwise(x: &Tensor, w1: &Tensor, b1: &Tensor, w2: &Tensor, b2: &Tensor) 
 /// Rows are independent, so both passes run each part of them on its own thread
 /// ([`parts`]); the weight gradients are the parts' sums.
 struct Fused;
-
-/// Adds `bias` to every row of `m` (rows × bias.len()).
-fn add_rows(m: &mut [f32], bias: &[f32]) {
-    for row in m.chunks_exact_mut(bias.len()) {
-        for (v, b) in row.iter_mut().zip(bias) {
-            *v += b;
-        }
-    }
-}
-
-/// Adds the column sums of `m` (rows × width) to `sums`: a bias's gradient.
-fn add_column_sums(sums: &mut [f32], m: &[f32]) {
-    for row in m.chunks_exact(sums.len()) {
-        for (o, v) in sums.iter_mut().zip(row) {
-            *o += v;
-        }
-    }
-}
 
 impl CustomOp3 for Fused {
     fn name(&self) -> &'static str {
@@ -117,12 +101,8 @@ impl CustomOp3 for Fused {
         let (mut dw1, mut dw2) = (vec![0f32; (d + 1) * hidden], vec![0f32; (hidden + 1) * d]);
         for (pdx, pdw1, pdw2) in grads {
             dx.extend_from_slice(&pdx);
-            for (s, v) in dw1.iter_mut().zip(&pdw1) {
-                *s += v;
-            }
-            for (s, v) in dw2.iter_mut().zip(&pdw2) {
-                *s += v;
-            }
+            add_into(&mut dw1, &pdw1);
+            add_into(&mut dw2, &pdw2);
         }
         let dev = x.device();
         Ok((

@@ -13,7 +13,7 @@ use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Tensor, bail};
 
-use super::cpu::{contiguous, each, gemm, map, parts, sigmoid, tanh, zip_map};
+use super::cpu::{add_into, contiguous, each, gemm, map, parts, sigmoid, tanh, zip_map};
 
 /// The fewest batch rows worth a thread of their own: below, starting it costs more than it
 /// saves.
@@ -251,12 +251,8 @@ impl CustomOp3 for Fused {
         let (mut dw, mut db) = (vec![0f32; (d + h) * g4], vec![0f32; g4]);
         for (pdx, pdw, pdb) in parts {
             dx.extend_from_slice(&pdx);
-            for (s, v) in dw.iter_mut().zip(&pdw) {
-                *s += v;
-            }
-            for (s, v) in db.iter_mut().zip(&pdb) {
-                *s += v;
-            }
+            add_into(&mut dw, &pdw);
+            add_into(&mut db, &pdb);
         }
         let dev = x.device();
         Ok((

@@ -220,7 +220,7 @@ pub struct Layers {
 
 /// `x · kernel + bias` over the last dimension. A 3-D input is flattened to one GEMM:
 /// `broadcast_matmul` would copy the kernel per window and sum its gradient back over them.
-fn dense(p: &Params, name: &str, x: &Tensor) -> Result<Tensor> {
+fn dense_layer(p: &Params, name: &str, x: &Tensor) -> Result<Tensor> {
     let (kernel, bias) = (
         p.get(&format!("{name}.kernel")),
         p.get(&format!("{name}.bias")),
@@ -300,47 +300,44 @@ impl Layers {
         };
         let second = layer("lstm2", &layer("lstm1", x)?)?;
         let last = second.dim(1)? - 1;
-        dense(p, "out", &second.narrow(1, last, 1)?.squeeze(1)?)
+        dense_layer(p, "out", &second.narrow(1, last, 1)?.squeeze(1)?)
     }
 
     fn transformer(&self, x: &Tensor) -> Result<Tensor> {
         let p = &self.params;
         let (batch, steps, _) = x.dims3()?;
         let x = x.broadcast_add(p.get("position"))?;
-        let ln = |name: &str, t: &Tensor| {
-            candle_nn::ops::layer_norm_slow(
-                t,
-                p.get(&format!("{name}.gamma")),
-                p.get(&format!("{name}.beta")),
-                1e-6,
-            )
+        let dense = |name: &str| {
+            [
+                p.get(&format!("{name}.kernel")),
+                p.get(&format!("{name}.bias")),
+            ]
         };
-        let normed = ln("ln1", &x)?;
         // Multi-head attention with key_dim 28 per head (not d_model / heads).
-        let heads = |w: &str| -> Result<Tensor> {
-            dense(p, &format!("attention.{w}"), &normed)?
-                .reshape((batch, steps, HEADS, KEY_DIM))?
-                .transpose(1, 2)?
-                .contiguous()
+        let attention = super::attention::Weights {
+            gamma: p.get("ln1.gamma"),
+            beta: p.get("ln1.beta"),
+            query: dense("attention.query"),
+            key: dense("attention.key"),
+            value: dense("attention.value"),
+            output: dense("attention.output"),
         };
-        let (q, k, v) = (heads("query")?, heads("key")?, heads("value")?);
-        let scores = (q.matmul(&k.transpose(2, 3)?.contiguous()?)? / (KEY_DIM as f64).sqrt())?;
-        let weights = candle_nn::ops::softmax(&scores, D::Minus1)?;
-        let attended = weights
-            .matmul(&v)?
-            .transpose(1, 2)?
-            .contiguous()?
-            .reshape((batch, steps, HEADS * KEY_DIM))?;
-        let x = x.add(&dense(p, "attention.output", &attended)?)?;
+        let x = super::attention::fused(&x, &attention, HEADS, KEY_DIM)?;
+        let normed = candle_nn::ops::layer_norm_slow(
+            &x,
+            p.get("ln2.gamma"),
+            p.get("ln2.beta"),
+            super::norm::EPSILON,
+        )?;
         let ff = super::feedforward::fused(
-            &ln("ln2", &x)?.reshape((batch * steps, FEATURES))?,
+            &normed.reshape((batch * steps, FEATURES))?,
             p.get("ff1.kernel"),
             p.get("ff1.bias"),
             p.get("ff2.kernel"),
             p.get("ff2.bias"),
         )?;
         let x = x.add(&ff.reshape((batch, steps, FEATURES))?)?;
-        dense(p, "out", &x.max(1)?)
+        dense_layer(p, "out", &x.max(1)?)
     }
 }
 
