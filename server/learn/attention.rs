@@ -14,7 +14,7 @@ use std::sync::Mutex;
 use candle_core::{CpuStorage, CustomOp3, D, Layout, Result, Shape, Tensor, bail};
 
 use super::cpu::{
-    View, add_column_sums, add_into, add_rows, contiguous, each, exp, gemm, gemm_view, parts,
+    View, add_column_sums, add_into, add_rows, contiguous, each, exp, gemm, gemm_view, map, parts,
 };
 use super::norm;
 
@@ -67,7 +67,7 @@ pub fn fused(x: &Tensor, w: &Weights, heads: usize, key_dim: usize) -> Result<Te
 /// The same sublayer op by op.
 pub fn stepwise(x: &Tensor, w: &Weights, heads: usize, key_dim: usize) -> Result<Tensor> {
     let (batch, steps, d) = x.dims3()?;
-    let normed = candle_nn::ops::layer_norm_slow(x, w.gamma, w.beta, norm::EPSILON)?;
+    let normed = norm::stepwise(x, w.gamma, w.beta)?;
     let flat = normed.reshape((batch * steps, d))?;
     let project = |[kernel, bias]: [&Tensor; 2]| -> Result<Tensor> {
         flat.matmul(kernel)?
@@ -220,12 +220,8 @@ fn head_transposed(data: &[f32], row: usize) -> View<'_> {
 /// A row of scores into its softmax, in place.
 fn softmax(row: &mut [f32]) {
     let max = row.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
-    let mut sum = 0.0;
-    for v in row.iter_mut() {
-        *v = exp(*v - max);
-        sum += *v;
-    }
-    let inv = 1.0 / sum;
+    map(row, |v| exp(v - max));
+    let inv = 1.0 / row.iter().sum::<f32>();
     row.iter_mut().for_each(|v| *v *= inv);
 }
 

@@ -156,6 +156,24 @@ fn map_avx2(xs: &mut [f32], f: impl Fn(f32) -> f32 + Copy) {
     xs.iter_mut().for_each(|x| *x = f(*x));
 }
 
+/// `f` of every element of `a` into the pair (`a`, `b`): two results of one computation,
+/// vectorised as [`map`].
+#[inline(always)]
+pub fn map_into(a: &mut [f32], b: &mut [f32], f: impl Fn(f32) -> (f32, f32) + Copy) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, checked just above.
+        return unsafe { map_into_avx2(a, b, f) };
+    }
+    a.iter_mut().zip(b).for_each(|(x, y)| (*x, *y) = f(*x));
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn map_into_avx2(a: &mut [f32], b: &mut [f32], f: impl Fn(f32) -> (f32, f32) + Copy) {
+    a.iter_mut().zip(b).for_each(|(x, y)| (*x, *y) = f(*x));
+}
+
 /// `f(a, b)` of every pair into `a`, vectorised as [`map`].
 #[inline(always)]
 pub fn zip_map(a: &mut [f32], b: &[f32], f: impl Fn(f32, f32) -> f32 + Copy) {

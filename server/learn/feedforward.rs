@@ -12,7 +12,8 @@
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor, bail};
 
 use super::cpu::{
-    add_column_sums, add_into, add_rows, contiguous, each, gemm, map, parts, sigmoid, zip_map,
+    add_column_sums, add_into, add_rows, contiguous, each, gemm, map, map_into, parts, sigmoid,
+    zip_map,
 };
 
 /// The fewest rows (window steps) worth a thread of their own.
@@ -166,8 +167,12 @@ fn backward(
             &mut dz[..n * hidden],
         );
         hidden_layer(pre, x, w1, (n, d, hidden));
-        act.copy_from_slice(pre);
-        map(act, |z| z * sigmoid(z));
+        // One sigmoid per unit for both the activation z·σ(z) and, in `pre`, its
+        // derivative σ(z)·(1 + z·(1 − σ(z))).
+        map_into(pre, act, |z| {
+            let s = sigmoid(z);
+            (s * (1.0 + z * (1.0 - s)), z * s)
+        });
         // The second layer: its weights' and bias's gradients, and the hidden layer's.
         let (dw2_kernel, db2) = dw2.split_at_mut(hidden * d);
         gemm(dw2_kernel, d, act, true, dy, false, (hidden, n, d), true);
@@ -182,11 +187,8 @@ fn backward(
             (n, d, hidden),
             false,
         );
-        // Through the swish: d/dz z·σ(z) = σ(z)·(1 + z·(1 − σ(z))).
-        zip_map(dz, pre, |g, z| {
-            let s = sigmoid(z);
-            g * s * (1.0 + z * (1.0 - s))
-        });
+        // Through the swish.
+        zip_map(dz, pre, |g, slope| g * slope);
         // The first layer.
         let (dw1_kernel, db1) = dw1.split_at_mut(d * hidden);
         gemm(dw1_kernel, hidden, x, true, dz, false, (d, n, hidden), true);

@@ -323,12 +323,7 @@ impl Layers {
             output: dense("attention.output"),
         };
         let x = super::attention::fused(&x, &attention, HEADS, KEY_DIM)?;
-        let normed = candle_nn::ops::layer_norm_slow(
-            &x,
-            p.get("ln2.gamma"),
-            p.get("ln2.beta"),
-            super::norm::EPSILON,
-        )?;
+        let normed = super::norm::fused(&x, p.get("ln2.gamma"), p.get("ln2.beta"))?;
         let ff = super::feedforward::fused(
             &normed.reshape((batch * steps, FEATURES))?,
             p.get("ff1.kernel"),
