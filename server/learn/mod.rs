@@ -1,6 +1,7 @@
 //! Learning where people look: training sets cut from scene features and gaze labels, and
 //! (next) the paper's models. Pure.
 
+pub mod adam;
 pub mod attention;
 pub mod cpu;
 pub mod dataset;

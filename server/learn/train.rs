@@ -13,7 +13,6 @@
 use std::collections::{BTreeMap, HashMap};
 
 use candle_core::{Device, Tensor};
-use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -488,17 +487,8 @@ impl Run<'_> {
             config.seed + fold as u64 - 1,
             &dev,
         )?;
-        let mut opt = AdamW::new(
-            model.params.all(),
-            ParamsAdamW {
-                lr: config.learning_rate,
-                beta1: 0.9,
-                beta2: 0.999,
-                // Keras's epsilon.
-                eps: 1e-7,
-                weight_decay: 0.0,
-            },
-        )?;
+        // Keras's Adam: β₁ 0.9, β₂ 0.999, ε 1e-7.
+        let mut opt = super::adam::Adam::new(model.params.all(), config.learning_rate);
         let (mut best, mut best_epoch, mut best_weights) = (-1.0, 0, model.params.snapshot()?);
         let mut order = train.to_vec();
         let (mut epochs, mut history) = (0, Vec::new());
