@@ -10,9 +10,9 @@
 //!   three.
 //!
 //! PyTorch runs `benches/torch_train.py` with the Python named by `GAZELAB_TORCH_PYTHON`
-//! (default `/var/tmp/gazelab-torch/bin/python`, made by `scripts/bench-torch-env.sh`), Keras
+//! (default `/var/tmp/gazelab-torch/bin/python`, made by `scripts/bench-env.sh torch`), Keras
 //! `benches/keras_train.py` with `GAZELAB_KERAS_PYTHON` (default
-//! `/var/tmp/gazelab-keras/bin/python`, made by `scripts/bench-keras-env.sh`); without them
+//! `/var/tmp/gazelab-keras/bin/python`, made by `scripts/bench-env.sh keras`); without them
 //! their columns are empty. `cargo bench --bench train` (add `-- quick` for a tenth of the
 //! windows in gazelab's throughput, `-- throughput` to leave out the accuracy comparison,
 //! `-- one` for one thread only, `-- lstm` or `-- transformer` for one model).

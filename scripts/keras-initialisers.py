@@ -1,7 +1,7 @@
 """Reference figures of Keras's initialisers for the paper's two models.
 
 Builds both models with the layers of `benches/keras_train.py` (Keras 3 in the benchmark's
-environment, `scripts/bench-keras-env.sh`) for 20 seeds and prints, per trainable weight
+environment, `scripts/bench-env.sh keras`) for 20 seeds and prints, per trainable weight
 (in the model's order), its shape and the figures of a fresh draw: the largest |w| over the
 seeds, the mean standard deviation, and for the LSTM's recurrent kernels the mean largest
 |W·Wᵀ − I| over the whole kernel and over its gate blocks. `learn::model`'s tests hold

@@ -454,9 +454,8 @@ struct Run<'a> {
     config: &'a TrainConfig,
     stop: &'a std::sync::atomic::AtomicBool,
     progress: &'a mut dyn FnMut(&Progress) -> bool,
-    /// Time spent in training batches and the windows they held, over all networks, for
-    /// the throughput (validation passes left out, as a training benchmark counts it).
-    training: std::time::Duration,
+    /// The windows the training steps held, over all networks; with the steps' time, the
+    /// throughput (validation passes left out, as a training benchmark counts it).
     trained: usize,
     steps: StepTimes,
 }
@@ -495,7 +494,6 @@ impl Run<'_> {
         for epoch in 1..=config.max_epochs {
             epochs = epoch;
             order.shuffle(rng);
-            let batches = std::time::Instant::now();
             let (mut loss_sum, mut hits) = (0.0, 0usize);
             for chunk in order.chunks(config.batch) {
                 if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -522,7 +520,6 @@ impl Run<'_> {
                 lap(&mut steps.report, &mut mark);
                 self.trained += chunk.len();
             }
-            self.training += batches.elapsed();
             let val = accuracy(&model, &data, validation)?;
             if val > best {
                 (best, best_epoch, best_weights) = (val, epoch, model.params.snapshot()?);
@@ -566,7 +563,7 @@ impl Run<'_> {
     }
 
     fn throughput(&self) -> f64 {
-        self.trained as f64 / self.training.as_secs_f64().max(1e-9)
+        self.trained as f64 / self.steps.total().max(1e-9)
     }
 }
 
@@ -604,7 +601,6 @@ pub fn cross_validate(
         config,
         stop,
         progress,
-        training: std::time::Duration::ZERO,
         trained: 0,
         steps: StepTimes::default(),
     };
