@@ -1,8 +1,9 @@
 //! Adam, each parameter updated in place in one pass over its values. candle-nn's `AdamW`
 //! is a dozen tensor ops per parameter and step, each a fresh tensor: at batch 20 it was 5 to
-//! 7 % of a training step for 16 parameters. The arithmetic is `AdamW`'s without weight
-//! decay (ε added to √v̂, the bias corrections applied to m and v), so a run trains as
-//! before: θ ← θ − lr · m̂ / (√v̂ + ε), m̂ = m / (1 − β₁ᵗ), v̂ = v / (1 − β₂ᵗ).
+//! 7 % of a training step for 16 parameters. The update is `AdamW`'s without weight decay
+//! (ε added to √v̂, the bias corrections applied to m and v), in float32 where `AdamW` takes
+//! its constants in float64, so the two agree to rounding (a test holds them within 10⁻⁵
+//! over 50 steps): θ ← θ − lr · m̂ / (√v̂ + ε), m̂ = m / (1 − β₁ᵗ), v̂ = v / (1 − β₂ᵗ).
 
 use std::cell::RefCell;
 

@@ -557,6 +557,14 @@ mod tests {
     }
 
     #[test]
+    fn the_models_own_shapes_give_the_stepwise_outputs_and_gradients() {
+        // 30 steps of 28 features, two heads of 28: the GEMMs' larger strided blocks.
+        let c = case(2, 30, 28, 2, 28);
+        same_outputs(&c);
+        crate::learn::cpu::check::same_gradients(&NAMES, &c.grads(fused), &c.grads(stepwise));
+    }
+
+    #[test]
     fn its_gradients_match_the_stepwise_sublayer() {
         let c = case(3, 6, 5, 2, 4);
         crate::learn::cpu::check::same_gradients(&NAMES, &c.grads(fused), &c.grads(stepwise));

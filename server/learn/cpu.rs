@@ -11,20 +11,56 @@ static TRAINING: AtomicUsize = AtomicUsize::new(0);
 /// The cores training may use in all (0: the machine's).
 static CORES: AtomicUsize = AtomicUsize::new(0);
 
-/// Held while a network trains: a training alone takes the idle cores, and gives them back
-/// as soon as another one starts (each fused op asks [`threads`] when it runs).
-pub struct Training(());
+/// Held by the thread a network trains on: a training alone takes the idle cores, and gives
+/// them back as soon as another one starts (each fused op asks [`threads`] when it runs).
+/// The training has threads of its own for its ops' parts, so that on a machine where two
+/// trainings each get several cores, a thread of one never waits inside the other's op.
+pub struct Training {
+    _threads: Threads,
+}
 
 impl Training {
     pub fn start() -> Training {
         TRAINING.fetch_add(1, Ordering::SeqCst);
-        Training(())
+        Training {
+            _threads: Threads::start(),
+        }
     }
 }
 
 impl Drop for Training {
     fn drop(&mut self) {
         TRAINING.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+thread_local! {
+    /// The threads of the training on this thread, while there is one.
+    static OWN_POOL: std::cell::RefCell<Option<std::sync::Arc<rayon::ThreadPool>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// A pool of threads for the ops run on this thread, while held; the one before it comes
+/// back when it is dropped. Not `Send`: it must be dropped on the thread it was started on.
+struct Threads {
+    before: Option<std::sync::Arc<rayon::ThreadPool>>,
+    _here: std::marker::PhantomData<*const ()>,
+}
+
+impl Threads {
+    fn start() -> Threads {
+        let pool = std::sync::Arc::new(new_pool());
+        Threads {
+            before: OWN_POOL.with(|own| own.borrow_mut().replace(pool)),
+            _here: std::marker::PhantomData,
+        }
+    }
+}
+
+impl Drop for Threads {
+    fn drop(&mut self) {
+        let before = self.before.take();
+        OWN_POOL.with(|own| *own.borrow_mut() = before);
     }
 }
 
@@ -61,7 +97,7 @@ fn split(rows: usize, min: usize, threads: usize) -> Vec<std::ops::Range<usize>>
 }
 
 /// Runs `work` on each item on a thread of its own and answers the results in order. The
-/// threads are the training pool's, started once: a thread started per op (four per step)
+/// threads are the training's (or, outside one, a shared pool's), started once: a thread started per op (four per step)
 /// cost more than the op's half of the work once the ops were fast, not least because each
 /// new thread builds the GEMM's packing buffers afresh.
 pub fn each<I: Send, T: Send>(items: Vec<I>, work: impl Fn(I) -> T + Sync) -> Vec<T> {
@@ -70,20 +106,28 @@ pub fn each<I: Send, T: Send>(items: Vec<I>, work: impl Fn(I) -> T + Sync) -> Ve
         return items.into_iter().map(work).collect();
     }
     let work = &work;
-    pool().install(|| items.into_par_iter().map(work).collect())
+    let run = |pool: &rayon::ThreadPool| pool.install(|| items.into_par_iter().map(work).collect());
+    match OWN_POOL.with(|own| own.borrow().clone()) {
+        Some(own) => run(&own),
+        None => run(shared_pool()),
+    }
 }
 
-/// The training threads, as many as the machine has cores; separate from candle's (rayon's
-/// global pool, one thread unless `RAYON_NUM_THREADS` says otherwise).
-fn pool() -> &'static rayon::ThreadPool {
+/// The threads of ops outside a [`Training`] (the benchmark's, the tests'), started once.
+fn shared_pool() -> &'static rayon::ThreadPool {
     static POOL: std::sync::OnceLock<rayon::ThreadPool> = std::sync::OnceLock::new();
-    POOL.get_or_init(|| {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(std::thread::available_parallelism().map_or(1, |n| n.get()))
-            .thread_name(|i| format!("gazelab-train-{i}"))
-            .build()
-            .expect("the training threads start")
-    })
+    POOL.get_or_init(new_pool)
+}
+
+/// Training threads, as many as the machine has cores (a training uses [`threads`] of
+/// them); separate from candle's (rayon's global pool, one thread unless
+/// `RAYON_NUM_THREADS` says otherwise).
+fn new_pool() -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .thread_name(|i| format!("gazelab-train-{i}"))
+        .build()
+        .expect("the training threads start")
 }
 
 /// tanh to within a few float32 ulps: Eigen's rational approximation (odd degree 13 over
@@ -120,11 +164,12 @@ pub fn sigmoid(v: f32) -> f32 {
 /// e^x to about one float32 ulp, branch-free so that a loop of it vectorises (Cephes'
 /// `expf`: x = n·ln 2 + r with |r| ≤ ln 2 / 2, e^r by a degree-7 polynomial, 2^n put into
 /// the exponent bits). The softmax takes 1,800 of these per window; libm's, called per
-/// element, would be a tenth of the Transformer's step. Clamped to float32's normal range:
-/// below about −87.3 it gives 2⁻¹²⁶ rather than a subnormal or 0.
+/// element, would be a tenth of the Transformer's step. Clamped so that 2^n stays a normal
+/// float32: below about −87.3 it gives about 1.2·10⁻³⁸ rather than a subnormal or 0, above
+/// 127.5 · ln 2 (n = 128 would be infinity's bits) about 2.4·10³⁸.
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
-    let x = x.clamp(-87.3, 88.7);
+    let x = x.clamp(-87.3, 88.376_26);
     let n = (x * std::f32::consts::LOG2_E + 0.5).floor();
     // ln 2 in two parts, so that n · ln 2 is exact in its first.
     let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
@@ -133,7 +178,7 @@ pub fn exp(x: f32) -> f32 {
     p = p * r + 8.333_452e-3;
     p = p * r + 4.166_579_6e-2;
     p = p * r + 1.666_666_5e-1;
-    p = p * r + 5.000_000_1e-1;
+    p = p * r + 0.5;
     let e = p * r * r + r + 1.0;
     e * f32::from_bits(((n as i32 + 127) as u32) << 23)
 }
@@ -237,7 +282,14 @@ impl<'a> View<'a> {
 
     /// Whether every element of an `rows` × `cols` matrix lies in the slice.
     fn holds(&self, rows: usize, cols: usize) -> bool {
-        rows == 0 || cols == 0 || (rows - 1) * self.row + (cols - 1) * self.col < self.data.len()
+        if rows == 0 || cols == 0 {
+            return true;
+        }
+        let last = (rows - 1)
+            .checked_mul(self.row)
+            .zip((cols - 1).checked_mul(self.col))
+            .and_then(|(a, b)| a.checked_add(b));
+        last.is_some_and(|i| i < self.data.len())
     }
 }
 
@@ -334,6 +386,37 @@ mod tests {
     }
 
     #[test]
+    fn a_trainings_parts_run_on_its_own_threads() {
+        // The pool alone, not a whole `Training`, which would halve the other tests' share
+        // of the cores while it runs.
+        use std::thread::{ThreadId, current};
+        let ran = || each(vec![0, 1], |_| current().id());
+        let members = |pool: &rayon::ThreadPool| pool.broadcast(|_| current().id());
+        let own = || {
+            OWN_POOL
+                .with(|o| o.borrow().clone())
+                .expect("a pool of its own")
+        };
+        let on = |threads: &[ThreadId]| ran().iter().all(|t| threads.contains(t));
+        let shared = members(shared_pool());
+        assert!(on(&shared));
+        let threads = Threads::start();
+        let first = members(&own());
+        assert!(
+            first.iter().all(|t| !shared.contains(t)),
+            "threads of its own"
+        );
+        assert!(on(&first), "the parts run on the training's threads");
+        let nested = Threads::start();
+        assert!(on(&members(&own())));
+        drop(nested);
+        assert!(on(&first), "the outer pool is back");
+        drop(threads);
+        assert!(OWN_POOL.with(|o| o.borrow().is_none()));
+        assert!(on(&shared));
+    }
+
+    #[test]
     fn the_activations_agree_with_the_library_functions_to_float_precision() {
         let mut worst = (0f32, 0f32);
         for k in -40_000..=40_000 {
@@ -354,7 +437,7 @@ mod tests {
     #[test]
     fn exp_agrees_with_the_library_function_to_float_precision() {
         let mut worst = 0f64;
-        for k in -87_000..=88_000 {
+        for k in -87_000..=88_370 {
             let x = k as f32 / 1000.0;
             let exact = (x as f64).exp();
             worst = worst.max((f64::from(exp(x)) - exact).abs() / exact);
@@ -366,6 +449,10 @@ mod tests {
             exp(-1e30) > 0.0 && exp(-1e30) < 1e-37,
             "no 0 and no NaN far below"
         );
+        for x in [88.5, 88.7, 1e30] {
+            assert!(exp(x).is_finite() && exp(x) > 2e38, "exp({x}) = {}", exp(x));
+        }
+        assert!(exp(f32::NAN).is_nan());
     }
 }
 
