@@ -471,6 +471,7 @@ impl CustomOp3 for Fused {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::learn::cpu::check::{values, weighted_grads, weighted_sum};
     use candle_core::{Device, Var};
 
     type Sublayer = fn(&Tensor, &Weights, usize, usize) -> Result<Tensor>;
@@ -527,20 +528,12 @@ mod tests {
         }
 
         fn loss(&self, sublayer: Sublayer) -> f32 {
-            let out = self.out(sublayer).mul(&self.r).unwrap();
-            out.sum_all().unwrap().to_scalar().unwrap()
+            weighted_sum(&self.out(sublayer), &self.r)
         }
 
         fn grads(&self, sublayer: Sublayer) -> Vec<Vec<f32>> {
-            let loss = self.out(sublayer).mul(&self.r).unwrap().sum_all().unwrap();
-            let grads = loss.backward().unwrap();
-            let of = |v: &Var| values(grads.get(v.as_tensor()).expect("a gradient for each"));
-            self.vars.iter().map(of).collect()
+            weighted_grads(&self.out(sublayer), &self.r, &self.vars)
         }
-    }
-
-    fn values(t: &Tensor) -> Vec<f32> {
-        t.flatten_all().unwrap().to_vec1().unwrap()
     }
 
     fn same_outputs(c: &Case) {

@@ -461,6 +461,24 @@ mod tests {
 pub mod check {
     use candle_core::{Device, Tensor, Var};
 
+    /// A tensor's values, flattened.
+    pub fn values(t: &Tensor) -> Vec<f32> {
+        t.flatten_all().unwrap().to_vec1().unwrap()
+    }
+
+    /// The loss the checks differentiate, Σ out · r: a fixed random weighting `r` of the
+    /// outputs, so the loss sees every one.
+    pub fn weighted_sum(out: &Tensor, r: &Tensor) -> f32 {
+        out.mul(r).unwrap().sum_all().unwrap().to_scalar().unwrap()
+    }
+
+    /// The gradient of Σ out · r for each of `vars`, flattened.
+    pub fn weighted_grads(out: &Tensor, r: &Tensor, vars: &[Var]) -> Vec<Vec<f32>> {
+        let grads = out.mul(r).unwrap().sum_all().unwrap().backward().unwrap();
+        let of = |v: &Var| values(grads.get(v.as_tensor()).expect("a gradient for each"));
+        vars.iter().map(of).collect()
+    }
+
     /// Compares two sets of gradients (per named input, flattened), relative to the largest
     /// of the reference's.
     pub fn same_gradients(names: &[&str], fused: &[Vec<f32>], reference: &[Vec<f32>]) {
