@@ -14,7 +14,8 @@ use std::sync::Mutex;
 use candle_core::{CpuStorage, CustomOp3, D, Layout, Result, Shape, Tensor, bail};
 
 use super::cpu::{
-    View, add_column_sums, add_into, add_rows, contiguous, each, exp, gemm, gemm_view, map, parts,
+    View, add_column_sums, add_rows, contiguous, each, exp, gemm, gemm_view, join_gradients, map,
+    parts,
 };
 use super::norm;
 
@@ -452,13 +453,7 @@ impl CustomOp3 for Fused {
             let rows = r.start * per..r.end * per;
             backward(&xs[rows.clone()], &pw, &ow, &dy[rows], part, dims)
         });
-        let mut dx = Vec::with_capacity(batch * per);
-        let (mut dp, mut dout) = (vec![0f32; pw.len()], vec![0f32; ow.len()]);
-        for (pdx, pdp, pdout) in grads {
-            dx.extend_from_slice(&pdx);
-            add_into(&mut dp, &pdp);
-            add_into(&mut dout, &pdout);
-        }
+        let (dx, dp, dout) = join_gradients(grads);
         let dev = x.device();
         Ok((
             Some(Tensor::from_vec(dx, (batch, steps, d), dev)?),

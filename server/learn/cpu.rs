@@ -254,6 +254,21 @@ pub fn gemm(
     gemm_view(dst, dst_row, a, b, (m, k, n), accumulate, 1.0);
 }
 
+/// The parts' gradients of a fused op as the whole batch's: their input gradients one after
+/// another, and the sums of their two weight gradients (each part's as large as the whole's).
+pub fn join_gradients(
+    parts: Vec<(Vec<f32>, Vec<f32>, Vec<f32>)>,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let mut parts = parts.into_iter();
+    let (mut dx, mut first, mut second) = parts.next().unwrap_or_default();
+    for (pdx, pfirst, psecond) in parts {
+        dx.extend_from_slice(&pdx);
+        add_into(&mut first, &pfirst);
+        add_into(&mut second, &psecond);
+    }
+    (dx, first, second)
+}
+
 /// A matrix inside a slice: element (i, j) at `i · row + j · col`.
 #[derive(Clone, Copy)]
 pub struct View<'a> {

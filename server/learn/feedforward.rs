@@ -12,8 +12,8 @@
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor, bail};
 
 use super::cpu::{
-    add_column_sums, add_into, add_rows, contiguous, each, gemm, map, map_into, parts, sigmoid,
-    zip_map,
+    add_column_sums, add_rows, contiguous, each, gemm, join_gradients, map, map_into, parts,
+    sigmoid, zip_map,
 };
 
 /// The fewest rows (window steps) worth a thread of their own.
@@ -98,13 +98,7 @@ impl CustomOp3 for Fused {
                 (d, hidden),
             )
         });
-        let mut dx = Vec::with_capacity(rows * d);
-        let (mut dw1, mut dw2) = (vec![0f32; (d + 1) * hidden], vec![0f32; (hidden + 1) * d]);
-        for (pdx, pdw1, pdw2) in grads {
-            dx.extend_from_slice(&pdx);
-            add_into(&mut dw1, &pdw1);
-            add_into(&mut dw2, &pdw2);
-        }
+        let (dx, dw1, dw2) = join_gradients(grads);
         let dev = x.device();
         Ok((
             Some(Tensor::from_vec(dx, (rows, d), dev)?),

@@ -13,7 +13,7 @@ use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Tensor, bail};
 
-use super::cpu::{add_into, contiguous, each, gemm, map, parts, sigmoid, tanh, zip_map};
+use super::cpu::{contiguous, each, gemm, join_gradients, map, parts, sigmoid, tanh, zip_map};
 
 /// The fewest batch rows worth a thread of their own: below, starting it costs more than it
 /// saves.
@@ -247,13 +247,7 @@ impl CustomOp3 for Fused {
                 steps,
             )
         });
-        let mut dx = Vec::with_capacity(batch * steps * d);
-        let (mut dw, mut db) = (vec![0f32; (d + h) * g4], vec![0f32; g4]);
-        for (pdx, pdw, pdb) in parts {
-            dx.extend_from_slice(&pdx);
-            add_into(&mut dw, &pdw);
-            add_into(&mut db, &pdb);
-        }
+        let (dx, dw, db) = join_gradients(parts);
         let dev = x.device();
         Ok((
             Some(Tensor::from_vec(dx, (batch, steps, d), dev)?),

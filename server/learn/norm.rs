@@ -6,7 +6,7 @@
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor, bail};
 
-use super::cpu::{add_into, contiguous, each, parts};
+use super::cpu::{contiguous, each, join_gradients, parts};
 
 /// The Transformer block's ε (`layer_norm_epsilon` 1e-6 of the paper's encoder).
 pub const EPSILON: f32 = 1e-6;
@@ -144,13 +144,7 @@ impl CustomOp3 for Fused {
             );
             (dx, dgamma, dbeta)
         });
-        let mut dx = Vec::with_capacity(xs.len());
-        let (mut dgamma, mut dbeta) = (vec![0f32; d], vec![0f32; d]);
-        for (pdx, pdg, pdb) in grads {
-            dx.extend_from_slice(&pdx);
-            add_into(&mut dgamma, &pdg);
-            add_into(&mut dbeta, &pdb);
-        }
+        let (dx, dgamma, dbeta) = join_gradients(grads);
         let dev = x.device();
         Ok((
             Some(Tensor::from_vec(dx, x.dims(), dev)?),
