@@ -164,8 +164,8 @@ fn forward(x: &[f32], projections: &[f32], output: &[f32], dims: Dims) -> (Vec<f
             gemm_view(
                 p,
                 steps,
-                head(block(0), wide),
-                head_transposed(block(1), wide),
+                View::rows(block(0), wide),
+                View::rows(block(1), wide).t(),
                 (steps, dims.key_dim, steps),
                 false,
                 scale,
@@ -174,8 +174,8 @@ fn forward(x: &[f32], projections: &[f32], output: &[f32], dims: Dims) -> (Vec<f
             gemm_view(
                 &mut attended[w * steps * width + h * dims.key_dim..],
                 width,
-                head(p, steps),
-                head(block(2), wide),
+                View::rows(p, steps),
+                View::rows(block(2), wide),
                 (steps, steps, dims.key_dim),
                 false,
                 1.0,
@@ -202,20 +202,6 @@ fn forward(x: &[f32], projections: &[f32], output: &[f32], dims: Dims) -> (Vec<f
         attended,
     };
     (out, saved)
-}
-
-/// A row-major block whose rows lie `row` apart.
-fn head(data: &[f32], row: usize) -> View<'_> {
-    View { data, row, col: 1 }
-}
-
-/// The transpose of such a block.
-fn head_transposed(data: &[f32], row: usize) -> View<'_> {
-    View {
-        data,
-        row: 1,
-        col: row,
-    }
 }
 
 /// A row of scores into its softmax, in place.
@@ -295,12 +281,12 @@ fn backward(
             let col = h * key_dim;
             let block = |which: usize| &window[which * width + col..];
             let p = &weights[(w * heads + h) * steps * steps..][..steps * steps];
-            let d_head = head(&d_heads[col..], width);
+            let d_head = View::rows(&d_heads[col..], width);
             // dV = Pᵀ · dO and dP = dO · Vᵀ.
             gemm_view(
                 &mut d_window[2 * width + col..],
                 wide,
-                head_transposed(p, steps),
+                View::rows(p, steps).t(),
                 d_head,
                 (steps, steps, key_dim),
                 false,
@@ -310,7 +296,7 @@ fn backward(
                 &mut dp,
                 steps,
                 d_head,
-                head_transposed(block(2), wide),
+                View::rows(block(2), wide).t(),
                 (steps, key_dim, steps),
                 false,
                 1.0,
@@ -326,8 +312,8 @@ fn backward(
             gemm_view(
                 &mut d_window[col..],
                 wide,
-                head(&dp, steps),
-                head(block(1), wide),
+                View::rows(&dp, steps),
+                View::rows(block(1), wide),
                 (steps, steps, key_dim),
                 false,
                 1.0,
@@ -335,8 +321,8 @@ fn backward(
             gemm_view(
                 &mut d_window[width + col..],
                 wide,
-                head_transposed(&dp, steps),
-                head(block(0), wide),
+                View::rows(&dp, steps).t(),
+                View::rows(block(0), wide),
                 (steps, steps, key_dim),
                 false,
                 1.0,

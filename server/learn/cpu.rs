@@ -278,20 +278,27 @@ pub struct View<'a> {
 }
 
 impl<'a> View<'a> {
+    /// A row-major matrix whose rows lie `row` apart (its width, or a wider matrix's for a
+    /// block of columns).
+    pub fn rows(data: &'a [f32], row: usize) -> View<'a> {
+        View { data, row, col: 1 }
+    }
+
+    /// Its transpose: the same elements read column by column.
+    pub fn t(self) -> View<'a> {
+        View {
+            row: self.col,
+            col: self.row,
+            ..self
+        }
+    }
+
     /// A row-major matrix `cols` wide, or (`transposed`) the transpose of one `rows` wide.
-    pub fn dense(data: &'a [f32], cols: usize, transposed: bool, rows: usize) -> View<'a> {
+    fn dense(data: &'a [f32], cols: usize, transposed: bool, rows: usize) -> View<'a> {
         if transposed {
-            View {
-                data,
-                row: 1,
-                col: rows,
-            }
+            View::rows(data, rows).t()
         } else {
-            View {
-                data,
-                row: cols,
-                col: 1,
-            }
+            View::rows(data, cols)
         }
     }
 
