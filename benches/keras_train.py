@@ -8,7 +8,6 @@ of stdout. Run by benches/train.rs on the same export as the Rust models.
   keras_train.py cv DIR --labels 5 --model lstm|transformer [--epochs 10] [--step 1]
                  [--folds 6] [--seed 1]
 """
-import json
 import os
 import resource
 import sys
@@ -24,7 +23,7 @@ os.environ["TF_NUM_INTRAOP_THREADS"] = str(THREADS)
 os.environ["TF_NUM_INTEROP_THREADS"] = "1"
 os.environ["OMP_NUM_THREADS"] = str(THREADS)
 
-from train_protocol import FEATURES, PARAMETERS, WINDOW, arguments, folds, summary  # noqa: E402
+from train_protocol import FEATURES, PARAMETERS, WINDOW, folds, run, summary  # noqa: E402
 from train_protocol import throughput_data, top_k  # noqa: E402
 import tensorflow as tf  # noqa: E402
 
@@ -143,11 +142,5 @@ def cross_validate(args):
     }
 
 
-def main():
-    args = arguments(__doc__.split("\n")[0])
-    report = throughput(args) if args.mode == "throughput" else cross_validate(args)
-    print(json.dumps(report), flush=True)
-
-
 if __name__ == "__main__":
-    main()
+    run(__doc__, throughput, cross_validate)

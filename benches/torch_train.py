@@ -8,7 +8,6 @@ on the last line of stdout. Run by benches/train.rs.
   torch_train.py cv DIR --labels 5 --model lstm|transformer [--epochs 10] [--step 1]
                  [--folds 6] [--seed 1]
 """
-import json
 import os
 import resource
 import sys
@@ -20,7 +19,7 @@ os.environ["OMP_NUM_THREADS"] = _threads
 os.environ["MKL_NUM_THREADS"] = _threads
 os.environ["CUDA_VISIBLE_DEVICES"] = ""
 
-from train_protocol import FEATURES, PARAMETERS, WINDOW, arguments, folds, summary  # noqa: E402
+from train_protocol import FEATURES, PARAMETERS, WINDOW, folds, run, summary  # noqa: E402
 from train_protocol import throughput_data, top_k  # noqa: E402
 import torch  # noqa: E402
 from torch import nn  # noqa: E402
@@ -196,11 +195,5 @@ def cross_validate(args):
     }
 
 
-def main():
-    args = arguments(__doc__.split("\n")[0])
-    report = throughput(args) if args.mode == "throughput" else cross_validate(args)
-    print(json.dumps(report), flush=True)
-
-
 if __name__ == "__main__":
-    main()
+    run(__doc__, throughput, cross_validate)

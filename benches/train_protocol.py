@@ -6,6 +6,7 @@ trains its library's models under this one protocol (the Rust side's, in
 server/learn/train.rs).
 """
 import argparse
+import json
 import math
 import os
 import sys
@@ -121,3 +122,10 @@ def arguments(description):
     if args.mode == "cv" and args.folds < 2:
         parser.error("--folds must be at least 2")
     return args
+
+
+def run(doc, throughput, cross_validate):
+    """A script's command line: its mode's report as one JSON object on stdout."""
+    args = arguments(doc.split("\n")[0])
+    report = throughput(args) if args.mode == "throughput" else cross_validate(args)
+    print(json.dumps(report), flush=True)
