@@ -144,6 +144,21 @@ async fn log_in(c: &Client, base: &str, email: &str, password: &str) {
     element(c, "header .who").await;
 }
 
+/// Clicks `css`, which leaves the page, and waits until the page it was on is gone: for a
+/// next page that has the same selectors as the one left (Back to an earlier page of
+/// statements), where waiting for an element could take the old page's.
+async fn click_away(c: &Client, css: &str) {
+    c.execute("document.documentElement.dataset.leaving = 'true';", vec![])
+        .await
+        .unwrap();
+    click(c, css).await;
+    c.wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(Locator::Css("html:not([data-leaving])"))
+        .await
+        .unwrap_or_else(|e| panic!("the page stayed after clicking {css}: {e}"));
+}
+
 async fn text_of(c: &Client, css: &str) -> String {
     element(c, css).await.text().await.unwrap()
 }
@@ -1250,7 +1265,7 @@ async fn an_experimenter_previews_a_draft_in_the_browser_and_nothing_is_stored()
         choose(&c, 0, 3).await;
         if round == 1 {
             // Back and forward again, as a respondent may.
-            click(&c, "#back").await;
+            click_away(&c, "#back").await;
             element(&c, "form#answers").await;
             click(&c, "#answers-done").await;
             watch_to_the_end(&c).await;
