@@ -144,19 +144,36 @@ async fn log_in(c: &Client, base: &str, email: &str, password: &str) {
     element(c, "header .who").await;
 }
 
-/// Clicks `css`, which leaves the page, and waits until the page it was on is gone: for a
-/// next page that has the same selectors as the one left (Back to an earlier page of
-/// statements), where waiting for an element could take the old page's.
-async fn click_away(c: &Client, css: &str) {
+/// Marks the page shown, for [`left`] to tell it from the next one.
+async fn mark_page(c: &Client) {
     c.execute("document.documentElement.dataset.leaving = 'true';", vec![])
         .await
         .unwrap();
-    click(c, css).await;
+}
+
+/// Waits until the page marked by [`mark_page`] is gone: for a next page that has the same
+/// selectors as the one left (Back to an earlier page of statements, a reload), where
+/// waiting for an element could take the old page's.
+async fn left(c: &Client, after: &str) {
     c.wait()
         .at_most(Duration::from_secs(20))
         .for_element(Locator::Css("html:not([data-leaving])"))
         .await
-        .unwrap_or_else(|e| panic!("the page stayed after clicking {css}: {e}"));
+        .unwrap_or_else(|e| panic!("the page stayed after {after}: {e}"));
+}
+
+/// Clicks `css`, which leaves the page, and waits until the page it was on is gone.
+async fn click_away(c: &Client, css: &str) {
+    mark_page(c).await;
+    click(c, css).await;
+    left(c, css).await;
+}
+
+/// Reloads the page and waits until the new one is there.
+async fn reload(c: &Client) {
+    mark_page(c).await;
+    c.refresh().await.unwrap();
+    left(c, "the reload").await;
 }
 
 async fn text_of(c: &Client, css: &str) -> String {
@@ -200,9 +217,8 @@ async fn an_experimenter_logs_in_adds_a_participant_and_uploads_a_video_that_pla
     assert!(text_of(&c, "#participants table").await.contains("C01"));
 
     click(&c, "#videos a.button").await;
-    c.find(Locator::Css("#file"))
+    element(&c, "#file")
         .await
-        .unwrap()
         .send_keys(FIXTURE_VIDEO)
         .await
         .unwrap();
@@ -735,7 +751,7 @@ async fn an_annotator_draws_moves_and_undoes_boxes_frame_accurately() {
     );
 
     // A reload shows the saved work.
-    c.refresh().await.unwrap();
+    reload(&c).await;
     element(&c, "#annotator[data-ready='true']").await;
     keyframes_listed(&c, "person1.body", 2).await;
     assert_eq!(text_of(&c, "#save-status").await, "All changes saved");
@@ -940,7 +956,7 @@ async fn a_wiped_scene_is_restored_from_the_history_panel() {
     keyframes_listed(&c, "person1.body", 0).await;
     let history = text_of(&c, "#history").await;
     assert!(history.contains("ada@lab.example"), "{history}");
-    click(&c, "#history tr[data-version='1'] button").await;
+    click_away(&c, "#history tr[data-version='1'] button").await;
     element(&c, "#annotator[data-ready='true']").await;
     keyframes_listed(&c, "person1.body", 2).await;
     assert!(
@@ -1366,7 +1382,7 @@ async fn an_annotator_zooms_the_picture_and_the_timeline_and_hides_and_locks_tra
     assert_eq!(edge_drawn(c.clone()).await, true);
     click(&c, "#track-list [data-hide='person1.body']").await;
     assert_eq!(edge_drawn(c.clone()).await, false);
-    c.goto(&page).await.unwrap();
+    reload(&c).await;
     element(&c, "#annotator[data-ready='true']").await;
     element(
         &c,
