@@ -7,7 +7,7 @@
 //!   time by phase of a step (batch, forward, backward, optimiser, report).
 //! - Accuracy: 6-fold participant-grouped cross-validation under the same protocol (every
 //!   10th window, at most 10 epochs, early stopping on held-out participants), top-1 of all
-//!   three.
+//!   three, and gazelab's again on two threads (its batches cut in two).
 //!
 //! PyTorch runs `benches/torch_train.py` with the Python named by `GAZELAB_TORCH_PYTHON`
 //! (default `/var/tmp/gazelab-torch/bin/python`, made by `scripts/bench-env.sh torch`), Keras
@@ -252,25 +252,29 @@ fn main() {
         return;
     }
     // Accuracy under one protocol: the quick preset's, six folds by participant, one
-    // thread each.
-    gazelab::learn::cpu::set_cores(1);
+    // thread each; gazelab's also on two threads, whose batches are cut in two.
     println!(
-        "\n| model | gazelab top-1 | PyTorch top-1 | Keras top-1 | gazelab − PyTorch | gazelab − Keras | gazelab s | PyTorch s | Keras s |"
+        "\n| model | gazelab top-1 | gazelab top-1, 2 threads | PyTorch top-1 | Keras top-1 | gazelab − PyTorch | gazelab − Keras | gazelab s | PyTorch s | Keras s |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for &architecture in &models {
         let config = TrainConfig::preset("quick", architecture).expect("a preset");
-        let started = std::time::Instant::now();
-        let ours = cross_validate(
-            &samples,
-            LabelSet::L5.count(),
-            &config,
-            &Default::default(),
-            &mut |_| true,
-        )
-        .expect("training runs");
-        let seconds = started.elapsed().as_secs_f64();
-        let top1 = ours.result.top_mean[0];
+        let validate = |cores: usize| {
+            gazelab::learn::cpu::set_cores(cores);
+            let started = std::time::Instant::now();
+            let trained = cross_validate(
+                &samples,
+                LabelSet::L5.count(),
+                &config,
+                &Default::default(),
+                &mut |_| true,
+            )
+            .expect("training runs");
+            (trained.result, started.elapsed().as_secs_f64())
+        };
+        let (two, _) = validate(2);
+        let (ours, seconds) = validate(1);
+        let top1 = ours.top_mean[0];
         let args = format!(
             "cv {path} --labels 5 --model {} --epochs {} --step {}",
             architecture.slug(),
@@ -281,10 +285,12 @@ fn main() {
         let top = |t: &Option<Value>| t.as_ref().and_then(|t| t["top_mean"][0].as_f64());
         let time = |t: &Option<Value>| t.as_ref().and_then(|t| t["seconds"].as_f64());
         println!(
-            "| {} | {:.1} % ± {:.1} | {} | {} | {} | {} | {seconds:.0} | {} | {} |",
+            "| {} | {:.1} % ± {:.1} | {:.1} % ± {:.1} | {} | {} | {} | {} | {seconds:.0} | {} | {} |",
             architecture.title(),
             top1 * 100.0,
-            ours.result.top_sd[0] * 100.0,
+            ours.top_sd[0] * 100.0,
+            two.top_mean[0] * 100.0,
+            two.top_sd[0] * 100.0,
             cell(top(&theirs[0]), |k| format!("{:.1} %", k * 100.0)),
             cell(top(&theirs[1]), |k| format!("{:.1} %", k * 100.0)),
             cell(top(&theirs[0]), |k| format!("{:+.1}", (top1 - k) * 100.0)),

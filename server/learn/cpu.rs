@@ -38,6 +38,8 @@ thread_local! {
     /// The threads of the training on this thread, while there is one.
     static OWN_POOL: std::cell::RefCell<Option<std::sync::Arc<rayon::ThreadPool>>> =
         const { std::cell::RefCell::new(None) };
+    /// Whether this thread runs a part handed out by [`each`]: its ops then stay on it.
+    static IN_PART: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
 }
 
 /// A pool of threads for the ops run on this thread, while held; the one before it comes
@@ -64,6 +66,27 @@ impl Drop for Threads {
     }
 }
 
+/// Makes the allocator keep the memory a training step frees for the next step (once per
+/// process; every training calls it as it starts). glibc by default hands large blocks back to the
+/// kernel (unmapping them, trimming a heap's free top) and maps them afresh in the next
+/// step; two threads faulting pages in at once queue on the process's lock of its memory
+/// map, so a step split over two threads gained 1.5× where it gains 1.9× with the memory
+/// kept (benches/README.md). Blocks under 32 MiB now come from the heaps, and up to 1 GiB
+/// free at a heap's top stays mapped: the process stays at its peak memory after a
+/// training instead of shrinking back. Elsewhere than glibc it does nothing.
+pub fn keep_freed_memory() {
+    static KEPT: std::sync::Once = std::sync::Once::new();
+    KEPT.call_once(|| {
+        #[cfg(all(target_os = "linux", target_env = "gnu"))]
+        // SAFETY: mallopt only sets two of the allocator's thresholds; it may be called at
+        // any time from any thread.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+            libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+        }
+    });
+}
+
 /// Limits the cores training uses in all (0: every core of the machine); the benchmark
 /// measures one thread against two with it.
 pub fn set_cores(n: usize) {
@@ -71,8 +94,12 @@ pub fn set_cores(n: usize) {
 }
 
 /// How many threads a fused op may use now: the cores shared among the trainings running
-/// (at least one each; outside a training, as one training).
+/// (at least one each; outside a training, as one training), and one inside a part that
+/// [`each`] handed out, whose siblings hold the other threads.
 pub fn threads() -> usize {
+    if IN_PART.get() {
+        return 1;
+    }
     let cores = match CORES.load(Ordering::SeqCst) {
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
         n => n,
@@ -105,8 +132,14 @@ pub fn each<I: Send, T: Send>(items: Vec<I>, work: impl Fn(I) -> T + Sync) -> Ve
     if items.len() <= 1 {
         return items.into_iter().map(work).collect();
     }
-    let work = &work;
-    let run = |pool: &rayon::ThreadPool| pool.install(|| items.into_par_iter().map(work).collect());
+    let part = |item| {
+        let outer = IN_PART.replace(true);
+        let done = work(item);
+        IN_PART.set(outer);
+        done
+    };
+    let part = &part;
+    let run = |pool: &rayon::ThreadPool| pool.install(|| items.into_par_iter().map(part).collect());
     match OWN_POOL.with(|own| own.borrow().clone()) {
         Some(own) => run(&own),
         None => run(shared_pool()),

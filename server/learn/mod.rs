@@ -13,6 +13,7 @@ pub mod network;
 pub mod norm;
 pub mod onnx;
 pub mod similarity;
+pub mod step;
 pub mod train;
 
 pub use dataset::{DatasetSpec, Samples, WINDOW};

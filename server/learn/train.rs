@@ -200,7 +200,7 @@ impl StepTimes {
 }
 
 /// Adds the time since `*mark` to `phase` and moves the mark to now.
-fn lap(phase: &mut f64, mark: &mut std::time::Instant) {
+pub(super) fn lap(phase: &mut f64, mark: &mut std::time::Instant) {
     let now = std::time::Instant::now();
     *phase += (now - *mark).as_secs_f64();
     *mark = now;
@@ -282,15 +282,16 @@ pub fn standardisation(s: &Samples, rows: &[usize]) -> ([f32; FEATURES], [f32; F
     (mean, sd)
 }
 
-struct Data<'a> {
-    s: &'a Samples,
-    mean: [f32; FEATURES],
-    sd: [f32; FEATURES],
-    dev: &'a Device,
+/// The windows a network trains on, standardised as they are batched.
+pub(super) struct Data<'a> {
+    pub(super) s: &'a Samples,
+    pub(super) mean: [f32; FEATURES],
+    pub(super) sd: [f32; FEATURES],
+    pub(super) dev: &'a Device,
 }
 
 impl Data<'_> {
-    fn batch(&self, rows: &[usize]) -> candle_core::Result<(Tensor, Tensor)> {
+    pub(super) fn batch(&self, rows: &[usize]) -> candle_core::Result<(Tensor, Tensor)> {
         let mut x = Vec::with_capacity(rows.len() * WINDOW * FEATURES);
         for &i in rows {
             let from = i * WINDOW * FEATURES;
@@ -499,25 +500,10 @@ impl Run<'_> {
                 if self.stop.load(std::sync::atomic::Ordering::Relaxed) {
                     return Err(TrainError::Cancelled);
                 }
-                let steps = &mut self.steps;
-                let mut mark = std::time::Instant::now();
-                let (x, y) = data.batch(chunk)?;
-                lap(&mut steps.batch, &mut mark);
-                let logits = model.forward(&x)?;
-                let loss = candle_nn::loss::cross_entropy(&logits, &y)?;
-                lap(&mut steps.forward, &mut mark);
-                let grads = loss.backward()?;
-                lap(&mut steps.backward, &mut mark);
-                opt.step(&grads)?;
-                lap(&mut steps.optimiser, &mut mark);
-                loss_sum += f64::from(loss.to_scalar::<f32>()?) * chunk.len() as f64;
-                let predicted: Vec<u32> = logits.argmax(1)?.to_vec1()?;
-                hits += predicted
-                    .iter()
-                    .zip(chunk)
-                    .filter(|(p, i)| **p == samples.y[**i])
-                    .count();
-                lap(&mut steps.report, &mut mark);
+                let (loss, hit) =
+                    super::step::step(&model, &data, chunk, &mut opt, &mut self.steps)?;
+                loss_sum += loss;
+                hits += hit;
                 self.trained += chunk.len();
             }
             let val = accuracy(&model, &data, validation)?;
@@ -578,6 +564,7 @@ pub fn cross_validate(
     progress: &mut dyn FnMut(&Progress) -> bool,
 ) -> Result<Trained, TrainError> {
     config.validate().map_err(TrainError::Invalid)?;
+    super::cpu::keep_freed_memory();
     let kept: Vec<usize> = (0..samples.len())
         .filter(|&i| (samples.start[i] as usize).is_multiple_of(config.window_step))
         .collect();

@@ -1,0 +1,220 @@
+//! One training step over the threads the training has now: the batch is cut into
+//! contiguous parts, each part goes through the forward and backward passes on a thread of
+//! its own (its ops on that thread alone), and the parts' gradients, each weighted by its
+//! share of the batch, are the batch's. The mean loss's gradient is exactly that weighted
+//! sum, so only the rounding depends on the split; with one thread the step is the whole
+//! batch's, as before. Cutting the whole step rather than each fused op's rows also runs
+//! the parts of the step that are not fused ops (candle's, the output layer, the loss) on
+//! both cores.
+
+use std::time::Instant;
+
+use candle_core::backprop::GradStore;
+use candle_core::{Result, Tensor};
+
+use super::adam::Adam;
+use super::cpu;
+use super::model::Layers;
+use super::train::{Data, StepTimes, lap};
+
+/// The fewest windows a part of a batch gets: below it a thread's share of the work no
+/// longer pays for handing it over (an epoch's last, short batch stays whole).
+const MIN_PART: usize = 4;
+
+/// A part's loss's gradients, with its summed loss, its hits and where its time went.
+struct Part {
+    grads: GradStore,
+    windows: usize,
+    loss: f64,
+    hits: usize,
+    times: StepTimes,
+}
+
+/// Trains `model` one step on the windows `rows` of `data`: the batch's summed loss and its
+/// hits (top-1), for the epoch's report. `times` gains the step's phases.
+pub(super) fn step(
+    model: &Layers,
+    data: &Data,
+    rows: &[usize],
+    opt: &mut Adam,
+    times: &mut StepTimes,
+) -> Result<(f64, usize)> {
+    let batch = gradients(model, data, rows, times)?;
+    let mut mark = Instant::now();
+    opt.step(&batch.grads)?;
+    lap(&mut times.optimiser, &mut mark);
+    Ok((batch.loss, batch.hits))
+}
+
+/// The batch's gradients, loss and hits, from its parts' on the training's threads; the
+/// parts' time goes to `times` (their summing to the backward pass).
+fn gradients(model: &Layers, data: &Data, rows: &[usize], times: &mut StepTimes) -> Result<Part> {
+    let started = Instant::now();
+    let parts = cpu::each(cpu::parts(rows.len(), MIN_PART), |range| {
+        part(model, data, &rows[range])
+    })
+    .into_iter()
+    .collect::<Result<Vec<Part>>>()?;
+    let wall = started.elapsed().as_secs_f64();
+    let mut mark = Instant::now();
+    let batch = join(parts, model)?;
+    account(times, &batch.times, wall);
+    lap(&mut times.backward, &mut mark);
+    Ok(batch)
+}
+
+/// The forward and backward passes of one part of a batch, on the calling thread.
+fn part(model: &Layers, data: &Data, rows: &[usize]) -> Result<Part> {
+    let mut times = StepTimes::default();
+    let mut mark = Instant::now();
+    let (x, y) = data.batch(rows)?;
+    lap(&mut times.batch, &mut mark);
+    let logits = model.forward(&x)?;
+    let loss = candle_nn::loss::cross_entropy(&logits, &y)?;
+    lap(&mut times.forward, &mut mark);
+    let grads = loss.backward()?;
+    lap(&mut times.backward, &mut mark);
+    let predicted: Vec<u32> = logits.argmax(1)?.to_vec1()?;
+    let hits = predicted
+        .iter()
+        .zip(rows)
+        .filter(|(p, i)| **p == data.s.y[**i])
+        .count();
+    let loss = f64::from(loss.to_scalar::<f32>()?) * rows.len() as f64;
+    lap(&mut times.report, &mut mark);
+    Ok(Part {
+        grads,
+        windows: rows.len(),
+        loss,
+        hits,
+        times,
+    })
+}
+
+/// Adds the parts' wall time to `times`, shared out over the phases as the parts spent
+/// theirs (`spent`, their sums: side by side, they add up to more than the wall's).
+fn account(times: &mut StepTimes, spent: &StepTimes, wall: f64) {
+    let scale = wall / spent.total().max(1e-12);
+    times.batch += spent.batch * scale;
+    times.forward += spent.forward * scale;
+    times.backward += spent.backward * scale;
+    times.report += spent.report * scale;
+}
+
+/// The whole batch from its parts: the first part's store holds, for each parameter, the
+/// parts' gradients weighted by their windows' share of the batch; losses and hits add up.
+fn join(mut parts: Vec<Part>, model: &Layers) -> Result<Part> {
+    let mut batch = parts.remove(0);
+    if parts.is_empty() {
+        return Ok(batch);
+    }
+    let windows = batch.windows + parts.iter().map(|p| p.windows).sum::<usize>();
+    let share = |n: usize| n as f64 / windows as f64;
+    for (_, var) in &model.params.vars {
+        let Some(g) = batch.grads.get(var.as_tensor()) else {
+            continue;
+        };
+        let mut sum: Tensor = g.affine(share(batch.windows), 0.0)?;
+        for p in &parts {
+            if let Some(g) = p.grads.get(var.as_tensor()) {
+                sum = (sum + g.affine(share(p.windows), 0.0)?)?;
+            }
+        }
+        batch.grads.insert(var.as_tensor(), sum);
+    }
+    for p in parts {
+        batch.loss += p.loss;
+        batch.hits += p.hits;
+        for (phase, more) in [
+            (&mut batch.times.batch, p.times.batch),
+            (&mut batch.times.forward, p.times.forward),
+            (&mut batch.times.backward, p.times.backward),
+            (&mut batch.times.report, p.times.report),
+        ] {
+            *phase += more;
+        }
+    }
+    batch.windows = windows;
+    Ok(batch)
+}
+
+#[cfg(test)]
+mod tests {
+    use candle_core::Device;
+
+    use super::*;
+    use crate::ids::VideoId;
+    use crate::learn::Samples;
+    use crate::learn::model::Architecture;
+    use crate::learn::train::standardisation;
+    use crate::scene::FEATURES;
+    use crate::study::Group;
+
+    /// Two participants' windows over features that vary by frame and feature.
+    fn samples() -> Samples {
+        let mut s = Samples::default();
+        for p in 0..2 {
+            let features: Vec<[f32; FEATURES]> = (0..90)
+                .map(|k| std::array::from_fn(|f| ((k * 7 + f * 3 + p * 11) % 13) as f32 / 6.0))
+                .collect();
+            let labels: Vec<Option<usize>> = (0..90).map(|k| Some((k / 5 + p) % 3)).collect();
+            s.push_recording(
+                &features,
+                &labels,
+                3,
+                (&format!("P{p}"), Group::Child),
+                VideoId(1),
+            );
+        }
+        s
+    }
+
+    #[test]
+    fn a_batch_cut_over_two_threads_has_the_whole_batchs_gradients_loss_and_hits() {
+        crate::learn::cpu::set_cores(2);
+        let s = samples();
+        // Shuffled, as an epoch's batches are, and of an odd size.
+        let rows: Vec<usize> = (0..s.len()).rev().step_by(2).take(19).collect();
+        assert_eq!(rows.len(), 19);
+        assert_eq!(
+            cpu::parts(rows.len(), MIN_PART).len(),
+            2,
+            "the batch is cut"
+        );
+        let (mean, sd) = standardisation(&s, &rows);
+        let dev = Device::Cpu;
+        let data = Data {
+            s: &s,
+            mean,
+            sd,
+            dev: &dev,
+        };
+        for architecture in [Architecture::Lstm, Architecture::Transformer] {
+            let model = Layers::new(architecture, 3, 7, &dev).unwrap();
+            let whole = part(&model, &data, &rows).unwrap();
+            let mut times = StepTimes::default();
+            let cut = gradients(&model, &data, &rows, &mut times).unwrap();
+            assert_eq!(cut.windows, rows.len());
+            assert_eq!(cut.hits, whole.hits, "{architecture:?}");
+            assert!(
+                (cut.loss - whole.loss).abs() < 1e-4 * whole.loss,
+                "{architecture:?}"
+            );
+            for (name, var) in &model.params.vars {
+                let values = |p: &Part| -> Vec<f32> {
+                    let g = p.grads.get(var.as_tensor()).expect("a gradient");
+                    g.flatten_all().unwrap().to_vec1().unwrap()
+                };
+                let (a, b) = (values(&cut), values(&whole));
+                let scale = b.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+                for (x, y) in a.iter().zip(&b) {
+                    assert!(
+                        (x - y).abs() <= 1e-4 * scale,
+                        "{architecture:?} {name}: {x} vs {y}"
+                    );
+                }
+            }
+            assert!(times.total() > 0.0 && times.forward > 0.0 && times.backward > 0.0);
+        }
+    }
+}
