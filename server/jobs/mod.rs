@@ -295,9 +295,7 @@ async fn train_job(
                     // is no longer this worker's.
                     let ours = jobs::heartbeat(&store.db, job.id, worker, LEASE_MS, None).await?
                         == Some(false);
-                    let taken = matches!(e, JobError::Train(TrainError::Cancelled))
-                        || registered_runs(store, job.id).await?.contains_key(&index);
-                    if !(ours && taken) {
+                    if !(ours && no_failure(store, job.id, index, &e).await?) {
                         return Err(e);
                     }
                 }
@@ -318,6 +316,14 @@ async fn train_job(
         out["model_id"] = only.model_id.0.into();
     }
     Ok(out)
+}
+
+/// Whether a run's error leaves its job unharmed: the run was cancelled (with its job, or
+/// its claim taken over), or a worker that took it over has registered it meanwhile, so
+/// nothing is lost.
+async fn no_failure(store: &Store, job: JobId, index: usize, e: &JobError) -> StoreResult<bool> {
+    Ok(matches!(e, JobError::Train(TrainError::Cancelled))
+        || registered_runs(store, job).await?.contains_key(&index))
 }
 
 /// The runs of a job registered as models so far, by run index, each with its model's id.
@@ -360,9 +366,8 @@ pub async fn help_next(store: &Store, worker: &str) -> StoreResult<Option<JobId>
                 lead: false,
             };
             match train_run(store, holder, &job, (index, runs.len()), &runs[index]).await {
-                Ok(_) | Err(JobError::Train(TrainError::Cancelled)) => {}
-                // Registered meanwhile by a worker that took the run over: nothing lost.
-                Err(_) if registered_runs(store, job.id).await?.contains_key(&index) => {}
+                Ok(_) => {}
+                Err(e) if no_failure(store, job.id, index, &e).await? => {}
                 Err(e) => {
                     jobs::fail_running(&store.db, job.id, &format!("run {}: {e}", index + 1))
                         .await?;
