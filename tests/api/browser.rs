@@ -24,8 +24,22 @@ pub(crate) async fn quit(c: Client) {
     }
 }
 
+/// A running chromedriver and the Chromium it starts, in a process group of their own:
+/// dropping it kills the whole group. Killing chromedriver alone left its Chromium running
+/// after the test (a test that panics never ends its session).
+pub(crate) struct Driver(Child);
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        if let Some(group) = self.0.id() {
+            // SAFETY: kill only sends a signal, to the group chromedriver leads.
+            unsafe { libc::kill(-(group as libc::pid_t), libc::SIGKILL) };
+        }
+    }
+}
+
 /// chromedriver on a free port, ready once it says so on stdout.
-pub(crate) async fn chromedriver() -> (Child, u16) {
+pub(crate) async fn chromedriver() -> (Driver, u16) {
     assert!(
         std::path::Path::new(CHROMEDRIVER).exists() && std::path::Path::new(CHROMIUM).exists(),
         "browser tests need Debian's chromium and chromium-driver: run scripts/test.sh, which installs them"
@@ -38,6 +52,7 @@ pub(crate) async fn chromedriver() -> (Child, u16) {
     let mut child = Command::new(CHROMEDRIVER)
         .arg(format!("--port={port}"))
         .stdout(Stdio::piped())
+        .process_group(0)
         .kill_on_drop(true)
         .spawn()
         .expect("chromedriver starts");
@@ -45,7 +60,7 @@ pub(crate) async fn chromedriver() -> (Child, u16) {
     while let Some(line) = lines.next_line().await.unwrap() {
         if line.contains("started successfully") {
             tokio::spawn(async move { while let Ok(Some(_)) = lines.next_line().await {} });
-            return (child, port);
+            return (Driver(child), port);
         }
     }
     panic!("chromedriver exited before it was ready");
@@ -512,7 +527,7 @@ async fn keys(c: &Client, keys: &[char]) {
 }
 
 /// What keeps a browser session alive: chromedriver and the profile folder.
-type Session = (Child, tempfile::TempDir);
+type Session = (Driver, tempfile::TempDir);
 
 /// The annotator ann@lab.example, a member of `study`, in Chromium on the annotator page of
 /// the synthetic animation, uploaded into `study` for her.
