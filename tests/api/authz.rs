@@ -472,7 +472,27 @@ fn email_of(who: Who) -> &'static str {
 }
 
 /// Rows per table and the stored files: what a refused request must leave as it was.
+/// Every table's row count and every stored file, once the jobs the world queued have ended:
+/// the server's worker claims and fails them (a study of one participant) in its own time,
+/// and its writes are not a refused request's.
 async fn snapshot(app: &TestApp) -> (Vec<(String, i64)>, Vec<String>) {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    loop {
+        let open: i64 = gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar(
+            "SELECT COUNT(*) FROM jobs WHERE status IN ('queued', 'running')"
+        )
+        .fetch_one(e)
+        .await)
+        .unwrap();
+        if open == 0 {
+            break;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the world's jobs did not end"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
     let tables = app.store.db.tables().await.unwrap();
     let mut counts = Vec::new();
     for table in tables {
