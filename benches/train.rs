@@ -134,6 +134,8 @@ fn main() {
     // split their batch over `learn::cpu::set_cores` threads.
     // SAFETY: no other thread exists yet.
     unsafe { std::env::set_var("RAYON_NUM_THREADS", "1") };
+    // As the binary does: steps reuse the memory they free.
+    gazelab::learn::cpu::keep_freed_memory();
     let quick = std::env::args().any(|a| a == "quick");
     let study = synth::generate(&synth::fixture_settings());
     let video = &study.videos[0];

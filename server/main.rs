@@ -226,6 +226,8 @@ impl Account {
 }
 
 fn main() -> ExitCode {
+    // Before any other thread: training steps reuse the memory they free.
+    gazelab::learn::cpu::keep_freed_memory();
     // One core per training job unless asked otherwise: candle sizes its parallel loops from
     // RAYON_NUM_THREADS, and on a small machine its spinning pool slows the web and the
     // other workers more than it speeds the one job (benches/README.md).

@@ -30,7 +30,15 @@ impl Training {
 
 impl Drop for Training {
     fn drop(&mut self) {
-        TRAINING.fetch_sub(1, Ordering::SeqCst);
+        if TRAINING.fetch_sub(1, Ordering::SeqCst) == 1 {
+            // The last training gives back what the allocator kept for its steps
+            // ([`keep_freed_memory`]), so an idle server shrinks again.
+            #[cfg(all(target_os = "linux", target_env = "gnu"))]
+            // SAFETY: malloc_trim only returns free memory to the kernel; it is thread-safe.
+            unsafe {
+                libc::malloc_trim(0);
+            }
+        }
     }
 }
 
@@ -66,25 +74,22 @@ impl Drop for Threads {
     }
 }
 
-/// Makes the allocator keep the memory a training step frees for the next step (once per
-/// process; every training calls it as it starts). glibc by default hands large blocks back to the
-/// kernel (unmapping them, trimming a heap's free top) and maps them afresh in the next
-/// step; two threads faulting pages in at once queue on the process's lock of its memory
-/// map, so a step split over two threads gained 1.5× where it gains 1.9× with the memory
-/// kept (benches/README.md). Blocks under 32 MiB now come from the heaps, and up to 1 GiB
-/// free at a heap's top stays mapped: the process stays at its peak memory after a
-/// training instead of shrinking back. Elsewhere than glibc it does nothing.
+/// Makes the allocator keep the memory a training step frees for the next step; the
+/// binaries call it first thing, before any other thread starts. glibc by default hands
+/// large blocks back to the kernel (unmapping them, trimming a heap's free top) and maps them
+/// afresh in the next step; two threads faulting pages in at once queue on the process's
+/// lock of its memory map, so a step split over two threads gained 1.5× where it gains 1.9×
+/// with the memory kept (benches/README.md). Blocks under 32 MiB now come from the heaps,
+/// and up to 1 GiB free at a heap's top stays mapped while trainings run; the last one to
+/// end gives it back ([`Training`]'s drop). Elsewhere than glibc it does nothing.
 pub fn keep_freed_memory() {
-    static KEPT: std::sync::Once = std::sync::Once::new();
-    KEPT.call_once(|| {
-        #[cfg(all(target_os = "linux", target_env = "gnu"))]
-        // SAFETY: mallopt only sets two of the allocator's thresholds; it may be called at
-        // any time from any thread.
-        unsafe {
-            libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
-            libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
-        }
-    });
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt sets two of the allocator's thresholds. glibc reads them without a
+    // lock, so it is called before other threads exist (the binaries' first line).
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+    }
 }
 
 /// Limits the cores training uses in all (0: every core of the machine); the benchmark
@@ -129,20 +134,34 @@ fn split(rows: usize, min: usize, threads: usize) -> Vec<std::ops::Range<usize>>
 /// new thread builds the GEMM's packing buffers afresh.
 pub fn each<I: Send, T: Send>(items: Vec<I>, work: impl Fn(I) -> T + Sync) -> Vec<T> {
     use rayon::prelude::*;
-    if items.len() <= 1 {
+    // Inside a part the other threads hold their own parts: a nested call runs in place.
+    if items.len() <= 1 || IN_PART.get() {
         return items.into_iter().map(work).collect();
     }
     let part = |item| {
-        let outer = IN_PART.replace(true);
-        let done = work(item);
-        IN_PART.set(outer);
-        done
+        let _inside = Inside::enter();
+        work(item)
     };
     let part = &part;
     let run = |pool: &rayon::ThreadPool| pool.install(|| items.into_par_iter().map(part).collect());
     match OWN_POOL.with(|own| own.borrow().clone()) {
         Some(own) => run(&own),
         None => run(shared_pool()),
+    }
+}
+
+/// Marks the thread as running a part of [`each`] while held, also through a panic.
+struct Inside(bool);
+
+impl Inside {
+    fn enter() -> Inside {
+        Inside(IN_PART.replace(true))
+    }
+}
+
+impl Drop for Inside {
+    fn drop(&mut self) {
+        IN_PART.set(self.0);
     }
 }
 
@@ -438,6 +457,21 @@ mod tests {
             (2, 2, 1, 1)
         );
         assert_eq!(each(split(9, 2, 2), |r| r.len()), [4, 5]);
+    }
+
+    #[test]
+    fn inside_a_part_an_op_runs_on_one_thread() {
+        set_cores(2);
+        assert_eq!(parts(100, 1).len(), 2);
+        let inside = each(vec![0, 1], |_| {
+            (
+                threads(),
+                parts(100, 1).len(),
+                each(vec![0, 1], |k| k).len(),
+            )
+        });
+        assert_eq!(inside, [(1, 1, 2), (1, 1, 2)]);
+        assert_eq!(threads(), 2, "outside the parts again");
     }
 
     #[test]

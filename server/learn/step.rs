@@ -1,9 +1,10 @@
 //! One training step over the threads the training has now: the batch is cut into
 //! contiguous parts, each part goes through the forward and backward passes on a thread of
 //! its own (its ops on that thread alone), and the parts' gradients, each weighted by its
-//! share of the batch, are the batch's. The mean loss's gradient is exactly that weighted
-//! sum, so only the rounding depends on the split; with one thread the step is the whole
-//! batch's, as before. Cutting the whole step rather than each fused op's rows also runs
+//! share of the batch, are the batch's; a thread's share of a large batch goes through in
+//! pieces of at most 64 windows, joined the same way. The mean loss's gradient is exactly
+//! that weighted sum, so only the rounding depends on the cut; a batch of up to 64 windows
+//! on one thread is one part, as before. Cutting the whole step rather than each fused op's rows also runs
 //! the parts of the step that are not fused ops (candle's, the output layer, the loss) on
 //! both cores.
 
@@ -20,6 +21,12 @@ use super::train::{Data, StepTimes, lap};
 /// The fewest windows a part of a batch gets: below it a thread's share of the work no
 /// longer pays for handing it over (an epoch's last, short batch stays whole).
 const MIN_PART: usize = 4;
+
+/// The most windows that go through a pass together: a thread's share of a larger batch goes
+/// through in even pieces of at most this many, one after another, joined as the threads'
+/// parts are. At 256 rows the LSTM's per-step gates and the states it saves for the backward
+/// pass outgrow the core's cache, and a window cost more than at 20 (benches/README.md).
+const MAX_PIECE: usize = 64;
 
 /// A part's loss's gradients, with its summed loss, its hits and where its time went.
 struct Part {
@@ -49,11 +56,17 @@ pub(super) fn step(
 /// The batch's gradients, loss and hits, from its parts' on the training's threads; the
 /// parts' time goes to `times` (their summing to the backward pass).
 fn gradients(model: &Layers, data: &Data, rows: &[usize], times: &mut StepTimes) -> Result<Part> {
+    if rows.is_empty() {
+        candle_core::bail!("a training step needs at least one window");
+    }
     let started = Instant::now();
     let parts = cpu::each(cpu::parts(rows.len(), MIN_PART), |range| {
-        part(model, data, &rows[range])
+        pieces(&rows[range])
+            .map(|piece| part(model, data, piece))
+            .collect::<Vec<_>>()
     })
     .into_iter()
+    .flatten()
     .collect::<Result<Vec<Part>>>()?;
     let wall = started.elapsed().as_secs_f64();
     let mut mark = Instant::now();
@@ -61,6 +74,12 @@ fn gradients(model: &Layers, data: &Data, rows: &[usize], times: &mut StepTimes)
     account(times, &batch.times, wall);
     lap(&mut times.backward, &mut mark);
     Ok(batch)
+}
+
+/// `rows` in the fewest even pieces of at most [`MAX_PIECE`].
+fn pieces(rows: &[usize]) -> std::slice::Chunks<'_, usize> {
+    let count = rows.len().div_ceil(MAX_PIECE).max(1);
+    rows.chunks(rows.len().div_ceil(count).max(1))
 }
 
 /// The forward and backward passes of one part of a batch, on the calling thread.
@@ -111,16 +130,22 @@ fn join(mut parts: Vec<Part>, model: &Layers) -> Result<Part> {
     let windows = batch.windows + parts.iter().map(|p| p.windows).sum::<usize>();
     let share = |n: usize| n as f64 / windows as f64;
     for (_, var) in &model.params.vars {
-        let Some(g) = batch.grads.get(var.as_tensor()) else {
-            continue;
-        };
-        let mut sum: Tensor = g.affine(share(batch.windows), 0.0)?;
-        for p in &parts {
-            if let Some(g) = p.grads.get(var.as_tensor()) {
-                sum = (sum + g.affine(share(p.windows), 0.0)?)?;
+        // A part without a gradient for the parameter adds nothing to its sum.
+        let mut sum: Option<Tensor> = None;
+        for (grads, n) in std::iter::once((&batch.grads, batch.windows))
+            .chain(parts.iter().map(|p| (&p.grads, p.windows)))
+        {
+            if let Some(g) = grads.get(var.as_tensor()) {
+                let weighted = g.affine(share(n), 0.0)?;
+                sum = Some(match sum {
+                    Some(s) => (s + weighted)?,
+                    None => weighted,
+                });
             }
         }
-        batch.grads.insert(var.as_tensor(), sum);
+        if let Some(sum) = sum {
+            batch.grads.insert(var.as_tensor(), sum);
+        }
     }
     for p in parts {
         batch.loss += p.loss;
@@ -150,14 +175,14 @@ mod tests {
     use crate::scene::FEATURES;
     use crate::study::Group;
 
-    /// Two participants' windows over features that vary by frame and feature.
+    /// Four participants' windows over features that vary by frame and feature.
     fn samples() -> Samples {
         let mut s = Samples::default();
-        for p in 0..2 {
-            let features: Vec<[f32; FEATURES]> = (0..90)
+        for p in 0..4 {
+            let features: Vec<[f32; FEATURES]> = (0..300)
                 .map(|k| std::array::from_fn(|f| ((k * 7 + f * 3 + p * 11) % 13) as f32 / 6.0))
                 .collect();
-            let labels: Vec<Option<usize>> = (0..90).map(|k| Some((k / 5 + p) % 3)).collect();
+            let labels: Vec<Option<usize>> = (0..300).map(|k| Some((k / 5 + p) % 3)).collect();
             s.push_recording(
                 &features,
                 &labels,
@@ -170,51 +195,52 @@ mod tests {
     }
 
     #[test]
-    fn a_batch_cut_over_two_threads_has_the_whole_batchs_gradients_loss_and_hits() {
+    fn a_batch_cut_over_two_threads_and_into_pieces_has_the_whole_batchs_gradients() {
         crate::learn::cpu::set_cores(2);
         let s = samples();
-        // Shuffled, as an epoch's batches are, and of an odd size.
-        let rows: Vec<usize> = (0..s.len()).rev().step_by(2).take(19).collect();
-        assert_eq!(rows.len(), 19);
-        assert_eq!(
-            cpu::parts(rows.len(), MIN_PART).len(),
-            2,
-            "the batch is cut"
-        );
-        let (mean, sd) = standardisation(&s, &rows);
         let dev = Device::Cpu;
-        let data = Data {
-            s: &s,
-            mean,
-            sd,
-            dev: &dev,
-        };
-        for architecture in [Architecture::Lstm, Architecture::Transformer] {
-            let model = Layers::new(architecture, 3, 7, &dev).unwrap();
-            let whole = part(&model, &data, &rows).unwrap();
-            let mut times = StepTimes::default();
-            let cut = gradients(&model, &data, &rows, &mut times).unwrap();
-            assert_eq!(cut.windows, rows.len());
-            assert_eq!(cut.hits, whole.hits, "{architecture:?}");
-            assert!(
-                (cut.loss - whole.loss).abs() < 1e-4 * whole.loss,
-                "{architecture:?}"
-            );
-            for (name, var) in &model.params.vars {
-                let values = |p: &Part| -> Vec<f32> {
-                    let g = p.grads.get(var.as_tensor()).expect("a gradient");
-                    g.flatten_all().unwrap().to_vec1().unwrap()
-                };
-                let (a, b) = (values(&cut), values(&whole));
-                let scale = b.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
-                for (x, y) in a.iter().zip(&b) {
-                    assert!(
-                        (x - y).abs() <= 1e-4 * scale,
-                        "{architecture:?} {name}: {x} vs {y}"
-                    );
+        // Shuffled, as an epoch's batches are, and of odd sizes: two parts of one piece each,
+        // then two parts of two pieces each.
+        for (size, pieces_per_part) in [(19, 1), (157, 2)] {
+            let rows: Vec<usize> = (0..s.len()).rev().step_by(2).take(size).collect();
+            assert_eq!(rows.len(), size);
+            let parts = cpu::parts(rows.len(), MIN_PART);
+            assert_eq!(parts.len(), 2, "the batch is cut");
+            assert_eq!(pieces(&rows[parts[0].clone()]).len(), pieces_per_part);
+            let (mean, sd) = standardisation(&s, &rows);
+            let data = Data {
+                s: &s,
+                mean,
+                sd,
+                dev: &dev,
+            };
+            for architecture in [Architecture::Lstm, Architecture::Transformer] {
+                let model = Layers::new(architecture, 3, 7, &dev).unwrap();
+                let whole = part(&model, &data, &rows).unwrap();
+                let mut times = StepTimes::default();
+                let cut = gradients(&model, &data, &rows, &mut times).unwrap();
+                assert_eq!(cut.windows, rows.len());
+                assert_eq!(cut.hits, whole.hits, "{architecture:?}");
+                assert!(
+                    (cut.loss - whole.loss).abs() < 1e-4 * whole.loss,
+                    "{architecture:?}"
+                );
+                for (name, var) in &model.params.vars {
+                    let values = |p: &Part| -> Vec<f32> {
+                        let g = p.grads.get(var.as_tensor()).expect("a gradient");
+                        g.flatten_all().unwrap().to_vec1().unwrap()
+                    };
+                    let (a, b) = (values(&cut), values(&whole));
+                    let scale = b.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+                    for (x, y) in a.iter().zip(&b) {
+                        assert!(
+                            (x - y).abs() <= 1e-4 * scale,
+                            "{architecture:?} {size} {name}: {x} vs {y}"
+                        );
+                    }
                 }
+                assert!(times.total() > 0.0 && times.forward > 0.0 && times.backward > 0.0);
             }
-            assert!(times.total() > 0.0 && times.forward > 0.0 && times.backward > 0.0);
         }
     }
 }

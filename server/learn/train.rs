@@ -564,7 +564,6 @@ pub fn cross_validate(
     progress: &mut dyn FnMut(&Progress) -> bool,
 ) -> Result<Trained, TrainError> {
     config.validate().map_err(TrainError::Invalid)?;
-    super::cpu::keep_freed_memory();
     let kept: Vec<usize> = (0..samples.len())
         .filter(|&i| (samples.start[i] as usize).is_multiple_of(config.window_step))
         .collect();
