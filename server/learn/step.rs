@@ -113,11 +113,7 @@ fn part(model: &Layers, data: &Data, rows: &[usize]) -> Result<Part> {
 /// Adds the parts' wall time to `times`, shared out over the phases as the parts spent
 /// theirs (`spent`, their sums: side by side, they add up to more than the wall's).
 fn account(times: &mut StepTimes, spent: &StepTimes, wall: f64) {
-    let scale = wall / spent.total().max(1e-12);
-    times.batch += spent.batch * scale;
-    times.forward += spent.forward * scale;
-    times.backward += spent.backward * scale;
-    times.report += spent.report * scale;
+    times.add(spent, wall / spent.total().max(1e-12));
 }
 
 /// The whole batch from its parts: the first part's store holds, for each parameter, the
@@ -150,14 +146,7 @@ fn join(mut parts: Vec<Part>, model: &Layers) -> Result<Part> {
     for p in parts {
         batch.loss += p.loss;
         batch.hits += p.hits;
-        for (phase, more) in [
-            (&mut batch.times.batch, p.times.batch),
-            (&mut batch.times.forward, p.times.forward),
-            (&mut batch.times.backward, p.times.backward),
-            (&mut batch.times.report, p.times.report),
-        ] {
-            *phase += more;
-        }
+        batch.times.add(&p.times, 1.0);
     }
     batch.windows = windows;
     Ok(batch)

@@ -197,6 +197,15 @@ impl StepTimes {
     pub fn total(&self) -> f64 {
         self.batch + self.forward + self.backward + self.optimiser + self.report
     }
+
+    /// Adds `other`'s phases, each times `scale`.
+    pub fn add(&mut self, other: &StepTimes, scale: f64) {
+        self.batch += other.batch * scale;
+        self.forward += other.forward * scale;
+        self.backward += other.backward * scale;
+        self.optimiser += other.optimiser * scale;
+        self.report += other.report * scale;
+    }
 }
 
 /// Adds the time since `*mark` to `phase` and moves the mark to now.
