@@ -123,7 +123,9 @@ pub fn parts(rows: usize, min: usize) -> Vec<std::ops::Range<usize>> {
     split(rows, min, threads())
 }
 
-fn split(rows: usize, min: usize, threads: usize) -> Vec<std::ops::Range<usize>> {
+/// `rows` in at most `threads` even contiguous ranges of at least `min` rows (one, whole, when
+/// there are fewer).
+pub(super) fn split(rows: usize, min: usize, threads: usize) -> Vec<std::ops::Range<usize>> {
     let n = threads.min(rows / min.max(1)).max(1);
     (0..n).map(|k| rows * k / n..rows * (k + 1) / n).collect()
 }

@@ -11,7 +11,7 @@
 use std::time::Instant;
 
 use candle_core::backprop::GradStore;
-use candle_core::{Result, Tensor};
+use candle_core::{Result, Storage, Tensor};
 
 use super::adam::Adam;
 use super::cpu;
@@ -61,8 +61,9 @@ fn gradients(model: &Layers, data: &Data, rows: &[usize], times: &mut StepTimes)
     }
     let started = Instant::now();
     let parts = cpu::each(cpu::parts(rows.len(), MIN_PART), |range| {
-        pieces(&rows[range])
-            .map(|piece| part(model, data, piece))
+        pieces(range.len())
+            .into_iter()
+            .map(|piece| part(model, data, &rows[range.start..][piece]))
             .collect::<Vec<_>>()
     })
     .into_iter()
@@ -76,10 +77,9 @@ fn gradients(model: &Layers, data: &Data, rows: &[usize], times: &mut StepTimes)
     Ok(batch)
 }
 
-/// `rows` in the fewest even pieces of at most [`MAX_PIECE`].
-fn pieces(rows: &[usize]) -> std::slice::Chunks<'_, usize> {
-    let count = rows.len().div_ceil(MAX_PIECE).max(1);
-    rows.chunks(rows.len().div_ceil(count).max(1))
+/// `windows` windows in the fewest even pieces of at most [`MAX_PIECE`].
+fn pieces(windows: usize) -> Vec<std::ops::Range<usize>> {
+    cpu::split(windows, 1, windows.div_ceil(MAX_PIECE))
 }
 
 /// The forward and backward passes of one part of a batch, on the calling thread.
@@ -116,30 +116,25 @@ fn account(times: &mut StepTimes, spent: &StepTimes, wall: f64) {
     times.add(spent, wall / spent.total().max(1e-12));
 }
 
-/// The whole batch from its parts: the first part's store holds, for each parameter, the
-/// parts' gradients weighted by their windows' share of the batch; losses and hits add up.
+/// The whole batch from its parts: for each parameter, the parts' gradients weighted by
+/// their windows' share of the batch (in the first part's store); losses and hits add up.
 fn join(mut parts: Vec<Part>, model: &Layers) -> Result<Part> {
     let mut batch = parts.remove(0);
     if parts.is_empty() {
         return Ok(batch);
     }
     let windows = batch.windows + parts.iter().map(|p| p.windows).sum::<usize>();
-    let share = |n: usize| n as f64 / windows as f64;
     for (_, var) in &model.params.vars {
         // A part without a gradient for the parameter adds nothing to its sum.
-        let mut sum: Option<Tensor> = None;
-        for (grads, n) in std::iter::once((&batch.grads, batch.windows))
-            .chain(parts.iter().map(|p| (&p.grads, p.windows)))
-        {
-            if let Some(g) = grads.get(var.as_tensor()) {
-                let weighted = g.affine(share(n), 0.0)?;
-                sum = Some(match sum {
-                    Some(s) => (s + weighted)?,
-                    None => weighted,
-                });
-            }
-        }
-        if let Some(sum) = sum {
+        let weighted: Vec<(&Tensor, f32)> = std::iter::once(&batch)
+            .chain(&parts)
+            .filter_map(|p| {
+                let g = p.grads.get(var.as_tensor())?;
+                Some((g, (p.windows as f64 / windows as f64) as f32))
+            })
+            .collect();
+        if !weighted.is_empty() {
+            let sum = weighted_sum(&weighted)?;
             batch.grads.insert(var.as_tensor(), sum);
         }
     }
@@ -150,6 +145,31 @@ fn join(mut parts: Vec<Part>, model: &Layers) -> Result<Part> {
     }
     batch.windows = windows;
     Ok(batch)
+}
+
+/// `Σ weight · gradient` as one new tensor, read from the gradients' storage where it lies:
+/// a tensor op per term allocated two tensors per parameter and part.
+fn weighted_sum(terms: &[(&Tensor, f32)]) -> Result<Tensor> {
+    let (first, _) = terms[0];
+    let mut sum = vec![0f32; first.elem_count()];
+    for &(g, weight) in terms {
+        if g.shape() != first.shape() {
+            candle_core::bail!(
+                "parts' gradients of shapes {:?} and {:?}",
+                g.shape(),
+                first.shape()
+            )
+        }
+        let g = g.contiguous()?;
+        let (storage, layout) = g.storage_and_layout();
+        let Storage::Cpu(values) = &*storage else {
+            candle_core::bail!("training runs on the CPU")
+        };
+        for (s, v) in sum.iter_mut().zip(cpu::contiguous(values, layout)?) {
+            *s += weight * v;
+        }
+    }
+    Tensor::from_vec(sum, first.shape(), first.device())
 }
 
 #[cfg(test)]
@@ -195,7 +215,7 @@ mod tests {
             assert_eq!(rows.len(), size);
             let parts = cpu::parts(rows.len(), MIN_PART);
             assert_eq!(parts.len(), 2, "the batch is cut");
-            assert_eq!(pieces(&rows[parts[0].clone()]).len(), pieces_per_part);
+            assert_eq!(pieces(parts[0].len()).len(), pieces_per_part);
             let (mean, sd) = standardisation(&s, &rows);
             let data = Data {
                 s: &s,
