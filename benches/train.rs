@@ -4,7 +4,9 @@
 //!
 //! - Throughput: windows per second of one training epoch of one fold (the batches alone),
 //!   batch 20 and batch 256, one thread and two, and the processes' peak memory; gazelab's
-//!   time by phase of a step (batch, forward, backward, optimiser, report).
+//!   time by phase of a step (batch, forward, backward, optimiser, report). Each figure is
+//!   the median of three rounds that run the three libraries one after another, and every
+//!   round's figures are printed below the table.
 //! - Accuracy: 6-fold participant-grouped cross-validation under the same protocol (every
 //!   10th window, at most 10 epochs, early stopping on held-out participants), top-1 of all
 //!   three, and gazelab's again on two threads (its batches cut in two).
@@ -15,7 +17,8 @@
 //! `/var/tmp/gazelab-keras/bin/python`, made by `scripts/bench-env.sh keras`); without them
 //! their columns are empty. `cargo bench --bench train` (add `-- quick` for a tenth of the
 //! windows in gazelab's throughput, `-- throughput` to leave out the accuracy comparison,
-//! `-- one` for one thread only, `-- lstm` or `-- transformer` for one model).
+//! `-- one` for one thread only, `-- lstm` or `-- transformer` for one model, `-- once` for
+//! one round instead of three).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -98,6 +101,22 @@ fn rate(report: &Option<Value>) -> Option<f64> {
 
 fn cell(value: Option<f64>, show: impl Fn(f64) -> String) -> String {
     value.map_or_else(|| "–".into(), show)
+}
+
+/// One round of a throughput measurement: gazelab's windows/s and step phases, then
+/// PyTorch's and Keras's windows/s (none where it is not installed or failed).
+struct Round {
+    ours: f64,
+    steps: StepTimes,
+    theirs: [Option<f64>; 2],
+}
+
+/// The median of the values that are there (the lower middle of an even count); none when
+/// none is.
+fn median(values: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let mut values: Vec<f64> = values.flatten().collect();
+    values.sort_by(f64::total_cmp);
+    values.get(values.len().saturating_sub(1) / 2).copied()
 }
 
 /// Rust's training throughput: one epoch of the first fold, the batches' time alone, and
@@ -200,26 +219,72 @@ fn main() {
                 || std::env::args().any(|w| w == a.slug())
         })
         .collect();
+    // Each figure is the median of `rounds` rounds, each of which runs gazelab, PyTorch and
+    // Keras one after another, so a disturbance of the machine that hits one library's run
+    // moves one round's figure, not the comparison; the ratios are the medians of the rounds'
+    // ratios (each round's libraries ran within a minute of each other).
+    let rounds = if std::env::args().any(|a| a == "once") {
+        1
+    } else {
+        3
+    };
+    let mut spread = Vec::new();
     for &cores in threads {
         gazelab::learn::cpu::set_cores(cores);
         for &architecture in &models {
             for batch in [20, 256] {
-                let (ours, steps) = rust_throughput(&samples, architecture, batch, step);
-                breakdown.push((architecture, batch, cores, ours, steps));
                 let args = format!(
                     "throughput {path} --labels 5 --model {} --batch {batch} --threads {cores}",
                     architecture.slug()
                 );
-                let theirs = [rate(&torch.run(&args)), rate(&keras.run(&args))];
+                let measured: Vec<Round> = (0..rounds)
+                    .map(|_| {
+                        let (ours, steps) = rust_throughput(&samples, architecture, batch, step);
+                        Round {
+                            ours,
+                            steps,
+                            theirs: [rate(&torch.run(&args)), rate(&keras.run(&args))],
+                        }
+                    })
+                    .collect();
+                let ours = median(measured.iter().map(|r| Some(r.ours))).unwrap_or(f64::NAN);
+                let typical = measured
+                    .iter()
+                    .min_by(|a, b| (a.ours - ours).abs().total_cmp(&(b.ours - ours).abs()))
+                    .expect("at least one round");
+                breakdown.push((architecture, batch, cores, typical.ours, typical.steps));
+                let theirs = |k: usize| median(measured.iter().map(|r| r.theirs[k]));
+                let ratio = |k: usize| median(measured.iter().map(|r| Some(r.ours / r.theirs[k]?)));
                 println!(
                     "| {} | {batch} | {cores} | {ours:.0} | {} | {} | {} | {} |",
                     architecture.title(),
-                    cell(theirs[0], |r| format!("{r:.0}")),
-                    cell(theirs[1], |r| format!("{r:.0}")),
-                    cell(theirs[0], |r| format!("{:.2}×", ours / r)),
-                    cell(theirs[1], |r| format!("{:.2}×", ours / r)),
+                    cell(theirs(0), |r| format!("{r:.0}")),
+                    cell(theirs(1), |r| format!("{r:.0}")),
+                    cell(ratio(0), |r| format!("{r:.2}×")),
+                    cell(ratio(1), |r| format!("{r:.2}×")),
                 );
+                spread.push((architecture, batch, cores, measured));
             }
+        }
+    }
+    if rounds > 1 {
+        println!(
+            "\nevery round (windows/s: gazelab, PyTorch, Keras; the table shows their medians):\n"
+        );
+        for (architecture, batch, cores, measured) in spread {
+            let each: Vec<String> = measured
+                .iter()
+                .map(|r| {
+                    let theirs = r.theirs.map(|t| cell(t, |v| format!("{v:.0}")));
+                    format!("{:.0} / {} / {}", r.ours, theirs[0], theirs[1])
+                })
+                .collect();
+            println!(
+                "- {} batch {batch}, {cores} thread{}: {}",
+                architecture.title(),
+                if cores == 1 { "" } else { "s" },
+                each.join("; ")
+            );
         }
     }
     println!(
