@@ -17,7 +17,7 @@
 //! `/var/tmp/gazelab-keras/bin/python`, made by `scripts/bench-env.sh keras`); without them
 //! their columns are empty. `cargo bench --bench train` (add `-- quick` for a tenth of the
 //! windows in gazelab's throughput, `-- throughput` to leave out the accuracy comparison,
-//! `-- one` for one thread only, `-- lstm` or `-- transformer` for one model, `-- once` for
+//! `-- one` or `-- two` for one or two threads only, `-- lstm` or `-- transformer` for one model, `-- once` for
 //! one round instead of three).
 
 use std::path::{Path, PathBuf};
@@ -203,6 +203,8 @@ fn main() {
     let step = if quick { 10 } else { 1 };
     let threads: &[usize] = if std::env::args().any(|a| a == "one") {
         &[1]
+    } else if std::env::args().any(|a| a == "two") {
+        &[2]
     } else {
         &[1, 2]
     };

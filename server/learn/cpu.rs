@@ -308,6 +308,20 @@ pub fn gemm(
     gemm_view(dst, dst_row, a, b, (m, k, n), accumulate, 1.0);
 }
 
+/// The transpose of the row-major matrix `m` (`rows` × `cols`), row-major: a right-hand
+/// side that many small GEMMs read is laid out once, since the GEMM reads a transposed one
+/// several times slower at a few rows (benches/README.md, run F).
+pub fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    assert_eq!(m.len(), rows * cols);
+    let mut t = vec![0f32; m.len()];
+    for (r, row) in m.chunks_exact(cols).enumerate() {
+        for (c, &v) in row.iter().enumerate() {
+            t[c * rows + r] = v;
+        }
+    }
+    t
+}
+
 /// The parts' gradients of a fused op as the whole batch's: their input gradients one after
 /// another, and the sums of their two weight gradients (each part's as large as the whole's).
 pub fn join_gradients(

@@ -13,7 +13,9 @@ use std::sync::Mutex;
 
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Result, Shape, Tensor, bail};
 
-use super::cpu::{contiguous, each, gemm, join_gradients, map, parts, sigmoid, tanh, zip_map};
+use super::cpu::{
+    contiguous, each, gemm, join_gradients, map, parts, sigmoid, tanh, transpose, zip_map,
+};
 
 /// The fewest batch rows worth a thread of their own: below, starting it costs more than it
 /// saves.
@@ -279,7 +281,10 @@ impl Fused {
             tanh_cells,
             ..
         } = saved;
-        let recurrent = &w[d * g4..];
+        // dh(t−1) = dgates(t) · Uᵀ at every step: with Uᵀ laid out once, row-major, the GEMM
+        // reads it as stored. Read through a transposed view, the per-step GEMM at a part's
+        // 10–20 rows ran at a third to a quarter of the speed (benches/README.md, run F).
+        let recurrent_t = transpose(&w[d * g4..], h, g4);
         // Walk back through time; `gates` becomes the pre-activation gradients in place.
         let mut dc_next = vec![0f32; batch * h];
         let mut dh_next = vec![0f32; batch * h];
@@ -313,8 +318,8 @@ impl Fused {
                     h,
                     &step_rows,
                     false,
-                    recurrent,
-                    true,
+                    &recurrent_t,
+                    false,
                     (batch, g4, h),
                     false,
                 );
