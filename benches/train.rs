@@ -17,8 +17,8 @@
 //! `/var/tmp/gazelab-keras/bin/python`, made by `scripts/bench-env.sh keras`); without them
 //! their columns are empty. `cargo bench --bench train` (add `-- quick` for a tenth of the
 //! windows in gazelab's throughput, `-- throughput` to leave out the accuracy comparison,
-//! `-- one` or `-- two` for one or two threads only, `-- lstm` or `-- transformer` for one model, `-- once` for
-//! one round instead of three).
+//! `-- one` or `-- two` for one or two threads only, `-- lstm` or `-- transformer` for one
+//! model, `-- once` for one round instead of three).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -310,7 +310,7 @@ pub fn gemm(
 
 /// The transpose of the row-major matrix `m` (`rows` × `cols`), row-major: a right-hand
 /// side that many small GEMMs read is laid out once, since the GEMM reads a transposed one
-/// several times slower at a few rows (benches/README.md, run F).
+/// several times slower at a few rows (benches/README.md, run G).
 pub fn transpose(m: &[f32], rows: usize, cols: usize) -> Vec<f32> {
     assert_eq!(m.len(), rows * cols);
     let mut t = vec![0f32; m.len()];

@@ -281,9 +281,9 @@ impl Fused {
             tanh_cells,
             ..
         } = saved;
-        // dh(t−1) = dgates(t) · Uᵀ at every step: with Uᵀ laid out once, row-major, the GEMM
-        // reads it as stored. Read through a transposed view, the per-step GEMM at a part's
-        // 10–20 rows ran at a third to a quarter of the speed (benches/README.md, run F).
+        // dh(t−1) = dgates(t) · Uᵀ at every step: with Uᵀ laid out once per part, row-major,
+        // the GEMM reads it as stored. Read through a transposed view, the per-step GEMM at a
+        // part's 10–20 rows ran at a third to a quarter of the speed (benches/README.md, run G).
         let recurrent_t = transpose(&w[d * g4..], h, g4);
         // Walk back through time; `gates` becomes the pre-activation gradients in place.
         let mut dc_next = vec![0f32; batch * h];

@@ -147,8 +147,9 @@ fn join(mut parts: Vec<Part>, model: &Layers) -> Result<Part> {
     Ok(batch)
 }
 
-/// `Σ weight · gradient` as one new tensor, read from the gradients' storage where it lies:
-/// a tensor op per term allocated two tensors per parameter and part.
+/// `Σ weight · gradient` as one new tensor, read from the gradients' storage where it lies
+/// (a gradient that is not contiguous is copied first): a tensor op per term allocated two
+/// tensors per parameter and part.
 fn weighted_sum(terms: &[(&Tensor, f32)]) -> Result<Tensor> {
     let (first, _) = terms[0];
     let mut sum = vec![0f32; first.elem_count()];
