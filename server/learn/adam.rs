@@ -125,8 +125,14 @@ mod tests {
     #[test]
     fn it_trains_as_candles_adamw_without_weight_decay() {
         let dev = Device::Cpu;
-        let start = Tensor::randn(0f32, 1.0, (3, 4), &dev).unwrap();
-        let target = Tensor::randn(0f32, 1.0, (3, 4), &dev).unwrap();
+        // Fixed values, each at most 1.1 from its target, so that 50 steps of at most about
+        // the learning rate each can reach it: with random ones the loss now and then fell
+        // by less than ten times (a start 3 from its target needs 60 steps).
+        let values = |f: fn(usize) -> f32| {
+            Tensor::from_vec((0..12).map(f).collect::<Vec<f32>>(), (3, 4), &dev).unwrap()
+        };
+        let start = values(|i| (i % 5) as f32 * 0.35 - 0.7);
+        let target = values(|i| ((i * 7) % 4) as f32 * 0.25 - 0.4);
         let (ours, theirs) = (
             Var::from_tensor(&start).unwrap(),
             Var::from_tensor(&start).unwrap(),
