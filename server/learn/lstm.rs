@@ -237,12 +237,17 @@ impl CustomOp3 for Fused {
         let flat = |t: &Tensor| t.contiguous()?.flatten_all()?.to_vec1::<f32>();
         let (xs, w, hs, dh_out) = (flat(x)?, flat(weights)?, flat(res)?, flat(grad_res)?);
         let h = self.hidden;
+        // dh(t−1) = dgates(t) · Uᵀ at every step of every part: with Uᵀ laid out once,
+        // row-major, the GEMM reads it as stored. Read through a transposed view, the per-step
+        // GEMM at a part's 10–20 rows ran at a third to a quarter of the speed
+        // (benches/README.md, run G).
+        let recurrent_t = transpose(&w[d * g4..], h, g4);
         let parts = each(saved, |part| {
             let r = part.rows.clone();
             let rows = |per: usize| r.start * steps * per..r.end * steps * per;
             self.backward(
                 &xs[rows(d)],
-                &w,
+                (&w, &recurrent_t),
                 &hs[rows(h)],
                 dh_out[rows(h)].to_vec(),
                 part,
@@ -260,13 +265,13 @@ impl CustomOp3 for Fused {
 }
 
 impl Fused {
-    /// Back-propagation through time for one part of the batch: its input, hidden states and
-    /// their gradients, and what its forward pass saved; answers its dx and its share of dW
-    /// and db.
+    /// Back-propagation through time for one part of the batch: its input, the weights with
+    /// the recurrent kernel's transpose, its hidden states and their gradients, and what its
+    /// forward pass saved; answers its dx and its share of dW and db.
     fn backward(
         &self,
         xs: &[f32],
-        w: &[f32],
+        (w, recurrent_t): (&[f32], &[f32]),
         hs: &[f32],
         mut dh_out: Vec<f32>,
         saved: Saved,
@@ -281,10 +286,6 @@ impl Fused {
             tanh_cells,
             ..
         } = saved;
-        // dh(t−1) = dgates(t) · Uᵀ at every step: with Uᵀ laid out once per part, row-major,
-        // the GEMM reads it as stored. Read through a transposed view, the per-step GEMM at a
-        // part's 10–20 rows ran at a third to a quarter of the speed (benches/README.md, run G).
-        let recurrent_t = transpose(&w[d * g4..], h, g4);
         // Walk back through time; `gates` becomes the pre-activation gradients in place.
         let mut dc_next = vec![0f32; batch * h];
         let mut dh_next = vec![0f32; batch * h];
@@ -318,7 +319,7 @@ impl Fused {
                     h,
                     &step_rows,
                     false,
-                    &recurrent_t,
+                    recurrent_t,
                     false,
                     (batch, g4, h),
                     false,
