@@ -140,7 +140,7 @@ async fn write_archive(store: &Store, data_dir: &Path, to: &Path) -> BackupResul
     tokio::task::spawn_blocking(move || {
         let mut files = vec![(DATABASE.to_owned(), snapshot)];
         for sha in shas {
-            let path = blobs.path_of(&sha);
+            let path = blobs.path_of(&sha)?;
             let name = path
                 .strip_prefix(&data_dir)
                 .map_err(|_| {
@@ -323,18 +323,19 @@ fn unpack(from: &Path, into: &Path) -> BackupResult<Summary> {
     })
 }
 
-/// Refuses a restored database whose rows name stored files that are not plain SHA-256
-/// names in the archive: a file's row becomes a path under `blobs/`, and an archive from
-/// elsewhere must not make the server read or delete files outside its folder.
+/// Refuses a restored database that gazelab's own migrations would not have made, or whose
+/// rows name stored files that are not plain SHA-256 names in the archive: a file's row
+/// becomes a path under `blobs/`, and an archive from elsewhere must not make the server
+/// read or delete files outside its folder.
 fn files_are_ours(staging: &Path) -> BackupResult<()> {
     let present: std::collections::HashSet<String> = files_under(&staging.join("blobs"))
         .into_iter()
         .filter_map(|p| Some(p.file_name()?.to_string_lossy().into_owned()))
         .collect();
-    let named = stored_names(&staging.join(DATABASE))?;
+    let named = checked_database(&staging.join(DATABASE))?;
     match named
         .into_iter()
-        .find(|sha| !is_sha256(sha) || !present.contains(sha))
+        .find(|sha| crate::store::blobs::content_name(sha).is_err() || !present.contains(sha))
     {
         Some(bad) => Err(BackupError::Damaged(format!(
             "the database names a stored file {bad:?} that is not in the archive"
@@ -343,10 +344,11 @@ fn files_are_ours(staging: &Path) -> BackupResult<()> {
     }
 }
 
-/// The stored files a database's rows name: every blob, video, recording and model. The
-/// restore is called from async and sync code alike, so the query runs on a thread of its
-/// own with a runtime of its own.
-fn stored_names(db: &Path) -> BackupResult<Vec<String>> {
+/// Checks the restored database's schema against gazelab's own (see [`schema_is_ours`]), then
+/// returns the stored files its rows name: every blob, video, recording and model. The
+/// restore is called from async and sync code alike, so the queries run on a thread of
+/// their own with a runtime of their own.
+fn checked_database(db: &Path) -> BackupResult<Vec<String>> {
     let db = db.to_owned();
     std::thread::spawn(move || {
         tokio::runtime::Builder::new_current_thread()
@@ -359,6 +361,7 @@ fn stored_names(db: &Path) -> BackupResult<Vec<String>> {
                 let mut conn = sqlx::SqliteConnection::connect_with(&options)
                     .await
                     .map_err(StoreError::from)?;
+                schema_is_ours(&mut conn).await?;
                 let names: Vec<String> = sqlx::query_scalar(
                     "SELECT sha256 FROM blobs UNION SELECT blob_sha256 FROM videos
                      UNION SELECT blob_sha256 FROM recordings UNION SELECT blob_sha256 FROM models",
@@ -374,8 +377,93 @@ fn stored_names(db: &Path) -> BackupResult<Vec<String>> {
     .map_err(|_| BackupError::Io(io::Error::other("the database check stopped")))?
 }
 
-fn is_sha256(s: &str) -> bool {
-    s.len() == 64 && s.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f'))
+/// One object of a SQLite schema: its kind (`table`, `index`, `trigger`, `view`), name, the
+/// table it belongs to, and its SQL (none for SQLite's own indexes).
+type SchemaObject = (String, String, String, Option<String>);
+
+/// Refuses a database whose schema differs from what gazelab's migrations make: a fresh
+/// database migrated to the same version is its measure. A trigger or view could rewrite
+/// rows after the restore has checked them (a file's name turned into a path outside the
+/// folder on the next login), so each must be one of ours, word for word (gazelab makes
+/// none); every table and index must be one of ours, and each table's columns ours. The
+/// columns are compared as a set, not the table's text: a database upgraded from an early
+/// text of migration 0003 has the same columns in another order.
+async fn schema_is_ours(archived: &mut sqlx::SqliteConnection) -> BackupResult<()> {
+    use sqlx::Connection as _;
+    let migrator = &crate::store::migrations::MIGRATOR;
+    let applied: Vec<i64> =
+        sqlx::query_scalar("SELECT version FROM _sqlx_migrations WHERE success ORDER BY version")
+            .fetch_all(&mut *archived)
+            .await
+            .map_err(|_| {
+                BackupError::Damaged("the archived database is not a gazelab database".into())
+            })?;
+    if let Some(unknown) = applied.iter().find(|v| !migrator.version_exists(**v)) {
+        return Err(BackupError::Damaged(format!(
+            "the archived database has migration {unknown}, which this gazelab does not know: \
+             restore it with the gazelab that made it, or a newer one"
+        )));
+    }
+    let version = applied.last().copied().unwrap_or(0);
+    let mut fresh = sqlx::SqliteConnection::connect("sqlite::memory:")
+        .await
+        .map_err(StoreError::from)?;
+    migrator
+        .run_to(version, &mut fresh)
+        .await
+        .map_err(StoreError::from)?;
+    let ours = schema(&mut fresh).await?;
+    let theirs = schema(archived).await?;
+    for object in &theirs {
+        let (kind, name, _, _) = object;
+        let matched = match kind.as_str() {
+            "table" | "index" => ours
+                .iter()
+                .any(|o| (&o.0, &o.1, &o.2) == (&object.0, &object.1, &object.2)),
+            _ => ours.contains(object),
+        };
+        if !matched {
+            return Err(BackupError::Damaged(format!(
+                "the archived database has a {kind} {name:?} that gazelab's migrations do not \
+                 make; it is not a gazelab backup, or it was altered"
+            )));
+        }
+        if kind == "table" && columns(archived, name).await? != columns(&mut fresh, name).await? {
+            return Err(BackupError::Damaged(format!(
+                "the archived database's table {name:?} has other columns than gazelab's \
+                 migrations make; it is not a gazelab backup, or it was altered"
+            )));
+        }
+    }
+    fresh.close().await.map_err(StoreError::from)?;
+    Ok(())
+}
+
+/// Every object of a database's schema but SQLite's own (`sqlite_…`, which no statement
+/// can make).
+async fn schema(conn: &mut sqlx::SqliteConnection) -> BackupResult<Vec<SchemaObject>> {
+    Ok(sqlx::query_as(
+        "SELECT type, name, tbl_name, sql FROM sqlite_master
+         WHERE name NOT LIKE 'sqlite\\_%' ESCAPE '\\' ORDER BY type, name",
+    )
+    .fetch_all(conn)
+    .await
+    .map_err(StoreError::from)?)
+}
+
+/// A table's columns (generated ones included) with their type, constraint and default, in
+/// name order.
+async fn columns(
+    conn: &mut sqlx::SqliteConnection,
+    table: &str,
+) -> BackupResult<Vec<(String, String, bool, Option<String>, i64)>> {
+    Ok(sqlx::query_as(
+        "SELECT name, type, \"notnull\", dflt_value, hidden FROM pragma_table_xinfo(?) ORDER BY name",
+    )
+    .bind(table)
+    .fetch_all(conn)
+    .await
+    .map_err(StoreError::from)?)
 }
 
 /// Every file under `dir`, at any depth (none when it does not exist).
@@ -477,7 +565,7 @@ mod tests {
             .await
             .unwrap();
         if with_file {
-            let path = store.blobs.path_of(sha);
+            let path = store.blobs.path_of(sha).unwrap();
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();
             std::fs::write(path, b"x").unwrap();
         }
@@ -498,6 +586,42 @@ mod tests {
             assert!(
                 matches!(&refused, Err(BackupError::Damaged(why)) if why.contains("not in the archive")),
                 "{sha}: {refused:?}"
+            );
+        }
+    }
+
+    #[tokio::test]
+    async fn a_database_with_a_trigger_view_or_table_of_its_own_is_refused() {
+        let good = "ab".repeat(32);
+        for (made, what) in [
+            (
+                "CREATE TRIGGER rename AFTER INSERT ON sessions BEGIN \
+                 UPDATE videos SET blob_sha256 = '../outside/secret.txt'; END",
+                "trigger \"rename\"",
+            ),
+            (
+                "CREATE VIEW everyone AS SELECT * FROM users",
+                "view \"everyone\"",
+            ),
+            ("CREATE TABLE extra (x)", "table \"extra\""),
+            (
+                "ALTER TABLE videos ADD COLUMN extra TEXT",
+                "table \"videos\"",
+            ),
+        ] {
+            let dir = unpacked(&good, true).await;
+            let db = dir.path().join(DATABASE);
+            let options = sqlx::sqlite::SqliteConnectOptions::new().filename(&db);
+            let pool = sqlx::SqlitePool::connect_with(options).await.unwrap();
+            sqlx::raw_sql(sqlx::AssertSqlSafe(made))
+                .execute(&pool)
+                .await
+                .unwrap();
+            pool.close().await;
+            let refused = files_are_ours(dir.path());
+            assert!(
+                matches!(&refused, Err(BackupError::Damaged(why)) if why.contains(what)),
+                "{made}: {refused:?}"
             );
         }
     }

@@ -62,6 +62,12 @@ pub struct Config {
     /// are ignored, so that nobody can choose the address the limits count them under.
     #[arg(long, env = "GAZELAB_TRUSTED_PROXIES", value_delimiter = ',')]
     pub trusted_proxies: Vec<Cidr>,
+    /// Which header of a trusted proxy names the client: the one the proxy sets. `auto`
+    /// reads `Forwarded` where there is one, else `X-Forwarded-For`; a proxy that sets one
+    /// and passes the client's own copy of the other through needs its header named here,
+    /// or the client chooses its address.
+    #[arg(long, env = "GAZELAB_PROXY_HEADER", value_enum, default_value_t = ProxyHeader::Auto)]
+    pub proxy_header: ProxyHeader,
     /// The longest one inference call may take, in milliseconds; past it the call is
     /// stopped and refused (503), and a model stopped three times in a row is refused from
     /// then on.
@@ -111,6 +117,17 @@ impl Config {
             .expect("the defaults are valid settings")
             .in_dir(data_dir)
     }
+}
+
+/// The header a trusted proxy names the client in (`--proxy-header`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ProxyHeader {
+    /// `Forwarded` (RFC 7239) where the request has one, else `X-Forwarded-For`.
+    Auto,
+    /// Only `Forwarded`.
+    Forwarded,
+    /// Only `X-Forwarded-For`.
+    XForwardedFor,
 }
 
 /// A block of addresses, `10.0.0.0/8` or `::1/128` (a bare address is the block of one).

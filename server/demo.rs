@@ -349,7 +349,8 @@ async fn questionnaire(
             None,
             None,
         )
-        .await?;
+        .await?
+        .expect("without a panel id a start is never refused");
         let age = 18 + (uniform() * 20.0) as i64;
         let gender = if uniform() < 0.77 { "male" } else { "female" };
         let mut stage = r.stage();

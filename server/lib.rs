@@ -18,6 +18,7 @@ pub mod jobs;
 mod layers;
 pub mod learn;
 pub mod media;
+pub mod npy;
 pub mod plot;
 pub mod qr;
 pub mod scene;

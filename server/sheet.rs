@@ -45,12 +45,23 @@ impl Sheet {
 
 /// A header and records as CSV text in memory.
 pub fn csv_bytes(header: Vec<String>, records: impl Iterator<Item = Vec<String>>) -> Vec<u8> {
-    let mut sheet = Sheet::default();
-    sheet.row(header);
-    for record in records {
-        sheet.row(record);
+    let mut out = Vec::new();
+    write_csv(&mut out, header, records).expect("in memory");
+    out
+}
+
+/// A header and records as CSV text into `out`, row by row: a table too large to hold
+/// (a million-frame video's regions) streams through a small buffer.
+pub fn write_csv(
+    out: impl std::io::Write,
+    header: Vec<String>,
+    records: impl Iterator<Item = Vec<String>>,
+) -> std::io::Result<()> {
+    let mut writer = csv::Writer::from_writer(out);
+    for record in std::iter::once(header).chain(records) {
+        writer.write_record(record.iter().map(|c| cell(c).into_owned()))?;
     }
-    sheet.finish()
+    writer.flush()
 }
 
 #[cfg(test)]

@@ -59,6 +59,23 @@ impl Application {
     pub async fn run(self) -> std::io::Result<()> {
         let stop = tokio_util::sync::CancellationToken::new();
         crate::jobs::spawn(&self.state.store, self.state.config.workers, &stop);
+        // Kept uploads whose confirmation never came go within the hour after they expire,
+        // not only at the next start.
+        let blobs = self.state.store.blobs.clone();
+        let sweeping = stop.clone();
+        tokio::spawn(async move {
+            let mut hourly = tokio::time::interval(std::time::Duration::from_secs(3600));
+            loop {
+                tokio::select! {
+                    _ = sweeping.cancelled() => break,
+                    _ = hourly.tick() => {
+                        if let Err(err) = blobs.sweep_kept().await {
+                            tracing::warn!(%err, "could not sweep the kept uploads");
+                        }
+                    }
+                }
+            }
+        });
         let service = app(self.state).into_make_service_with_connect_info::<SocketAddr>();
         let served = axum::serve(self.listener, service)
             .with_graceful_shutdown(shutdown_signal())

@@ -204,12 +204,13 @@ pub async fn many_versions(
     video: VideoId,
     versions: &[i64],
 ) -> AppResult<agreement::ManyAgreement> {
+    let versions = distinct(versions);
     check_many(versions.len(), "versions")?;
     let mut docs = Vec::with_capacity(versions.len());
-    for &n in versions {
+    for n in versions {
         docs.push(kept(store, video, n).await?.1);
     }
-    many(store, video, &docs).await
+    many(store, video, docs).await
 }
 
 /// Three or more annotations of a video as they are now compared.
@@ -218,17 +219,29 @@ pub async fn many_annotations(
     video: VideoId,
     ids: &[AnnotationId],
 ) -> AppResult<agreement::ManyAgreement> {
+    let ids = distinct(ids);
     check_many(ids.len(), "annotations")?;
     let mut docs = Vec::with_capacity(ids.len());
-    for &id in ids {
+    for id in ids {
         docs.push(current(store, video, id).await?.1);
     }
-    many(store, video, &docs).await
+    many(store, video, docs).await
+}
+
+/// Each of `named` once, in the order first named: an annotation named twice is one
+/// annotator, not two who agree perfectly.
+fn distinct<T: Copy + Eq + std::hash::Hash>(named: &[T]) -> Vec<T> {
+    let mut seen = std::collections::HashSet::new();
+    named.iter().copied().filter(|x| seen.insert(*x)).collect()
 }
 
 fn check_many(n: usize, field: &'static str) -> AppResult<()> {
     if !(3..=20).contains(&n) {
-        return Err(crate::study::Invalid::new(field, "name 3 to 20 (two: use a and b)").into());
+        return Err(crate::study::Invalid::new(
+            field,
+            "name 3 to 20 different ones (two: use a and b)",
+        )
+        .into());
     }
     Ok(())
 }
@@ -236,12 +249,13 @@ fn check_many(n: usize, field: &'static str) -> AppResult<()> {
 async fn many(
     store: &Store,
     video: VideoId,
-    docs: &[Scene],
+    docs: Vec<Scene>,
 ) -> AppResult<agreement::ManyAgreement> {
     let v = videos::get(&store.db, video)
         .await
         .map_err(AppError::not_found("video"))?;
-    Ok(agreement::compare_many(docs, v.frame_count as u32))
+    let frames = v.frame_count as u32;
+    super::compute::run(move || agreement::compare_many(&docs, frames)).await
 }
 
 /// The comparison as a long table (section, name, measure, value): one row per figure,

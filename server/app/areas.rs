@@ -94,7 +94,8 @@ async fn recording_fixations(
             AppError::internal(format!("the recording's file does not read back: {e}"))
         })?;
     let (r, video, rule) = (r.clone(), vs.video.clone(), *rule);
-    tokio::task::spawn_blocking(move || -> AppResult<Fixations> {
+    // A report slot bounds how many recordings are parsed at once (each inflates its file).
+    super::compute::run(move || -> AppResult<Fixations> {
         let rec = eyelink::parse_within(&bytes, eyelink::DEFAULT_MAX_TEXT_BYTES)?;
         let block = rec
             .blocks
@@ -156,8 +157,7 @@ async fn recording_fixations(
             fixations,
         })
     })
-    .await
-    .map_err(AppError::internal)?
+    .await?
 }
 
 /// The report of every recording of the study (or of one video of it).

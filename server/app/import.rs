@@ -203,6 +203,7 @@ pub fn plan(
         .into());
     }
     let settings_json = serde_json::to_string(settings).expect("settings serialise");
+    let content_sha256 = rec.content_digest();
     let mut planned = Vec::new();
     for (index, video) in with_onset.iter().zip(videos) {
         let block = &rec.blocks[*index];
@@ -252,6 +253,7 @@ pub fn plan(
             onset_source: onset.source,
             block_start_time: block.start,
             settings_json: settings_json.clone(),
+            content_sha256: content_sha256.clone(),
             samples: block.samples() as i64,
             missing_samples: block.missing() as i64,
             blinks: block.blinks.len() as i64,
@@ -343,6 +345,13 @@ pub async fn import(
     })
     .await
     .map_err(|e| StoreError::Io(std::io::Error::other(e.to_string())))??;
+    // The same recording in other bytes (gzipped, CRLF line endings): found by what it holds.
+    if let Some(first) = planned.first() {
+        let existing = recordings::from_content(&store.db, study, &first.content_sha256).await?;
+        if !existing.is_empty() {
+            return Err(AppError::Duplicate(existing));
+        }
+    }
     let stored = store.persist(file).await?;
     match recordings::create(&store.db, study, &stored, &planned).await {
         Ok(ids) => Ok(Imported {

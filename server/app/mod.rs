@@ -11,6 +11,7 @@
 //! - `annotations`: a video's annotation sets, who may read and edit which, assignments;
 //! - `agreement`: how far two annotations of a video's scene agree;
 //! - `compare`: group comparisons of the metrics;
+//! - `compute`: where a request's CPU-heavy part runs (blocking threads, one per core);
 //! - `datasets`: training windows, dataset sizes, the windows models are compared on;
 //! - `models`: a registry entry's networks, comparisons of two models;
 //! - `inference`: a model's ONNX file and sessions, decisions, external models;
@@ -22,6 +23,7 @@ pub mod agreement;
 pub mod annotations;
 pub mod areas;
 pub mod compare;
+pub mod compute;
 pub mod datasets;
 pub mod import;
 pub mod inference;
@@ -54,6 +56,10 @@ pub enum AppError {
     Parse(#[from] ParseError),
     #[error("this file was already imported into the study")]
     Duplicate(Vec<RecordingId>),
+    /// What is sent is already there (a questionnaire's own export imported back): what
+    /// and how to add it anyway.
+    #[error("{0}")]
+    Conflict(String),
     /// A row the caller may see but not change (another annotator's scene).
     #[error("{0}")]
     Forbidden(&'static str),

@@ -31,6 +31,17 @@ pub async fn save(
     Ok(questionnaires::save(&store.db, study, id, &draft).await?)
 }
 
+/// What a respondent's start came to.
+#[derive(Debug)]
+pub enum Started {
+    /// A new response, resumed by this secret (the respondent's cookie).
+    Secret(String),
+    /// The questionnaire takes invitation codes, and none that is open was given.
+    NeedsCode,
+    /// The panel id has already completed the questionnaire: a panel pays each member once.
+    PanelDone,
+}
+
 /// A respondent's consent: a new response with the least-used video order, when the
 /// questionnaire takes anyone or `code` is one of its open invitations. The secret the
 /// respondent's cookie carries (only its hash is stored), or none when the code is refused.
@@ -39,20 +50,20 @@ pub async fn start_response(
     q: &Questionnaire,
     code: &str,
     panel_id: Option<&str>,
-) -> AppResult<Option<String>> {
+) -> AppResult<Started> {
     let (codes, _) = questionnaires::invitation_counts(&store.db, q.id).await?;
     let invitation = if codes > 0 {
         let code = crate::survey::invitation::normalise(code);
         let hash = secret_hash(&code);
         if code.is_empty() || !questionnaires::invitation_open(&store.db, q.id, &hash).await? {
-            return Ok(None);
+            return Ok(Started::NeedsCode);
         }
         Some(hash)
     } else {
         None
     };
     let secret = new_secret();
-    questionnaires::start(
+    let started = questionnaires::start(
         &store.db,
         q,
         &secret_hash(&secret),
@@ -60,7 +71,10 @@ pub async fn start_response(
         panel_id,
     )
     .await?;
-    Ok(Some(secret))
+    Ok(match started {
+        Some(_) => Started::Secret(secret),
+        None => Started::PanelDone,
+    })
 }
 
 /// The results of the complete responses.
@@ -73,7 +87,15 @@ pub async fn compute(store: &Store, q: &Questionnaire) -> AppResult<Results> {
 /// Stores the responses of a CSV file in the export's long format, or refuses the whole
 /// file naming its problem rows (the first twenty). Read as a stream, off the async
 /// threads: an export of many respondents is large.
-pub async fn import(store: &Store, id: QuestionnaireId, csv: PathBuf) -> AppResult<usize> {
+/// A file whose respondents are already there (by content: the same orders, answers, age
+/// and gender) is refused naming them, unless `add_as_new`: re-importing a questionnaire's
+/// own export would count every respondent twice in every paired test.
+pub async fn import(
+    store: &Store,
+    id: QuestionnaireId,
+    csv: PathBuf,
+    add_as_new: bool,
+) -> AppResult<usize> {
     let q = questionnaires::get(&store.db, id).await?;
     let labels: Vec<String> = q.conditions.iter().map(|c| c.label.clone()).collect();
     let statements = q.statements.len();
@@ -97,6 +119,43 @@ pub async fn import(store: &Store, id: QuestionnaireId, csv: PathBuf) -> AppResu
             format!("was not imported: {}{tail}", shown.join("; ")),
         )
     })?;
+    if !add_as_new {
+        let rows = questionnaires::answer_rows(&store.db, q.id).await?;
+        let stored: std::collections::HashMap<String, crate::ids::ResponseId> =
+            questionnaires::as_imported(&rows, q.conditions.len(), q.statements.len())
+                .into_iter()
+                .map(|(id, r)| (r.content_key(), id))
+                .collect();
+        let again: Vec<String> = imported
+            .iter()
+            .filter_map(|r| {
+                let id = stored.get(&r.content_key())?;
+                Some(format!("{} (response {id})", r.respondent))
+            })
+            .collect();
+        if !again.is_empty() {
+            let shown = again
+                .iter()
+                .take(20)
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(", ");
+            let more = again.len().saturating_sub(20);
+            let tail = if more > 0 {
+                format!(" and {more} more")
+            } else {
+                String::new()
+            };
+            return Err(AppError::Conflict(format!(
+                "{} of the file's {} respondents are already in this questionnaire, with the \
+                 same orders and answers: {shown}{tail}. Nothing was imported (is it this \
+                 questionnaire's own export?); to add them as new respondents all the same, \
+                 import with \"add as new\" (add_as_new=true)",
+                again.len(),
+                imported.len()
+            )));
+        }
+    }
     Ok(questionnaires::import_responses(&store.db, &q, &imported).await?)
 }
 

@@ -197,6 +197,57 @@ impl Recording {
     pub fn summary(&self) -> Summary {
         Summary::of(self)
     }
+
+    /// SHA-256 of what the recording holds, not how its file spells it: every block's
+    /// samples (times, each eye's position and pupil), events and the messages. The same
+    /// recording sent as `.asc`, as `.asc.gz` or with CRLF line endings has one digest, so a
+    /// second import of it is found whatever its bytes.
+    pub fn content_digest(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let mut sha = Sha256::new();
+        let floats = |sha: &mut Sha256, values: &[f32]| {
+            for v in values {
+                sha.update(v.to_bits().to_le_bytes());
+            }
+        };
+        for block in &self.blocks {
+            sha.update(b"block");
+            sha.update(block.rate_hz.to_bits().to_le_bytes());
+            sha.update([u8::from(block.href)]);
+            for t in &block.time {
+                sha.update(t.to_bits().to_le_bytes());
+            }
+            for (name, eye) in [(b"left", &block.left), (b"rght", &block.right)] {
+                if let Some(eye) = eye {
+                    sha.update(name);
+                    floats(&mut sha, &eye.x);
+                    floats(&mut sha, &eye.y);
+                    floats(&mut sha, &eye.pupil);
+                }
+            }
+            for (name, events) in [
+                (b"fix", &block.fixations),
+                (b"sac", &block.saccades),
+                (b"bli", &block.blinks),
+            ] {
+                sha.update(name);
+                for e in events {
+                    sha.update([u8::from(e.eye == Eye::Right)]);
+                    sha.update(e.start.to_bits().to_le_bytes());
+                    sha.update(e.end.to_bits().to_le_bytes());
+                    floats(&mut sha, &[e.x, e.y]);
+                }
+            }
+        }
+        sha.update(b"msg");
+        for m in &self.messages {
+            sha.update(m.time.to_bits().to_le_bytes());
+            // A message's text as the line held it, less a line end's carriage return.
+            sha.update(m.text.trim_end_matches('\r').as_bytes());
+            sha.update([0]);
+        }
+        sha.finalize().iter().map(|b| format!("{b:02x}")).collect()
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

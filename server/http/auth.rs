@@ -572,7 +572,12 @@ impl FromRequestParts<AppState> for ClientIp {
             .get::<ConnectInfo<SocketAddr>>()
             .map(|ci| ci.0.ip());
         Ok(ClientIp(peer.map(|peer| {
-            client_address(peer, &parts.headers, &state.config.trusted_proxies)
+            client_address(
+                peer,
+                &parts.headers,
+                &state.config.trusted_proxies,
+                state.config.proxy_header,
+            )
         })))
     }
 }
@@ -584,25 +589,26 @@ fn client_address(
     peer: IpAddr,
     headers: &axum::http::HeaderMap,
     trusted: &[crate::config::Cidr],
+    header: crate::config::ProxyHeader,
 ) -> IpAddr {
+    use crate::config::ProxyHeader;
     let is_trusted = |ip: IpAddr| trusted.iter().any(|c| c.contains(ip));
     if !is_trusted(peer) {
         return peer;
     }
-    let forwarded_for = headers
-        .get_all("x-forwarded-for")
-        .iter()
-        .filter_map(|v| v.to_str().ok())
-        .flat_map(|v| v.split(','))
-        .map(|hop| hop.trim().to_owned())
-        .collect::<Vec<_>>();
-    let hops = if forwarded_for.is_empty() {
-        // RFC 7239: `Forwarded: for=192.0.2.1;proto=https, for="[2001:db8::1]:443"`.
+    let values = |name: &str| -> Vec<String> {
         headers
-            .get_all("forwarded")
+            .get_all(name)
             .iter()
             .filter_map(|v| v.to_str().ok())
             .flat_map(|v| v.split(','))
+            .map(|hop| hop.trim().to_owned())
+            .collect()
+    };
+    // RFC 7239: `Forwarded: for=192.0.2.1;proto=https, for="[2001:db8::1]:443"`.
+    let forwarded = || -> Vec<String> {
+        values("forwarded")
+            .iter()
             .filter_map(|element| {
                 element.split(';').find_map(|pair| {
                     let (k, v) = pair.split_once('=')?;
@@ -616,8 +622,13 @@ fn client_address(
                 })
             })
             .collect()
-    } else {
-        forwarded_for
+    };
+    // Only the header the proxy sets: the other may be the client's own.
+    let hops = match header {
+        ProxyHeader::Forwarded => forwarded(),
+        ProxyHeader::XForwardedFor => values("x-forwarded-for"),
+        ProxyHeader::Auto if headers.contains_key("forwarded") => forwarded(),
+        ProxyHeader::Auto => values("x-forwarded-for"),
     };
     let mut client = peer;
     for hop in hops.iter().rev() {
@@ -798,30 +809,59 @@ mod tests {
             h
         };
         let ip = |s: &str| s.parse::<IpAddr>().unwrap();
+        use crate::config::ProxyHeader::{Auto, Forwarded, XForwardedFor};
         // The client may send its own X-Forwarded-For; only the hops our proxies added count.
         let chain = with("x-forwarded-for", "6.6.6.6, 203.0.113.7, 10.1.2.3");
-        assert_eq!(client_address(peer, &chain, &trusted), ip("203.0.113.7"));
+        assert_eq!(
+            client_address(peer, &chain, &trusted, Auto),
+            ip("203.0.113.7")
+        );
         let forwarded = with(
             "forwarded",
             "for=192.0.2.60;proto=https, for=\"[2001:db8::1]:443\"",
         );
         assert_eq!(
-            client_address(peer, &forwarded, &trusted),
+            client_address(peer, &forwarded, &trusted, Auto),
             ip("2001:db8::1")
         );
         let stranger = IpAddr::from([198, 51, 100, 1]);
         assert_eq!(
-            client_address(stranger, &chain, &trusted),
+            client_address(stranger, &chain, &trusted, Auto),
             stranger,
             "an untrusted peer's header is ignored"
         );
         assert_eq!(
-            client_address(peer, &with("x-forwarded-for", "unknown"), &trusted),
+            client_address(peer, &with("x-forwarded-for", "unknown"), &trusted, Auto),
             peer
         );
         assert_eq!(
-            client_address(peer, &axum::http::HeaderMap::new(), &trusted),
+            client_address(peer, &axum::http::HeaderMap::new(), &trusted, Auto),
             peer
+        );
+        // A proxy that sets only Forwarded and passes the client's X-Forwarded-For on:
+        // the client's own header is not read, whichever way the server is told.
+        let mut both = with("forwarded", "for=203.0.113.9");
+        both.insert("x-forwarded-for", "6.6.6.6".parse().unwrap());
+        for header in [Auto, Forwarded] {
+            assert_eq!(
+                client_address(peer, &both, &trusted, header),
+                ip("203.0.113.9")
+            );
+        }
+        // And a proxy that sets X-Forwarded-For, told so, ignores a client's Forwarded.
+        assert_eq!(
+            client_address(peer, &both, &trusted, XForwardedFor),
+            ip("6.6.6.6")
+        );
+        assert_eq!(
+            client_address(
+                peer,
+                &with("x-forwarded-for", "6.6.6.6"),
+                &trusted,
+                Forwarded
+            ),
+            peer,
+            "a header other than the proxy's is not read"
         );
     }
 

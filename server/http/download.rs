@@ -34,6 +34,11 @@ pub enum Format {
 }
 
 impl Format {
+    /// A file's extension in this format.
+    pub fn extension(self) -> &'static str {
+        self.name()
+    }
+
     fn name(self) -> &'static str {
         match self {
             Format::Json => "json",
@@ -73,6 +78,27 @@ impl Format {
     /// `body` as a download in this format, named `name`.
     pub fn file(self, body: impl Into<Vec<u8>>, name: &str) -> Response {
         file(body, self.content_type(), name)
+    }
+
+    /// An answer in this format whose body streams from `chunks` as they are made
+    /// (`app::compute::stream`); a download named `name` when one is given. A chunk that
+    /// is an error closes the connection, so a client never takes a cut answer for whole.
+    pub fn streamed(
+        self,
+        chunks: tokio::sync::mpsc::Receiver<std::io::Result<bytes::Bytes>>,
+        name: Option<&str>,
+    ) -> Response {
+        let body = axum::body::Body::from_stream(futures_util::stream::unfold(
+            chunks,
+            |mut chunks| async move { chunks.recv().await.map(|chunk| (chunk, chunks)) },
+        ));
+        let mut response = ([(CONTENT_TYPE, self.content_type())], body).into_response();
+        if let Some(name) = name
+            && let Ok(value) = format!("attachment; filename=\"{name}\"").parse()
+        {
+            response.headers_mut().insert(CONTENT_DISPOSITION, value);
+        }
+        response
     }
 }
 

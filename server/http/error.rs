@@ -37,6 +37,9 @@ pub enum HttpError {
     /// A part of the service is not installed here (ONNX Runtime): what to install.
     #[error("{0}")]
     Unavailable(String),
+    /// The database was busy past the time a request waits: a 503 that says when to retry.
+    #[error("the service is busy with other work; try again in a moment")]
+    Busy,
     #[error("internal error")]
     Internal(String),
 }
@@ -69,7 +72,7 @@ impl HttpError {
             HttpError::Conflict(_) => StatusCode::CONFLICT,
             HttpError::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             HttpError::TooManyRequests(_) => StatusCode::TOO_MANY_REQUESTS,
-            HttpError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            HttpError::Unavailable(_) | HttpError::Busy => StatusCode::SERVICE_UNAVAILABLE,
             HttpError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -86,6 +89,7 @@ impl HttpError {
             HttpError::TooLarge(_) => "too_large",
             HttpError::TooManyRequests(_) => "too_many_requests",
             HttpError::Unavailable(_) => "unavailable",
+            HttpError::Busy => "busy",
             HttpError::Internal(_) => "internal",
         }
     }
@@ -120,6 +124,12 @@ impl IntoResponse for HttpError {
             }),
         )
             .into_response();
+        if matches!(self, HttpError::Busy) {
+            response.headers_mut().insert(
+                axum::http::header::RETRY_AFTER,
+                axum::http::HeaderValue::from_static("2"),
+            );
+        }
         response.extensions_mut().insert(detail);
         response
     }
@@ -132,6 +142,7 @@ impl From<StoreError> for HttpError {
             StoreError::Conflict(message) | StoreError::Stale(message) => {
                 HttpError::Conflict(message)
             }
+            StoreError::Busy => HttpError::Busy,
             other => HttpError::internal(other),
         }
     }
@@ -157,6 +168,7 @@ impl From<AppError> for HttpError {
             AppError::Forbidden(why) => HttpError::Forbidden(why),
             AppError::Infer(e) => e.into(),
             AppError::Internal(detail) => HttpError::Internal(detail),
+            AppError::Conflict(why) => HttpError::Conflict(why),
             AppError::Duplicate(ids) => HttpError::Conflict(format!(
                 "this file was already imported: {}",
                 ids.iter()

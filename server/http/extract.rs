@@ -21,6 +21,20 @@ pub struct Form<T>(pub T);
 #[from_request(via(axum_extra::extract::Form), rejection(HttpError))]
 pub struct ListForm<T>(pub T);
 
+/// A request's body as bytes, for forms read only after the request is known to be wanted
+/// (a public questionnaire's, found and throttled first); beyond the route's body limit, a
+/// 413 in our format.
+#[derive(Debug, Clone, Default)]
+pub struct Body(pub axum::body::Bytes);
+
+impl<S: Send + Sync> FromRequest<S> for Body {
+    type Rejection = HttpError;
+
+    async fn from_request(request: axum::extract::Request, state: &S) -> Result<Self, HttpError> {
+        Ok(Body(axum::body::Bytes::from_request(request, state).await?))
+    }
+}
+
 pub use parts::{Path, Query};
 
 /// The one place axum's `Path` and `Query` are named: the wrappers are built on them.
@@ -70,9 +84,33 @@ impl From<JsonRejection> for HttpError {
 
 impl From<FormRejection> for HttpError {
     fn from(rejection: FormRejection) -> Self {
-        HttpError::BadRequest(rejection.body_text())
+        unreadable(rejection.status(), rejection.body_text())
     }
 }
+
+impl From<axum::extract::rejection::BytesRejection> for HttpError {
+    fn from(rejection: axum::extract::rejection::BytesRejection) -> Self {
+        unreadable(rejection.status(), rejection.body_text())
+    }
+}
+
+/// A body that could not be read: too large for the route (413, naming the limit's
+/// reason), else a 400 with axum's explanation.
+fn unreadable(status: axum::http::StatusCode, text: String) -> HttpError {
+    if status == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
+        HttpError::TooLarge(format!(
+            "the form is larger than this page takes ({} KiB at most)",
+            FORM_BYTES >> 10
+        ))
+    } else {
+        HttpError::BadRequest(text)
+    }
+}
+
+/// The most a form of the pages that anyone may post (a questionnaire's, the login) may
+/// hold: their forms are a few hundred bytes, and without a small limit one anonymous
+/// request makes the server read and parse 2 MB.
+pub const FORM_BYTES: usize = 64 << 10;
 
 impl<T: serde::Serialize> axum::response::IntoResponse for Json<T> {
     fn into_response(self) -> axum::response::Response {

@@ -11,7 +11,7 @@ use utoipa_axum::routes;
 
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
-use super::extract::{Form, Json};
+use super::extract::{Form, Json, Query};
 use super::render::{PageCtx, redirect};
 use super::{AppState, download};
 use crate::app;
@@ -45,14 +45,29 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(import_page).layer(DefaultBodyLimit::disable()))
 }
 
+#[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+struct ImportQuery {
+    /// Add respondents already in the questionnaire (the same orders and answers) as new
+    /// ones; without it such a file is refused (409) naming them.
+    #[serde(default)]
+    add_as_new: bool,
+}
+
 #[derive(serde::Serialize, utoipa::ToSchema)]
 struct ImportResult {
     imported: usize,
 }
 
 /// Checks an uploaded import file and stores its responses, or names every problem row.
-async fn import_csv(state: &AppState, id: QuestionnaireId, file: Pending) -> HttpResult<usize> {
-    let imported = app::questionnaires::import(&state.store, id, file.path().to_owned()).await;
+async fn import_csv(
+    state: &AppState,
+    id: QuestionnaireId,
+    file: Pending,
+    add_as_new: bool,
+) -> HttpResult<usize> {
+    let imported =
+        app::questionnaires::import(&state.store, id, file.path().to_owned(), add_as_new).await;
     // The upload's temporary file goes once the import is over, stored or refused.
     drop(file);
     Ok(imported?)
@@ -62,14 +77,15 @@ async fn import_csv(state: &AppState, id: QuestionnaireId, file: Pending) -> Htt
 /// collected on paper or in another tool). A file with any bad row is refused whole.
 #[utoipa::path(post, path = "/api/v1/questionnaires/{questionnaire_id}/import", tag = "questionnaires",
     request_body(content = super::upload::FileBody, content_type = "text/csv", description = "responses in the long format of the export"),
-    params(("questionnaire_id" = i64, Path)), responses((status = 201, body = ImportResult), (status = 413), (status = 422)))]
+    params(("questionnaire_id" = i64, Path), ImportQuery), responses((status = 201, body = ImportResult), (status = 409), (status = 413), (status = 422)))]
 async fn import_api(
     State(state): State<AppState>,
     access: StudyAccess<Manage>,
+    Query(q): Query<ImportQuery>,
     request: Request,
 ) -> HttpResult<(StatusCode, Json<ImportResult>)> {
     let file = super::upload::receive_body(&state, request, "the CSV").await?;
-    let imported = import_csv(&state, QuestionnaireId(access.target), file).await?;
+    let imported = import_csv(&state, QuestionnaireId(access.target), file, q.add_as_new).await?;
     Ok((StatusCode::CREATED, Json(ImportResult { imported })))
 }
 
@@ -82,12 +98,18 @@ async fn import_page(
 ) -> HttpResult<Response> {
     let id = QuestionnaireId(access.target);
     let upload = super::upload::receive(&state, request, "a CSV file").await?;
-    match import_csv(&state, id, upload.file).await {
+    let add_as_new = upload.field("add_as_new") == "on";
+    match import_csv(&state, id, upload.file, add_as_new).await {
         Ok(n) => Ok(redirect(
             &format!("/questionnaires/{id}"),
             Some(&format!("{n} responses imported.")),
         )),
         Err(HttpError::Invalid(invalid)) => {
+            show(&state, &ctx, access.study, id, Some(invalid), Vec::new()).await
+        }
+        // Already here: said beside the form, with the box that adds them anyway.
+        Err(HttpError::Conflict(why)) => {
+            let invalid = Invalid::new("file", why);
             show(&state, &ctx, access.study, id, Some(invalid), Vec::new()).await
         }
         Err(e) => Err(e),
@@ -695,6 +717,11 @@ async fn update_page(
         Err(HttpError::Invalid(invalid)) => {
             show(&state, &ctx, access.study, id, Some(invalid), Vec::new()).await
         }
+        // Already here: said beside the form, with the box that adds them anyway.
+        Err(HttpError::Conflict(why)) => {
+            let invalid = Invalid::new("file", why);
+            show(&state, &ctx, access.study, id, Some(invalid), Vec::new()).await
+        }
         Err(e) => Err(e),
     }
 }
@@ -762,5 +789,14 @@ async fn qr_code(
     let svg = crate::qr::svg(&format!("{origin}/q/{}", q.slug)).ok_or(HttpError::BadRequest(
         "the public address is too long for a QR code".into(),
     ))?;
-    Ok(([(axum::http::header::CONTENT_TYPE, "image/svg+xml")], svg).into_response())
+    // The picture is the study's link: for the signed-in experimenter only, never a shared
+    // cache's.
+    Ok((
+        [
+            (axum::http::header::CONTENT_TYPE, "image/svg+xml"),
+            (axum::http::header::CACHE_CONTROL, "private, no-store"),
+        ],
+        svg,
+    )
+        .into_response())
 }

@@ -14,10 +14,11 @@ use super::AppState;
 use super::auth::ClientIp;
 use super::auth::{Manage, StudyAccess};
 use super::error::{HttpError, HttpResult};
-use super::extract::{Form, Path, Query};
+use super::extract::{Body, Path, Query};
 use super::render::{asset_version, redirect};
 use crate::account::secret_hash;
 use crate::app;
+use crate::app::questionnaires::Started;
 use crate::ids::QuestionnaireId;
 use crate::ids::{ConditionId, StatementId};
 use crate::store::now;
@@ -37,6 +38,9 @@ pub fn routes() -> OpenApiRouter<AppState> {
         .routes(routes!(back))
         .routes(routes!(video))
         .routes(routes!(preview))
+        .layer(axum::extract::DefaultBodyLimit::max(
+            super::extract::FORM_BYTES,
+        ))
 }
 
 /// The respondent's id at a recruitment panel, from the first parameter a panel uses.
@@ -229,7 +233,7 @@ async fn start(
     ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
-    body: axum::body::Bytes,
+    Body(body): Body,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
     let answer: HttpResult<Response> = async {
@@ -246,26 +250,30 @@ async fn start(
         let started =
             app::questionnaires::start_response(&state.store, &q, &invite.code, panel.as_deref())
                 .await?;
-        let Some(secret) = started else {
-            let t = q.language.texts();
-            let page = ConsentPage {
-                q: &q,
-                t,
-                preview: None,
-                minutes: minutes(&state, &q).await?,
-                code: invite.code.clone(),
-                panel_id: panel.unwrap_or_default(),
-                needs_code: true,
-                error: Some(t.ask(&Ask::InvitationCode)),
-                asset_version: asset_version(),
-            };
-            return Ok(html(StatusCode::FORBIDDEN, &page));
+        let (status, refusal) = match started {
+            Started::Secret(secret) => {
+                let mut response = redirect(&format!("/q/{slug}/step"), None);
+                response
+                    .headers_mut()
+                    .append(SET_COOKIE, respondent_cookie(&state, &slug, secret)?);
+                return Ok(response);
+            }
+            Started::NeedsCode => (StatusCode::FORBIDDEN, Ask::InvitationCode),
+            Started::PanelDone => (StatusCode::CONFLICT, Ask::PanelDone),
         };
-        let mut response = redirect(&format!("/q/{slug}/step"), None);
-        response
-            .headers_mut()
-            .append(SET_COOKIE, respondent_cookie(&state, &slug, secret)?);
-        Ok(response)
+        let t = q.language.texts();
+        let page = ConsentPage {
+            q: &q,
+            t,
+            preview: None,
+            minutes: minutes(&state, &q).await?,
+            code: invite.code.clone(),
+            panel_id: panel.unwrap_or_default(),
+            needs_code: matches!(refusal, Ask::InvitationCode),
+            error: Some(t.ask(&refusal)),
+            asset_version: asset_version(),
+        };
+        Ok(html(status, &page))
     }
     .await;
     in_language(&q, answer)
@@ -593,11 +601,13 @@ async fn demographics(
     ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
-    Form(form): Form<Vec<(String, String)>>,
+    Body(body): Body,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
     let answer: HttpResult<Response> = async {
         throttle(&state, ip, &q).await?;
+        // Parsed only now: an unknown questionnaire or a throttled client costs no parse.
+        let form = lenient(&body);
         let r = required(&state, &q, &headers).await?;
         if r.stage() != Stage::Demographics {
             return Err(out_of_turn(&q));
@@ -708,11 +718,13 @@ async fn answers(
     ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
-    Form(form): Form<Vec<(String, String)>>,
+    Body(body): Body,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
     let answer: HttpResult<Response> = async {
         throttle(&state, ip, &q).await?;
+        // Parsed only now: an unknown questionnaire or a throttled client costs no parse.
+        let form = lenient(&body);
         let r = required(&state, &q, &headers).await?;
         let Some(k) = r.stage().statements().filter(|_| !stale(&form, &r)) else {
             return Err(out_of_turn(&q));
@@ -771,7 +783,7 @@ async fn back(
     ClientIp(ip): ClientIp,
     Path(slug): Path<String>,
     headers: HeaderMap,
-    body: axum::body::Bytes,
+    Body(body): Body,
 ) -> HttpResult<Response> {
     let q = questionnaire(&state, &slug).await?;
     let answer: HttpResult<Response> = async {

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use axum::extract::{DefaultBodyLimit, Request, State};
-use axum::response::{IntoResponse, Response};
+use axum::response::Response;
 use serde::{Deserialize, Serialize};
 use utoipa_axum::router::{OpenApiRouter, UtoipaMethodRouterExt};
 use utoipa_axum::routes;
@@ -15,11 +15,11 @@ use super::error::{HttpError, HttpResult};
 use super::extract::{Json, Query};
 use super::scene_access::{SceneAccess, Target, kept, query_of, target};
 use super::versions::Versioned;
-use super::{AppState, download, upload};
+use super::{AppState, upload};
 use crate::app::annotations::{self, Need};
 use crate::ids::{AnnotationId, VideoId};
 use crate::scene::cvat::CvatTrack;
-use crate::scene::{Edit, FEATURES, Scene, Slot, features, regions};
+use crate::scene::{Edit, FEATURES, REGIONS, Scene, Slot, feature_rows, region_rows};
 use crate::store::annotations::Annotation;
 use crate::store::scenes::SaveKind;
 use crate::store::{scenes, videos};
@@ -58,12 +58,14 @@ async fn export_cvat(
         None => on.current(&state).await?.1,
         Some(v) => kept(&state, &on.access, v).await?.1,
     };
-    let xml = crate::scene::cvat::export(
-        &scene,
+    let (width, height, frames) = (
         video.width as u32,
         video.height as u32,
         video.frame_count as u32,
     );
+    let xml =
+        crate::app::compute::run(move || crate::scene::cvat::export(&scene, width, height, frames))
+            .await?;
     Ok(Format::Xml.file(xml.into_bytes(), &format!("video-{id}-cvat.xml")))
 }
 
@@ -119,7 +121,9 @@ async fn import_cvat(
     let tracks = read_cvat(file.path().to_owned()).await?;
     drop(file);
     let (_, now) = on.current(&state).await?;
-    let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(now);
+    let (scene, report) = crate::scene::cvat::import(&tracks, &mapping)
+        .into_scene(now)
+        .map_err(|e| Invalid::new("mapping", e.to_string()))?;
     let saved = save(&state, &on, q.version, scene, SaveKind::Import).await?;
     Ok(Json(CvatImported {
         version: saved.0.version,
@@ -228,15 +232,6 @@ struct FormatQuery {
 /// What the dense per-frame tables are offered as.
 const DENSE: &[Format] = &[Format::Json, Format::Csv, Format::Npy];
 
-/// A float32 `.npy` file of `shape`.
-fn npy(shape: Vec<usize>, flat: Vec<f32>) -> HttpResult<Vec<u8>> {
-    use ndarray_npy::WriteNpyExt;
-    let array = ndarray::ArrayD::from_shape_vec(shape, flat).map_err(HttpError::internal)?;
-    let mut out = Vec::new();
-    array.write_npy(&mut out).map_err(HttpError::internal)?;
-    Ok(out)
-}
-
 async fn dense_inputs(state: &AppState, id: VideoId) -> HttpResult<(Scene, u32)> {
     let video = videos::get(&state.store.db, id).await?;
     let (_, scene) = scenes::get(&state.store.db, id).await?;
@@ -244,7 +239,8 @@ async fn dense_inputs(state: &AppState, id: VideoId) -> HttpResult<(Scene, u32)>
 }
 
 /// Every slot's box per frame (L13 order); `.npy` is float32 [frames, 13, 4] (x, y, w, h),
-/// NaN where not visible.
+/// NaN where not visible. Streamed as it is made, in any format: a million-frame video's
+/// table never lies in memory whole.
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/regions", tag = "scenes",
     params(("video_id" = i64, Path), FormatQuery), responses((status = 200, description = "JSON, CSV or .npy")))]
 async fn get_regions(
@@ -253,35 +249,50 @@ async fn get_regions(
     Query(f): Query<FormatQuery>,
 ) -> HttpResult<Response> {
     let id = VideoId(access.target);
+    let format = Format::negotiate(f.format.as_deref(), DENSE)?;
     let (scene, frames) = dense_inputs(&state, id).await?;
-    let rows = regions(&scene, frames);
-    match Format::negotiate(f.format.as_deref(), DENSE)? {
-        Format::Json => {
-            let slots: Vec<String> = Slot::ALL.iter().map(|s| s.name()).collect();
-            Ok(axum::Json(
-                serde_json::json!({"frame_count": frames, "slots": slots, "frames": rows}),
-            )
-            .into_response())
+    let chunks = crate::app::compute::stream(move |out| {
+        let rows = region_rows(&scene, frames);
+        match format {
+            Format::Json => {
+                let slots: Vec<String> = Slot::ALL.iter().map(|s| s.name()).collect();
+                json_rows(out, frames, ("slots", &slots), rows)
+            }
+            Format::Csv => crate::scene::table::write_regions_csv(rows, out),
+            _ => crate::npy::write_f32(
+                out,
+                &[frames as usize, REGIONS, 4],
+                rows.flatten()
+                    .flat_map(|r| r.map_or([f32::NAN; 4], |r| [r.x, r.y, r.w, r.h])),
+            ),
         }
-        Format::Csv => Ok(download::csv(
-            crate::scene::table::regions_csv(&rows),
-            &format!("video-{id}-regions.csv"),
-        )),
-        _ => {
-            let flat = rows
-                .iter()
-                .flatten()
-                .flat_map(|r| r.map_or([f32::NAN; 4], |r| [r.x, r.y, r.w, r.h]))
-                .collect();
-            Ok(Format::Npy.file(
-                npy(vec![rows.len(), 13, 4], flat)?,
-                &format!("video-{id}-regions.npy"),
-            ))
-        }
-    }
+    })
+    .await?;
+    let name = format!("video-{id}-regions.{}", format.extension());
+    Ok(format.streamed(chunks, (format != Format::Json).then_some(name.as_str())))
 }
 
-/// The 28 scene features per frame (person-major); `.npy` is float32 [frames, 28].
+/// `{"frame_count": …, "<names>": […], "frames": [row, …]}` written row by row.
+fn json_rows<R: serde::Serialize>(
+    out: &mut dyn std::io::Write,
+    frames: u32,
+    (key, names): (&str, &[String]),
+    rows: impl Iterator<Item = R>,
+) -> std::io::Result<()> {
+    write!(out, "{{\"frame_count\":{frames},\"{key}\":")?;
+    serde_json::to_writer(&mut *out, names)?;
+    out.write_all(b",\"frames\":[")?;
+    for (k, row) in rows.enumerate() {
+        if k > 0 {
+            out.write_all(b",")?;
+        }
+        serde_json::to_writer(&mut *out, &row)?;
+    }
+    out.write_all(b"]}")
+}
+
+/// The 28 scene features per frame (person-major); `.npy` is float32 [frames, 28]. Streamed
+/// as it is made, like the regions.
 #[utoipa::path(get, path = "/api/v1/videos/{video_id}/features", tag = "scenes",
     params(("video_id" = i64, Path), FormatQuery), responses((status = 200, description = "JSON, CSV or .npy")))]
 async fn get_features(
@@ -290,25 +301,22 @@ async fn get_features(
     Query(f): Query<FormatQuery>,
 ) -> HttpResult<Response> {
     let id = VideoId(access.target);
+    let format = Format::negotiate(f.format.as_deref(), DENSE)?;
     let (scene, frames) = dense_inputs(&state, id).await?;
-    let rows = features(&scene, frames);
-    match Format::negotiate(f.format.as_deref(), DENSE)? {
-        Format::Json => Ok(axum::Json(
-            serde_json::json!({"frame_count": frames, "names": crate::scene::table::feature_names(), "frames": rows}),
-        )
-        .into_response()),
-        Format::Csv => Ok(download::csv(
-            crate::scene::table::features_csv(&rows),
-            &format!("video-{id}-features.csv"),
-        )),
-        _ => {
-            let flat = rows.iter().flatten().copied().collect();
-            Ok(Format::Npy.file(
-                npy(vec![rows.len(), FEATURES], flat)?,
-                &format!("video-{id}-features.npy"),
-            ))
+    let chunks = crate::app::compute::stream(move |out| {
+        let rows = feature_rows(&scene, frames);
+        match format {
+            Format::Json => {
+                let names = crate::scene::table::feature_names();
+                json_rows(out, frames, ("names", &names), rows)
+            }
+            Format::Csv => crate::scene::table::write_features_csv(rows, out),
+            _ => crate::npy::write_f32(out, &[frames as usize, FEATURES], rows.flatten()),
         }
-    }
+    })
+    .await?;
+    let name = format!("video-{id}-features.{}", format.extension());
+    Ok(format.streamed(chunks, (format != Format::Json).then_some(name.as_str())))
 }
 
 #[derive(askama::Template)]
@@ -523,7 +531,7 @@ async fn cvat_preview_page(
             state
                 .store
                 .blobs
-                .keep(upload.file)
+                .keep(upload.file, on.access.user.id)
                 .await
                 .map_err(HttpError::internal)?,
         )),
@@ -549,7 +557,7 @@ async fn cvat_import_page(
     let kept = state
         .store
         .blobs
-        .kept(name)
+        .kept(name, on.access.user.id)
         .await
         .map_err(HttpError::internal)?
         .ok_or_else(|| {
@@ -564,10 +572,12 @@ async fn cvat_import_page(
         .collect();
     let tracks = read_cvat(kept.clone()).await?;
     let (_, now) = on.current(&state).await?;
-    let (scene, report) = crate::scene::cvat::import(&tracks, &mapping).into_scene(now);
+    let (scene, report) = crate::scene::cvat::import(&tracks, &mapping)
+        .into_scene(now)
+        .map_err(|e| Invalid::new("mapping", e.to_string()))?;
     save(&state, &on, version, scene, SaveKind::Import).await?;
     // Imported: the kept file has served its purpose (a failed save keeps it for a retry).
-    state.store.blobs.forget_kept(name).await;
+    state.store.blobs.forget_kept(name, on.access.user.id).await;
     let mut message = format!("Imported {} track(s) from CVAT.", report.imported_tracks);
     if !report.skipped.is_empty() {
         message.push_str(&format!(" Left out: {}.", report.skipped.join("; ")));

@@ -25,6 +25,9 @@ pub fn routes() -> OpenApiRouter<AppState> {
     OpenApiRouter::new()
         .routes(routes!(login_page, login))
         .routes(routes!(logout))
+        .layer(axum::extract::DefaultBodyLimit::max(
+            super::extract::FORM_BYTES,
+        ))
 }
 
 #[derive(Template)]

@@ -201,10 +201,17 @@ pub async fn serve(state: &AppState, video: &Video, request: Request) -> HttpRes
     if let Some(bucket) = state.store.blobs.bucket() {
         return from_bucket(bucket, video, &mime, request.headers()).await;
     }
-    let served = ServeFile::new_with_mime(state.store.blobs.path_of(&video.sha256), &mime)
-        .oneshot(request)
-        .await
-        .map_err(HttpError::internal)?;
+    let served = ServeFile::new_with_mime(
+        state
+            .store
+            .blobs
+            .path_of(&video.sha256)
+            .map_err(|_| HttpError::NotFound("video file"))?,
+        &mime,
+    )
+    .oneshot(request)
+    .await
+    .map_err(HttpError::internal)?;
     Ok(served.map(Body::new).into_response())
 }
 

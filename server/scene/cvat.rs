@@ -56,9 +56,11 @@ pub fn parse(xml: &str) -> Result<Vec<CvatTrack>, CvatError> {
 }
 
 /// Reads the tracks of a CVAT for video export as a stream: only the tracks read so far are
-/// held, never the document (exports of long videos run to hundreds of megabytes).
+/// held, never the document (exports of long videos run to hundreds of megabytes), and no
+/// one piece of it (a text, a comment) beyond [`super::xml_guard::MAX_PIECE_BYTES`].
 pub fn parse_reader(input: impl std::io::BufRead) -> Result<Vec<CvatTrack>, CvatError> {
-    let mut reader = Reader::from_reader(input);
+    let guarded = super::xml_guard::Guarded::new(input, super::xml_guard::MAX_PIECE_BYTES);
+    let mut reader = Reader::from_reader(std::io::BufReader::new(guarded));
     let mut buf = Vec::new();
     let mut tracks: Vec<CvatTrack> = Vec::new();
     let mut depth_in_track = 0usize;
@@ -257,18 +259,45 @@ pub struct Imported {
     pub tracks: Vec<Track>,
     pub states: Vec<PersonStates>,
     pub report: ImportReport,
+    /// The labels of the file's tracks that no slot was found for, each once.
+    pub unmatched: Vec<String>,
+}
+
+/// An import that would take no track: it would empty the scene, so it is refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}", nothing_imported(.unmatched))]
+pub struct NothingImported {
+    pub unmatched: Vec<String>,
+}
+
+fn nothing_imported(unmatched: &[String]) -> String {
+    if unmatched.is_empty() {
+        "the file has no box track to import; the scene is left as it was".to_owned()
+    } else {
+        format!(
+            "no track of the file matched a slot (labels {}): map them to slots; the scene \
+             is left as it was",
+            unmatched.join(", ")
+        )
+    }
 }
 
 impl Imported {
-    /// The scene with these tracks, and these persons' states in place of theirs.
-    pub fn into_scene(self, mut scene: Scene) -> (Scene, ImportReport) {
+    /// The scene with these tracks, and these persons' states in place of theirs; refused
+    /// when no track was taken (the scene would be emptied).
+    pub fn into_scene(self, mut scene: Scene) -> Result<(Scene, ImportReport), NothingImported> {
+        if self.report.imported_tracks == 0 {
+            return Err(NothingImported {
+                unmatched: self.unmatched,
+            });
+        }
         scene.tracks = self.tracks;
         for s in self.states {
             scene.states.retain(|x| x.person != s.person);
             scene.states.push(s);
         }
         scene.states.sort_by_key(|s| s.person);
-        (scene, self.report)
+        Ok((scene, self.report))
     }
 }
 
@@ -278,6 +307,7 @@ impl Imported {
 pub fn import(cvat: &[CvatTrack], mapping: &BTreeMap<String, String>) -> Imported {
     let mut report = ImportReport::default();
     let mut states = Vec::new();
+    let mut unmatched: Vec<String> = Vec::new();
     let mut by_slot: BTreeMap<Slot, Track> = BTreeMap::new();
     for t in cvat {
         let named = mapping.get(&t.id).or_else(|| mapping.get(&t.label));
@@ -301,6 +331,9 @@ pub fn import(cvat: &[CvatTrack], mapping: &BTreeMap<String, String>) -> Importe
                 "track {} ({}): no slot for this label; map it to one",
                 t.id, t.label
             ));
+            if !unmatched.contains(&t.label) {
+                unmatched.push(t.label.clone());
+            }
             continue;
         };
         if t.keyframes.is_empty() {
@@ -350,6 +383,7 @@ pub fn import(cvat: &[CvatTrack], mapping: &BTreeMap<String, String>) -> Importe
         tracks: by_slot.into_values().collect(),
         states,
         report,
+        unmatched,
     }
 }
 
@@ -401,7 +435,13 @@ pub fn export(scene: &Scene, width: u32, height: u32, frame_count: u32) -> Strin
         frames.dedup();
         let mut last = None;
         for frame in frames {
-            let key = t.keyframes.iter().find(|k| k.frame == frame);
+            // Keyframes are sorted by frame (Scene::validate): a search, not a scan, or a
+            // track of 30,000 keyframes costs 30,000² steps.
+            let key = t
+                .keyframes
+                .binary_search_by_key(&frame, |k| k.frame)
+                .ok()
+                .map(|i| &t.keyframes[i]);
             let rect = key.map_or_else(|| t.at(frame), |k| k.rect);
             let outside = rect.is_none();
             // CVAT wants coordinates even on an outside box: the last ones seen.
@@ -457,6 +497,30 @@ mod tests {
             env!("CARGO_MANIFEST_DIR")
         ))
         .unwrap()
+    }
+
+    #[test]
+    fn an_import_that_matches_no_slot_is_refused_naming_the_labels() {
+        let xml = r#"<annotations><track id="0" label="dog"><box frame="0" keyframe="1" outside="0" xtl="1" ytl="1" xbr="9" ybr="9"/></track><track id="1" label="cat"><box frame="0" keyframe="1" outside="0" xtl="1" ytl="1" xbr="9" ybr="9"/></track><track id="2" label="dog"><box frame="0" keyframe="1" outside="0" xtl="1" ytl="1" xbr="9" ybr="9"/></track></annotations>"#;
+        let before = Scene {
+            tracks: vec![Track {
+                slot: "person1.body".into(),
+                keyframes: vec![],
+            }],
+            states: vec![],
+        };
+        let refused = import(&parse(xml).unwrap(), &BTreeMap::new())
+            .into_scene(before.clone())
+            .unwrap_err();
+        assert_eq!(refused.unmatched, ["dog", "cat"]);
+        assert!(refused.to_string().contains("dog, cat"), "{refused}");
+        // Mapped, the same file imports.
+        let mapping = BTreeMap::from([("dog".to_owned(), "person1.right_hand".to_owned())]);
+        let (scene, report) = import(&parse(xml).unwrap(), &mapping)
+            .into_scene(before)
+            .unwrap();
+        assert_eq!(report.imported_tracks, 1);
+        assert_eq!(scene.tracks[0].slot, "person1.right_hand");
     }
 
     #[test]
@@ -558,7 +622,7 @@ mod tests {
         let xml = export(&scene, 320, 180, 60);
         let back = import(&parse(&xml).unwrap(), &BTreeMap::new());
         assert_eq!(back.report.imported_tracks, 1);
-        let (scene_back, _) = back.into_scene(Scene::default());
+        let (scene_back, _) = back.into_scene(Scene::default()).unwrap();
         assert_eq!(scene_back.states, scene.states);
         // The added box at frame 15 lies on the interpolated path: the boxes do not move.
         let (a, b) = (&scene.tracks[0], &scene_back.tracks[0]);

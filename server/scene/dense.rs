@@ -8,21 +8,32 @@ pub const FEATURES: usize = 28;
 
 /// Per frame, each slot's box (L13 order), `None` where it is not visible.
 pub fn regions(scene: &Scene, frame_count: u32) -> Vec<[Option<Rect>; REGIONS]> {
+    region_rows(scene, frame_count).collect()
+}
+
+/// [`regions`] one frame at a time, for tables too large to hold.
+pub fn region_rows(
+    scene: &Scene,
+    frame_count: u32,
+) -> impl Iterator<Item = [Option<Rect>; REGIONS]> + '_ {
     let tracks: Vec<Option<&super::Track>> = Slot::ALL.iter().map(|s| scene.track(*s)).collect();
-    (0..frame_count)
-        .map(|k| {
-            let mut row = [None; REGIONS];
-            for (i, t) in tracks.iter().enumerate() {
-                row[i] = t.and_then(|t| t.at(k));
-            }
-            row
-        })
-        .collect()
+    (0..frame_count).map(move |k| {
+        let mut row = [None; REGIONS];
+        for (i, t) in tracks.iter().enumerate() {
+            row[i] = t.and_then(|t| t.at(k));
+        }
+        row
+    })
 }
 
 /// Per frame, `[p1.present, p1.distance_m, p1.waving, p1.pointing, p1.speaking,
 /// p1.angle_deg, p1.movement, p2.present, …]`; an absent person's features are 0.
 pub fn features(scene: &Scene, frame_count: u32) -> Vec<[f32; FEATURES]> {
+    feature_rows(scene, frame_count).collect()
+}
+
+/// [`features`] one frame at a time, for tables too large to hold.
+pub fn feature_rows(scene: &Scene, frame_count: u32) -> impl Iterator<Item = [f32; FEATURES]> + '_ {
     let people: Vec<(Option<&super::PersonStates>, Option<&super::Track>)> = (1..=4u8)
         .map(|p| {
             (
@@ -31,30 +42,28 @@ pub fn features(scene: &Scene, frame_count: u32) -> Vec<[f32; FEATURES]> {
             )
         })
         .collect();
-    (0..frame_count)
-        .map(|k| {
-            let mut row = [0.0; FEATURES];
-            for (p, (states, body)) in people.iter().enumerate() {
-                let state = states.and_then(|s| s.at(k));
-                let visible = body.is_some_and(|b| b.at(k).is_some());
-                let present = state.and_then(|s| s.present).unwrap_or(visible);
-                if !present {
-                    continue;
-                }
-                let f = &mut row[p * 7..p * 7 + 7];
-                f[0] = 1.0;
-                if let Some(s) = state {
-                    f[1] = s.distance_m;
-                    f[2] = f32::from(u8::from(s.waving));
-                    f[3] = f32::from(u8::from(s.pointing));
-                    f[4] = f32::from(u8::from(s.speaking));
-                    f[5] = s.angle_deg;
-                    f[6] = f32::from(s.movement);
-                }
+    (0..frame_count).map(move |k| {
+        let mut row = [0.0; FEATURES];
+        for (p, (states, body)) in people.iter().enumerate() {
+            let state = states.and_then(|s| s.at(k));
+            let visible = body.is_some_and(|b| b.at(k).is_some());
+            let present = state.and_then(|s| s.present).unwrap_or(visible);
+            if !present {
+                continue;
             }
-            row
-        })
-        .collect()
+            let f = &mut row[p * 7..p * 7 + 7];
+            f[0] = 1.0;
+            if let Some(s) = state {
+                f[1] = s.distance_m;
+                f[2] = f32::from(u8::from(s.waving));
+                f[3] = f32::from(u8::from(s.pointing));
+                f[4] = f32::from(u8::from(s.speaking));
+                f[5] = s.angle_deg;
+                f[6] = f32::from(s.movement);
+            }
+        }
+        row
+    })
 }
 
 #[cfg(test)]

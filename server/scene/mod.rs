@@ -7,8 +7,9 @@ pub mod agreement;
 pub mod cvat;
 mod dense;
 pub mod table;
+mod xml_guard;
 
-pub use dense::{FEATURES, REGIONS, features, regions};
+pub use dense::{FEATURES, REGIONS, feature_rows, features, region_rows, regions};
 
 use serde::{Deserialize, Serialize};
 

@@ -10,13 +10,25 @@ pub fn feature_names() -> Vec<String> {
         .collect()
 }
 
-use crate::sheet::csv_bytes;
+use std::io::{self, Write};
+
+use crate::sheet::write_csv;
 
 pub fn regions_csv(rows: &[[Option<Rect>; REGIONS]]) -> Vec<u8> {
+    let mut out = Vec::new();
+    write_regions_csv(rows.iter().copied(), &mut out).expect("in memory");
+    out
+}
+
+/// One row per visible region per frame, written to `out` as the rows come.
+pub fn write_regions_csv(
+    rows: impl Iterator<Item = [Option<Rect>; REGIONS]>,
+    out: impl Write,
+) -> io::Result<()> {
     let header = ["frame", "slot", "x", "y", "w", "h"]
         .map(String::from)
         .to_vec();
-    let records = rows.iter().enumerate().flat_map(|(k, row)| {
+    let records = rows.enumerate().flat_map(|(k, row)| {
         Slot::ALL.iter().zip(row).filter_map(move |(slot, r)| {
             r.map(|r| {
                 vec![
@@ -30,17 +42,27 @@ pub fn regions_csv(rows: &[[Option<Rect>; REGIONS]]) -> Vec<u8> {
             })
         })
     });
-    csv_bytes(header, records)
+    write_csv(out, header, records)
 }
 
 pub fn features_csv(rows: &[[f32; FEATURES]]) -> Vec<u8> {
+    let mut out = Vec::new();
+    write_features_csv(rows.iter().copied(), &mut out).expect("in memory");
+    out
+}
+
+/// One row of 28 features per frame, written to `out` as the rows come.
+pub fn write_features_csv(
+    rows: impl Iterator<Item = [f32; FEATURES]>,
+    out: impl Write,
+) -> io::Result<()> {
     let header = std::iter::once("frame".to_owned())
         .chain(feature_names())
         .collect();
-    let records = rows.iter().enumerate().map(|(k, row)| {
+    let records = rows.enumerate().map(|(k, row)| {
         std::iter::once(k.to_string())
             .chain(row.iter().map(|v| v.to_string()))
             .collect()
     });
-    csv_bytes(header, records)
+    write_csv(out, header, records)
 }

@@ -66,14 +66,14 @@ pub fn krippendorff_interval(values: &[Vec<Option<f64>>]) -> Option<f64> {
     if n < 2 {
         return None;
     }
+    // Σ over ordered pairs (a − b)² = 2·m·Σ(a − ā)²: linear in a unit's values, and the
+    // pooled expectation linear in all of them (pairing every value with every other is
+    // quadratic: 20 annotations of a 3,600-frame video took 15 s). The deviations from the
+    // mean keep the sum as exact as the pairs'.
     let squares = |v: &[f64]| -> f64 {
-        let mut s = 0.0;
-        for (i, a) in v.iter().enumerate() {
-            for b in &v[i + 1..] {
-                s += 2.0 * (a - b).powi(2);
-            }
-        }
-        s
+        let m = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / m;
+        2.0 * m * v.iter().map(|a| (a - mean).powi(2)).sum::<f64>()
     };
     let observed: f64 = pairable
         .iter()
@@ -198,6 +198,58 @@ mod tests {
             ],
         ];
         close(krippendorff_interval(&d), 0.9777954004758128);
+    }
+
+    /// The definition itself, every pair of values compared (quadratic): the measure the
+    /// linear form must equal.
+    fn alpha_by_pairs(values: &[Vec<Option<f64>>]) -> f64 {
+        let units = values[0].len();
+        let pairable: Vec<Vec<f64>> = (0..units)
+            .map(|u| values.iter().filter_map(|r| r[u]).collect::<Vec<_>>())
+            .filter(|v| v.len() >= 2)
+            .collect();
+        let n: usize = pairable.iter().map(Vec::len).sum();
+        let pairs = |v: &[f64]| {
+            let mut s = 0.0;
+            for a in v {
+                for b in v {
+                    s += (a - b).powi(2);
+                }
+            }
+            s
+        };
+        let observed: f64 = pairable
+            .iter()
+            .map(|v| pairs(v) / (v.len() - 1) as f64)
+            .sum::<f64>()
+            / n as f64;
+        let expected = pairs(&pairable.concat()) / (n * (n - 1)) as f64;
+        1.0 - observed / expected
+    }
+
+    #[test]
+    fn krippendorffs_alpha_in_linear_time_equals_the_pairwise_definition() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        // Distances near 2 m and angles far from 0, some missing: where a naive Σa² − (Σa)²
+        // would lose digits.
+        for offset in [2.0, 1000.0] {
+            let truth: Vec<f64> = (0..300).map(|_| rng.random_range(0.0..3.0)).collect();
+            let d: Vec<Vec<Option<f64>>> = (0..5)
+                .map(|_| {
+                    truth
+                        .iter()
+                        .map(|t| {
+                            (rng.random_range(0.0..1.0) > 0.1)
+                                .then(|| offset + t + rng.random_range(-0.2..0.2))
+                        })
+                        .collect()
+                })
+                .collect();
+            let linear = krippendorff_interval(&d).unwrap();
+            let pairs = alpha_by_pairs(&d);
+            assert!((linear - pairs).abs() < 1e-10, "{linear} vs {pairs}");
+        }
     }
 
     #[test]

@@ -89,7 +89,7 @@ pub async fn create(
     }
     let id = insert(&mut tx, video, owner).await?;
     if let Some(from) = from {
-        let (source_video, document): (VideoId, sqlx::types::Json<Scene>) = crate::on_tx!(
+        let (source_video, document): (VideoId, super::scenes::Document) = crate::on_tx!(
             tx,
             |e| sqlx::query_as("SELECT video_id, document FROM annotations WHERE id = $1")
                 .bind(from)
@@ -100,12 +100,13 @@ pub async fn create(
         if source_video != video {
             return Err(StoreError::NotFound);
         }
+        let document = super::scenes::decode(document).await?;
         super::scenes::write(
             &mut tx,
             video,
             id,
             0,
-            &document.0,
+            &document,
             owner,
             super::scenes::SaveKind::Copy,
         )

@@ -12,9 +12,56 @@ use tokio::io::AsyncWriteExt;
 
 use super::bucket::Bucket;
 use super::{Store, StoreResult, now};
+use crate::ids::UserId;
 
 /// Every upload in `tmp/` is named this and 32 random hex digits.
 const UPLOAD_PREFIX: &str = "upload-";
+/// A kept upload in `tmp/` is named this, its owner's id, `-` and the upload's 32 digits.
+const KEPT_PREFIX: &str = "kept-";
+/// Uploads one account may keep waiting for their next step at once.
+pub const KEPT_PER_OWNER: usize = 2;
+/// How long a kept upload waits for its next step (a preview's confirmation).
+pub const KEPT_FOR: std::time::Duration = std::time::Duration::from_secs(3600);
+
+/// A kept upload's key (its file name after [`KEPT_PREFIX`], its bucket key after `kept/`).
+fn kept_key(owner: UserId, name: &str) -> String {
+    format!("{}-{name}", owner.0)
+}
+
+/// The key of `owner`'s kept upload `name`; none for a name [`Blobs::keep`] could not have
+/// given (so no request reaches another path).
+fn valid_kept(owner: UserId, name: &str) -> Option<String> {
+    let valid = name.len() == 32 && name.bytes().all(|b| b.is_ascii_hexdigit());
+    valid.then(|| kept_key(owner, name))
+}
+
+/// The kept uploads in `tmp/`: key and age in seconds.
+fn kept_in(tmp: &Path) -> Vec<(String, i64)> {
+    let Ok(entries) = std::fs::read_dir(tmp) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|entry| {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let key = name.strip_prefix(KEPT_PREFIX)?.to_owned();
+            let age = entry.metadata().ok()?.modified().ok()?.elapsed().ok()?;
+            Some((key, age.as_secs() as i64))
+        })
+        .collect()
+}
+
+fn sweep_kept_in(tmp: &Path) -> usize {
+    let mut removed = 0;
+    for (key, age) in kept_in(tmp) {
+        if age > KEPT_FOR.as_secs() as i64
+            && std::fs::remove_file(tmp.join(format!("{KEPT_PREFIX}{key}"))).is_ok()
+        {
+            removed += 1;
+        }
+    }
+    removed
+}
 
 #[derive(Clone, Debug)]
 pub struct Blobs {
@@ -38,6 +85,7 @@ impl Blobs {
         }
         std::fs::create_dir_all(&tmp)?;
         sweep_stale_uploads(&tmp);
+        sweep_kept_in(&tmp);
         Ok(Blobs { root, tmp, bucket })
     }
 
@@ -51,15 +99,19 @@ impl Blobs {
     }
 
     /// Where a stored file is in the data folder (with a bucket, only where it would be).
-    pub fn path_of(&self, sha256: &str) -> PathBuf {
-        self.root.join(&sha256[..2]).join(sha256)
+    /// Only a content address names one: every read, write and delete comes through here
+    /// (or the bucket's [`content_name`] check), so a row that names anything else (a
+    /// restored database altered after its check, say) reaches no file outside `blobs/`.
+    pub fn path_of(&self, sha256: &str) -> io::Result<PathBuf> {
+        let sha256 = content_name(sha256)?;
+        Ok(self.root.join(&sha256[..2]).join(sha256))
     }
 
     /// A stored file's bytes.
     pub async fn read(&self, sha256: &str) -> io::Result<Vec<u8>> {
         match &self.bucket {
             Some(bucket) => bucket.read(sha256).await,
-            None => fs::read(self.path_of(sha256)).await,
+            None => fs::read(self.path_of(sha256)?).await,
         }
     }
 
@@ -75,7 +127,7 @@ impl Blobs {
     }
 
     fn file_is_intact(&self, sha256: &str) -> io::Result<bool> {
-        let mut file = match std::fs::File::open(self.path_of(sha256)) {
+        let mut file = match std::fs::File::open(self.path_of(sha256)?) {
             Ok(file) => file,
             Err(err) if err.kind() == io::ErrorKind::NotFound => return Ok(false),
             Err(err) => return Err(err),
@@ -115,8 +167,10 @@ impl Blobs {
 
     /// Keeps a finished upload in `tmp/` for a later request (a file shown for confirmation
     /// before it is imported) and returns the name to ask for it by, unguessable. With a
-    /// bucket it is kept there instead, for whichever server the next request reaches.
-    pub async fn keep(&self, mut pending: Pending) -> io::Result<String> {
+    /// bucket it is kept there instead, for whichever server the next request reaches. An
+    /// account keeps at most [`KEPT_PER_OWNER`] uploads waiting: keeping another drops its
+    /// oldest, so repeated previews cannot fill the disk; each waits [`KEPT_FOR`] at most.
+    pub async fn keep(&self, mut pending: Pending, owner: UserId) -> io::Result<String> {
         let path = pending.guard.0.take().expect("a pending blob has its file");
         let name = path
             .file_name()
@@ -125,45 +179,85 @@ impl Blobs {
             .strip_prefix(UPLOAD_PREFIX)
             .unwrap_or_default()
             .to_owned();
+        let key = kept_key(owner, &name);
+        self.make_room(owner).await?;
         if let Some(bucket) = &self.bucket {
             // Only there: one copy, which whichever server uses it first removes.
-            let sent = bucket.keep(&path, &name).await;
+            let sent = bucket.keep(&path, &key).await;
             let _ = fs::remove_file(&path).await;
             sent?;
+        } else if let Err(err) =
+            fs::rename(&path, self.tmp.join(format!("{KEPT_PREFIX}{key}"))).await
+        {
+            let _ = fs::remove_file(&path).await;
+            return Err(err);
         }
         Ok(name)
     }
 
-    /// The upload kept under `name` by [`Blobs::keep`], if it is still there (with a bucket,
-    /// fetched from it into `tmp/`).
-    pub async fn kept(&self, name: &str) -> io::Result<Option<PathBuf>> {
-        let Some(path) = self.kept_path(name) else {
+    /// Drops `owner`'s oldest kept uploads until one more fits their quota.
+    async fn make_room(&self, owner: UserId) -> io::Result<()> {
+        let mine = format!("{}-", owner.0);
+        let mut kept: Vec<(String, i64)> = match &self.bucket {
+            Some(bucket) => bucket.list_kept().await?,
+            None => {
+                let tmp = self.tmp.clone();
+                tokio::task::spawn_blocking(move || kept_in(&tmp))
+                    .await
+                    .map_err(io::Error::other)?
+            }
+        };
+        kept.retain(|(key, _)| key.starts_with(&mine));
+        // Oldest first.
+        kept.sort_by_key(|(_, age)| std::cmp::Reverse(*age));
+        let over = (kept.len() + 1).saturating_sub(KEPT_PER_OWNER);
+        for (key, _) in kept.into_iter().take(over) {
+            self.forget_key(&key).await;
+        }
+        Ok(())
+    }
+
+    /// The upload `owner` kept under `name` by [`Blobs::keep`], if it is still there (with
+    /// a bucket, fetched from it into `tmp/`).
+    pub async fn kept(&self, name: &str, owner: UserId) -> io::Result<Option<PathBuf>> {
+        let Some(key) = valid_kept(owner, name) else {
             return Ok(None);
         };
+        let path = self.tmp.join(format!("{KEPT_PREFIX}{key}"));
         match &self.bucket {
-            Some(bucket) if bucket.fetch_kept(name, &path).await? => Ok(Some(path)),
+            Some(bucket) if bucket.fetch_kept(&key, &path).await? => Ok(Some(path)),
             Some(_) => Ok(None),
             None => Ok(path.is_file().then_some(path)),
         }
     }
 
-    /// Forgets the upload kept under `name` (here and in the bucket): it has been used.
-    pub async fn forget_kept(&self, name: &str) {
-        if let Some(path) = self.kept_path(name) {
-            let _ = fs::remove_file(path).await;
-        }
-        if let Some(bucket) = &self.bucket
-            && let Err(err) = bucket.forget_kept(name).await
-        {
-            tracing::warn!(%name, %err, "could not remove a kept upload");
+    /// Forgets the upload `owner` kept under `name` (here and in the bucket): it has been
+    /// used.
+    pub async fn forget_kept(&self, name: &str, owner: UserId) {
+        if let Some(key) = valid_kept(owner, name) {
+            self.forget_key(&key).await;
         }
     }
 
-    /// Where the upload kept under `name` is in `tmp/`; none for a name [`Blobs::keep`]
-    /// could not have given (so no request reaches another path).
-    fn kept_path(&self, name: &str) -> Option<PathBuf> {
-        let valid = name.len() == 32 && name.bytes().all(|b| b.is_ascii_hexdigit());
-        valid.then(|| self.tmp.join(format!("{UPLOAD_PREFIX}{name}")))
+    async fn forget_key(&self, key: &str) {
+        let _ = fs::remove_file(self.tmp.join(format!("{KEPT_PREFIX}{key}"))).await;
+        if let Some(bucket) = &self.bucket
+            && let Err(err) = bucket.forget_kept(key).await
+        {
+            tracing::warn!(%key, %err, "could not remove a kept upload");
+        }
+    }
+
+    /// Removes the kept uploads that waited longer than [`KEPT_FOR`] (run at start and
+    /// every hour); how many.
+    pub async fn sweep_kept(&self) -> io::Result<usize> {
+        if let Some(bucket) = &self.bucket {
+            return bucket.sweep_kept(KEPT_FOR.as_secs() as i64).await;
+        }
+        let tmp = self.tmp.clone();
+        tokio::task::spawn_blocking(move || sweep_kept_in(&tmp))
+            .await
+            .map_err(io::Error::other)
     }
 
     /// Moves a finished upload to its content address. `true` when the content is new.
@@ -182,7 +276,7 @@ impl Blobs {
                 hold: None,
             });
         }
-        let target = self.path_of(&pending.sha256);
+        let target = self.path_of(&pending.sha256)?;
         let tmp = pending.guard.0.take().expect("a pending blob has its file");
         if fs::try_exists(&target).await? {
             fs::remove_file(&tmp).await?;
@@ -240,11 +334,31 @@ impl Blobs {
             }
             return;
         }
-        match fs::remove_file(self.path_of(sha)).await {
+        let path = match self.path_of(sha) {
+            Ok(path) => path,
+            Err(err) => {
+                tracing::warn!(%sha, %err, "a blob row names no stored file");
+                return;
+            }
+        };
+        match fs::remove_file(path).await {
             Ok(()) => {}
             Err(err) if err.kind() == io::ErrorKind::NotFound => {}
             Err(err) => tracing::warn!(%sha, %err, "could not remove an unreferenced blob"),
         }
+    }
+}
+
+/// `name` when it is a content address (64 lowercase hex digits, a SHA-256), else an
+/// `InvalidInput` error: the one gate between a name read from a row and a path or key.
+pub fn content_name(name: &str) -> io::Result<&str> {
+    if name.len() == 64 && name.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f')) {
+        Ok(name)
+    } else {
+        Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            format!("{name:?} is not a stored file's name (a SHA-256)"),
+        ))
     }
 }
 
@@ -377,7 +491,7 @@ impl Store {
         let mut removed = 0;
         if let Some(bucket) = self.blobs.bucket() {
             // Kept uploads of confirmations that never came, as in `tmp/`.
-            bucket.sweep_kept(STALE_UPLOAD.as_secs() as i64).await?;
+            bucket.sweep_kept(KEPT_FOR.as_secs() as i64).await?;
             for (name, age) in bucket.list().await? {
                 if age > STALE_HOLD_S && !known.contains(&name) && self.unclaimed(&name).await? {
                     removed += 1;
@@ -566,7 +680,7 @@ mod tests {
                 .unwrap();
             }
             tx.commit().await.unwrap();
-            paths.push(store.blobs.path_of(&stored.sha256));
+            paths.push(store.blobs.path_of(&stored.sha256).unwrap());
         }
         let two_days_ago = std::time::SystemTime::now() - std::time::Duration::from_secs(2 * 86400);
         for path in [&paths[0], &paths[2]] {
@@ -607,7 +721,7 @@ mod tests {
         let sha = "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad";
         assert_eq!(stored[0].sha256, sha);
         assert!(stored[0].is_new && !stored[1].is_new);
-        assert_eq!(std::fs::read(blobs.path_of(sha)).unwrap(), b"abc");
+        assert_eq!(std::fs::read(blobs.path_of(sha).unwrap()).unwrap(), b"abc");
         assert_eq!(
             std::fs::read_dir(dir.path().join("tmp")).unwrap().count(),
             0

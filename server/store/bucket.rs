@@ -78,12 +78,14 @@ impl Bucket {
         &self.url
     }
 
-    fn key(sha256: &str) -> Key {
-        Key::from(format!("blobs/{}/{sha256}", &sha256[..2]))
+    /// A stored file's key; only a content address has one (`blobs::content_name`).
+    fn key(sha256: &str) -> io::Result<Key> {
+        let sha256 = super::blobs::content_name(sha256)?;
+        Ok(Key::from(format!("blobs/{}/{sha256}", &sha256[..2])))
     }
 
     pub async fn exists(&self, sha256: &str) -> io::Result<bool> {
-        match self.store.head(&Self::key(sha256)).await {
+        match self.store.head(&Self::key(sha256)?).await {
             Ok(_) => Ok(true),
             Err(object_store::Error::NotFound { .. }) => Ok(false),
             Err(e) => Err(other(e)),
@@ -93,7 +95,7 @@ impl Bucket {
     /// Sends the local file `from` up as `sha256`, in parts when it is large; the object
     /// appears whole or not at all.
     pub async fn upload(&self, from: &Path, sha256: &str) -> io::Result<()> {
-        self.send(from, Self::key(sha256)).await
+        self.send(from, Self::key(sha256)?).await
     }
 
     /// A finished upload kept for a later request under `name` ([`super::blobs::Blobs::keep`]):
@@ -170,7 +172,7 @@ impl Bucket {
     }
 
     pub async fn read(&self, sha256: &str) -> io::Result<Vec<u8>> {
-        let got = self.store.get(&Self::key(sha256)).await.map_err(other)?;
+        let got = self.store.get(&Self::key(sha256)?).await.map_err(other)?;
         Ok(got.bytes().await.map_err(other)?.to_vec())
     }
 
@@ -182,7 +184,7 @@ impl Bucket {
         };
         let got = self
             .store
-            .get_opts(&Self::key(sha256), options)
+            .get_opts(&Self::key(sha256)?, options)
             .await
             .map_err(other)?;
         let (range, size) = (got.range.clone(), got.meta.size);
@@ -192,7 +194,7 @@ impl Bucket {
 
     /// Whether the object is there and still has that SHA-256.
     pub async fn is_intact(&self, sha256: &str) -> io::Result<bool> {
-        let mut got = match self.store.get(&Self::key(sha256)).await {
+        let mut got = match self.store.get(&Self::key(sha256)?).await {
             Ok(got) => got.into_stream(),
             Err(object_store::Error::NotFound { .. }) => return Ok(false),
             Err(e) => return Err(other(e)),
@@ -205,7 +207,7 @@ impl Bucket {
     }
 
     pub async fn remove(&self, sha256: &str) -> io::Result<()> {
-        match self.store.delete(&Self::key(sha256)).await {
+        match self.store.delete(&Self::key(sha256)?).await {
             Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
             Err(e) => Err(other(e)),
         }
@@ -214,13 +216,17 @@ impl Bucket {
     /// Every stored object's content address and its age in seconds (names that are no
     /// SHA-256, which gazelab never writes, are left out and alone).
     pub async fn list(&self) -> io::Result<Vec<(String, i64)>> {
-        let sha256 = |n: &str| n.len() == 64 && n.bytes().all(|b| b.is_ascii_hexdigit());
         let mut listed = self.list_under("blobs").await?;
-        listed.retain(|(name, _)| sha256(name));
+        listed.retain(|(name, _)| super::blobs::content_name(name).is_ok());
         Ok(listed)
     }
 
     /// Removes the kept uploads older than `age_s` seconds; how many.
+    /// The kept uploads: key and age in seconds.
+    pub async fn list_kept(&self) -> io::Result<Vec<(String, i64)>> {
+        self.list_under("kept").await
+    }
+
     pub async fn sweep_kept(&self, age_s: i64) -> io::Result<usize> {
         let mut removed = 0;
         for (name, age) in self.list_under("kept").await? {

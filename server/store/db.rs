@@ -396,7 +396,17 @@ impl Db {
     }
 }
 
+/// How long a writer waits for the writer lock before it is told the database is busy
+/// (`StoreError::Busy`, a 503 with `Retry-After`): SQLite's busy timeout, the same here.
+const WRITER_WAIT: &str = "10s";
+
 async fn lock_writers(tx: &mut Transaction<'_, Postgres>) -> StoreResult<()> {
+    // Without a timeout a writer behind a long import would wait for as long as it runs.
+    sqlx::query(sqlx::AssertSqlSafe(format!(
+        "SET LOCAL lock_timeout = '{WRITER_WAIT}'"
+    )))
+    .execute(&mut **tx)
+    .await?;
     sqlx::query("SELECT pg_advisory_xact_lock($1)")
         .bind(WRITER_LOCK)
         .execute(&mut **tx)

@@ -41,6 +41,10 @@ pub enum StoreError {
     /// submitted); the message says what to do.
     #[error("{0}")]
     Stale(String),
+    /// The database is busy with another writer past the time a request waits (SQLite's
+    /// lock, PostgreSQL's writer lock, every connection in use): try again shortly.
+    #[error("the database is busy with other work; try again in a moment")]
+    Busy,
     #[error("database error: {0}")]
     Db(sqlx::Error),
     #[error("migration failed: {0}")]
@@ -63,8 +67,21 @@ impl From<sqlx::Error> for StoreError {
             sqlx::Error::Database(db) if db.is_unique_violation() => {
                 StoreError::Conflict(conflict_message(db.constraint().unwrap_or(db.message())))
             }
+            sqlx::Error::Database(db) if is_busy(db.code().as_deref()) => StoreError::Busy,
+            sqlx::Error::PoolTimedOut => StoreError::Busy,
             _ => StoreError::Db(err),
         }
+    }
+}
+
+/// Whether a database error's code says another writer held the lock too long: SQLite's
+/// `SQLITE_BUSY` and `SQLITE_LOCKED` (with their extended codes, whose low byte they are),
+/// PostgreSQL's `lock_not_available` (the writer lock's `lock_timeout`).
+fn is_busy(code: Option<&str>) -> bool {
+    match code {
+        Some("55P03") => true,
+        Some(code) => code.parse::<u32>().is_ok_and(|c| matches!(c & 0xff, 5 | 6)),
+        None => false,
     }
 }
 
@@ -95,6 +112,13 @@ fn conflict_message(message: &str) -> String {
                 "recordings_file_block_unique",
             ],
             "this file was already imported into the study",
+        ),
+        (
+            [
+                "recordings.study_id, recordings.content_sha256, recordings.block_index",
+                "recordings_content_block",
+            ],
+            "this recording was already imported into the study (from a file with the same samples and events)",
         ),
         (
             ["questionnaires.slug", "questionnaires_slug_unique"],

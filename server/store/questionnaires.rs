@@ -383,17 +383,36 @@ const RESPONSE_COLUMNS: &str =
 
 /// Starts a response with the least-used video order. The count and the insert happen in
 /// one write transaction, so concurrent respondents cannot both take the same "least".
+/// `None` when `panel_id` has already completed this questionnaire.
 pub async fn start(
     db: &Db,
     q: &Questionnaire,
     token_hash: &str,
     invitation_hash: Option<&str>,
     panel_id: Option<&str>,
-) -> StoreResult<Response> {
+) -> StoreResult<Option<Response>> {
     let rows = latin_square(q.conditions.len());
     // On the database's clock: the server that checks the stage may not be this one.
     let since_ms = db.clock_ms().await?;
     let mut tx = db.begin_immediate().await?;
+    // A panel pays each of its members once: a second start by a panel id that already
+    // completed (from a fresh browser, say) is refused, checked inside the write lock so two
+    // starts at once cannot both pass.
+    if let Some(panel_id) = panel_id {
+        let completed: bool = crate::on_tx!(tx, |e| {
+            sqlx::query_scalar(
+                "SELECT EXISTS (SELECT 1 FROM responses
+                 WHERE questionnaire_id = $1 AND panel_id = $2 AND completed_at IS NOT NULL)",
+            )
+            .bind(q.id)
+            .bind(panel_id)
+            .fetch_one(e)
+            .await
+        })?;
+        if completed {
+            return Ok(None);
+        }
+    }
     let t = now();
     let active_since = t - q.inactive_minutes * 60;
     let used: Vec<(i64, i64)> = crate::on_tx!(tx, |e| {
@@ -440,7 +459,7 @@ pub async fn start(
     .await
     })?;
     tx.commit().await?;
-    response(db, id).await
+    Ok(Some(response(db, id).await?))
 }
 
 pub async fn response(db: &Db, id: ResponseId) -> StoreResult<Response> {
@@ -642,6 +661,55 @@ pub fn complete_answers(rows: &[AnswerRow], conditions: usize, statements: usize
             row.value as u8;
     }
     out
+}
+
+/// The complete responses as an import reads them (see
+/// [`crate::survey::ImportedResponse::content_key`]), each with its id; the respondent is
+/// the response's id.
+pub fn as_imported(
+    rows: &[AnswerRow],
+    conditions: usize,
+    statements: usize,
+) -> Vec<(ResponseId, crate::survey::ImportedResponse)> {
+    // Per response: its id, the response being rebuilt, and per condition the statements
+    // with the position each was shown at.
+    type Shown = Vec<Vec<(i64, usize)>>;
+    let mut out: Vec<(ResponseId, crate::survey::ImportedResponse, Shown)> = Vec::new();
+    for row in rows {
+        if out.last().is_none_or(|(id, _, _)| *id != row.response_id) {
+            out.push((
+                row.response_id,
+                crate::survey::ImportedResponse {
+                    respondent: row.response_id.to_string(),
+                    order: row.video_order.0.clone(),
+                    statement_orders: Vec::new(),
+                    values: vec![vec![0; statements]; conditions],
+                    age: row.age,
+                    gender: row.gender.clone(),
+                },
+                vec![Vec::new(); conditions],
+            ));
+        }
+        let (_, r, shown) = out.last_mut().expect("pushed above");
+        let (c, s) = (
+            row.condition_position as usize,
+            row.statement_position as usize,
+        );
+        r.values[c][s] = row.value as u8;
+        shown[c].push((row.position, s));
+    }
+    out.into_iter()
+        .map(|(id, mut r, mut shown)| {
+            r.statement_orders = shown
+                .iter_mut()
+                .map(|s| {
+                    s.sort_unstable();
+                    s.iter().map(|(_, statement)| *statement).collect()
+                })
+                .collect();
+            (id, r)
+        })
+        .collect()
 }
 
 /// Creates `n` single-use invitation codes (8 characters), returned this once.

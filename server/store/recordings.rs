@@ -121,6 +121,8 @@ pub struct NewRecording {
     pub onset_source: String,
     pub block_start_time: f64,
     pub settings_json: String,
+    /// The file's [`crate::eyelink::Recording::content_digest`].
+    pub content_sha256: String,
     pub samples: i64,
     pub missing_samples: i64,
     pub blinks: i64,
@@ -157,6 +159,18 @@ pub async fn get(db: &Db, id: RecordingId) -> StoreResult<Recording> {
 }
 
 /// Recordings already made from this file in the study.
+/// The study's recordings whose file held the same samples and events (see
+/// [`NewRecording::content_sha256`]), whatever its bytes.
+pub async fn from_content(db: &Db, study: StudyId, digest: &str) -> StoreResult<Vec<RecordingId>> {
+    Ok(crate::on_db!(db, |e| sqlx::query_scalar(
+        "SELECT id FROM recordings WHERE study_id = $1 AND content_sha256 = $2 ORDER BY id",
+    )
+    .bind(study)
+    .bind(digest)
+    .fetch_all(e)
+    .await)?)
+}
+
 pub async fn from_file(db: &Db, study: StudyId, sha256: &str) -> StoreResult<Vec<RecordingId>> {
     Ok(crate::on_db!(db, |e| sqlx::query_scalar(
         "SELECT id FROM recordings WHERE study_id = $1 AND blob_sha256 = $2 ORDER BY id",
@@ -184,8 +198,8 @@ pub async fn create(
             "INSERT INTO recordings (study_id, participant_id, video_id, blob_sha256, original_name, format, block_index,
                 tracker, rate_hz, eyes, eye_used, onset_time, onset_source, settings_json, samples, missing_samples,
                 blinks, validation_avg_deg, validation_max_deg, frame_count, valid_frames, created_at, screen_width_px, shown_width_px,
-                gaps_json, block_start_time)
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, $21, $22, $23, $24, $25, $26) RETURNING id",
+                gaps_json, block_start_time, content_sha256)
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13, $14, $15, $16, $17, $18, $19, $20, $21, $22, $23, $24, $25, $26, $27) RETURNING id",
         )
         .bind(study)
         .bind(r.participant_id)
@@ -213,6 +227,7 @@ pub async fn create(
         .bind(r.shown_width_px)
         .bind(sqlx::types::Json(&r.gaps))
         .bind(r.block_start_time)
+        .bind(&r.content_sha256)
         .fetch_one(e)
         .await
         })?;

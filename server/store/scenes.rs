@@ -41,6 +41,30 @@ const AUTOSAVE_WINDOW_S: i64 = 60;
 
 /// The reference scene and its version; a video never annotated has the empty scene,
 /// version 0.
+/// A scene document as the database holds it, not yet decoded.
+pub(crate) type Document = sqlx::types::Json<Box<serde_json::value::RawValue>>;
+
+/// A stored document as a scene. A long video's scene runs to tens of megabytes (13 tracks
+/// of 30,000 keyframes: 20 MB), whose decoding would hold an async thread, and every
+/// request behind it, for a second: a large one is decoded on a blocking thread.
+pub(crate) async fn decode(document: Document) -> StoreResult<Scene> {
+    fn parse(raw: &serde_json::value::RawValue) -> StoreResult<Scene> {
+        serde_json::from_str(raw.get()).map_err(|e| {
+            StoreError::Io(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("a stored scene does not read back: {e}"),
+            ))
+        })
+    }
+    let raw = document.0;
+    if raw.get().len() < 256 << 10 {
+        return parse(&raw);
+    }
+    tokio::task::spawn_blocking(move || parse(&raw))
+        .await
+        .map_err(|e| StoreError::Io(std::io::Error::other(e.to_string())))?
+}
+
 pub async fn get(db: &Db, video: VideoId) -> StoreResult<(i64, Scene)> {
     let (_, version, scene) = reference(db, video).await?;
     Ok((version, scene))
@@ -48,7 +72,7 @@ pub async fn get(db: &Db, video: VideoId) -> StoreResult<(i64, Scene)> {
 
 /// The reference annotation (none for a video never annotated), its version and scene.
 pub async fn reference(db: &Db, video: VideoId) -> StoreResult<(Option<AnnotationId>, i64, Scene)> {
-    let row: Option<(AnnotationId, i64, sqlx::types::Json<Scene>)> = crate::on_db!(db, |e| {
+    let row: Option<(AnnotationId, i64, Document)> = crate::on_db!(db, |e| {
         sqlx::query_as(
         "SELECT id, version, document FROM annotations WHERE video_id = $1 AND is_reference = TRUE",
     )
@@ -56,19 +80,21 @@ pub async fn reference(db: &Db, video: VideoId) -> StoreResult<(Option<Annotatio
     .fetch_optional(e)
     .await
     })?;
-    Ok(row.map_or((None, 0, Scene::default()), |(id, v, d)| (Some(id), v, d.0)))
+    match row {
+        None => Ok((None, 0, Scene::default())),
+        Some((id, v, d)) => Ok((Some(id), v, decode(d).await?)),
+    }
 }
 
 /// One annotation's current scene and version.
 pub async fn of_annotation(db: &Db, id: AnnotationId) -> StoreResult<(i64, Scene)> {
-    let (version, document): (i64, sqlx::types::Json<Scene>) =
-        crate::on_db!(db, |e| sqlx::query_as(
-            "SELECT version, document FROM annotations WHERE id = $1"
-        )
-        .bind(id)
-        .fetch_one(e)
-        .await)?;
-    Ok((version, document.0))
+    let (version, document): (i64, Document) = crate::on_db!(db, |e| sqlx::query_as(
+        "SELECT version, document FROM annotations WHERE id = $1"
+    )
+    .bind(id)
+    .fetch_one(e)
+    .await)?;
+    Ok((version, decode(document).await?))
 }
 
 /// The answer to an edit of `expected` when the stored scene is at `current`.
@@ -136,7 +162,7 @@ pub async fn restore(
     by: UserId,
 ) -> StoreResult<(AnnotationId, i64, Scene)> {
     let mut tx = db.begin_immediate().await?;
-    let (id, scene): (AnnotationId, sqlx::types::Json<Scene>) = crate::on_tx!(tx, |e| {
+    let (id, scene): (AnnotationId, Document) = crate::on_tx!(tx, |e| {
         sqlx::query_as(
         "SELECT annotation_id, document FROM scene_versions WHERE video_id = $1 AND version = $2",
     )
@@ -146,10 +172,11 @@ pub async fn restore(
     .await
     })?
     .ok_or(StoreError::NotFound)?;
+    let scene = decode(scene).await?;
     let current = current_version(&mut tx, video, id).await?;
-    let new = write(&mut tx, video, id, current, &scene.0, by, SaveKind::Restore).await?;
+    let new = write(&mut tx, video, id, current, &scene, by, SaveKind::Restore).await?;
     tx.commit().await?;
-    Ok((id, new, scene.0))
+    Ok((id, new, scene))
 }
 
 async fn current_version(
@@ -272,7 +299,7 @@ pub async fn versions(db: &Db, annotation: AnnotationId) -> StoreResult<Vec<Scen
 
 /// A kept version's scene and the annotation it belongs to.
 pub async fn version(db: &Db, video: VideoId, version: i64) -> StoreResult<(AnnotationId, Scene)> {
-    let row: Option<(AnnotationId, sqlx::types::Json<Scene>)> = crate::on_db!(db, |e| {
+    let row: Option<(AnnotationId, Document)> = crate::on_db!(db, |e| {
         sqlx::query_as(
         "SELECT annotation_id, document FROM scene_versions WHERE video_id = $1 AND version = $2",
     )
@@ -282,5 +309,5 @@ pub async fn version(db: &Db, video: VideoId, version: i64) -> StoreResult<(Anno
     .await
     })?;
     let (id, scene) = row.ok_or(StoreError::NotFound)?;
-    Ok((id, scene.0))
+    Ok((id, decode(scene).await?))
 }

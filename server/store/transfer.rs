@@ -68,7 +68,7 @@ pub async fn move_to_postgres(
     if let Some(bucket) = to.blobs.bucket() {
         for sha in &shas {
             if !bucket.exists(sha).await? {
-                bucket.upload(&from.blobs.path_of(sha), sha).await?;
+                bucket.upload(&from.blobs.path_of(sha)?, sha).await?;
             }
             if !bucket.is_intact(sha).await? {
                 return Err(StoreError::Config(format!(

@@ -51,6 +51,8 @@ pub enum Ask {
     EveryStatement,
     WholeVideo,
     InvitationCode,
+    /// The respondent's panel id has already completed the questionnaire.
+    PanelDone,
     /// The same client sent too much; try again after this many seconds.
     Wait(u64),
     /// A step sent twice or out of order.
@@ -100,6 +102,7 @@ pub struct Texts {
     every_statement: &'static str,
     whole_video: &'static str,
     invitation_invalid: &'static str,
+    panel_done: &'static str,
     wait: &'static str,
     /// No respondent cookie: the pages need one.
     pub cookies: &'static str,
@@ -141,6 +144,7 @@ impl Texts {
             Ask::EveryStatement => self.every_statement.to_owned(),
             Ask::WholeVideo => self.whole_video.to_owned(),
             Ask::InvitationCode => self.invitation_invalid.to_owned(),
+            Ask::PanelDone => self.panel_done.to_owned(),
             Ask::Wait(s) => self.wait.replace("{seconds}", &s.to_string()),
             Ask::OutOfTurn => self.out_of_turn.to_owned(),
         }
@@ -194,6 +198,7 @@ static ENGLISH: Texts = Texts {
     every_statement: "Please answer every statement.",
     whole_video: "Please watch the whole video first.",
     invitation_invalid: "This invitation code is not valid or has already been used.",
+    panel_done: "You have already completed this questionnaire; it can be taken once. Thank you for taking part.",
     wait: "Too many submissions from your network. Please wait {seconds} seconds and try again.",
     cookies: "Please start the questionnaire from its link (the pages need cookies).",
     out_of_turn: "This step was already submitted or is not the current one; reload the page to continue.",
@@ -244,6 +249,7 @@ static GERMAN: Texts = Texts {
     every_statement: "Bitte beantworten Sie jede Aussage.",
     whole_video: "Bitte sehen Sie sich zuerst das ganze Video an.",
     invitation_invalid: "Dieser Einladungscode ist ungültig oder wurde bereits verwendet.",
+    panel_done: "Sie haben diesen Fragebogen bereits ausgefüllt; er kann nur einmal ausgefüllt werden. Vielen Dank für Ihre Teilnahme.",
     wait: "Zu viele Eingaben aus Ihrem Netzwerk. Bitte warten Sie {seconds} Sekunden und versuchen Sie es erneut.",
     cookies: "Bitte beginnen Sie den Fragebogen über seinen Link (die Seiten benötigen Cookies).",
     out_of_turn: "Dieser Schritt wurde bereits abgeschickt oder ist nicht der aktuelle; laden Sie die Seite neu, um fortzufahren.",

@@ -17,6 +17,18 @@ pub struct ImportedResponse {
     pub gender: Option<String>,
 }
 
+impl ImportedResponse {
+    /// What makes a response the same one again, whatever its respondent's label: the
+    /// video order, the order each video's statements were shown in, every answer, age and
+    /// gender. An export imported back into its own questionnaire matches every response.
+    pub fn content_key(&self) -> String {
+        format!(
+            "{:?}|{:?}|{:?}|{:?}|{:?}",
+            self.order, self.statement_orders, self.values, self.age, self.gender
+        )
+    }
+}
+
 /// One checked row of the file.
 struct Row {
     row: usize,

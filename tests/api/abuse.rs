@@ -45,7 +45,7 @@ pub(crate) struct Server {
 
 impl Server {
     /// Over a fresh data folder, with an admin's API token.
-    async fn start(flags: &[&str]) -> Server {
+    pub(crate) async fn start(flags: &[&str]) -> Server {
         let (dir, data, token) = admin_folder().await;
         let mut server = Server::spawn(&data, &token, flags).await;
         server._dir = Some(dir);
@@ -110,8 +110,30 @@ impl Server {
         (field("VmRSS:"), field("VmHWM:"))
     }
 
+    /// The process's anonymous resident memory now (heap and stacks, not mapped files), in
+    /// bytes: what a request that holds data in memory grows.
+    pub(crate) fn rss_anon(&self) -> u64 {
+        rss_anon_of(self.child.id().unwrap()).expect("Linux reports RssAnon")
+    }
+
+    /// Samples [`Server::rss_anon`] every 20 ms until `stop` is set; the highest seen.
+    pub(crate) fn watch_rss_anon(
+        &self,
+        stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    ) -> tokio::task::JoinHandle<u64> {
+        let pid = self.child.id().unwrap();
+        tokio::spawn(async move {
+            let mut highest = 0;
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                highest = highest.max(rss_anon_of(pid).unwrap_or(0));
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+            highest
+        })
+    }
+
     /// Asks `/healthz` every 50 ms until `stop` is set; the slowest answer.
-    fn watch_health(
+    pub(crate) fn watch_health(
         &self,
         stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     ) -> tokio::task::JoinHandle<Duration> {
@@ -129,6 +151,19 @@ impl Server {
             slowest
         })
     }
+}
+
+/// `RssAnon` of process `pid` in bytes, from `/proc/PID/status`.
+fn rss_anon_of(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kb: u64 = status
+        .lines()
+        .find_map(|l| l.strip_prefix("RssAnon:"))?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()?;
+    Some(kb * 1024)
 }
 
 /// A gzip of zeros, small on the wire and `inflated` bytes once decompressed.

@@ -112,7 +112,7 @@ pub(crate) async fn check_folder(data: &Path, seed: u64) {
         );
     }
     for sha in &rows {
-        let bytes = std::fs::read(store.blobs.path_of(sha))
+        let bytes = std::fs::read(store.blobs.path_of(sha).unwrap())
             .unwrap_or_else(|e| panic!("seed {seed}: the file of {sha} is missing: {e}"));
         let got: String = Sha256::digest(&bytes)
             .iter()

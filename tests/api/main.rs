@@ -13,6 +13,7 @@ mod credentials;
 mod datasets;
 mod eyelink;
 mod fixtures;
+mod hardening;
 mod health;
 mod helpers;
 mod inference;

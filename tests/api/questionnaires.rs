@@ -775,6 +775,51 @@ async fn an_export_imports_into_another_questionnaire_with_the_same_results_and_
         "the same answers give the same table"
     );
     assert_eq!(imported["order_check"], original["order_check"]);
+
+    // The same file again, into the copy or back into the questionnaire it came from: its
+    // respondents are already there (by content), so nothing is imported, and they are named.
+    for target in [copy, qid] {
+        let url = format!("/api/v1/questionnaires/{target}/import");
+        let again = api
+            .request(reqwest::Method::POST, &url)
+            .header("content-type", "text/csv")
+            .body(csv.clone())
+            .send()
+            .await
+            .unwrap();
+        let (status, body) = crate::helpers::json(again).await;
+        assert_eq!(status, StatusCode::CONFLICT, "{body}");
+        let why = crate::helpers::message(&body);
+        assert!(
+            why.contains("6 of the file's 6 respondents are already in this questionnaire")
+                && why.contains("add_as_new=true"),
+            "{body}"
+        );
+    }
+    let (_, results) = api
+        .get(&format!("/api/v1/questionnaires/{qid}/results"))
+        .await;
+    assert_eq!(
+        results["n_complete"], original["n_complete"],
+        "nothing doubled"
+    );
+    // Asked to, it adds them as new respondents.
+    let added = api
+        .request(
+            reqwest::Method::POST,
+            &format!("/api/v1/questionnaires/{copy}/import?add_as_new=true"),
+        )
+        .header("content-type", "text/csv")
+        .body(csv.clone())
+        .send()
+        .await
+        .unwrap();
+    let (status, body) = crate::helpers::json(added).await;
+    assert_eq!(
+        (status, body["imported"].as_i64()),
+        (StatusCode::CREATED, Some(6)),
+        "{body}"
+    );
 }
 
 #[tokio::test]
@@ -1071,6 +1116,32 @@ async fn a_panel_respondent_is_sent_back_with_their_id_and_declining_stores_noth
         csv.lines().skip(1).all(|l| l.contains(",5f1e9a0b2c")),
         "{csv}"
     );
+
+    // The same panel id from a fresh browser (no cookie): the panel's one completion is
+    // taken, so no second response starts; another id still may.
+    let responses = app.count("responses").await;
+    let again = respondent()
+        .post(app.url(&format!("/q/{slug}/start")))
+        .form(&[("panel_id", "5f1e9a0b2c")])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(again.status(), StatusCode::CONFLICT);
+    assert!(
+        again
+            .text()
+            .await
+            .unwrap()
+            .contains("You have already completed this questionnaire")
+    );
+    assert_eq!(app.count("responses").await, responses, "nothing started");
+    let other = respondent()
+        .post(app.url(&format!("/q/{slug}/start")))
+        .form(&[("panel_id", "6a2f0b1c3d")])
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(other.status(), StatusCode::SEE_OTHER);
 
     // A return link must be a web address.
     let q = api.get(&format!("/api/v1/questionnaires/{id}")).await.1;
@@ -1602,6 +1673,8 @@ async fn the_preview_shows_every_page_and_stores_nothing_and_the_qr_code_names_t
     let qr = ada.get(&format!("/questionnaires/{id}/qr.svg")).await;
     assert_eq!(qr.status(), StatusCode::OK);
     assert_eq!(qr.headers()["content-type"], "image/svg+xml");
+    // The study's link, for the signed-in user: no shared cache keeps it.
+    assert_eq!(qr.headers()["cache-control"], "private, no-store");
     let svg = qr.text().await.unwrap();
     assert!(
         svg.contains(&format!("<title>{}/q/{slug}</title>", app.base)),

@@ -243,12 +243,32 @@ async fn the_same_file_twice_is_a_conflict_that_links_the_existing_recording() {
     let first = import(&api, asc.clone(), "C01.asc", &fields).await.1["recordings"][0]
         .as_i64()
         .unwrap();
-    let (status, body) = import(&api, asc, "copy.asc", &fields).await;
+    let (status, body) = import(&api, asc.clone(), "copy.asc", &fields).await;
     assert_eq!(status, StatusCode::CONFLICT);
     assert!(
         message(&body).contains(&format!("/recordings/{first}")),
         "{body}"
     );
+    // The same recording in other bytes: gzipped, and with CRLF line endings (as a copy
+    // through Windows gives it), each found by what it holds.
+    let gzipped = {
+        use std::io::Write as _;
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+        gz.write_all(&asc).unwrap();
+        gz.finish().unwrap()
+    };
+    let crlf = String::from_utf8(asc.clone())
+        .unwrap()
+        .replace('\n', "\r\n")
+        .into_bytes();
+    for (bytes, name) in [(gzipped, "C01.asc.gz"), (crlf, "C01-windows.asc")] {
+        let (status, body) = import(&api, bytes, name, &fields).await;
+        assert_eq!(status, StatusCode::CONFLICT, "{name}: {body}");
+        assert!(
+            message(&body).contains(&format!("/recordings/{first}")),
+            "{name}: {body}"
+        );
+    }
     assert_eq!(app.count("recordings").await, 1);
 }
 
@@ -572,7 +592,7 @@ async fn concurrent_identical_uploads_and_deletes_never_leave_a_row_without_its_
     .unwrap();
     assert!(!rows.is_empty());
     for sha in rows {
-        let bytes = std::fs::read(app.store.blobs.path_of(&sha))
+        let bytes = std::fs::read(app.store.blobs.path_of(&sha).unwrap())
             .unwrap_or_else(|e| panic!("the file of committed blob {sha} is missing: {e}"));
         assert_eq!(
             format!("{:x}", <sha2::Sha256 as sha2::Digest>::digest(&bytes)),
