@@ -271,14 +271,12 @@ fn unpack(from: &Path, into: &Path) -> BackupResult<Summary> {
     }
     for entry in &manifest.files {
         let relative = Path::new(&entry.path);
-        // Names come from the archive: only plain relative paths inside the folder.
-        if relative.is_absolute()
-            || relative
-                .components()
-                .any(|c| !matches!(c, std::path::Component::Normal(_)))
-        {
+        // Names come from the archive: only the files a backup writes, the database and
+        // stored files under their content address (nothing else of a data folder's, such
+        // as a database's journal, can be planted).
+        if !is_backed_up_name(&entry.path) {
             return Err(BackupError::Damaged(format!(
-                "{}: not a path inside the folder",
+                "{}: not a file a gazelab backup holds",
                 entry.path
             )));
         }
@@ -323,6 +321,16 @@ fn unpack(from: &Path, into: &Path) -> BackupResult<Summary> {
     })
 }
 
+/// Whether `path` is one a backup writes: the database, or `blobs/<aa>/<sha256>`.
+fn is_backed_up_name(path: &str) -> bool {
+    if path == DATABASE {
+        return true;
+    }
+    let parts: Vec<&str> = path.split('/').collect();
+    matches!(parts.as_slice(), ["blobs", shard, name]
+        if crate::store::blobs::content_name(name).is_ok() && name.starts_with(shard) && shard.len() == 2)
+}
+
 /// Refuses a restored database that gazelab's own migrations would not have made, or whose
 /// rows name stored files that are not plain SHA-256 names in the archive: a file's row
 /// becomes a path under `blobs/`, and an archive from elsewhere must not make the server
@@ -361,6 +369,17 @@ fn checked_database(db: &Path) -> BackupResult<Vec<String>> {
                 let mut conn = sqlx::SqliteConnection::connect_with(&options)
                     .await
                     .map_err(StoreError::from)?;
+                // Tables and their indexes that disagree (a file written by hand) would
+                // answer lookups wrongly; SQLite's own check finds them.
+                let check: String = sqlx::query_scalar("PRAGMA integrity_check")
+                    .fetch_one(&mut conn)
+                    .await
+                    .map_err(StoreError::from)?;
+                if check != "ok" {
+                    return Err(BackupError::Damaged(format!(
+                        "the archived database is damaged: {check}"
+                    )));
+                }
                 schema_is_ours(&mut conn).await?;
                 let names: Vec<String> = sqlx::query_scalar(
                     "SELECT sha256 FROM blobs UNION SELECT blob_sha256 FROM videos
@@ -428,10 +447,11 @@ async fn schema_is_ours(archived: &mut sqlx::SqliteConnection) -> BackupResult<(
                  make; it is not a gazelab backup, or it was altered"
             )));
         }
-        if kind == "table" && columns(archived, name).await? != columns(&mut fresh, name).await? {
+        if kind == "table" && shape(archived, name).await? != shape(&mut fresh, name).await? {
             return Err(BackupError::Damaged(format!(
-                "the archived database's table {name:?} has other columns than gazelab's \
-                 migrations make; it is not a gazelab backup, or it was altered"
+                "the archived database's table {name:?} has other columns, references or \
+                 unique keys than gazelab's migrations make; it is not a gazelab backup, or \
+                 it was altered"
             )));
         }
     }
@@ -439,31 +459,65 @@ async fn schema_is_ours(archived: &mut sqlx::SqliteConnection) -> BackupResult<(
     Ok(())
 }
 
-/// Every object of a database's schema but SQLite's own (`sqlite_…`, which no statement
-/// can make).
+/// Every object of a database's schema but SQLite's own bookkeeping: its sequence and
+/// statistics tables and the indexes it makes for a table's UNIQUE and PRIMARY KEY (no SQL
+/// of their own). A file written by hand may name anything `sqlite_…`, a trigger too, so
+/// only those are left out by name and kind.
 async fn schema(conn: &mut sqlx::SqliteConnection) -> BackupResult<Vec<SchemaObject>> {
     Ok(sqlx::query_as(
         "SELECT type, name, tbl_name, sql FROM sqlite_master
-         WHERE name NOT LIKE 'sqlite\\_%' ESCAPE '\\' ORDER BY type, name",
+         WHERE NOT (type = 'table' AND name IN
+                    ('sqlite_sequence', 'sqlite_stat1', 'sqlite_stat2', 'sqlite_stat3', 'sqlite_stat4'))
+           AND NOT (type = 'index' AND sql IS NULL AND name LIKE 'sqlite\\_autoindex\\_%' ESCAPE '\\')
+         ORDER BY type, name",
     )
     .fetch_all(conn)
     .await
     .map_err(StoreError::from)?)
 }
 
-/// A table's columns (generated ones included) with their type, constraint and default, in
-/// name order.
-async fn columns(
-    conn: &mut sqlx::SqliteConnection,
-    table: &str,
-) -> BackupResult<Vec<(String, String, bool, Option<String>, i64)>> {
-    Ok(sqlx::query_as(
-        "SELECT name, type, \"notnull\", dflt_value, hidden FROM pragma_table_xinfo(?) ORDER BY name",
+/// What a table is made of, each part as a sorted list: its columns (generated ones
+/// included) with type, NOT NULL, default and primary-key place; its references with their
+/// actions (an added `ON DELETE CASCADE` would delete rows on an ordinary request); its
+/// unique keys and indexes with their columns.
+async fn shape(conn: &mut sqlx::SqliteConnection, table: &str) -> BackupResult<Vec<String>> {
+    let columns: Vec<(String, String, bool, Option<String>, i64, i64)> = sqlx::query_as(
+        "SELECT name, type, \"notnull\", dflt_value, pk, hidden FROM pragma_table_xinfo(?)",
     )
     .bind(table)
-    .fetch_all(conn)
+    .fetch_all(&mut *conn)
     .await
-    .map_err(StoreError::from)?)
+    .map_err(StoreError::from)?;
+    let references: Vec<(String, String, Option<String>, String, String, String)> = sqlx::query_as(
+        "SELECT \"table\", \"from\", \"to\", on_update, on_delete, \"match\"
+             FROM pragma_foreign_key_list(?)",
+    )
+    .bind(table)
+    .fetch_all(&mut *conn)
+    .await
+    .map_err(StoreError::from)?;
+    let indexes: Vec<(String, bool, String, bool, String)> = sqlx::query_as(
+        "SELECT l.name, l.\"unique\", l.origin, l.partial,
+                (SELECT group_concat(i.name, ',') FROM pragma_index_info(l.name) i)
+         FROM pragma_index_list(?) l",
+    )
+    .bind(table)
+    .fetch_all(&mut *conn)
+    .await
+    .map_err(StoreError::from)?;
+    let mut parts: Vec<String> = columns
+        .iter()
+        .map(|c| format!("column {c:?}"))
+        .chain(references.iter().map(|r| format!("reference {r:?}")))
+        // SQLite names the indexes it makes for UNIQUE and PRIMARY KEY by their place, so
+        // those are compared by what they are, not by name.
+        .chain(indexes.iter().map(|(name, unique, origin, partial, cols)| {
+            let name = if origin == "c" { name.as_str() } else { "" };
+            format!("index {name} {unique} {origin} {partial} {cols}")
+        }))
+        .collect();
+    parts.sort();
+    Ok(parts)
 }
 
 /// Every file under `dir`, at any depth (none when it does not exist).
@@ -608,6 +662,7 @@ mod tests {
                 "ALTER TABLE videos ADD COLUMN extra TEXT",
                 "table \"videos\"",
             ),
+            ("CREATE INDEX extra ON videos (title)", "index \"extra\""),
         ] {
             let dir = unpacked(&good, true).await;
             let db = dir.path().join(DATABASE);

@@ -62,11 +62,12 @@ pub struct Config {
     /// are ignored, so that nobody can choose the address the limits count them under.
     #[arg(long, env = "GAZELAB_TRUSTED_PROXIES", value_delimiter = ',')]
     pub trusted_proxies: Vec<Cidr>,
-    /// Which header of a trusted proxy names the client: the one the proxy sets. `auto`
-    /// reads `Forwarded` where there is one, else `X-Forwarded-For`; a proxy that sets one
-    /// and passes the client's own copy of the other through needs its header named here,
-    /// or the client chooses its address.
-    #[arg(long, env = "GAZELAB_PROXY_HEADER", value_enum, default_value_t = ProxyHeader::Auto)]
+    /// Which header of a trusted proxy names the client: the one the proxy sets, since a
+    /// proxy passes the client's own copy of the other through and the client would choose
+    /// its address. `x-forwarded-for` (most proxies' default), `forwarded` (RFC 7239), or
+    /// `auto`: `Forwarded` where a request has one, else `X-Forwarded-For`, only for a
+    /// proxy that sets the one and strips the other.
+    #[arg(long, env = "GAZELAB_PROXY_HEADER", value_enum, default_value_t = ProxyHeader::XForwardedFor)]
     pub proxy_header: ProxyHeader,
     /// The longest one inference call may take, in milliseconds; past it the call is
     /// stopped and refused (503), and a model stopped three times in a row is refused from

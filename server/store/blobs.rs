@@ -251,13 +251,15 @@ impl Blobs {
     /// Removes the kept uploads that waited longer than [`KEPT_FOR`] (run at start and
     /// every hour); how many.
     pub async fn sweep_kept(&self) -> io::Result<usize> {
-        if let Some(bucket) = &self.bucket {
-            return bucket.sweep_kept(KEPT_FOR.as_secs() as i64).await;
-        }
+        // With a bucket, `tmp/` still holds the copies fetched from it for an import.
         let tmp = self.tmp.clone();
-        tokio::task::spawn_blocking(move || sweep_kept_in(&tmp))
+        let here = tokio::task::spawn_blocking(move || sweep_kept_in(&tmp))
             .await
-            .map_err(io::Error::other)
+            .map_err(io::Error::other)?;
+        match &self.bucket {
+            Some(bucket) => Ok(here + bucket.sweep_kept(KEPT_FOR.as_secs() as i64).await?),
+            None => Ok(here),
+        }
     }
 
     /// Moves a finished upload to its content address. `true` when the content is new.

@@ -67,21 +67,27 @@ impl From<sqlx::Error> for StoreError {
             sqlx::Error::Database(db) if db.is_unique_violation() => {
                 StoreError::Conflict(conflict_message(db.constraint().unwrap_or(db.message())))
             }
-            sqlx::Error::Database(db) if is_busy(db.code().as_deref()) => StoreError::Busy,
+            sqlx::Error::Database(db) if is_busy(db.as_ref()) => StoreError::Busy,
             sqlx::Error::PoolTimedOut => StoreError::Busy,
             _ => StoreError::Db(err),
         }
     }
 }
 
-/// Whether a database error's code says another writer held the lock too long: SQLite's
+/// Whether a database error says another writer held the lock too long: SQLite's
 /// `SQLITE_BUSY` and `SQLITE_LOCKED` (with their extended codes, whose low byte they are),
-/// PostgreSQL's `lock_not_available` (the writer lock's `lock_timeout`).
-fn is_busy(code: Option<&str>) -> bool {
-    match code {
-        Some("55P03") => true,
-        Some(code) => code.parse::<u32>().is_ok_and(|c| matches!(c & 0xff, 5 | 6)),
-        None => false,
+/// PostgreSQL's `lock_not_available` (the writer lock's `lock_timeout`). Each engine's codes
+/// are read as its own: PostgreSQL's numeric SQLSTATEs (22021, bad text) are no SQLite codes.
+fn is_busy(err: &dyn sqlx::error::DatabaseError) -> bool {
+    let code = err.code();
+    if err
+        .try_downcast_ref::<sqlx::sqlite::SqliteError>()
+        .is_some()
+    {
+        code.and_then(|c| c.parse::<u32>().ok())
+            .is_some_and(|c| matches!(c & 0xff, 5 | 6))
+    } else {
+        code.as_deref() == Some("55P03")
     }
 }
 

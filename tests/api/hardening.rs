@@ -243,8 +243,23 @@ async fn the_regions_of_a_million_frames_stream_in_bounded_memory() {
         assert_eq!(response.status(), StatusCode::OK);
         response.bytes().await.unwrap()
     };
+    // A client that asks and then reads nothing holds no report slot while its answer waits:
+    // the two below still get theirs.
+    let stalled = api
+        .request(reqwest::Method::GET, &url)
+        .send()
+        .await
+        .unwrap();
     let started = Instant::now();
-    let ((a, b), grew, slowest) = measured(&server, async { tokio::join!(fetch(), fetch()) }).await;
+    let ((a, b), grew, slowest) = measured(&server, async {
+        tokio::time::timeout(Duration::from_secs(120), async {
+            tokio::join!(fetch(), fetch())
+        })
+        .await
+        .expect("a client that does not read keeps no one else waiting")
+    })
+    .await;
+    drop(stalled);
     let took = started.elapsed();
     eprintln!(
         "regions JSON of 1,000,000 frames ({} MB), two at once: {took:?}, RssAnon +{} MiB, slowest /healthz {slowest:?}",
