@@ -89,14 +89,28 @@ async fn recording_fixations(
     rule: &LabelRule,
     detection: Option<Detection>,
 ) -> AppResult<Fixations> {
-    let bytes =
-        store.blobs.read(&r.sha256).await.map_err(|e| {
-            AppError::internal(format!("the recording's file does not read back: {e}"))
-        })?;
+    let unreadable = |e: std::io::Error| {
+        AppError::internal(format!("the recording's file does not read back: {e}"))
+    };
+    // From a bucket the (compressed) file comes into memory; from the folder it is read
+    // where it lies.
+    let held = match store.blobs.bucket() {
+        Some(_) => Some(store.blobs.read(&r.sha256).await.map_err(unreadable)?),
+        None => None,
+    };
+    let path = store.blobs.path_of(&r.sha256).map_err(unreadable)?;
+    let blobs = store.blobs.clone();
     let (r, video, rule) = (r.clone(), vs.video.clone(), *rule);
-    // A report slot bounds how many recordings are parsed at once (each inflates its file).
+    // A report slot bounds how many recordings are parsed at once; the text is mapped (a
+    // `.gz` inflated to a scratch file first), never held in memory. A stored file was
+    // within the ceiling when it was imported.
     super::compute::run(move || -> AppResult<Fixations> {
-        let rec = eyelink::parse_within(&bytes, eyelink::DEFAULT_MAX_TEXT_BYTES)?;
+        let max = eyelink::DEFAULT_MAX_TEXT_BYTES;
+        let text = match held {
+            Some(bytes) => super::import::Text::of_bytes(&blobs, bytes, max)?,
+            None => super::import::Text::of_file(&blobs, &path, max)?,
+        };
+        let rec = eyelink::parse_within(&text, max)?;
         let block = rec
             .blocks
             .get(r.block_index as usize)

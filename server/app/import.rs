@@ -318,6 +318,92 @@ pub async fn study_videos(store: &Store, study: StudyId, ids: &[VideoId]) -> App
     Ok(chosen)
 }
 
+/// An EyeLink file's text where the parser reads it: a plain file mapped where it lies; a
+/// `.gz` inflated into a scratch file in `tmp/` and that mapped. No request holds an
+/// inflated recording in its own memory: the map's pages are the file's, which the kernel
+/// reads in and drops as it needs (three parallel reports of one recording took 3.3 GB
+/// when each inflated it into memory).
+pub(crate) enum Text {
+    Mapped {
+        map: memmap2::Mmap,
+        /// The inflated text's file, removed once the map is dropped with it.
+        _scratch: Option<crate::store::blobs::Scratch>,
+    },
+    Held(Vec<u8>),
+}
+
+impl std::ops::Deref for Text {
+    type Target = [u8];
+
+    fn deref(&self) -> &[u8] {
+        match self {
+            Text::Mapped { map, .. } => map,
+            Text::Held(bytes) => bytes,
+        }
+    }
+}
+
+impl Text {
+    /// The text of the file at `path` (an upload in `tmp/`, a stored file in `blobs/`),
+    /// inflated to at most `max_text` bytes. Blocking: run it on a report slot's thread.
+    pub(crate) fn of_file(
+        blobs: &crate::store::blobs::Blobs,
+        path: &std::path::Path,
+        max_text: u64,
+    ) -> AppResult<Text> {
+        use std::io::{Read as _, Seek as _};
+        let mut file = std::fs::File::open(path).map_err(StoreError::Io)?;
+        let mut head = [0u8; 2];
+        let n = file.read(&mut head).map_err(StoreError::Io)?;
+        file.rewind().map_err(StoreError::Io)?;
+        if !eyelink::is_gzip(&head[..n]) {
+            return Text::mapped(file, None);
+        }
+        Text::inflated(blobs, std::io::BufReader::new(file), max_text)
+    }
+
+    /// The text of a file already in memory (a stored file read from a bucket).
+    pub(crate) fn of_bytes(
+        blobs: &crate::store::blobs::Blobs,
+        bytes: Vec<u8>,
+        max_text: u64,
+    ) -> AppResult<Text> {
+        if !eyelink::is_gzip(&bytes) {
+            return Ok(Text::Held(bytes));
+        }
+        Text::inflated(blobs, &bytes[..], max_text)
+    }
+
+    fn inflated(
+        blobs: &crate::store::blobs::Blobs,
+        gz: impl std::io::Read,
+        max_text: u64,
+    ) -> AppResult<Text> {
+        let scratch = blobs.scratch().map_err(StoreError::Io)?;
+        eyelink::inflate(gz, std::io::BufWriter::new(&scratch.file), max_text)?;
+        let file = scratch.file.try_clone().map_err(StoreError::Io)?;
+        Text::mapped(file, Some(scratch))
+    }
+
+    fn mapped(
+        file: std::fs::File,
+        scratch: Option<crate::store::blobs::Scratch>,
+    ) -> AppResult<Text> {
+        if file.metadata().map_err(StoreError::Io)?.len() == 0 {
+            // An empty file has nothing to map (and the parser says it is empty).
+            return Ok(Text::Held(Vec::new()));
+        }
+        // SAFETY: the file is an upload's own in tmp/, a scratch file of this call's, or a
+        // stored file, which is never written again once in blobs/ (a removal leaves the
+        // map whole); nothing truncates any of them while the map lives.
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(StoreError::Io)?;
+        Ok(Text::Mapped {
+            map,
+            _scratch: scratch,
+        })
+    }
+}
+
 /// Imports an uploaded file (still in `tmp/`): refuses a file already in the study, parses
 /// off the async threads, then stores file and rows; on any failure nothing remains.
 pub async fn import(
@@ -335,16 +421,15 @@ pub async fn import(
     }
     let path = file.path().to_owned();
     let name = original_name.to_owned();
-    let (planned, blocks_ignored) = tokio::task::spawn_blocking(move || {
-        // Mapped, not read: the parser reads the upload where it lies, with no copy of it
-        // in memory.
-        let file = std::fs::File::open(path).map_err(StoreError::Io)?;
-        // SAFETY: the file is this upload's own in tmp/, which nothing else writes.
-        let bytes = unsafe { memmap2::Mmap::map(&file) }.map_err(StoreError::Io)?;
-        plan(&bytes, participant, &videos, &settings, &name)
+    let blobs = store.blobs.clone();
+    // Mapped, not read, and a `.gz` inflated to a scratch file: the parser reads the text
+    // where it lies, with no copy of it in memory; on a report slot, so that a burst of
+    // imports parses one after another.
+    let (planned, blocks_ignored) = super::compute::run(move || {
+        let text = Text::of_file(&blobs, &path, settings.max_text_bytes)?;
+        plan(&text, participant, &videos, &settings, &name)
     })
-    .await
-    .map_err(|e| StoreError::Io(std::io::Error::other(e.to_string())))??;
+    .await??;
     // The same recording in other bytes (gzipped, CRLF line endings): found by what it holds.
     if let Some(first) = planned.first() {
         let existing = recordings::from_content(&store.db, study, &first.content_sha256).await?;

@@ -311,9 +311,45 @@ pub fn parse_within(bytes: &[u8], max_text: u64) -> Result<Recording, ParseError
     }
 }
 
+/// Whether `head` (a file's first bytes) starts a gzip stream.
+pub fn is_gzip(head: &[u8]) -> bool {
+    head.starts_with(&[0x1f, 0x8b])
+}
+
+/// Inflates the gzip stream `gz` into `out` as it comes, never past `max_text` bytes. The
+/// text's first 4 KiB are looked at before more is inflated: an EDF or binary file (a gzip
+/// of zeros, say) is refused there, not after gigabytes. The text then goes where the
+/// caller keeps it (a scratch file to be mapped), not into this process's memory.
+pub fn inflate(
+    gz: impl Read,
+    mut out: impl std::io::Write,
+    max_text: u64,
+) -> Result<u64, ParseError> {
+    let gzip = |e: std::io::Error| ParseError::Gzip(e.to_string());
+    let mut text = flate2::read::MultiGzDecoder::new(gz).take(max_text.saturating_add(1));
+    let mut head = Vec::with_capacity(4096);
+    (&mut text)
+        .take(4096)
+        .read_to_end(&mut head)
+        .map_err(gzip)?;
+    if head.starts_with(b"SR_RESEARCH") {
+        return Err(ParseError::Edf);
+    }
+    if head.contains(&0) {
+        return Err(ParseError::Binary);
+    }
+    out.write_all(&head).map_err(gzip)?;
+    let written = head.len() as u64 + std::io::copy(&mut text, &mut out).map_err(gzip)?;
+    if written > max_text {
+        return Err(ParseError::TooLarge { limit: max_text });
+    }
+    out.flush().map_err(gzip)?;
+    Ok(written)
+}
+
 /// Inflates a `.gz` file as a stream, never past `max_text` bytes (plus the one that tells).
 fn decompress(bytes: &[u8], max_text: u64) -> Result<Cow<'_, [u8]>, ParseError> {
-    if !bytes.starts_with(&[0x1f, 0x8b]) {
+    if !is_gzip(bytes) {
         return Ok(Cow::Borrowed(bytes));
     }
     // ASC text compresses about sixfold; the guess is only where the buffer starts.

@@ -262,6 +262,21 @@ impl Blobs {
         }
     }
 
+    /// A scratch file in `tmp/` for work that must not sit in memory (a recording's text
+    /// inflated from its `.gz`, to be mapped), removed when the [`Scratch`] is dropped;
+    /// named as an upload is, so the start-up sweep takes any that a crash left.
+    pub fn scratch(&self) -> io::Result<Scratch> {
+        let mut name = [0u8; 16];
+        getrandom::fill(&mut name).map_err(|e| io::Error::other(e.to_string()))?;
+        let name: String = name.iter().map(|b| format!("{b:02x}")).collect();
+        let path = self.tmp.join(format!("{UPLOAD_PREFIX}{name}"));
+        let file = std::fs::File::create_new(&path)?;
+        Ok(Scratch {
+            file,
+            _guard: TempGuard(Some(path)),
+        })
+    }
+
     /// Moves a finished upload to its content address. `true` when the content is new.
     /// Uploads go through [`Store::persist`], which holds the file until its rows commit.
     async fn place(&self, mut pending: Pending) -> io::Result<Stored> {
@@ -572,6 +587,14 @@ pub async fn register(mut conn: &mut impl super::Linked, stored: &Stored) -> Sto
         .map(crate::store::Done::from))?;
     }
     Ok(())
+}
+
+/// A file of [`Blobs::scratch`]: written, then read (mapped), then gone.
+#[derive(Debug)]
+pub struct Scratch {
+    pub file: std::fs::File,
+    /// Held for its drop: the file goes with the scratch.
+    _guard: TempGuard,
 }
 
 /// Removes its file unless it was handed on.

@@ -16,9 +16,21 @@ use crate::helpers::{Api, message};
 ///
 /// [`PASSWORD`]: crate::helpers::PASSWORD
 pub(crate) async fn admin_folder() -> (tempfile::TempDir, std::path::PathBuf, String) {
+    admin_folder_on(true).await
+}
+
+/// [`admin_folder`] with its database in the folder (SQLite) even in the suite's PostgreSQL
+/// run, for what only a folder's SQLite database has (backups).
+pub(crate) async fn sqlite_admin_folder() -> (tempfile::TempDir, std::path::PathBuf, String) {
+    admin_folder_on(false).await
+}
+
+async fn admin_folder_on(suites_database: bool) -> (tempfile::TempDir, std::path::PathBuf, String) {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
-    crate::helpers::folder_database(&data).await;
+    if suites_database {
+        crate::helpers::folder_database(&data).await;
+    }
     let store = crate::helpers::open_folder(&data).await;
     let (admin, _) = gazelab::admin::add_user(
         &store,
@@ -40,6 +52,7 @@ pub(crate) struct Server {
     pub(crate) child: Child,
     pub(crate) base: String,
     pub(crate) api: Api,
+    data: std::path::PathBuf,
     _dir: Option<tempfile::TempDir>,
 }
 
@@ -90,6 +103,7 @@ impl Server {
             child,
             base,
             api,
+            data: data.to_owned(),
             _dir: None,
         }
     }
@@ -108,6 +122,11 @@ impl Server {
                 .unwrap()
         };
         (field("VmRSS:"), field("VmHWM:"))
+    }
+
+    /// The data folder it serves.
+    pub(crate) fn data_dir(&self) -> &std::path::Path {
+        &self.data
     }
 
     /// The process's anonymous resident memory now (heap and stacks, not mapped files), in
@@ -168,18 +187,25 @@ fn rss_anon_of(pid: u32) -> Option<u64> {
 
 /// A gzip of zeros, small on the wire and `inflated` bytes once decompressed.
 fn gzip_bomb(inflated: usize) -> Vec<u8> {
+    gzip_of(0, inflated)
+}
+
+/// A gzip of `inflated` bytes of `byte`: of zeros, a binary file; of a letter, one line of
+/// text as long as the whole.
+pub(crate) fn gzip_of(byte: u8, inflated: usize) -> Vec<u8> {
     use std::io::Write as _;
     let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
-    let zeros = vec![0u8; 1 << 20];
+    let block = vec![byte; 1 << 20];
     for _ in 0..inflated >> 20 {
-        gz.write_all(&zeros).unwrap();
+        gz.write_all(&block).unwrap();
     }
     gz.finish().unwrap()
 }
 
-/// A `.asc.gz` of 2 GiB of zeros (2 MB on the wire) against a server that takes at most
-/// 32 MiB of text: refused with a 413 naming the setting, memory bounded, /healthz answered
-/// throughout.
+/// A `.asc.gz` of 2 GiB of one letter, one line (2 MB on the wire), against a server that
+/// takes at most 32 MiB of text: refused with a 413 naming the setting, memory bounded,
+/// /healthz answered throughout. Of zeros, the same size is refused as binary after its
+/// first 4 KiB.
 #[tokio::test]
 async fn a_gzip_bomb_is_refused_within_the_decompression_ceiling() {
     let server = Server::start(&["--max-decompressed-bytes", "33554432"]).await;
@@ -193,7 +219,7 @@ async fn a_gzip_bomb_is_refused_within_the_decompression_ceiling() {
         )
         .await;
     let video = api.fixture_video_in(study).await;
-    let bomb = gzip_bomb(2 << 30);
+    let bomb = gzip_of(b'a', 2 << 30);
     assert!(bomb.len() < 4 << 20, "{} bytes on the wire", bomb.len());
     let (before, _) = server.memory();
 
@@ -236,6 +262,10 @@ async fn a_gzip_bomb_is_refused_within_the_decompression_ceiling() {
         Some(0),
         "nothing was kept"
     );
+    let (status, body) =
+        crate::recordings::import(api, gzip_bomb(2 << 30), "C01.asc.gz", &fields).await;
+    assert_eq!(status, StatusCode::UNPROCESSABLE_ENTITY, "{body}");
+    assert!(message(&body).contains("binary file"), "{body}");
 }
 
 /// Posts the login form with a wrong password from `from`; the answer's status.

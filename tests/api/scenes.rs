@@ -267,6 +267,59 @@ pub(crate) async fn cvat_mapping_page(
     page.text().await.unwrap()
 }
 
+/// Previews whose import never comes do not pile up: an account keeps two uploads waiting
+/// (the third preview drops the oldest, which then asks to be chosen again), and the
+/// others' waiting uploads are their own.
+#[tokio::test]
+async fn an_account_keeps_at_most_two_cvat_uploads_waiting() {
+    let app = spawn_app().await;
+    let (api, study, _participant, video) = crate::recordings::paper_setup(&app).await;
+    let browser = app.login("ada@lab.example").await;
+    let xml = String::from_utf8(crate::fixtures::fixture(
+        "cvat/generated/head_tracks_elementtree.xml",
+    ))
+    .unwrap();
+    let kept = || {
+        app.stored_files()
+            .into_iter()
+            .filter(|f| f.rsplit('/').next().is_some_and(|n| n.starts_with("kept-")))
+            .count()
+    };
+    let mut uploads = Vec::new();
+    for _ in 0..3 {
+        let page = cvat_mapping_page(&browser, video, xml.clone()).await;
+        uploads.push(crate::helpers::between(&page, r#"name="upload" value=""#, "\"").to_owned());
+    }
+    assert_eq!(kept(), 2, "{:?}", app.stored_files());
+    let oldest = browser
+        .submit(
+            &format!("/videos/{video}/cvat/import"),
+            &[("version", "0"), ("upload", &uploads[0])],
+        )
+        .await;
+    assert_eq!(oldest.status(), StatusCode::UNPROCESSABLE_ENTITY);
+    assert!(oldest.text().await.unwrap().contains("choose it again"));
+    // Another member of the study, given this account's name for a kept upload, reaches
+    // nothing of it.
+    app.member(
+        &api,
+        study,
+        "grace@lab.example",
+        gazelab::account::Role::Experimenter,
+    )
+    .await;
+    let other = app.login("grace@lab.example").await;
+    let foreign = other
+        .submit(
+            &format!("/videos/{video}/cvat/import"),
+            &[("version", "0"), ("upload", &uploads[2])],
+        )
+        .await;
+    assert_ne!(foreign.status(), StatusCode::SEE_OTHER);
+    assert!(foreign.text().await.unwrap().contains("choose it again"));
+    assert_eq!(kept(), 2);
+}
+
 /// The CVAT import form: a file's tracks are listed with slots guessed from their labels
 /// (none for "head"), and the import takes the slots the annotator chose.
 #[tokio::test]
