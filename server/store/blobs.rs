@@ -35,7 +35,8 @@ fn valid_kept(owner: UserId, name: &str) -> Option<String> {
     valid.then(|| kept_key(owner, name))
 }
 
-/// The kept uploads in `tmp/`: key and age in seconds.
+/// The kept uploads in `tmp/`: key and age in microseconds (previews a moment apart must
+/// still come in order).
 fn kept_in(tmp: &Path) -> Vec<(String, i64)> {
     let Ok(entries) = std::fs::read_dir(tmp) else {
         return Vec::new();
@@ -46,7 +47,7 @@ fn kept_in(tmp: &Path) -> Vec<(String, i64)> {
             let name = entry.file_name().to_string_lossy().into_owned();
             let key = name.strip_prefix(KEPT_PREFIX)?.to_owned();
             let age = entry.metadata().ok()?.modified().ok()?.elapsed().ok()?;
-            Some((key, age.as_secs() as i64))
+            Some((key, age.as_micros() as i64))
         })
         .collect()
 }
@@ -54,7 +55,7 @@ fn kept_in(tmp: &Path) -> Vec<(String, i64)> {
 fn sweep_kept_in(tmp: &Path) -> usize {
     let mut removed = 0;
     for (key, age) in kept_in(tmp) {
-        if age > KEPT_FOR.as_secs() as i64
+        if age > KEPT_FOR.as_micros() as i64
             && std::fs::remove_file(tmp.join(format!("{KEPT_PREFIX}{key}"))).is_ok()
         {
             removed += 1;
@@ -186,11 +187,16 @@ impl Blobs {
             let sent = bucket.keep(&path, &key).await;
             let _ = fs::remove_file(&path).await;
             sent?;
-        } else if let Err(err) =
-            fs::rename(&path, self.tmp.join(format!("{KEPT_PREFIX}{key}"))).await
-        {
-            let _ = fs::remove_file(&path).await;
-            return Err(err);
+        } else {
+            let kept = self.tmp.join(format!("{KEPT_PREFIX}{key}"));
+            if let Err(err) = fs::rename(&path, &kept).await {
+                let _ = fs::remove_file(&path).await;
+                return Err(err);
+            }
+            // Stamped with the clock's own precision (a file's time otherwise has the
+            // kernel's few milliseconds), so that two previews a moment apart keep their order.
+            let file = std::fs::File::options().write(true).open(&kept)?;
+            file.set_modified(std::time::SystemTime::now())?;
         }
         Ok(name)
     }

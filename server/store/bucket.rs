@@ -221,12 +221,18 @@ impl Bucket {
         Ok(listed)
     }
 
-    /// Removes the kept uploads older than `age_s` seconds; how many.
-    /// The kept uploads: key and age in seconds.
+    /// The kept uploads: key and age in microseconds (to the store's millisecond), fine
+    /// enough to tell which of an account's previews came first.
     pub async fn list_kept(&self) -> io::Result<Vec<(String, i64)>> {
-        self.list_under("kept").await
+        Ok(self
+            .list_micros("kept")
+            .await?
+            .into_iter()
+            .map(|(name, modified)| (name, now_micros() - modified))
+            .collect())
     }
 
+    /// Removes the kept uploads older than `age_s` seconds; how many.
     pub async fn sweep_kept(&self, age_s: i64) -> io::Result<usize> {
         let mut removed = 0;
         for (name, age) in self.list_under("kept").await? {
@@ -238,16 +244,33 @@ impl Bucket {
         Ok(removed)
     }
 
+    /// The objects under `prefix`: name and age in seconds.
     async fn list_under(&self, prefix: &str) -> io::Result<Vec<(String, i64)>> {
+        let now = now_micros();
+        Ok(self
+            .list_micros(prefix)
+            .await?
+            .into_iter()
+            .map(|(name, modified)| (name, (now - modified) / 1_000_000))
+            .collect())
+    }
+
+    /// The objects under `prefix`: name and when last written, in microseconds since 1970.
+    async fn list_micros(&self, prefix: &str) -> io::Result<Vec<(String, i64)>> {
         let mut listed = self.store.list(Some(&Key::from(prefix)));
-        let now = super::now();
         let mut out = Vec::new();
         while let Some(meta) = listed.next().await {
             let meta = meta.map_err(other)?;
             if let Some(name) = meta.location.filename() {
-                out.push((name.to_owned(), now - meta.last_modified.timestamp()));
+                out.push((name.to_owned(), meta.last_modified.timestamp_micros()));
             }
         }
         Ok(out)
     }
+}
+
+fn now_micros() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_micros() as i64)
 }

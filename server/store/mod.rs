@@ -178,6 +178,7 @@ impl Store {
     ) -> StoreResult<Store> {
         let store = Store::open_unswept(data_dir, database_url, object_store).await?;
         store.sweep_leftovers().await?;
+        questionnaires::sweep_unfinished_imports(&store.db).await?;
         Ok(store)
     }
 

@@ -756,56 +756,146 @@ pub async fn invitation_open(db: &Db, q: QuestionnaireId, code_hash: &str) -> St
     Ok(found.is_some())
 }
 
-/// Stores imported complete responses, all or none.
+/// Respondents an import writes per transaction: the writer lock is held for one batch at
+/// a time, so logins and respondents go on between batches (25,000 respondents in one
+/// transaction held it for 34 s, and other writers then failed).
+const IMPORT_BATCH: usize = 500;
+
+/// The pause between an import's batches. SQLite's waiting writers look for the lock again
+/// every 100 ms at most; an import that took it back at once would keep them out until it
+/// ended, so it leaves it free for longer than that.
+const IMPORT_PAUSE: std::time::Duration = std::time::Duration::from_millis(150);
+
+/// An imported respondent staged this long ago and never made complete was left by an
+/// import that died: [`sweep_unfinished_imports`] removes it.
+const STAGED_FOR_S: i64 = 3600;
+
+/// Stores imported complete responses, all or none. They are written in batches, each
+/// staged (stored but not yet complete, so no result, export or balance counts them), and
+/// made complete together in one short last transaction; a failure on the way removes what
+/// was staged, and a crash leaves only staged rows, which the next start removes.
 pub async fn import_responses(
     db: &Db,
     q: &Questionnaire,
     imported: &[crate::survey::ImportedResponse],
 ) -> StoreResult<usize> {
-    let rows = latin_square(q.conditions.len());
-    let mut tx = db.begin().await?;
-    let t = now();
-    for r in imported {
-        let order_row = rows.iter().position(|row| *row == r.order).unwrap_or(0);
-        let token = crate::account::secret_hash(&crate::account::new_secret());
-        let id: ResponseId = crate::on_tx!(tx, |e| {
-            sqlx::query_scalar(
-            "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since_ms,
-                                    age, gender, started_at, last_active_at, completed_at, source)
-             VALUES ($1, $2, $3, $4, $5, 'done', $6, $7, $8, $9, $10, $11, 'import') RETURNING id",
-        )
-        .bind(q.id)
-        .bind(token)
-        .bind(order_row as i64)
-        .bind(sqlx::types::Json(&r.order))
-        .bind(sqlx::types::Json(&r.statement_orders))
-        .bind(t * 1000)
-        .bind(r.age)
-        .bind(&r.gender)
-        .bind(t)
-        .bind(t)
-        .bind(t)
-        .fetch_one(e)
-        .await
-        })?;
-        for (c, shown) in r.statement_orders.iter().enumerate() {
-            for (position, &s) in shown.iter().enumerate() {
-                crate::on_tx!(tx, |e| {
-                    sqlx::query("INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES ($1, $2, $3, $4, $5, $6)")
-                    .bind(id)
-                    .bind(q.conditions[c].id)
-                    .bind(q.statements[s].id)
-                    .bind(position as i64)
-                    .bind(i64::from(r.values[c][s]))
-                    .bind(t)
-                    .execute(e)
-                    .await.map(crate::store::Done::from)
-                })?;
-            }
+    let mut staged: Vec<ResponseId> = Vec::with_capacity(imported.len());
+    let written = stage_and_complete(db, q, imported, &mut staged).await;
+    if written.is_err() {
+        for chunk in staged.chunks(500) {
+            let list = id_list(chunk);
+            let _ = crate::on_db!(db, |e| sqlx::query(sqlx::AssertSqlSafe(format!(
+                "DELETE FROM responses WHERE id IN ({list}) AND completed_at IS NULL"
+            )))
+            .execute(e)
+            .await
+            .map(crate::store::Done::from));
         }
     }
+    written.map(|()| imported.len())
+}
+
+fn id_list(ids: &[ResponseId]) -> String {
+    ids.iter()
+        .map(|id| id.0.to_string())
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+async fn stage_and_complete(
+    db: &Db,
+    q: &Questionnaire,
+    imported: &[crate::survey::ImportedResponse],
+    staged: &mut Vec<ResponseId>,
+) -> StoreResult<()> {
+    let rows = latin_square(q.conditions.len());
+    let t = now();
+    for (n, batch) in imported.chunks(IMPORT_BATCH).enumerate() {
+        if n > 0 {
+            tokio::time::sleep(IMPORT_PAUSE).await;
+        }
+        let mut tx = db.begin().await?;
+        for r in batch {
+            let order_row = rows.iter().position(|row| *row == r.order).unwrap_or(0);
+            let token = crate::account::secret_hash(&crate::account::new_secret());
+            // Staged: not complete, and never active, so that nothing counts it yet.
+            let id: ResponseId = crate::on_tx!(tx, |e| {
+                sqlx::query_scalar(
+                "INSERT INTO responses (questionnaire_id, token_hash, order_row, video_order, statement_orders, stage, stage_since_ms,
+                                        age, gender, started_at, last_active_at, completed_at, source)
+                 VALUES ($1, $2, $3, $4, $5, 'done', $6, $7, $8, $9, 0, NULL, 'import') RETURNING id",
+            )
+            .bind(q.id)
+            .bind(token)
+            .bind(order_row as i64)
+            .bind(sqlx::types::Json(&r.order))
+            .bind(sqlx::types::Json(&r.statement_orders))
+            .bind(t * 1000)
+            .bind(r.age)
+            .bind(&r.gender)
+            .bind(t)
+            .fetch_one(e)
+            .await
+            })?;
+            staged.push(id);
+            for (c, shown) in r.statement_orders.iter().enumerate() {
+                for (position, &s) in shown.iter().enumerate() {
+                    crate::on_tx!(tx, |e| {
+                        sqlx::query("INSERT INTO answers (response_id, condition_id, statement_id, position, value, answered_at) VALUES ($1, $2, $3, $4, $5, $6)")
+                        .bind(id)
+                        .bind(q.conditions[c].id)
+                        .bind(q.statements[s].id)
+                        .bind(position as i64)
+                        .bind(i64::from(r.values[c][s]))
+                        .bind(t)
+                        .execute(e)
+                        .await.map(crate::store::Done::from)
+                    })?;
+                }
+            }
+        }
+        tx.commit().await?;
+    }
+    // All staged: complete at once, in one short transaction.
+    let mut tx = db.begin().await?;
+    let mut completed = 0u64;
+    for chunk in staged.chunks(500) {
+        let list = id_list(chunk);
+        let done = crate::on_tx!(tx, |e| sqlx::query(sqlx::AssertSqlSafe(format!(
+            "UPDATE responses SET completed_at = $1, last_active_at = $1
+             WHERE id IN ({list}) AND completed_at IS NULL"
+        )))
+        .bind(t)
+        .execute(e)
+        .await
+        .map(crate::store::Done::from))?;
+        completed += done.rows_affected();
+    }
+    if completed != staged.len() as u64 {
+        // Some were removed meanwhile (the questionnaire deleted, a sweep): all or none.
+        tx.rollback().await?;
+        return Err(StoreError::Conflict(
+            "the questionnaire changed during the import; nothing was imported, try again"
+                .to_owned(),
+        ));
+    }
     tx.commit().await?;
-    Ok(imported.len())
+    Ok(())
+}
+
+/// Removes imported respondents that an import staged over an hour ago and never made
+/// complete: it died on the way (run at start).
+pub async fn sweep_unfinished_imports(db: &Db) -> StoreResult<u64> {
+    let done = crate::on_db!(db, |e| {
+        sqlx::query(
+        "DELETE FROM responses WHERE source = 'import' AND completed_at IS NULL AND started_at < $1"
+    )
+    .bind(now() - STAGED_FOR_S)
+    .execute(e)
+    .await
+    .map(crate::store::Done::from)
+    })?;
+    Ok(done.rows_affected())
 }
 
 /// Complete responses that failed the attention check: left out of results and exports.

@@ -1688,3 +1688,73 @@ async fn the_preview_shows_every_page_and_stores_nothing_and_the_qr_code_names_t
         .unwrap();
     assert!(show.contains(&format!(r#"src="/questionnaires/{id}/qr.svg""#)));
 }
+
+/// A large response import (4,000 respondents) writes in batches: respondents who start
+/// meanwhile get in between them and are answered long before the import ends (before, one
+/// transaction held SQLite's write lock for the whole import, 34 s for 25,000 respondents,
+/// and starts waited 10 s, then got 500 "database is locked"); none gets a 500 or a 503,
+/// and the import still counts every respondent once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+async fn respondents_start_while_a_large_import_writes_and_none_waits_for_all_of_it() {
+    let app = spawn_app().await;
+    let (api, qid, slug) = published(&app).await;
+    let mut csv =
+        String::from("respondent,order,condition_label,statement,position_shown,answer\n");
+    let n = 4000;
+    for r in 0..n {
+        for (c, label) in ["Video A", "Video B"].iter().enumerate() {
+            for s in 1..=10 {
+                let answer = 1 + (r + c + s) % 5;
+                csv.push_str(&format!("{r},AB,{label},{s},{s},{answer}\n"));
+            }
+        }
+    }
+    let import = api
+        .request(
+            reqwest::Method::POST,
+            &format!("/api/v1/questionnaires/{qid}/import"),
+        )
+        .header("content-type", "text/csv")
+        .body(csv);
+    let importing = tokio::spawn(async move {
+        let answer = import.send().await.unwrap();
+        (answer.status(), std::time::Instant::now())
+    });
+    // Once its first batch is written, twenty respondents arrive at once.
+    let staged = || async {
+        gazelab::on_db!(&app.store.db, |e| sqlx::query_scalar::<_, i64>(
+            "SELECT COUNT(*) FROM responses WHERE source = 'import'"
+        )
+        .fetch_one(e)
+        .await)
+        .unwrap()
+    };
+    let waited = std::time::Instant::now();
+    while staged().await == 0 {
+        assert!(
+            !importing.is_finished(),
+            "the import ended before it was seen"
+        );
+        assert!(waited.elapsed() < std::time::Duration::from_secs(120));
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    let starts = (0..20).map(|_| {
+        let c = respondent();
+        let url = app.url(&format!("/q/{slug}/start"));
+        async move {
+            let answer = c.post(url).send().await.unwrap();
+            (answer.status(), std::time::Instant::now())
+        }
+    });
+    let started = futures_util::future::join_all(starts).await;
+    let (status, imported_at) = importing.await.unwrap();
+    assert_eq!(status, StatusCode::CREATED);
+    for (status, at) in &started {
+        assert_eq!(*status, StatusCode::SEE_OTHER);
+        assert!(*at < imported_at, "a start waited for the whole import");
+    }
+    let (_, results) = api
+        .get(&format!("/api/v1/questionnaires/{qid}/results"))
+        .await;
+    assert_eq!(results["n_complete"], n);
+}
