@@ -347,7 +347,7 @@ pub fn inflate(
     Ok(written)
 }
 
-/// Inflates a `.gz` file as a stream, never past `max_text` bytes (plus the one that tells).
+/// Inflates a `.gz` file into memory with [`inflate`] (a plain file is borrowed as it is).
 fn decompress(bytes: &[u8], max_text: u64) -> Result<Cow<'_, [u8]>, ParseError> {
     if !is_gzip(bytes) {
         return Ok(Cow::Borrowed(bytes));
@@ -355,13 +355,7 @@ fn decompress(bytes: &[u8], max_text: u64) -> Result<Cow<'_, [u8]>, ParseError> 
     // ASC text compresses about sixfold; the guess is only where the buffer starts.
     let guess = (bytes.len() as u64).saturating_mul(6).min(max_text) as usize;
     let mut out = Vec::with_capacity(guess);
-    flate2::read::MultiGzDecoder::new(bytes)
-        .take(max_text.saturating_add(1))
-        .read_to_end(&mut out)
-        .map_err(|e| ParseError::Gzip(e.to_string()))?;
-    if out.len() as u64 > max_text {
-        return Err(ParseError::TooLarge { limit: max_text });
-    }
+    inflate(bytes, &mut out, max_text)?;
     Ok(Cow::Owned(out))
 }
 

@@ -111,16 +111,7 @@ impl Server {
     /// The process's resident memory now and at its peak, in bytes (Linux's accounting).
     fn memory(&self) -> (u64, u64) {
         let pid = self.child.id().unwrap();
-        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
-        let field = |name: &str| {
-            status
-                .lines()
-                .find_map(|l| l.strip_prefix(name))
-                .and_then(|v| v.split_whitespace().next())
-                .and_then(|kb| kb.parse::<u64>().ok())
-                .map(|kb| kb * 1024)
-                .unwrap()
-        };
+        let field = |name| status_bytes(pid, name).unwrap();
         (field("VmRSS:"), field("VmHWM:"))
     }
 
@@ -174,15 +165,29 @@ impl Server {
 
 /// `RssAnon` of process `pid` in bytes, from `/proc/PID/status`.
 fn rss_anon_of(pid: u32) -> Option<u64> {
+    status_bytes(pid, "RssAnon:")
+}
+
+/// A memory figure (`VmRSS:`, `RssAnon:`, …) of process `pid` in bytes, from
+/// `/proc/PID/status`.
+fn status_bytes(pid: u32, name: &str) -> Option<u64> {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     let kb: u64 = status
         .lines()
-        .find_map(|l| l.strip_prefix("RssAnon:"))?
+        .find_map(|l| l.strip_prefix(name))?
         .split_whitespace()
         .next()?
         .parse()
         .ok()?;
     Some(kb * 1024)
+}
+
+/// `bytes` gzipped, as a lab's `.asc.gz` would be.
+pub(crate) fn gzip(bytes: &[u8]) -> Vec<u8> {
+    use std::io::Write as _;
+    let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+    gz.write_all(bytes).unwrap();
+    gz.finish().unwrap()
 }
 
 /// A gzip of zeros, small on the wire and `inflated` bytes once decompressed.

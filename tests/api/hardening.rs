@@ -618,12 +618,7 @@ async fn ten_bomb_imports_and_ten_reports_at_once_stay_bounded() {
     let asc = gazelab::eyelink::writer::write_asc(&gazelab::eyelink::writer::example_session(
         300.0, 1000.0, 30.0,
     ));
-    let gz = {
-        use std::io::Write as _;
-        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
-        gz.write_all(&asc).unwrap();
-        gz.finish().unwrap()
-    };
+    let gz = crate::abuse::gzip(&asc);
     let (status, body) = crate::recordings::import(api, gz, "C01.asc.gz", &fields).await;
     assert_eq!(status, StatusCode::CREATED, "{body}");
     let recording = body["recordings"][0].as_i64().unwrap();

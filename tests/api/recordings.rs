@@ -251,12 +251,7 @@ async fn the_same_file_twice_is_a_conflict_that_links_the_existing_recording() {
     );
     // The same recording in other bytes: gzipped, and with CRLF line endings (as a copy
     // through Windows gives it), each found by what it holds.
-    let gzipped = {
-        use std::io::Write as _;
-        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
-        gz.write_all(&asc).unwrap();
-        gz.finish().unwrap()
-    };
+    let gzipped = crate::abuse::gzip(&asc);
     let crlf = String::from_utf8(asc.clone())
         .unwrap()
         .replace('\n', "\r\n")
